@@ -1,0 +1,27 @@
+"""nhh_pin: model, analysis and control of the nHH hybrid haptic device, built on Pinocchio."""
+
+from .closures import ClosedChain, Closure
+from .design import Design
+from .device import Device, Pose, load
+from .errors import (
+    AssemblyError,
+    ClosureViolation,
+    InputError,
+    InvalidDesignError,
+    JointLimitError,
+    NhhError,
+    SingularConfigurationError,
+    UnknownFrameError,
+    UnreachablePose,
+)
+from .kinematics import ACTUATED_JOINTS, TREE_JOINTS
+from .urdf import NHH_CLOSURES, generate_urdf, joint_limits
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ACTUATED_JOINTS", "AssemblyError", "ClosedChain", "Closure", "ClosureViolation", "Design", "Device",
+    "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES", "NhhError", "Pose",
+    "SingularConfigurationError", "TREE_JOINTS", "UnknownFrameError", "UnreachablePose", "__version__",
+    "generate_urdf", "joint_limits", "load",
+]

@@ -1,0 +1,61 @@
+"""Typed exceptions of nhh_pin.
+
+Every error raised on purpose by the library derives from :class:`NhhError`, so a caller can
+catch the whole family at once. Errors about bad arguments also derive from :class:`ValueError`
+(or :class:`KeyError` for unknown names) so that generic code keeps working.
+"""
+
+from __future__ import annotations
+
+
+class NhhError(Exception):
+    """Root of every exception raised on purpose by nhh_pin."""
+
+
+class InputError(NhhError, ValueError):
+    """An argument has the wrong shape, is not finite, or is out of its documented range."""
+
+
+class InvalidDesignError(NhhError, ValueError):
+    """A :class:`~nhh_pin.Design` is physically or geometrically invalid."""
+
+
+class UnknownFrameError(NhhError, KeyError):
+    """A frame or joint name does not exist in the model."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""
+
+
+class UnreachablePose(NhhError):
+    """A task pose cannot be reached by the device (the message says which part fails and why)."""
+
+
+class JointLimitError(NhhError, ValueError):
+    """A joint value lies outside the joint limits of the model."""
+
+
+class AssemblyError(NhhError):
+    """The closed chain could not be assembled (forward kinematics failed).
+
+    Attributes
+    ----------
+    residual:
+        Norm of the loop-closure residual [m, rad mixed] when the solver stopped.
+    """
+
+    def __init__(self, message: str, residual: float = float("nan")):
+        super().__init__(message)
+        self.residual = float(residual)
+
+
+class ClosureViolation(NhhError, ValueError):
+    """A configuration ``q`` does not satisfy the loop closures."""
+
+    def __init__(self, message: str, residual: float = float("nan")):
+        super().__init__(message)
+        self.residual = float(residual)
+
+
+class SingularConfigurationError(NhhError):
+    """The requested quantity is undefined at a singular configuration."""
