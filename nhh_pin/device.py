@@ -246,8 +246,9 @@ class Device:
         self-rotation range and the stroke."""
         d = self.design
         cos_t = rng.uniform(math.cos(d.cone_half_angle), 1.0)
+        psi = rng.uniform(-math.pi, math.pi)
         phi = rng.uniform(-d.self_rotation_max, d.self_rotation_max)
-        return (rng.uniform(-math.pi, math.pi), math.acos(cos_t), phi, rng.uniform(*d.stroke_range))
+        return (psi, math.acos(cos_t), phi, rng.uniform(*d.stroke_range))
 
 
 def load(design: Design | None = None) -> Device:

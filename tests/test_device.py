@@ -116,8 +116,12 @@ def test_mobility_is_four(device, rng):
 
 def test_handle_jacobian_matches_finite_differences(device, rng):
     h = 1e-5
-    for _ in range(10):
+    checked = 0
+    while checked < 10:
         q = device.ik(*device.random_pose(rng))
+        if device.parallel_singularity_index(q) < 1e-3:
+            continue  # finite differences through fk are ill-conditioned there
+        checked += 1
         J = device.handle_jacobian(q)
         qa = device.actuated(q)
         J_fd = np.zeros((6, 4))
