@@ -193,7 +193,6 @@ class ClosedChain:
         Returns ``(q, residual_norm, converged)``; ``q`` is a new array.
         """
         act, pas = self.actuated_idx, self.passive_idx
-        q_start = q
         q = q.copy()
         inv = None
         cache = self._inv_cache
@@ -210,12 +209,6 @@ class ClosedChain:
             r = self._residual_now()
             err2 = float(r @ r)
             if err2 < tol2:
-                if not fresh and cache is not None and inv is cache[1]:
-                    # Broyden update of the tangent map with the step just solved (secant along the motion)
-                    n2 = float(dqa @ dqa)
-                    if n2 > 1e-16:
-                        G = cache[2]
-                        G += np.outer(-(q[pas] - q_start[pas]) - G @ dqa, dqa / n2)
                 return q, math.sqrt(err2), True
             if it == max_iter or (fresh and err2 > 4.0 * prev2):
                 break
@@ -249,7 +242,7 @@ class ClosedChain:
             sol, err, ok = self._newton(q, qa, tol, max_iter)
         if not ok:
             sol, err = self._continuation(q, qa, tol, max_iter, max_actuated_step, max_depth)
-        if (sol < self.lower - limit_tol).any() or (sol > self.upper + limit_tol).any():
+        if not ((sol >= self.lower - limit_tol).all() and (sol <= self.upper + limit_tol).all()):
             out = (sol < self.lower - limit_tol) | (sol > self.upper + limit_tol)
             names = [self.model.names[self._joint_of_v(i)] for i in np.flatnonzero(out)]
             raise AssemblyError(f"assembled configuration leaves the joint limits of {names}: another assembly "

@@ -72,6 +72,8 @@ class Device:
         self.handle_frame = frame_id(self.model, "handle")
         self.lower = self.model.lowerPositionLimit.copy()
         self.upper = self.model.upperPositionLimit.copy()
+        self._lower_a = self.lower[self.actuated_idx] - 1e-9
+        self._upper_a = self.upper[self.actuated_idx] + 1e-9
         self.q_home = self.ik(0.0, 0.0, 0.0, 0.5 * sum(self.design.stroke_range))
 
     def _set_armature(self) -> None:
@@ -132,7 +134,7 @@ class Device:
         """Tree configuration ``q`` for the actuated values ``qa = (theta1, theta2, theta3, T)``.
 
         With ``q_guess`` (any nearby tree configuration, e.g. the previous cycle's ``q``):
-        Gauss-Newton on the closure residual (to 1e-11) from the guess, with continuation in
+        Newton on the closure residual (2-norm below 1e-11) from the guess, with continuation in
         small actuated steps for a large change, so that it stays on the guess's assembly mode.
         Near a parallel singularity (:meth:`parallel_singularity_index` below ~1e-3) two modes
         are closer than the motion and either may be followed: check that index where it matters.
@@ -143,7 +145,8 @@ class Device:
         not close within the joint limits.
         """
         qa = as_vector(qa, 4, "qa")
-        self._check_limits(qa, self.actuated_idx, "actuated values outside the joint limits", JointLimitError)
+        if not ((qa >= self._lower_a).all() and (qa <= self._upper_a).all()):
+            self._check_limits(qa, self.actuated_idx, "actuated values outside the joint limits", JointLimitError)
         if q_guess is not None:
             guess = as_vector(q_guess, self.model.nq, "q_guess")
             try:

@@ -9,6 +9,10 @@ from .errors import InputError
 
 def as_vector(value, size: int, name: str) -> np.ndarray:
     """Return ``value`` as a finite float vector of length ``size`` or raise :class:`InputError`."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (size,):
+        if np.isfinite(value).all():  # fast path of the haptic loop
+            return value
+        raise InputError(f"{name}: expected finite values, got {value.tolist()}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
