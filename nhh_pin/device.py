@@ -17,12 +17,12 @@ import pinocchio as pin
 
 from .closures import ClosedChain, frame_id
 from .design import Design
+from .direct_kinematics import rrr_forward
 from .errors import AssemblyError, ClosureViolation, JointLimitError, SingularConfigurationError, UnreachablePose
 from .kinematics import (
     ACTUATED_JOINTS,
     TREE_JOINTS,
     rotation_from_platform,
-    rrr_forward,
     tilt_torsion_from_rotation,
     tree_solution,
     wrap_angle,
@@ -164,7 +164,7 @@ class Device:
 
     def assembly_modes(self, qa) -> list[np.ndarray]:
         """Every assembled configuration for ``qa`` in the design's working mode and the joint
-        limits (the 3-RRR direct kinematics of :func:`~nhh_pin.kinematics.rrr_forward`, each
+        limits (the 3-RRR direct kinematics of :func:`~nhh_pin.direct_kinematics.rrr_forward`, each
         solution polished by Newton on the Pinocchio closures)."""
         qa = as_vector(qa, 4, "qa")
         out = []

@@ -1,5 +1,5 @@
 """Benchmark the device model: median and p99 per call of ik, cold fk, warm fk along a trajectory,
-the handle Jacobian, and the Pinocchio kernels they stand on."""
+the handle Jacobian, the Pinocchio kernels they stand on, and a 200 x 200 dexterity map."""
 
 import argparse
 import time
@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 import nhh_pin
+from nhh_pin.dexterity import cone_map
 
 
 def stats(samples_s) -> str:
@@ -28,6 +29,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--n", type=int, default=5000, help="samples of the 1 kHz trajectory (warm fk, ik)")
     parser.add_argument("--cold", type=int, default=100, help="samples of cold fk")
+    parser.add_argument("--maps", type=int, default=20, help="repetitions of the 200 x 200 cone dexterity map")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
@@ -56,6 +58,12 @@ def main() -> None:
     t_fk = timed(lambda q: (pin.forwardKinematics(m, d, q), pin.updateFramePlacements(m, d)), [(q,) for q in qs])
     t_jj = timed(lambda q: pin.computeJointJacobians(m, d, q), [(q,) for q in qs])
 
+    t_map = []
+    for _ in range(args.maps):
+        t0 = time.perf_counter()
+        cone_map(dev.design, 0.0, 200, 200)
+        t_map.append(time.perf_counter() - t0)
+
     print(f"nhh_pin {nhh_pin.__version__}, pinocchio {pin.__version__}")
     print(f"ik (analytic)              {stats(t_ik)}")
     print(f"fk warm, 1 kHz trajectory  {stats(t_warm)}   max |q - q_ik| = {err:.1e}")
@@ -63,6 +71,7 @@ def main() -> None:
     print(f"handle Jacobian (6x4)      {stats(t_jac)}")
     print(f"pinocchio FK + frames      {stats(t_fk)}")
     print(f"pinocchio joint Jacobians  {stats(t_jj)}")
+    print(f"200 x 200 mu_P + mu_S map  {stats(t_map)}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,140 @@
+"""Matplotlib figures of the kinematic analysis (PNG). Angles shown in degrees, lengths in mm."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from .dexterity import SINGULAR_THRESHOLD, ConeMap  # noqa: E402
+from .kinematics import base_points  # noqa: E402
+from .workspace import boundary_points  # noqa: E402
+
+
+def _close(fig, path) -> Path:
+    path = Path(path)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_cone_map(cmap: ConeMap, field: str, title: str, path) -> Path:
+    """Polar map over the cone: azimuth ``psi``, radius ``theta`` [deg]; ``field`` is
+    ``"mu_p"`` or ``"mu_s"``. Unreachable poses are grey, singular ones (mu < 0.01) outlined."""
+    mu = getattr(cmap.dexterity, field)
+    fig = plt.figure(figsize=(5.6, 4.8))
+    ax = fig.add_subplot(projection="polar")
+    psi = np.concatenate([cmap.psi, cmap.psi[:, :1] + 2 * math.pi], axis=1)
+    th = np.degrees(np.concatenate([cmap.theta, cmap.theta[:, :1]], axis=1))
+    val = np.concatenate([mu, mu[:, :1]], axis=1)
+    reach = np.concatenate([cmap.dexterity.reachable, cmap.dexterity.reachable[:, :1]], axis=1)
+    shown = np.ma.masked_where(~reach, val)
+    mesh = ax.pcolormesh(psi, th, shown, shading="gouraud", cmap="viridis", vmin=0, vmax=1)
+    if (~reach).any():
+        ax.contourf(psi, th, (~reach).astype(float), levels=[0.5, 1.5], colors=["0.6"])
+    if field == "mu_p" and (val < SINGULAR_THRESHOLD).any():
+        ax.contour(psi, th, val, levels=[SINGULAR_THRESHOLD], colors="red", linewidths=0.8)
+    ax.set_title(title, fontsize=10)
+    ax.set_rlabel_position(135)
+    fig.colorbar(mesh, ax=ax, shrink=0.8, label=field.replace("_", " "))
+    ax.text(0.0, -0.12, "angle: psi, radius: theta [deg]" + ("; red: mu < 0.01" if field == "mu_p" else ""),
+            transform=ax.transAxes, fontsize=8)
+    return _close(fig, path)
+
+
+def plot_plane_map(design, X, Y, mu, reachable, path, phi_p: float = 0.0) -> Path:
+    """mu_P over the platform plane [mm] with the cone section (Fig. 13)."""
+    fig, ax = plt.subplots(figsize=(5.6, 4.8))
+    mesh = ax.pcolormesh(X * 1000, Y * 1000, np.ma.masked_where(~reachable, mu), shading="auto", cmap="viridis",
+                         vmin=0, vmax=1)
+    ax.contour(X * 1000, Y * 1000, mu, levels=[SINGULAR_THRESHOLD], colors="red", linewidths=0.8)
+    t = np.linspace(0, 2 * math.pi, 200)
+    r = design.section_radius * 1000
+    ax.plot(r * np.cos(t), r * np.sin(t), "w--", lw=1.2, label=f"cone section r = {r:.0f} mm")
+    ax.set_aspect("equal")
+    ax.set_xlabel("Px [mm]")
+    ax.set_ylabel("Py [mm]")
+    ax.set_title(f"3-RRR dexterity mu_P in the platform plane, phi_p = {math.degrees(phi_p):.0f} deg\n"
+                 "(grey: unreachable, red: mu < 0.01)", fontsize=9)
+    ax.set_facecolor("0.6")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.colorbar(mesh, ax=ax, label="mu_P")
+    return _close(fig, path)
+
+
+def plot_task_workspace_plane(design, delta: float, reachable_xy, path) -> Path:
+    """The task workspace in the 3-RRR plane (Fig. 14): base joints, the reach circles of Eq. 34,
+    the cone section and its points E_i, and the platform positions actually reachable at phi = 0."""
+    X, Y, reach = reachable_xy
+    fig, ax = plt.subplots(figsize=(5.6, 5.6))
+    ax.contourf(X * 1000, Y * 1000, reach.astype(float), levels=[0.5, 1.5], colors=["#cfe8cf"])
+    A = base_points(design) * 1000
+    ax.plot(*np.vstack([A, A[:1]]).T, "k-", lw=1)
+    t = np.linspace(0, 2 * math.pi, 300)
+    R = (design.L1 + design.L2 + design.L3 - delta) * 1000
+    for k, a in enumerate(A):
+        ax.plot(a[0] + R * np.cos(t), a[1] + R * np.sin(t), ":", lw=0.8, color=f"C{k}")
+        ax.plot(*a, "o", color=f"C{k}", label=f"A{k + 1}, reach L1+L2+L3-delta = {R:.0f} mm")
+    r = design.section_radius * 1000
+    ax.plot(r * np.cos(t), r * np.sin(t), "r-", lw=1.5, label=f"cone section, r = {r:.1f} mm")
+    E = boundary_points(design) * 1000
+    ax.plot(E[:, 0], E[:, 1], "r.", ms=6, label="E_i (Eq. 35)")
+    ax.set_aspect("equal")
+    lim = 1.15 * max(np.abs(A).max(), r)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("Task workspace in the 3-RRR plane (green: reachable platform centre at phi = 0)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    return _close(fig, path)
+
+
+def plot_workspace_3d(device, q, path) -> Path:
+    """The task cone, its section, the stroke and the device's links at ``q`` (Fig. 15)."""
+    d = device.design
+    m, data = device.model, device.model.createData()
+    pin.forwardKinematics(m, data, q)
+    pin.updateFramePlacements(m, data)
+
+    def p(name):
+        return data.oMf[m.getFrameId(name)].translation * 1000
+
+    fig = plt.figure(figsize=(6.5, 6.5))
+    ax = fig.add_subplot(projection="3d")
+    t = np.linspace(0, 2 * math.pi, 60)
+    T_max = d.stroke_range[1] * 1000
+    for z in np.linspace(0, T_max, 2)[1:]:
+        r = z * math.tan(d.cone_half_angle)
+        ax.plot(r * np.cos(t), r * np.sin(t), z, color="0.6", lw=0.6)
+    for a in np.linspace(0, 2 * math.pi, 12, endpoint=False):
+        r = T_max * math.tan(d.cone_half_angle)
+        ax.plot([0, r * math.cos(a)], [0, r * math.sin(a)], [0, T_max], color="0.75", lw=0.5)
+    H = d.H * 1000
+    rs = d.section_radius * 1000
+    ax.plot(rs * np.cos(t), rs * np.sin(t), H, "r-", lw=1.5, label="section by the 3-RRR plane")
+    for z, lab in zip(np.array(d.stroke_range) * 1000, ("stroke start", "stroke end"), strict=True):
+        rz = z * math.tan(d.cone_half_angle)
+        ax.plot(rz * np.cos(t), rz * np.sin(t), z, "--", lw=0.8, color="C1", label=lab)
+    for i in (1, 2, 3):
+        pts = [p(f"leg{i}_proximal"), p(f"leg{i}_distal"),
+               p("platform_link") if i == 1 else p(f"leg{i}_tip")]
+        ax.plot(*np.array(pts).T, "-o", color="C0", lw=2.5, ms=3)
+    C = [p("platform_link"), p("platform_c2"), p("platform_c3"), p("platform_link")]
+    ax.plot(*np.array(C).T, "-", color="C1", lw=2)
+    ax.plot(*np.array([[0, 0, d.translation_motor_offset * 1000], p("handle")]).T, "-", color="k", lw=2)
+    ax.scatter(*p("handle"), color="red", s=40, label="handle")
+    ax.scatter(0, 0, 0, color="k", s=30, label="pivot O")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_zlabel("z [mm]")
+    ax.set_box_aspect((1, 1, 1.3))
+    ax.set_title("Task workspace (cone 26 deg, 112 mm stroke) and the nHH", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left")
+    return _close(fig, path)

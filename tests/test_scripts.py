@@ -1,0 +1,40 @@
+"""End-to-end runs of the scripts, as a user would call them."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py"))
+
+
+def run(*args, timeout=300):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+                          check=True)
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_script_has_help(script):
+    assert "usage" in run(f"scripts/{script}", "--help").stdout
+
+
+def test_dexterity_maps(tmp_path):
+    out = run("scripts/dexterity_maps.py", "--out", str(tmp_path), "--n-psi", "40", "--n-theta", "12").stdout
+    assert "mu_S > 0.5 over the whole cone" in out and "r = 60.97 mm" in out
+    for name in ("mu_s_cone.png", "mu_p_cone_phim20.png", "mu_p_cone_phip0.png", "mu_p_cone_phip20.png",
+                 "mu_p_plane_phi0.png", "task_workspace_plane.png", "task_workspace_3d.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    with open(tmp_path / "dexterity_cone_phip0.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 40 * 12
+    assert all(0.0 <= float(r["mu_p"]) <= 1.0 and 0.0 <= float(r["mu_s"]) <= 1.0 for r in rows)
+
+
+def test_make_urdf_writes_a_design(tmp_path):
+    design = tmp_path / "d.toml"
+    design.write_text("L3 = 0.065\n")
+    run("scripts/make_urdf.py", "--design", str(design), "--out", str(tmp_path / "x.urdf"))
+    assert "<robot" in (tmp_path / "x.urdf").read_text()
