@@ -3,6 +3,7 @@
 from .closures import ClosedChain, Closure
 from .design import Design
 from .device import Device, Pose, load
+from .dynamics import ClosedChainDynamics, DynamicsSettings
 from .errors import (
     AssemblyError,
     ClosureViolation,
@@ -15,12 +16,15 @@ from .errors import (
     UnreachablePose,
 )
 from .kinematics import ACTUATED_JOINTS, TREE_JOINTS
+from .simulation import SimulationResult, simulate
+from .transmission import Transmission
 from .urdf import NHH_CLOSURES, generate_urdf, joint_limits
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ACTUATED_JOINTS", "AssemblyError", "ClosedChain", "Closure", "ClosureViolation", "Design", "Device",
+    "ACTUATED_JOINTS", "AssemblyError", "ClosedChain", "ClosedChainDynamics", "Closure", "ClosureViolation", "Design",
+    "Device", "DynamicsSettings", "SimulationResult", "Transmission", "simulate",
     "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES", "NhhError", "Pose",
     "SingularConfigurationError", "TREE_JOINTS", "UnknownFrameError", "UnreachablePose", "__version__",
     "generate_urdf", "joint_limits", "load",

@@ -108,7 +108,7 @@ class ClosedChain:
             else:
                 v = pin.log6(oMf[fa].actInv(oMf[fb])).vector
             parts.append(v if full or sel is None else v[sel])
-        return np.concatenate(parts)
+        return np.concatenate(parts) if parts else np.zeros(0)
 
     def _jacobian_now(self, full: bool = False) -> np.ndarray:
         """Closure Jacobian at the configuration of the last :meth:`_kinematics` call."""
@@ -125,7 +125,23 @@ class ClosedChain:
                 Jb = pin.getFrameJacobian(model, data, fb, pin.LOCAL)
                 Jk = pin.Jlog6(aMb) @ (Jb - aMb.inverse().action @ Ja)
             parts.append(Jk if full or sel is None else Jk[sel])
-        return np.concatenate(parts, axis=0)
+        return np.concatenate(parts, axis=0) if parts else np.zeros((0, model.nv))
+
+    def drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``Jdot v`` of the structural closure rows at ``(q, v)`` [m/s^2, rad/s^2]: the closure
+        acceleration at zero joint acceleration, for velocities that satisfy the closures."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        parts = []
+        for (kind, fa, fb), sel in zip(self._plan, self._row_sel):
+            if kind == "point":
+                g = (pin.getFrameClassicalAcceleration(model, data, fa, pin.LOCAL_WORLD_ALIGNED).linear
+                     - pin.getFrameClassicalAcceleration(model, data, fb, pin.LOCAL_WORLD_ALIGNED).linear)
+            else:  # coincident frames: d/dt (nu_b - nu_a) in the local frame
+                g = (pin.getFrameAcceleration(model, data, fb, pin.LOCAL)
+                     - pin.getFrameAcceleration(model, data, fa, pin.LOCAL)).vector
+            parts.append(g if sel is None else g[sel])
+        return np.concatenate(parts) if parts else np.zeros(0)
 
     def _structural_rows(self, seed: int) -> np.ndarray:
         """Rows of the closure Jacobian that are not identically zero (checked on random q)."""
@@ -289,9 +305,21 @@ class ClosedChain:
         Ja = J[:, self.actuated_idx]
         S = np.zeros((self.model.nv, self.actuated_idx.size))
         S[self.actuated_idx] = np.eye(self.actuated_idx.size)
-        S[self.passive_idx] = -np.linalg.lstsq(Jp, Ja, rcond=None)[0] if Jp.shape[0] != Jp.shape[1] \
-            else -np.linalg.solve(Jp, Ja)
+        if self.passive_idx.size:
+            S[self.passive_idx] = -np.linalg.lstsq(Jp, Ja, rcond=None)[0] if Jp.shape[0] != Jp.shape[1] \
+                else -np.linalg.solve(Jp, Ja)
         return S
+
+    def project_efforts(self, q: np.ndarray, f: np.ndarray, J: np.ndarray | None = None) -> np.ndarray:
+        """``S^T f``: the actuated efforts equivalent (by virtual work) to tree efforts ``f``."""
+        if not self.passive_idx.size:
+            return f[self.actuated_idx].copy()
+        if J is None:
+            J = self.jacobian(q)
+        Jp = J[:, self.passive_idx]
+        y = np.linalg.solve(Jp.T, f[self.passive_idx]) if Jp.shape[0] == Jp.shape[1] \
+            else np.linalg.lstsq(Jp.T, f[self.passive_idx], rcond=None)[0]
+        return f[self.actuated_idx] - J[:, self.actuated_idx].T @ y
 
     # ------------------------------------------------------------------ Pinocchio constraint models
     def rigid_constraint_models(self) -> "pin.StdVec_RigidConstraintModel":

@@ -18,6 +18,7 @@ import pinocchio as pin
 from .closures import ClosedChain, frame_id
 from .design import Design
 from .direct_kinematics import rrr_forward
+from .dynamics import ClosedChainDynamics
 from .errors import AssemblyError, ClosureViolation, JointLimitError, SingularConfigurationError, UnreachablePose
 from .kinematics import (
     ACTUATED_JOINTS,
@@ -27,6 +28,8 @@ from .kinematics import (
     tree_solution,
     wrap_angle,
 )
+from .simulation import SimulationResult, simulate
+from .transmission import Transmission
 from .urdf import NHH_CLOSURES, generate_urdf
 from .validation import as_scalar, as_vector
 
@@ -75,6 +78,8 @@ class Device:
         self._lower_a = self.lower[self.actuated_idx] - 1e-9
         self._upper_a = self.upper[self.actuated_idx] + 1e-9
         self.q_home = self.ik(0.0, 0.0, 0.0, 0.5 * sum(self.design.stroke_range))
+        self.transmission = Transmission.from_design(self.design)
+        self.dynamics = ClosedChainDynamics(self.chain)
 
     def _set_armature(self) -> None:
         d = self.design
@@ -243,6 +248,40 @@ class Device:
         """Degrees of freedom of the closed chain at ``q``: nv - rank(closure Jacobian)."""
         J = self.chain.jacobian(as_vector(q, self.model.nq, "q"), full=True)
         return int(self.model.nv - np.linalg.matrix_rank(J, tol=1e-9))
+
+    # ------------------------------------------------------------------ dynamics
+    def gravity_torques(self, q, check_closure: bool = True) -> np.ndarray:
+        """Actuated efforts ``(theta1, theta2, theta3 [N m], T [N])`` that hold the device static
+        at ``q`` against ``design.gravity`` (virtual work: ``S^T g(q)``)."""
+        q = self.check_q(q, check_closure)
+        return self.dynamics.gravity(q)
+
+    def gravity_motor_torques(self, q, check_closure: bool = True) -> np.ndarray:
+        """Motor torques [N m] of the gravity compensation at ``q``, through the capstans."""
+        return self.gravity_torques(q, check_closure) / self.transmission.ratios
+
+    def apparent_inertia(self, q, check_closure: bool = True) -> np.ndarray:
+        """Inertia (4 x 4) felt at the handle in its rendered directions at ``q``.
+
+        Coordinates: handle displacements along the handle frame's ``x`` and ``y`` axes
+        (perpendicular to the shaft) and along the shaft [m], and the rotation about the shaft
+        [rad]: ``Lambda = Jt^-T (S^T M S) Jt^-1`` in kg (3 x 3 block) and kg m^2 (torsion),
+        including the motors' reflected rotor inertia.
+        """
+        q = self.check_q(q, check_closure)
+        J = self.handle_jacobian(q, check_closure=False)
+        pin.forwardKinematics(self.model, self.data, q)
+        R = pin.updateFramePlacement(self.model, self.data, self.handle_frame).rotation
+        Jt = np.vstack([R[:, 0] @ J[:3], R[:, 1] @ J[:3], R[:, 2] @ J[:3], R[:, 2] @ J[3:]])
+        Ma = self.dynamics.actuated_inertia(q)
+        Jinv = np.linalg.inv(Jt)
+        return Jinv.T @ Ma @ Jinv
+
+    def simulate(self, q0, v0, torque_fn, dt: float = 1e-3, duration: float = 1.0, progress: bool = False
+                 ) -> SimulationResult:
+        """Simulate the closed chain (see :func:`nhh_pin.simulation.simulate`); ``torque_fn(t, q, v)``
+        returns the actuated efforts [N m, N m, N m, N]."""
+        return simulate(self.dynamics, q0, v0, torque_fn, dt, duration, progress=progress)
 
     def random_pose(self, rng: np.random.Generator) -> tuple[float, float, float, float]:
         """A task pose ``(psi, theta, phi, T)`` drawn uniformly over the cone's solid angle, the

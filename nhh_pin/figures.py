@@ -138,3 +138,24 @@ def plot_workspace_3d(device, q, path) -> Path:
     ax.set_title("Task workspace (cone 26 deg, 112 mm stroke) and the nHH", fontsize=10)
     ax.legend(fontsize=7, loc="upper left")
     return _close(fig, path)
+
+
+def plot_polar_maps(psi, theta, fields: dict, label: str, path, symmetric: bool = False) -> Path:
+    """Side-by-side polar maps over the cone (azimuth ``psi``, radius ``theta`` in deg) of the
+    arrays in ``fields`` (title -> values on the (n_theta, n_psi) grid), one colour bar each."""
+    n = len(fields)
+    fig = plt.figure(figsize=(4.2 * n, 4.2))
+    P = np.concatenate([psi, psi[:, :1] + 2 * math.pi], axis=1)
+    T = np.degrees(np.concatenate([theta, theta[:, :1]], axis=1))
+    for k, (title, val) in enumerate(fields.items()):
+        ax = fig.add_subplot(1, n, k + 1, projection="polar")
+        V = np.concatenate([val, val[:, :1]], axis=1)
+        lim = np.abs(V).max() or 1.0
+        mesh = ax.pcolormesh(P, T, V, shading="gouraud", cmap="coolwarm" if symmetric else "viridis",
+                             vmin=-lim if symmetric else None, vmax=lim if symmetric else None)
+        ax.set_title(title, fontsize=9)
+        ax.set_rlabel_position(135)
+        ax.tick_params(labelsize=7)
+        fig.colorbar(mesh, ax=ax, shrink=0.7, label=label)
+    fig.text(0.01, 0.01, "angle: psi, radius: theta [deg]", fontsize=8)
+    return _close(fig, path)

@@ -53,6 +53,8 @@ def main() -> None:
     cold_qa = [(dev.actuated(dev.ik(*dev.random_pose(rng))),) for _ in range(args.cold)]
     t_cold = timed(dev.fk, cold_qa)
     t_jac = timed(lambda q: dev.handle_jacobian(q, check_closure=False), [(q,) for q in qs[:2000]])
+    t_grav = timed(lambda q: dev.gravity_torques(q, check_closure=False), [(q,) for q in qs])
+    t_grav_checked = timed(dev.gravity_torques, [(q,) for q in qs[:2000]])
 
     m, d = dev.model, dev.model.createData()
     t_fk = timed(lambda q: (pin.forwardKinematics(m, d, q), pin.updateFramePlacements(m, d)), [(q,) for q in qs])
@@ -69,6 +71,8 @@ def main() -> None:
     print(f"fk warm, 1 kHz trajectory  {stats(t_warm)}   max |q - q_ik| = {err:.1e}")
     print(f"fk cold (all modes)        {stats(t_cold)}")
     print(f"handle Jacobian (6x4)      {stats(t_jac)}")
+    print(f"gravity_torques            {stats(t_grav)}")
+    print(f"gravity_torques + closure check {stats(t_grav_checked)}")
     print(f"pinocchio FK + frames      {stats(t_fk)}")
     print(f"pinocchio joint Jacobians  {stats(t_jj)}")
     print(f"200 x 200 mu_P + mu_S map  {stats(t_map)}")

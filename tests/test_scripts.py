@@ -38,3 +38,13 @@ def test_make_urdf_writes_a_design(tmp_path):
     design.write_text("L3 = 0.065\n")
     run("scripts/make_urdf.py", "--design", str(design), "--out", str(tmp_path / "x.urdf"))
     assert "<robot" in (tmp_path / "x.urdf").read_text()
+
+
+def test_gravity_comp_main_job(tmp_path):
+    out = run("scripts/gravity_comp.py", "--out", str(tmp_path), "--grid", "12", "4", "2", "3").stdout
+    assert "released without compensation the handle moves" in out
+    for name in ("gravity_sweep.csv", "gravity_motor_torques.png", "apparent_inertia.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    with open(tmp_path / "gravity_sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 12 * 4 * 2 * 3
