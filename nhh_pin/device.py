@@ -80,6 +80,7 @@ class Device:
         self.q_home = self.ik(0.0, 0.0, 0.0, 0.5 * sum(self.design.stroke_range))
         self.transmission = Transmission.from_design(self.design)
         self.dynamics = ClosedChainDynamics(self.chain)
+        self._wrench_renderer = None
 
     def _set_armature(self) -> None:
         d = self.design
@@ -276,6 +277,21 @@ class Device:
         Ma = self.dynamics.actuated_inertia(q)
         Jinv = np.linalg.inv(Jt)
         return Jinv.T @ Ma @ Jinv
+
+    @property
+    def wrench_renderer(self):
+        """The device's persistent :class:`~nhh_pin.wrench.WrenchRenderer` (nominal limits), built on first use."""
+        if self._wrench_renderer is None:
+            from .wrench import WrenchRenderer
+
+            self._wrench_renderer = WrenchRenderer(self)
+        return self._wrench_renderer
+
+    def torques_for_wrench(self, q, F, gravity: bool = True, full_output: bool = False):
+        """Motor torques [N m] applying the wrench ``F`` [N, N m] (LWA at the handle, on the hand);
+        see :mod:`nhh_pin.wrench`."""
+        r = self.wrench_renderer
+        return r.solve(q, F, gravity) if full_output else r.torques(q, F, gravity)
 
     def simulate(self, q0, v0, torque_fn, dt: float = 1e-3, duration: float = 1.0, progress: bool = False
                  ) -> SimulationResult:

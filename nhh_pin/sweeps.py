@@ -82,3 +82,32 @@ def inertia_map(device: Device, n_psi: int = 36, n_theta: int = 7, phi: float = 
         lat = np.linalg.eigvalsh(Lam[:2, :2])
         out[idx] = (lat[0], lat[1], Lam[2, 2], Lam[3, 3])
     return InertiaMap(psi, theta, float(phi), float(T), *(out[..., k] for k in range(4)))
+
+
+@dataclass(frozen=True)
+class CapabilityMap:
+    """:func:`~nhh_pin.force_feedback.force_capability` over the cone at ``phi`` [rad] and ``T``
+    [m]: ``guaranteed`` and ``best`` force [N], ``axial_torque`` [N m], grids (n_theta, n_psi)."""
+
+    psi: np.ndarray
+    theta: np.ndarray
+    phi: float
+    T: float
+    guaranteed: np.ndarray
+    best: np.ndarray
+    axial_torque: np.ndarray
+
+
+def capability_map(device: Device, n_psi: int = 36, n_theta: int = 7, phi: float = 0.0, T: float | None = None,
+                   n_directions: int = 2000, progress: bool = False) -> CapabilityMap:
+    """Force capability (gravity compensation out of the budget) over the cone."""
+    from .force_feedback import force_capability
+
+    d = device.design
+    T = 0.5 * sum(d.stroke_range) if T is None else T
+    psi, theta = cone_grid(d, n_psi, n_theta)
+    out = np.empty(psi.shape + (3,))
+    for idx in tqdm(list(np.ndindex(psi.shape)), disable=not progress, desc="force capability", leave=False):
+        c = force_capability(device.wrench_renderer, device.ik(psi[idx], theta[idx], phi, T), n_directions)
+        out[idx] = (c.guaranteed, c.best, c.axial_torque)
+    return CapabilityMap(psi, theta, float(phi), float(T), out[..., 0], out[..., 1], out[..., 2])

@@ -3,6 +3,7 @@ the handle Jacobian, the Pinocchio kernels they stand on, and a 200 x 200 dexter
 
 import argparse
 import time
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -60,6 +61,16 @@ def main() -> None:
     t_fk = timed(lambda q: (pin.forwardKinematics(m, d, q), pin.updateFramePlacements(m, d)), [(q,) for q in qs])
     t_jj = timed(lambda q: pin.computeJointJacobians(m, d, q), [(q,) for q in qs])
 
+    renderer = dev.wrench_renderer
+    wr = np.random.default_rng(args.seed + 1)
+    small = [(q, wr.normal(0, [3, 3, 3, 0.03, 0.03, 0.03])) for q in qs[:3000]]
+    large = [(q, wr.normal(0, [80, 80, 80, 1, 1, 1])) for q in qs[:3000]]
+    t_w_exact = timed(renderer, small)
+    t_w_sat = timed(renderer, large)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t_w_ref = timed(renderer.reference_qp, large[:500])
+
     t_map = []
     for _ in range(args.maps):
         t0 = time.perf_counter()
@@ -76,6 +87,10 @@ def main() -> None:
     print(f"pinocchio FK + frames      {stats(t_fk)}")
     print(f"pinocchio joint Jacobians  {stats(t_jj)}")
     print(f"200 x 200 mu_P + mu_S map  {stats(t_map)}")
+    print(f"torques_for_wrench, within limits (exact)       {stats(t_w_exact)}")
+    print(f"torques_for_wrench, saturated (persistent OSQP) {stats(t_w_sat)}")
+    print(f"torques_for_wrench, saturated, all together     {stats(t_w_exact + t_w_sat)}")
+    print(f"same QP via qpsolvers.solve_qp(solver='osqp')   {stats(t_w_ref)}")
 
 
 if __name__ == "__main__":

@@ -48,3 +48,11 @@ def test_gravity_comp_main_job(tmp_path):
     with open(tmp_path / "gravity_sweep.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 12 * 4 * 2 * 3
+
+
+def test_wrench_rendering_script(tmp_path):
+    out = run("scripts/wrench_rendering.py", "--out", str(tmp_path), "--grid", "8", "3", "--samples", "10").stdout
+    assert "Table 2" in out and "omega.7" in out
+    assert (tmp_path / "force_capability.png").stat().st_size > 1000
+    with open(tmp_path / "force_capability.csv") as f:
+        assert len(list(csv.DictReader(f))) == 8 * 3

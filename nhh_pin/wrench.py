@@ -1,0 +1,278 @@
+"""Wrench rendering: the motor torques that make the handle apply a wanted wrench on the hand.
+
+Sign convention: ``F = [fx, fy, fz, mx, my, mz]`` [N, N m] is the wrench the **device applies on
+the surgeon's hand** at the ``handle`` frame origin, in ``LOCAL_WORLD_ALIGNED`` axes (base-frame
+directions). By virtual work the actuated efforts are ``tau = J_h^T F`` with ``J_h`` the 6 x 4
+handle Jacobian; gravity compensation ``tau_g`` is added so the device does not weigh on the hand.
+
+Rendered subspace: the device has 4 DOF about a pivot, so only 4 components of ``F`` are felt:
+the forces along the handle frame's ``x`` and ``y`` (perpendicular to the shaft) and along the
+shaft [N], and the torque about the shaft [N m] (``F_task = Jt^-T J_h^T F`` with ``Jt`` the
+4 x 4 map from ``qa_dot`` to those handle velocities). The other two are taken by the pivot (a
+lateral force at the handle and a moment about O are indistinguishable). Errors are measured
+there, weighted ``W = diag(1, 1, 1, 1 / torque_length)`` so 1 N m of torsion error counts as
+``1 / torque_length`` N (default ``torque_length = 0.02 m``: 0.02 N m ~ 1 N).
+
+Saturation: gravity compensation comes first (clipped to the limits if it alone exceeds them);
+the wrench uses what remains of each motor's budget. If the unsaturated torques fit, they are
+returned exactly; otherwise a box-constrained least-squares QP, ``min |W (F_task(x) - F_task)|^2``
+subject to the remaining budget, is solved by a persistent, warm-started OSQP solver. If OSQP
+does not report success, the unsaturated wrench torques are scaled uniformly into the budget and
+the result is flagged. Whatever happens the returned torques are finite and within the limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import osqp
+import pinocchio as pin
+import scipy.sparse as sp
+
+from .errors import InputError
+from .validation import as_vector
+
+_TRIU = np.triu_indices(4)
+
+
+@dataclass(frozen=True)
+class WrenchResult:
+    """Outcome of one :meth:`WrenchRenderer.solve`.
+
+    ``motor_torques`` (4,) [N m] within limits; ``joint_efforts`` (4,) [N m, N m, N m, N];
+    ``wanted_task`` / ``rendered_task`` (4,): the wanted and rendered wrench in the rendered
+    subspace [N, N, N, N m]; ``rendered`` (6,): a wrench [N, N m] (LWA at the handle) equal to the
+    wanted one outside the rendered subspace and producing the applied efforts; ``gravity_motor``
+    (4,) the compensation share [N m]; ``saturated`` (4,) bool, motors at their limit;
+    ``residual`` the weighted task error [N]; ``status`` ``"exact"``, ``"qp"``, ``"fallback"``
+    (OSQP failed: uniform scaling) or ``"singular"`` (the handle Jacobian is singular here: all
+    motors at zero torque, nothing is rendered).
+    """
+
+    motor_torques: np.ndarray
+    joint_efforts: np.ndarray
+    wanted_task: np.ndarray
+    rendered_task: np.ndarray
+    rendered: np.ndarray
+    gravity_motor: np.ndarray
+    saturated: np.ndarray
+    residual: float
+    status: str
+
+
+def uniform_scaling(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """``s x`` with the largest ``s`` in [0, 1] that keeps ``lb <= s x <= ub`` (needs lb <= 0 <= ub)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_hi = np.where(x > 0, ub / x, np.inf)
+        s_lo = np.where(x < 0, lb / x, np.inf)
+    s = float(np.clip(min(s_hi.min(), s_lo.min(), 1.0), 0.0, 1.0))
+    return s * x
+
+
+class WrenchRenderer:
+    """Persistent wrench renderer for a :class:`~nhh_pin.Device` (build once, call every cycle).
+
+    Parameters: ``limit`` ``"nominal"`` or ``"peak"`` motor torque, or an array (4,) [N m];
+    ``torque_length`` [m] of the error weight; OSQP tolerances.
+    """
+
+    def __init__(self, device, limit="nominal", torque_length: float = 0.02, eps: float = 1e-9,
+                 max_iter: int = 200):
+        self.device = device
+        tr = device.transmission
+        if isinstance(limit, str):
+            if limit not in ("nominal", "peak"):
+                raise InputError(f"limit: expected 'nominal', 'peak' or 4 torques [N m], got {limit!r}")
+            self.limits = (tr.nominal if limit == "nominal" else tr.peak).copy()
+        else:
+            self.limits = as_vector(limit, 4, "limit")
+            if np.any(self.limits <= 0):
+                raise InputError(f"limit: expected positive motor torques [N m], got {self.limits.tolist()}")
+        if not torque_length > 0:
+            raise InputError(f"torque_length: expected a positive length [m], got {torque_length!r}")
+        self.ratios = tr.ratios
+        self.weights = np.array([1.0, 1.0, 1.0, 1.0 / torque_length])
+        self._chain = device.chain
+        self._act, self._pas = device.chain.actuated_idx, device.chain.passive_idx
+        self._qp = osqp.OSQP()
+        P0 = sp.csc_matrix(np.triu(np.ones((4, 4))))
+        self._qp.setup(P=P0, q=np.zeros(4), A=sp.eye(4, format="csc"), l=-np.ones(4), u=np.ones(4),
+                       verbose=False, warm_starting=True, polishing=True, eps_abs=eps, eps_rel=eps,
+                       max_iter=max_iter, check_termination=5)
+        # csc data of an upper-triangular dense pattern, column by column
+        self._p_order = np.array([[i, j] for j in range(4) for i in range(j + 1)])
+
+    # ------------------------------------------------------------------ kinematics of one cycle
+    def _cycle_terms(self, q: np.ndarray, gravity: bool):
+        """Handle Jacobian J_h (6x4), task map Jt (4x4) and gravity efforts at ``q``."""
+        chain, model, data = self._chain, self._chain.model, self._chain.data
+        chain._kinematics(q)
+        J = chain._jacobian_now()
+        Jp, Ja = J[:, self._pas], J[:, self._act]
+        Sp = -np.linalg.solve(Jp, Ja)
+        Jtree = pin.getFrameJacobian(model, data, self.device.handle_frame, pin.LOCAL_WORLD_ALIGNED)
+        Jh = Jtree[:, self._act] + Jtree[:, self._pas] @ Sp
+        R = data.oMf[self.device.handle_frame].rotation
+        Jt = np.empty((4, 4))
+        Jt[:3] = R.T @ Jh[:3]
+        Jt[3] = R[:, 2] @ Jh[3:]
+        if gravity:
+            g = pin.computeGeneralizedGravity(model, data, q)
+            tau_g = g[self._act] + Sp.T @ g[self._pas]
+        else:
+            tau_g = np.zeros(4)
+        return Jh, Jt, tau_g
+
+    # ------------------------------------------------------------------ solve
+    def _core(self, q, F, gravity: bool, check_closure: bool):
+        """Shared part of :meth:`solve` and :meth:`torques`: ``(tau_m, status, terms)``."""
+        q = self.device.check_q(q, check_closure)
+        F = as_vector(F, 6, "F")
+        lim = self.limits
+        try:
+            Jh, Jt, tau_g = self._cycle_terms(q, gravity)
+            Jt_inv = np.linalg.inv(Jt)
+            ok = np.isfinite(Jt_inv).all() and np.isfinite(tau_g).all()
+        except np.linalg.LinAlgError:
+            ok = False
+        if not ok:  # singular pose: nothing trustworthy to render, motors off
+            return np.zeros(4), "singular", None
+        g_m = np.minimum(np.maximum(tau_g / self.ratios, -lim), lim)
+        lb, ub = -lim - g_m, lim - g_m
+        tau_w = Jh.T @ F
+        x_u = tau_w / self.ratios
+        terms = (F, Jh, Jt_inv, tau_g, g_m, tau_w)
+        if (x_u >= lb).all() and (x_u <= ub).all():
+            return g_m + x_u, "exact", terms
+        x, status = self._box_qp(Jt_inv, x_u, Jt_inv.T @ tau_w, lb, ub)
+        return np.minimum(np.maximum(g_m + x, -lim), lim), status, terms
+
+    def torques(self, q, F, gravity: bool = True, check_closure: bool = False) -> np.ndarray:
+        """Motor torques [N m] only: the fast path of :meth:`solve` for the haptic loop."""
+        return self._core(q, F, gravity, check_closure)[0]
+
+    def solve(self, q, F, gravity: bool = True, check_closure: bool = False) -> WrenchResult:
+        """Motor torques and the rendering report for the wanted wrench ``F`` (6,) [N, N m] at
+        the assembled ``q``.
+
+        Non-finite ``F`` or ``q`` raise :class:`InputError`; ``check_closure=True`` also checks
+        that ``q`` closes the loops (:class:`ClosureViolation`).
+        """
+        tau_m, status, terms = self._core(q, F, gravity, check_closure)
+        if terms is None:
+            return self._singular_result()
+        F, Jh, Jt_inv, tau_g, g_m, tau_w = terms
+        lim = self.limits
+        efforts = tau_m * self.ratios
+        wanted_task = Jt_inv.T @ tau_w
+        applied = efforts - tau_g  # what reaches the hand
+        rendered_task = Jt_inv.T @ applied
+        err = self.weights * (rendered_task - wanted_task)
+        rendered = F + Jh @ np.linalg.solve(Jh.T @ Jh, applied - tau_w)
+        return WrenchResult(motor_torques=tau_m, joint_efforts=efforts, wanted_task=wanted_task,
+                            rendered_task=rendered_task, rendered=rendered, gravity_motor=g_m,
+                            saturated=np.abs(tau_m) >= lim * (1 - 1e-9), residual=float(np.linalg.norm(err)),
+                            status=status)
+
+    def _osqp_solve(self, Px, qv, lb, ub):
+        """Update and solve the persistent OSQP problem; returns ``(x, solved)``.
+
+        Goes through the OSQP solver object directly when the wrapper exposes it (osqp >= 1.0):
+        the Python wrapper's ``update``/``solve`` add ~40 us of bookkeeping per call."""
+        solver = getattr(self._qp, "_solver", None)
+        if solver is not None and hasattr(solver, "update_data_vec"):
+            solver.update_data_vec(q=qv, l=lb, u=ub)
+            solver.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
+            solver.solve()
+            return np.array(solver.solution.x), solver.info.status_val == 1
+        self._qp.update(Px=Px, q=qv, l=lb, u=ub)
+        res = self._qp.solve(raise_error=False)
+        return np.array(res.x), res.info.status_val == 1
+
+    def _box_qp(self, Jt_inv, x_u, wanted_task, lb, ub):
+        """min |W Jt^-T R x - W wanted|^2 s.t. lb <= x <= ub (OSQP), or uniform scaling on failure."""
+        A = (self.weights[:, None] * Jt_inv.T) * self.ratios
+        b = self.weights * wanted_task
+        scale = max(1.0, float(np.abs(b).max()))  # keep OSQP's numbers O(1) for huge requests
+        P = A.T @ A
+        qv = -(A.T @ (b / scale))
+        try:
+            x, solved = self._osqp_solve(P[self._p_order[:, 0], self._p_order[:, 1]], qv, lb / scale, ub / scale)
+            x = x * scale
+            if solved and np.isfinite(x).all():
+                return np.minimum(np.maximum(x, lb), ub), "qp"
+        except (ValueError, RuntimeError):
+            pass
+        if not np.isfinite(x_u).all():
+            return np.zeros(4), "fallback"
+        return uniform_scaling(x_u, lb, ub), "fallback"
+
+    @staticmethod
+    def _singular_result():
+        z = np.zeros(4)
+        return WrenchResult(motor_torques=z, joint_efforts=z.copy(), wanted_task=z.copy(), rendered_task=z.copy(),
+                            rendered=np.zeros(6), gravity_motor=z.copy(), saturated=np.zeros(4, bool),
+                            residual=float("inf"), status="singular")
+
+    def alternatives(self, q, F, gravity: bool = True) -> dict:
+        """Weighted task errors [N] at ``q`` of the QP solution and of the two simple strategies
+        it replaces: per-motor clipping of the unsaturated torques and their uniform scaling
+        (both after the same gravity compensation)."""
+        q = self.device.check_q(q, False)
+        F = as_vector(F, 6, "F")
+        Jh, Jt, tau_g = self._cycle_terms(q, gravity)
+        Jt_inv = np.linalg.inv(Jt)
+        lim = self.limits
+        g_m = np.clip(tau_g / self.ratios, -lim, lim)
+        lb, ub = -lim - g_m, lim - g_m
+        tau_w = Jh.T @ F
+        x_u = tau_w / self.ratios
+
+        def error(x):
+            return float(np.linalg.norm(self.weights * (Jt_inv.T @ (x * self.ratios - tau_w))))
+
+        res = self.solve(q, F, gravity)
+        return {"qp": res.residual, "clipping": error(np.clip(x_u, lb, ub)),
+                "scaling": error(uniform_scaling(x_u, lb, ub)), "status": res.status}
+
+    def reference_qp(self, q, F, gravity: bool = True) -> np.ndarray:
+        """Motor torques [N m] from the same box QP built and solved from scratch by
+        ``qpsolvers.solve_qp(..., solver="osqp")`` (the slow general path, for comparison)."""
+        import qpsolvers
+
+        q = self.device.check_q(q, False)
+        F = as_vector(F, 6, "F")
+        Jh, Jt, tau_g = self._cycle_terms(q, gravity)
+        Jt_inv = np.linalg.inv(Jt)
+        lim = self.limits
+        g_m = np.clip(tau_g / self.ratios, -lim, lim)
+        A = (self.weights[:, None] * Jt_inv.T) * self.ratios
+        b = self.weights * (Jt_inv.T @ (Jh.T @ F))
+        x = qpsolvers.solve_qp(A.T @ A, -(A.T @ b), lb=-lim - g_m, ub=lim - g_m, solver="osqp",
+                               eps_abs=1e-9, eps_rel=1e-9, polishing=True, verbose=False)
+        if x is None:
+            x = uniform_scaling(Jh.T @ F / self.ratios, -lim - g_m, lim - g_m)
+        return np.clip(g_m + x, -lim, lim)
+
+    def __call__(self, q, F, gravity: bool = True) -> np.ndarray:
+        """Motor torques [N m] only (see :meth:`torques`)."""
+        return self.torques(q, F, gravity)
+
+
+@lru_cache(maxsize=1)
+def _default_renderer() -> WrenchRenderer:
+    from .device import load
+
+    return WrenchRenderer(load())
+
+
+def torques_for_wrench(q, F, device=None, gravity: bool = True, full_output: bool = False):
+    """Motor torques [N m] that apply the wrench ``F`` (6,) [N, N m; LWA at the handle, on the
+    hand] at the assembled configuration ``q``, gravity compensation included unless
+    ``gravity=False``. ``device`` defaults to the paper's design; ``full_output=True`` returns the
+    :class:`WrenchResult`. For the haptic loop keep a :class:`WrenchRenderer` (or use
+    ``Device.torques_for_wrench``), which holds the persistent solver."""
+    renderer = _default_renderer() if device is None else device.wrench_renderer
+    return renderer.solve(q, F, gravity) if full_output else renderer.torques(q, F, gravity)
