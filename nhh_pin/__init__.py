@@ -19,6 +19,7 @@ from .kinematics import ACTUATED_JOINTS, TREE_JOINTS
 from .simulation import SimulationResult, simulate
 from .transmission import Transmission
 from .urdf import NHH_CLOSURES, generate_urdf, joint_limits
+from .wrench import WrenchRenderer, WrenchResult, torques_for_wrench
 
 __version__ = "0.1.0"
 
@@ -27,5 +28,5 @@ __all__ = [
     "Device", "DynamicsSettings", "SimulationResult", "Transmission", "simulate",
     "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES", "NhhError", "Pose",
     "SingularConfigurationError", "TREE_JOINTS", "UnknownFrameError", "UnreachablePose", "__version__",
-    "generate_urdf", "joint_limits", "load",
+    "WrenchRenderer", "WrenchResult", "generate_urdf", "joint_limits", "load", "torques_for_wrench",
 ]
