@@ -4,6 +4,7 @@ from .closures import ClosedChain, Closure
 from .design import Design
 from .device import Device, Pose, load
 from .dynamics import ClosedChainDynamics, DynamicsSettings
+from .environments import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 from .errors import (
     AssemblyError,
     ClosureViolation,
@@ -15,6 +16,7 @@ from .errors import (
     UnknownFrameError,
     UnreachablePose,
 )
+from .haptics import HapticLoop, SafetySettings
 from .kinematics import ACTUATED_JOINTS, TREE_JOINTS
 from .simulation import SimulationResult, simulate
 from .transmission import Transmission
@@ -28,5 +30,6 @@ __all__ = [
     "Device", "DynamicsSettings", "SimulationResult", "Transmission", "simulate",
     "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES", "NhhError", "Pose",
     "SingularConfigurationError", "TREE_JOINTS", "UnknownFrameError", "UnreachablePose", "__version__",
+    "HandleState", "HapticLoop", "SafetySettings", "Spring", "ViscousField", "VirtualTrocar", "VirtualWall",
     "WrenchRenderer", "WrenchResult", "generate_urdf", "joint_limits", "load", "torques_for_wrench",
 ]

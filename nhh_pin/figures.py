@@ -159,3 +159,32 @@ def plot_polar_maps(psi, theta, fields: dict, label: str, path, symmetric: bool 
         fig.colorbar(mesh, ax=ax, shrink=0.7, label=label)
     fig.text(0.01, 0.01, "angle: psi, radius: theta [deg]", fontsize=8)
     return _close(fig, path)
+
+
+def plot_wall_push(res, path) -> Path:
+    """Handle position against the wall, wanted and rendered wall force, motor torques and limits."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
+    n = res.wall.normal
+    surface = float(res.wall.point @ n)
+    ax = axes[0]
+    ax.plot(res.t, (res.position @ n - surface) * 1000, label="handle (outside > 0)")
+    ax.plot(res.t, (res.target @ n - surface) * 1000, "--", label="hand target")
+    ax.axhline(0, color="k", lw=0.8, label="wall surface")
+    ax.set_ylabel("distance to wall [mm]")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    ax.plot(res.t, res.wanted, label="wanted (after safety layer)")
+    ax.plot(res.t, res.rendered, "--", label="rendered by the motors")
+    ax.plot(res.t, res.wall.stiffness * res.penetration, ":", label="stiffness x penetration")
+    ax.set_ylabel("wall force [N]")
+    ax.legend(fontsize=8)
+    ax = axes[2]
+    for k in range(4):
+        ax.plot(res.t, res.motor[:, k], label=f"motor {k + 1}")
+    ax.axhline(res.limits.max(), color="r", lw=0.8, ls="--", label="limit")
+    ax.axhline(-res.limits.max(), color="r", lw=0.8, ls="--")
+    ax.set_ylabel("motor torque [N m]")
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=8, ncol=5)
+    fig.suptitle("Closed-loop haptic simulation: hand pushing into a virtual wall (1 kHz loop)", fontsize=10)
+    return _close(fig, path)

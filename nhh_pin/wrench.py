@@ -126,28 +126,43 @@ class WrenchRenderer:
         return Jh, Jt, tau_g
 
     # ------------------------------------------------------------------ solve
-    def _core(self, q, F, gravity: bool, check_closure: bool):
-        """Shared part of :meth:`solve` and :meth:`torques`: ``(tau_m, status, terms)``."""
+    def prepare(self, q, gravity: bool = True, check_closure: bool = False):
+        """The pose-dependent terms of one cycle at ``q``: ``(J_h, Jt, tau_g)``, or ``None`` at
+        a singular pose. The haptic loop computes them once and uses ``J_h`` for the handle twist."""
         q = self.device.check_q(q, check_closure)
-        F = as_vector(F, 6, "F")
-        lim = self.limits
         try:
             Jh, Jt, tau_g = self._cycle_terms(q, gravity)
-            Jt_inv = np.linalg.inv(Jt)
-            ok = np.isfinite(Jt_inv).all() and np.isfinite(tau_g).all()
         except np.linalg.LinAlgError:
-            ok = False
-        if not ok:  # singular pose: nothing trustworthy to render, motors off
+            return None
+        if not (np.isfinite(Jh).all() and np.isfinite(tau_g).all()):
+            return None
+        return Jh, Jt, tau_g
+
+    def torques_from_terms(self, terms, F):
+        """``(tau_m, status, detail)`` for the wanted wrench ``F`` given :meth:`prepare`'s terms."""
+        if terms is None:
             return np.zeros(4), "singular", None
+        F = as_vector(F, 6, "F")
+        Jh, Jt, tau_g = terms
+        lim = self.limits
         g_m = np.minimum(np.maximum(tau_g / self.ratios, -lim), lim)
         lb, ub = -lim - g_m, lim - g_m
         tau_w = Jh.T @ F
         x_u = tau_w / self.ratios
-        terms = (F, Jh, Jt_inv, tau_g, g_m, tau_w)
+        detail = (F, Jh, Jt, tau_g, g_m, tau_w)
         if (x_u >= lb).all() and (x_u <= ub).all():
-            return g_m + x_u, "exact", terms
-        x, status = self._box_qp(Jt_inv, x_u, Jt_inv.T @ tau_w, lb, ub)
-        return np.minimum(np.maximum(g_m + x, -lim), lim), status, terms
+            return g_m + x_u, "exact", detail
+        try:
+            Jt_inv = np.linalg.inv(Jt)
+            x, status = self._box_qp(Jt_inv, x_u, Jt_inv.T @ tau_w, lb, ub)
+        except np.linalg.LinAlgError:
+            x, status = (uniform_scaling(x_u, lb, ub) if np.isfinite(x_u).all() else np.zeros(4)), "fallback"
+        return np.minimum(np.maximum(g_m + x, -lim), lim), status, detail
+
+    def _core(self, q, F, gravity: bool, check_closure: bool):
+        """Shared part of :meth:`solve` and :meth:`torques`: ``(tau_m, status, detail)``."""
+        F = as_vector(F, 6, "F")
+        return self.torques_from_terms(self.prepare(q, gravity, check_closure), F)
 
     def torques(self, q, F, gravity: bool = True, check_closure: bool = False) -> np.ndarray:
         """Motor torques [N m] only: the fast path of :meth:`solve` for the haptic loop."""
@@ -163,7 +178,11 @@ class WrenchRenderer:
         tau_m, status, terms = self._core(q, F, gravity, check_closure)
         if terms is None:
             return self._singular_result()
-        F, Jh, Jt_inv, tau_g, g_m, tau_w = terms
+        F, Jh, Jt, tau_g, g_m, tau_w = terms
+        try:
+            Jt_inv = np.linalg.inv(Jt)
+        except np.linalg.LinAlgError:
+            return self._singular_result()
         lim = self.limits
         efforts = tau_m * self.ratios
         wanted_task = Jt_inv.T @ tau_w

@@ -56,3 +56,14 @@ def test_wrench_rendering_script(tmp_path):
     assert (tmp_path / "force_capability.png").stat().st_size > 1000
     with open(tmp_path / "force_capability.csv") as f:
         assert len(list(csv.DictReader(f))) == 8 * 3
+
+
+def test_simulate_haptics_script(tmp_path):
+    out = run("scripts/simulate_haptics.py", "--out", str(tmp_path), "--duration", "1.2").stdout
+    assert "any limit exceeded: False" in out
+    assert (tmp_path / "wall_push.png").stat().st_size > 10_000
+
+
+def test_bench_scripts_run_small():
+    assert "whole cycle / kernel floor" in run("scripts/bench_loop.py", "--cycles", "300").stdout
+    assert "torques_for_wrench" in run("scripts/bench.py", "--n", "300", "--cold", "3", "--maps", "1").stdout
