@@ -188,3 +188,33 @@ def plot_wall_push(res, path) -> Path:
     ax.legend(fontsize=8, ncol=5)
     fig.suptitle("Closed-loop haptic simulation: hand pushing into a virtual wall (1 kHz loop)", fontsize=10)
     return _close(fig, path)
+
+
+def plot_trajectory(traj, path) -> Path:
+    """The gesture in the cone (Fig. 19 analogue): polar plot of (psi, theta) with time as colour."""
+    fig = plt.figure(figsize=(5, 4.6))
+    ax = fig.add_subplot(projection="polar")
+    sc = ax.scatter(traj.psi, np.degrees(traj.theta), c=traj.t, s=4, cmap="viridis")
+    ax.set_rmax(26)
+    ax.set_title("Surgical gesture (synthetic), psi and theta [deg]", fontsize=10)
+    fig.colorbar(sc, ax=ax, shrink=0.8, label="t [s]")
+    return _close(fig, path)
+
+
+def plot_comparison(cmp, path, paper: dict | None = None) -> Path:
+    """Dexterity of the nHH and the SPM along the gesture at one self-rotation (Figs. 20-22)."""
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for mu, reach, label, color in ((cmp.mu_nhh, cmp.reach_nhh, "nHH (3-RRR, mu_P)", "C0"),
+                                    (cmp.mu_spm, cmp.reach_spm, "SPM", "C3")):
+        ax.plot(cmp.t, np.where(reach, mu, np.nan), color=color, label=label)
+        if (~reach).any():
+            ax.plot(cmp.t[~reach], np.zeros((~reach).sum()), "x", color=color, label=f"{label}: unreachable")
+    if paper:
+        for name, color in (("nHH", "C0"), ("SPM", "C3")):
+            ax.axhline(paper[name][2], color=color, ls=":", lw=1, label=f"paper mean, {name}")
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("dexterity")
+    ax.set_title(f"Dexterity along the gesture, self-rotation {math.degrees(cmp.phi):.0f} deg", fontsize=10)
+    ax.legend(fontsize=7, ncol=2)
+    return _close(fig, path)

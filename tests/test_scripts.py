@@ -67,3 +67,15 @@ def test_simulate_haptics_script(tmp_path):
 def test_bench_scripts_run_small():
     assert "whole cycle / kernel floor" in run("scripts/bench_loop.py", "--cycles", "300").stdout
     assert "torques_for_wrench" in run("scripts/bench.py", "--n", "300", "--cold", "3", "--maps", "1").stdout
+
+
+def test_compare_spm_script(tmp_path):
+    out = run("scripts/compare_spm.py", "--out", str(tmp_path)).stdout
+    assert out.count("nHH |") == 3 and out.count("SPM |") == 3
+    for tag in ("p0", "p50", "m10"):
+        assert (tmp_path / f"dexterity_phi{tag}.png").stat().st_size > 10_000
+
+
+def test_make_gesture_reproduces_the_shipped_file(tmp_path):
+    run("scripts/make_gesture.py", "--out", str(tmp_path / "g.csv"))
+    assert (tmp_path / "g.csv").read_text() == (ROOT / "nhh_pin" / "data" / "gesture.csv").read_text()
