@@ -5,7 +5,6 @@ import argparse
 import math
 from pathlib import Path
 
-import nhh_pin
 from nhh_pin import Design
 from nhh_pin.comparison import PAPER_TABLES, compare, load_trajectory
 from nhh_pin.figures import plot_comparison, plot_trajectory
