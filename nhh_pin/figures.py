@@ -218,3 +218,17 @@ def plot_comparison(cmp, path, paper: dict | None = None) -> Path:
     ax.set_title(f"Dexterity along the gesture, self-rotation {math.degrees(cmp.phi):.0f} deg", fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     return _close(fig, path)
+
+
+def plot_convergence(best, mean, path) -> Path:
+    """Best and mean objective M of the feasible individuals per generation."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    g = np.arange(1, len(best) + 1)
+    ax.plot(g, best, label="best M")
+    ax.plot(g, mean, label="population mean M")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("M = sigma mu_P + (1 - sigma) mu_S")
+    ax.set_title("GA convergence (feasible individuals)", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _close(fig, path)

@@ -79,3 +79,10 @@ def test_compare_spm_script(tmp_path):
 def test_make_gesture_reproduces_the_shipped_file(tmp_path):
     run("scripts/make_gesture.py", "--out", str(tmp_path / "g.csv"))
     assert (tmp_path / "g.csv").read_text() == (ROOT / "nhh_pin" / "data" / "gesture.csv").read_text()
+
+
+def test_optimize_design_script(tmp_path):
+    out = run("scripts/optimize_design.py", "--population", "12", "--generations", "5", "--out", str(tmp_path)).stdout
+    assert "best design L" in out and "paper L_op" in out
+    for name in ("result.json", "optimum.toml", "optimum.urdf", "convergence.png"):
+        assert (tmp_path / name).stat().st_size > 100, name
