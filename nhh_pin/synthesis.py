@@ -201,7 +201,8 @@ def run_ga(problem: SynthesisProblem, population: int = 50, generations: int = 3
                    eliminate_duplicates=True)
     t0 = time.perf_counter()
     try:
-        res = minimize(_GAProblem(problem, **kwargs), algorithm, ("n_gen", generations), seed=seed, callback=_Log(), verbose=False)
+        res = minimize(_GAProblem(problem, **kwargs), algorithm, ("n_gen", generations), seed=seed, callback=_Log(),
+                       verbose=False)
     finally:
         bar.close()
         if pool is not None:
