@@ -86,3 +86,10 @@ def test_optimize_design_script(tmp_path):
     assert "best design L" in out and "paper L_op" in out
     for name in ("result.json", "optimum.toml", "optimum.urdf", "convergence.png"):
         assert (tmp_path / name).stat().st_size > 100, name
+
+
+def test_view_export_needs_no_display(tmp_path):
+    out = run("scripts/view.py", "--export", str(tmp_path / "scene.html")).stdout
+    assert "http://127.0.0.1:" in out
+    html = (tmp_path / "scene.html").read_text()
+    assert "<html" in html.lower() and len(html) > 100_000  # self-contained: the viewer's code is inlined

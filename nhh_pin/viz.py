@@ -1,0 +1,233 @@
+"""Meshcat scenes of the nHH: the device, its task workspace, wrenches and dexterity.
+
+:class:`Viewer` wraps Pinocchio's ``MeshcatVisualizer`` on the URDF's primitives. It starts its
+own meshcat server on 127.0.0.1 (or connects to ``zmq_url``) and, when it started one, stops it
+by PID in :meth:`close` (also on ``with`` exit). Scene paths: ``nhh/...`` for the device (from
+Pinocchio), ``workspace/cone``, ``workspace/section``, ``workspace/pivot``, ``workspace/points``,
+``wrench``, ``frames/<name>``. Lengths in m, the base frame at the pivot O.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import meshcat
+import meshcat.geometry as g
+import meshcat.transformations as tf
+import numpy as np
+import pinocchio as pin
+from pinocchio.visualize import MeshcatVisualizer
+
+from .errors import InputError, NhhError
+from .validation import as_vector
+
+
+def _rgb(rgb) -> int:
+    r, gg, b = (int(round(255 * float(np.clip(c, 0, 1)))) for c in rgb[:3])
+    return (r << 16) + (gg << 8) + b
+
+
+def _align_z(direction: np.ndarray) -> np.ndarray:
+    """A rotation (3, 3) taking +z to ``direction`` (unit)."""
+    z = np.array([0.0, 0.0, 1.0])
+    d = direction / np.linalg.norm(direction)
+    axis = np.cross(z, d)
+    s, c = np.linalg.norm(axis), float(z @ d)
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    return pin.exp3(axis / s * math.atan2(s, c))
+
+
+class Viewer:
+    """A meshcat view of a :class:`~nhh_pin.Device`."""
+
+    def __init__(self, device, zmq_url: str | None = None):
+        self.device = device
+        self.visual_model = pin.buildGeomFromUrdfString(device.model, device.urdf, pin.GeometryType.VISUAL)
+        self.meshcat = meshcat.Visualizer(zmq_url=zmq_url)
+        window = self.meshcat.window
+        self.server_proc = getattr(window, "server_proc", None)
+        self.viz = MeshcatVisualizer(device.model, self.visual_model, self.visual_model)
+        self.viz.initViewer(viewer=self.meshcat, open=False)
+        self.viz.loadViewerModel(rootNodeName="nhh")
+        self.q = device.q_home.copy()
+        self.display(self.q)
+        self.set_camera()
+
+    def set_camera(self, position=(0.3, -0.4, 0.42), target=(0.0, 0.0, 0.15), grid: bool = False,
+                   background=(1.0, 1.0, 1.0)) -> None:
+        """Point the default camera [m, base frame] at ``target``; hide the floor grid and use a
+        plain ``background`` (RGB 0..1) by default."""
+        # meshcat's camera lives in a y-up frame ("rotated"): (x, y, z)_base -> (x, z, -y)
+        # the orbit camera looks at the scene origin: shift the whole scene so that ``target`` sits there
+        rel = np.asarray(position, float) - np.asarray(target, float)
+        self.meshcat.set_transform(tf.translation_matrix(-np.asarray(target, float)))
+        self.meshcat["/Cameras/default/rotated/<object>"].set_property("position", [rel[0], rel[2], -rel[1]])
+        self.meshcat["/Grid"].set_property("visible", grid)
+        self.meshcat["/Axes"].set_property("visible", False)
+        self.meshcat["/Background"].set_property("top_color", list(background))
+        self.meshcat["/Background"].set_property("bottom_color", list(background))
+
+    # ------------------------------------------------------------------ lifecycle
+    @property
+    def url(self) -> str:
+        """The web address of the viewer (http://127.0.0.1:PORT/static/)."""
+        return self.meshcat.url()
+
+    def close(self) -> None:
+        """Stop the meshcat server this viewer started (by PID) and drop the connection."""
+        proc, self.server_proc = self.server_proc, None
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+    def __enter__(self) -> "Viewer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ device
+    def display(self, q) -> None:
+        """Show the tree configuration ``q`` (it must satisfy the closures)."""
+        self.q = self.device.check_q(q)
+        self.viz.display(self.q)
+
+    def show_pose(self, psi: float, theta: float, phi: float, T: float) -> np.ndarray:
+        """Show the task pose (through ``ik``) and return its ``q``."""
+        q = self.device.ik(psi, theta, phi, T)
+        self.display(q)
+        return q
+
+    def animate_poses(self, poses, dt: float = 0.02) -> None:
+        """Play task poses ``(psi, theta, phi, T)`` at ``dt`` [s] per pose (through ``ik``)."""
+        for pose in poses:
+            self.show_pose(*pose)
+            time.sleep(dt)
+
+    def animate_actuated(self, qa_sequence, dt: float = 0.02) -> None:
+        """Play actuated values ``(theta1, theta2, theta3, T)`` (through warm-started ``fk``)."""
+        q = self.q
+        for qa in qa_sequence:
+            q = self.device.fk(qa, q)
+            self.display(q)
+            time.sleep(dt)
+
+    # ------------------------------------------------------------------ workspace
+    def draw_workspace(self, opacity: float = 0.18) -> None:
+        """The task cone (to the end of the stroke), its section by the 3-RRR plane, the pivot."""
+        d = self.device.design
+        height = d.stroke_range[1]
+        radius = height * math.tan(d.cone_half_angle)
+        # meshcat's cylinder is along y with radiusTop/radiusBottom: a cone with its apex at O
+        cone = g.Cylinder(height, radiusTop=radius, radiusBottom=0.0)
+        pose = tf.rotation_matrix(math.pi / 2, [1, 0, 0])
+        pose[:3, 3] = [0, 0, height / 2]
+        self.meshcat["workspace/cone"].set_object(cone, g.MeshLambertMaterial(color=0x3399ff, opacity=opacity,
+                                                                             transparent=True))
+        self.meshcat["workspace/cone"].set_transform(pose)
+        t = np.linspace(0, 2 * math.pi, 97)
+        r = d.section_radius
+        pts = np.stack([r * np.cos(t), r * np.sin(t), np.full_like(t, d.H)])
+        self.meshcat["workspace/section"].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=0xff2222,
+                                                                                                         linewidth=3)))
+        self.meshcat["workspace/pivot"].set_object(g.Sphere(0.008), g.MeshLambertMaterial(color=0x111111))
+
+    def draw_points(self, points: np.ndarray, values: np.ndarray, vmax: float = 1.0) -> None:
+        """Workspace points (N, 3) [m] coloured by ``values`` (e.g. dexterity), blue 0 -> yellow ``vmax``."""
+        points = np.asarray(points, dtype=float)
+        values = np.asarray(values, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or values.shape != (points.shape[0],):
+            raise InputError(f"points (N, 3) and values (N,) expected, got {points.shape} and {values.shape}")
+        import matplotlib
+
+        colors = matplotlib.colormaps["viridis"](np.clip(values / vmax, 0, 1))[:, :3].T
+        self.meshcat["workspace/points"].set_object(g.PointsGeometry(points.T, color=colors),
+                                                    g.PointsMaterial(size=0.006))
+
+    def draw_wrench(self, F, q=None, scale: float = 0.01) -> None:
+        """An arrow for the force part of ``F`` [N] at the handle (``scale`` m per N); the moment
+        about the shaft, if any, as a thinner arrow along it (``scale`` m per 0.01 N m)."""
+        F = as_vector(F, 6, "F")
+        q = self.q if q is None else self.device.check_q(q)
+        M = self.device.frame_placement(q, "handle", check_closure=False)
+        self._arrow("wrench/force", M.translation, F[:3] * scale, 0x22aa22)
+        s = M.rotation[:, 2]
+        self._arrow("wrench/torque", M.translation, s * float(F[3:] @ s) * scale * 100, 0xaa22aa, radius=0.002)
+
+    def _arrow(self, path: str, origin: np.ndarray, vector: np.ndarray, color: int, radius: float = 0.003) -> None:
+        length = float(np.linalg.norm(vector))
+        node = self.meshcat[path]
+        if length < 1e-9:
+            node.delete()
+            return
+        mat = g.MeshLambertMaterial(color=color)
+        shaft = max(length - 4 * radius, 1e-6)
+        R = _align_z(vector)
+        # cylinders are along y in meshcat: turn them to z first
+        to_z = tf.rotation_matrix(math.pi / 2, [1, 0, 0])
+        for name, geom, offset in (("shaft", g.Cylinder(shaft, radius), shaft / 2),
+                                   ("head", g.Cylinder(4 * radius, radiusTop=0.0, radiusBottom=2.5 * radius),
+                                    shaft + 2 * radius)):
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = origin + R[:, 2] * offset
+            node[name].set_object(geom, mat)
+            node[name].set_transform(T @ to_z)
+
+    def show_frames(self, names=("cor", "platform", "handle"), visible: bool = True, length: float = 0.04) -> None:
+        """Show (or hide) coordinate triads at the named frames of the current configuration."""
+        for name in names:
+            node = self.meshcat[f"frames/{name}"]
+            if not visible:
+                node.delete()
+                continue
+            M = self.device.frame_placement(self.q, name, check_closure=False)
+            node.set_object(g.triad(length))
+            node.set_transform(M.homogeneous)
+
+    # ------------------------------------------------------------------ export
+    def static_html(self) -> str:
+        """A self-contained HTML page of the current scene (needs the live server)."""
+        return self.meshcat.static_html()
+
+    def export(self, path: str | Path) -> Path:
+        """Write :meth:`static_html` to ``path``."""
+        p = Path(path)
+        p.write_text(self.static_html())
+        return p
+
+
+def screenshot(html: str | Path, png: str | Path, size=(900, 700), timeout: float = 90.0,
+               chromium: str | None = None) -> Path:
+    """Render an exported page to PNG with headless Chromium (software WebGL), stopping the
+    browser by PID. Raises :class:`NhhError` if Chromium is missing or fails."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    exe = chromium or shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if exe is None:
+        raise NhhError("no Chromium found (Debian: apt-get install chromium)")
+    png = Path(png).resolve()
+    with tempfile.TemporaryDirectory() as profile:
+        args = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
+                "--disable-sync", "--disable-quic", "--no-first-run", f"--user-data-dir={profile}",
+                "--virtual-time-budget=8000", "--hide-scrollbars", f"--window-size={size[0]},{size[1]}",
+                f"--screenshot={png}", Path(html).resolve().as_uri()]
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            import os
+            import signal
+
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise NhhError(f"Chromium did not finish within {timeout} s") from None
+    if not png.is_file():
+        raise NhhError(f"Chromium wrote no screenshot: {err.decode(errors='replace')[-500:]}")
+    return png
