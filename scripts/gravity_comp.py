@@ -32,23 +32,19 @@ def simulated_check(dev, duration_free: float, duration_held: float):
     return q0, free, held, moved(free), moved(held)
 
 
-def show_in_meshcat(dev, sims):
-    from pinocchio.visualize import MeshcatVisualizer
+def show_in_meshcat(dev, sims, seconds: float):
+    """Replay the simulated release (falling) and hold in meshcat, then stop the server."""
+    from nhh_pin.viz import Viewer
 
-    model = dev.model
-    visual = nhh_pin.pin.buildGeomFromUrdfString(model, dev.urdf, nhh_pin.pin.GeometryType.VISUAL)
-    viz = MeshcatVisualizer(model, visual, visual)
-    viz.initViewer(open=False)
-    viz.loadViewerModel()
-    print(f"meshcat: {viz.viewer.url()}  (replaying the simulations; Ctrl-C to stop)")
-    try:
-        while True:
+    with Viewer(dev) as viewer:
+        viewer.draw_workspace()
+        print(f"meshcat: {viewer.url}  (replaying the release and the hold for {seconds:.0f} s)")
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
             for sim in sims:
                 for q in sim.q[::10]:
-                    viz.display(q)
+                    viewer.display(q)
                     time.sleep(0.01)
-    except KeyboardInterrupt:
-        pass
 
 
 def main() -> None:
@@ -57,7 +53,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/gravity"), help="output folder")
     parser.add_argument("--grid", type=int, nargs=4, default=(36, 7, 3, 5), metavar=("N_PSI", "N_THETA", "N_T", "N_PHI"),
                         help="sweep grid: azimuths, tilts (0..cone), strokes, self-rotations")
-    parser.add_argument("--meshcat", action="store_true", help="replay the simulated check in meshcat")
+    parser.add_argument("--meshcat", type=float, nargs="?", const=30.0, default=None, metavar="SECONDS",
+                        help="replay the simulated check in meshcat for SECONDS (default 30), then exit")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     design = Design.load(args.design) if args.design else Design.paper()
@@ -113,7 +110,7 @@ def main() -> None:
     print(f"wrote {args.out}/gravity_sweep.csv, gravity_motor_torques.png, apparent_inertia.png "
           f"in {time.perf_counter() - t0:.1f} s")
     if args.meshcat:
-        show_in_meshcat(dev, [free, held])
+        show_in_meshcat(dev, [free, held], args.meshcat)
 
 
 if __name__ == "__main__":
