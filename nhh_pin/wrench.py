@@ -64,7 +64,7 @@ class WrenchResult:
 
 def uniform_scaling(x: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
     """``s x`` with the largest ``s`` in [0, 1] that keeps ``lb <= s x <= ub`` (needs lb <= 0 <= ub)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s_hi = np.where(x > 0, ub / x, np.inf)
         s_lo = np.where(x < 0, lb / x, np.inf)
     s = float(np.clip(min(s_hi.min(), s_lo.min(), 1.0), 0.0, 1.0))
@@ -111,7 +111,11 @@ class WrenchRenderer:
         chain._kinematics(q)
         J = chain._jacobian_now()
         Jp, Ja = J[:, self._pas], J[:, self._act]
-        Sp = -np.linalg.solve(Jp, Ja)
+        inv = np.linalg.inv(Jp)
+        G = inv @ Ja
+        if np.isfinite(G).all():
+            chain.remember_jacobian(q, inv, G)  # the next warm-started fk starts from a fresh Jacobian
+        Sp = -G
         Jtree = pin.getFrameJacobian(model, data, self.device.handle_frame, pin.LOCAL_WORLD_ALIGNED)
         Jh = Jtree[:, self._act] + Jtree[:, self._pas] @ Sp
         R = data.oMf[self.device.handle_frame].rotation
@@ -270,7 +274,7 @@ class WrenchRenderer:
         A = (self.weights[:, None] * Jt_inv.T) * self.ratios
         b = self.weights * (Jt_inv.T @ (Jh.T @ F))
         x = qpsolvers.solve_qp(A.T @ A, -(A.T @ b), lb=-lim - g_m, ub=lim - g_m, solver="osqp",
-                               eps_abs=1e-9, eps_rel=1e-9, polishing=True, verbose=False)
+                               eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, verbose=False)
         if x is None:
             x = uniform_scaling(Jh.T @ F / self.ratios, -lim - g_m, lim - g_m)
         return np.clip(g_m + x, -lim, lim)
