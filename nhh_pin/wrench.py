@@ -239,19 +239,21 @@ class WrenchRenderer:
                             rendered=np.zeros(6), gravity_motor=z.copy(), saturated=np.zeros(4, bool),
                             residual=float("inf"), status="singular")
 
+    def _budget(self, q, F, gravity: bool):
+        """``(Jt_inv, tau_w, x_u, g_m, lb, ub)`` of the box QP at ``q`` (for the comparisons)."""
+        q = self.device.check_q(q, False)
+        F = as_vector(F, 6, "F")
+        Jh, Jt, tau_g = self._cycle_terms(q, gravity)
+        lim = self.limits
+        g_m = np.clip(tau_g / self.ratios, -lim, lim)
+        tau_w = Jh.T @ F
+        return np.linalg.inv(Jt), tau_w, tau_w / self.ratios, g_m, -lim - g_m, lim - g_m
+
     def alternatives(self, q, F, gravity: bool = True) -> dict:
         """Weighted task errors [N] at ``q`` of the QP solution and of the two simple strategies
         it replaces: per-motor clipping of the unsaturated torques and their uniform scaling
         (both after the same gravity compensation)."""
-        q = self.device.check_q(q, False)
-        F = as_vector(F, 6, "F")
-        Jh, Jt, tau_g = self._cycle_terms(q, gravity)
-        Jt_inv = np.linalg.inv(Jt)
-        lim = self.limits
-        g_m = np.clip(tau_g / self.ratios, -lim, lim)
-        lb, ub = -lim - g_m, lim - g_m
-        tau_w = Jh.T @ F
-        x_u = tau_w / self.ratios
+        Jt_inv, tau_w, x_u, _, lb, ub = self._budget(q, F, gravity)
 
         def error(x):
             return float(np.linalg.norm(self.weights * (Jt_inv.T @ (x * self.ratios - tau_w))))
@@ -265,19 +267,14 @@ class WrenchRenderer:
         ``qpsolvers.solve_qp(..., solver="osqp")`` (the slow general path, for comparison)."""
         import qpsolvers
 
-        q = self.device.check_q(q, False)
-        F = as_vector(F, 6, "F")
-        Jh, Jt, tau_g = self._cycle_terms(q, gravity)
-        Jt_inv = np.linalg.inv(Jt)
-        lim = self.limits
-        g_m = np.clip(tau_g / self.ratios, -lim, lim)
+        Jt_inv, tau_w, x_u, g_m, lb, ub = self._budget(q, F, gravity)
         A = (self.weights[:, None] * Jt_inv.T) * self.ratios
-        b = self.weights * (Jt_inv.T @ (Jh.T @ F))
-        x = qpsolvers.solve_qp(A.T @ A, -(A.T @ b), lb=-lim - g_m, ub=lim - g_m, solver="osqp",
+        b = self.weights * (Jt_inv.T @ tau_w)
+        x = qpsolvers.solve_qp(A.T @ A, -(A.T @ b), lb=lb, ub=ub, solver="osqp",
                                eps_abs=1e-10, eps_rel=1e-10, max_iter=20000, verbose=False)
         if x is None:
-            x = uniform_scaling(Jh.T @ F / self.ratios, -lim - g_m, lim - g_m)
-        return np.clip(g_m + x, -lim, lim)
+            x = uniform_scaling(x_u, lb, ub)
+        return np.clip(g_m + x, -self.limits, self.limits)
 
     def __call__(self, q, F, gravity: bool = True) -> np.ndarray:
         """Motor torques [N m] only (see :meth:`torques`)."""
