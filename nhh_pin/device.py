@@ -28,6 +28,7 @@ from .kinematics import (
     tree_solution,
     wrap_angle,
 )
+from .reduced_fk import ReducedFK
 from .simulation import SimulationResult, simulate
 from .transmission import Transmission
 from .urdf import NHH_CLOSURES, generate_urdf
@@ -78,6 +79,8 @@ class Device:
         self._lower_a = self.lower[self.actuated_idx] - 1e-9
         self._upper_a = self.upper[self.actuated_idx] + 1e-9
         self.q_home = self.ik(0.0, 0.0, 0.0, 0.5 * sum(self.design.stroke_range))
+        self._reduced = ReducedFK(self.design, self.joint_q_index, self.q_home)
+        self._lower_tol, self._upper_tol = self.lower - 1e-9, self.upper + 1e-9
         self.transmission = Transmission.from_design(self.design)
         self.dynamics = ClosedChainDynamics(self.chain)
         self._wrench_renderer = None
@@ -139,9 +142,12 @@ class Device:
     def fk(self, qa, q_guess=None) -> np.ndarray:
         """Tree configuration ``q`` for the actuated values ``qa = (theta1, theta2, theta3, T)``.
 
-        With ``q_guess`` (any nearby tree configuration, e.g. the previous cycle's ``q``):
-        Newton on the closure residual (2-norm below 1e-11) from the guess, with continuation in
-        small actuated steps for a large change, so that it stays on the guess's assembly mode.
+        With ``q_guess`` (any nearby tree configuration, e.g. the previous cycle's ``q``): Newton
+        on the two independent closure equations (legs 2 and 3, :mod:`nhh_pin.reduced_fk`) from
+        the guess, the other joints following analytically; if that fails (a step of more than
+        0.3 rad, no convergence), Newton on the Pinocchio closure residual (2-norm below 1e-11),
+        with continuation in small actuated steps for a large change. Both stay on the guess's
+        assembly mode.
         Near a parallel singularity (:meth:`parallel_singularity_index` below ~1e-3) two modes
         are closer than the motion and either may be followed: check that index where it matters.
         Without a guess, or if that fails, every assembly mode in the design's working mode is
@@ -155,6 +161,11 @@ class Device:
             self._check_limits(qa, self.actuated_idx, "actuated values outside the joint limits", JointLimitError)
         if q_guess is not None:
             guess = as_vector(q_guess, self.model.nq, "q_guess")
+            sol = self._reduced.solve(qa, *self._reduced.reduced(guess))
+            if sol is not None:  # the fast path: Newton on the two independent closures
+                q = self._reduced.tree(qa, *sol)
+                if (q >= self._lower_tol).all() and (q <= self._upper_tol).all():
+                    return q
             try:
                 return self.chain.assemble(qa, guess, max_depth=3)
             except AssemblyError:

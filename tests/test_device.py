@@ -215,3 +215,29 @@ def test_errors_share_one_root():
     for exc in (AssemblyError, ClosureViolation, InputError, JointLimitError, UnknownFrameError, UnreachablePose,
                 nhh_pin.InvalidDesignError, nhh_pin.SingularConfigurationError):
         assert issubclass(exc, nhh_pin.NhhError)
+
+
+def test_reduced_fk_agrees_with_newton_on_the_pinocchio_closures(device, rng):
+    """The fast warm path (two closure equations in reduced coordinates) and the generic Newton
+    on the Pinocchio closure residual give the same configuration, closed to round-off."""
+    for _ in range(100):
+        pose = device.random_pose(rng)
+        q = device.ik(*pose)
+        if device.parallel_singularity_index(q) < 1e-3:
+            continue
+        near = device.ik(*(np.array(pose) + np.r_[0.002, 0.002, 0.002, 0.0]).tolist())
+        qa = device.actuated(q)
+        fast = device.fk(qa, near)
+        generic = device.chain.assemble(qa, near, tol=1e-13)
+        np.testing.assert_allclose(fast, generic, atol=1e-9)
+        assert device.closure_residual(fast) < 1e-12
+
+
+def test_reduced_fk_refuses_large_jumps(device):
+    """A guess far from the solution makes the reduced Newton step exceed 0.3 rad: it hands over
+    to the continuation of the generic path instead of jumping to another assembly mode."""
+    q0 = device.ik(0.0, 0.0, 0.0, 0.276)
+    q1 = device.ik(2.5, math.radians(24), math.radians(40), 0.3)
+    red = device._reduced
+    assert red.solve(device.actuated(q1), *red.reduced(q0)) is None
+    np.testing.assert_allclose(device.fk(device.actuated(q1), q0), q1, atol=1e-8)
