@@ -51,6 +51,12 @@ def main() -> None:
         t_warm.append(time.perf_counter() - t0)
         err = max(err, float(np.abs(q - q_ref).max()))
 
+    t_generic, q = [], qs[0]
+    for qa in qas[1:]:
+        t0 = time.perf_counter()
+        q = dev.chain.assemble(qa, q)
+        t_generic.append(time.perf_counter() - t0)
+
     cold_qa = [(dev.actuated(dev.ik(*dev.random_pose(rng))),) for _ in range(args.cold)]
     t_cold = timed(dev.fk, cold_qa)
     t_jac = timed(lambda q: dev.handle_jacobian(q, check_closure=False), [(q,) for q in qs[:2000]])
@@ -80,6 +86,7 @@ def main() -> None:
     print(f"nhh_pin {nhh_pin.__version__}, pinocchio {pin.__version__}")
     print(f"ik (analytic)              {stats(t_ik)}")
     print(f"fk warm, 1 kHz trajectory  {stats(t_warm)}   max |q - q_ik| = {err:.1e}")
+    print(f"fk generic (Pinocchio closures) {stats(t_generic)}")
     print(f"fk cold (all modes)        {stats(t_cold)}")
     print(f"handle Jacobian (6x4)      {stats(t_jac)}")
     print(f"gravity_torques            {stats(t_grav)}")
