@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from .closures import ClosedChain
+from .validation import as_vector
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ class ClosedChainDynamics:
 
     def _tree_effort(self, tau_a) -> np.ndarray:
         tau = np.zeros(self.model.nv)
-        tau[self._act] = tau_a
+        tau[self._act] = as_vector(tau_a, self._act.size, "tau_a")
         return tau
 
     # ---------------------------------------------------------------- statics
@@ -117,6 +118,7 @@ class ClosedChainDynamics:
 
     def inverse(self, q: np.ndarray, v: np.ndarray, qa_ddot: np.ndarray) -> np.ndarray:
         """Actuated efforts that produce ``qa_ddot`` at ``(q, v)``: ``S^T (M a + b)``."""
+        qa_ddot = as_vector(qa_ddot, self._act.size, "qa_ddot")
         a = self.constrained_acceleration(q, v, qa_ddot)
         f = pin.rnea(self.model, self.data, q, v, a)
         return self.chain.project_efforts(q, f)

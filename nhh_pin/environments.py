@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .errors import InputError
+
 
 @dataclass
 class HandleState:
@@ -55,7 +57,10 @@ class VirtualWall(Environment):
     def __post_init__(self):
         self.point = _vec3(self.point)
         n = _vec3(self.normal)
-        self.normal = n / np.linalg.norm(n)
+        norm = float(np.linalg.norm(n))
+        if not (np.isfinite(n).all() and norm > 0):
+            raise InputError(f"VirtualWall.normal: expected a finite non-zero vector, got {n.tolist()}")
+        self.normal = n / norm
 
     def penetration(self, position) -> float:
         """Depth [m] of ``position`` inside the wall (0 outside)."""

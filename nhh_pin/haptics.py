@@ -14,8 +14,9 @@ Safety layer (:class:`SafetySettings`), as haptic SDKs provide:
 * **velocity-based damping**: above ``speed_limit`` [m/s] the handle gets an extra damping
   ``overspeed_damping`` [N s/m] on the excess speed; above ``max_speed`` it is a fault;
 * a **watchdog**: non-finite or out-of-range encoder readings (rejected, never extrapolated), a
-  stale time stamp (not increasing, or older than ``stale_timeout``), an assembly failure, a
-  singular pose, an exception or a non-finite wrench from the environment, and overspeed all
+  stale time stamp (not increasing, or older than ``stale_timeout``), an assembly failure, a pose
+  near a parallel singularity (estimated index below ``min_singularity_index``), an exception or
+  a non-finite wrench from the environment, overspeed, and a failure of the torque solver all
   make the command fall back to gravity compensation only (at the last valid configuration;
   ``fault_mode="zero"`` gives zero torque) and are recorded in :attr:`HapticLoop.events`.
 """
@@ -34,7 +35,7 @@ from .errors import InputError, NhhError
 from .wrench import WrenchRenderer
 
 FAULT_KINDS = ("non_finite_encoder", "encoder_out_of_range", "stale", "assembly", "singular", "environment",
-               "overspeed")
+               "overspeed", "solver")
 STAGES = ("fk", "gravity_jacobian", "environment", "qp", "total")
 
 
@@ -50,6 +51,7 @@ class SafetySettings:
     max_speed: float = 2.0
     stale_timeout: float = 0.005
     velocity_cutoff: float = 100.0
+    min_singularity_index: float = 1e-3
     fault_mode: str = "gravity"
 
     def __post_init__(self):
@@ -58,8 +60,12 @@ class SafetySettings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"SafetySettings.{name}: expected a positive finite value, got {v!r}")
-        if self.overspeed_damping < 0:
-            raise InputError(f"SafetySettings.overspeed_damping: expected >= 0, got {self.overspeed_damping!r}")
+        for name in ("overspeed_damping", "min_singularity_index"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InputError(f"SafetySettings.{name}: expected a finite value >= 0, got {v!r}")
+        if self.speed_limit > self.max_speed:
+            raise InputError(f"SafetySettings: speed_limit {self.speed_limit} must not exceed max_speed {self.max_speed}")
         if self.fault_mode not in ("gravity", "zero"):
             raise InputError(f"SafetySettings.fault_mode: expected 'gravity' or 'zero', got {self.fault_mode!r}")
 
@@ -83,6 +89,7 @@ class HapticLoop:
         self.environment = environment
         self.safety = safety or SafetySettings()
         self.renderer = WrenchRenderer(device, limit=limit)
+        self.renderer.track_singularity = True
         self.limits = self.renderer.limits
         self._lo = device.lower[device.actuated_idx]
         self._hi = device.upper[device.actuated_idx]
@@ -122,7 +129,7 @@ class HapticLoop:
         prof = self.profile
         t0 = time.perf_counter() if prof else 0.0
         try:
-            qa = np.asarray(encoders, dtype=float).reshape(4)
+            qa = np.array(encoders, dtype=float).reshape(4)  # a copy: drivers may refill one buffer
             t = float(t)
         except (TypeError, ValueError):
             return self._fault(float("nan"), "non_finite_encoder", f"unreadable encoders {encoders!r}")
@@ -132,7 +139,9 @@ class HapticLoop:
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
         if self._t_prev is not None and (t <= self._t_prev or t - self._t_prev > self.safety.stale_timeout):
             msg = f"time stamp {t:.6f} s after {self._t_prev:.6f} s"
-            self._t_prev = None  # resynchronise on the next reading
+            # resynchronise on this stamp; the velocity estimate restarts from rest
+            self._t_prev, self._qa_prev = t, None
+            self._qa_dot[:] = 0.0
             return self._fault(t, "stale", msg)
         try:
             q = self.device.fk(qa, self.q)
@@ -142,6 +151,10 @@ class HapticLoop:
         terms = self.renderer.prepare(q)
         if terms is None:
             return self._fault(t, "singular", "singular handle Jacobian")
+        if self.renderer.singularity_index < self.safety.min_singularity_index:
+            self.q = q
+            return self._fault(t, "singular", f"near a parallel singularity (index ~{self.renderer.singularity_index:.1e}"
+                                              f" < {self.safety.min_singularity_index:.0e})")
         Jh, _, tau_g = terms
         self.q = q
         self._gravity_fallback = np.minimum(np.maximum(tau_g / self.renderer.ratios, -self.limits), self.limits)
@@ -169,9 +182,12 @@ class HapticLoop:
         F = self._limit(F, t, v, speed)
         self.wanted = F
         t3 = time.perf_counter() if prof else 0.0
-        tau, status, _ = self.renderer.torques_from_terms(terms, F)
+        try:
+            tau, status, _ = self.renderer.torques_from_terms(terms, F)
+        except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
+            return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
         if not np.isfinite(tau).all():
-            tau = np.nan_to_num(tau, nan=0.0)
+            return self._fault(t, "solver", f"non-finite torques {tau.tolist()}")
         tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
         self.status = status
         if prof:
@@ -187,13 +203,13 @@ class HapticLoop:
         ramp = (t - self._t_ramp) / s.ramp_time
         out = F * ramp if ramp < 1.0 else F.copy()
         f, m = out[:3], out[3:]  # views into out
-        nf, nm = math.sqrt(float(f @ f)), math.sqrt(float(m @ m))
+        if speed > s.speed_limit:  # safety braking first, then the caps apply to the total
+            f -= s.overspeed_damping * (1.0 - s.speed_limit / speed) * v
+        nf, nm = math.hypot(*f), math.hypot(*m)  # hypot does not overflow for huge requests
         if nf > s.max_force:
             f *= s.max_force / nf
         if nm > s.max_torque:
             m *= s.max_torque / nm
-        if speed > s.speed_limit:
-            f -= s.overspeed_damping * (1.0 - s.speed_limit / speed) * v
         return out
 
     def applied_force(self, tau_motor: np.ndarray) -> np.ndarray:

@@ -64,7 +64,7 @@ def simulate(dyn: ClosedChainDynamics, q0, v0, torque_fn: Callable, dt: float, d
         Q[k], V[k] = q, v
         RES[k] = chain.residual_norm(q)
         E[k] = dyn.kinetic_energy(q, v) + dyn.potential_energy(q)
-        tau = np.asarray(torque_fn(T[k], q, v), dtype=float)
+        tau = as_vector(torque_fn(T[k], q, v), act.size, f"torque_fn output at t = {T[k]:.4f} s")
         TAU[k] = tau
         if k == n:
             break

@@ -47,8 +47,10 @@ class WrenchResult:
     wanted one outside the rendered subspace and producing the applied efforts; ``gravity_motor``
     (4,) the compensation share [N m]; ``saturated`` (4,) bool, motors at their limit;
     ``residual`` the weighted task error [N]; ``status`` ``"exact"``, ``"qp"``, ``"fallback"``
-    (OSQP failed: uniform scaling) or ``"singular"`` (the handle Jacobian is singular here: all
-    motors at zero torque, nothing is rendered).
+    (OSQP failed: the better of uniform scaling and OSQP's last iterate), ``"gravity_clipped"``
+    (gravity compensation alone exceeds a limit, near a parallel singularity: the clipped
+    compensation only, nothing else rendered) or ``"singular"`` (the handle Jacobian is singular
+    here: all motors at zero torque, nothing is rendered).
     """
 
     motor_torques: np.ndarray
@@ -79,7 +81,7 @@ class WrenchRenderer:
     """
 
     def __init__(self, device, limit="nominal", torque_length: float = 0.02, eps: float = 1e-9,
-                 max_iter: int = 200):
+                 max_iter: int = 4000):
         self.device = device
         tr = device.transmission
         if isinstance(limit, str):
@@ -95,6 +97,10 @@ class WrenchRenderer:
         self.ratios = tr.ratios
         self.weights = np.array([1.0, 1.0, 1.0, 1.0 / torque_length])
         self._chain = device.chain
+        #: when True, :meth:`prepare` also estimates the parallel-singularity index of its pose
+        #: into :attr:`singularity_index` (the haptic loop's watchdog uses it)
+        self.track_singularity = False
+        self.singularity_index = float("nan")
         self._act, self._pas = device.chain.actuated_idx, device.chain.passive_idx
         self._qp = osqp.OSQP()
         P0 = sp.csc_matrix(np.triu(np.ones((4, 4))))
@@ -112,6 +118,8 @@ class WrenchRenderer:
         J = chain._jacobian_now()
         Jp, Ja = J[:, self._pas], J[:, self._act]
         inv = np.linalg.inv(Jp)
+        if self.track_singularity:  # estimate of 1/cond(Jp) by Frobenius norms: between index/10 and index
+            self.singularity_index = 1.0 / float(np.linalg.norm(Jp) * np.linalg.norm(inv))
         G = inv @ Ja
         if np.isfinite(G).all():
             chain.remember_jacobian(q, inv, G)  # the next warm-started fk starts from a fresh Jacobian
@@ -149,7 +157,10 @@ class WrenchRenderer:
         F = as_vector(F, 6, "F")
         Jh, Jt, tau_g = terms
         lim = self.limits
-        g_m = np.minimum(np.maximum(tau_g / self.ratios, -lim), lim)
+        g_raw = tau_g / self.ratios
+        g_m = np.minimum(np.maximum(g_raw, -lim), lim)
+        if not (g_m == g_raw).all():  # gravity alone exceeds a limit: nothing else can be rendered right
+            return g_m, "gravity_clipped", (F, Jh, Jt, tau_g, g_m, Jh.T @ F)
         lb, ub = -lim - g_m, lim - g_m
         tau_w = Jh.T @ F
         x_u = tau_w / self.ratios
@@ -221,16 +232,22 @@ class WrenchRenderer:
         scale = max(1.0, float(np.abs(b).max()))  # keep OSQP's numbers O(1) for huge requests
         P = A.T @ A
         qv = -(A.T @ (b / scale))
+        x = None
         try:
             x, solved = self._osqp_solve(P[self._p_order[:, 0], self._p_order[:, 1]], qv, lb / scale, ub / scale)
             x = x * scale
             if solved and np.isfinite(x).all():
                 return np.minimum(np.maximum(x, lb), ub), "qp"
         except (ValueError, RuntimeError):
-            pass
+            x = None
         if not np.isfinite(x_u).all():
             return np.zeros(4), "fallback"
-        return uniform_scaling(x_u, lb, ub), "fallback"
+        fallback = uniform_scaling(x_u, lb, ub)
+        if x is not None and np.isfinite(x).all():  # OSQP stopped early: keep its iterate if it does better
+            x = np.minimum(np.maximum(x, lb), ub)
+            if np.linalg.norm(A @ x - b) < np.linalg.norm(A @ fallback - b):
+                return x, "fallback"
+        return fallback, "fallback"
 
     @staticmethod
     def _singular_result():

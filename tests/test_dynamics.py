@@ -139,6 +139,10 @@ def test_simulation_rejects_inconsistent_start(device):
         device.simulate(device.q_home, np.ones(14), lambda t, q, v: np.zeros(4), 1e-3, 0.01)
     with pytest.raises(nhh_pin.InputError):
         device.simulate(device.q_home, np.zeros(14), lambda t, q, v: np.zeros(4), -1.0, 0.01)
+    with pytest.raises(nhh_pin.InputError, match="torque_fn"):
+        device.simulate(device.q_home, np.zeros(14), lambda t, q, v: np.full(4, np.nan), 1e-3, 0.01)
+    with pytest.raises(nhh_pin.InputError, match="tau_a"):
+        device.dynamics.forward(device.q_home, np.zeros(14), [np.nan, 0, 0, 0])
 
 
 # --------------------------------------------------------- generic pieces on example-robot-data models

@@ -64,12 +64,71 @@ def test_watchdog_trips_on_every_fault_kind(device, mode):
     check(loop, loop.step(qa, 0.003), "environment")
     loop, qa, _ = _running_loop(device, NaNs(), fault_mode=mode)
     check(loop, loop.step(qa, 0.003), "environment")
-    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode, max_speed=0.01)
+    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode, max_speed=0.01, speed_limit=0.005)
     check(loop, loop.step(qa + np.r_[0.002, -0.002, 0.002, 0.0], 0.003), "overspeed")
     loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode)
-    loop.renderer.prepare = lambda q: None  # a pose whose handle Jacobian is singular
+    loop.renderer.prepare = lambda q: None  # a pose whose handle Jacobian is exactly singular
     check(loop, loop.step(qa, 0.003), "singular")
+    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode)
+
+    def broken_solver(terms, F):
+        raise RuntimeError("solver crashed")
+
+    loop.renderer.torques_from_terms = broken_solver
+    check(loop, loop.step(qa, 0.003), "solver")
     assert seen == set(FAULT_KINDS)
+
+
+def _rim_singular_pose(device):
+    d = device.design
+    psi = np.linspace(0.9, 1.05, 301)
+    idx = [device.parallel_singularity_index(device.ik(p, d.cone_half_angle, 0.0, 0.28)) for p in psi]
+    return psi[int(np.argmin(idx))], d.cone_half_angle
+
+
+def test_watchdog_trips_near_a_real_parallel_singularity(device):
+    """Approaching the rim singularity the loop falls to gravity compensation, not to saturated
+    motors flipping with tiny requests."""
+    psi, theta = _rim_singular_pose(device)
+    loop = HapticLoop(device, Zero(), SafetySettings())
+    q = device.ik(psi, theta, 0.0, 0.28)
+    assert device.parallel_singularity_index(q) < 1e-4
+    tau = loop.step(device.actuated(q), 0.0)
+    assert loop.fault is not None and loop.fault.kind == "singular"
+    assert np.all(np.abs(tau) <= loop.limits)
+
+
+def test_a_reused_encoder_buffer_still_gives_the_velocity(device):
+    """Drivers often refill one array every cycle: the loop must copy it."""
+    loop = HapticLoop(device, Zero(), SafetySettings(max_speed=0.05, speed_limit=0.01))
+    q = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    buf = device.actuated(q)
+    loop.step(buf, 0.0)
+    buf[3] += 0.0005  # 0.5 m/s along the shaft, same array object
+    loop.step(buf, 0.001)
+    buf[3] += 0.0005
+    loop.step(buf, 0.002)
+    assert loop.fault is not None and loop.fault.kind == "overspeed"
+
+
+def test_overspeed_damping_respects_the_force_cap(device):
+    loop = HapticLoop(device, Zero(), SafetySettings(max_force=10.0, speed_limit=0.5, max_speed=2.0,
+                                                     overspeed_damping=50.0, ramp_time=1e-6))
+    loop._t_ramp = 0.0
+    out = loop._limit(np.r_[-50.0, 0, 0, 0, 0, 0], 1.0, np.array([1.99, 0.0, 0.0]), 1.99)
+    assert np.linalg.norm(out[:3]) <= 10.0 + 1e-12
+    huge = loop._limit(np.r_[1e200, 0, 0, 1e200, 0, 0], 1.0, np.zeros(3), 0.0)
+    assert np.linalg.norm(huge[:3]) == pytest.approx(10.0) and np.linalg.norm(huge[3:]) == pytest.approx(0.2)
+
+
+def test_a_jumping_clock_faults_every_cycle(device):
+    loop, qa, _ = _running_loop(device, Zero())
+    kinds = []
+    for k in range(4):
+        loop.step(qa, 1.0 + k)  # one second between readings, every time
+        kinds.append(loop.status)
+    assert kinds == ["fault"] * 4
+    assert np.all(loop._qa_dot == 0)
 
 
 def test_loop_recovers_after_a_fault_with_a_new_ramp(device):
@@ -116,10 +175,12 @@ def test_force_and_torque_caps(device):
 
 
 def test_bad_safety_settings():
-    with pytest.raises(nhh_pin.InputError):
-        SafetySettings(max_force=-1)
-    with pytest.raises(nhh_pin.InputError):
-        SafetySettings(fault_mode="coast")
+    for kw in (dict(max_force=-1), dict(fault_mode="coast"), dict(overspeed_damping=float("nan")),
+               dict(speed_limit=3.0, max_speed=2.0), dict(min_singularity_index=-1.0)):
+        with pytest.raises(nhh_pin.InputError):
+            SafetySettings(**kw)
+    with pytest.raises(nhh_pin.InputError, match="normal"):
+        VirtualWall(point=[0, 0, 0], normal=[0, 0, 0])
 
 
 def _state(p, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)):

@@ -72,6 +72,7 @@ def test_saturated_requests_beat_clipping_and_scaling(device):
     for q in _regular(device, rng, 60):
         F = rng.normal(0, [80, 80, 80, 1, 1, 1])
         res = device.torques_for_wrench(q, F, full_output=True)
+        assert res.status in ("exact", "qp")  # solved, never the fallback at a regular pose
         assert np.all(np.abs(res.motor_torques) <= lim + 1e-12)
         alt = device.wrench_renderer.alternatives(q, F)
         for k in errs:
@@ -94,13 +95,29 @@ def test_persistent_solver_agrees_with_qpsolvers(device, rng):
 
 
 def test_gravity_is_kept_when_saturated(device, rng):
+    """Saturated: on the clamped handle the device applies exactly the reported rendered wrench,
+    i.e. the gravity compensation is still fully served (it came first) and the wrench got the rest."""
     q = _regular(device, rng, 1)[0]
     res = device.torques_for_wrench(q, [1e4, 0, 0, 0, 0, 0], full_output=True)
     assert res.status == "qp" and res.saturated.any()
-    # the wrench share is what the budget left after gravity
-    lim = device.wrench_renderer.limits
-    assert np.all(np.abs(res.motor_torques - res.gravity_motor) <= lim + np.abs(res.gravity_motor) + 1e-12)
     np.testing.assert_allclose(res.gravity_motor, device.gravity_motor_torques(q), atol=1e-12)
+    w, acc = clamp_wrench(device, q, res.joint_efforts)
+    np.testing.assert_allclose(_task(device, q, w), res.rendered_task, rtol=1e-6, atol=1e-8)
+
+
+def test_qp_matches_bounded_least_squares(device, rng):
+    """The persistent OSQP solution against SciPy's BVLS on the same box-constrained problem."""
+    from scipy.optimize import lsq_linear
+
+    r = device.wrench_renderer
+    for q in _regular(device, rng, 15):
+        F = rng.normal(0, [80, 80, 80, 1, 1, 1])
+        res = r.solve(q, F)
+        assert res.status in ("exact", "qp")
+        Jt_inv, tau_w, _, g_m, lb, ub = r._budget(q, F, True)
+        A = (r.weights[:, None] * Jt_inv.T) * r.ratios
+        ref = lsq_linear(A, r.weights * (Jt_inv.T @ tau_w), bounds=(lb, ub), method="bvls", tol=1e-14)
+        np.testing.assert_allclose(res.motor_torques, g_m + ref.x, atol=1e-9)
 
 
 def test_fallback_is_uniform_scaling_within_limits(device, rng, monkeypatch):
@@ -114,15 +131,18 @@ def test_fallback_is_uniform_scaling_within_limits(device, rng, monkeypatch):
     np.testing.assert_allclose(x, [1.0, -0.5, 0.25, 0.0])
 
 
-def test_singular_pose_gives_zero_torques(device):
+def test_near_singular_pose_serves_clipped_gravity_only(device):
+    """At the rim's parallel singularity gravity alone exceeds the motors: the renderer says so
+    ("gravity_clipped") and returns the clipped compensation, whatever the request."""
     d = device.design
-    # the parallel singularity found on the rim (see test_dexterity): bracket it coarsely
-    psi = np.linspace(0.5, 1.5, 2001)
+    psi = np.linspace(0.9, 1.05, 301)
     idx = [device.parallel_singularity_index(device.ik(p, d.cone_half_angle, 0.0, 0.28)) for p in psi]
     q = device.ik(psi[int(np.argmin(idx))], d.cone_half_angle, 0.0, 0.28)
-    res = device.torques_for_wrench(q, [5, 5, 5, 0, 0, 0], full_output=True)
-    assert np.all(np.isfinite(res.motor_torques))
-    assert np.all(np.abs(res.motor_torques) <= device.wrench_renderer.limits + 1e-12)
+    a = device.torques_for_wrench(q, [0.1, 0, 0, 0, 0, 0], full_output=True)
+    b = device.torques_for_wrench(q, [-0.1, 0, 0, 0, 0, 0], full_output=True)
+    assert a.status == b.status == "gravity_clipped"
+    np.testing.assert_array_equal(a.motor_torques, b.motor_torques)  # tiny requests cannot flip motors
+    assert np.all(np.abs(a.motor_torques) <= device.wrench_renderer.limits + 1e-12)
 
 
 def test_bad_inputs(device):
