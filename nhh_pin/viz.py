@@ -222,12 +222,21 @@ def screenshot(html: str | Path, png: str | Path, size=(900, 700), timeout: floa
         try:
             _, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
-            import os
-            import signal
-
-            os.killpg(proc.pid, signal.SIGKILL)
+            _kill_group(proc.pid)
             proc.wait()
             raise NhhError(f"Chromium did not finish within {timeout} s") from None
+        _kill_group(proc.pid)  # Chromium's helper processes share its session: stop them too
     if not png.is_file():
         raise NhhError(f"Chromium wrote no screenshot: {err.decode(errors='replace')[-500:]}")
     return png
+
+
+def _kill_group(pid: int) -> None:
+    """SIGKILL the process group ``pid`` leads (a browser and its helpers), if any is left."""
+    import os
+    import signal
+
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
