@@ -215,7 +215,8 @@ def screenshot(html: str | Path, png: str | Path, size=(900, 700), timeout: floa
     with tempfile.TemporaryDirectory() as profile:
         args = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
                 "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
-                "--disable-sync", "--disable-quic", "--no-first-run", f"--user-data-dir={profile}",
+                "--disable-sync", "--disable-quic", "--no-first-run", "--disable-breakpad", "--disable-crash-reporter",
+                f"--user-data-dir={profile}",
                 "--virtual-time-budget=8000", "--hide-scrollbars", f"--window-size={size[0]},{size[1]}",
                 f"--screenshot={png}", Path(html).resolve().as_uri()]
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
