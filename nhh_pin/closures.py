@@ -200,11 +200,6 @@ class ClosedChain:
         self._inv_cache = (q.copy(), inv, inv @ J[:, self.actuated_idx])
         return inv
 
-    def remember_jacobian(self, q: np.ndarray, inv: np.ndarray, G: np.ndarray) -> None:
-        """Offer the inverse ``inv`` of the passive closure Jacobian at ``q`` and ``G = inv J_a``
-        (computed elsewhere, e.g. by the haptic cycle) to the next :meth:`assemble`."""
-        self._inv_cache = (np.array(q, dtype=float), inv, G)
-
     def _newton(self, q: np.ndarray, qa: np.ndarray, tol: float, max_iter: int):
         """Newton on the passive joints from ``q`` with the actuated joints set to ``qa``.
 

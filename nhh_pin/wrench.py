@@ -120,10 +120,7 @@ class WrenchRenderer:
         inv = np.linalg.inv(Jp)
         if self.track_singularity:  # estimate of 1/cond(Jp) by Frobenius norms: between index/10 and index
             self.singularity_index = 1.0 / float(np.linalg.norm(Jp) * np.linalg.norm(inv))
-        G = inv @ Ja
-        if np.isfinite(G).all():
-            chain.remember_jacobian(q, inv, G)  # the next warm-started fk starts from a fresh Jacobian
-        Sp = -G
+        Sp = -(inv @ Ja)
         Jtree = pin.getFrameJacobian(model, data, self.device.handle_frame, pin.LOCAL_WORLD_ALIGNED)
         Jh = Jtree[:, self._act] + Jtree[:, self._pas] @ Sp
         R = data.oMf[self.device.handle_frame].rotation
