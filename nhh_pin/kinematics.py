@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -197,8 +198,10 @@ _REVOLUTE_WRAPPED = {"leg1_theta", "leg2_theta", "leg3_theta", "leg1_elbow", "le
                      "leg1_platform"}
 
 
+@lru_cache(maxsize=64)
 def _wrap_centers(design: Design) -> dict[str, float]:
-    """Home joint values: the tree at psi = theta = phi = 0, in natural angle ranges."""
+    """Home joint values: the tree at psi = theta = phi = 0, in natural angle ranges (computed
+    once per design: designs are frozen and hashable; callers only read the mapping)."""
     raw, _, _, _ = _raw_tree_angles(design, 0.0, 0.0, 0.0)
     centers = {}
     for name in _REVOLUTE_WRAPPED:
