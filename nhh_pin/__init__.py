@@ -1,13 +1,36 @@
-"""nhh_pin: model, analysis and control of the nHH hybrid haptic device, built on Pinocchio."""
+"""nhh_pin: model, analysis and control of the nHH hybrid haptic device, built on Pinocchio.
 
-from .closures import ClosedChain, Closure
-from .design import Design
-from .device import Device, Pose, load
-from .dynamics import ClosedChainDynamics, DynamicsSettings
-from .environments import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
+The nHH (Meskini et al., Robotica 2023) is a 4-DOF master for laparoscopic tele-surgery with a
+remote centre of rotation. Packages, bottom to top (every import points down):
+
+* :mod:`nhh_pin.closed_chain`: generic loop closures on any Pinocchio tree, per-configuration
+  state, assembly, constrained dynamics, simulation;
+* :mod:`nhh_pin.kinematics`: conventions, geometry, the 3-RRR kernel, ik and fk of the nHH;
+* :mod:`nhh_pin.model`: the design, mass model, transmission, URDF and the :class:`Device` facade;
+* :mod:`nhh_pin.control`: the real-time path: wrench rendering, safety layer, haptic loop;
+* :mod:`nhh_pin.analysis`: offline studies (dexterity, workspace, synthesis, capability, SPM, figures);
+* :mod:`nhh_pin.viz` (meshcat) and :mod:`nhh_pin.cli` (the command-line jobs).
+"""
+
+from .closed_chain import ChainState, ClosedChain, ClosedChainDynamics, Closure, DynamicsSettings, SimulationResult
+from .control import (
+    Environment,
+    HandleState,
+    HapticLoop,
+    SafetySettings,
+    Spring,
+    VirtualTrocar,
+    VirtualWall,
+    ViscousField,
+    WrenchRenderer,
+    WrenchResult,
+    solve_wrench,
+    torques_for_wrench,
+)
 from .errors import (
     AssemblyError,
     ClosureViolation,
+    ConvergenceError,
     InputError,
     InvalidDesignError,
     JointLimitError,
@@ -16,20 +39,17 @@ from .errors import (
     UnknownFrameError,
     UnreachablePose,
 )
-from .haptics import HapticLoop, SafetySettings
-from .kinematics import ACTUATED_JOINTS, TREE_JOINTS
-from .simulation import SimulationResult, simulate
-from .transmission import Transmission
-from .urdf import NHH_CLOSURES, generate_urdf, joint_limits
-from .wrench import WrenchRenderer, WrenchResult, torques_for_wrench
+from .kinematics import ACTUATED_JOINTS, TREE_JOINTS, Geometry, TaskWorkspace
+from .model import NHH_CLOSURES, Design, Device, HandleTerms, Pose, Transmission, generate_urdf, joint_limits, load
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
-    "ACTUATED_JOINTS", "AssemblyError", "ClosedChain", "ClosedChainDynamics", "Closure", "ClosureViolation", "Design",
-    "Device", "DynamicsSettings", "SimulationResult", "Transmission", "simulate",
-    "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES", "NhhError", "Pose",
-    "SingularConfigurationError", "TREE_JOINTS", "UnknownFrameError", "UnreachablePose", "__version__",
-    "HandleState", "HapticLoop", "SafetySettings", "Spring", "ViscousField", "VirtualTrocar", "VirtualWall",
-    "WrenchRenderer", "WrenchResult", "generate_urdf", "joint_limits", "load", "torques_for_wrench",
+    "ACTUATED_JOINTS", "AssemblyError", "ChainState", "ClosedChain", "ClosedChainDynamics", "Closure",
+    "ClosureViolation", "ConvergenceError", "Design", "Device", "DynamicsSettings", "Environment", "Geometry",
+    "HandleState", "HandleTerms", "HapticLoop", "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES",
+    "NhhError", "Pose", "SafetySettings", "SimulationResult", "SingularConfigurationError", "Spring", "TREE_JOINTS",
+    "TaskWorkspace", "Transmission", "UnknownFrameError", "UnreachablePose", "VirtualTrocar", "VirtualWall",
+    "ViscousField", "WrenchRenderer", "WrenchResult", "__version__", "generate_urdf", "joint_limits", "load",
+    "solve_wrench", "torques_for_wrench",
 ]

@@ -2,10 +2,23 @@
 
 Every error raised on purpose by the library derives from :class:`NhhError`, so a caller can
 catch the whole family at once. Errors about bad arguments also derive from :class:`ValueError`
-(or :class:`KeyError` for unknown names) so that generic code keeps working.
+so that generic code keeps working. Each message says what was expected and what arrived.
 """
 
 from __future__ import annotations
+
+__all__ = [
+    "AssemblyError",
+    "ClosureViolation",
+    "ConvergenceError",
+    "InputError",
+    "InvalidDesignError",
+    "JointLimitError",
+    "NhhError",
+    "SingularConfigurationError",
+    "UnknownFrameError",
+    "UnreachablePose",
+]
 
 
 class NhhError(Exception):
@@ -13,7 +26,7 @@ class NhhError(Exception):
 
 
 class InputError(NhhError, ValueError):
-    """An argument has the wrong shape, is not finite, or is out of its documented range."""
+    """An argument has the wrong type or shape, is not finite, or is out of its documented range."""
 
 
 class InvalidDesignError(NhhError, ValueError):
@@ -40,22 +53,32 @@ class AssemblyError(NhhError):
 
     Attributes
     ----------
-    residual:
+    residual : float
         Norm of the loop-closure residual [m, rad mixed] when the solver stopped.
     """
 
-    def __init__(self, message: str, residual: float = float("nan")):
+    def __init__(self, message: str, residual: float = float("nan")) -> None:
         super().__init__(message)
         self.residual = float(residual)
 
 
 class ClosureViolation(NhhError, ValueError):
-    """A configuration ``q`` does not satisfy the loop closures."""
+    """A configuration ``q`` does not satisfy the loop closures.
 
-    def __init__(self, message: str, residual: float = float("nan")):
+    Attributes
+    ----------
+    residual : float
+        Largest closure residual at ``q`` [m or rad].
+    """
+
+    def __init__(self, message: str, residual: float = float("nan")) -> None:
         super().__init__(message)
         self.residual = float(residual)
 
 
 class SingularConfigurationError(NhhError):
     """The requested quantity is undefined at a singular configuration."""
+
+
+class ConvergenceError(NhhError):
+    """An iterative solver (constrained dynamics, an optimiser) did not reach its tolerance."""

@@ -4,32 +4,42 @@
 own meshcat server on 127.0.0.1 (or connects to ``zmq_url``) and, when it started one, stops it
 by PID in :meth:`close` (also on ``with`` exit). Scene paths: ``nhh/...`` for the device (from
 Pinocchio), ``workspace/cone``, ``workspace/section``, ``workspace/pivot``, ``workspace/points``,
-``wrench``, ``frames/<name>``. Lengths in m, the base frame at the pivot O.
+``wrench``, and Pinocchio's frame triads. Lengths in m, the base frame at the pivot O.
+Pinocchio's ``MeshcatVisualizer`` does the device, its frames (``displayFrames`` /
+``updateFrames``), the background (``setBackgroundColor``) and animations (``play``).
 """
 
 from __future__ import annotations
 
 import math
-import time
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+import matplotlib
 import meshcat
 import meshcat.geometry as g
 import meshcat.transformations as tf
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
 from pinocchio.visualize import MeshcatVisualizer
 
+from .closed_chain import frame_id
 from .errors import InputError, NhhError
+from .model import Device
 from .validation import as_vector
 
+__all__ = ["Viewer", "screenshot"]
 
-def _rgb(rgb) -> int:
-    r, gg, b = (int(round(255 * float(np.clip(c, 0, 1)))) for c in rgb[:3])
-    return (r << 16) + (gg << 8) + b
+Array = NDArray[np.float64]
 
 
-def _align_z(direction: np.ndarray) -> np.ndarray:
+def _align_z(direction: Array) -> Array:
     """A rotation (3, 3) taking +z to ``direction`` (unit)."""
     z = np.array([0.0, 0.0, 1.0])
     d = direction / np.linalg.norm(direction)
@@ -41,9 +51,17 @@ def _align_z(direction: np.ndarray) -> np.ndarray:
 
 
 class Viewer:
-    """A meshcat view of a :class:`~nhh_pin.Device`."""
+    """A meshcat view of a :class:`~nhh_pin.Device`.
 
-    def __init__(self, device, zmq_url: str | None = None):
+    Parameters
+    ----------
+    device : Device
+        The device to show.
+    zmq_url : str, optional
+        Connect to this running meshcat server instead of starting one on 127.0.0.1.
+    """
+
+    def __init__(self, device: Device, zmq_url: str | None = None) -> None:
         self.device = device
         self.visual_model = pin.buildGeomFromUrdfString(device.model, device.urdf, pin.GeometryType.VISUAL)
         self.meshcat = meshcat.Visualizer(zmq_url=zmq_url)
@@ -56,10 +74,12 @@ class Viewer:
         self.display(self.q)
         self.set_camera()
 
-    def set_camera(self, position=(0.3, -0.4, 0.42), target=(0.0, 0.0, 0.15), grid: bool = False,
-                   background=(1.0, 1.0, 1.0)) -> None:
-        """Point the default camera [m, base frame] at ``target``; hide the floor grid and use a
-        plain ``background`` (RGB 0..1) by default."""
+    def set_camera(self, position: Sequence[float] = (0.3, -0.4, 0.42), target: Sequence[float] = (0.0, 0.0, 0.15),
+                   grid: bool = False, background: Sequence[float] = (1.0, 1.0, 1.0)) -> None:
+        """Point the default camera [m, base frame] at ``target``.
+
+        Hides the floor grid and uses a plain ``background`` (RGB 0..1) by default.
+        """
         # meshcat's camera lives in a y-up frame ("rotated"): (x, y, z)_base -> (x, z, -y)
         # the orbit camera looks at the scene origin: shift the whole scene so that ``target`` sits there
         rel = np.asarray(position, float) - np.asarray(target, float)
@@ -67,8 +87,7 @@ class Viewer:
         self.meshcat["/Cameras/default/rotated/<object>"].set_property("position", [rel[0], rel[2], -rel[1]])
         self.meshcat["/Grid"].set_property("visible", grid)
         self.meshcat["/Axes"].set_property("visible", False)
-        self.meshcat["/Background"].set_property("top_color", list(background))
-        self.meshcat["/Background"].set_property("bottom_color", list(background))
+        self.viz.setBackgroundColor(col_top=list(background))
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -83,37 +102,41 @@ class Viewer:
             proc.kill()
             proc.wait(timeout=10)
 
-    def __enter__(self) -> "Viewer":
+    def __enter__(self) -> Viewer:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # ------------------------------------------------------------------ device
-    def display(self, q) -> None:
+    def display(self, q: ArrayLike) -> None:
         """Show the tree configuration ``q`` (it must satisfy the closures)."""
         self.q = self.device.check_q(q)
         self.viz.display(self.q)
 
-    def show_pose(self, psi: float, theta: float, phi: float, T: float) -> np.ndarray:
+    def show_pose(self, psi: float, theta: float, phi: float, T: float) -> Array:
         """Show the task pose (through ``ik``) and return its ``q``."""
         q = self.device.ik(psi, theta, phi, T)
         self.display(q)
         return q
 
-    def animate_poses(self, poses, dt: float = 0.02) -> None:
+    def animate_poses(self, poses: Iterable[Sequence[float]], dt: float = 0.02) -> None:
         """Play task poses ``(psi, theta, phi, T)`` at ``dt`` [s] per pose (through ``ik``)."""
-        for pose in poses:
-            self.show_pose(*pose)
-            time.sleep(dt)
+        self.play([self.device.ik(*pose) for pose in poses], dt)
 
-    def animate_actuated(self, qa_sequence, dt: float = 0.02) -> None:
+    def animate_actuated(self, qa_sequence: Iterable[Array], dt: float = 0.02) -> None:
         """Play actuated values ``(theta1, theta2, theta3, T)`` (through warm-started ``fk``)."""
-        q = self.q
+        qs, q = [], self.q
         for qa in qa_sequence:
             q = self.device.fk(qa, q)
-            self.display(q)
-            time.sleep(dt)
+            qs.append(q)
+        self.play(qs, dt)
+
+    def play(self, qs: Sequence[Array], dt: float = 0.02) -> None:
+        """Play configurations ``qs`` at ``dt`` [s] each (Pinocchio's ``MeshcatVisualizer.play``)."""
+        if len(qs):
+            self.viz.play(list(qs), dt)
+            self.q = np.array(qs[-1], dtype=float)
 
     # ------------------------------------------------------------------ workspace
     def draw_workspace(self, opacity: float = 0.18) -> None:
@@ -135,21 +158,22 @@ class Viewer:
                                                                                                          linewidth=3)))
         self.meshcat["workspace/pivot"].set_object(g.Sphere(0.008), g.MeshLambertMaterial(color=0x111111))
 
-    def draw_points(self, points: np.ndarray, values: np.ndarray, vmax: float = 1.0) -> None:
+    def draw_points(self, points: Array, values: Array, vmax: float = 1.0) -> None:
         """Workspace points (N, 3) [m] coloured by ``values`` (e.g. dexterity), blue 0 -> yellow ``vmax``."""
         points = np.asarray(points, dtype=float)
         values = np.asarray(values, dtype=float)
         if points.ndim != 2 or points.shape[1] != 3 or values.shape != (points.shape[0],):
             raise InputError(f"points (N, 3) and values (N,) expected, got {points.shape} and {values.shape}")
-        import matplotlib
-
         colors = matplotlib.colormaps["viridis"](np.clip(values / vmax, 0, 1))[:, :3].T
         self.meshcat["workspace/points"].set_object(g.PointsGeometry(points.T, color=colors),
                                                     g.PointsMaterial(size=0.006))
 
-    def draw_wrench(self, F, q=None, scale: float = 0.01) -> None:
-        """An arrow for the force part of ``F`` [N] at the handle (``scale`` m per N); the moment
-        about the shaft, if any, as a thinner arrow along it (``scale`` m per 0.01 N m)."""
+    def draw_wrench(self, F: ArrayLike, q: ArrayLike | None = None, scale: float = 0.01) -> None:
+        """Draw the wrench ``F`` (6,) at the handle.
+
+        An arrow for the force part [N] (``scale`` m per N); the moment about the shaft, if any,
+        as a thinner arrow along it (``scale`` m per 0.01 N m).
+        """
         F = as_vector(F, 6, "F")
         q = self.q if q is None else self.device.check_q(q)
         M = self.device.frame_placement(q, "handle", check_closure=False)
@@ -157,7 +181,7 @@ class Viewer:
         s = M.rotation[:, 2]
         self._arrow("wrench/torque", M.translation, s * float(F[3:] @ s) * scale * 100, 0xaa22aa, radius=0.002)
 
-    def _arrow(self, path: str, origin: np.ndarray, vector: np.ndarray, color: int, radius: float = 0.003) -> None:
+    def _arrow(self, path: str, origin: Array, vector: Array, color: int, radius: float = 0.003) -> None:
         length = float(np.linalg.norm(vector))
         node = self.meshcat[path]
         if length < 1e-9:
@@ -177,16 +201,14 @@ class Viewer:
             node[name].set_object(geom, mat)
             node[name].set_transform(T @ to_z)
 
-    def show_frames(self, names=("cor", "platform", "handle"), visible: bool = True, length: float = 0.04) -> None:
-        """Show (or hide) coordinate triads at the named frames of the current configuration."""
-        for name in names:
-            node = self.meshcat[f"frames/{name}"]
-            if not visible:
-                node.delete()
-                continue
-            M = self.device.frame_placement(self.q, name, check_closure=False)
-            node.set_object(g.triad(length))
-            node.set_transform(M.homogeneous)
+    def show_frames(self, names: Sequence[str] = ("cor", "platform", "handle"), visible: bool = True,
+                    length: float = 0.04) -> None:
+        """Show (or hide) Pinocchio's triads at the named frames (``displayFrames``), ``length`` [m]."""
+        ids = [frame_id(self.device.model, n) for n in names]
+        self.viz.displayFrames(visible, frame_ids=ids, axis_length=length, axis_width=3)
+        if visible:
+            self.viz.display(self.q)
+            self.viz.updateFrames()
 
     # ------------------------------------------------------------------ export
     def static_html(self) -> str:
@@ -200,14 +222,17 @@ class Viewer:
         return p
 
 
-def screenshot(html: str | Path, png: str | Path, size=(900, 700), timeout: float = 90.0,
+def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (900, 700), timeout: float = 90.0,
                chromium: str | None = None) -> Path:
-    """Render an exported page to PNG with headless Chromium (software WebGL), stopping the
-    browser by PID. Raises :class:`NhhError` if Chromium is missing or fails."""
-    import shutil
-    import subprocess
-    import tempfile
+    """Render an exported page to PNG with headless Chromium (software WebGL).
 
+    The browser and its helper processes are stopped by PID.
+
+    Raises
+    ------
+    NhhError
+        Chromium is missing or fails.
+    """
     exe = chromium or shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
     if exe is None:
         raise NhhError("no Chromium found (Debian: apt-get install chromium)")
@@ -234,9 +259,6 @@ def screenshot(html: str | Path, png: str | Path, size=(900, 700), timeout: floa
 
 def _kill_group(pid: int) -> None:
     """SIGKILL the process group ``pid`` leads (a browser and its helpers), if any is left."""
-    import os
-    import signal
-
     try:
         os.killpg(pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):

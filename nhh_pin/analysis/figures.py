@@ -1,0 +1,254 @@
+"""Matplotlib figures of the analyses (PNG). Angles shown in degrees, lengths in mm.
+
+Figures are built with :class:`matplotlib.figure.Figure` directly (no ``pyplot``), so importing
+this module selects no backend and leaves the caller's matplotlib state alone.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, cast
+
+import numpy as np
+import pinocchio as pin
+from matplotlib.figure import Figure
+from matplotlib.projections.polar import PolarAxes
+
+from .dexterity import SINGULAR_THRESHOLD, ConeMap
+from .workspace import boundary_points
+
+__all__ = [
+    "plot_comparison", "plot_cone_map", "plot_convergence", "plot_plane_map", "plot_polar_maps",
+    "plot_task_workspace_plane", "plot_trajectory", "plot_wall_push", "plot_workspace_3d",
+]
+
+
+def _close(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    return path
+
+
+def plot_cone_map(cmap: ConeMap, field: str, title: str, path: str | Path) -> Path:
+    """Polar map over the cone.
+
+    Azimuth ``psi``, radius ``theta`` [deg]; ``field`` is ``"mu_p"`` or ``"mu_s"``. Unreachable poses are
+    grey, singular ones (mu < 0.01) outlined.
+    """
+    mu = getattr(cmap.dexterity, field)
+    fig = Figure(figsize=(5.6, 4.8))
+    ax = cast(PolarAxes, fig.add_subplot(projection="polar"))
+    psi = np.concatenate([cmap.psi, cmap.psi[:, :1] + 2 * math.pi], axis=1)
+    th = np.degrees(np.concatenate([cmap.theta, cmap.theta[:, :1]], axis=1))
+    val = np.concatenate([mu, mu[:, :1]], axis=1)
+    reach = np.concatenate([cmap.dexterity.reachable, cmap.dexterity.reachable[:, :1]], axis=1)
+    shown = np.ma.masked_where(~reach, val)
+    mesh = ax.pcolormesh(psi, th, shown, shading="gouraud", cmap="viridis", vmin=0, vmax=1)
+    if (~reach).any():
+        ax.contourf(psi, th, (~reach).astype(float), levels=[0.5, 1.5], colors=["0.6"])
+    if field == "mu_p" and (val < SINGULAR_THRESHOLD).any():
+        ax.contour(psi, th, val, levels=[SINGULAR_THRESHOLD], colors="red", linewidths=0.8)
+    ax.set_title(title, fontsize=10)
+    ax.set_rlabel_position(135)
+    fig.colorbar(mesh, ax=ax, shrink=0.8, label=field.replace("_", " "))
+    ax.text(0.0, -0.12, "angle: psi, radius: theta [deg]" + ("; red: mu < 0.01" if field == "mu_p" else ""),
+            transform=ax.transAxes, fontsize=8)
+    return _close(fig, path)
+
+
+def plot_plane_map(design: Any, X: Any, Y: Any, mu: Any, reachable: Any, path: str | Path, phi_p: float = 0.0) -> Path:
+    """mu_P over the platform plane [mm] with the cone section (Fig. 13)."""
+    fig = Figure(figsize=(5.6, 4.8))
+    ax = fig.subplots()
+    mesh = ax.pcolormesh(X * 1000, Y * 1000, np.ma.masked_where(~reachable, mu), shading="auto", cmap="viridis",
+                         vmin=0, vmax=1)
+    ax.contour(X * 1000, Y * 1000, mu, levels=[SINGULAR_THRESHOLD], colors="red", linewidths=0.8)
+    t = np.linspace(0, 2 * math.pi, 200)
+    r = design.section_radius * 1000
+    ax.plot(r * np.cos(t), r * np.sin(t), "w--", lw=1.2, label=f"cone section r = {r:.0f} mm")
+    ax.set_aspect("equal")
+    ax.set_xlabel("Px [mm]")
+    ax.set_ylabel("Py [mm]")
+    ax.set_title(f"3-RRR dexterity mu_P in the platform plane, phi_p = {math.degrees(phi_p):.0f} deg\n"
+                 "(grey: unreachable, red: mu < 0.01)", fontsize=9)
+    ax.set_facecolor("0.6")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.colorbar(mesh, ax=ax, label="mu_P")
+    return _close(fig, path)
+
+
+def plot_task_workspace_plane(design: Any, delta: float, reachable_xy: Any, path: str | Path) -> Path:
+    """The task workspace in the 3-RRR plane (Fig.
+
+    14): base joints, the reach circles of Eq. 34, the cone section and its points E_i, and the platform
+    positions actually reachable at phi = 0.
+    """
+    X, Y, reach = reachable_xy
+    fig = Figure(figsize=(5.6, 5.6))
+    ax = fig.subplots()
+    ax.contourf(X * 1000, Y * 1000, reach.astype(float), levels=[0.5, 1.5], colors=["#cfe8cf"])
+    A = design.geometry.base_points() * 1000
+    ax.plot(*np.vstack([A, A[:1]]).T, "k-", lw=1)
+    t = np.linspace(0, 2 * math.pi, 300)
+    R = (design.L1 + design.L2 + design.L3 - delta) * 1000
+    for k, a in enumerate(A):
+        ax.plot(a[0] + R * np.cos(t), a[1] + R * np.sin(t), ":", lw=0.8, color=f"C{k}")
+        ax.plot(*a, "o", color=f"C{k}", label=f"A{k + 1}, reach L1+L2+L3-delta = {R:.0f} mm")
+    r = design.section_radius * 1000
+    ax.plot(r * np.cos(t), r * np.sin(t), "r-", lw=1.5, label=f"cone section, r = {r:.1f} mm")
+    E = boundary_points(design.geometry, design.workspace) * 1000
+    ax.plot(E[:, 0], E[:, 1], "r.", ms=6, label="E_i (Eq. 35)")
+    ax.set_aspect("equal")
+    lim = 1.15 * max(np.abs(A).max(), r)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("Task workspace in the 3-RRR plane (green: reachable platform centre at phi = 0)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    return _close(fig, path)
+
+
+def plot_workspace_3d(device: Any, q: Any, path: str | Path) -> Path:
+    """The task cone, its section, the stroke and the device's links at ``q`` (Fig. 15)."""
+    d = device.design
+    m, data = device.model, device.model.createData()
+    pin.forwardKinematics(m, data, q)
+    pin.updateFramePlacements(m, data)
+
+    def p(name: str) -> Any:
+        return data.oMf[m.getFrameId(name)].translation * 1000
+
+    fig = Figure(figsize=(6.5, 6.5))
+    ax = fig.add_subplot(projection="3d")
+    t = np.linspace(0, 2 * math.pi, 60)
+    T_max = d.stroke_range[1] * 1000
+    for z in np.linspace(0, T_max, 2)[1:]:
+        r = z * math.tan(d.cone_half_angle)
+        ax.plot(r * np.cos(t), r * np.sin(t), z, color="0.6", lw=0.6)
+    for a in np.linspace(0, 2 * math.pi, 12, endpoint=False):
+        r = T_max * math.tan(d.cone_half_angle)
+        ax.plot([0, r * math.cos(a)], [0, r * math.sin(a)], [0, T_max], color="0.75", lw=0.5)
+    H = d.H * 1000
+    rs = d.section_radius * 1000
+    ax.plot(rs * np.cos(t), rs * np.sin(t), H, "r-", lw=1.5, label="section by the 3-RRR plane")
+    for z, lab in zip(np.array(d.stroke_range) * 1000, ("stroke start", "stroke end"), strict=True):
+        rz = z * math.tan(d.cone_half_angle)
+        ax.plot(rz * np.cos(t), rz * np.sin(t), z, "--", lw=0.8, color="C1", label=lab)
+    for i in (1, 2, 3):
+        pts = [p(f"leg{i}_proximal"), p(f"leg{i}_distal"),
+               p("platform_link") if i == 1 else p(f"leg{i}_tip")]
+        ax.plot(*np.array(pts).T, "-o", color="C0", lw=2.5, ms=3)
+    C = [p("platform_link"), p("platform_c2"), p("platform_c3"), p("platform_link")]
+    ax.plot(*np.array(C).T, "-", color="C1", lw=2)
+    ax.plot(*np.array([[0, 0, d.translation_motor_offset * 1000], p("handle")]).T, "-", color="k", lw=2)
+    ax.scatter(*p("handle"), color="red", s=40, label="handle")
+    ax.scatter(0, 0, 0, color="k", s=30, label="pivot O")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_zlabel("z [mm]")
+    ax.set_box_aspect((1, 1, 1.3))
+    ax.set_title("Task workspace (cone 26 deg, 112 mm stroke) and the nHH", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left")
+    return _close(fig, path)
+
+
+def plot_polar_maps(psi: Any, theta: Any, fields: dict[str, Any], label: str, path: str | Path,
+                    symmetric: bool = False) -> Path:
+    """Side-by-side polar maps over the cone (azimuth ``psi``, radius ``theta`` in deg).
+
+    One panel per array in ``fields`` (title -> values on the (n_theta, n_psi) grid), one colour bar each.
+    """
+    n = len(fields)
+    fig = Figure(figsize=(4.2 * n, 4.2))
+    P = np.concatenate([psi, psi[:, :1] + 2 * math.pi], axis=1)
+    T = np.degrees(np.concatenate([theta, theta[:, :1]], axis=1))
+    for k, (title, val) in enumerate(fields.items()):
+        ax = cast(PolarAxes, fig.add_subplot(1, n, k + 1, projection="polar"))
+        V = np.concatenate([val, val[:, :1]], axis=1)
+        lim = np.abs(V).max() or 1.0
+        mesh = ax.pcolormesh(P, T, V, shading="gouraud", cmap="coolwarm" if symmetric else "viridis",
+                             vmin=-lim if symmetric else None, vmax=lim if symmetric else None)
+        ax.set_title(title, fontsize=9)
+        ax.set_rlabel_position(135)
+        ax.tick_params(labelsize=7)
+        fig.colorbar(mesh, ax=ax, shrink=0.7, label=label)
+    fig.text(0.01, 0.01, "angle: psi, radius: theta [deg]", fontsize=8)
+    return _close(fig, path)
+
+
+def plot_wall_push(res: Any, path: str | Path) -> Path:
+    """Handle position against the wall, wanted and rendered wall force, motor torques and limits."""
+    fig = Figure(figsize=(8, 8.5))
+    axes = fig.subplots(3, 1, sharex=True)
+    n = res.wall.normal
+    surface = float(res.wall.point @ n)
+    ax = axes[0]
+    ax.plot(res.t, (res.position @ n - surface) * 1000, label="handle (outside > 0)")
+    ax.plot(res.t, (res.target @ n - surface) * 1000, "--", label="hand target")
+    ax.axhline(0, color="k", lw=0.8, label="wall surface")
+    ax.set_ylabel("distance to wall [mm]")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    ax.plot(res.t, res.wanted, label="wanted (after safety layer)")
+    ax.plot(res.t, res.rendered, "--", label="rendered by the motors")
+    ax.plot(res.t, res.wall.stiffness * res.penetration, ":", label="stiffness x penetration")
+    ax.set_ylabel("wall force [N]")
+    ax.legend(fontsize=8)
+    ax = axes[2]
+    for k in range(4):
+        ax.plot(res.t, res.motor[:, k], label=f"motor {k + 1}")
+    ax.axhline(res.limits.max(), color="r", lw=0.8, ls="--", label="limit")
+    ax.axhline(-res.limits.max(), color="r", lw=0.8, ls="--")
+    ax.set_ylabel("motor torque [N m]")
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=8, ncol=5)
+    fig.suptitle("Closed-loop haptic simulation: hand pushing into a virtual wall (1 kHz loop)", fontsize=10)
+    return _close(fig, path)
+
+
+def plot_trajectory(traj: Any, path: str | Path) -> Path:
+    """The gesture in the cone (Fig. 19 analogue): polar plot of (psi, theta) with time as colour."""
+    fig = Figure(figsize=(5, 4.6))
+    ax = cast(PolarAxes, fig.add_subplot(projection="polar"))
+    sc = ax.scatter(traj.psi, np.degrees(traj.theta), c=traj.t, s=4, cmap="viridis")
+    ax.set_rmax(26)
+    ax.set_title("Surgical gesture (synthetic), psi and theta [deg]", fontsize=10)
+    fig.colorbar(sc, ax=ax, shrink=0.8, label="t [s]")
+    return _close(fig, path)
+
+
+def plot_comparison(cmp: Any, path: str | Path, paper: dict[str, Any] | None = None) -> Path:
+    """Dexterity of the nHH and the SPM along the gesture at one self-rotation (Figs. 20-22)."""
+    fig = Figure(figsize=(8, 3.6))
+    ax = fig.subplots()
+    for mu, reach, label, color in ((cmp.mu_nhh, cmp.reach_nhh, "nHH (3-RRR, mu_P)", "C0"),
+                                    (cmp.mu_spm, cmp.reach_spm, "SPM", "C3")):
+        ax.plot(cmp.t, np.where(reach, mu, np.nan), color=color, label=label)
+        if (~reach).any():
+            ax.plot(cmp.t[~reach], np.zeros((~reach).sum()), "x", color=color, label=f"{label}: unreachable")
+    if paper:
+        for name, color in (("nHH", "C0"), ("SPM", "C3")):
+            ax.axhline(paper[name][2], color=color, ls=":", lw=1, label=f"paper mean, {name}")
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("dexterity")
+    ax.set_title(f"Dexterity along the gesture, self-rotation {math.degrees(cmp.phi):.0f} deg", fontsize=10)
+    ax.legend(fontsize=7, ncol=2)
+    return _close(fig, path)
+
+
+def plot_convergence(best: Any, mean: Any, path: str | Path) -> Path:
+    """Best and mean objective M of the feasible individuals per generation."""
+    fig = Figure(figsize=(6.5, 3.8))
+    ax = fig.subplots()
+    g = np.arange(1, len(best) + 1)
+    ax.plot(g, best, label="best M")
+    ax.plot(g, mean, label="population mean M")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("M = sigma mu_P + (1 - sigma) mu_S")
+    ax.set_title("GA convergence (feasible individuals)", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _close(fig, path)

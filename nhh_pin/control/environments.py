@@ -1,0 +1,170 @@
+"""Virtual environments for the haptic loop.
+
+Each returns the wrench [N, N m] the device must apply on the hand (``LOCAL_WORLD_ALIGNED`` at
+the handle, as in :mod:`nhh_pin.control.wrench`) for the current :class:`HandleState`.
+Positions in m, velocities in m/s and rad/s, base frame at O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..errors import InputError
+
+__all__ = ["Environment", "HandleState", "Spring", "VirtualTrocar", "VirtualWall", "ViscousField"]
+
+Vector = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class HandleState:
+    """The handle at one cycle of the haptic loop.
+
+    Attributes
+    ----------
+    t : float
+        Time stamp [s].
+    q : numpy.ndarray
+        Tree configuration (14,).
+    qa, qa_dot : numpy.ndarray
+        Actuated values (4,) [rad, rad, rad, m] and their filtered rates [rad/s, m/s].
+    position : numpy.ndarray
+        Handle centre (3,) [m], base frame.
+    rotation : numpy.ndarray
+        Handle frame orientation (3, 3); its ``z`` column is the shaft axis.
+    linear_velocity, angular_velocity : numpy.ndarray
+        Handle twist (3,) [m/s], (3,) [rad/s], base-frame axes.
+    """
+
+    t: float
+    q: Vector
+    qa: Vector
+    qa_dot: Vector
+    position: Vector
+    rotation: Vector
+    linear_velocity: Vector
+    angular_velocity: Vector
+
+    @property
+    def shaft_axis(self) -> Vector:
+        """Unit vector of the shaft, from O towards the handle."""
+        return self.rotation[:, 2]
+
+
+@runtime_checkable
+class Environment(Protocol):
+    """What the haptic loop asks every cycle: ``wrench(state) -> (6,)`` [N, N m] applied on the hand."""
+
+    def wrench(self, state: HandleState) -> Vector:
+        """The wrench ``[f; m]`` [N, N m] on the hand at the handle centre, base-frame axes."""
+        ...
+
+
+def _vec3(x: object, name: str) -> Vector:
+    arr = np.asarray(x, dtype=float)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: expected 3 finite numbers [m], got {x!r}")
+    return arr
+
+
+@dataclass
+class VirtualWall:
+    """A half-space wall.
+
+    ``point`` on its surface, ``normal`` pointing into free space, ``stiffness`` [N/m] and ``damping`` [N
+    s/m] (damping only while penetrating, the wall never pulls).
+    """
+
+    point: Vector
+    normal: Vector
+    stiffness: float = 2000.0
+    damping: float = 5.0
+
+    def __post_init__(self) -> None:
+        self.point = _vec3(self.point, "VirtualWall.point")
+        n = np.asarray(self.normal, dtype=float).reshape(-1)
+        norm = float(np.linalg.norm(n))
+        if n.shape != (3,) or not (np.isfinite(n).all() and norm > 0):
+            raise InputError(f"VirtualWall.normal: expected a finite non-zero vector, got {n.tolist()}")
+        self.normal = n / norm
+
+    def penetration(self, position: Vector) -> float:
+        """Depth [m] of ``position`` inside the wall (0 outside)."""
+        return max(0.0, float(-(np.asarray(position) - self.point) @ self.normal))
+
+    def wrench(self, state: HandleState) -> Vector:
+        """Push along the normal while inside: ``max(k depth - b v_n, 0)`` [N]."""
+        depth = self.penetration(state.position)
+        out = np.zeros(6)
+        if depth > 0.0:
+            push = self.stiffness * depth - self.damping * float(state.linear_velocity @ self.normal)
+            out[:3] = max(push, 0.0) * self.normal
+        return out
+
+
+@dataclass
+class Spring:
+    """A spring-damper to a target handle position [m] and, optionally, orientation."""
+
+    target_position: Vector
+    stiffness: float = 200.0
+    damping: float = 2.0
+    target_rotation: Vector | None = None
+    rotational_stiffness: float = 0.5
+    rotational_damping: float = 0.005
+
+    def __post_init__(self) -> None:
+        self.target_position = _vec3(self.target_position, "Spring.target_position")
+
+    def wrench(self, state: HandleState) -> Vector:
+        """Spring-damper force to the target, and torque to the target orientation if any."""
+        out = np.zeros(6)
+        out[:3] = self.stiffness * (self.target_position - state.position) - self.damping * state.linear_velocity
+        if self.target_rotation is not None:
+            err = pin.log3(np.asarray(self.target_rotation) @ state.rotation.T)  # world-frame rotation error
+            out[3:] = self.rotational_stiffness * err - self.rotational_damping * state.angular_velocity
+        return out
+
+
+@dataclass
+class ViscousField:
+    """Viscous drag ``-b v`` [N s/m] and ``-b_rot w`` [N m s/rad] everywhere."""
+
+    damping: float = 5.0
+    rotational_damping: float = 0.01
+
+    def wrench(self, state: HandleState) -> Vector:
+        """``[-b v; -b_rot w]``."""
+        return np.r_[-self.damping * state.linear_velocity, -self.rotational_damping * state.angular_velocity]
+
+
+@dataclass
+class VirtualTrocar:
+    """A virtual remote centre.
+
+    The shaft line is pulled through ``point`` by a spring-damper acting at the closest point of the shaft
+    (the wrench is transported to the handle).
+    """
+
+    point: Vector
+    stiffness: float = 500.0
+    damping: float = 2.0
+
+    def __post_init__(self) -> None:
+        self.point = _vec3(self.point, "VirtualTrocar.point")
+
+    def wrench(self, state: HandleState) -> Vector:
+        """Spring-damper at the shaft's closest point to the trocar, transported to the handle."""
+        s = state.shaft_axis
+        p = state.position
+        r = p + s * float((self.point - p) @ s)  # closest point of the shaft line
+        err = self.point - r
+        v_r = state.linear_velocity + np.cross(state.angular_velocity, r - p)
+        v_perp = v_r - s * float(v_r @ s)
+        f = self.stiffness * err - self.damping * v_perp
+        return np.r_[f, np.cross(r - p, f)]

@@ -1,0 +1,325 @@
+"""Wrench rendering: the motor torques that make the handle apply a wanted wrench on the hand.
+
+Sign convention: ``F = [fx, fy, fz, mx, my, mz]`` [N, N m] is the wrench the **device applies on
+the surgeon's hand** at the ``handle`` frame origin, in ``LOCAL_WORLD_ALIGNED`` axes (base-frame
+directions). By virtual work the actuated efforts are ``tau = J_h^T F`` with ``J_h`` the 6 x 4
+handle Jacobian; gravity compensation ``tau_g`` is added so the device does not weigh on the hand.
+
+Rendered subspace: the device has 4 DOF about a pivot, so only 4 components of ``F`` are felt:
+the forces along the handle frame's ``x`` and ``y`` (perpendicular to the shaft) and along the
+shaft [N], and the torque about the shaft [N m] (``F_task = Jt^-T J_h^T F``, see
+:mod:`nhh_pin.model.handle`). The other two are taken by the pivot (a lateral force at the
+handle and a moment about O are indistinguishable). Errors are measured there, weighted
+``W = diag(1, 1, 1, 1 / torque_length)`` so 1 N m of torsion error counts as
+``1 / torque_length`` N (default ``torque_length = 0.02 m``: 0.02 N m ~ 1 N).
+
+Saturation: gravity compensation comes first (clipped to the limits if it alone exceeds them:
+status ``"gravity_clipped"``); the wrench uses what remains of each motor's budget. If the
+unsaturated torques fit, they are returned exactly (``"exact"``); otherwise the box-constrained
+least-squares QP ``min |W (F_task(x) - F_task)|^2`` subject to the remaining budget is solved by a
+persistent, warm-started OSQP (:class:`~nhh_pin.control.qp.BoxLeastSquares`; ``"qp"``). If OSQP
+does not report success, the better of uniform scaling and OSQP's last iterate is returned
+(``"fallback"``). At a singular pose nothing is rendered (``"singular"``, zero torques).
+Whatever happens the returned torques are finite and within the limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..closed_chain import ChainState
+from ..errors import InputError, SingularConfigurationError
+from ..model import Device, HandleTerms, handle_terms
+from ..validation import as_vector
+from .qp import BoxLeastSquares
+
+__all__ = [
+    "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "solve_wrench",
+    "torques_for_wrench", "uniform_scaling",
+]
+
+Vector = NDArray[np.float64]
+RenderStatus = Literal["exact", "qp", "fallback", "gravity_clipped", "singular"]
+
+
+class RenderCommand(NamedTuple):
+    """The fast result of one rendering: ``motor_torques`` (4,) [N m] within the limits and ``status``."""
+
+    motor_torques: Vector
+    status: RenderStatus
+
+
+class WrenchBudget(NamedTuple):
+    """What the wrench may use at one pose, after gravity compensation (motor torques [N m]).
+
+    Attributes
+    ----------
+    tau_w : numpy.ndarray
+        Joint efforts ``J_h^T F`` of the wanted wrench (4,) [N m, N].
+    x_u : numpy.ndarray
+        Their unsaturated motor torques (4,).
+    gravity_motor : numpy.ndarray
+        The gravity compensation share (4,), clipped to the limits.
+    lower, upper : numpy.ndarray
+        Bounds left for the wrench (4,).
+    gravity_clipped : bool
+        Gravity alone exceeds a limit.
+    """
+
+    tau_w: Vector
+    x_u: Vector
+    gravity_motor: Vector
+    lower: Vector
+    upper: Vector
+    gravity_clipped: bool
+
+
+@dataclass(frozen=True)
+class WrenchResult:
+    """Outcome of :meth:`WrenchRenderer.solve`.
+
+    Attributes
+    ----------
+    motor_torques : numpy.ndarray
+        (4,) [N m], within the limits.
+    joint_efforts : numpy.ndarray
+        (4,) [N m, N m, N m, N] that the motors apply through the capstans.
+    wanted_task, rendered_task : numpy.ndarray
+        (4,) the wanted and rendered wrench in the rendered subspace [N, N, N, N m].
+    rendered : numpy.ndarray
+        (6,) a wrench [N, N m] (LWA at the handle) equal to the wanted one outside the rendered
+        subspace and producing the applied efforts.
+    gravity_motor : numpy.ndarray
+        (4,) the gravity compensation share [N m].
+    saturated : numpy.ndarray
+        (4,) bool, motors at their limit.
+    residual : float
+        The weighted task error [N] (``inf`` at a singular pose).
+    status : {"exact", "qp", "fallback", "gravity_clipped", "singular"}
+        How the torques were found (module docstring).
+    """
+
+    motor_torques: Vector
+    joint_efforts: Vector
+    wanted_task: Vector
+    rendered_task: Vector
+    rendered: Vector
+    gravity_motor: Vector
+    saturated: NDArray[np.bool_]
+    residual: float
+    status: RenderStatus
+
+    def __repr__(self) -> str:
+        tau = np.array2string(self.motor_torques, precision=4, suppress_small=True)
+        task = np.array2string(self.rendered_task, precision=3, suppress_small=True)
+        return (f"WrenchResult(status={self.status!r}, motor_torques={tau} N m, rendered_task={task} [N, N, N, N m], "
+                f"residual={self.residual:.3g} N, saturated={self.saturated.tolist()})")
+
+
+def uniform_scaling(x: Vector, lb: Vector, ub: Vector) -> Vector:
+    """``s x`` with the largest ``s`` in [0, 1] that keeps ``lb <= s x <= ub`` (needs ``lb <= 0 <= ub``)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s_hi = np.where(x > 0, ub / x, np.inf)
+        s_lo = np.where(x < 0, lb / x, np.inf)
+    s = float(np.clip(min(s_hi.min(), s_lo.min(), 1.0), 0.0, 1.0))
+    return s * x
+
+
+class WrenchRenderer:
+    """Persistent wrench renderer for a :class:`~nhh_pin.Device` (build once, call every cycle).
+
+    Parameters
+    ----------
+    device : Device
+        The device.
+    limit : {"nominal", "peak"} or array_like
+        Motor torque limits: the design's nominal or peak torque, or 4 values [N m].
+    torque_length : float
+        Length [m] of the error weight on the torsion (module docstring).
+    eps, max_iter : float, int
+        OSQP tolerance and iteration limit.
+    qp : BoxLeastSquares, optional
+        The box QP solver (default: a new persistent OSQP one); anything with its ``solve``.
+
+    Attributes
+    ----------
+    limits : numpy.ndarray
+        (4,) motor torque limits [N m].
+    ratios : numpy.ndarray
+        (4,) transmission ratios (joint effort per motor torque).
+    weights : numpy.ndarray
+        (4,) error weights of the rendered subspace.
+    """
+
+    def __init__(self, device: Device, limit: str | ArrayLike = "nominal", torque_length: float = 0.02,
+                 eps: float = 1e-9, max_iter: int = 4000, qp: BoxLeastSquares | None = None) -> None:
+        self.device = device
+        tr = device.transmission
+        if isinstance(limit, str):
+            if limit not in ("nominal", "peak"):
+                raise InputError(f"limit: expected 'nominal', 'peak' or 4 torques [N m], got {limit!r}")
+            self.limits = (tr.nominal if limit == "nominal" else tr.peak).copy()
+        else:
+            self.limits = as_vector(limit, 4, "limit").copy()
+            if np.any(self.limits <= 0):
+                raise InputError(f"limit: expected positive motor torques [N m], got {self.limits.tolist()}")
+        if not (isinstance(torque_length, (int, float)) and np.isfinite(torque_length) and torque_length > 0):
+            raise InputError(f"torque_length: expected a positive length [m], got {torque_length!r}")
+        self.ratios = tr.ratios.copy()
+        self.weights = np.array([1.0, 1.0, 1.0, 1.0 / torque_length])
+        self.qp = qp if qp is not None else BoxLeastSquares(4, eps=eps, max_iter=max_iter)
+        self._state = ChainState(device.chain)
+
+    # ------------------------------------------------------------------ terms
+    def terms(self, q: ArrayLike, gravity: bool = True, check_closure: bool = False) -> HandleTerms | None:
+        """The handle's terms at ``q`` (one kinematics pass), or ``None`` at a singular pose."""
+        q = self.device.check_q(q, check_closure)
+        try:
+            terms = handle_terms(self._state.update(q), self.device.handle_frame, gravity)
+        except SingularConfigurationError:
+            return None
+        if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
+            return None
+        return terms
+
+    def budget(self, terms: HandleTerms, F: Vector) -> WrenchBudget:
+        """The motor budget left for the wrench ``F`` (6,) [N, N m] after gravity compensation."""
+        lim = self.limits
+        g_raw = terms.tau_g / self.ratios
+        g_m = np.minimum(np.maximum(g_raw, -lim), lim)
+        tau_w = terms.J_h.T @ F
+        return WrenchBudget(tau_w, tau_w / self.ratios, g_m, -lim - g_m, lim - g_m, bool(np.any(g_m != g_raw)))
+
+    # ------------------------------------------------------------------ rendering
+    def command(self, terms: HandleTerms | None, F: ArrayLike) -> RenderCommand:
+        """Motor torques and status for the wanted wrench ``F`` (6,) [N, N m] given the pose's terms.
+
+        Raises
+        ------
+        InputError
+            ``F`` of the wrong shape, type, or not finite (checked first).
+        """
+        F = as_vector(F, 6, "F")
+        if terms is None:
+            return RenderCommand(np.zeros(4), "singular")
+        lim = self.limits
+        b = self.budget(terms, F)
+        if b.gravity_clipped:  # gravity alone exceeds a limit: nothing else can be rendered right
+            return RenderCommand(b.gravity_motor, "gravity_clipped")
+        if (b.x_u >= b.lower).all() and (b.x_u <= b.upper).all():
+            return RenderCommand(b.gravity_motor + b.x_u, "exact")
+        status: RenderStatus
+        try:
+            Jt_inv = np.linalg.inv(terms.Jt)
+        except np.linalg.LinAlgError:
+            x, status = (uniform_scaling(b.x_u, b.lower, b.upper) if np.isfinite(b.x_u).all() else np.zeros(4)), "fallback"
+        else:
+            x, status = self._box_qp(Jt_inv, b)
+        return RenderCommand(np.minimum(np.maximum(b.gravity_motor + x, -lim), lim), status)
+
+    def _box_qp(self, Jt_inv: NDArray[Any], b: WrenchBudget) -> tuple[Vector, RenderStatus]:
+        """``min |W Jt^-T R x - W wanted|^2`` s.t. ``lower <= x <= upper`` (OSQP), else the better fallback."""
+        A = (self.weights[:, None] * Jt_inv.T) * self.ratios
+        target = self.weights * (Jt_inv.T @ b.tau_w)
+        scale = max(1.0, float(np.abs(target).max()))  # keep OSQP's numbers O(1) for huge requests
+        res = self.qp.solve(A, target / scale, b.lower / scale, b.upper / scale)
+        x = res.x * scale
+        if res.solved and np.isfinite(x).all():
+            return np.minimum(np.maximum(x, b.lower), b.upper), "qp"
+        if not np.isfinite(b.x_u).all():
+            return np.zeros(4), "fallback"
+        fallback = uniform_scaling(b.x_u, b.lower, b.upper)
+        if np.isfinite(x).all():  # OSQP stopped early: keep its iterate if it does better
+            x = np.minimum(np.maximum(x, b.lower), b.upper)
+            if np.linalg.norm(A @ x - target) < np.linalg.norm(A @ fallback - target):
+                return x, "fallback"
+        return fallback, "fallback"
+
+    def result(self, terms: HandleTerms | None, F: ArrayLike) -> WrenchResult:
+        """The full :class:`WrenchResult` for ``F`` (6,) [N, N m] given the pose's terms."""
+        cmd = self.command(terms, F)
+        F = as_vector(F, 6, "F")
+        if terms is None:
+            return self._singular_result()
+        try:
+            Jt_inv = np.linalg.inv(terms.Jt)
+        except np.linalg.LinAlgError:
+            return self._singular_result()
+        b = self.budget(terms, F)
+        tau_m = cmd.motor_torques
+        efforts = tau_m * self.ratios
+        wanted_task = Jt_inv.T @ b.tau_w
+        applied = efforts - terms.tau_g  # what reaches the hand
+        rendered_task = Jt_inv.T @ applied
+        err = self.weights * (rendered_task - wanted_task)
+        J_h = terms.J_h
+        rendered = F + J_h @ np.linalg.solve(J_h.T @ J_h, applied - b.tau_w)
+        return WrenchResult(motor_torques=tau_m, joint_efforts=efforts, wanted_task=wanted_task,
+                            rendered_task=rendered_task, rendered=rendered, gravity_motor=b.gravity_motor,
+                            saturated=np.abs(tau_m) >= self.limits * (1 - 1e-9), residual=float(np.linalg.norm(err)),
+                            status=cmd.status)
+
+    @staticmethod
+    def _singular_result() -> WrenchResult:
+        z = np.zeros(4)
+        return WrenchResult(motor_torques=z, joint_efforts=z.copy(), wanted_task=z.copy(), rendered_task=z.copy(),
+                            rendered=np.zeros(6), gravity_motor=z.copy(), saturated=np.zeros(4, bool),
+                            residual=float("inf"), status="singular")
+
+    def torques(self, q: ArrayLike, F: ArrayLike, gravity: bool = True, check_closure: bool = False) -> Vector:
+        """Motor torques (4,) [N m] applying ``F`` (6,) [N, N m] at the assembled ``q`` (fast path).
+
+        Raises
+        ------
+        InputError
+            Bad ``q`` or ``F``.
+        ClosureViolation
+            ``check_closure`` and ``q`` does not close the loops.
+        """
+        F = as_vector(F, 6, "F")
+        return self.command(self.terms(q, gravity, check_closure), F).motor_torques
+
+    def solve(self, q: ArrayLike, F: ArrayLike, gravity: bool = True, check_closure: bool = False) -> WrenchResult:
+        """Motor torques and the rendering report (:class:`WrenchResult`) for ``F`` at ``q``."""
+        F = as_vector(F, 6, "F")
+        return self.result(self.terms(q, gravity, check_closure), F)
+
+
+def _renderer(device: Device | None) -> WrenchRenderer:
+    return WrenchRenderer(device if device is not None else Device())
+
+
+def torques_for_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None, gravity: bool = True,
+                       check_closure: bool = True) -> Vector:
+    """Motor torques (4,) [N m] that apply the wrench ``F`` on the hand at the assembled ``q``.
+
+    Parameters
+    ----------
+    q : numpy.ndarray
+        Assembled configuration (14,) of ``device`` (checked against its closures by default).
+    F : array_like
+        Wrench (6,) ``[fx, fy, fz, mx, my, mz]`` [N, N m] on the hand, at the handle centre in
+        base-frame axes (``LOCAL_WORLD_ALIGNED``).
+    device : Device, optional
+        The device; default a new paper-design :class:`~nhh_pin.Device`.
+    gravity : bool
+        Add the gravity compensation.
+    check_closure : bool
+        Check that ``q`` closes the loops of ``device`` (a ``q`` of another design fails).
+
+    Notes
+    -----
+    A convenience for one-off calls: it builds a renderer each time. In a loop keep a
+    :class:`WrenchRenderer`, which holds the persistent solver.
+    """
+    return _renderer(device).torques(q, F, gravity, check_closure)
+
+
+def solve_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None, gravity: bool = True,
+                 check_closure: bool = True) -> WrenchResult:
+    """Like :func:`torques_for_wrench`, returning the full :class:`WrenchResult`."""
+    return _renderer(device).solve(q, F, gravity, check_closure)

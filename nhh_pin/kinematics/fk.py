@@ -1,0 +1,215 @@
+"""Forward kinematics of the nHH closed chain: the tree configuration for given actuated values.
+
+Three paths, one closure kernel (:func:`~nhh_pin.kinematics.rrr.legs23_closure`):
+
+* **warm** (the haptic loop's, plain ``math`` on floats): Newton on the two independent closure
+  equations in the reduced coordinates ``(beta1, phi_p)`` from the guess's values; every other
+  joint follows analytically (:meth:`ForwardKinematics.tree`), closing the Pinocchio loops to
+  round-off;
+* **generic**: Newton on the passive joints of the Pinocchio closure residual
+  (:class:`~nhh_pin.closed_chain.Assembler`), with continuation, when the warm step is refused
+  (no convergence, or a step above 0.3 rad that would leave the guess's assembly mode);
+* **cold**: every assembly mode of the 3-RRR (:func:`~nhh_pin.kinematics.rrr.rrr_assembly_modes`)
+  in the design's working mode and within the joint limits, each polished by the generic path.
+
+Configurations are Pinocchio ``q`` vectors of the nHH tree; ``qa = (theta1, theta2, theta3, T)``
+[rad, rad, rad, m].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..closed_chain import Assembler, ClosedChain
+from ..errors import AssemblyError
+from .conventions import ACTUATED_JOINTS, TREE_JOINTS, tilt_torsion_from_rotation, wrap_angle, wrap_scalar
+from .geometry import Geometry
+from .ik import TreeSolution, home_wrap_centers, tree_solution
+from .rrr import rrr_assembly_modes, rrr_constants, solve_reduced
+from .serial import rotation_from_platform
+
+__all__ = ["ForwardKinematics"]
+
+Vector = NDArray[np.float64]
+
+
+class ForwardKinematics:
+    """Forward kinematics of one nHH geometry on its Pinocchio tree.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The kinematic geometry.
+    chain : ClosedChain
+        The tree model with the nHH closures; actuated joints in the order of
+        :data:`~nhh_pin.kinematics.conventions.ACTUATED_JOINTS`.
+
+    Attributes
+    ----------
+    q_index : dict of str to int
+        Configuration index of every tree joint.
+    """
+
+    def __init__(self, geometry: Geometry, chain: ClosedChain) -> None:
+        if tuple(chain.actuated_names) != ACTUATED_JOINTS:
+            raise AssemblyError(f"the chain's actuated joints must be {ACTUATED_JOINTS}, got {chain.actuated_names}")
+        self.geometry = geometry
+        self.chain = chain
+        model = chain.model
+        self.q_index = {n: int(model.joints[model.getJointId(n)].idx_q) for n in TREE_JOINTS}
+        self._tree_order = np.array([self.q_index[n] for n in TREE_JOINTS])
+        self._home = home_wrap_centers(geometry)
+        self._k = rrr_constants(geometry)
+        self._assembler = Assembler(chain)
+        self._lower_tol = chain.lower - 1e-9
+        self._upper_tol = chain.upper + 1e-9
+
+    # ------------------------------------------------------------------ layout
+    def q_from_joints(self, joints: Mapping[str, float]) -> Vector:
+        """The configuration vector (nq,) of a mapping joint name -> value (every tree joint)."""
+        q = np.empty(len(TREE_JOINTS))
+        q[self._tree_order] = [float(joints[n]) for n in TREE_JOINTS]
+        return q
+
+    def q_from_solution(self, sol: TreeSolution, T: float) -> Vector:
+        """The configuration of a scalar :class:`TreeSolution` with translation ``T`` [m]."""
+        q = np.empty(len(TREE_JOINTS))
+        q[self._tree_order] = [float(sol.joints[n]) if n != "translation" else T for n in TREE_JOINTS]
+        return q
+
+    # ------------------------------------------------------------------ reduced coordinates
+    def reduced(self, q: Vector) -> tuple[float, float]:
+        """``(beta1, phi_p)`` [rad] of a tree configuration: the leg-1 distal and the platform angle."""
+        i = self.q_index
+        beta1 = q[i["leg1_theta"]] + q[i["leg1_elbow"]]
+        phi_p = q[i["leg1_platform"]] + beta1 - self.geometry.platform_angles[0] - math.pi
+        return float(beta1), float(phi_p)
+
+    def tree(self, qa: Vector, beta1: float, phi: float) -> Vector:
+        """The tree configuration (nq,) for actuated ``qa`` and reduced coordinates ``(beta1, phi_p)``.
+
+        The platform centre follows from leg 1, the shaft from O through it, then the
+        universal joints, the self-rotation and the slide; revolute angles are wrapped around
+        the home configuration's.
+        """
+        g, k = self.geometry, self._k
+        L1, L2, L3, H = k.L1, k.L2, k.L3, g.H
+        a1 = k.alpha[0]
+        c1x = k.A[0][0] + L1 * math.cos(qa[0]) + L2 * math.cos(beta1)
+        c1y = k.A[0][1] + L1 * math.sin(qa[0]) + L2 * math.sin(beta1)
+        px, py = c1x - L3 * math.cos(phi + a1), c1y - L3 * math.sin(phi + a1)
+        n = math.sqrt(px * px + py * py + H * H)
+        sx, sy, sz = px / n, py / n, H / n
+        cp, sp = math.cos(phi), math.sin(phi)
+        mx, my = cp * sx + sp * sy, -sp * sx + cp * sy  # Rz(-phi) s
+        u2 = math.asin(max(-1.0, min(1.0, mx)))
+        u1 = math.atan2(-my, sz)
+        c1, s1, c2, s2 = math.cos(u1), math.sin(u1), math.cos(u2), math.sin(u2)
+        r00, r01 = cp * c2 - sp * s1 * s2, -sp * c1  # first row of Rz(phi) Rx(u1) Ry(u2)
+        q = np.empty(len(TREE_JOINTS))
+        i, home = self.q_index, self._home
+        for leg in range(3):
+            ax, ay = k.A[leg]
+            bx, by = ax + L1 * math.cos(qa[leg]), ay + L1 * math.sin(qa[leg])
+            ang = phi + k.alpha[leg]
+            cx, cy = px + L3 * math.cos(ang), py + L3 * math.sin(ang)
+            beta = math.atan2(cy - by, cx - bx)
+            name = f"leg{leg + 1}"
+            q[i[f"{name}_theta"]] = qa[leg]
+            q[i[f"{name}_elbow"]] = wrap_scalar(beta - qa[leg], home[f"{name}_elbow"])
+            if leg == 0:
+                q[i["leg1_platform"]] = wrap_scalar(phi + a1 + math.pi - beta, home["leg1_platform"])
+        q[i["platform_ux"]], q[i["platform_uy"]] = u1, u2
+        q[i["cor_x"]] = math.atan2(-sy, sz)
+        q[i["cor_y"]] = math.asin(max(-1.0, min(1.0, sx)))
+        q[i["self_rotation"]] = math.atan2(-r01, r00)
+        q[i["slide"]] = H / sz
+        q[i["translation"]] = qa[3]
+        return q
+
+    def within_limits(self, q: Vector) -> bool:
+        """Whether ``q`` lies within the joint limits (1e-9 tolerance)."""
+        return bool((q >= self._lower_tol).all() and (q <= self._upper_tol).all())
+
+    # ------------------------------------------------------------------ paths
+    def warm(self, qa: Vector, q_guess: Vector) -> Vector | None:
+        """The warm path: Newton on the reduced closures from ``q_guess``, or ``None`` if refused.
+
+        Refused when Newton does not converge to 1e-14 rad, would step more than 0.3 rad (leaving
+        the guess's assembly mode), or the result leaves the joint limits.
+        """
+        beta1, phi = self.reduced(q_guess)
+        sol = solve_reduced(self._k, qa, beta1, phi)
+        if sol is None:
+            return None
+        q = self.tree(qa, *sol)
+        return q if self.within_limits(q) else None
+
+    def generic(self, qa: Vector, q_guess: Vector, max_depth: int = 3) -> Vector:
+        """The generic path: Newton with continuation on the Pinocchio closures from ``q_guess``.
+
+        Raises
+        ------
+        AssemblyError
+            No assembly within the joint limits.
+        """
+        return self._assembler.assemble(qa, q_guess, max_depth=max_depth)
+
+    def assembly_modes(self, qa: Vector) -> list[Vector]:
+        """Every assembled configuration for ``qa`` in the working mode and the joint limits.
+
+        The 3-RRR modes (:func:`~nhh_pin.kinematics.rrr.rrr_assembly_modes`), each completed by
+        the analytic ik and polished by Newton on the Pinocchio closures.
+        """
+        g = self.geometry
+        out: list[Vector] = []
+        for P, phi_p in rrr_assembly_modes(g, qa[:3]):
+            psi, theta, phi = tilt_torsion_from_rotation(rotation_from_platform(g.H, P, phi_p))
+            sol = tree_solution(g, psi, theta, phi)
+            if not bool(sol.valid):
+                continue
+            q = self.q_from_solution(sol, float(qa[3]))
+            if np.max(np.abs(wrap_angle(q[self.chain.actuated_q[:3]] - qa[:3]))) > 1e-6:
+                continue  # another working mode of the legs
+            try:
+                q = self._assembler.assemble(qa, q, max_depth=2)
+            except AssemblyError:
+                continue
+            if not any(np.max(np.abs(q - o)) < 1e-8 for o in out):
+                out.append(q)
+        return out
+
+    def solve(self, qa: Vector, q_guess: Vector | None = None, reference: Vector | None = None) -> Vector:
+        """The tree configuration for ``qa``: warm, then generic from ``q_guess``, then cold.
+
+        Without a guess, or if both warm paths fail, the assembly mode nearest the guess (else
+        ``reference``, a configuration such as the home one) in the passive joints is returned.
+
+        Raises
+        ------
+        AssemblyError
+            No assembly in the working mode within the joint limits.
+        """
+        if q_guess is not None:
+            q = self.warm(qa, q_guess)
+            if q is not None:
+                return q
+            try:
+                return self.generic(qa, q_guess)
+            except AssemblyError:
+                pass
+            guess: Vector | None = q_guess
+        else:
+            guess = reference
+        modes = self.assembly_modes(qa)
+        if not modes:
+            raise AssemblyError(f"no assembly of the closed chain at qa = {np.round(qa, 6).tolist()} in the working "
+                                f"mode {self.geometry.elbow_signs} within the joint limits")
+        if guess is None:
+            return modes[0]
+        pas = self.chain.passive_q
+        return min(modes, key=lambda m: float(np.linalg.norm(m[pas] - guess[pas])))

@@ -1,0 +1,13 @@
+"""The nHH device model: design parameters, mass model, transmission, URDF, and the Device facade."""
+
+from .design import Design
+from .device import CLOSURE_TOL, Device, Pose, load
+from .handle import HandleTerms, handle_terms
+from .inertia import Solid, combine, volume
+from .transmission import Transmission
+from .urdf import NAMED_FRAMES, NHH_CLOSURES, generate_urdf, joint_limits, write_urdf
+
+__all__ = [
+    "CLOSURE_TOL", "Design", "Device", "HandleTerms", "NAMED_FRAMES", "NHH_CLOSURES", "Pose", "Solid", "Transmission",
+    "combine", "generate_urdf", "handle_terms", "joint_limits", "load", "volume", "write_urdf",
+]

@@ -1,0 +1,381 @@
+"""The nHH device: Pinocchio tree model + loop closures + actuation, with ik / fk / Jacobians / dynamics.
+
+Configuration vectors: ``q`` is the Pinocchio configuration of the tree (14 joints, in the
+order of :attr:`Device.joint_names`; build one by name with :meth:`Device.q_from`),
+``qa = (theta1, theta2, theta3, T)`` the actuated coordinates [rad, rad, rad, m]. Task poses are
+``(psi, theta, phi, T)``: tilt-and-torsion angles [rad] of the shaft and handle
+(:mod:`nhh_pin.kinematics.conventions`) and the distance ``T`` [m] from the pivot O to the
+handle centre. All placements are in the base frame (origin at O, ``z`` along the cone axis).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from ..closed_chain import ChainState, ClosedChain, ClosedChainDynamics, SimulationResult, TorqueFunction, frame_id
+from ..closed_chain import simulate as simulate_chain
+from ..errors import ClosureViolation, InputError, JointLimitError, SingularConfigurationError, UnreachablePose
+from ..kinematics import ACTUATED_JOINTS, ForwardKinematics, tilt_torsion_from_rotation, tree_solution
+from ..validation import as_scalar, as_vector
+from .design import Design
+from .handle import HandleTerms, handle_terms
+from .transmission import Transmission
+from .urdf import NHH_CLOSURES, generate_urdf
+
+__all__ = ["CLOSURE_TOL", "Device", "Pose", "load"]
+
+Vector = NDArray[np.float64]
+
+#: Largest closure residual [m, rad] accepted for a user-supplied ``q``.
+CLOSURE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Task pose of the handle.
+
+    Attributes
+    ----------
+    psi, theta, phi : float
+        Tilt azimuth, tilt and torsion [rad].
+    T : float
+        Distance from O to the handle centre along the shaft [m].
+    placement : pinocchio.SE3
+        Placement of the ``handle`` frame in the base frame [m].
+    """
+
+    psi: float
+    theta: float
+    phi: float
+    T: float
+    placement: pin.SE3
+
+
+class Device:
+    """The nHH device model. Build it with :func:`load`.
+
+    Parameters
+    ----------
+    design : Design, optional
+        The design (default: the paper's optimum, :meth:`Design.paper`).
+
+    Attributes
+    ----------
+    design : Design
+        The design it was generated from.
+    urdf : str
+        The URDF text of the tree.
+    model : pinocchio.Model
+        The tree model, with the design's gravity and the motors' reflected rotor inertia as
+        ``armature``.
+    chain : ClosedChain
+        The loop closures on the model.
+    kinematics : ForwardKinematics
+        The forward-kinematics engine.
+    dynamics : ClosedChainDynamics
+        The constrained dynamics.
+    transmission : Transmission
+        Capstans and motors.
+    q_home : numpy.ndarray
+        The assembled configuration at ``psi = theta = phi = 0``, mid-stroke.
+    joint_names : tuple of str
+        The joint of each entry of ``q``.
+    handle_frame : int
+        Id of the ``handle`` frame.
+    """
+
+    def __init__(self, design: Design | None = None) -> None:
+        self.design = design or Design.paper()
+        self.urdf = generate_urdf(self.design)
+        self.model = pin.buildModelFromXML(self.urdf)
+        self.model.gravity = pin.Motion(np.array(self.design.gravity), np.zeros(3))
+        self.transmission = Transmission.from_design(self.design)
+        self.chain = ClosedChain(self.model, NHH_CLOSURES, ACTUATED_JOINTS)
+        for name, inertia in zip(ACTUATED_JOINTS, self.transmission.reflected_inertia, strict=True):
+            self.model.armature[self.model.joints[self.model.getJointId(name)].idx_v] = inertia
+        self.kinematics = ForwardKinematics(self.design.geometry, self.chain)
+        self.joint_names = tuple(self.chain.joint_name_of_q(i) for i in range(self.model.nq))
+        self.actuated_idx = self.chain.actuated_q
+        self.handle_frame = frame_id(self.model, "handle")
+        self.lower = self.model.lowerPositionLimit.copy()
+        self.upper = self.model.upperPositionLimit.copy()
+        self._lower_a = self.lower[self.actuated_idx] - 1e-9
+        self._upper_a = self.upper[self.actuated_idx] + 1e-9
+        self._state = ChainState(self.chain)  # private work space of the convenience methods
+        self.q_home = self.ik(0.0, 0.0, 0.0, self.design.workspace.mid_stroke)
+        self.dynamics = ClosedChainDynamics(self.chain)
+
+    def __repr__(self) -> str:
+        L = np.round(self.design.design_vector * 1000, 1).tolist()
+        return (f"Device(L = [L1, L2, L3, a, H] = {L} mm, {self.model.nq} joints, {len(self.chain.closures)} "
+                f"closures, motors {self.design.motor_nominal_torque} N m)")
+
+    # ------------------------------------------------------------------ configurations
+    def q_from(self, joints: Mapping[str, float]) -> Vector:
+        """A configuration ``q`` (nq,) from a mapping of every joint name to its value [rad or m].
+
+        Raises
+        ------
+        InputError
+            A missing, unknown or non-finite entry.
+        """
+        missing = sorted(set(self.joint_names) - set(joints))
+        unknown = sorted(set(joints) - set(self.joint_names))
+        if missing or unknown:
+            raise InputError(f"q_from: expected exactly the joints {list(self.joint_names)}; missing {missing}, "
+                             f"unknown {unknown}")
+        return as_vector([joints[n] for n in self.joint_names], self.model.nq, "q")
+
+    def q_as_dict(self, q: ArrayLike) -> dict[str, float]:
+        """``q`` as a mapping joint name -> value [rad or m]."""
+        q = as_vector(q, self.model.nq, "q")
+        return {n: float(x) for n, x in zip(self.joint_names, q, strict=True)}
+
+    def check_q(self, q: ArrayLike, check_closure: bool = True) -> Vector:
+        """``q`` as a float vector after checking shape, finiteness and (optionally) the closures.
+
+        Raises
+        ------
+        InputError
+            Wrong shape or non-finite values.
+        ClosureViolation
+            ``check_closure`` and ``q`` does not close the loops (residual above :data:`CLOSURE_TOL`).
+        """
+        q = as_vector(q, self.model.nq, "q")
+        if check_closure:
+            err = self._state.update(q).residual_norm
+            if err > CLOSURE_TOL:
+                raise ClosureViolation(f"q does not satisfy the loop closures of this design: residual {err:.3e} > "
+                                       f"{CLOSURE_TOL:.0e} (assemble it with fk or ik of this device)", residual=err)
+        return q
+
+    def _check_limits(self, values: Vector, idx: NDArray[np.int_], what: str, exc: type[Exception],
+                      tol: float = 1e-9) -> None:
+        lo, hi = self.lower[idx], self.upper[idx]
+        bad = np.flatnonzero(~((values >= lo - tol) & (values <= hi + tol)))
+        if bad.size:
+            detail = ", ".join(f"{self.joint_names[int(idx[k])]} = {values[k]:.6g} not in [{lo[k]:.6g}, {hi[k]:.6g}]"
+                               for k in bad)
+            raise exc(f"{what}: {detail}")
+
+    def state(self, q: ArrayLike, check_closure: bool = True) -> ChainState:
+        """A new :class:`~nhh_pin.closed_chain.ChainState` of the closed chain at ``q`` (nq,)."""
+        q = self.check_q(q, check_closure)
+        return ChainState(self.chain, q)
+
+    def terms(self, q: ArrayLike, check_closure: bool = True, gravity: bool = True) -> HandleTerms:
+        """The handle's :class:`~nhh_pin.model.handle.HandleTerms` at ``q`` (one kinematics pass).
+
+        Raises
+        ------
+        SingularConfigurationError
+            At a parallel singularity.
+        """
+        q = self.check_q(q, check_closure)
+        return handle_terms(self._state.update(q), self.handle_frame, gravity)
+
+    # ------------------------------------------------------------------ kinematics
+    def ik(self, psi: float, theta: float, phi: float, T: float) -> Vector:
+        """Tree configuration ``q`` (nq,) for the task pose (analytic inverse kinematics).
+
+        Parameters
+        ----------
+        psi, theta, phi : float
+            Tilt azimuth, tilt and torsion [rad].
+        T : float
+            Translation [m], within the stroke.
+
+        Returns
+        -------
+        numpy.ndarray
+            A configuration that satisfies the closures to round-off.
+
+        Raises
+        ------
+        UnreachablePose
+            Outside the reachable set (the message says which leg or joint fails).
+        InputError
+            Non-finite or non-numeric input.
+        """
+        psi, theta, phi, T = (as_scalar(v, n) for v, n in ((psi, "psi"), (theta, "theta"), (phi, "phi"), (T, "T")))
+        lo, hi = self.design.stroke_range
+        if not lo - 1e-12 <= T <= hi + 1e-12:
+            raise UnreachablePose(f"T = {T:.6g} m is outside the stroke [{lo:.6g}, {hi:.6g}] m")
+        if not 0.0 <= theta < math.pi / 2:
+            raise UnreachablePose(f"tilt theta = {math.degrees(theta):.3f} deg: the shaft must point to the 3-RRR "
+                                  "plane (0 <= theta < 90 deg)")
+        g = self.design.geometry
+        sol = tree_solution(g, psi, theta, phi)
+        if not sol.legs.reachable.all():
+            legs = (np.flatnonzero(~sol.legs.reachable) + 1).tolist()
+            raise UnreachablePose(
+                f"leg(s) {legs} cannot close at psi={math.degrees(psi):.3f}, theta={math.degrees(theta):.3f}, "
+                f"phi={math.degrees(phi):.3f} deg: |C-A| = {np.round(sol.legs.distance * 1000, 3).tolist()} mm, "
+                f"reach [{abs(g.L1 - g.L2) * 1000:.1f}, {(g.L1 + g.L2) * 1000:.1f}] mm")
+        q = self.kinematics.q_from_solution(sol, T)
+        self._check_limits(q, np.arange(self.model.nq), "pose outside the joint limits", UnreachablePose)
+        return q
+
+    def fk(self, qa: ArrayLike, q_guess: ArrayLike | None = None) -> Vector:
+        """Tree configuration ``q`` (nq,) for the actuated values ``qa = (theta1, theta2, theta3, T)``.
+
+        With ``q_guess`` (any nearby tree configuration, e.g. the previous cycle's ``q``): Newton
+        on the two independent closure equations from the guess (the other joints follow
+        analytically); if that is refused (a step of more than 0.3 rad, no convergence), Newton
+        on the Pinocchio closure residual with continuation. Both stay on the guess's assembly
+        mode. Near a parallel singularity (:meth:`parallel_singularity_index` below ~1e-3) two
+        modes are closer than the motion and either may be followed. Without a guess, or if
+        both fail, every assembly mode in the working mode is computed
+        (:meth:`assembly_modes`) and the one nearest the guess (default :attr:`q_home`) is
+        returned.
+
+        Raises
+        ------
+        JointLimitError
+            ``qa`` outside the actuated joint limits.
+        AssemblyError
+            The chain does not close within the joint limits (carries the residual).
+        """
+        qa = as_vector(qa, 4, "qa")
+        if not ((qa >= self._lower_a).all() and (qa <= self._upper_a).all()):
+            self._check_limits(qa, self.actuated_idx, "actuated values outside the joint limits", JointLimitError)
+        guess = None if q_guess is None else as_vector(q_guess, self.model.nq, "q_guess")
+        return self.kinematics.solve(qa, guess, self.q_home)
+
+    def assembly_modes(self, qa: ArrayLike) -> list[Vector]:
+        """Every assembled configuration for ``qa`` in the design's working mode and the joint limits."""
+        return self.kinematics.assembly_modes(as_vector(qa, 4, "qa"))
+
+    def actuated(self, q: ArrayLike) -> Vector:
+        """Actuated coordinates ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m] of ``q``."""
+        return as_vector(q, self.model.nq, "q")[self.actuated_idx].copy()
+
+    def pose(self, q: ArrayLike, check_closure: bool = True) -> Pose:
+        """Task pose of the handle at the assembled configuration ``q``."""
+        q = self.check_q(q, check_closure)
+        M = self._state.update(q).frame_placement(self.handle_frame)
+        psi, theta, phi = tilt_torsion_from_rotation(M.rotation)
+        T = float(M.translation @ M.rotation[:, 2])
+        return Pose(float(psi), float(theta), float(phi), T, M)
+
+    def frame_placement(self, q: ArrayLike, frame: str, check_closure: bool = True) -> pin.SE3:
+        """Placement of frame ``frame`` in the base frame at ``q`` [m].
+
+        Raises
+        ------
+        UnknownFrameError
+            No frame of that name.
+        """
+        fid = frame_id(self.model, frame)
+        q = self.check_q(q, check_closure)
+        return self._state.update(q).frame_placement(fid)
+
+    def velocity_map(self, q: ArrayLike, check_closure: bool = True) -> Vector:
+        """``S`` (14, 4): tree velocity ``v = S qa_dot`` of the closed chain at ``q``.
+
+        Raises
+        ------
+        SingularConfigurationError
+            At a parallel singularity.
+        """
+        q = self.check_q(q, check_closure)
+        return self._state.update(q).velocity_map.copy()
+
+    def handle_jacobian(self, q: ArrayLike, check_closure: bool = True) -> Vector:
+        """Jacobian (6, 4) of the handle twist ``[v; w]`` [m/s, rad/s] with respect to ``qa_dot``.
+
+        In ``LOCAL_WORLD_ALIGNED``: origin at the handle centre, base-frame axes.
+
+        Raises
+        ------
+        SingularConfigurationError
+            At a parallel singularity.
+        """
+        return self.terms(q, check_closure, gravity=False).J_h
+
+    def closure_residual(self, q: ArrayLike) -> float:
+        """Largest loop-closure residual at ``q`` [m or rad]."""
+        return self._state.update(as_vector(q, self.model.nq, "q")).residual_norm
+
+    def parallel_singularity_index(self, q: ArrayLike, check_closure: bool = True) -> float:
+        """Inverse condition number (0..1) of the passive block of the closure Jacobian at ``q``.
+
+        0 at a parallel (Type II) singularity, where two assembly modes meet and the actuated
+        values no longer determine the passive joints. Below about 1e-3 the modes are so close
+        that :meth:`fk` may follow either of them.
+        """
+        q = self.check_q(q, check_closure)
+        return self._state.update(q).singularity_index
+
+    def mobility(self, q: ArrayLike) -> int:
+        """Degrees of freedom of the closed chain at ``q``: nv - rank(closure Jacobian)."""
+        J = self._state.update(as_vector(q, self.model.nq, "q")).full_closure_jacobian()
+        return int(self.model.nv - np.linalg.matrix_rank(J, tol=1e-9))
+
+    # ------------------------------------------------------------------ dynamics
+    def gravity_torques(self, q: ArrayLike, check_closure: bool = True) -> Vector:
+        """Actuated efforts ``(theta1, theta2, theta3 [N m], T [N])`` that hold the device static at ``q``.
+
+        By virtual work, ``S^T g(q)`` against ``design.gravity``.
+        """
+        q = self.check_q(q, check_closure)
+        return self._state.update(q).actuated_gravity
+
+    def gravity_motor_torques(self, q: ArrayLike, check_closure: bool = True) -> Vector:
+        """Motor torques (4,) [N m] of the gravity compensation at ``q``, through the capstans."""
+        return self.gravity_torques(q, check_closure) / self.transmission.ratios
+
+    def apparent_inertia(self, q: ArrayLike, check_closure: bool = True) -> Vector:
+        """Inertia (4, 4) felt at the handle in its rendered directions at ``q``.
+
+        Coordinates: handle displacements along the handle frame's ``x`` and ``y`` axes
+        (perpendicular to the shaft) and along the shaft [m], and the rotation about the shaft
+        [rad]: ``Lambda = Jt^-T (S^T M S) Jt^-1`` in kg (3 x 3 block) and kg m^2 (torsion),
+        rotor inertia included. One kinematics pass.
+
+        Raises
+        ------
+        SingularConfigurationError
+            At a parallel or serial singularity.
+        """
+        q = self.check_q(q, check_closure)
+        state = self._state.update(q)
+        terms = handle_terms(state, self.handle_frame, gravity=False)
+        S = state.velocity_map
+        Ma = S.T @ self.dynamics.mass_matrix(q) @ S
+        try:
+            Jinv = np.linalg.inv(terms.Jt)
+        except np.linalg.LinAlgError as exc:
+            raise SingularConfigurationError("the handle Jacobian is singular here: no apparent inertia") from exc
+        return Jinv.T @ Ma @ Jinv
+
+    def simulate(self, q0: Vector, v0: Vector, torque_fn: TorqueFunction, dt: float = 1e-3, duration: float = 1.0,
+                 progress: bool = False) -> SimulationResult:
+        """Simulate the closed chain (:func:`nhh_pin.closed_chain.simulate`).
+
+        ``torque_fn(t, q, v)`` returns the actuated efforts [N m, N m, N m, N].
+        """
+        return simulate_chain(self.dynamics, q0, v0, torque_fn, dt, duration, progress=progress)
+
+    def random_pose(self, rng: np.random.Generator) -> tuple[float, float, float, float]:
+        """A task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] drawn uniformly.
+
+        Uniform over the cone's solid angle, the self-rotation range and the stroke.
+        """
+        w = self.design.workspace
+        cos_t = rng.uniform(math.cos(w.cone_half_angle), 1.0)
+        psi = rng.uniform(-math.pi, math.pi)
+        phi = rng.uniform(-w.self_rotation_max, w.self_rotation_max)
+        return (psi, math.acos(cos_t), phi, rng.uniform(*w.stroke_range))
+
+
+def load(design: Design | None = None) -> Device:
+    """The nHH :class:`Device` for ``design`` (default: the paper's optimum)."""
+    return Device(design)
+

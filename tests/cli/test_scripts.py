@@ -1,0 +1,118 @@
+"""End-to-end runs of the scripts, as a user would call them (marked slow: they start processes)."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py"))
+
+
+def run(*args, timeout=300):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+                          check=True)
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_script_has_help(script):
+    assert "usage" in run(f"scripts/{script}", "--help").stdout
+
+
+def test_dexterity_maps(tmp_path):
+    out = run("scripts/dexterity_maps.py", "--out", str(tmp_path), "--n-psi", "40", "--n-theta", "12").stdout
+    assert "mu_S > 0.5 over the whole cone" in out and "r = 60.97 mm" in out
+    for name in ("mu_s_cone.png", "mu_p_cone_phim20.png", "mu_p_cone_phip0.png", "mu_p_cone_phip20.png",
+                 "mu_p_plane_phi0.png", "task_workspace_plane.png", "task_workspace_3d.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    with open(tmp_path / "dexterity_cone_phip0.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 40 * 12
+    assert all(0.0 <= float(r["mu_p"]) <= 1.0 and 0.0 <= float(r["mu_s"]) <= 1.0 for r in rows)
+
+
+def test_make_urdf_writes_a_design(tmp_path):
+    design = tmp_path / "d.toml"
+    design.write_text("L3 = 0.065\n")
+    run("scripts/make_urdf.py", "--design", str(design), "--out", str(tmp_path / "x.urdf"))
+    assert "<robot" in (tmp_path / "x.urdf").read_text()
+
+
+def test_gravity_comp_main_job(tmp_path):
+    out = run("scripts/gravity_comp.py", "--out", str(tmp_path), "--grid", "12", "4", "2", "3").stdout
+    assert "released without compensation the handle moves" in out
+    for name in ("gravity_sweep.csv", "gravity_motor_torques.png", "apparent_inertia.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+    with open(tmp_path / "gravity_sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 12 * 4 * 2 * 3
+
+
+def test_wrench_rendering_script(tmp_path):
+    out = run("scripts/wrench_rendering.py", "--out", str(tmp_path), "--grid", "8", "3", "--samples", "10").stdout
+    assert "Table 2" in out and "omega.7" in out
+    assert (tmp_path / "force_capability.png").stat().st_size > 1000
+    with open(tmp_path / "force_capability.csv") as f:
+        assert len(list(csv.DictReader(f))) == 8 * 3
+
+
+def test_simulate_haptics_script(tmp_path):
+    out = run("scripts/simulate_haptics.py", "--out", str(tmp_path), "--duration", "1.2").stdout
+    assert "any limit exceeded: False" in out
+    assert (tmp_path / "wall_push.png").stat().st_size > 10_000
+
+
+def test_bench_scripts_run_small():
+    assert "whole cycle / kernel floor" in run("scripts/bench_loop.py", "--cycles", "300").stdout
+    assert "torques_for_wrench" in run("scripts/bench.py", "--n", "300", "--cold", "3", "--maps", "1").stdout
+
+
+def test_compare_spm_script(tmp_path):
+    out = run("scripts/compare_spm.py", "--out", str(tmp_path)).stdout
+    assert out.count("nHH |") == 3 and out.count("SPM |") == 3
+    for tag in ("p0", "p50", "m10"):
+        assert (tmp_path / f"dexterity_phi{tag}.png").stat().st_size > 10_000
+
+
+def test_make_gesture_reproduces_the_shipped_file(tmp_path):
+    run("scripts/make_gesture.py", "--out", str(tmp_path / "g.csv"))
+    assert (tmp_path / "g.csv").read_text() == (ROOT / "nhh_pin" / "data" / "gesture.csv").read_text()
+
+
+def test_optimize_design_script(tmp_path):
+    out = run("scripts/optimize_design.py", "--population", "12", "--generations", "5", "--out", str(tmp_path)).stdout
+    assert "best design L" in out and "paper L_op" in out
+    for name in ("result.json", "optimum.toml", "optimum.urdf", "convergence.png"):
+        assert (tmp_path / name).stat().st_size > 100, name
+
+
+def test_view_export_needs_no_display(tmp_path):
+    out = run("scripts/view.py", "--export", str(tmp_path / "scene.html")).stdout
+    assert "http://127.0.0.1:" in out
+    html = (tmp_path / "scene.html").read_text()
+    assert "<html" in html.lower() and len(html) > 100_000  # self-contained: the viewer's code is inlined
+
+
+def test_a_broken_design_file_is_one_line_and_exit_status_2(tmp_path):
+    bad = tmp_path / "broken.toml"
+    bad.write_text("L1 = = 0.08\n")
+    for design in (bad, tmp_path / "missing.toml"):
+        proc = subprocess.run([sys.executable, "scripts/gravity_comp.py", "--design", str(design), "--out", str(tmp_path)],
+                              cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: InvalidDesignError:"), proc.stderr
+        assert "Traceback" not in proc.stderr
+
+
+def test_entry_points_are_declared_for_every_job():
+    import tomllib
+
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    for name in SCRIPTS:
+        job = name.removesuffix(".py")
+        assert scripts.get("nhh-" + job.replace("_", "-")) == f"nhh_pin.cli.{job}:run", job
