@@ -38,10 +38,11 @@ def kernel_floor(device: Device, q: np.ndarray, repeats: int = 2000) -> dict[str
     m, d = device.model, device.model.createData()
     chain = device.chain
     datas = chain.create_constraint_datas()
+    models, items = list(chain.constraint_models), list(datas)
     pin.computeJointJacobians(m, d, q)
 
     def constraints() -> None:
-        for cm, cd in zip(chain.constraint_models, datas, strict=True):
+        for cm, cd in zip(models, items, strict=True):
             cm.calc(m, d, cd)
         pin.getConstraintsJacobian(m, d, chain.constraint_models, datas)
 

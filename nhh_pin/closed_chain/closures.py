@@ -153,6 +153,9 @@ class ClosedChain:
         self.passive_q = np.flatnonzero(qmask)
         self._frames = [(frame_id(model, c.frame_a), frame_id(model, c.frame_b)) for c in self.closures]
         self.constraint_models = self.new_constraint_models()
+        # Python references to the elements: iterating a StdVec builds a new wrapper per element
+        # (~2 us each), these are built once
+        self._model_list = list(self.constraint_models)
         self.n_rows_full = sum(CLOSURE_KINDS[c.kind] for c in self.closures)
         self.lower = model.lowerPositionLimit.copy()
         self.upper = model.upperPositionLimit.copy()
@@ -175,7 +178,11 @@ class ClosedChain:
         return models
 
     def create_constraint_datas(self) -> pin.StdVec_RigidConstraintData:
-        """A fresh ``StdVec_RigidConstraintData`` matching :attr:`constraint_models`."""
+        """A fresh ``StdVec_RigidConstraintData`` matching :attr:`constraint_models`.
+
+        Pass it to :meth:`evaluate` and the readers as ``list(datas)`` (element references built
+        once; iterating the vector itself costs a new wrapper per element and call).
+        """
         datas = pin.StdVec_RigidConstraintData()
         for cm in self.constraint_models:
             datas.append(cm.createData())
@@ -221,12 +228,13 @@ class ClosedChain:
         nonzero = np.zeros(self.n_rows_full, dtype=bool)
         residual_span = np.zeros(self.n_rows_full)
         data, datas = self.model.createData(), self.create_constraint_datas()
+        items = list(datas)
         for _ in range(8):
             q = pin.randomConfiguration(self.model, lo, hi) if self.model.nq != self.model.nv else rng.uniform(lo, hi)
-            self.evaluate(data, datas, q)
+            self.evaluate(data, items, q)
             J = self.closure_jacobian(data, datas, full=True)
             nonzero |= np.abs(J).max(axis=1, initial=0.0) > 1e-12
-            residual_span = np.maximum(residual_span, np.abs(self.closure_residual(datas, full=True)))
+            residual_span = np.maximum(residual_span, np.abs(self.closure_residual(items, full=True)))
         stuck = ~nonzero & (residual_span > 1e-9)
         if np.any(stuck):
             raise AssemblyError(f"closure rows {np.flatnonzero(stuck).tolist()} can never be satisfied: their "
@@ -235,8 +243,8 @@ class ClosedChain:
         return np.flatnonzero(nonzero)
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, data: pin.Data, datas: pin.StdVec_RigidConstraintData, q: Vector) -> None:
-        """Run the kinematics the closures need at ``q`` on ``data``/``datas``.
+    def evaluate(self, data: pin.Data, datas: Sequence[pin.RigidConstraintData], q: Vector) -> None:
+        """Run the kinematics the closures need at ``q`` on ``data``/``datas`` (a list of the datas).
 
         One pass: joint placements and Jacobians (``computeJointJacobians``), frame
         placements, and each constraint's placements (``calc``). Afterwards
@@ -245,11 +253,11 @@ class ClosedChain:
         model = self.model
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        for cm, cd in zip(self.constraint_models, datas, strict=True):
+        for cm, cd in zip(self._model_list, datas):
             cm.calc(model, data, cd)
         self.counters.kinematics += 1
 
-    def closure_residual(self, datas: pin.StdVec_RigidConstraintData, full: bool = False) -> Vector:
+    def closure_residual(self, datas: Sequence[pin.RigidConstraintData], full: bool = False) -> Vector:
         """Closure residual [m, rad] after :meth:`evaluate`: structural rows, or all with ``full=True``."""
         parts = []
         for kind, cd, sel in zip(self.kinds, datas, self._row_sel, strict=True):

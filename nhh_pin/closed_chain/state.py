@@ -12,6 +12,8 @@ the state of a configuration takes the state, so one kinematics pass serves a wh
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
@@ -49,15 +51,28 @@ class ChainState:
         self.model = chain.model
         self.data = chain.model.createData()
         self.constraint_datas = chain.create_constraint_datas()
+        self._datas = list(self.constraint_datas)  # element references, built once
         self._rows_full = rows_full
+        self._act, self._pas = chain.actuated_v, chain.passive_v
         self._q = np.zeros(chain.model.nq)
         self._q.flags.writeable = False
         self._J: Vector = np.zeros((0, chain.model.nv))
-        self._cache: dict[str, object] = {}
+        self._clear()
         #: the computations that have run at the current configuration, in order
         self.computed: list[str] = []
         if q is not None:
             self.update(q)
+
+    def _clear(self) -> None:
+        self._residual: Vector | None = None
+        self._Jp: Vector | None = None
+        self._Ja: Vector | None = None
+        self._inverse: Vector | None = None
+        self._rate: Vector | None = None  # J_p^-1 J_a: passive velocities are -rate qa_dot
+        self._velocity_map: Vector | None = None
+        self._gravity: Vector | None = None
+        self._index: float | None = None
+        self._index_estimate: float | None = None
 
     # ------------------------------------------------------------------ update
     def update(self, q: Vector) -> ChainState:
@@ -70,11 +85,11 @@ class ChainState:
         """
         q = as_vector(q, self.model.nq, "q")
         chain = self.chain
-        chain.evaluate(self.data, self.constraint_datas, q)
+        chain.evaluate(self.data, self._datas, q)
         self._J = chain.closure_jacobian(self.data, self.constraint_datas, full=self._rows_full)
         self._q = q.copy()
         self._q.flags.writeable = False
-        self._cache.clear()
+        self._clear()
         self.computed = ["computeJointJacobians", "updateFramePlacements", "RigidConstraintModel.calc",
                          "getConstraintsJacobian"]
         return self
@@ -88,11 +103,9 @@ class ChainState:
     @property
     def closure_residual(self) -> Vector:
         """Closure residual [m, rad] (structural rows, or all rows with ``rows_full``)."""
-        r = self._cache.get("residual")
-        if r is None:
-            r = self.chain.closure_residual(self.constraint_datas, full=self._rows_full)
-            self._cache["residual"] = r
-        return r  # type: ignore[return-value]
+        if self._residual is None:
+            self._residual = self.chain.closure_residual(self._datas, full=self._rows_full)
+        return self._residual
 
     @property
     def residual_norm(self) -> float:
@@ -112,12 +125,16 @@ class ChainState:
     @property
     def passive_jacobian(self) -> Vector:
         """Passive block ``J_p`` (m, n_passive) of the closure Jacobian."""
-        return self._J[:, self.chain.passive_v]
+        if self._Jp is None:
+            self._Jp = self._J[:, self._pas]
+        return self._Jp
 
     @property
     def actuated_jacobian(self) -> Vector:
         """Actuated block ``J_a`` (m, na) of the closure Jacobian."""
-        return self._J[:, self.chain.actuated_v]
+        if self._Ja is None:
+            self._Ja = self._J[:, self._act]
+        return self._Ja
 
     @property
     def passive_inverse(self) -> Vector:
@@ -128,20 +145,26 @@ class ChainState:
         SingularConfigurationError
             ``J_p`` is singular (a parallel singularity: two assembly modes meet).
         """
-        inv = self._cache.get("passive_inverse")
-        if inv is None:
+        if self._inverse is None:
             Jp = self.passive_jacobian
             try:
                 inv = np.linalg.inv(Jp) if Jp.shape[0] == Jp.shape[1] else np.linalg.pinv(Jp)
             except np.linalg.LinAlgError:
                 inv = None
-            if inv is None or not np.all(np.isfinite(inv)):
+            if inv is None or not np.isfinite(inv).all():
                 raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
                                                  "actuated ones at this q (singular passive closure Jacobian)")
             self.chain.counters.factorizations += 1
-            self._cache["passive_inverse"] = inv
+            self._inverse = inv
             self.computed.append("passive_inverse")
-        return inv  # type: ignore[return-value]
+        return self._inverse
+
+    @property
+    def passive_rate(self) -> Vector:
+        """``G = J_p^-1 J_a`` (n_passive, na): passive velocities are ``-G qa_dot``."""
+        if self._rate is None:
+            self._rate = self.passive_inverse @ self.actuated_jacobian
+        return self._rate
 
     @property
     def velocity_map(self) -> Vector:
@@ -152,38 +175,33 @@ class ChainState:
         SingularConfigurationError
             At a parallel singularity.
         """
-        S = self._cache.get("velocity_map")
-        if S is None:
-            chain = self.chain
-            S = np.zeros((self.model.nv, chain.n_actuated))
-            S[chain.actuated_v, np.arange(chain.n_actuated)] = 1.0
-            if chain.passive_v.size:
-                S[chain.passive_v] = -(self.passive_inverse @ self.actuated_jacobian)
-            self._cache["velocity_map"] = S
+        if self._velocity_map is None:
+            n = self.chain.n_actuated
+            S = np.zeros((self.model.nv, n))
+            S[self._act, np.arange(n)] = 1.0
+            if self._pas.size:
+                S[self._pas] = -self.passive_rate
+            self._velocity_map = S
             self.computed.append("velocity_map")
-        return S  # type: ignore[return-value]
+        return self._velocity_map
 
     def project(self, f: Vector) -> Vector:
         """``S^T f`` (na,): the actuated efforts equivalent by virtual work to tree efforts ``f`` (nv,)."""
-        chain = self.chain
-        if not chain.passive_v.size:
-            return f[chain.actuated_v].copy()
-        y = self.passive_inverse.T @ f[chain.passive_v]
-        return f[chain.actuated_v] - self.actuated_jacobian.T @ y
+        if not self._pas.size:
+            return f[self._act].copy()
+        return f[self._act] - self.passive_rate.T @ f[self._pas]
 
     @property
     def singularity_index(self) -> float:
         """Inverse condition number (0..1) of ``J_p``: 0 at a parallel singularity (exact, by SVD)."""
-        idx = self._cache.get("singularity_index")
-        if idx is None:
+        if self._index is None:
             Jp = self.passive_jacobian
             if not Jp.size:
-                idx = 1.0
+                self._index = 1.0
             else:
                 sv = np.linalg.svd(Jp, compute_uv=False)
-                idx = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
-            self._cache["singularity_index"] = idx
-        return idx  # type: ignore[return-value]
+                self._index = float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0
+        return self._index
 
     @property
     def singularity_index_estimate(self) -> float:
@@ -192,15 +210,15 @@ class ChainState:
         Between ``index / n`` and ``index`` (n: the number of passive joints); 0 when ``J_p``
         is singular.
         """
-        est = self._cache.get("singularity_index_estimate")
-        if est is None:
+        if self._index_estimate is None:
             try:
                 inv = self.passive_inverse
-                est = 1.0 / float(np.linalg.norm(self.passive_jacobian) * np.linalg.norm(inv))
             except SingularConfigurationError:
-                est = 0.0
-            self._cache["singularity_index_estimate"] = est
-        return est  # type: ignore[return-value]
+                self._index_estimate = 0.0
+            else:
+                Jp = self.passive_jacobian
+                self._index_estimate = 1.0 / math.sqrt(float(np.vdot(Jp, Jp)) * float(np.vdot(inv, inv)))
+        return self._index_estimate
 
     # ------------------------------------------------------------------ frames
     def frame_placement(self, frame: int) -> pin.SE3:
@@ -213,23 +231,19 @@ class ChainState:
 
     def actuated_frame_jacobian(self, frame: int, reference: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED) -> Vector:
         """Jacobian (6, na) of frame ``frame``'s twist with respect to ``qa_dot``, through the closures."""
-        chain = self.chain
         J = self.frame_jacobian(frame, reference)
-        out = J[:, chain.actuated_v]
-        if chain.passive_v.size:
-            out = out - J[:, chain.passive_v] @ (self.passive_inverse @ self.actuated_jacobian)
-        return out
+        if not self._pas.size:
+            return J[:, self._act]
+        return J[:, self._act] - J[:, self._pas] @ self.passive_rate
 
     # ------------------------------------------------------------------ gravity
     @property
     def generalized_gravity(self) -> Vector:
         """Tree gravity efforts ``g(q)`` (nv,) [N m, N] (``computeGeneralizedGravity``)."""
-        g = self._cache.get("gravity")
-        if g is None:
-            g = pin.computeGeneralizedGravity(self.model, self.data, self._q).copy()
-            self._cache["gravity"] = g
+        if self._gravity is None:
+            self._gravity = pin.computeGeneralizedGravity(self.model, self.data, self._q).copy()
             self.computed.append("computeGeneralizedGravity")
-        return g  # type: ignore[return-value]
+        return self._gravity
 
     @property
     def actuated_gravity(self) -> Vector:
