@@ -145,26 +145,29 @@ class ChainState:
         SingularConfigurationError
             ``J_p`` is singular (a parallel singularity: two assembly modes meet).
         """
-        if self._inverse is None:
+        inverse = self._inverse
+        if inverse is None:
             Jp = self.passive_jacobian
             try:
-                inv = np.linalg.inv(Jp) if Jp.shape[0] == Jp.shape[1] else np.linalg.pinv(Jp)
+                inv: Vector | None = np.asarray(np.linalg.inv(Jp) if Jp.shape[0] == Jp.shape[1] else np.linalg.pinv(Jp),
+                                                dtype=np.float64)
             except np.linalg.LinAlgError:
                 inv = None
             if inv is None or not np.isfinite(inv).all():
                 raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
                                                  "actuated ones at this q (singular passive closure Jacobian)")
             self.chain.counters.factorizations += 1
-            self._inverse = inv
+            inverse = self._inverse = inv
             self.computed.append("passive_inverse")
-        return self._inverse
+        return inverse
 
     @property
     def passive_rate(self) -> Vector:
         """``G = J_p^-1 J_a`` (n_passive, na): passive velocities are ``-G qa_dot``."""
-        if self._rate is None:
-            self._rate = self.passive_inverse @ self.actuated_jacobian
-        return self._rate
+        rate = self._rate
+        if rate is None:
+            rate = self._rate = np.matmul(self.passive_inverse, self.actuated_jacobian)
+        return rate
 
     @property
     def velocity_map(self) -> Vector:
