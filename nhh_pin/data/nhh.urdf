@@ -143,8 +143,8 @@
   <link name="slider">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.076340701482232"/>
-      <inertia ixx="1.44729246560065e-05" ixy="0" ixz="0" iyy="1.44729246560065e-05" iyz="0" izz="8.5883289167511e-06"/>
+      <mass value="0.0389337577559383"/>
+      <inertia ixx="8.45430327271135e-06" ixy="0" ixz="0" iyy="8.45430327271135e-06" iyz="0" izz="6.52627114383916e-06"/>
     </inertial>
     <visual name="slider_0">
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -282,17 +282,17 @@
   <link name="slider_seat">
     <inertial>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <mass value="0.0187034718631468"/>
-      <inertia ixx="1.13896350533288e-06" ixy="0" ixz="0" iyy="1.13896350533288e-06" iyz="0" izz="1.03102888645597e-06"/>
+      <mass value="0.0251924314891365"/>
+      <inertia ixx="4.28008914153976e-06" ixy="0" ixz="0" iyy="4.28008914153976e-06" iyz="0" izz="1.84219655264311e-06"/>
     </inertial>
     <visual name="slider_seat_0">
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.0105" length="0.02"/></geometry>
+      <geometry><cylinder radius="0.0105" length="0.04"/></geometry>
       <material name="slider_seat_0_color"><color rgba="0.3 0.7 0.35 1"/></material>
     </visual>
     <collision>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.0105" length="0.02"/></geometry>
+      <geometry><cylinder radius="0.0105" length="0.04"/></geometry>
     </collision>
   </link>
   <link name="handle">

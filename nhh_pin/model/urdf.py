@@ -110,7 +110,11 @@ def _solids(design: Design) -> dict[str, list[Solid]]:
     solids["platform_link"] = [Solid.of_density("cylinder", (design.L3, design.platform_thickness), d,
                                                 xyz=(design.L3, 0, 2.5 * t), rgba=c["platform"])]
     solids["platform_cross"] = [Solid.of_density("box", (s, s, s), d, rgba=c["joint"])]
-    solids["slider"] = [Solid.of_density("cylinder", (design.slider_radius, design.slider_length), d,
+    # the slider is one bored part on the shaft: its outer shell rides the platform's U-joint
+    # (body "slider"), its inner sleeve the passive slide (body "slider_seat"); the weld closure
+    # makes them one rigid part, counted once
+    sleeve = 0.5 * (design.shaft_radius + design.slider_radius)
+    solids["slider"] = [Solid.of_density("tube", (design.slider_radius, sleeve, design.slider_length), d,
                                          rgba=c["slider"])]
     solids["cor_cross"] = [Solid.of_density("box", (s, s, s), d, rgba=c["joint"])]
     solids["shaft_yoke"] = [Solid.of_density("box", (1.5 * s, 1.5 * s, 0.5 * s), d, rgba=c["joint"])]
@@ -120,8 +124,7 @@ def _solids(design: Design) -> dict[str, list[Solid]]:
         Solid("cylinder", (design.translation_motor_radius, design.translation_motor_length),
               xyz=(0, 0, design.translation_motor_offset), mass=design.translation_motor_mass, rgba=c["motor"]),
     ]
-    sleeve = 0.5 * (design.shaft_radius + design.slider_radius)
-    solids["slider_seat"] = [Solid.of_density("cylinder", (sleeve, 0.5 * design.slider_length), d,
+    solids["slider_seat"] = [Solid.of_density("tube", (sleeve, design.shaft_radius, design.slider_length), d,
                                               rgba=c["slider"])]
     solids["handle"] = [Solid("cylinder", (design.handle_radius, design.handle_length), mass=design.handle_mass,
                               rgba=c["handle"])]

@@ -86,3 +86,16 @@ def test_limits_cover_the_task_workspace():
     assert lim["translation"] == d.stroke_range
     lo, hi = lim["slide"]
     assert lo <= d.H <= d.H / np.cos(d.cone_half_angle) <= hi
+
+
+def test_the_slider_is_one_bored_part_counted_once():
+    """The slider (on the platform's U-joint) and its seat (on the passive slide) are the outer shell
+    and the inner sleeve of one bored part around the shaft: together they weigh the tube's mass."""
+    import math
+
+    d = Design()
+    m = pin.buildModelFromXML(generate_urdf(d))
+    masses = {m.names[j]: m.inertias[j].mass for j in range(1, m.njoints)}
+    tube = d.density * math.pi * (d.slider_radius**2 - d.shaft_radius**2) * d.slider_length
+    assert masses["platform_uy"] + masses["slide"] == pytest.approx(tube, rel=1e-12)
+    assert tube == pytest.approx(0.0641, abs=1e-4)  # kg: 2700 kg/m^3, 30 mm outer, 12 mm bore, 40 mm long
