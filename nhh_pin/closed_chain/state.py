@@ -194,6 +194,25 @@ class ChainState:
             return f[self._act].copy()
         return f[self._act] - self.passive_rate.T @ f[self._pas]
 
+    def damped_passive_rate(self, damping: float) -> Vector:
+        """``G_d = (J_p^T J_p + lambda^2 I)^-1 J_p^T J_a``: the passive rate by damped least squares.
+
+        ``lambda = damping * |J_p|_F`` (``damping`` relative, dimensionless). Bounded and
+        continuous across a parallel singularity (where :attr:`passive_rate` grows without bound
+        and changes sign); equal to it up to ``O((lambda / sigma_min)^2)`` away from one.
+        """
+        Jp, Ja = self.passive_jacobian, self.actuated_jacobian
+        lam2 = (damping * damping) * float(np.vdot(Jp, Jp))
+        JtJ = Jp.T @ Jp
+        JtJ[np.diag_indices_from(JtJ)] += lam2
+        return np.asarray(np.linalg.solve(JtJ, Jp.T @ Ja), dtype=np.float64)
+
+    def damped_project(self, f: Vector, damping: float) -> Vector:
+        """``S_d^T f``: :meth:`project` through :meth:`damped_passive_rate` (bounded at singularities)."""
+        if not self._pas.size:
+            return f[self._act].copy()
+        return f[self._act] - self.damped_passive_rate(damping).T @ f[self._pas]
+
     @property
     def singularity_index(self) -> float:
         """Inverse condition number (0..1) of ``J_p``: 0 at a parallel singularity (exact, by SVD)."""

@@ -80,9 +80,15 @@ class BoxLeastSquares:
         self._rows, self._cols = order[:, 0], order[:, 1]
         self.resets = 0
 
-    def solve(self, A: Vector, b: Vector, lb: Vector, ub: Vector) -> QPResult:
-        """Solve ``min |A x - b|^2`` subject to ``lb <= x <= ub`` (needs ``lb <= ub``)."""
+    def solve(self, A: Vector, b: Vector, lb: Vector, ub: Vector, ridge: float = 0.0) -> QPResult:
+        """Solve ``min |A x - b|^2 + ridge |x|^2`` subject to ``lb <= x <= ub`` (needs ``lb <= ub``).
+
+        ``ridge`` (>= 0, in the units of ``A^T A``) breaks ties between equally good solutions
+        towards ``x = 0``; inputs are expected finite and of moderate size (the caller scales).
+        """
         P = A.T @ A
+        if ridge > 0.0:
+            P[np.diag_indices_from(P)] += ridge
         try:
             self._solver.update(Px=P[self._rows, self._cols], q=-(A.T @ b), l=lb, u=ub)
             res = self._solver.solve(raise_error=False)

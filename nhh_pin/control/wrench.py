@@ -37,6 +37,9 @@ from ..model import Device, HandleTerms, handle_terms
 from ..validation import as_vector
 from .qp import BoxLeastSquares
 
+_HUGE = 1e150  # requests above this [N, N m] are handled in units of their size (J_h^T F must not overflow)
+_TIE_BREAK = 1e-7  # relative ridge of the box QP
+
 __all__ = [
     "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "solve_wrench",
     "torques_for_wrench", "uniform_scaling",
@@ -56,18 +59,23 @@ class RenderCommand(NamedTuple):
 class WrenchBudget(NamedTuple):
     """What the wrench may use at one pose, after gravity compensation (motor torques [N m]).
 
+    Requests so large that ``J_h^T F`` could overflow are handled in units of ``scale``: the
+    wrench terms are those of ``F / scale`` (``scale = 1`` for every request below 1e150).
+
     Attributes
     ----------
     tau_w : numpy.ndarray
-        Joint efforts ``J_h^T F`` of the wanted wrench (4,) [N m, N].
+        Joint efforts ``J_h^T F / scale`` of the wanted wrench (4,) [N m, N].
     x_u : numpy.ndarray
-        Their unsaturated motor torques (4,).
+        Their unsaturated motor torques (4,) [N m per ``scale``].
     gravity_motor : numpy.ndarray
         The gravity compensation share (4,), clipped to the limits.
     lower, upper : numpy.ndarray
         Bounds left for the wrench (4,).
     gravity_clipped : bool
         Gravity alone exceeds a limit.
+    scale : float
+        The unit of ``tau_w`` and ``x_u`` (1 unless the request is huge).
     """
 
     tau_w: Vector
@@ -76,6 +84,13 @@ class WrenchBudget(NamedTuple):
     lower: Vector
     upper: Vector
     gravity_clipped: bool
+    scale: float = 1.0
+
+    def fits(self) -> bool:
+        """Whether the unsaturated wrench torques fit in the budget (the exact path)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            x = self.x_u * self.scale
+        return bool((x >= self.lower).all() and (x <= self.upper).all())
 
 
 @dataclass(frozen=True)
@@ -191,8 +206,11 @@ class WrenchRenderer:
         lim = self.limits
         g_raw = terms.tau_g / self.ratios
         g_m = np.minimum(np.maximum(g_raw, -lim), lim)
-        tau_w = terms.J_h.T @ F
-        return WrenchBudget(tau_w, tau_w / self.ratios, g_m, -lim - g_m, lim - g_m, bool(np.any(g_m != g_raw)))
+        big = float(np.abs(F).max())
+        scale = big if big > _HUGE else 1.0
+        tau_w = terms.J_h.T @ (F / scale if scale != 1.0 else F)
+        return WrenchBudget(tau_w, tau_w / self.ratios, g_m, -lim - g_m, lim - g_m, bool(np.any(g_m != g_raw)),
+                            scale)
 
     # ------------------------------------------------------------------ rendering
     def command(self, terms: HandleTerms | None, F: ArrayLike) -> RenderCommand:
@@ -210,33 +228,51 @@ class WrenchRenderer:
         b = self.budget(terms, F)
         if b.gravity_clipped:  # gravity alone exceeds a limit: nothing else can be rendered right
             return RenderCommand(b.gravity_motor, "gravity_clipped")
-        if (b.x_u >= b.lower).all() and (b.x_u <= b.upper).all():
-            return RenderCommand(b.gravity_motor + b.x_u, "exact")
+        if b.fits():
+            return RenderCommand(b.gravity_motor + b.x_u * b.scale, "exact")
         status: RenderStatus
         try:
             Jt_inv = np.linalg.inv(terms.Jt)
         except np.linalg.LinAlgError:
-            x, status = (uniform_scaling(b.x_u, b.lower, b.upper) if np.isfinite(b.x_u).all() else np.zeros(4)), "fallback"
+            Jt_inv = None
+        if Jt_inv is None or not np.isfinite(Jt_inv).all():
+            x, status = self._scaled_fallback(b), "fallback"
         else:
             x, status = self._box_qp(Jt_inv, b)
         return RenderCommand(np.minimum(np.maximum(b.gravity_motor + x, -lim), lim), status)
 
+    @staticmethod
+    def _scaled_fallback(b: WrenchBudget) -> Vector:
+        """The unsaturated wrench torques scaled uniformly into the budget (zero if they are not finite)."""
+        if not np.isfinite(b.x_u).all():
+            return np.zeros(4)
+        return uniform_scaling(b.x_u, b.lower / b.scale, b.upper / b.scale) * b.scale
+
     def _box_qp(self, Jt_inv: NDArray[Any], b: WrenchBudget) -> tuple[Vector, RenderStatus]:
-        """``min |W Jt^-T R x - W wanted|^2`` s.t. ``lower <= x <= upper`` (OSQP), else the better fallback."""
+        """``min |W Jt^-T R x - W wanted|^2`` s.t. ``lower <= x <= upper`` (OSQP), else the better fallback.
+
+        Solved in units of ``scale = b.scale max(1, |target|)`` so that OSQP's numbers stay O(1)
+        for any finite request; a ridge of ``(1e-7 max column norm)^2`` breaks ties towards the
+        gravity share (``x = 0``) for a motor the objective barely sees.
+        """
         A = (self.weights[:, None] * Jt_inv.T) * self.ratios
-        target = self.weights * (Jt_inv.T @ b.tau_w)
-        scale = max(1.0, float(np.abs(target).max()))  # keep OSQP's numbers O(1) for huge requests
-        res = self.qp.solve(A, target / scale, b.lower / scale, b.upper / scale)
-        x = res.x * scale
+        target = self.weights * (Jt_inv.T @ b.tau_w)  # in units of b.scale
+        unit = max(1.0, float(np.abs(target).max()))
+        if not (np.isfinite(A).all() and np.isfinite(target).all()):
+            return self._scaled_fallback(b), "fallback"
+        ridge = (_TIE_BREAK * float(np.max(np.sum(A * A, axis=0)) ** 0.5)) ** 2
+        lower, upper = b.lower / b.scale / unit, b.upper / b.scale / unit  # the problem in units of scale x unit
+        res = self.qp.solve(A, target / unit, lower, upper, ridge)
+        with np.errstate(over="ignore", invalid="ignore"):
+            x = (res.x * unit) * b.scale
         if res.solved and np.isfinite(x).all():
             return np.minimum(np.maximum(x, b.lower), b.upper), "qp"
-        if not np.isfinite(b.x_u).all():
-            return np.zeros(4), "fallback"
-        fallback = uniform_scaling(b.x_u, b.lower, b.upper)
-        if np.isfinite(x).all():  # OSQP stopped early: keep its iterate if it does better
-            x = np.minimum(np.maximum(x, b.lower), b.upper)
-            if np.linalg.norm(A @ x - target) < np.linalg.norm(A @ fallback - target):
-                return x, "fallback"
+        fallback = self._scaled_fallback(b)
+        if np.isfinite(res.x).all():  # OSQP stopped early: keep its iterate if it does better
+            xs = np.minimum(np.maximum(res.x, lower), upper)
+            fs = fallback / b.scale / unit
+            if np.linalg.norm(A @ xs - target / unit) < np.linalg.norm(A @ fs - target / unit):
+                return np.minimum(np.maximum((xs * unit) * b.scale, b.lower), b.upper), "fallback"
         return fallback, "fallback"
 
     def result(self, terms: HandleTerms | None, F: ArrayLike) -> WrenchResult:
@@ -252,15 +288,18 @@ class WrenchRenderer:
         b = self.budget(terms, F)
         tau_m = cmd.motor_torques
         efforts = tau_m * self.ratios
-        wanted_task = Jt_inv.T @ b.tau_w
-        applied = efforts - terms.tau_g  # what reaches the hand
-        rendered_task = Jt_inv.T @ applied
-        err = self.weights * (rendered_task - wanted_task)
-        J_h = terms.J_h
-        rendered = F + J_h @ np.linalg.solve(J_h.T @ J_h, applied - b.tau_w)
+        with np.errstate(over="ignore", invalid="ignore"):
+            tau_w = b.tau_w * b.scale
+            wanted_task = Jt_inv.T @ tau_w
+            applied = efforts - terms.tau_g  # what reaches the hand
+            rendered_task = Jt_inv.T @ applied
+            err = self.weights * (rendered_task - wanted_task)
+            J_h = terms.J_h
+            rendered = F + J_h @ np.linalg.lstsq(J_h.T @ J_h, applied - tau_w, rcond=None)[0]
+            residual = float(np.sqrt(np.sum(err * err)))
         return WrenchResult(motor_torques=tau_m, joint_efforts=efforts, wanted_task=wanted_task,
                             rendered_task=rendered_task, rendered=rendered, gravity_motor=b.gravity_motor,
-                            saturated=np.abs(tau_m) >= self.limits * (1 - 1e-9), residual=float(np.linalg.norm(err)),
+                            saturated=np.abs(tau_m) >= self.limits * (1 - 1e-9), residual=residual,
                             status=cmd.status)
 
     @staticmethod

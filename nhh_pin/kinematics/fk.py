@@ -26,11 +26,10 @@ from numpy.typing import NDArray
 
 from ..closed_chain import Assembler, ClosedChain
 from ..errors import AssemblyError
-from .conventions import ACTUATED_JOINTS, TREE_JOINTS, tilt_torsion_from_rotation, wrap_angle, wrap_scalar
+from .conventions import ACTUATED_JOINTS, TREE_JOINTS, wrap_angle, wrap_scalar
 from .geometry import Geometry
-from .ik import TreeSolution, home_wrap_centers, tree_solution
-from .rrr import rrr_assembly_modes, rrr_constants, solve_reduced
-from .serial import rotation_from_platform
+from .ik import TreeSolution, home_wrap_centers
+from .rrr import leg_ik, rrr_assembly_modes, rrr_constants, solve_reduced
 
 __all__ = ["ForwardKinematics"]
 
@@ -162,24 +161,19 @@ class ForwardKinematics:
     def assembly_modes(self, qa: Vector) -> list[Vector]:
         """Every assembled configuration for ``qa`` in the working mode and the joint limits.
 
-        The 3-RRR modes (:func:`~nhh_pin.kinematics.rrr.rrr_assembly_modes`), each completed by
-        the analytic ik and polished by Newton on the Pinocchio closures.
+        The 3-RRR modes (:func:`~nhh_pin.kinematics.rrr.rrr_assembly_modes`, closed to round-off
+        by the kernel's Newton), each completed analytically (:meth:`tree`); kept when the legs are
+        in the design's working mode (the analytic leg ik gives back ``qa``) and the joints within
+        their limits.
         """
         g = self.geometry
         out: list[Vector] = []
-        for P, phi_p in rrr_assembly_modes(g, qa[:3]):
-            psi, theta, phi = tilt_torsion_from_rotation(rotation_from_platform(g.H, P, phi_p))
-            sol = tree_solution(g, psi, theta, phi)
-            if not bool(sol.valid):
-                continue
-            q = self.q_from_solution(sol, float(qa[3]))
-            if np.max(np.abs(wrap_angle(q[self.chain.actuated_q[:3]] - qa[:3]))) > 1e-6:
+        for P, phi_p, beta1 in rrr_assembly_modes(g, qa[:3]):
+            legs = leg_ik(g, P, phi_p)
+            if not (legs.reachable.all() and np.max(np.abs(wrap_angle(legs.theta - qa[:3]))) < 1e-6):
                 continue  # another working mode of the legs
-            try:
-                q = self._assembler.assemble(qa, q, max_depth=2)
-            except AssemblyError:
-                continue
-            if not any(np.max(np.abs(q - o)) < 1e-8 for o in out):
+            q = self.tree(qa, beta1, phi_p)
+            if self.within_limits(q) and not any(np.max(np.abs(q - o)) < 1e-8 for o in out):
                 out.append(q)
         return out
 

@@ -250,9 +250,11 @@ def _newton_vectorised(k: RRRConstants, B: list[tuple[Any, Any]], beta1: Array, 
                        clip: float = 0.2) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Newton on :func:`legs23_closure` over arrays of seeds (steps clipped to ``clip`` rad)."""
     beta1, phi = beta1.astype(float).copy(), phi.astype(float).copy()
-    f2 = f3 = np.full(beta1.shape, np.inf)
+    tol = 1e-14 * k.L2 * k.L2
     for _ in range(iters):
         f2, f3, j2b, j2p, j3b, j3p = legs23_closure(k, B, beta1, phi, np)
+        if np.all((np.abs(f2) < tol) & (np.abs(f3) < tol)):
+            break
         det = j2b * j3p - j2p * j3b
         with np.errstate(divide="ignore", invalid="ignore"):
             db = (j3p * f2 - j2p * f3) / det
@@ -261,7 +263,6 @@ def _newton_vectorised(k: RRRConstants, B: list[tuple[Any, Any]], beta1: Array, 
         beta1 = np.where(step, beta1 - np.clip(db, -clip, clip), beta1)
         phi = np.where(step, phi - np.clip(dp, -clip, clip), phi)
     f2, f3, *_ = legs23_closure(k, B, beta1, phi, np)
-    tol = 1e-14 * k.L2 * k.L2
     return beta1, phi, (np.abs(f2) < tol) & (np.abs(f3) < tol)
 
 
@@ -304,8 +305,8 @@ def _bisect(fun: Any, lo: Array, hi: Array, flo: Array, iters: int) -> Array:
     return 0.5 * (lo + hi)
 
 
-def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, iters: int = 45
-                       ) -> list[tuple[Array, float]]:
+def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, iters: int = 16
+                       ) -> list[tuple[Array, float, float]]:
     """Every assembly mode of the 3-RRR for the actuated angles ``theta`` (3,) [rad].
 
     A one-dimensional search on the closure kernel: for each leg-1 distal angle the platform
@@ -313,12 +314,15 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
     reach); the roots of leg 3's residual along the closed curve so formed (sampled on
     ``n_samples`` points, refined by bisection) are the assembly modes, polished by a
     vectorised Newton on both equations (also seeded at local minima of ``|f3|``, where two
-    roots closer than the sampling show no sign change).
+    roots closer than the sampling show no sign change). ``iters`` bisection steps bracket each
+    root to ``2 pi / n_samples / 2^iters`` before the Newton polish closes both equations to
+    round-off.
 
     Returns
     -------
-    list of (numpy.ndarray, float)
-        ``(P, phi_p)``: platform centre [m] (2,) and platform angle [rad] of each mode.
+    list of (numpy.ndarray, float, float)
+        ``(P, phi_p, beta1)``: platform centre [m] (2,), platform angle [rad] and leg-1 distal
+        angle [rad] of each mode.
     """
     k = rrr_constants(geometry)
     B = k.elbows(np.asarray(theta, dtype=float))
@@ -340,7 +344,7 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
         if np.any(edge):
             inside0 = np.where(valid[:-1][edge], lo[edge], hi[edge])
             vin, vout = inside0.copy(), np.where(valid[:-1][edge], hi[edge], lo[edge])
-            for _ in range(iters):
+            for _ in range(2 * iters):
                 mid = 0.5 * (vin + vout)
                 inside = np.isfinite(_leg2_branches(k, B, mid)[1][branch])
                 vin, vout = np.where(inside, mid, vin), np.where(inside, vout, mid)
@@ -371,5 +375,5 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
     for b_r, p_r in found:
         c1 = np.array([B[0][0] + k.L2 * math.cos(b_r), B[0][1] + k.L2 * math.sin(b_r)])
         ang = p_r + k.alpha[0]
-        out.append((c1 - k.L3 * np.array([math.cos(ang), math.sin(ang)]), p_r))
+        out.append((c1 - k.L3 * np.array([math.cos(ang), math.sin(ang)]), p_r, b_r))
     return out

@@ -126,7 +126,7 @@ def test_qp_matches_bounded_least_squares(device, renderer, rng):
 class FailingQP:
     """A QP solver that never succeeds (fault injection through the renderer's ``qp`` seam)."""
 
-    def solve(self, A, b, lb, ub):
+    def solve(self, A, b, lb, ub, ridge=0.0):
         return QPResult(np.full(4, np.nan), "failed", 0)
 
 

@@ -57,10 +57,10 @@ def test_assembly_modes_contain_the_ik_mode_and_close_every_leg(device, rng):
     for pose in regular_poses(device, rng, 30):
         g, theta, _, phi = _reduced_solution(device, pose)
         modes = rrr_assembly_modes(g, theta)
-        for P, phi_p in modes:
+        for P, phi_p, _ in modes:
             legs = leg_ik(g, P, phi_p)
             assert np.all(legs.reachable)
-        found += any(abs(wrap_angle(phi_p - phi)) < 1e-8 for _, phi_p in modes)
+        found += any(abs(wrap_angle(phi_p - phi)) < 1e-8 for _, phi_p, _ in modes)
         assert len(modes) <= 6  # a planar 3-RRR has at most 6 assembly modes
     assert found == 30
 
@@ -68,7 +68,7 @@ def test_assembly_modes_contain_the_ik_mode_and_close_every_leg(device, rng):
 def test_every_mode_reproduces_the_actuated_angles(device, rng):
     """Each enumerated mode, closed by the analytic leg ik in some working mode, gives back theta."""
     g, theta, _, _ = _reduced_solution(device, regular_poses(device, rng, 1)[0])
-    for P, phi_p in rrr_assembly_modes(g, theta):
+    for P, phi_p, _ in rrr_assembly_modes(g, theta):
         C = P + g.L3 * np.stack([np.cos(phi_p + np.array(g.platform_angles)), np.sin(phi_p + np.array(g.platform_angles))],
                                 axis=-1)
         A = g.base_points()
