@@ -61,8 +61,10 @@ def test_gravity_sweep_arrays_are_the_compensation_at_their_poses(device, sweep)
         np.testing.assert_allclose(sweep.efforts[i], device.gravity_torques(q), rtol=1e-12, atol=1e-14)
 
 
-@pytest.mark.parametrize("nominal", [0.8, 0.5])
+@pytest.mark.parametrize("nominal", [0.8, 0.5, "tie"])
 def test_gravity_sweep_table_matches_its_arrays(sweep, nominal):
+    if nominal == "tie":  # a rating equal to a sampled torque: "above the rating" is strict
+        nominal = float(np.sort(np.abs(sweep.motor[:, 1]))[sweep.psi.size // 2])
     rows = sweep.table(nominal)
     assert [r["motor"] for r in rows] == [1, 2, 3, 4]
     for k, row in enumerate(rows):
