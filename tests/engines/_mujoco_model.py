@@ -8,6 +8,8 @@
 * joint armature from ``Device.model.armature`` (the motors' reflected rotor inertia), gravity from
   the design, no contacts, no joint limits, no damping or friction (the URDF has none), dense
   Jacobians and the Newton solver at tight tolerance;
+* MuJoCo >= 4.0 (the ``test`` extra): its equality rows' reference acceleration ``efc_aref`` includes
+  ``-Jdot v``, which the projected comparison of the tests relies on;
 * the equality constraints are as stiff as MuJoCo allows: impedance ``d = 0.9999`` (``mjMAXIMP``), so
   the regulariser is ``R = (1 - d) / d * diag(A)`` ~ 1e-4 of the constraint-space inertia.
 """
@@ -52,7 +54,10 @@ class MjDevice:
         """``mj_fullM`` in Pinocchio's ordering."""
         nv = self.model.nv
         M = np.zeros((nv, nv))
-        mujoco.mj_fullM(self.model, self.data, M)
+        try:
+            mujoco.mj_fullM(self.model, self.data, M)  # MuJoCo >= 4: (m, d, dst)
+        except TypeError:
+            mujoco.mj_fullM(self.model, M, self.data.qM)  # MuJoCo 3: (m, dst, qM)
         out = np.empty_like(M)
         out[np.ix_(self.pin_of_mj, self.pin_of_mj)] = M
         return out
