@@ -1,4 +1,4 @@
-"""A second physics engine: the nHH in MuJoCo (``_mujoco_model.build``: the URDF tree + the closures as
+"""A second physics engine: the nHH in MuJoCo (``mujoco_model.build``: the URDF tree + the closures as
 equality constraints) against the Pinocchio model at random assembled configurations.
 
 * tree quantities, no constraint involved, to round-off: the joint-space inertia (``mj_fullM``, with
@@ -29,7 +29,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco", reason="MuJoCo (PyPI 'mujoco', in the test extra) is not installed")
 
-from _mujoco_model import build  # noqa: E402
+from engines.mujoco_model import build  # noqa: E402
 
 import nhh_pin  # noqa: E402
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from _helpers import assembled_poses, joint_v_index, shaft_axis, subtree_mass
+from oracles.helpers import assembled_poses, joint_v_index, shaft_axis, subtree_mass
 
 import nhh_pin
 

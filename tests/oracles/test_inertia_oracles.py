@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from _helpers import (
+from oracles.helpers import (
     actuated_inertia_from_forward,
     actuated_v_indices,
     assembled_poses,

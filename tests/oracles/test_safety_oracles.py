@@ -47,7 +47,12 @@ class Garbage:
 
 
 class MisbehavingRenderer:
-    """The loop's renderer, except that the torque solver returns ``value`` (finite garbage, NaN, wrong shape)."""
+    """The loop's renderer, except that the torque solver returns ``value`` (finite garbage, NaN, wrong shape).
+
+    Swapped in for ``loop.renderer`` after construction; everything else is delegated. The torque call is
+    ``torques_from_terms(terms, F) -> (tau, status, detail)`` before the re-layout and
+    ``command(terms, F) -> (tau, status)`` after it: both are answered.
+    """
 
     def __init__(self, renderer, value):
         self._inner = renderer
@@ -58,6 +63,9 @@ class MisbehavingRenderer:
 
     def torques_from_terms(self, terms, F):
         return np.asarray(self.value, dtype=float), "exact", None
+
+    def command(self, terms, F):
+        return np.asarray(self.value, dtype=float), "exact"
 
 
 @pytest.fixture(scope="module")

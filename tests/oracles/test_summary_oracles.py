@@ -4,19 +4,18 @@ import math
 
 import numpy as np
 import pytest
-from _helpers import find_api
+from oracles.helpers import cone_map_of, find_api
 
 import nhh_pin
 
 SINGULAR = 0.01  # README: "singular" means mu < 0.01
 
-cone_map = find_api("cone_map", "nhh_pin.dexterity", "nhh_pin.analysis.dexterity", "nhh_pin.analysis")
 gravity_sweep = find_api("gravity_sweep", "nhh_pin.sweeps", "nhh_pin.analysis.sweeps", "nhh_pin.analysis")
 
 
 @pytest.fixture(scope="module", params=[0.0, 70.0], ids=["phi0-singular-rim", "phi70-unreachable"])
 def cmap(request):
-    return cone_map(nhh_pin.Design(), math.radians(request.param), n_psi=40, n_theta=20)
+    return cone_map_of(nhh_pin.Design(), math.radians(request.param), n_psi=40, n_theta=20)
 
 
 def test_cone_map_summary_matches_its_arrays(cmap):
@@ -39,7 +38,7 @@ def test_cone_map_summary_matches_its_arrays(cmap):
 @pytest.mark.xfail(strict=True, reason="ConeMap.summary() documents mu_s statistics 'over the reachable poses' "
                                        "but takes them over all poses (reported to the lead, issue 19)")
 def test_cone_map_summary_mu_s_over_reachable_poses():
-    cm = cone_map(nhh_pin.Design(), math.radians(70.0), n_psi=40, n_theta=20)
+    cm = cone_map_of(nhh_pin.Design(), math.radians(70.0), n_psi=40, n_theta=20)
     r = np.asarray(cm.dexterity.reachable, dtype=bool)
     mu_s = np.asarray(cm.dexterity.mu_s)
     s = cm.summary()

@@ -8,6 +8,7 @@ oracles survive the package re-layout.
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 
 import numpy as np
@@ -27,6 +28,16 @@ def find_api(name: str, *modules: str):
         if obj is not None:
             return obj
     raise ImportError(f"{name} not found in nhh_pin nor in {modules}")
+
+
+def cone_map_of(design, phi: float, n_psi: int, n_theta: int):
+    """The dexterity :class:`ConeMap` of ``design`` at ``phi`` [rad], whichever signature ``cone_map`` has
+    (``cone_map(design, phi, ...)`` before the re-layout, ``cone_map(geometry, workspace, phi, ...)`` after)."""
+    cone_map = find_api("cone_map", "nhh_pin.dexterity", "nhh_pin.analysis.dexterity", "nhh_pin.analysis")
+    params = list(inspect.signature(cone_map).parameters)
+    if params[0] == "design":
+        return cone_map(design, phi, n_psi=n_psi, n_theta=n_theta)
+    return cone_map(design.geometry, design.workspace, phi, n_psi=n_psi, n_theta=n_theta)
 
 
 def assembled_poses(device, rng, n: int, min_index: float = 1e-3):
