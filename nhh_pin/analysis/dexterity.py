@@ -117,8 +117,9 @@ class ConeMap:
     def summary(self) -> dict[str, float]:
         """Statistics of the map.
 
-        Min / mean / max of ``mu_p`` and ``mu_s`` over the reachable poses, the share of
-        unreachable poses and of singular ones (``mu < SINGULAR_THRESHOLD``).
+        Min / mean / max of ``mu_p`` over the poses the legs reach and of ``mu_s`` over every
+        pose (the serial chain does not depend on the legs' reach), the share of unreachable poses
+        and of singular ones (``mu_p < SINGULAR_THRESHOLD``).
         """
         d = self.dexterity
         r = d.reachable
