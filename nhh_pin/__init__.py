@@ -19,6 +19,7 @@ from .control import (
     HapticLoop,
     SafetySettings,
     Spring,
+    TrackingSettings,
     VirtualTrocar,
     VirtualWall,
     ViscousField,
@@ -28,6 +29,7 @@ from .control import (
     torques_for_wrench,
 )
 from .errors import (
+    AmbiguousAssembly,
     AssemblyError,
     ClosureViolation,
     ConvergenceError,
@@ -45,11 +47,11 @@ from .model import NHH_CLOSURES, Design, Device, HandleTerms, Pose, Transmission
 __version__ = "0.2.0"
 
 __all__ = [
-    "ACTUATED_JOINTS", "AssemblyError", "ChainState", "ClosedChain", "ClosedChainDynamics", "Closure",
-    "ClosureViolation", "ConvergenceError", "Design", "Device", "DynamicsSettings", "Environment", "Geometry",
-    "HandleState", "HandleTerms", "HapticLoop", "InputError", "InvalidDesignError", "JointLimitError", "NHH_CLOSURES",
-    "NhhError", "Pose", "SafetySettings", "SimulationResult", "SingularConfigurationError", "Spring", "TREE_JOINTS",
-    "TaskWorkspace", "Transmission", "UnknownFrameError", "UnreachablePose", "VirtualTrocar", "VirtualWall",
-    "ViscousField", "WrenchRenderer", "WrenchResult", "__version__", "generate_urdf", "joint_limits", "load",
-    "solve_wrench", "torques_for_wrench",
+    "ACTUATED_JOINTS", "AmbiguousAssembly", "AssemblyError", "ChainState", "ClosedChain", "ClosedChainDynamics",
+    "Closure", "ClosureViolation", "ConvergenceError", "Design", "Device", "DynamicsSettings", "Environment",
+    "Geometry", "HandleState", "HandleTerms", "HapticLoop", "InputError", "InvalidDesignError", "JointLimitError",
+    "NHH_CLOSURES", "NhhError", "Pose", "SafetySettings", "SimulationResult", "SingularConfigurationError",
+    "Spring", "TREE_JOINTS", "TaskWorkspace", "TrackingSettings", "Transmission", "UnknownFrameError",
+    "UnreachablePose", "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchRenderer", "WrenchResult",
+    "__version__", "generate_urdf", "joint_limits", "load", "solve_wrench", "torques_for_wrench",
 ]

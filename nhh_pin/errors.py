@@ -8,6 +8,7 @@ so that generic code keeps working. Each message says what was expected and what
 from __future__ import annotations
 
 __all__ = [
+    "AmbiguousAssembly",
     "AssemblyError",
     "ClosureViolation",
     "ConvergenceError",
@@ -60,6 +61,23 @@ class AssemblyError(NhhError):
     def __init__(self, message: str, residual: float = float("nan")) -> None:
         super().__init__(message)
         self.residual = float(residual)
+
+
+class AmbiguousAssembly(AssemblyError):
+    """The actuated values (and the extra sensing, if any) do not single out one assembly mode.
+
+    Attributes
+    ----------
+    candidates : list of numpy.ndarray
+        Every assembled configuration ``q`` (nq,) that fits, for the caller to decide.
+    errors : list of float
+        With an orientation measurement, the angle [rad] between it and each candidate.
+    """
+
+    def __init__(self, message: str, candidates: list, errors: list | None = None) -> None:
+        super().__init__(message, residual=0.0)
+        self.candidates = list(candidates)
+        self.errors = list(errors) if errors is not None else []
 
 
 class ClosureViolation(NhhError, ValueError):

@@ -59,6 +59,7 @@ def simulate_wall_push(device: Device, duration: float = 2.0, dt: float = 1e-3, 
     u = np.array([1.0, 0.0, 0.0])
     wall = VirtualWall(point=p0 + gap * u, normal=-u, stiffness=wall_stiffness, damping=wall_damping)
     loop = HapticLoop(device, wall, safety)
+    loop.start(q0)
     ratios = device.transmission.ratios
     log: dict[str, list] = {k: [] for k in ("t", "position", "target", "wanted", "rendered", "motor", "status")}
 

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import __version__
+from .. import errors as nhh_pin_errors
 from ..analysis.dexterity import cone_map
 from ..analysis.rendering import reference_qp
 from ..closed_chain import Assembler
@@ -80,8 +81,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         q = assembler.assemble(qa, q)
         t_generic.append(time.perf_counter() - t0)
 
-    cold_qa = [(dev.actuated(dev.ik(*dev.random_pose(rng))),) for _ in range(args.cold)]
-    t_cold = timed(dev.fk, cold_qa)
+    cold_q = [dev.ik(*dev.random_pose(rng)) for _ in range(args.cold)]
+    t_cold = timed(dev.assembly_modes, [(dev.actuated(q),) for q in cold_q])
+    imu = [(dev.actuated(q), None, dev.kinematics.shaft_rotation(q)) for q in cold_q]
+    t_imu = []
+    for qa, _, R in imu:
+        t0 = time.perf_counter()
+        try:
+            dev.fk(qa, shaft_orientation=R)
+        except nhh_pin_errors.AmbiguousAssembly:
+            pass
+        t_imu.append(time.perf_counter() - t0)
     t_jac = timed(lambda q: dev.handle_jacobian(q, check_closure=False), [(q,) for q in qs[:2000]])
     t_grav = timed(lambda q: dev.gravity_torques(q, check_closure=False), [(q,) for q in qs])
     t_grav_checked = timed(dev.gravity_torques, [(q,) for q in qs[:2000]])
@@ -111,6 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"fk warm, 1 kHz trajectory  {stats(t_warm)}   max |q - q_ik| = {err:.1e}")
     print(f"fk generic (Pinocchio closures) {stats(t_generic)}")
     print(f"fk cold (all modes)        {stats(t_cold)}")
+    print(f"fk with the shaft orientation (IMU) {stats(t_imu)}")
     print(f"handle Jacobian (6x4)      {stats(t_jac)}")
     print(f"gravity_torques            {stats(t_grav)}")
     print(f"gravity_torques + closure check {stats(t_grav_checked)}")

@@ -87,6 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_mid = dev.pose(dev.ik(*poses[0])).placement.translation
     wall = VirtualWall(point=p_mid, normal=np.array([1.0, 0.0, 0.0]), stiffness=5000.0, damping=5.0)
     loop = HapticLoop(dev, wall, SafetySettings(max_force=200.0, ramp_time=0.01), profile=True)
+    loop.start(dev.ik(*poses[0]))
     statuses: dict[str, int] = {}
     dev.chain.counters.reset()
     for k in range(args.cycles):

@@ -7,10 +7,11 @@ Nothing here knows the nHH: any Pinocchio tree model plus a list of :class:`Clos
 from .assembly import Assembler
 from .closures import CLOSURE_KINDS, ChainCounters, ClosedChain, Closure, ClosureKind, frame_id, joint_id
 from .dynamics import ClosedChainDynamics, DynamicsSettings
-from .simulation import SimulationResult, TorqueFunction, simulate
+from .simulation import Integrator, SimulationResult, TorqueFunction, check_initial_state, simulate
 from .state import ChainState
 
 __all__ = [
-    "CLOSURE_KINDS", "Assembler", "ChainCounters", "ChainState", "ClosedChain", "ClosedChainDynamics", "Closure",
-    "ClosureKind", "DynamicsSettings", "SimulationResult", "TorqueFunction", "frame_id", "joint_id", "simulate",
+    "Assembler", "CLOSURE_KINDS", "ChainCounters", "ChainState", "ClosedChain", "ClosedChainDynamics", "Closure",
+    "ClosureKind", "DynamicsSettings", "Integrator", "SimulationResult", "TorqueFunction", "check_initial_state",
+    "frame_id", "joint_id", "simulate",
 ]

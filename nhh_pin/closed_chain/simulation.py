@@ -21,10 +21,11 @@ from .._progress import progress as _progress
 from ..errors import ClosureViolation, InputError
 from ..validation import as_scalar, as_vector
 from .assembly import Assembler
+from .closures import ClosedChain
 from .dynamics import ClosedChainDynamics
 from .state import ChainState
 
-__all__ = ["SimulationResult", "TorqueFunction", "simulate"]
+__all__ = ["Integrator", "SimulationResult", "TorqueFunction", "check_initial_state", "simulate"]
 
 Vector = NDArray[np.float64]
 #: ``torque_fn(t [s], q (nq,), v (nv,)) -> actuated efforts (na,) [N m, N]``
@@ -55,6 +56,74 @@ class SimulationResult:
     tau: Vector
     residual: Vector
     energy: Vector
+
+
+class Integrator:
+    """One step at a time: RK4 on the constrained dynamics with a zero-order hold, then projection.
+
+    Parameters
+    ----------
+    dyn : ClosedChainDynamics
+        The dynamics of the chain.
+    project : bool
+        Re-assemble the passive joints and project the velocity after every step.
+
+    Notes
+    -----
+    Owns an :class:`~nhh_pin.closed_chain.Assembler` and a :class:`~nhh_pin.closed_chain.ChainState`
+    (its work space): :meth:`step` is what :func:`simulate` runs, exposed for simulators that
+    interleave other computations (a controller, a hand, sensors) with the dynamics.
+    """
+
+    def __init__(self, dyn: ClosedChainDynamics, project: bool = True) -> None:
+        self.dyn = dyn
+        self.project = project
+        self._assembler = Assembler(dyn.chain)
+        self._state = ChainState(dyn.chain)
+
+    def step(self, q: Vector, v: Vector, tau_a: Vector, dt: float) -> tuple[Vector, Vector]:
+        """``(q, v)`` after ``dt`` [s] under the actuated efforts ``tau_a`` (na,) held constant."""
+        dyn, model, chain = self.dyn, self.dyn.model, self.dyn.chain
+
+        def f(qq: Vector, vv: Vector) -> Vector:
+            return dyn.forward(qq, vv, tau_a)
+
+        k1v = f(q, v)
+        k1q = v
+        k2q = v + 0.5 * dt * k1v
+        k2v = f(pin.integrate(model, q, 0.5 * dt * k1q), k2q)
+        k3q = v + 0.5 * dt * k2v
+        k3v = f(pin.integrate(model, q, 0.5 * dt * k2q), k3q)
+        k4q = v + dt * k3v
+        k4v = f(pin.integrate(model, q, dt * k3q), k4q)
+        q = pin.integrate(model, q, dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q))
+        v = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if self.project and chain.rows.size:
+            q = self._assembler.assemble(q[chain.actuated_q], q, limit_tol=np.inf)
+            v = self._state.update(q).velocity_map @ v[chain.actuated_v]
+        return q, v
+
+
+def check_initial_state(chain: ClosedChain, q0: Vector, v0: Vector) -> tuple[Vector, Vector]:
+    """``(q0, v0)`` as float vectors, checked: ``q0`` closes the loops, ``v0`` keeps them.
+
+    Raises
+    ------
+    ClosureViolation, InputError
+        An inconsistent initial state.
+    """
+    model = chain.model
+    q = as_vector(q0, model.nq, "q0").copy()
+    v = as_vector(v0, model.nv, "v0").copy()
+    state = ChainState(chain, q)
+    res0 = state.residual_norm
+    if res0 > 1e-9:
+        raise ClosureViolation(f"q0 does not satisfy the closures (residual {res0:.2e})", residual=res0)
+    if chain.rows.size:
+        vres = float(np.abs(state.closure_jacobian @ v).max())
+        if vres > 1e-9:
+            raise InputError(f"v0 violates the closures: |J v0| = {vres:.2e}; use S(q0) qa_dot")
+    return q, v
 
 
 def simulate(dyn: ClosedChainDynamics, q0: Vector, v0: Vector, torque_fn: TorqueFunction, dt: float, duration: float,
@@ -92,17 +161,9 @@ def simulate(dyn: ClosedChainDynamics, q0: Vector, v0: Vector, torque_fn: Torque
     dt, duration = as_scalar(dt, "dt"), as_scalar(duration, "duration")
     if dt <= 0 or duration <= 0:
         raise InputError(f"dt and duration: expected positive values [s], got {dt}, {duration}")
-    q = as_vector(q0, model.nq, "q0").copy()
-    v = as_vector(v0, model.nv, "v0").copy()
-    state = ChainState(chain, q)
-    res0 = state.residual_norm
-    if res0 > 1e-9:
-        raise ClosureViolation(f"q0 does not satisfy the closures (residual {res0:.2e})", residual=res0)
-    if chain.rows.size:
-        vres = float(np.abs(state.closure_jacobian @ v).max())
-        if vres > 1e-9:
-            raise InputError(f"v0 violates the closures: |J v0| = {vres:.2e}; use S(q0) qa_dot")
-    assembler = Assembler(chain)
+    q, v = check_initial_state(chain, q0, v0)
+    integrator = Integrator(dyn, project)
+    state = ChainState(chain)
     n = int(round(duration / dt))
     act = chain.actuated_v
     T: Vector = np.arange(n + 1, dtype=np.float64) * np.float64(dt)
@@ -111,29 +172,11 @@ def simulate(dyn: ClosedChainDynamics, q0: Vector, v0: Vector, torque_fn: Torque
     RES, E = np.empty(n + 1), np.empty(n + 1)
     for k in _progress(range(n + 1), progress, "simulate"):
         Q[k], V[k] = q, v
-        RES[k] = state.residual_norm  # the state is at q: updated at the start and after every step
+        RES[k] = state.update(q).residual_norm
         E[k] = dyn.kinetic_energy(q, v) + dyn.potential_energy(q)
         tau = as_vector(torque_fn(float(T[k]), q, v), act.size, f"torque_fn output at t = {T[k]:.4f} s")
         TAU[k] = tau
         if k == n:
             break
-
-        def f(qq: Vector, vv: Vector, tau: Vector = tau) -> Vector:
-            return dyn.forward(qq, vv, tau)
-
-        k1v = f(q, v)
-        k1q = v
-        k2q = v + 0.5 * dt * k1v
-        k2v = f(pin.integrate(model, q, 0.5 * dt * k1q), k2q)
-        k3q = v + 0.5 * dt * k2v
-        k3v = f(pin.integrate(model, q, 0.5 * dt * k2q), k3q)
-        k4q = v + dt * k3v
-        k4v = f(pin.integrate(model, q, dt * k3q), k4q)
-        q = pin.integrate(model, q, dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q))
-        v = v + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        if project and chain.rows.size:
-            q = assembler.assemble(q[chain.actuated_q], q, limit_tol=np.inf)
-            v = state.update(q).velocity_map @ v[act]
-        else:
-            state.update(q)
+        q, v = integrator.step(q, v, tau, dt)
     return SimulationResult(t=T, q=Q, v=V, tau=TAU, residual=RES, energy=E)

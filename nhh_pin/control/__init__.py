@@ -2,9 +2,10 @@
 
 from .environments import Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 from .filters import LowPassFilter
-from .loop import STAGES, HapticLoop
+from .loop import NORMAL_STATUSES, STAGES, HapticLoop
 from .qp import BoxLeastSquares, QPResult, QPStatus
-from .safety import FAULT_KINDS, Event, FaultKind, FaultMode, SafetySettings, limit_wrench
+from .safety import FAULT_KINDS, Event, FaultKind, FaultMode, SafetySettings, Watchdog, limit_wrench, slew_limit
+from .tracking import PoseTracker, TrackingSettings, TrackingStatus
 from .wrench import (
     RenderCommand,
     RenderStatus,
@@ -17,7 +18,8 @@ from .wrench import (
 )
 
 __all__ = [
-    "FAULT_KINDS", "STAGES", "BoxLeastSquares", "Environment", "Event", "FaultKind", "FaultMode", "HandleState",
+    "FAULT_KINDS", "NORMAL_STATUSES", "PoseTracker", "STAGES", "TrackingSettings", "TrackingStatus", "Watchdog",
+    "slew_limit", "BoxLeastSquares", "Environment", "Event", "FaultKind", "FaultMode", "HandleState",
     "HapticLoop", "LowPassFilter", "QPResult", "QPStatus", "RenderCommand", "RenderStatus", "SafetySettings", "Spring",
     "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchBudget", "WrenchRenderer", "WrenchResult", "limit_wrench",
     "solve_wrench", "torques_for_wrench", "uniform_scaling",

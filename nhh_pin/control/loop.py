@@ -1,50 +1,67 @@
-"""The haptic loop: encoder readings in, motor torques out, every cycle, with a safety layer.
+"""The haptic loop: encoder readings (and an IMU) in, motor torques out, every cycle, safely.
 
-Each :meth:`HapticLoop.step` takes the four encoder readings ``(theta1, theta2, theta3, T)``
-[rad, rad, rad, m] and a time stamp [s], and
+Each :meth:`HapticLoop.step` takes the four actuated readings ``(theta1, theta2, theta3, T)``
+[rad, rad, rad, m] (revolute readings in any 2 pi branch: they are unwrapped into the joint-limit
+branch, home +- pi), a time stamp [s] and, optionally, a measurement of the shaft orientation
+(an IMU on the serial part: rotation matrix, unit quaternion ``(w, x, y, z)`` or unit axis, base
+frame). It
 
-1. runs the warm-started forward kinematics (:class:`~nhh_pin.kinematics.ForwardKinematics`,
-   plain arithmetic on the reduced closure equations);
-2. runs **one** Pinocchio kinematics pass on the loop's :class:`~nhh_pin.closed_chain.ChainState`
+1. checks the readings and the clock (the time stamp is taken on every readable sample);
+2. tracks the pose (:class:`~nhh_pin.control.tracking.PoseTracker`): warm-started forward
+   kinematics in reduced coordinates, refused on a mode change; IMU consistency; re-establishing
+   the assembly mode from the IMU after a near-singular stretch;
+3. runs **one** Pinocchio kinematics pass on the loop's :class:`~nhh_pin.closed_chain.ChainState`
    and reads the handle's :class:`~nhh_pin.model.HandleTerms` from it (Jacobian, task map,
-   gravity compensation, placement, singularity index);
-3. estimates the handle twist ``J_h qa_dot`` (``qa_dot`` from encoder differences through a
+   gravity compensation blended near singularities, placement, singularity index, fade);
+4. estimates the handle twist ``J_h qa_dot`` (``qa_dot`` from encoder differences through a
    first-order low-pass, :class:`~nhh_pin.control.filters.LowPassFilter`);
-4. asks the environment for the wrench, applies the safety layer
-   (:mod:`~nhh_pin.control.safety`), and renders it with the persistent wrench renderer
-   (:class:`~nhh_pin.control.wrench.WrenchRenderer`);
-5. clips the command to the motor limits (a backstop) and returns it [N m].
+5. asks the environment for the wrench, scales it by the singularity fade and applies the safety
+   layer (:mod:`~nhh_pin.control.safety`), then renders it with the persistent wrench renderer;
+6. clips the command to the motor limits, limits its change per cycle, and returns it [N m].
 
-Every failure is a watchdog fault (:data:`~nhh_pin.control.safety.FAULT_KINDS`): the command
-falls to gravity compensation at the last valid configuration (or zero torque) and the event is
-recorded in :attr:`HapticLoop.events`.
+Statuses (:attr:`HapticLoop.status`): ``"unhomed"`` (no pose: zero torque, nothing rendered),
+``"uncertain"`` (near a parallel singularity: gravity compensation only), ``"fault"`` (the
+watchdog's fallback), ``"recovering"`` (a fault clearing: gravity compensation only), or the
+renderer's status (``"exact"``, ``"qp"``, ``"fallback"``, ``"gravity_clipped"``: normal operation).
+
+Frozen encoders. Four bit-identical readings for ``frozen_cycles`` cycles while the commanded
+force exceeds ``frozen_force`` (the handle must then move, unless a hand holds it perfectly
+still to the encoders' resolution, the false alarm this rule accepts) or after the handle was
+moving faster than ``frozen_speed`` (an exact stop from that speed is not physical) is a
+"frozen_encoder" fault.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
-from ..errors import NhhError, SingularConfigurationError
+from ..errors import InputError, NhhError, SingularConfigurationError
+from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
-from .safety import Event, FaultKind, SafetySettings, limit_wrench
+from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
+from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
 
-__all__ = ["STAGES", "HapticLoop"]
+__all__ = ["NORMAL_STATUSES", "STAGES", "HapticLoop"]
 
 Vector = NDArray[np.float64]
 #: Stages timed with ``profile=True``.
 STAGES = ("fk", "terms", "environment", "render", "total")
+#: Statuses of normal operation (the renderer's): the loop renders the environment.
+NORMAL_STATUSES = frozenset({"exact", "qp", "fallback", "gravity_clipped"})
+_TWO_PI = 2.0 * math.pi
 
 
 class HapticLoop:
-    """The per-cycle controller: build once, then call :meth:`step` every cycle.
+    """The per-cycle controller: build once, :meth:`start` from a known pose, call :meth:`step` every cycle.
 
     Parameters
     ----------
@@ -61,154 +78,315 @@ class HapticLoop:
     renderer : WrenchRenderer, optional
         The wrench renderer (default: a new one with ``limit``); anything with its ``command``
         and ``limits`` (fault injection, another solver).
+    tracking : TrackingSettings, optional
+        Thresholds of the pose tracking.
 
     Attributes
     ----------
-    q : numpy.ndarray
-        The last assembled configuration (the warm start of the next cycle).
+    q : numpy.ndarray or None
+        The tracked configuration (None while unhomed).
     state : HandleState or None
-        The handle at the last valid cycle.
+        The handle at the last cycle with a pose.
     wanted : numpy.ndarray
         The wrench after the safety layer at the last cycle [N, N m].
     status : str
-        ``"idle"``, the renderer's status of the last cycle, or ``"fault"``.
-    fault : Event or None
-        The last watchdog event.
-    events : list of Event
-        Every watchdog event.
+        See the module docstring.
+    watchdog : Watchdog
+        Active fault, counts per kind, ring buffer of events.
     """
 
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
-                 limit: str | ArrayLike = "nominal", profile: bool = False, renderer: WrenchRenderer | None = None) -> None:
+                 limit: str | ArrayLike = "nominal", profile: bool = False, renderer: WrenchRenderer | None = None,
+                 tracking: TrackingSettings | None = None) -> None:
+        if not isinstance(environment, Environment):
+            raise InputError(f"environment: expected an object with a wrench(state) method, got {environment!r}")
         self.device = device
         self.environment = environment
         self.safety = safety or SafetySettings()
         self.renderer = renderer if renderer is not None else WrenchRenderer(device, limit=limit)
-        self.limits = self.renderer.limits
-        self._ratios = self.renderer.ratios
-        self._lo = device.lower[device.actuated_idx]
-        self._hi = device.upper[device.actuated_idx]
+        self.limits = np.asarray(self.renderer.limits, dtype=float).copy()
+        self._ratios = np.asarray(self.renderer.ratios, dtype=float).copy()
+        act = device.actuated_idx
+        self._lo, self._hi = device.lower[act], device.upper[act]
+        self._centers = device.q_home[act[:3]].copy()
         self._chain_state = ChainState(device.chain)
         self._filter = LowPassFilter(self.safety.velocity_cutoff, 4)
-        self.events: list[Event] = []
+        self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings())
+        self.watchdog = Watchdog(self.safety.recovery_cycles, self.safety.event_log_size)
         self.profile = profile
-        self.stage_times: dict[str, list[float]] = {k: [] for k in STAGES}
+        self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
+        self._command = np.zeros(4)
         self.reset()
 
+    # ------------------------------------------------------------------ lifecycle
     def reset(self) -> None:
-        """Forget the warm start, the velocity estimate and the ramp (events are kept)."""
-        self.q = self.device.q_home.copy()
+        """Unhomed: forget the pose, the velocity estimate and the ramp (the watchdog's record is kept)."""
+        self.tracker.lose()
         self._qa_prev: Vector | None = None
         self._t_prev: float | None = None
         self._t_ramp: float | None = None
         self._filter.reset()
+        self._unchanged = 0
+        self._speed_at_change = 0.0
         self._gravity_fallback = np.zeros(4)
         self.state: HandleState | None = None
         self.terms: HandleTerms | None = None
         self.wanted = np.zeros(6)
-        self.status = "idle"
-        self.fault: Event | None = None
+        self.fade = 0.0
+        self.status = "unhomed"
+
+    def start(self, q0: ArrayLike | None = None) -> None:
+        """Seed the pose with the known configuration ``q0`` (default: the design's mechanical home).
+
+        The homing procedure: hold the device at its mechanical home
+        (:meth:`~nhh_pin.Device.home`), calibrate the encoder offsets there
+        (:meth:`~nhh_pin.hardware.Encoders.calibrate`), then ``start()``.
+
+        Raises
+        ------
+        ClosureViolation, InputError
+            ``q0`` is not an assembled configuration of this device.
+        """
+        q = self.device.home() if q0 is None else self.device.check_q(q0)
+        self.tracker.start(q)
+        self._t_ramp = None
+        self.status = "tracking"
+
+    @property
+    def q(self) -> Vector | None:
+        """The tracked configuration (nq,), or None while unhomed."""
+        return self.tracker.q
+
+    @property
+    def fault(self) -> Event | None:
+        """The active watchdog event (None when clear)."""
+        return self.watchdog.fault
+
+    @property
+    def events(self) -> deque[Event]:
+        """The ring buffer of watchdog events (fault onsets and changes of kind)."""
+        return self.watchdog.events
 
     @property
     def qa_dot(self) -> Vector:
         """The filtered actuated rates (4,) [rad/s, m/s] (a copy)."""
         return self._filter.value.copy()
 
-    # ------------------------------------------------------------------ faults
+    # ------------------------------------------------------------------ outputs
+    def _output(self, tau: Vector) -> Vector:
+        """The final command: clipped to the limits, then slew-limited from the previous one."""
+        tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        tau = slew_limit(tau, self._command, self.safety.max_torque_step)
+        self._command = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        return self._command.copy()
+
     def _fault(self, t: float, kind: FaultKind, message: str) -> Vector:
-        self.fault = Event(float(t), kind, message)
-        self.events.append(self.fault)
+        self.watchdog.trip(t, kind, message)
         self.status = "fault"
-        self._t_ramp = None  # the force ramps up again after the fault
+        self._t_ramp = None
         self.wanted = np.zeros(6)
-        if self.safety.fault_mode == "zero":
-            return np.zeros(4)
-        return self._gravity_fallback.copy()
+        if self.safety.fault_mode == "zero" or self.tracker.status == "unhomed":
+            return self._output(np.zeros(4))
+        return self._output(self._gravity_fallback)
+
+    def _lose_pose(self, t: float, message: str) -> Vector:
+        self.tracker.lose()
+        self._gravity_fallback = np.zeros(4)
+        return self._fault(t, "pose_lost", message)
 
     # ------------------------------------------------------------------ cycle
-    def step(self, encoders: ArrayLike, t: float) -> Vector:
-        """Motor torques (4,) [N m] for the encoder readings ``(theta1, theta2, theta3, T)`` at time ``t`` [s].
+    def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
+        """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` at time ``t`` [s].
 
-        Never raises: every failure is a watchdog fault (see the module docstring).
+        ``imu`` is an optional shaft-orientation measurement (module docstring). Never raises:
+        every failure is a watchdog fault.
         """
         prof = self.profile
+        s = self.safety
         t0 = time.perf_counter() if prof else 0.0
         try:
             qa = np.array(encoders, dtype=float).reshape(4)  # a copy: drivers may refill one buffer
             t = float(t)
         except (TypeError, ValueError):
-            return self._fault(float("nan"), "non_finite_encoder", f"unreadable encoders {encoders!r}")
-        if not (np.isfinite(qa).all() and math.isfinite(t)):
+            return self._fault(self._t_prev or 0.0, "non_finite_encoder", f"unreadable sample {encoders!r} at {t!r}")
+        if not math.isfinite(t):
+            return self._fault(self._t_prev or 0.0, "clock", f"non-finite time stamp {t}")
+        # the clock: the stamp is taken on every readable sample, so one late sample is one fault
+        t_prev, self._t_prev = self._t_prev, t
+        dt = None if t_prev is None else t - t_prev
+        if not np.isfinite(qa).all():
+            self._qa_prev = None
             return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()} at t = {t}")
+        c = self._centers
+        qa[:3] = c - ((c - qa[:3] + math.pi) % _TWO_PI - math.pi)  # unwrap into the limit branch, home +- pi
         if not ((qa >= self._lo).all() and (qa <= self._hi).all()):
+            self._qa_prev = None
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
-        if self._t_prev is not None and (t <= self._t_prev or t - self._t_prev > self.safety.stale_timeout):
-            msg = f"time stamp {t:.6f} s after {self._t_prev:.6f} s"
-            # resynchronise on this stamp; the velocity estimate restarts from rest
-            self._t_prev, self._qa_prev = t, None
+        measured: ShaftOrientation | None = None
+        if imu is not None:
+            try:
+                measured = parse_shaft_orientation(imu, tolerance=1e-3)
+            except InputError as exc:
+                return self._fault(t, "imu", str(exc))
+        if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
+            self._qa_prev = None  # the velocity estimate restarts from rest
             self._filter.reset()
-            return self._fault(t, "stale", msg)
-        try:
-            q = self.device.kinematics.solve(qa, self.q, self.device.q_home)
-        except NhhError as exc:
-            return self._fault(t, "assembly", str(exc))
+            return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
+                                           f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
+        # ------------------------------------------------------------ the pose
+        tracker = self.tracker
+        if tracker.status == "unhomed":
+            if measured is None or not tracker.may_attempt(t):
+                return self._unhomed(qa, t)
+            sel, why = tracker.establish(qa, measured, t)
+            if sel is None:
+                return self._unhomed(qa, t)
+            tracker.start(sel.q)
+            self._t_ramp = None
+            q = sel.q
+        else:
+            q_warm, why = tracker.warm(qa)
+            if q_warm is None:
+                if measured is not None:
+                    sel, why_imu = tracker.establish(qa, measured, t)
+                    if sel is not None:
+                        q_warm = sel.q
+                        tracker.start(q_warm)
+                        self._t_ramp = None
+                    else:
+                        why = f"{why}; the IMU cannot re-establish it ({why_imu})"
+                if q_warm is None:
+                    return self._lose_pose(t, why)
+            q = q_warm
         t1 = time.perf_counter() if prof else 0.0
         try:
-            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame)
+            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
         except SingularConfigurationError:
-            return self._fault(t, "singular", "singular passive closure Jacobian")
-        if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
-            return self._fault(t, "singular", "singular handle Jacobian")
-        if terms.singularity_index < self.safety.min_singularity_index:
-            self.q = q
-            return self._fault(t, "singular", f"near a parallel singularity (index ~{terms.singularity_index:.1e}"
-                                              f" < {self.safety.min_singularity_index:.0e})")
-        self.q = q
+            terms = None
+        if terms is None or not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
+            # exactly on a singular root: keep the last compensation, render nothing, stay on the pose
+            tracker.q = q
+            tracker.status = "uncertain"
+            self.status = "uncertain"
+            self.wanted = np.zeros(6)
+            return self._output(self._gravity_fallback)
+        # ------------------------------------------------------------ near singularities, the IMU
+        ts = tracker.settings
+        index = terms.singularity_index
+        if tracker.status == "tracking" and index < ts.uncertain_below:
+            tracker.status = "uncertain"
+        elif tracker.status == "uncertain" and index > ts.certain_above:
+            if measured is None:
+                return self._lose_pose(t, f"left a near-singular zone (index {index:.1e}) with no IMU to confirm the "
+                                          "assembly mode")
+            if tracker.may_attempt(t):
+                sel, why = tracker.establish(qa, measured, t)
+                if sel is None and not why.startswith("ambiguous"):
+                    return self._lose_pose(t, f"after a near-singular zone: {why}")
+                if sel is not None:
+                    tracker.start(sel.q)
+                    self._t_ramp = None
+                    if np.abs(sel.q - q).max() > 1e-9:
+                        q = sel.q
+                        terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
+        if tracker.status == "tracking" and measured is not None:
+            err = tracker.imu_error(measured, terms.placement.rotation)
+            if err > ts.imu_tolerance:
+                sel, why = tracker.establish(qa, measured, t)
+                if sel is None:
+                    return self._lose_pose(t, f"the IMU disagrees with the tracked pose by {math.degrees(err):.2f} deg "
+                                              f"and cannot re-establish it ({why})")
+                tracker.start(sel.q)
+                self._t_ramp = None
+                q = sel.q
+                terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
+        tracker.q = q
         self.terms = terms
         self._gravity_fallback = np.minimum(np.maximum(terms.tau_g / self._ratios, -self.limits), self.limits)
-        if self._qa_prev is not None and self._t_prev is not None:
-            dt = t - self._t_prev
+        # ------------------------------------------------------------ velocity and the handle state
+        moved = self._qa_prev is None or not np.array_equal(qa, self._qa_prev)
+        if self._qa_prev is not None and dt is not None:
             self._filter.update((qa - self._qa_prev) / dt, dt)
-        self._qa_prev, self._t_prev = qa, t
+        self._qa_prev = qa
         qa_dot = self._filter.value.copy()
         twist = terms.J_h @ qa_dot
-        M = terms.placement
-        self.state = HandleState(t, q, qa, qa_dot, M.translation.copy(), M.rotation.copy(), twist[:3], twist[3:])
-        t2 = time.perf_counter() if prof else 0.0
-        try:
-            F = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
-        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
-            return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-        if not np.isfinite(F).all():
-            return self._fault(t, "environment", f"non-finite wrench {F.tolist()}")
         v = twist[:3]
         speed = math.sqrt(float(v @ v))
-        if speed > self.safety.max_speed:
-            return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {self.safety.max_speed} m/s")
-        if self._t_ramp is None:
+        if not math.isfinite(speed):
+            self._filter.reset()
+            return self._fault(t, "clock", "non-finite velocity estimate")
+        M = terms.placement
+        self.state = HandleState(t, q, qa, qa_dot, M.translation.copy(), M.rotation.copy(), v, twist[3:])
+        if moved:
+            self._unchanged = 0
+            self._speed_at_change = speed
+        else:
+            self._unchanged += 1
+        t2 = time.perf_counter() if prof else 0.0
+        if speed > s.max_speed:
+            return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
+        # ------------------------------------------------------------ the wrench
+        rendering = tracker.status == "tracking"
+        if rendering:
+            try:
+                F = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
+            except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
+                return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+            if not np.isfinite(F).all():
+                return self._fault(t, "environment", f"non-finite wrench {F.tolist()}")
+        else:
+            F = np.zeros(6)
+        self.fade = terms.fade if rendering else 0.0
+        if self._t_ramp is None and rendering:
             self._t_ramp = t
-        F = limit_wrench(F, (t - self._t_ramp) / self.safety.ramp_time, v, speed, self.safety)
+        ramp = (t - self._t_ramp) / s.ramp_time if self._t_ramp is not None else 0.0
+        F = limit_wrench(F * self.fade, ramp, v, speed, s)
+        if self._unchanged >= s.frozen_cycles and (math.hypot(*F[:3]) > s.frozen_force
+                                                   or self._speed_at_change > s.frozen_speed):
+            return self._fault(t, "frozen_encoder", f"readings unchanged for {self._unchanged} cycles while the handle "
+                                                    f"must move (force {math.hypot(*F[:3]):.2f} N, speed before "
+                                                    f"{self._speed_at_change:.3f} m/s)")
+        if not self.watchdog.good():  # a fault is clearing: gravity compensation only, the ramp waits
+            self.status = "recovering"
+            self.wanted = np.zeros(6)
+            self._t_ramp = None
+            return self._output(self._gravity_fallback)
         self.wanted = F
         t3 = time.perf_counter() if prof else 0.0
         try:
             tau, status = self.renderer.command(terms, F)
+            tau = np.asarray(tau, dtype=float)
         except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
             return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
-        if not np.isfinite(tau).all():
-            return self._fault(t, "solver", f"non-finite torques {tau.tolist()}")
-        tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        self.status = status
+        if tau.shape != (4,) or not np.isfinite(tau).all():
+            return self._fault(t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
+        self.status = status if rendering else tracker.status
+        out = self._output(tau)
         if prof:
             t4 = time.perf_counter()
             for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
                 self.stage_times[k].append(dt_stage)
-        return tau
+        return out
+
+    def _unhomed(self, qa: Vector, t: float) -> Vector:
+        self._qa_prev = qa
+        self.status = "unhomed"
+        self.wanted = np.zeros(6)
+        self.fade = 0.0
+        return self._output(np.zeros(4))
 
     def applied_force(self, tau_motor: ArrayLike) -> Vector:
         """The pure handle force (3,) [N] (base frame) that ``tau_motor`` applies on the hand.
 
-        At the last valid cycle's pose, gravity compensation removed (for logs and checks).
+        At the last cycle's pose, gravity compensation removed (for logs and checks).
+
+        Raises
+        ------
+        NhhError
+            No pose yet.
         """
-        terms = self.terms if self.terms is not None else self.device.terms(self.q, check_closure=False)
-        F_task = np.linalg.solve(terms.Jt.T, np.asarray(tau_motor) * self._ratios - terms.tau_g)
+        terms = self.terms
+        if terms is None:
+            raise NhhError("no pose yet: the loop has not run a cycle with a pose")
+        F_task = np.linalg.solve(terms.Jt.T, np.asarray(tau_motor, dtype=float) * self._ratios - terms.tau_g)
         return terms.placement.rotation @ F_task[:3]

@@ -1,40 +1,63 @@
-"""The safety layer of the haptic loop: settings, the wrench limiter, and watchdog events.
+"""The safety layer of the haptic loop: settings, the wrench limiter, the slew limiter, the watchdog.
 
-As haptic SDKs provide:
+As haptic SDKs provide, and what a surgeon's hand on the handle needs:
 
-* a force **ramp**: the environment's wrench is scaled from 0 to 1 over ``ramp_time`` [s] after
-  the start and after every fault;
+* a force **ramp**: the environment's wrench is scaled from 0 to 1 over ``ramp_time`` [s] when
+  rendering starts: after :meth:`~nhh_pin.HapticLoop.start`, after a fault has cleared, after the
+  pose is re-established;
+* **singularity-aware rendering**: near a parallel singularity the wrench fades smoothly to zero
+  (:class:`~nhh_pin.model.handle.SingularityBlend`: factor 1 above ``singularity_full``, 0 at
+  ``singularity_zero``, on the estimated index) and the gravity compensation blends into its
+  damped-least-squares version, continuous across the singular root;
 * **velocity-based damping**: above ``speed_limit`` [m/s] the handle gets an extra damping
   ``overspeed_damping`` [N s/m] on the excess speed, ``-b (1 - v_lim / |v|) v``; above
   ``max_speed`` it is a fault;
 * **caps** on the rendered force ``max_force`` [N] and torque ``max_torque`` [N m] (vector
   norms), applied to the total after the damping;
-* a **watchdog** (:data:`FAULT_KINDS`): non-finite or out-of-range encoder readings, a stale
-  time stamp, an assembly failure, a pose near a parallel singularity, an environment
-  failure, overspeed and a solver failure make the command fall back to gravity compensation
-  at the last valid configuration (``fault_mode="zero"``: zero torque).
+* the final **clip** to the motor limits, then a **slew limit**: no motor command changes by more
+  than ``max_torque_step`` [N m] from one cycle to the next, whatever happens (faults included:
+  the motors release over a few cycles instead of kicking);
+* a **watchdog** (:class:`Watchdog`, :data:`FAULT_KINDS`): every failure makes the command fall
+  back to gravity compensation at the last valid configuration (``fault_mode="zero"``: zero
+  torque). A fault stays active until ``recovery_cycles`` consecutive good cycles have passed,
+  then clears (``fault`` back to None) and the force ramps in once. Time stamps are taken on
+  every readable sample, faulted or not, so one late sample cannot cascade into false "clock"
+  faults. Events are counted per kind and kept in a bounded ring buffer (one entry per fault
+  onset or change of kind, not per cycle).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from ..model.handle import SingularityBlend
 
-__all__ = ["FAULT_KINDS", "Event", "FaultKind", "FaultMode", "SafetySettings", "limit_wrench"]
+__all__ = ["FAULT_KINDS", "Event", "FaultKind", "FaultMode", "SafetySettings", "Watchdog", "limit_wrench", "slew_limit"]
 
 Vector = NDArray[np.float64]
-FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "stale", "assembly", "singular", "environment",
-                    "overspeed", "solver"]
+FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "frozen_encoder", "clock", "imu", "pose_lost",
+                    "environment", "overspeed", "solver"]
 FaultMode = Literal["gravity", "zero"]
 #: Every kind of watchdog fault.
-FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "stale", "assembly", "singular",
-                                "environment", "overspeed", "solver")
+FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "frozen_encoder", "clock", "imu",
+                                "pose_lost", "environment", "overspeed", "solver")
+
+
+def _positive(name: str, v: object) -> None:
+    if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
+        raise InputError(f"SafetySettings.{name}: expected a positive finite value, got {v!r}")
+
+
+def _non_negative(name: str, v: object) -> None:
+    if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+        raise InputError(f"SafetySettings.{name}: expected a finite value >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -44,7 +67,7 @@ class SafetySettings:
     Parameters
     ----------
     ramp_time : float
-        Force ramp after start and faults [s].
+        Force ramp when rendering starts [s].
     max_force, max_torque : float
         Caps on the rendered force [N] and torque [N m].
     speed_limit : float
@@ -54,11 +77,30 @@ class SafetySettings:
     max_speed : float
         Handle speed that is a fault [m/s].
     stale_timeout : float
-        Largest time between two readings [s].
+        Largest time between two readings [s]; longer is a "clock" fault.
+    min_dt : float
+        Smallest time between two readings [s]; shorter (or going backwards) is a "clock" fault.
     velocity_cutoff : float
         Cutoff of the velocity filter [Hz].
-    min_singularity_index : float
-        Estimated parallel-singularity index below which the pose is a fault.
+    singularity_zero, singularity_full : float
+        Estimated parallel-singularity index at which the rendered wrench has faded to 0, and
+        above which it is rendered in full.
+    singularity_damping : float
+        Relative damping of the gravity compensation's damped least squares near singularities.
+    max_torque_step : float
+        Largest change of a motor command from one cycle to the next [N m].
+    recovery_cycles : int
+        Consecutive good cycles after which a fault clears.
+    frozen_cycles : int
+        Bit-identical encoder readings for this many cycles, while the handle must be moving,
+        is a "frozen_encoder" fault (see :class:`~nhh_pin.HapticLoop`).
+    frozen_force : float
+        Commanded force [N] above which still readings mean the handle must be moving.
+    frozen_speed : float
+        Handle speed [m/s] before the readings stopped above which a sudden, exact stop is not
+        physical.
+    event_log_size : int
+        Length of the ring buffer of events.
     fault_mode : {"gravity", "zero"}
         The command while faulted.
     """
@@ -70,24 +112,42 @@ class SafetySettings:
     overspeed_damping: float = 5.0
     max_speed: float = 2.0
     stale_timeout: float = 0.005
+    min_dt: float = 1e-5
     velocity_cutoff: float = 100.0
-    min_singularity_index: float = 1e-3
+    singularity_zero: float = 2e-4
+    singularity_full: float = 2e-3
+    singularity_damping: float = 2e-3
+    max_torque_step: float = 0.08
+    recovery_cycles: int = 10
+    frozen_cycles: int = 30
+    frozen_force: float = 1.0
+    frozen_speed: float = 0.05
+    event_log_size: int = 256
     fault_mode: FaultMode = "gravity"
+    blend: SingularityBlend = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for name in ("ramp_time", "max_force", "max_torque", "speed_limit", "max_speed", "stale_timeout",
-                     "velocity_cutoff"):
+        for name in ("ramp_time", "max_force", "max_torque", "speed_limit", "max_speed", "stale_timeout", "min_dt",
+                     "velocity_cutoff", "singularity_full", "singularity_damping", "max_torque_step", "frozen_force",
+                     "frozen_speed"):
+            _positive(name, getattr(self, name))
+        for name in ("overspeed_damping", "singularity_zero"):
+            _non_negative(name, getattr(self, name))
+        for name in ("recovery_cycles", "frozen_cycles", "event_log_size"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise InputError(f"SafetySettings.{name}: expected a positive finite value, got {v!r}")
-        for name in ("overspeed_damping", "min_singularity_index"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
-                raise InputError(f"SafetySettings.{name}: expected a finite value >= 0, got {v!r}")
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise InputError(f"SafetySettings.{name}: expected an integer >= 1, got {v!r}")
         if self.speed_limit > self.max_speed:
             raise InputError(f"SafetySettings: speed_limit {self.speed_limit} must not exceed max_speed {self.max_speed}")
+        if self.min_dt >= self.stale_timeout:
+            raise InputError(f"SafetySettings: min_dt {self.min_dt} must be below stale_timeout {self.stale_timeout}")
+        if self.singularity_zero >= self.singularity_full:
+            raise InputError(f"SafetySettings: singularity_zero {self.singularity_zero} must be below "
+                             f"singularity_full {self.singularity_full}")
         if self.fault_mode not in ("gravity", "zero"):
             raise InputError(f"SafetySettings.fault_mode: expected 'gravity' or 'zero', got {self.fault_mode!r}")
+        object.__setattr__(self, "blend", SingularityBlend(self.singularity_zero, self.singularity_full,
+                                                           self.singularity_damping))
 
 
 @dataclass(frozen=True)
@@ -99,6 +159,54 @@ class Event:
     message: str
 
 
+class Watchdog:
+    """Fault state of the loop: the active fault, its recovery, counts per kind, a ring buffer.
+
+    Parameters
+    ----------
+    recovery_cycles : int
+        Consecutive good cycles after which an active fault clears.
+    log_size : int
+        Length of the ring buffer :attr:`events`.
+    """
+
+    def __init__(self, recovery_cycles: int, log_size: int) -> None:
+        self.recovery_cycles = recovery_cycles
+        #: the active fault (None when clear)
+        self.fault: Event | None = None
+        #: the last fault, kept after it cleared
+        self.last_fault: Event | None = None
+        #: faulted cycles per kind since construction
+        self.counts: dict[str, int] = dict.fromkeys(FAULT_KINDS, 0)
+        #: the last ``log_size`` events (fault onsets and changes of kind)
+        self.events: deque[Event] = deque(maxlen=log_size)
+        self.good_cycles = 0
+
+    def trip(self, t: float, kind: FaultKind, message: str) -> None:
+        """Record a faulted cycle (an event only at onset or when the kind changes)."""
+        self.counts[kind] += 1
+        self.good_cycles = 0
+        if self.fault is None or self.fault.kind != kind:
+            event = Event(float(t), kind, message)
+            self.events.append(event)
+            self.fault = self.last_fault = event
+
+    def good(self) -> bool:
+        """Record a good cycle; True when the loop may render (no fault, or it just cleared)."""
+        if self.fault is None:
+            return True
+        self.good_cycles += 1
+        if self.good_cycles >= self.recovery_cycles:
+            self.fault = None
+            return True
+        return False
+
+    @property
+    def total(self) -> int:
+        """Faulted cycles of every kind."""
+        return sum(self.counts.values())
+
+
 def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: SafetySettings) -> Vector:
     """The environment's wrench ``F`` (6,) [N, N m] after the ramp, the overspeed damping and the caps.
 
@@ -107,7 +215,7 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
     F : numpy.ndarray
         Wanted wrench on the hand.
     ramp : float
-        Ramp factor (clipped to [0, 1]).
+        Ramp factor (used as given below 1, 1 above).
     v : numpy.ndarray
         Handle velocity (3,) [m/s].
     speed : float
@@ -131,3 +239,8 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
     if nm > s.max_torque:
         m *= s.max_torque / nm
     return out
+
+
+def slew_limit(command: Vector, previous: Vector, step: float) -> Vector:
+    """``command`` moved at most ``step`` [N m] from ``previous`` in each component."""
+    return np.minimum(np.maximum(command, previous - step), previous + step)

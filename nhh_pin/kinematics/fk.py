@@ -10,7 +10,15 @@ Three paths, one closure kernel (:func:`~nhh_pin.kinematics.rrr.legs23_closure`)
   (:class:`~nhh_pin.closed_chain.Assembler`), with continuation, when the warm step is refused
   (no convergence, or a step above 0.3 rad that would leave the guess's assembly mode);
 * **cold**: every assembly mode of the 3-RRR (:func:`~nhh_pin.kinematics.rrr.rrr_assembly_modes`)
-  in the design's working mode and within the joint limits, each polished by the generic path.
+  in the design's working mode and within the joint limits, completed analytically.
+
+No silent choice of assembly mode. A warm step is refused, not followed, when it would change the
+mode: when the sign of the closure kernel's 2 x 2 Jacobian determinant changes between the guess
+and the solution (:func:`~nhh_pin.kinematics.rrr.reduced_determinant`: the modes are separated by
+parallel singularities, where it vanishes) or when the step exceeds ``max_step``. Without a guess
+the pose is returned only when exactly one mode fits; with a shaft-orientation measurement (an IMU)
+the mode it singles out is returned; otherwise :class:`~nhh_pin.AmbiguousAssembly` carries every
+candidate.
 
 Configurations are Pinocchio ``q`` vectors of the nHH tree; ``qa = (theta1, theta2, theta3, T)``
 [rad, rad, rad, m].
@@ -20,20 +28,71 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..closed_chain import Assembler, ClosedChain
-from ..errors import AssemblyError
+from ..errors import AmbiguousAssembly, AssemblyError
 from .conventions import ACTUATED_JOINTS, TREE_JOINTS, wrap_angle, wrap_scalar
 from .geometry import Geometry
 from .ik import TreeSolution, home_wrap_centers
-from .rrr import leg_ik, rrr_assembly_modes, rrr_constants, solve_reduced
+from .orientation import ShaftOrientation
+from .rrr import leg_ik, reduced_determinant, rrr_assembly_modes, rrr_constants, solve_reduced
 
-__all__ = ["ForwardKinematics"]
+__all__ = ["ForwardKinematics", "ModeSelection", "WarmResult", "WarmStatus"]
 
 Vector = NDArray[np.float64]
+WarmStatus = Literal["ok", "no_convergence", "mode_change", "limits"]
+
+#: A warm step may change the reduced coordinates (leg-1 distal and platform angles) by at most
+#: this much [rad] from the guess.
+MAX_WARM_STEP = 0.3
+
+
+@dataclass(frozen=True)
+class WarmResult:
+    """Outcome of :meth:`ForwardKinematics.warm_checked`.
+
+    Attributes
+    ----------
+    q : numpy.ndarray or None
+        The configuration (nq,), or None when the step is refused.
+    status : {"ok", "no_convergence", "mode_change", "limits"}
+        ``"no_convergence"``: Newton did not converge within its step bound; ``"mode_change"``:
+        the kernel determinant changed sign (another assembly mode, or a parallel singularity was
+        crossed); ``"limits"``: the result leaves the joint limits.
+    determinant : float
+        The kernel determinant at the solution (at the guess when refused) [m^4/rad^2].
+    """
+
+    q: Vector | None
+    status: WarmStatus
+    determinant: float
+
+
+@dataclass(frozen=True)
+class ModeSelection:
+    """The assembly mode an orientation measurement singles out.
+
+    Attributes
+    ----------
+    q : numpy.ndarray
+        The chosen configuration (nq,).
+    error : float
+        Angle [rad] between the measurement and the chosen mode's shaft.
+    separation : float
+        Angle [rad] between the measurement and the next-best mode's shaft (``inf`` if none).
+    candidates : int
+        How many modes the actuated values allow.
+    """
+
+    q: Vector
+    error: float
+    separation: float
+    candidates: int
 
 
 class ForwardKinematics:
@@ -135,18 +194,33 @@ class ForwardKinematics:
         return bool((q >= self._lower_tol).all() and (q <= self._upper_tol).all())
 
     # ------------------------------------------------------------------ paths
-    def warm(self, qa: Vector, q_guess: Vector) -> Vector | None:
-        """The warm path: Newton on the reduced closures from ``q_guess``, or ``None`` if refused.
+    def determinant(self, q: Vector) -> float:
+        """The closure kernel's determinant at configuration ``q`` (its sign names the mode's side)."""
+        return reduced_determinant(self._k, q[self.chain.actuated_q[:3]], *self.reduced(q))
 
-        Refused when Newton does not converge to 1e-14 rad, would step more than 0.3 rad (leaving
-        the guess's assembly mode), or the result leaves the joint limits.
+    def warm_checked(self, qa: Vector, q_guess: Vector, max_step: float = MAX_WARM_STEP) -> WarmResult:
+        """The warm path with its verdict: Newton on the reduced closures from ``q_guess``.
+
+        Refused (``q = None``) when Newton does not converge to 1e-14 rad within ``max_step``
+        [rad] of the guess, when the kernel determinant changes sign (a mode change), or when
+        the result leaves the joint limits.
         """
         beta1, phi = self.reduced(q_guess)
-        sol = solve_reduced(self._k, qa, beta1, phi)
+        det0 = reduced_determinant(self._k, qa[:3], beta1, phi)
+        sol = solve_reduced(self._k, qa, beta1, phi, max_step=max_step)
         if sol is None:
-            return None
+            return WarmResult(None, "no_convergence", det0)
+        det = reduced_determinant(self._k, qa[:3], *sol)
+        if det * det0 < 0.0:
+            return WarmResult(None, "mode_change", det)
         q = self.tree(qa, *sol)
-        return q if self.within_limits(q) else None
+        if not self.within_limits(q):
+            return WarmResult(None, "limits", det)
+        return WarmResult(q, "ok", det)
+
+    def warm(self, qa: Vector, q_guess: Vector, max_step: float = MAX_WARM_STEP) -> Vector | None:
+        """The warm path's configuration, or ``None`` if refused (see :meth:`warm_checked`)."""
+        return self.warm_checked(qa, q_guess, max_step).q
 
     def generic(self, qa: Vector, q_guess: Vector, max_depth: int = 3) -> Vector:
         """The generic path: Newton with continuation on the Pinocchio closures from ``q_guess``.
@@ -177,33 +251,99 @@ class ForwardKinematics:
                 out.append(q)
         return out
 
-    def solve(self, qa: Vector, q_guess: Vector | None = None, reference: Vector | None = None) -> Vector:
-        """The tree configuration for ``qa``: warm, then generic from ``q_guess``, then cold.
+    def select_by_orientation(self, qa: Vector, measured: ShaftOrientation, tolerance: float,
+                              separation: float) -> ModeSelection:
+        """The assembly mode whose shaft orientation matches the measurement.
 
-        Without a guess, or if both warm paths fail, the assembly mode nearest the guess (else
-        ``reference``, a configuration such as the home one) in the passive joints is returned.
+        Parameters
+        ----------
+        qa : numpy.ndarray
+            Actuated values (4,).
+        measured : ShaftOrientation
+            The measurement (parsed with :func:`~nhh_pin.kinematics.orientation.parse_shaft_orientation`).
+        tolerance : float
+            Largest angle [rad] between the measurement and the chosen mode.
+        separation : float
+            Smallest angle [rad] between the measurement and any other mode: closer, the
+            measurement cannot tell them apart and the choice is refused.
+
+        Raises
+        ------
+        AssemblyError
+            No mode at all, or none within ``tolerance`` of the measurement.
+        AmbiguousAssembly
+            Another mode within ``separation`` of the measurement (carries every candidate).
+        """
+        modes = self.assembly_modes(qa)
+        if not modes:
+            raise AssemblyError(f"no assembly of the closed chain at qa = {np.round(qa, 6).tolist()} in the working "
+                                f"mode {self.geometry.elbow_signs} within the joint limits")
+        errors = [measured.angle_to(self.shaft_rotation(q)) for q in modes]
+        order = np.argsort(errors)
+        best = float(errors[order[0]])
+        second = float(errors[order[1]]) if len(modes) > 1 else math.inf
+        if best > tolerance:
+            raise AssemblyError(f"the measured shaft orientation is {math.degrees(best):.2f} deg from the nearest of the "
+                                f"{len(modes)} assembly mode(s) (tolerance {math.degrees(tolerance):.2f} deg): sensors "
+                                "disagree", residual=best)
+        if second < separation:
+            raise AmbiguousAssembly(f"{len(modes)} assembly modes at qa = {np.round(qa, 6).tolist()}: the measurement is "
+                                    f"{math.degrees(best):.2f} and {math.degrees(second):.2f} deg from the two nearest, "
+                                    f"closer than the {math.degrees(separation):.2f} deg it needs to tell them apart",
+                                    modes, errors)
+        return ModeSelection(modes[int(order[0])], best, second, len(modes))
+
+    def shaft_rotation(self, q: Vector) -> Vector:
+        """Orientation (3, 3) of the shaft at ``q`` (``Rx(cor_x) Ry(cor_y) Rz(self_rotation)``, Eq. 2)."""
+        i = self.q_index
+        c1, s1 = math.cos(q[i["cor_x"]]), math.sin(q[i["cor_x"]])
+        c2, s2 = math.cos(q[i["cor_y"]]), math.sin(q[i["cor_y"]])
+        c3, s3 = math.cos(q[i["self_rotation"]]), math.sin(q[i["self_rotation"]])
+        Rx = np.array([[1, 0, 0], [0, c1, -s1], [0, s1, c1]])
+        Ry = np.array([[c2, 0, s2], [0, 1, 0], [-s2, 0, c2]])
+        Rz = np.array([[c3, -s3, 0], [s3, c3, 0], [0, 0, 1]])
+        return Rx @ Ry @ Rz
+
+    def solve(self, qa: Vector, q_guess: Vector | None = None, orientation: ShaftOrientation | None = None,
+              tolerance: float = math.radians(3.0), separation: float = math.radians(6.0)) -> Vector:
+        """The tree configuration for ``qa``, never on a silently chosen assembly mode.
+
+        * With ``orientation`` (a shaft measurement): :meth:`select_by_orientation`.
+        * With ``q_guess``: the warm path (:meth:`warm_checked`); if Newton does not converge,
+          the generic Newton with continuation from the guess; if the warm step would change
+          mode, the assembly mode nearest the guess, provided it is unambiguous (the next one is
+          at least twice as far in the passive joints).
+        * With neither: the only assembly mode.
 
         Raises
         ------
         AssemblyError
             No assembly in the working mode within the joint limits.
+        AmbiguousAssembly
+            More than one mode fits and nothing tells them apart (carries every candidate).
         """
+        if orientation is not None:
+            return self.select_by_orientation(qa, orientation, tolerance, separation).q
         if q_guess is not None:
-            q = self.warm(qa, q_guess)
-            if q is not None:
-                return q
-            try:
-                return self.generic(qa, q_guess)
-            except AssemblyError:
-                pass
-            guess: Vector | None = q_guess
-        else:
-            guess = reference
+            res = self.warm_checked(qa, q_guess)
+            if res.q is not None:
+                return res.q
+            if res.status != "mode_change":
+                try:
+                    return self.generic(qa, q_guess)
+                except AssemblyError:
+                    pass
         modes = self.assembly_modes(qa)
         if not modes:
             raise AssemblyError(f"no assembly of the closed chain at qa = {np.round(qa, 6).tolist()} in the working "
                                 f"mode {self.geometry.elbow_signs} within the joint limits")
-        if guess is None:
+        if len(modes) == 1:
             return modes[0]
-        pas = self.chain.passive_q
-        return min(modes, key=lambda m: float(np.linalg.norm(m[pas] - guess[pas])))
+        if q_guess is not None:
+            pas = self.chain.passive_q
+            dist = sorted((float(np.linalg.norm(m[pas] - q_guess[pas])), k) for k, m in enumerate(modes))
+            if dist[1][0] >= 2.0 * dist[0][0]:
+                return modes[dist[0][1]]
+        raise AmbiguousAssembly(f"{len(modes)} assembly modes fit qa = {np.round(qa, 6).tolist()} in the working mode "
+                                f"{self.geometry.elbow_signs}: give a guess on the wanted mode or a shaft orientation "
+                                "measurement (fk(qa, shaft_orientation=...))", modes)

@@ -30,7 +30,7 @@ from .geometry import Geometry
 
 __all__ = [
     "LegSolution", "RRRConstants", "legs23_closure", "leg_ik", "parallel_jacobian", "platform_points",
-    "rrr_assembly_modes", "rrr_constants", "rrr_jacobians", "solve_reduced",
+    "reduced_determinant", "rrr_assembly_modes", "rrr_constants", "rrr_jacobians", "solve_reduced",
 ]
 
 Array = NDArray[np.float64]
@@ -219,6 +219,16 @@ def legs23_closure(k: RRRConstants, B: list[tuple[Any, Any]], beta1: Any, phi: A
         out.append((wx * wx + wy * wy - L2 * L2, 2.0 * L2 * (wy * cb - wx * sb), 2.0 * (wy * vx - wx * vy)))
     (f2, j2b, j2p), (f3, j3b, j3p) = out
     return f2, f3, j2b, j2p, j3b, j3p
+
+
+def reduced_determinant(k: RRRConstants, theta: Any, beta1: float, phi: float) -> float:
+    """Determinant [m^4/rad^2] of the closure kernel's 2 x 2 Jacobian at ``(beta1, phi_p)``.
+
+    Its sign tells the assembly mode's side of the parallel singularities (where it vanishes):
+    it cannot change along a continuous motion that stays clear of them.
+    """
+    _, _, j2b, j2p, j3b, j3p = legs23_closure(k, k.elbows(theta), beta1, phi)
+    return float(j2b * j3p - j2p * j3b)
 
 
 def solve_reduced(k: RRRConstants, theta: Any, beta1: float, phi: float, tol: float = 1e-14, max_iter: int = 8,

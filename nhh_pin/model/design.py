@@ -158,6 +158,16 @@ class Design:
                              stroke_offset=self.stroke_offset, self_rotation_max=self.self_rotation_max)
 
     @property
+    def home_pose(self) -> tuple[float, float, float, float]:
+        """The mechanical home ``(psi, theta, phi, T)`` [rad, rad, rad, m] used for homing.
+
+        The handle upright on the cone axis (``theta = 0``, hence ``psi`` irrelevant), no
+        self-rotation, the translation at the lower end of its stroke: the pose a homing
+        fixture (or the mechanical stops) holds while the encoder offsets are calibrated.
+        """
+        return (0.0, 0.0, 0.0, self.stroke_offset)
+
+    @property
     def design_vector(self) -> NDArray[np.float64]:
         """``[L1, L2, L3, a, H]`` [m]."""
         return np.array([self.L1, self.L2, self.L3, self.a, self.H])

@@ -22,6 +22,7 @@ from ..closed_chain import ChainState, ClosedChain, ClosedChainDynamics, Simulat
 from ..closed_chain import simulate as simulate_chain
 from ..errors import ClosureViolation, InputError, JointLimitError, SingularConfigurationError, UnreachablePose
 from ..kinematics import ACTUATED_JOINTS, ForwardKinematics, tilt_torsion_from_rotation, tree_solution
+from ..kinematics.orientation import parse_shaft_orientation
 from ..validation import as_scalar, as_vector
 from .design import Design
 from .handle import HandleTerms, handle_terms
@@ -222,35 +223,47 @@ class Device:
         self._check_limits(q, np.arange(self.model.nq), "pose outside the joint limits", UnreachablePose)
         return q
 
-    def fk(self, qa: ArrayLike, q_guess: ArrayLike | None = None) -> Vector:
+    def fk(self, qa: ArrayLike, q_guess: ArrayLike | None = None, shaft_orientation: object = None) -> Vector:
         """Tree configuration ``q`` (nq,) for the actuated values ``qa = (theta1, theta2, theta3, T)``.
 
-        With ``q_guess`` (any nearby tree configuration, e.g. the previous cycle's ``q``): Newton
-        on the two independent closure equations from the guess (the other joints follow
-        analytically); if that is refused (a step of more than 0.3 rad, no convergence), Newton
-        on the Pinocchio closure residual with continuation. Both stay on the guess's assembly
-        mode. Near a parallel singularity (:meth:`parallel_singularity_index` below ~1e-3) two
-        modes are closer than the motion and either may be followed. Without a guess, or if
-        both fail, every assembly mode in the working mode is computed
-        (:meth:`assembly_modes`) and the one nearest the guess (default :attr:`q_home`) is
-        returned.
+        The assembly mode is never chosen silently
+        (:meth:`~nhh_pin.kinematics.ForwardKinematics.solve`):
+
+        * ``shaft_orientation`` (a measurement of the shaft, e.g. by an IMU: a rotation matrix,
+          a unit quaternion ``(w, x, y, z)`` or the unit shaft axis, base frame): the mode within
+          3 deg of it, provided no other is within 6 deg;
+        * ``q_guess`` (any nearby tree configuration, e.g. the previous cycle's ``q``): Newton on
+          the two independent closure equations from the guess (the other joints follow
+          analytically), refused when the step would change the assembly mode (the closure
+          kernel's determinant changes sign) or exceeds 0.3 rad; then the generic Newton with
+          continuation on the Pinocchio closures, or the mode nearest the guess when it is
+          unambiguous;
+        * neither: the only assembly mode in the working mode and the joint limits.
 
         Raises
         ------
         JointLimitError
             ``qa`` outside the actuated joint limits.
         AssemblyError
-            The chain does not close within the joint limits (carries the residual).
+            The chain does not close within the joint limits (carries the residual), or the
+            orientation matches no mode.
+        AmbiguousAssembly
+            Several modes fit and nothing tells them apart (carries every candidate).
         """
         qa = as_vector(qa, 4, "qa")
         if not ((qa >= self._lower_a).all() and (qa <= self._upper_a).all()):
             self._check_limits(qa, self.actuated_idx, "actuated values outside the joint limits", JointLimitError)
         guess = None if q_guess is None else as_vector(q_guess, self.model.nq, "q_guess")
-        return self.kinematics.solve(qa, guess, self.q_home)
+        measured = None if shaft_orientation is None else parse_shaft_orientation(shaft_orientation)
+        return self.kinematics.solve(qa, guess, measured)
 
     def assembly_modes(self, qa: ArrayLike) -> list[Vector]:
         """Every assembled configuration for ``qa`` in the design's working mode and the joint limits."""
         return self.kinematics.assembly_modes(as_vector(qa, 4, "qa"))
+
+    def home(self) -> Vector:
+        """The assembled configuration at the design's mechanical home (:attr:`Design.home_pose`)."""
+        return self.ik(*self.design.home_pose)
 
     def actuated(self, q: ArrayLike) -> Vector:
         """Actuated coordinates ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m] of ``q``."""

@@ -11,6 +11,8 @@ pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py"))
+#: tools of the repository, not jobs of the library (no entry point)
+DEV_SCRIPTS = {"mutation_test.py"}
 
 
 def run(*args, timeout=300):
@@ -113,6 +115,6 @@ def test_entry_points_are_declared_for_every_job():
     import tomllib
 
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-    for name in SCRIPTS:
+    for name in set(SCRIPTS) - DEV_SCRIPTS:
         job = name.removesuffix(".py")
         assert scripts.get("nhh-" + job.replace("_", "-")) == f"nhh_pin.cli.{job}:run", job

@@ -1,4 +1,4 @@
-"""The haptic loop: watchdog, safety layer, environments and the closed-loop wall simulation."""
+"""The haptic loop: watchdog without cascade, safety layer, no kicks, environments, the closed-loop wall."""
 
 import math
 
@@ -7,8 +7,10 @@ import pytest
 
 import nhh_pin
 from nhh_pin.analysis.wall_push import simulate_wall_push
-from nhh_pin.control import FAULT_KINDS, HapticLoop, SafetySettings, WrenchRenderer, limit_wrench
+from nhh_pin.control import FAULT_KINDS, NORMAL_STATUSES, HapticLoop, SafetySettings, WrenchRenderer, limit_wrench
 from nhh_pin.control.environments import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
+
+DT = 1e-3
 
 
 class Zero:
@@ -33,79 +35,179 @@ class BrokenRenderer(WrenchRenderer):
         raise RuntimeError("solver crashed")
 
 
+START = (0.3, math.radians(10), 0.0, 0.28)
+
+
 def _running_loop(device, env, renderer=None, **safety):
-    loop = HapticLoop(device, env, SafetySettings(**safety), renderer=renderer)
-    q = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    safety.setdefault("max_torque_step", 100.0)  # the slew limit has its own tests
+    loop = HapticLoop(device, Zero(), SafetySettings(**safety))
+    q = device.ik(*START)
+    loop.start(q)
     qa = device.actuated(q)
     for k in range(3):
-        loop.step(qa, k * 1e-3)
+        loop.step(qa, k * DT)
+    assert loop.status == "exact" and loop.fault is None
+    loop.environment = env  # then the component under test
+    if renderer is not None:
+        loop.renderer = renderer
     return loop, qa, q
-
-
-def _fallback(device, loop):
-    return device.gravity_motor_torques(loop.q)
 
 
 @pytest.mark.parametrize("mode", ["gravity", "zero"])
 def test_watchdog_trips_on_every_fault_kind(device, mode):
     seen = set()
 
-    def check(loop, tau, kind):
-        assert loop.fault is not None and loop.fault.kind == kind
+    def check(loop, tau, kind, q_fallback):
+        assert loop.fault is not None and loop.fault.kind == kind, loop.fault
+        assert loop.status == "fault"
         assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= loop.limits + 1e-12)
-        expected = np.zeros(4) if mode == "zero" else _fallback(device, loop)
+        expected = np.zeros(4) if mode == "zero" or q_fallback is None else device.gravity_motor_torques(q_fallback)
         np.testing.assert_allclose(tau, expected, atol=1e-12)
         seen.add(kind)
 
-    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode)
-    check(loop, loop.step(np.r_[qa[:3], np.nan], 0.003), "non_finite_encoder")
-    check(loop, loop.step(np.r_[qa[:3], 1.0], 0.004), "encoder_out_of_range")
-    check(loop, loop.step(qa, 0.002), "stale")  # time going backwards
-    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode)
-    check(loop, loop.step(qa, 0.5), "stale")  # a 0.5 s gap
-    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode)
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)
+    check(loop, loop.step(np.r_[qa[:3], np.nan], 0.003), "non_finite_encoder", q)
+    check(loop, loop.step(np.r_[qa[:3], 1.0], 0.004), "encoder_out_of_range", q)
+    check(loop, loop.step(qa, 0.002), "clock", q)  # time going backwards
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)
+    check(loop, loop.step(qa, 0.5), "clock", q)  # a 0.5 s gap
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)
+    check(loop, loop.step(qa, 0.002 + 5e-324), "clock", q)  # closer than the minimum dt
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)
+    check(loop, loop.step(qa, 0.003, imu=[0.0, 0.0, 2.0]), "imu", q)  # not a unit axis
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)
     far = qa.copy()
-    far[0] += math.radians(120)
-    check(loop, loop.step(far, 0.003), "assembly")
-    loop, qa, _ = _running_loop(device, Broken(), fault_mode=mode)
-    check(loop, loop.step(qa, 0.003), "environment")
-    loop, qa, _ = _running_loop(device, NaNs(), fault_mode=mode)
-    check(loop, loop.step(qa, 0.003), "environment")
-    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode, max_speed=0.01, speed_limit=0.005)
-    check(loop, loop.step(qa + np.r_[0.002, -0.002, 0.002, 0.0], 0.003), "overspeed")
-    loop, qa, _ = _running_loop(device, Zero(), fault_mode=mode)
-    psi, theta = _rim_singular_pose(device)
-    loop.step(device.actuated(device.ik(psi, theta, 0.0, 0.28)), 0.0035)
-    assert loop.fault is not None and loop.fault.kind == "singular"
-    seen.add("singular")
-    loop, qa, _ = _running_loop(device, Zero(), renderer=BrokenRenderer(device), fault_mode=mode)
-    check(loop, loop.step(qa, 0.003), "solver")
+    far[0] += math.radians(40)  # a jump no warm step follows: the pose is lost, nothing is rendered
+    check(loop, loop.step(far, 0.003), "pose_lost", None)
+    assert loop.q is None and loop.tracker.status == "unhomed"
+    loop, qa, q = _running_loop(device, Broken(), fault_mode=mode)
+    check(loop, loop.step(qa, 0.003), "environment", q)
+    loop, qa, q = _running_loop(device, NaNs(), fault_mode=mode)
+    check(loop, loop.step(qa, 0.003), "environment", q)
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode, max_speed=0.01, speed_limit=0.005)
+    check(loop, loop.step(qa + np.r_[0.002, -0.002, 0.002, 0.0], 0.003), "overspeed", loop.q)
+    loop, qa, q = _running_loop(device, Zero(), renderer=BrokenRenderer(device), fault_mode=mode)
+    check(loop, loop.step(qa, 0.003), "solver", q)
+    # frozen encoders: a spring pulls, the readings stop changing
+    target = device.pose(q).placement.translation + [0.03, 0.0, 0.0]
+    loop, qa, q = _running_loop(device, Spring(target_position=target, stiffness=200.0, damping=0.0),
+                                fault_mode=mode, ramp_time=1e-3)
+    loop.step(qa + 1e-6, 3 * DT)  # the last reading that moves
+    n = loop.safety.frozen_cycles
+    for k in range(4, 4 + n - 1):
+        loop.step(qa + 1e-6, k * DT)
+        assert loop.fault is None  # still readings, not yet a fault
+    check(loop, loop.step(qa + 1e-6, (4 + n - 1) * DT), "frozen_encoder", loop.q)  # the n-th identical reading
     assert seen == set(FAULT_KINDS)
 
 
-def _rim_singular_pose(device):
-    d = device.design
-    psi = np.linspace(0.9, 1.05, 301)
-    idx = [device.parallel_singularity_index(device.ik(p, d.cone_half_angle, 0.0, 0.28)) for p in psi]
-    return psi[int(np.argmin(idx))], d.cone_half_angle
+def test_a_fault_clears_after_the_recovery_cycles_then_ramps_in_once(device):
+    target = device.pose(device.ik(*START)).placement.translation + [0.02, 0, 0]
+    loop, qa, _ = _running_loop(device, Spring(target_position=target, stiffness=100.0, damping=0.0), ramp_time=0.01,
+                                recovery_cycles=5)
+    for k in range(3, 20):
+        loop.step(qa + k * 1e-6, k * DT)
+    assert np.linalg.norm(loop.wanted[:3]) == pytest.approx(2.0, rel=1e-2)
+    loop.step(np.r_[qa[:3], np.nan], 20 * DT)
+    statuses = []
+    for k in range(21, 40):
+        loop.step(qa + k * 1e-6, k * DT)
+        statuses.append(loop.status)
+    assert statuses[:4] == ["recovering"] * 4 and statuses[4] in NORMAL_STATUSES  # clears at the 5th good cycle
+    assert loop.fault is None and loop.watchdog.last_fault.kind == "non_finite_encoder"
+    assert len(loop.events) == 1 and loop.watchdog.counts["non_finite_encoder"] == 1
+    # one ramp, from the cycle the fault cleared: 10 ms to full force
+    assert np.linalg.norm(loop.wanted[:3]) == pytest.approx(2.0, rel=1e-2)
 
 
-def test_watchdog_trips_near_a_real_parallel_singularity(device):
-    """Approaching the rim singularity the loop falls to gravity compensation, not to saturated
-    motors flipping with tiny requests."""
-    psi, theta = _rim_singular_pose(device)
-    loop = HapticLoop(device, Zero(), SafetySettings())
-    q = device.ik(psi, theta, 0.0, 0.28)
-    assert device.parallel_singularity_index(q) < 1e-4
-    tau = loop.step(device.actuated(q), 0.0)
-    assert loop.fault is not None and loop.fault.kind == "singular"
-    assert np.all(np.abs(tau) <= loop.limits)
+def test_a_long_fault_does_not_cascade_into_clock_faults(device):
+    """Readings lost for 20 ms: one fault episode, then the loop is back; the time stamps kept advancing."""
+    loop, qa, _ = _running_loop(device, Zero(), recovery_cycles=3)
+    for k in range(3, 23):
+        loop.step(np.r_[qa[:3], np.nan], k * DT)
+    for k in range(23, 30):
+        loop.step(qa, k * DT)
+    assert loop.fault is None and loop.status == "exact"
+    assert [e.kind for e in loop.events] == ["non_finite_encoder"]
+    assert loop.watchdog.counts["non_finite_encoder"] == 20 and loop.watchdog.counts["clock"] == 0
+
+
+def test_events_are_a_bounded_ring_buffer_with_counts(device):
+    loop, qa, _ = _running_loop(device, Zero(), event_log_size=8, recovery_cycles=1)
+    for k in range(3, 403):
+        bad = k % 2 == 0
+        loop.step(np.r_[qa[:3], np.nan] if bad else qa, k * DT)
+    assert len(loop.events) == 8
+    assert loop.watchdog.counts["non_finite_encoder"] == 200
+
+
+def test_a_denormal_clock_step_leaves_no_nan_behind(device):
+    loop, qa, _ = _running_loop(device, Zero(), recovery_cycles=2)
+    loop.step(qa, 0.002 + 5e-324)
+    for k in range(3, 12):
+        tau = loop.step(qa + 1e-5 * k, k * DT)
+        assert np.all(np.isfinite(tau)) and np.all(np.isfinite(loop.qa_dot))
+    assert loop.status == "exact" and loop.fault is None
+
+
+def test_unhomed_before_start_renders_nothing(device):
+    loop = HapticLoop(device, Spring(target_position=[0.1, 0.0, 0.3], stiffness=500.0))
+    qa = device.actuated(device.ik(*START))
+    for k in range(5):
+        tau = loop.step(qa, k * DT)
+        assert loop.status == "unhomed"
+        np.testing.assert_array_equal(tau, 0.0)
+    loop.start(device.ik(*START))
+    loop.step(qa, 5 * DT)
+    assert loop.status in NORMAL_STATUSES
+
+
+def test_start_defaults_to_the_mechanical_home(device):
+    loop = HapticLoop(device, Zero())
+    loop.start()
+    np.testing.assert_allclose(loop.q, device.ik(*device.design.home_pose))
+    loop.step(device.actuated(loop.q), 0.0)
+    assert loop.status == "exact"
+
+
+def test_encoder_angles_in_any_2pi_branch_are_accepted(device, rng):
+    """Drivers may deliver revolute readings wrapped into [-pi, pi) (or any branch): the loop unwraps them."""
+    for _ in range(40):
+        q = device.ik(*device.random_pose(rng))
+        loop = HapticLoop(device, Zero(), SafetySettings(max_torque_step=100.0))
+        loop.start(q)
+        qa = device.actuated(q)
+        wrapped = qa.copy()
+        wrapped[:3] = np.remainder(qa[:3] + np.pi, 2 * np.pi) - np.pi + 2 * np.pi * rng.integers(-2, 3, 3)
+        loop.step(wrapped, 0.0)
+        assert loop.fault is None, loop.fault
+        np.testing.assert_allclose(loop.q, q, atol=1e-12)
+
+
+def test_the_command_never_steps_more_than_the_slew_limit(device):
+    """A stiff wall met at full speed and a fault while pushing: every cycle's change stays within the limit."""
+    q = device.ik(*START)
+    p = device.pose(q).placement.translation
+    wall = VirtualWall(point=p - [0.0005, 0, 0], normal=[-1, 0, 0], stiffness=1e6, damping=0.0)  # 0.5 mm inside
+    loop = HapticLoop(device, wall, SafetySettings(ramp_time=1e-3))
+    loop.start(q)
+    qa = device.actuated(q)
+    prev = np.zeros(4)
+    largest = 0.0
+    for k in range(60):
+        reading = qa + np.r_[0.0, 0.0, 0.0, 0.0] if k != 30 else np.r_[qa[:3], np.nan]
+        tau = loop.step(reading + np.r_[0.0, 0.0, 0.0, 1e-5 * k], k * DT)
+        largest = max(largest, float(np.abs(tau - prev).max()))
+        prev = tau
+    assert largest <= loop.safety.max_torque_step + 1e-12
+    assert largest > 0.5 * loop.safety.max_torque_step  # the limiter did act
 
 
 def test_a_reused_encoder_buffer_still_gives_the_velocity(device):
     """Drivers often refill one array every cycle: the loop must copy it."""
     loop = HapticLoop(device, Zero(), SafetySettings(max_speed=0.05, speed_limit=0.01))
-    q = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    q = device.ik(*START)
+    loop.start(q)
     buf = device.actuated(q)
     loop.step(buf, 0.0)
     buf[3] += 0.0005  # 0.5 m/s along the shaft, same array object
@@ -115,7 +217,7 @@ def test_a_reused_encoder_buffer_still_gives_the_velocity(device):
     assert loop.fault is not None and loop.fault.kind == "overspeed"
 
 
-def test_overspeed_damping_respects_the_force_cap(device):
+def test_overspeed_damping_respects_the_force_cap():
     s = SafetySettings(max_force=10.0, speed_limit=0.5, max_speed=2.0, overspeed_damping=50.0, ramp_time=1e-6)
     out = limit_wrench(np.r_[-50.0, 0, 0, 0, 0, 0], 1.0, np.array([1.99, 0.0, 0.0]), 1.99, s)
     assert np.linalg.norm(out[:3]) <= 10.0 + 1e-12
@@ -123,7 +225,7 @@ def test_overspeed_damping_respects_the_force_cap(device):
     assert np.linalg.norm(huge[:3]) == pytest.approx(10.0) and np.linalg.norm(huge[3:]) == pytest.approx(0.2)
 
 
-def test_a_jumping_clock_faults_every_cycle(device):
+def test_a_jumping_clock_faults_every_cycle_and_resets_the_velocity(device):
     loop, qa, _ = _running_loop(device, Zero())
     kinds = []
     for k in range(4):
@@ -133,56 +235,51 @@ def test_a_jumping_clock_faults_every_cycle(device):
     assert np.all(loop.qa_dot == 0)
 
 
-def test_loop_recovers_after_a_fault_with_a_new_ramp(device):
-    target = device.pose(device.ik(0.3, math.radians(10), 0.0, 0.28)).placement.translation + [0.02, 0, 0]
-    loop, qa, _ = _running_loop(device, Spring(target_position=target, stiffness=100.0, damping=0.0), ramp_time=0.01)
-    for k in range(3, 20):
-        loop.step(qa, k * 1e-3)
-    assert np.linalg.norm(loop.wanted[:3]) == pytest.approx(2.0, rel=1e-3)
-    loop.step(np.r_[qa[:3], np.nan], 0.020)
-    tau = loop.step(qa, 0.021)
-    assert loop.fault is not None and loop.status != "fault"
-    assert np.linalg.norm(loop.wanted[:3]) == 0.0  # the ramp restarts at 0
-    assert np.all(np.abs(tau) <= loop.limits)
-
-
 def test_ramp_limits_the_first_cycles(device):
-    q = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    q = device.ik(*START)
     p = device.pose(q).placement.translation
     loop = HapticLoop(device, Spring(target_position=p + [0.01, 0, 0], stiffness=500.0, damping=0.0),
                       SafetySettings(ramp_time=0.1))
+    loop.start(q)
     qa = device.actuated(q)
     forces = []
+    tremor = 1e-7 * np.sin(np.arange(150))  # a hand is never still to the bit: no frozen-encoder alarm
     for k in range(150):
-        loop.step(qa, k * 1e-3)
+        loop.step(qa + tremor[k], k * DT)
         forces.append(np.linalg.norm(loop.wanted[:3]))
     forces = np.array(forces)
     assert forces[0] == 0.0
-    np.testing.assert_allclose(forces[:100], 5.0 * np.arange(100) * 1e-3 / 0.1, atol=1e-9)
+    np.testing.assert_allclose(forces[:100], 5.0 * np.arange(100) * DT / 0.1, atol=1e-4)
     assert forces[-1] == pytest.approx(5.0)
 
 
 def test_force_and_torque_caps(device):
-    q = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    q = device.ik(*START)
     p = device.pose(q).placement.translation
     loop = HapticLoop(device, Spring(target_position=p + [1.0, 0, 0], stiffness=1000.0, damping=0.0,
                                      target_rotation=np.eye(3), rotational_stiffness=100.0),
                       SafetySettings(ramp_time=0.001, max_force=3.0, max_torque=0.05))
+    loop.start(q)
     qa = device.actuated(q)
     for k in range(5):
-        tau = loop.step(qa, k * 1e-3)
+        tau = loop.step(qa, k * DT)
     assert np.linalg.norm(loop.wanted[:3]) == pytest.approx(3.0)
     assert np.linalg.norm(loop.wanted[3:]) == pytest.approx(0.05)
     assert np.all(np.abs(tau) <= loop.limits)
 
 
-def test_bad_safety_settings():
+def test_bad_settings_and_collaborators(device):
     for kw in (dict(max_force=-1), dict(fault_mode="coast"), dict(overspeed_damping=float("nan")),
-               dict(speed_limit=3.0, max_speed=2.0), dict(min_singularity_index=-1.0)):
+               dict(speed_limit=3.0, max_speed=2.0), dict(singularity_zero=-1.0), dict(min_dt=0.01),
+               dict(recovery_cycles=0), dict(max_torque_step=0.0), dict(singularity_zero=0.01)):
         with pytest.raises(nhh_pin.InputError):
             SafetySettings(**kw)
     with pytest.raises(nhh_pin.InputError, match="normal"):
         VirtualWall(point=[0, 0, 0], normal=[0, 0, 0])
+    with pytest.raises(nhh_pin.InputError, match="wrench"):
+        HapticLoop(device, None)
+    with pytest.raises(nhh_pin.ClosureViolation):
+        HapticLoop(device, Zero()).start(np.zeros(14))
 
 
 def _state(p, v=(0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0)):

@@ -2,7 +2,7 @@
 
 ``HapticLoop.step`` is driven with synthetic encoder streams; the checks read the returned motor
 torques, ``loop.wanted`` (the wrench after the safety layer) and ``loop.state`` (the handle state the
-environment saw). Formulas (``nhh_pin.haptics`` docstring and ``SafetySettings``):
+environment saw). Formulas (``nhh_pin.control.safety`` docstring and ``SafetySettings``):
 
 * velocity: first-order low-pass of the encoder differences, ``x += (1 - exp(-2 pi f_c dt)) (d/dt - x)``,
   so a velocity step ``u`` at ``t0`` is estimated as ``u (1 - exp(-2 pi f_c (t - t0)))`` whatever the dt's;
@@ -74,6 +74,14 @@ def start(device):
     return q, device.actuated(q)
 
 
+def _loop(device, env, q0, **safety):
+    """A loop started at ``q0``; the per-cycle slew limit is lifted unless given (its own test is elsewhere)."""
+    safety.setdefault("max_torque_step", 100.0)
+    loop = HapticLoop(device, env, SafetySettings(**safety))
+    loop.start(q0)
+    return loop
+
+
 def _hold(loop, qa, t0=0.0, n=3):
     tau = None
     for k in range(n):
@@ -85,7 +93,7 @@ def _hold(loop, qa, t0=0.0, n=3):
 @pytest.mark.parametrize("cutoff", [20.0, 100.0])
 def test_velocity_estimate_follows_the_first_order_step_response(device, start, rng, cutoff):
     q0, qa0 = start
-    loop = HapticLoop(device, Zero(), SafetySettings(velocity_cutoff=cutoff))
+    loop = _loop(device, Zero(), q0, velocity_cutoff=cutoff)
     u = np.array([0.03, -0.02, 0.025, 0.02])  # [rad/s, rad/s, rad/s, m/s]: a velocity step at t0
     t0 = 0.1
     t = t0 + np.r_[0.0, np.cumsum(rng.uniform(0.4, 1.6, 80) * DT)]  # jittered stamps, below the stale timeout
@@ -112,8 +120,10 @@ def test_velocity_estimate_follows_the_first_order_step_response(device, start, 
 # ------------------------------------------------------------------ overspeed damping, ramp, caps
 def test_overspeed_damping_law(device, start):
     q0, qa0 = start
-    s = SafetySettings(speed_limit=0.05, max_speed=2.0, overspeed_damping=7.0, max_force=100.0, velocity_cutoff=20.0)
+    s = SafetySettings(speed_limit=0.05, max_speed=2.0, overspeed_damping=7.0, max_force=100.0, velocity_cutoff=20.0,
+                       max_torque_step=100.0)
     loop = HapticLoop(device, Zero(), s)
+    loop.start(q0)
     u = np.array([0.2, -0.3, 0.25, 0.12])  # the filtered handle speed rises through the limit
     below = above = 0
     for k in range(60):
@@ -135,9 +145,10 @@ def test_overspeed_damping_law(device, start):
 def test_caps_apply_to_the_total_after_the_damping(device, start):
     q0, qa0 = start
     s = SafetySettings(speed_limit=0.05, max_speed=2.0, overspeed_damping=40.0, max_force=0.5, ramp_time=1e-3,
-                       velocity_cutoff=200.0)
+                       velocity_cutoff=200.0, max_torque_step=100.0)
     F = np.array([0.2, -0.1, 0.3, 0.0, 0.0, 0.0])
     loop = HapticLoop(device, Constant(F), s)
+    loop.start(q0)
     u = np.array([0.3, -0.3, 0.3, 0.15])
     capped = 0
     for k in range(30):
@@ -162,7 +173,7 @@ def test_caps_apply_to_the_total_after_the_damping(device, start):
 def test_force_and_torque_caps(device, start, F, max_force, max_torque):
     q0, qa0 = start
     F = np.array(F)
-    loop = HapticLoop(device, Constant(F), SafetySettings(ramp_time=DT, max_force=max_force, max_torque=max_torque))
+    loop = _loop(device, Constant(F), q0, ramp_time=DT, max_force=max_force, max_torque=max_torque)
     tau = _hold(loop, qa0, n=3)  # t = 2 ms: past the ramp
     f, m = F[:3], F[3:]
     nf, nm = math.hypot(*f), math.hypot(*m)
@@ -175,7 +186,7 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
     q0, qa0 = start
     F = np.array([1.0, -2.0, 0.5, 0.01, 0.02, -0.03])
     ramp_time = 0.02
-    loop = HapticLoop(device, Constant(F), SafetySettings(ramp_time=ramp_time))
+    loop = _loop(device, Constant(F), q0, ramp_time=ramp_time, recovery_cycles=1)
     t_start = 0.25  # not 0: the ramp runs from the first cycle's stamp
     for k in range(30):
         t = t_start + k * DT
@@ -184,7 +195,7 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
     t_fault = t_start + 30 * DT
     loop.step(np.r_[qa0[:3], np.nan], t_fault)
     assert loop.status == "fault" and np.all(loop.wanted == 0.0)
-    t_back = t_fault + DT
+    t_back = t_fault + DT  # one good cycle clears the fault (recovery_cycles=1): the ramp restarts there
     for k in range(25):
         t = t_back + k * DT
         loop.step(qa0, t)
@@ -194,7 +205,7 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
 # ------------------------------------------------------------------ final clip, garbage from components
 def test_torques_from_a_misbehaving_solver_are_clipped_to_the_limits(device, start):
     q0, qa0 = start
-    loop = HapticLoop(device, Zero(), SafetySettings())
+    loop = _loop(device, Zero(), q0)
     _hold(loop, qa0)
     lim = loop.limits
     garbage = np.array([1e3, -1e3, 0.5 * lim[2], -1e9])
@@ -209,12 +220,9 @@ def test_torques_from_a_misbehaving_solver_are_clipped_to_the_limits(device, sta
     np.testing.assert_allclose(tau, np.clip(device.gravity_motor_torques(loop.q), -lim, lim), atol=1e-15)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="HapticLoop.step does not check the shape of the solver's torques: a (3,) result "
-                          "raises from the final clip instead of faulting (reported to the lead, issue 19)")
 def test_a_solver_returning_the_wrong_shape_is_a_fault(device, start):
     q0, qa0 = start
-    loop = HapticLoop(device, Zero(), SafetySettings())
+    loop = _loop(device, Zero(), q0)
     _hold(loop, qa0)
     loop.renderer = MisbehavingRenderer(loop.renderer, np.zeros(3))
     tau = loop.step(qa0, 3 * DT)
@@ -228,7 +236,7 @@ GARBAGE = {"5-vector": [1.0, 2.0, 3.0, 4.0, 5.0], "str": "not a wrench", "None":
 @pytest.mark.parametrize("value", list(GARBAGE.values()), ids=list(GARBAGE))
 def test_garbage_from_the_environment_is_a_fault_with_safe_torques(device, start, value):
     q0, qa0 = start
-    loop = HapticLoop(device, Garbage(value), SafetySettings())
+    loop = _loop(device, Garbage(value), q0)
     tau = _hold(loop, qa0, n=1)
     assert loop.fault is not None and loop.fault.kind == "environment"
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= loop.limits)
@@ -241,7 +249,8 @@ def test_gravity_fallback_is_clipped_when_gravity_exceeds_a_motor(start):
     dev = nhh_pin.load(nhh_pin.Design(handle_mass=30.0))
     q = dev.ik(0.3, math.radians(10), 0.0, 0.28)
     qa = dev.actuated(q)
-    loop = HapticLoop(dev, Zero(), SafetySettings())
+    loop = HapticLoop(dev, Zero(), SafetySettings(max_torque_step=100.0))
+    loop.start(q)
     raw = dev.gravity_motor_torques(q)
     lim = loop.limits
     assert np.any(np.abs(raw) > lim)  # the scenario is what it claims

@@ -1,0 +1,47 @@
+"""One cycle of the haptic loop as deployed: counts and IMU in through the driver, currents out."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control import HapticLoop
+from ..errors import InputError
+from .driver import Driver
+from .drives import MotorDrive
+from .encoders import Encoders
+
+__all__ = ["DeployedLoop"]
+
+
+class DeployedLoop:
+    """A :class:`~nhh_pin.HapticLoop` between a :class:`Driver`, its encoders and its drives.
+
+    Parameters
+    ----------
+    loop : HapticLoop
+        The controller (started, or homed through the IMU).
+    encoders : Encoders
+        Counts -> joint values (calibrated).
+    drive : MotorDrive
+        Torques -> currents.
+    """
+
+    def __init__(self, loop: HapticLoop, encoders: Encoders, drive: MotorDrive) -> None:
+        self.loop = loop
+        self.encoders = encoders
+        self.drive = drive
+
+    def cycle(self, driver: Driver) -> NDArray[np.float64]:
+        """Read, step the loop, write the currents; returns the motor torques [N m].
+
+        Never raises for bad readings: they are the loop's faults.
+        """
+        reading = driver.read()
+        try:
+            qa = self.encoders.to_joint(reading.counts)
+        except InputError:
+            qa = np.full(4, np.nan)
+        tau = self.loop.step(qa, reading.t, reading.imu)
+        driver.write(self.drive.currents(tau))
+        return tau

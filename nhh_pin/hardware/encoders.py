@@ -1,0 +1,101 @@
+"""Encoders of the four motors, read through the capstans as actuated joint values [rad, m].
+
+Joint ``k`` moves by ``1 / ratio_k`` of its motor's angle (the transmission's ratios: 4.1 for the
+revolute joints, ``3.4 / 0.015 m`` for the translation), so, with ``cpr`` counts per motor
+revolution (after quadrature) and ``direction`` +-1 (how the count grows with the joint):
+
+    qa_k = home_k + direction_k (counts_k - home_counts_k) (2 pi / cpr_k) / ratio_k
+
+``home`` and ``home_counts`` come from :meth:`Encoders.calibrated` with the device held at its
+mechanical home (:meth:`nhh_pin.Device.home`). Revolute values are unwrapped into the joint-limit
+branch (home +- pi), so a driver whose counts wrap (a counter overflow, a single-turn reading
+re-based) still gives the right joint angle as long as the wrap is a whole joint turn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..model import Device
+from ..validation import as_vector
+
+__all__ = ["Encoders"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Encoders:
+    """Counts of the four motor encoders <-> actuated joint values (module docstring).
+
+    Parameters
+    ----------
+    ratios : tuple of float
+        Motor angle per joint unit [rad/rad x 3, rad/m] (the transmission's ratios).
+    counts_per_rev : tuple of int
+        Counts per motor revolution, after quadrature (default 4096: a 1024-line encoder).
+    direction : tuple of int
+        +1 where the count grows with the joint value, -1 otherwise.
+    home : tuple of float
+        Joint values at the calibration pose [rad x 3, m].
+    home_counts : tuple of float
+        Counts there.
+    """
+
+    ratios: tuple[float, float, float, float]
+    counts_per_rev: tuple[int, int, int, int] = (4096, 4096, 4096, 4096)
+    direction: tuple[int, int, int, int] = (1, 1, 1, 1)
+    home: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    home_counts: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("ratios", "counts_per_rev", "direction", "home", "home_counts"):
+            v = getattr(self, name)
+            if len(v) != 4:
+                raise InputError(f"Encoders.{name}: expected 4 values, got {v!r}")
+        if not all(math.isfinite(r) and r > 0 for r in self.ratios):
+            raise InputError(f"Encoders.ratios: expected 4 positive ratios, got {self.ratios!r}")
+        if not all(isinstance(c, int) and c > 0 for c in self.counts_per_rev):
+            raise InputError(f"Encoders.counts_per_rev: expected 4 positive integers, got {self.counts_per_rev!r}")
+        if any(d not in (1, -1) for d in self.direction):
+            raise InputError(f"Encoders.direction: expected 4 values +1 or -1, got {self.direction!r}")
+
+    @classmethod
+    def for_device(cls, device: Device, counts_per_rev: int = 4096, direction: tuple[int, int, int, int] = (1, 1, 1, 1)
+                   ) -> Encoders:
+        """Encoders through ``device``'s transmission, not yet calibrated."""
+        r = device.transmission.ratios
+        return cls(ratios=(float(r[0]), float(r[1]), float(r[2]), float(r[3])),
+                   counts_per_rev=(counts_per_rev, counts_per_rev, counts_per_rev, counts_per_rev), direction=direction)
+
+    @property
+    def resolution(self) -> Array:
+        """Joint value of one count (4,) [rad x 3, m]."""
+        return 2.0 * math.pi / (np.asarray(self.counts_per_rev, dtype=float) * np.asarray(self.ratios))
+
+    def calibrated(self, counts_at_home: ArrayLike, qa_home: ArrayLike) -> Encoders:
+        """A copy calibrated with the counts read while the device is held at ``qa_home`` (4,)."""
+        c = as_vector(counts_at_home, 4, "counts_at_home")
+        h = as_vector(qa_home, 4, "qa_home")
+        return Encoders(self.ratios, self.counts_per_rev, self.direction,
+                        (float(h[0]), float(h[1]), float(h[2]), float(h[3])),
+                        (float(c[0]), float(c[1]), float(c[2]), float(c[3])))
+
+    def to_joint(self, counts: ArrayLike) -> Array:
+        """Actuated joint values (4,) [rad, rad, rad, m] of ``counts`` (4,), revolute ones home +- pi."""
+        c = as_vector(counts, 4, "counts")
+        qa = np.asarray(self.home) + np.asarray(self.direction) * (c - np.asarray(self.home_counts)) * self.resolution
+        h = np.asarray(self.home[:3])
+        qa[:3] = h - ((h - qa[:3] + math.pi) % (2.0 * math.pi) - math.pi)
+        return qa
+
+    def to_counts(self, qa: ArrayLike) -> NDArray[np.int64]:
+        """The integer counts (4,) an encoder reads at the joint values ``qa`` (quantised, floor)."""
+        q = as_vector(qa, 4, "qa")
+        c = np.asarray(self.home_counts) + np.asarray(self.direction) * (q - np.asarray(self.home)) / self.resolution
+        return np.floor(c + 1e-9).astype(np.int64)
