@@ -24,6 +24,9 @@ def _real_array(value: Any, name: str, expected: str) -> NDArray[np.float64]:
         raise InputError(f"{name}: expected {expected}, got {value!r}") from exc
     if raw.dtype.kind not in _REAL_KINDS:
         raise InputError(f"{name}: expected {expected} (real numbers), got {raw.dtype.name} values {value!r}")
+    if isinstance(value, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in np.asarray(value, dtype=object)
+                                                .ravel()):
+        raise InputError(f"{name}: expected {expected} (real numbers), got booleans in {value!r}")
     return raw.astype(float, copy=False)
 
 

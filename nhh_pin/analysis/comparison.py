@@ -52,17 +52,28 @@ def load_trajectory(path: str | Path | None = None) -> Trajectory:
     names: ``time_s``, ``psi_deg`` or ``psi_rad``, ``theta_deg`` or ``theta_rad``, and optionally
     ``phi_deg``/``phi_rad`` and ``T_mm``/``T_m``. Raises :class:`TrajectoryError` on any problem.
     """
+    if path is not None and not isinstance(path, (str, Path)):
+        raise TrajectoryError(f"trajectory file: expected a path, got {path!r}")
     p = Path(path) if path is not None else gesture_path()
     if not p.is_file():
         raise TrajectoryError(f"trajectory file not found: {p}")
-    with open(p, newline="") as f:
-        rows = [r for r in csv.reader(line for line in f if line.strip() and not line.lstrip().startswith("#"))]
+    try:
+        text = p.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise TrajectoryError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    try:
+        rows = list(csv.reader(lines))
+    except csv.Error as exc:
+        raise TrajectoryError(f"{p}: not a CSV file the reader accepts ({exc})") from None
     if len(rows) < 3:
         raise TrajectoryError(f"{p}: expected a header and at least two samples, got {len(rows)} line(s)")
     header = [h.strip() for h in rows[0]]
     columns: dict[str, tuple[int, float]] = {}
     for k, name in enumerate(header):
         base, _, unit = name.rpartition("_")
+        if base in columns:
+            raise TrajectoryError(f"{p}: column {base!r} appears twice in the header {header}")
         if base in _UNITS:
             if unit not in _UNITS[base]:
                 raise TrajectoryError(f"{p}: column {name!r} has unit {unit!r}; expected one of "
@@ -90,6 +101,12 @@ def load_trajectory(path: str | Path | None = None) -> Trajectory:
         raise TrajectoryError(f"{p}: time must increase strictly (data line {k})")
     if np.any((data["theta"] < 0) | (data["theta"] >= math.pi / 2)):
         raise TrajectoryError(f"{p}: tilt theta must lie in [0, 90) deg")
+    if "phi" in data and np.any(np.abs(data["phi"]) >= math.pi):
+        raise TrajectoryError(f"{p}: self-rotation phi must lie in (-180, 180) deg")
+    if "T" in data and np.any((data["T"] <= 0) | (data["T"] > 2.0)):
+        k = int(np.flatnonzero((data["T"] <= 0) | (data["T"] > 2.0))[0]) + 2
+        raise TrajectoryError(f"{p}: data line {k}: translation T must lie in (0, 2] m (distance from the pivot "
+                              f"to the handle), got {data['T'][k - 2]:.6g} m")
     return Trajectory(t=data["time"], psi=data["psi"], theta=data["theta"], phi=data.get("phi"), T=data.get("T"))
 
 

@@ -7,6 +7,7 @@ Positions in m, velocities in m/s and rad/s, base frame at O.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -65,6 +66,14 @@ class Environment(Protocol):
         ...
 
 
+def _number(x: object, name: str, unit: str, positive: bool = False) -> float:
+    """``x`` as a finite float >= 0 (> 0 with ``positive``), or :class:`InputError` naming the field."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0 or (positive and x == 0):
+        raise InputError(f"{name}: expected a finite {'positive' if positive else 'non-negative'} value [{unit}], "
+                         f"got {x!r}")
+    return float(x)
+
+
 def _vec3(x: object, name: str) -> Vector:
     arr = np.asarray(x, dtype=float)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
@@ -86,8 +95,10 @@ class VirtualWall:
     damping: float = 5.0
 
     def __post_init__(self) -> None:
+        self.stiffness = _number(self.stiffness, "VirtualWall.stiffness", "N/m")
+        self.damping = _number(self.damping, "VirtualWall.damping", "N s/m")
         self.point = _vec3(self.point, "VirtualWall.point")
-        n = np.asarray(self.normal, dtype=float).reshape(-1)
+        n = np.asarray(self.normal, dtype=float)
         norm = float(np.linalg.norm(n))
         if n.shape != (3,) or not (np.isfinite(n).all() and norm > 0):
             raise InputError(f"VirtualWall.normal: expected a finite non-zero vector, got {n.tolist()}")
@@ -120,6 +131,14 @@ class Spring:
 
     def __post_init__(self) -> None:
         self.target_position = _vec3(self.target_position, "Spring.target_position")
+        for name, unit in (("stiffness", "N/m"), ("damping", "N s/m"), ("rotational_stiffness", "N m/rad"),
+                           ("rotational_damping", "N m s/rad")):
+            setattr(self, name, _number(getattr(self, name), f"Spring.{name}", unit))
+        if self.target_rotation is not None:
+            R = np.asarray(self.target_rotation, dtype=float)
+            if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-6:
+                raise InputError(f"Spring.target_rotation: expected a rotation matrix (3, 3), got {self.target_rotation!r}")
+            self.target_rotation = R
 
     def wrench(self, state: HandleState) -> Vector:
         """Spring-damper force to the target, and torque to the target orientation if any."""
@@ -137,6 +156,10 @@ class ViscousField:
 
     damping: float = 5.0
     rotational_damping: float = 0.01
+
+    def __post_init__(self) -> None:
+        self.damping = _number(self.damping, "ViscousField.damping", "N s/m")
+        self.rotational_damping = _number(self.rotational_damping, "ViscousField.rotational_damping", "N m s/rad")
 
     def wrench(self, state: HandleState) -> Vector:
         """``[-b v; -b_rot w]``."""
@@ -157,6 +180,8 @@ class VirtualTrocar:
 
     def __post_init__(self) -> None:
         self.point = _vec3(self.point, "VirtualTrocar.point")
+        self.stiffness = _number(self.stiffness, "VirtualTrocar.stiffness", "N/m")
+        self.damping = _number(self.damping, "VirtualTrocar.damping", "N s/m")
 
     def wrench(self, state: HandleState) -> Vector:
         """Spring-damper at the shaft's closest point to the trocar, transported to the handle."""

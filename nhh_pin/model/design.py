@@ -30,6 +30,20 @@ from ..kinematics.ik import workspace_reach_report
 __all__ = ["Design"]
 
 _DEG = math.pi / 180.0
+#: Plausibility bounds of the design values (a desktop haptic device): fields, [low, high], unit.
+_PLAUSIBLE = (
+    ("L1 L2 L3 a H stroke stroke_offset link_width link_thickness platform_thickness joint_block_size slider_radius "
+     "slider_length shaft_radius handle_radius handle_length translation_motor_radius translation_motor_length",
+     (1e-4, 2.0), "m"),
+    ("translation_motor_offset", (-2.0, 2.0), "m"),
+    ("translation_drum_radius", (1e-3, 0.5), "m"),
+    ("revolute_capstan_ratio translation_capstan_ratio", (0.1, 1000.0), "(ratio)"),
+    ("motor_nominal_torque motor_peak_torque", (1e-4, 100.0), "N m"),
+    ("motor_rotor_inertia", (0.0, 0.01), "kg m^2"),
+    ("density", (100.0, 30000.0), "kg/m^3"),
+    ("handle_mass translation_motor_mass", (1e-4, 100.0), "kg"),
+    ("gravity", (0.0, 100.0), "m/s^2 per component"),
+)
 
 
 def _three(x: object, name: str) -> tuple[float, float, float]:
@@ -124,10 +138,12 @@ class Design:
         object.__setattr__(self, "platform_angles", _three(self.platform_angles, "platform_angles"))
         object.__setattr__(self, "gravity", _three(self.gravity, "gravity"))
         try:
-            signs = tuple(int(s) for s in self.elbow_signs)
-        except (TypeError, ValueError) as exc:
+            raw = tuple(self.elbow_signs)
+        except TypeError as exc:
             raise InvalidDesignError(f"elbow_signs: expected three of +1/-1, got {self.elbow_signs!r}") from exc
-        object.__setattr__(self, "elbow_signs", signs)
+        if len(raw) != 3 or any(isinstance(x, bool) or x not in (1, -1) for x in raw):
+            raise InvalidDesignError(f"elbow_signs: expected three of +1/-1 (exactly), got {self.elbow_signs!r}")
+        object.__setattr__(self, "elbow_signs", tuple(int(x) for x in raw))
         self._check_values()
         problem = workspace_reach_report(self.geometry, self.workspace)
         if problem:
@@ -141,6 +157,16 @@ class Design:
     def with_lengths(self, L1: float, L2: float, L3: float, a: float, H: float) -> Design:
         """A copy with the design vector ``[L1, L2, L3, a, H]`` [m] replaced."""
         return dataclasses.replace(self, L1=L1, L2=L2, L3=L3, a=a, H=H)
+
+    def __repr__(self) -> str:
+        L = [round(x * 1000, 1) for x in (self.L1, self.L2, self.L3, self.a, self.H)]
+        lo, hi = self.stroke_range
+        changed = [f.name for f in dataclasses.fields(self)
+                   if f.name not in ("L1", "L2", "L3", "a", "H") and getattr(self, f.name) != f.default]
+        extra = f"; also non-default: {', '.join(changed)}" if changed else ""
+        return (f"Design(L = [L1, L2, L3, a, H] = {L} mm, a read as the base {self.base_convention}, cone "
+                f"{math.degrees(self.cone_half_angle):.0f} deg, stroke {lo * 1000:.0f}-{hi * 1000:.0f} mm, |phi| <= "
+                f"{math.degrees(self.self_rotation_max):.0f} deg, motors {self.motor_nominal_torque} N m{extra})")
 
     # ------------------------------------------------------------------ derived values
     @cached_property
@@ -215,6 +241,14 @@ class Design:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise bad(name, "a positive value (SI units)", getattr(self, name))
+        for names, (lo, hi), unit in _PLAUSIBLE:
+            for name in names.split():
+                v = getattr(self, name)
+                values = v if isinstance(v, tuple) else (v,)
+                size = max(abs(x) for x in values) if name == "gravity" else v
+                if not lo <= size <= hi:
+                    hint = " (lengths are in metres: millimetres given?)" if unit == "m" and size > hi else ""
+                    raise bad(name, f"a plausible value in [{lo:g}, {hi:g}] {unit}{hint}", v)
         if self.motor_rotor_inertia < 0:
             raise bad("motor_rotor_inertia", "a value >= 0 [kg m^2]", self.motor_rotor_inertia)
         if self.base_convention not in BASE_CONVENTIONS:
@@ -258,21 +292,50 @@ class Design:
 
     @classmethod
     def from_toml(cls, text: str) -> Design:
-        """Parse TOML text (SI units); missing keys take the defaults, unknown keys are errors."""
+        """Parse TOML text (SI units); missing keys take the defaults, unknown keys are errors.
+
+        Raises
+        ------
+        InvalidDesignError
+            Not text, not TOML, nested beyond the parser's recursion, unknown keys, or values
+            of the wrong type or out of range (the message names the field).
+        """
+        if not isinstance(text, str):
+            raise InvalidDesignError(f"design TOML: expected text, got {type(text).__name__}")
+        text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as some editors write
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise InvalidDesignError(f"design TOML does not parse: {exc}") from exc
+        except RecursionError:
+            raise InvalidDesignError("design TOML does not parse: nested too deeply") from None
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InvalidDesignError(f"unknown design keys {unknown}; expected a subset of {sorted(known)}")
-        return cls(**data)
+        try:
+            return cls(**data)
+        except InvalidDesignError:
+            raise
+        except (TypeError, ValueError, OverflowError) as exc:  # anything the checks above did not name
+            raise InvalidDesignError(f"design TOML: {exc}") from exc
 
     @classmethod
     def load(cls, path: str | Path) -> Design:
-        """Read a design TOML file (see :meth:`from_toml`)."""
+        """Read a design TOML file, UTF-8 with or without a byte-order mark (see :meth:`from_toml`).
+
+        Raises
+        ------
+        InvalidDesignError
+            Not a path, no such file, not UTF-8, or an invalid design.
+        """
+        if not isinstance(path, (str, Path)):
+            raise InvalidDesignError(f"design file: expected a path, got {path!r}")
         p = Path(path)
         if not p.is_file():
             raise InvalidDesignError(f"design file not found: {p}")
-        return cls.from_toml(p.read_text())
+        try:
+            text = p.read_bytes().decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            raise InvalidDesignError(f"design file {p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        return cls.from_toml(text)
