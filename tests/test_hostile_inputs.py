@@ -190,7 +190,8 @@ def test_fuzz_the_loop_never_raises_nor_leaves_its_limits(device, stream, jitter
     for k, (reading, stamp, F, imu) in enumerate(stream):
         env.value = np.asarray(F)
         t = t + 1e-3 if stamp is None else stamp
-        enc = qa + jitter * 1e-3 * np.asarray(reading, dtype=float) if k % 2 else reading
+        with np.errstate(over="ignore", invalid="ignore"):
+            enc = qa + jitter * 1e-3 * np.asarray(reading, dtype=float) if k % 2 else reading
         tau = loop.step(enc, t, imu)
         assert tau.shape == (4,) and np.all(np.isfinite(tau))
         assert np.all(np.abs(tau) <= loop.limits + 1e-12)

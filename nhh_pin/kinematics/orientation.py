@@ -66,15 +66,16 @@ def parse_shaft_orientation(value: Any, tolerance: float = 1e-6) -> ShaftOrienta
         if np.abs(arr.T @ arr - np.eye(3)).max() > tolerance or np.linalg.det(arr) < 0:
             raise InputError("shaft orientation: the (3, 3) matrix is not a rotation")
         return ShaftOrientation(arr[:, 2].copy(), arr.copy())
+    if arr.shape in ((4,), (3,)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            n = float(np.linalg.norm(arr))
     if arr.shape == (4,):
-        n = float(np.linalg.norm(arr))
         if abs(n - 1.0) > tolerance:
             raise InputError(f"shaft orientation: expected a unit quaternion (w, x, y, z), got norm {n:.6g}")
         w, x, y, z = arr / n
         R = np.array(pin.Quaternion(w, x, y, z).toRotationMatrix())
         return ShaftOrientation(R[:, 2].copy(), R)
     if arr.shape == (3,):
-        n = float(np.linalg.norm(arr))
         if abs(n - 1.0) > tolerance:
             raise InputError(f"shaft orientation: expected a unit shaft axis, got norm {n:.6g}")
         return ShaftOrientation(arr / n, None)
