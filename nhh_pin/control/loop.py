@@ -13,8 +13,11 @@ frame). It
 3. runs **one** Pinocchio kinematics pass on the loop's :class:`~nhh_pin.closed_chain.ChainState`
    and reads the handle's :class:`~nhh_pin.model.HandleTerms` from it (Jacobian, task map,
    gravity compensation blended near singularities, placement, singularity index, fade);
-4. estimates the handle twist ``J_h qa_dot`` (``qa_dot`` from encoder differences through a
-   first-order low-pass, :class:`~nhh_pin.control.filters.LowPassFilter`);
+4. estimates the rates: ``qa_dot`` from encoder differences and the handle twist from differences
+   of the handle placement (``dp / dt``, ``log3(R R_prev^T) / dt``), both through a first-order
+   low-pass (:class:`~nhh_pin.control.filters.LowPassFilter`). Differencing the placement rather
+   than mapping ``qa_dot`` through ``J_h`` keeps the estimate right near parallel singularities,
+   where ``J_h`` grows without bound and the product of a lagging ``qa_dot`` with it would not;
 5. asks the environment for the wrench, scales it by the singularity fade and applies the safety
    layer (:mod:`~nhh_pin.control.safety`), then renders it with the persistent wrench renderer;
 6. clips the command to the motor limits, limits its change per cycle, and returns it [N m].
@@ -26,9 +29,11 @@ renderer's status (``"exact"``, ``"qp"``, ``"fallback"``, ``"gravity_clipped"``:
 
 Frozen encoders. Four bit-identical readings for ``frozen_cycles`` cycles while the commanded
 force exceeds ``frozen_force`` (the handle must then move, unless a hand holds it perfectly
-still to the encoders' resolution, the false alarm this rule accepts) or after the handle was
-moving faster than ``frozen_speed`` (an exact stop from that speed is not physical) is a
-"frozen_encoder" fault.
+still to the encoders' resolution, the false alarm this rule accepts: a hand's tremor moves the
+encoders by several counts every few milliseconds) or after the handle was moving faster than
+``frozen_speed`` (an exact stop from that speed is not physical) is a "frozen_encoder" fault. The
+encoders then no longer tell the pose: the loop loses it (zero torque, unhomed until started
+again or established by the IMU).
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import time
 from collections import deque
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
@@ -111,6 +117,7 @@ class HapticLoop:
         self._centers = device.q_home[act[:3]].copy()
         self._chain_state = ChainState(device.chain)
         self._filter = LowPassFilter(self.safety.velocity_cutoff, 4)
+        self._twist_filter = LowPassFilter(self.safety.velocity_cutoff, 6)
         self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings())
         self.watchdog = Watchdog(self.safety.recovery_cycles, self.safety.event_log_size)
         self.profile = profile
@@ -126,9 +133,12 @@ class HapticLoop:
         self._t_prev: float | None = None
         self._t_ramp: float | None = None
         self._filter.reset()
+        self._twist_filter.reset()
+        self._placement_prev: tuple[Vector, Vector] | None = None
         self._unchanged = 0
         self._speed_at_change = 0.0
         self._gravity_fallback = np.zeros(4)
+        self._last_index = 1.0
         self.state: HandleState | None = None
         self.terms: HandleTerms | None = None
         self.wanted = np.zeros(6)
@@ -229,12 +239,15 @@ class HapticLoop:
             except InputError as exc:
                 return self._fault(t, "imu", str(exc))
         if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
-            self._qa_prev = None  # the velocity estimate restarts from rest
+            self._qa_prev = None  # the velocity estimates restart from rest
+            self._placement_prev = None
             self._filter.reset()
+            self._twist_filter.reset()
             return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
                                            f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
         # ------------------------------------------------------------ the pose
         tracker = self.tracker
+        jumped = False
         if tracker.status == "unhomed":
             if measured is None or not tracker.may_attempt(t):
                 return self._unhomed(qa, t)
@@ -244,17 +257,31 @@ class HapticLoop:
             tracker.start(sel.q)
             self._t_ramp = None
             q = sel.q
+            jumped = True
         else:
             q_warm, why = tracker.warm(qa)
             if q_warm is None:
                 if measured is not None:
-                    sel, why_imu = tracker.establish(qa, measured, t)
-                    if sel is not None:
-                        q_warm = sel.q
-                        tracker.start(q_warm)
-                        self._t_ramp = None
+                    if tracker.status == "uncertain" and not tracker.may_attempt(t):
+                        q_warm = tracker.q  # hold the provisional pose until the next attempt is due
                     else:
-                        why = f"{why}; the IMU cannot re-establish it ({why_imu})"
+                        sel, why_imu = tracker.establish(qa, measured, t)
+                        if sel is not None:
+                            q_warm = sel.q
+                            tracker.start(q_warm)
+                            self._t_ramp = None
+                            jumped = True
+                        elif tracker.provisional is not None:  # the modes still meet: hold, render nothing
+                            q_warm = tracker.provisional
+                            tracker.status = "uncertain"
+                            jumped = True
+                        elif self._last_index < tracker.settings.certain_above:
+                            # at a double root the enumeration itself may miss the meeting modes:
+                            # hold the last pose, render nothing, try again
+                            q_warm = tracker.q
+                            tracker.status = "uncertain"
+                        else:
+                            why = f"{why}; the IMU cannot re-establish it ({why_imu})"
                 if q_warm is None:
                     return self._lose_pose(t, why)
             q = q_warm
@@ -272,7 +299,7 @@ class HapticLoop:
             return self._output(self._gravity_fallback)
         # ------------------------------------------------------------ near singularities, the IMU
         ts = tracker.settings
-        index = terms.singularity_index
+        index = self._last_index = terms.singularity_index
         if tracker.status == "tracking" and index < ts.uncertain_below:
             tracker.status = "uncertain"
         elif tracker.status == "uncertain" and index > ts.certain_above:
@@ -288,6 +315,7 @@ class HapticLoop:
                     self._t_ramp = None
                     if np.abs(sel.q - q).max() > 1e-9:
                         q = sel.q
+                        jumped = True
                         terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
         if tracker.status == "tracking" and measured is not None:
             err = tracker.imu_error(measured, terms.placement.rotation)
@@ -299,24 +327,33 @@ class HapticLoop:
                 tracker.start(sel.q)
                 self._t_ramp = None
                 q = sel.q
+                jumped = True
                 terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
         tracker.q = q
         self.terms = terms
         self._gravity_fallback = np.minimum(np.maximum(terms.tau_g / self._ratios, -self.limits), self.limits)
         # ------------------------------------------------------------ velocity and the handle state
         moved = self._qa_prev is None or not np.array_equal(qa, self._qa_prev)
+        M = terms.placement
+        p, R = M.translation.copy(), M.rotation.copy()
         if self._qa_prev is not None and dt is not None:
             self._filter.update((qa - self._qa_prev) / dt, dt)
+            if self._placement_prev is not None and not jumped:
+                p0, R0 = self._placement_prev
+                self._twist_filter.update(np.concatenate([(p - p0) / dt, pin.log3(R @ R0.T) / dt]), dt)
+        if jumped:  # the pose was re-established on another configuration: no rate across the jump
+            self._twist_filter.reset()
         self._qa_prev = qa
+        self._placement_prev = (p, R)
         qa_dot = self._filter.value.copy()
-        twist = terms.J_h @ qa_dot
+        twist = self._twist_filter.value.copy()
         v = twist[:3]
         speed = math.sqrt(float(v @ v))
         if not math.isfinite(speed):
             self._filter.reset()
+            self._twist_filter.reset()
             return self._fault(t, "clock", "non-finite velocity estimate")
-        M = terms.placement
-        self.state = HandleState(t, q, qa, qa_dot, M.translation.copy(), M.rotation.copy(), v, twist[3:])
+        self.state = HandleState(t, q, qa, qa_dot, p, R, v, twist[3:])
         if moved:
             self._unchanged = 0
             self._speed_at_change = speed
@@ -343,9 +380,12 @@ class HapticLoop:
         F = limit_wrench(F * self.fade, ramp, v, speed, s)
         if self._unchanged >= s.frozen_cycles and (math.hypot(*F[:3]) > s.frozen_force
                                                    or self._speed_at_change > s.frozen_speed):
+            # the encoders no longer tell where the handle is: the pose is lost (zero torque, unhomed)
+            self.tracker.lose()
+            self._gravity_fallback = np.zeros(4)
             return self._fault(t, "frozen_encoder", f"readings unchanged for {self._unchanged} cycles while the handle "
                                                     f"must move (force {math.hypot(*F[:3]):.2f} N, speed before "
-                                                    f"{self._speed_at_change:.3f} m/s)")
+                                                    f"{self._speed_at_change:.3f} m/s): pose lost")
         if not self.watchdog.good():  # a fault is clearing: gravity compensation only, the ramp waits
             self.status = "recovering"
             self.wanted = np.zeros(6)

@@ -16,10 +16,13 @@ them are closer than a cycle's motion. :class:`PoseTracker` keeps the loop's bel
   warm step may follow either of two nearly coincident modes, so nothing is rendered (the loop
   keeps the continuous gravity compensation only); once the index is back above
   ``certain_above`` (hysteresis), the mode is re-established from the IMU before rendering again;
-* losing the pose (a refused step, an IMU disagreement, leaving an uncertain stretch without an
-  IMU to confirm the mode) makes it **unhomed** again: a watchdog fault ("pose_lost") that renders
-  nothing until the pose is re-established (from the IMU, tried every ``reestablish_period``, or
-  by :meth:`PoseTracker.start`).
+* a refused warm step near a parallel singularity (where two modes meet, Newton cannot continue
+  on the branch it followed: the device crossed the fold) keeps the loop **uncertain** on the
+  IMU's nearest candidate when the IMU cannot yet tell the two apart, until it can;
+* losing the pose (a refused step away from singularities, an IMU disagreement, or leaving an
+  uncertain stretch without an IMU to confirm the mode) makes it **unhomed** again: a watchdog
+  fault ("pose_lost") that renders nothing until the pose is re-established (from the IMU, tried
+  every ``reestablish_period``, or by :meth:`PoseTracker.start`).
 """
 
 from __future__ import annotations
@@ -106,6 +109,8 @@ class PoseTracker:
         self.settings = settings
         self.status: TrackingStatus = "unhomed"
         self.q: Vector | None = None
+        #: the IMU's best candidate when it could not tell two modes apart (held, not rendered on)
+        self.provisional: Vector | None = None
         self._last_attempt = -math.inf
 
     def start(self, q0: Vector) -> None:
@@ -135,12 +140,19 @@ class PoseTracker:
         return t - self._last_attempt >= self.settings.reestablish_period
 
     def establish(self, qa: Vector, measured: ShaftOrientation, t: float) -> tuple[ModeSelection | None, str]:
-        """The mode the IMU singles out: ``(selection, "ok")``, or ``(None, why not)``."""
+        """The mode the IMU singles out: ``(selection, "ok")``, or ``(None, why not)``.
+
+        When the IMU cannot tell two modes apart, :attr:`provisional` is set to the candidate
+        nearest the measurement (a pose to hold, never to render on); otherwise it is cleared.
+        """
         self._last_attempt = t
+        self.provisional = None
         s = self.settings
         try:
             sel = self.kinematics.select_by_orientation(qa, measured, s.imu_tolerance, s.imu_separation)
         except AmbiguousAssembly as exc:
+            if exc.candidates and exc.errors:
+                self.provisional = exc.candidates[int(np.argmin(exc.errors))]
             return None, f"ambiguous: {exc}"
         except AssemblyError as exc:
             return None, str(exc)

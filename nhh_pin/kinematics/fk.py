@@ -41,6 +41,7 @@ from .geometry import Geometry
 from .ik import TreeSolution, home_wrap_centers
 from .orientation import ShaftOrientation
 from .rrr import leg_ik, reduced_determinant, rrr_assembly_modes, rrr_constants, solve_reduced
+from .serial import platform_from_rotation
 
 __all__ = ["ForwardKinematics", "ModeSelection", "WarmResult", "WarmStatus"]
 
@@ -232,17 +233,18 @@ class ForwardKinematics:
         """
         return self._assembler.assemble(qa, q_guess, max_depth=max_depth)
 
-    def assembly_modes(self, qa: Vector) -> list[Vector]:
+    def assembly_modes(self, qa: Vector, starts: tuple[Vector, Vector] | None = None) -> list[Vector]:
         """Every assembled configuration for ``qa`` in the working mode and the joint limits.
 
         The 3-RRR modes (:func:`~nhh_pin.kinematics.rrr.rrr_assembly_modes`, closed to round-off
         by the kernel's Newton), each completed analytically (:meth:`tree`); kept when the legs are
         in the design's working mode (the analytic leg ik gives back ``qa``) and the joints within
-        their limits.
+        their limits. ``starts`` are extra Newton starts ``(beta1, phi_p)`` (see
+        :meth:`seeds_from_orientation`).
         """
         g = self.geometry
         out: list[Vector] = []
-        for P, phi_p, beta1 in rrr_assembly_modes(g, qa[:3]):
+        for P, phi_p, beta1 in rrr_assembly_modes(g, qa[:3], starts=starts):
             legs = leg_ik(g, P, phi_p)
             if not (legs.reachable.all() and np.max(np.abs(wrap_angle(legs.theta - qa[:3]))) < 1e-6):
                 continue  # another working mode of the legs
@@ -274,7 +276,7 @@ class ForwardKinematics:
         AmbiguousAssembly
             Another mode within ``separation`` of the measurement (carries every candidate).
         """
-        modes = self.assembly_modes(qa)
+        modes = self.assembly_modes(qa, self.seeds_from_orientation(qa, measured))
         if not modes:
             raise AssemblyError(f"no assembly of the closed chain at qa = {np.round(qa, 6).tolist()} in the working "
                                 f"mode {self.geometry.elbow_signs} within the joint limits")
@@ -292,6 +294,28 @@ class ForwardKinematics:
                                     f"closer than the {math.degrees(separation):.2f} deg it needs to tell them apart",
                                     modes, errors)
         return ModeSelection(modes[int(order[0])], best, second, len(modes))
+
+    def seeds_from_orientation(self, qa: Vector, measured: ShaftOrientation) -> tuple[Vector, Vector]:
+        """Newton starts ``(beta1, phi_p)`` [rad] of the reduced closures near a measured shaft.
+
+        The shaft meets the 3-RRR plane at the platform centre; with a full orientation its roll
+        gives the platform angle, with the axis alone twelve platform angles are tried; the leg-1
+        distal angle follows from the platform joint C1 and the elbow B1 of ``qa``.
+        """
+        g, k = self.geometry, self._k
+        s = measured.axis
+        if s[2] <= 1e-9:
+            return np.zeros(0), np.zeros(0)
+        P = g.H * s[:2] / s[2]
+        if measured.rotation is not None:
+            phis = np.atleast_1d(platform_from_rotation(g.H, measured.rotation)[1])
+        else:
+            phis = np.linspace(-math.pi, math.pi, 12, endpoint=False)
+        bx, by = k.A[0][0] + k.L1 * math.cos(qa[0]), k.A[0][1] + k.L1 * math.sin(qa[0])
+        ang = phis + k.alpha[0]
+        c1x, c1y = P[0] + k.L3 * np.cos(ang), P[1] + k.L3 * np.sin(ang)
+        beta1 = np.arctan2(c1y - by, c1x - bx)
+        return beta1, np.asarray(phis, dtype=float)
 
     def shaft_rotation(self, q: Vector) -> Vector:
         """Orientation (3, 3) of the shaft at ``q`` (``Rx(cor_x) Ry(cor_y) Rz(self_rotation)``, Eq. 2)."""

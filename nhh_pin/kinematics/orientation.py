@@ -63,7 +63,9 @@ def parse_shaft_orientation(value: Any, tolerance: float = 1e-6) -> ShaftOrienta
     if not np.all(np.isfinite(arr)):
         raise InputError(f"shaft orientation: expected finite values, got {arr.tolist()}")
     if arr.shape == (3, 3):
-        if np.abs(arr.T @ arr - np.eye(3)).max() > tolerance or np.linalg.det(arr) < 0:
+        with np.errstate(over="ignore", invalid="ignore"):
+            not_rotation = not (np.abs(arr.T @ arr - np.eye(3)).max() <= tolerance and np.linalg.det(arr) > 0)
+        if not_rotation:
             raise InputError("shaft orientation: the (3, 3) matrix is not a rotation")
         return ShaftOrientation(arr[:, 2].copy(), arr.copy())
     if arr.shape in ((4,), (3,)):

@@ -315,8 +315,8 @@ def _bisect(fun: Any, lo: Array, hi: Array, flo: Array, iters: int) -> Array:
     return 0.5 * (lo + hi)
 
 
-def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, iters: int = 16
-                       ) -> list[tuple[Array, float, float]]:
+def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, iters: int = 16,
+                       starts: tuple[Array, Array] | None = None) -> list[tuple[Array, float, float]]:
     """Every assembly mode of the 3-RRR for the actuated angles ``theta`` (3,) [rad].
 
     A one-dimensional search on the closure kernel: for each leg-1 distal angle the platform
@@ -326,7 +326,9 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
     vectorised Newton on both equations (also seeded at local minima of ``|f3|``, where two
     roots closer than the sampling show no sign change). ``iters`` bisection steps bracket each
     root to ``2 pi / n_samples / 2^iters`` before the Newton polish closes both equations to
-    round-off.
+    round-off. ``starts`` (leg-1 distal angles and platform angles [rad], two arrays) add Newton
+    starts of the caller's (near a parallel singularity two roots can be closer than any
+    sampling: a start near the wanted one, from another sensor, still finds it).
 
     Returns
     -------
@@ -381,6 +383,12 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
             if any(abs(wrap_angle(p_w - o[1])) < 1e-7 and abs(wrap_angle(b_w - o[0])) < 1e-7 for o in found):
                 continue
             found.append((b_w, p_w))
+    if starts is not None and len(starts[0]):
+        beta, phi, conv = _newton_vectorised(k, B, np.asarray(starts[0], dtype=float), np.asarray(starts[1], dtype=float))
+        for b_r, p_r in zip(beta[conv], phi[conv]):
+            p_w, b_w = float(wrap_angle(p_r)), float(wrap_angle(b_r))
+            if not any(abs(wrap_angle(p_w - o[1])) < 1e-7 and abs(wrap_angle(b_w - o[0])) < 1e-7 for o in found):
+                found.append((b_w, p_w))
     out = []
     for b_r, p_r in found:
         c1 = np.array([B[0][0] + k.L2 * math.cos(b_r), B[0][1] + k.L2 * math.sin(b_r)])

@@ -97,7 +97,8 @@ def test_watchdog_trips_on_every_fault_kind(device, mode):
     for k in range(4, 4 + n - 1):
         loop.step(qa + 1e-6, k * DT)
         assert loop.fault is None  # still readings, not yet a fault
-    check(loop, loop.step(qa + 1e-6, (4 + n - 1) * DT), "frozen_encoder", loop.q)  # the n-th identical reading
+    check(loop, loop.step(qa + 1e-6, (4 + n - 1) * DT), "frozen_encoder", None)  # the n-th identical reading
+    assert loop.q is None and loop.tracker.status == "unhomed"  # the pose is lost
     assert seen == set(FAULT_KINDS)
 
 

@@ -15,6 +15,7 @@ environment saw). Formulas (``nhh_pin.control.safety`` docstring and ``SafetySet
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import nhh_pin
@@ -97,17 +98,27 @@ def test_velocity_estimate_follows_the_first_order_step_response(device, start, 
     u = np.array([0.03, -0.02, 0.025, 0.02])  # [rad/s, rad/s, rad/s, m/s]: a velocity step at t0
     t0 = 0.1
     t = t0 + np.r_[0.0, np.cumsum(rng.uniform(0.4, 1.6, 80) * DT)]  # jittered stamps, below the stale timeout
+    twist = np.zeros(6)  # the documented law, re-implemented: first-order filter of pose differences
+    prev = None
     for tk in t:
         loop.step(qa0 + u * (tk - t0), tk)
         assert loop.status == "exact", loop.fault
         expected = u * (1.0 - math.exp(-2 * math.pi * cutoff * (tk - t0)))
         st = loop.state
         np.testing.assert_allclose(st.qa_dot, expected, rtol=1e-7, atol=1e-12)
-        # the handle twist the environment sees is J_h(q) qa_dot at the assembled q of this cycle
-        J = device.handle_jacobian(st.q)
-        np.testing.assert_allclose(st.linear_velocity, J[:3] @ expected, rtol=1e-7, atol=1e-12)
-        np.testing.assert_allclose(st.angular_velocity, J[3:] @ expected, rtol=1e-7, atol=1e-12)
-        np.testing.assert_allclose(st.position, device.pose(st.q).placement.translation, atol=1e-14)
+        M = device.pose(st.q).placement
+        if prev is not None:
+            dt = tk - prev[0]
+            rate = np.concatenate([(M.translation - prev[1]) / dt, pin.log3(M.rotation @ prev[2].T) / dt])
+            twist += (1.0 - math.exp(-2 * math.pi * cutoff * dt)) * (rate - twist)
+        prev = (tk, M.translation.copy(), M.rotation.copy())
+        np.testing.assert_allclose(st.linear_velocity, twist[:3], rtol=1e-6, atol=1e-10)
+        np.testing.assert_allclose(st.angular_velocity, twist[3:], rtol=1e-6, atol=1e-10)
+        np.testing.assert_allclose(st.position, M.translation, atol=1e-14)
+    # physics: once settled, the twist is the handle Jacobian times the joint-rate step (first order in dt)
+    J = device.handle_jacobian(loop.state.q)
+    np.testing.assert_allclose(loop.state.linear_velocity, J[:3] @ loop.state.qa_dot, rtol=0.05, atol=2e-4)
+    np.testing.assert_allclose(loop.state.angular_velocity, J[3:] @ loop.state.qa_dot, rtol=0.05, atol=2e-3)
     # and the step down: from the last estimate x_end, stopping at t1 decays as exp(-2 pi f_c (t - t1))
     x_end, t1, qa1 = loop.state.qa_dot.copy(), t[-1], qa0 + u * (t[-1] - t0)
     for k in range(1, 30):
