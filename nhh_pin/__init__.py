@@ -33,6 +33,7 @@ from .errors import (
     AssemblyError,
     ClosureViolation,
     ConvergenceError,
+    HomingError,
     InputError,
     InvalidDesignError,
     JointLimitError,
@@ -49,7 +50,8 @@ __version__ = "0.2.0"
 __all__ = [
     "ACTUATED_JOINTS", "AmbiguousAssembly", "AssemblyError", "ChainState", "ClosedChain", "ClosedChainDynamics",
     "Closure", "ClosureViolation", "ConvergenceError", "Design", "Device", "DynamicsSettings", "Environment",
-    "Geometry", "HandleState", "HandleTerms", "HapticLoop", "InputError", "InvalidDesignError", "JointLimitError",
+    "Geometry", "HandleState", "HandleTerms", "HapticLoop", "HomingError", "InputError", "InvalidDesignError",
+    "JointLimitError",
     "NHH_CLOSURES", "NhhError", "Pose", "SafetySettings", "SimulationResult", "SingularConfigurationError",
     "Spring", "TREE_JOINTS", "TaskWorkspace", "TrackingSettings", "Transmission", "UnknownFrameError",
     "UnreachablePose", "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchRenderer", "WrenchResult",

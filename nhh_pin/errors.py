@@ -12,6 +12,7 @@ __all__ = [
     "AssemblyError",
     "ClosureViolation",
     "ConvergenceError",
+    "HomingError",
     "InputError",
     "InvalidDesignError",
     "JointLimitError",
@@ -96,6 +97,10 @@ class ClosureViolation(NhhError, ValueError):
 
 class SingularConfigurationError(NhhError):
     """The requested quantity is undefined at a singular configuration."""
+
+
+class HomingError(NhhError):
+    """The homing procedure failed: the device moved, was not at its home, or the readings were unusable."""
 
 
 class ConvergenceError(NhhError):

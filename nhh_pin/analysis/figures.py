@@ -179,32 +179,48 @@ def plot_polar_maps(psi: Any, theta: Any, fields: dict[str, Any], label: str, pa
 
 
 def plot_wall_push(res: Any, path: str | Path) -> Path:
-    """Handle position against the wall, wanted and rendered wall force, motor torques and limits."""
-    fig = Figure(figsize=(8, 8.5))
+    """Handle position against the wall, wanted and rendered wall force, motor torques and limits.
+
+    The homing (device in its fixture) is shaded; the approach and the push are marked.
+    """
+    fig = Figure(figsize=(8, 9))
     axes = fig.subplots(3, 1, sharex=True)
     n = res.wall.normal
     surface = float(res.wall.point @ n)
+    for ax in axes:
+        ax.axvspan(0.0, res.homing_time, color="0.85", lw=0)
+        ax.axvline(res.push_start, color="0.5", lw=0.8, ls=":")
+        ax.grid(alpha=0.3)
     ax = axes[0]
-    ax.plot(res.t, (res.position @ n - surface) * 1000, label="handle (outside > 0)")
+    ax.plot(res.t, (res.position @ n - surface) * 1000, label="handle, true (outside > 0)")
+    ax.plot(res.t, (res.measured @ n - surface) * 1000, lw=0.8, label="handle, from the encoders")
     ax.plot(res.t, (res.target @ n - surface) * 1000, "--", label="hand target")
     ax.axhline(0, color="k", lw=0.8, label="wall surface")
     ax.set_ylabel("distance to wall [mm]")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.text(res.homing_time / 2, 0.03, "homing", transform=ax.get_xaxis_transform(), ha="center", fontsize=8)
+    ax.text(res.push_start, 0.03, " push starts", transform=ax.get_xaxis_transform(), fontsize=8)
     ax = axes[1]
     ax.plot(res.t, res.wanted, label="wanted (after safety layer)")
     ax.plot(res.t, res.rendered, "--", label="rendered by the motors")
-    ax.plot(res.t, res.wall.stiffness * res.penetration, ":", label="stiffness x penetration")
+    ax.plot(res.t, res.wall.stiffness * res.penetration, ":", label="stiffness x true penetration")
     ax.set_ylabel("wall force [N]")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left")
     ax = axes[2]
     for k in range(4):
-        ax.plot(res.t, res.motor[:, k], label=f"motor {k + 1}")
-    ax.axhline(res.limits.max(), color="r", lw=0.8, ls="--", label="limit")
-    ax.axhline(-res.limits.max(), color="r", lw=0.8, ls="--")
+        ax.plot(res.t, res.motor[:, k], lw=0.9, label=f"motor {k + 1}")
+    peak = float(np.abs(res.motor).max())
+    lim = float(res.limits.max())
+    if peak > 0.5 * lim:  # the limits are in view
+        ax.axhline(lim, color="r", lw=0.8, ls="--", label="limit")
+        ax.axhline(-lim, color="r", lw=0.8, ls="--")
+    ax.set_title(f"motor commands (largest {peak:.3f} N m = {100 * peak / lim:.0f} % of the {lim:.1f} N m limit)",
+                 fontsize=9)
     ax.set_ylabel("motor torque [N m]")
-    ax.set_xlabel("t [s]")
-    ax.legend(fontsize=8, ncol=5)
-    fig.suptitle("Closed-loop haptic simulation: hand pushing into a virtual wall (1 kHz loop)", fontsize=10)
+    ax.set_xlabel("t [s] from power-up")
+    ax.legend(fontsize=8, ncol=5, loc="lower left")
+    fig.suptitle(f"Haptic loop as deployed: encoder counts + IMU in, currents out, 1 kHz\nhoming, then the hand "
+                 f"pushes into a {res.wall.stiffness:.0f} N/m wall", fontsize=10)
     return _close(fig, path)
 
 

@@ -28,8 +28,8 @@ from ..hardware import DeployedLoop, Hand, SimulatedDevice, SimulatedIMU
 from ..kinematics import parse_shaft_orientation
 from ..model import Device
 
-__all__ = ["ModeCensus", "ReplayResult", "RunawayResult", "frozen_runaway", "mode_census", "replay", "sample_poses",
-           "workspace_path"]
+__all__ = ["ModeCensus", "ReplayResult", "RunawayResult", "frozen_runaway", "mode_census", "replay", "rim_path",
+           "sample_poses", "workspace_path"]
 
 Array = NDArray[np.float64]
 Pose = tuple[float, float, float, float]
@@ -74,6 +74,13 @@ class ModeCensus:
         Time [s] of each IMU-based ``fk``.
     ambiguous_examples : list
         Up to 5 poses the IMU could not resolve, with the angle between the two nearest modes [rad].
+    rim_poses, imu_ambiguous_rim : int
+        Poses with the tilt in the last 2 deg of the cone, and the IMU refusals among them.
+    ambiguous_index_max : float
+        Largest estimated parallel-singularity index of a pose the IMU could not resolve (how
+        close to a singularity the refusals are).
+    multi_mode, ambiguous : list of Pose
+        The poses with several modes, and those the IMU could not resolve (for the figure).
     """
 
     poses: int = 0
@@ -87,6 +94,23 @@ class ModeCensus:
     missed: int = 0
     imu_fk_times: list[float] = field(default_factory=list)
     ambiguous_examples: list[tuple[Pose, float]] = field(default_factory=list)
+    rim_poses: int = 0
+    imu_ambiguous_rim: int = 0
+    ambiguous_index_max: float = 0.0
+    multi_mode: list[Pose] = field(default_factory=list)
+    ambiguous: list[Pose] = field(default_factory=list)
+
+    def summary(self) -> dict[str, object]:
+        """The counts as plain numbers (JSON-ready); times in ms."""
+        times = np.array(self.imu_fk_times) * 1e3 if self.imu_fk_times else np.zeros(1)
+        return {"poses": self.poses, "modes": {str(k): v for k, v in sorted(self.modes.items())},
+                "fk_without_imu": {"unique_right": self.unique_right, "refused_ambiguous": self.refused},
+                "fk_with_imu": {"right": self.imu_right, "wrong": self.imu_wrong, "ambiguous": self.imu_ambiguous,
+                                "inconsistent": self.imu_inconsistent},
+                "missed": self.missed, "rim_poses": self.rim_poses, "imu_ambiguous_rim": self.imu_ambiguous_rim,
+                "ambiguous_index_max": self.ambiguous_index_max,
+                "imu_fk_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
+                              "max": float(times.max())}}
 
 
 def mode_census(device: Device, poses: list[Pose], imu: SimulatedIMU, tracking: TrackingSettings | None = None,
@@ -94,12 +118,15 @@ def mode_census(device: Device, poses: list[Pose], imu: SimulatedIMU, tracking: 
     """Assembly modes, ``fk`` without and with the IMU, over ``poses`` (module docstring)."""
     ts = tracking or TrackingSettings()
     kin = device.kinematics
+    rim_from = device.design.workspace.cone_half_angle - math.radians(2.0)
     out = ModeCensus()
     for pose in progress(poses, show_progress, "mode census"):
         q = device.ik(*pose)
         qa = device.actuated(q)
         modes = kin.assembly_modes(qa)
+        rim = pose[1] >= rim_from
         out.poses += 1
+        out.rim_poses += int(rim)
         out.modes[len(modes)] = out.modes.get(len(modes), 0) + 1
         if not any(np.abs(m - q).max() < 1e-7 for m in modes):
             out.missed += 1
@@ -107,6 +134,7 @@ def mode_census(device: Device, poses: list[Pose], imu: SimulatedIMU, tracking: 
             out.unique_right += int(np.abs(modes[0] - q).max() < 1e-7)
         else:
             out.refused += 1
+            out.multi_mode.append(pose)
         measured = parse_shaft_orientation(imu.measure(kin.shaft_rotation(q)))
         t0 = time.perf_counter()
         chosen: Array | None
@@ -114,6 +142,10 @@ def mode_census(device: Device, poses: list[Pose], imu: SimulatedIMU, tracking: 
             chosen = kin.select_by_orientation(qa, measured, ts.imu_tolerance, ts.imu_separation).q
         except AmbiguousAssembly as exc:
             out.imu_ambiguous += 1
+            out.imu_ambiguous_rim += int(rim)
+            out.ambiguous.append(pose)
+            index = device.terms(q, check_closure=False, gravity=False).singularity_index
+            out.ambiguous_index_max = max(out.ambiguous_index_max, float(index))
             if len(out.ambiguous_examples) < 5 and len(exc.candidates) > 1:
                 a, b = exc.candidates[:2]
                 gap = float(np.linalg.norm(pin.log3(kin.shaft_rotation(a).T @ kin.shaft_rotation(b))))
@@ -147,13 +179,17 @@ def workspace_path(device: Device, duration: float = 20.0, rate: float = 1000.0)
     return t, np.stack([psi, theta, phi, T], axis=1)
 
 
-def rim_path(device: Device, phi: float, duration: float = 6.0, rate: float = 1000.0) -> tuple[Array, Array]:
-    """``(t, poses)``: a full turn of the azimuth at 98 % of the cone's half-angle, self-rotation ``phi``."""
+def rim_path(device: Device, phi: float, T: float | None = None, duration: float = 6.0,
+             rate: float = 1000.0) -> tuple[Array, Array]:
+    """``(t, poses)``: a full turn of the azimuth at 98 % of the cone's half-angle.
+
+    At self-rotation ``phi`` [rad] and translation ``T`` [m] (default mid-stroke).
+    """
     w = device.design.workspace
     t = np.arange(0.0, duration, 1.0 / rate)
     psi = 2 * math.pi * t / duration
     return t, np.stack([psi, np.full_like(t, 0.98 * w.cone_half_angle), np.full_like(t, phi),
-                        np.full_like(t, w.mid_stroke)], axis=1)
+                        np.full_like(t, w.mid_stroke if T is None else T)], axis=1)
 
 
 @dataclass
@@ -178,6 +214,11 @@ class ReplayResult:
         Watchdog events (onsets).
     min_index : float
         Smallest estimated singularity index met.
+    t, index, error : numpy.ndarray
+        Per cycle: time [s], estimated singularity index of the tracked pose (NaN while unhomed),
+        largest joint error of the tracked configuration [rad or m] (NaN while unhomed).
+    status : list of str
+        Per cycle.
     """
 
     cycles: int
@@ -188,6 +229,16 @@ class ReplayResult:
     faults: dict[str, int]
     events: int
     min_index: float
+    t: Array = field(default_factory=lambda: np.zeros(0))
+    index: Array = field(default_factory=lambda: np.zeros(0))
+    error: Array = field(default_factory=lambda: np.zeros(0))
+    status: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, object]:
+        """The counts as plain numbers (JSON-ready)."""
+        return {"cycles": self.cycles, "statuses": dict(self.statuses), "wrong_normal": self.wrong_normal,
+                "wrong_any": self.wrong_any, "worst_normal_error": self.worst_normal_error, "faults": dict(self.faults),
+                "events": self.events, "min_index": self.min_index}
 
 
 def replay(device: Device, t: Array, poses: Array, imu: SimulatedIMU | None, environment: object = None,
@@ -203,15 +254,21 @@ def replay(device: Device, t: Array, poses: Array, imu: SimulatedIMU | None, env
     wrong_normal = wrong_any = 0
     worst = 0.0
     min_index = math.inf
+    index = np.full(len(t), np.nan)
+    error = np.full(len(t), np.nan)
+    status: list[str] = []
     for k in progress(range(len(t)), show_progress, "replay"):
         q = qs[k]
         measured = imu.measure(device.kinematics.shaft_rotation(q)) if imu is not None else None
         loop.step(device.actuated(q), float(t[k]), measured)
         statuses[loop.status] = statuses.get(loop.status, 0) + 1
-        if loop.terms is not None:
+        status.append(loop.status)
+        if loop.terms is not None and loop.q is not None:
             min_index = min(min_index, loop.terms.singularity_index)
+            index[k] = loop.terms.singularity_index
         if loop.q is not None:
             err = float(np.abs(loop.q - q).max())
+            error[k] = err
             if err > 1e-6:
                 wrong_any += 1
                 if loop.status in NORMAL_STATUSES:
@@ -220,7 +277,7 @@ def replay(device: Device, t: Array, poses: Array, imu: SimulatedIMU | None, env
                 worst = max(worst, err)
     wd = loop.watchdog
     return ReplayResult(len(t), statuses, wrong_normal, wrong_any, worst, {k: v for k, v in wd.counts.items() if v},
-                        len(wd.events), min_index)
+                        len(wd.events), min_index, np.asarray(t, dtype=float), index, error, status)
 
 
 @dataclass(frozen=True)
@@ -245,6 +302,12 @@ class RunawayResult:
     travel_at_detection: float
     max_speed: float
     max_travel: float
+
+    def summary(self) -> dict[str, object]:
+        """The figures as plain numbers (JSON-ready)."""
+        return {"detected_after_cycles": self.detected_after, "kind": self.kind,
+                "speed_at_detection": self.speed_at_detection, "travel_at_detection": self.travel_at_detection,
+                "max_speed": self.max_speed, "max_travel": self.max_travel}
 
 
 def frozen_runaway(device: Device, frozen_detector: bool = True, with_imu: bool = False, duration: float = 0.4,

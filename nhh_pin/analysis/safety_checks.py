@@ -60,6 +60,18 @@ class WallResult:
     faults: dict[str, int]
     events: int
 
+    def summary(self) -> dict[str, object]:
+        """The figures as plain numbers (JSON-ready)."""
+        inside = self.penetration > 0
+        ratio = self.rendered[inside] / np.maximum(self.wanted[inside], 1e-12) if inside.any() else np.zeros(1)
+        statuses: dict[str, int] = {}
+        for st in self.status:
+            statuses[st] = statuses.get(st, 0) + 1
+        return {"cycles": len(self.t), "statuses": statuses, "faults": dict(self.faults), "events": self.events,
+                "max_depth_mm": float(self.penetration.max() * 1000), "cycles_inside": int(inside.sum()),
+                "rendered_over_wanted_inside_median": float(np.median(ratio)),
+                "max_rendered": float(self.rendered.max())}
+
 
 def wall_scenario(device: Device, with_imu: bool = True, theta_max: float = math.radians(23.0),
                   duration: float = 3.0, seed: int = 7) -> WallResult:
@@ -100,6 +112,9 @@ class KickResult:
     largest_step_unlimited : float
         The same with the slew limit lifted (what the fade, the blended gravity and the
         tie-break leave).
+    largest_step_unlimited_away : float
+        The same, over the cycles away from parallel singularities (estimated index above
+        the safety layer's ``singularity_full`` in this cycle and the previous one).
     limited_cycles : int
         Cycles in which the slew limit changed the command.
     faults : dict of str to int
@@ -111,13 +126,21 @@ class KickResult:
     stiffness: float
     largest_step: float
     largest_step_unlimited: float
+    largest_step_unlimited_away: float
     limited_cycles: int
     faults: dict[str, int]
     normal_share: float
 
+    def summary(self) -> dict[str, object]:
+        """The figures as plain numbers (JSON-ready)."""
+        return {"stiffness": self.stiffness, "largest_step": self.largest_step,
+                "largest_step_unlimited": self.largest_step_unlimited,
+                "largest_step_unlimited_away": self.largest_step_unlimited_away, "limited_cycles": self.limited_cycles,
+                "faults": dict(self.faults), "normal_share": self.normal_share}
+
 
 def _kick_run(device: Device, stiffness: float, step: float, duration: float, seed: int
-              ) -> tuple[float, int, dict[str, int], float, list[Array]]:
+              ) -> tuple[float, float, int, dict[str, int], float]:
     t, poses = workspace_path(device, duration)
     qs = [device.ik(*p) for p in poses]
     x_wall = float(np.median([device.pose(q, check_closure=False).placement.translation[0] for q in qs[::50]]))
@@ -127,18 +150,22 @@ def _kick_run(device: Device, stiffness: float, step: float, duration: float, se
     loop.start(qs[0])
     imu = SimulatedIMU(seed=seed)
     prev = np.zeros(4)
-    largest, limited, normal = 0.0, 0, 0
-    commands = []
+    largest, away, limited, normal = 0.0, 0.0, 0, 0
+    full = loop.safety.singularity_full
+    index_prev = 0.0
     for k, q in enumerate(qs):
         tau = loop.step(device.actuated(q), float(t[k]), imu.measure(device.kinematics.shaft_rotation(q)))
         d = float(np.abs(tau - prev).max())
         largest = max(largest, d)
+        index = loop.terms.singularity_index if loop.terms is not None and loop.q is not None else 0.0
+        if min(index, index_prev) > full:
+            away = max(away, d)
+        index_prev = index
         limited += int(d >= step - 1e-12)
         normal += int(loop.status in NORMAL_STATUSES)
         prev = tau
-        commands.append(tau)
     faults = {k: v for k, v in loop.watchdog.counts.items() if v}
-    return largest, limited, faults, normal / len(qs), commands
+    return largest, away, limited, faults, normal / len(qs)
 
 
 def kick_replay(device: Device, stiffnesses: tuple[float, ...] = (2e3, 2e4, 2e5, 1e6), duration: float = 20.0,
@@ -147,9 +174,9 @@ def kick_replay(device: Device, stiffnesses: tuple[float, ...] = (2e3, 2e4, 2e5,
     out = []
     default_step = SafetySettings().max_torque_step
     for k in progress(stiffnesses, show_progress, "kick replay"):
-        largest, limited, faults, normal, _ = _kick_run(device, k, default_step, duration, seed=11)
-        unlimited, _, _, _, _ = _kick_run(device, k, 1e9, duration, seed=11)
-        out.append(KickResult(k, largest, unlimited, limited, faults, normal))
+        largest, _, limited, faults, normal = _kick_run(device, k, default_step, duration, seed=11)
+        unlimited, away, _, _, _ = _kick_run(device, k, 1e9, duration, seed=11)
+        out.append(KickResult(k, largest, unlimited, away, limited, faults, normal))
     return out
 
 
@@ -180,6 +207,13 @@ class FuzzResult:
     untyped_errors: int
     typed_errors: int
     steps_beyond_slew: int
+
+    def summary(self) -> dict[str, int]:
+        """The counts (JSON-ready)."""
+        return {"renderer_calls": self.renderer_calls, "loop_calls": self.loop_calls,
+                "beyond_limits": self.beyond_limits, "non_finite": self.non_finite,
+                "untyped_errors": self.untyped_errors, "typed_errors": self.typed_errors,
+                "steps_beyond_slew": self.steps_beyond_slew}
 
 
 def _garbage(rng: np.random.Generator, n: int) -> Array:
@@ -221,6 +255,8 @@ def fuzz(device: Device, renderer_calls: int = 100_000, loop_calls: int = 100_00
     env = _Env()
     loop = HapticLoop(device, env)
     q0 = poses[0]
+    sensor = SimulatedIMU(seed=seed)
+    shaft0 = device.kinematics.shaft_rotation(q0)
     loop.start(q0)
     qa0 = device.actuated(q0)
     step = loop.safety.max_torque_step
@@ -237,9 +273,12 @@ def fuzz(device: Device, renderer_calls: int = 100_000, loop_calls: int = 100_00
             reading = qa0 + rng.normal(0, 1e-4, 4)
         t = t + (1e-3 if rng.random() > 0.05 else float(_garbage(rng, 1)[0]))
         imu: Array | None = None
-        if rng.random() >= 0.5:
+        r_imu = rng.random()
+        if r_imu >= 0.75:
             size = int(rng.choice([3, 4, 9]))
             imu = _garbage(rng, size).reshape((3, 3) if size == 9 else (size,))
+        elif r_imu >= 0.5:  # a plausible measurement of the pose the readings are near
+            imu = sensor.measure(shaft0)
         if k % 1000 == 999:
             loop.start(q0)  # now and then a fresh start, as after a homing
             qa0 = device.actuated(q0)

@@ -34,6 +34,12 @@ encoders by several counts every few milliseconds) or after the handle was movin
 ``frozen_speed`` (an exact stop from that speed is not physical) is a "frozen_encoder" fault. The
 encoders then no longer tell the pose: the loop loses it (zero torque, unhomed until started
 again or established by the IMU).
+
+Encoder jumps. A reading the warm step cannot follow (farther than ``TrackingSettings.max_step``
+from the tracked pose) is either a real change of mode or a glitch. With an IMU that still sees
+the tracked pose and no assembly mode of the reading, it is a glitch: an "encoder_jump" fault
+that keeps the pose (gravity compensation at it) until the readings agree again. Otherwise the
+pose is lost ("pose_lost").
 """
 
 from __future__ import annotations
@@ -229,7 +235,7 @@ class HapticLoop:
             return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()} at t = {t}")
         c = self._centers
         qa[:3] = c - ((c - qa[:3] + math.pi) % _TWO_PI - math.pi)  # unwrap into the limit branch, home +- pi
-        if not ((qa >= self._lo).all() and (qa <= self._hi).all()):
+        if not ((qa >= self._lo - s.range_margin).all() and (qa <= self._hi + s.range_margin).all()):
             self._qa_prev = None
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
         measured: ShaftOrientation | None = None
@@ -280,6 +286,14 @@ class HapticLoop:
                             # hold the last pose, render nothing, try again
                             q_warm = tracker.q
                             tracker.status = "uncertain"
+                        elif (tracker.status == "tracking" and tracker.q is not None
+                              and tracker.imu_error(measured, self.device.kinematics.shaft_rotation(tracker.q))
+                              <= tracker.settings.imu_tolerance):
+                            # the IMU still sees the tracked pose and no mode of the reading: the
+                            # encoders jumped, not the handle. Keep the pose; a fault until they agree
+                            self._qa_prev = None
+                            return self._fault(t, "encoder_jump", f"reading {qa.tolist()} fits no pose the IMU "
+                                                                  f"allows ({why}); the pose is kept")
                         else:
                             why = f"{why}; the IMU cannot re-establish it ({why_imu})"
                 if q_warm is None:

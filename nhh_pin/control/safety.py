@@ -42,12 +42,12 @@ from ..model.handle import SingularityBlend
 __all__ = ["FAULT_KINDS", "Event", "FaultKind", "FaultMode", "SafetySettings", "Watchdog", "limit_wrench", "slew_limit"]
 
 Vector = NDArray[np.float64]
-FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "frozen_encoder", "clock", "imu", "pose_lost",
-                    "environment", "overspeed", "solver"]
+FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "encoder_jump", "frozen_encoder", "clock", "imu",
+                    "pose_lost", "environment", "overspeed", "solver"]
 FaultMode = Literal["gravity", "zero"]
 #: Every kind of watchdog fault.
-FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "frozen_encoder", "clock", "imu",
-                                "pose_lost", "environment", "overspeed", "solver")
+FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "encoder_jump", "frozen_encoder",
+                                "clock", "imu", "pose_lost", "environment", "overspeed", "solver")
 
 
 def _positive(name: str, v: object) -> None:
@@ -99,6 +99,10 @@ class SafetySettings:
     frozen_speed : float
         Handle speed [m/s] before the readings stopped above which a sudden, exact stop is not
         physical.
+    range_margin : float
+        Readings up to this far [rad for the revolute joints, m for the translation] beyond a
+        joint limit are accepted (a device resting on a mechanical stop reads one encoder count
+        either side of it); farther is an "encoder_out_of_range" fault.
     event_log_size : int
         Length of the ring buffer of events.
     fault_mode : {"gravity", "zero"}
@@ -122,6 +126,7 @@ class SafetySettings:
     frozen_cycles: int = 30
     frozen_force: float = 1.0
     frozen_speed: float = 0.05
+    range_margin: float = 1e-3
     event_log_size: int = 256
     fault_mode: FaultMode = "gravity"
     blend: SingularityBlend = field(init=False, repr=False, compare=False)
@@ -131,7 +136,7 @@ class SafetySettings:
                      "velocity_cutoff", "singularity_full", "singularity_damping", "max_torque_step", "frozen_force",
                      "frozen_speed"):
             _positive(name, getattr(self, name))
-        for name in ("overspeed_damping", "singularity_zero"):
+        for name in ("overspeed_damping", "singularity_zero", "range_margin"):
             _non_negative(name, getattr(self, name))
         for name in ("recovery_cycles", "frozen_cycles", "event_log_size"):
             v = getattr(self, name)

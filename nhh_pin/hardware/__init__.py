@@ -1,12 +1,13 @@
 """The path to hardware: encoders and motor drives in SI units, a driver protocol, a simulated device.
 
 * :class:`Encoders`: motor-side counts -> actuated joint values, through the capstans, with the
-  offsets calibrated at the mechanical home;
+  offsets calibrated at the mechanical home; :class:`CounterExtender` for counters that overflow;
 * :class:`MotorDrive`: motor torques -> current commands (torque constant, current limit, direction);
 * :class:`Driver` (protocol): ``read() -> Reading(counts, imu, t)``, ``write(currents)``;
   :class:`MockDriver` (scripted readings, recorded writes) and :class:`SimulatedDevice` (the
   constrained-dynamics simulator with a hand, encoder quantisation and a simulated IMU);
 * :class:`SimulatedIMU`: the shaft orientation with white noise and a constant bias;
+* :func:`calibrate_at_home`: the homing procedure (encoder offsets at the mechanical home);
 * :class:`DeployedLoop`: one cycle of a :class:`~nhh_pin.HapticLoop` as deployed: counts and IMU in,
   currents out.
 """
@@ -14,9 +15,10 @@
 from .deployed import DeployedLoop
 from .driver import Driver, MockDriver, Reading
 from .drives import MotorDrive
-from .encoders import Encoders
+from .encoders import CounterExtender, Encoders
+from .homing import calibrate_at_home
 from .imu import SimulatedIMU
 from .simulated import Hand, SimulatedDevice
 
-__all__ = ["DeployedLoop", "Driver", "Encoders", "Hand", "MockDriver", "MotorDrive", "Reading", "SimulatedDevice",
-           "SimulatedIMU"]
+__all__ = ["CounterExtender", "DeployedLoop", "Driver", "Encoders", "Hand", "MockDriver", "MotorDrive", "Reading",
+           "SimulatedDevice", "SimulatedIMU", "calibrate_at_home"]

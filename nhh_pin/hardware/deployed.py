@@ -10,6 +10,7 @@ from ..errors import InputError
 from .driver import Driver
 from .drives import MotorDrive
 from .encoders import Encoders
+from .homing import calibrate_at_home
 
 __all__ = ["DeployedLoop"]
 
@@ -31,6 +32,21 @@ class DeployedLoop:
         self.loop = loop
         self.encoders = encoders
         self.drive = drive
+
+    def home(self, driver: Driver, samples: int = 100, max_spread: int = 2) -> Encoders:
+        """Homing (:mod:`nhh_pin.hardware.homing`): calibrate the encoders at the mechanical home, start the loop there.
+
+        The device must be held still at :attr:`nhh_pin.Design.home_pose` for ``samples`` cycles.
+        Returns the calibrated encoders (also kept in :attr:`encoders`).
+
+        Raises
+        ------
+        HomingError
+            The device moved, was not at its home (IMU), or a reading was unusable.
+        """
+        self.encoders = calibrate_at_home(driver, self.encoders, self.loop.device, samples, max_spread)
+        self.loop.start(self.loop.device.home())
+        return self.encoders
 
     def cycle(self, driver: Driver) -> NDArray[np.float64]:
         """Read, step the loop, write the currents; returns the motor torques [N m].

@@ -8,8 +8,12 @@ revolution (after quadrature) and ``direction`` +-1 (how the count grows with th
 
 ``home`` and ``home_counts`` come from :meth:`Encoders.calibrated` with the device held at its
 mechanical home (:meth:`nhh_pin.Device.home`). Revolute values are unwrapped into the joint-limit
-branch (home +- pi), so a driver whose counts wrap (a counter overflow, a single-turn reading
-re-based) still gives the right joint angle as long as the wrap is a whole joint turn.
+branch (home +- pi): counts off by whole joint turns give the same joint angle (and the haptic
+loop does the same for joint angles delivered in any 2 pi branch, e.g. [-180, 180) deg).
+
+The counts must be multi-turn: a hardware counter that overflows (16 or 32 bits) wraps by a whole
+number of *motor* turns, which is not a whole joint turn through the 4.1 capstan. Extend it first
+with :class:`CounterExtender`, which follows the overflow from one reading to the next.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from ..errors import InputError
 from ..model import Device
 from ..validation import as_vector
 
-__all__ = ["Encoders"]
+__all__ = ["CounterExtender", "Encoders"]
 
 Array = NDArray[np.float64]
 
@@ -99,3 +103,43 @@ class Encoders:
         q = as_vector(qa, 4, "qa")
         c = np.asarray(self.home_counts) + np.asarray(self.direction) * (q - np.asarray(self.home)) / self.resolution
         return np.floor(c + 1e-9).astype(np.int64)
+
+
+class CounterExtender:
+    """Multi-turn counts from hardware counters of ``bits`` bits that overflow (per-cycle state).
+
+    Each reading is compared with the previous one modulo ``2**bits``: the change is taken as the
+    one of smallest magnitude, so the counter must move by less than half its range between two
+    readings (for 16 bits and 4096 counts per revolution: 8 motor revolutions per cycle).
+
+    Parameters
+    ----------
+    bits : int
+        Width of the counters (1 to 63).
+    """
+
+    def __init__(self, bits: int = 16) -> None:
+        if isinstance(bits, bool) or not isinstance(bits, int) or not 1 <= bits <= 63:
+            raise InputError(f"CounterExtender.bits: expected an integer in [1, 63], got {bits!r}")
+        self.modulus = 1 << bits
+        self._raw: NDArray[np.int64] | None = None
+        self._extended: NDArray[np.int64] | None = None
+
+    def extend(self, raw: ArrayLike) -> NDArray[np.int64]:
+        """The multi-turn counts (4,) for the raw counter values ``raw`` (4,) in ``[0, 2**bits)``."""
+        r = np.asarray(raw)
+        if r.shape != (4,) or not np.issubdtype(r.dtype, np.integer) or np.any(r < 0) or np.any(r >= self.modulus):
+            raise InputError(f"raw counts: expected 4 integers in [0, {self.modulus}), got {raw!r}")
+        r = r.astype(np.int64)
+        if self._raw is None or self._extended is None:
+            self._extended = r.copy()
+        else:
+            half = self.modulus // 2
+            step = (r - self._raw + half) % self.modulus - half
+            self._extended = self._extended + step
+        self._raw = r
+        return self._extended.copy()
+
+    def reset(self) -> None:
+        """Forget the history: the next reading is taken as it is."""
+        self._raw = self._extended = None

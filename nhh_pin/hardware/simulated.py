@@ -4,7 +4,8 @@
 :meth:`~SimulatedDevice.write` (the currents are held over the cycle, as a drive does), with the
 motor torques through the transmission and the hand's force on the handle. :meth:`read` returns
 what the hardware would: quantised encoder counts, an IMU measurement of the shaft and the clock.
-Faults can be injected: frozen encoders, a hand letting go.
+Faults can be injected: frozen encoders, a hand letting go. A homing fixture can hold the
+device still for the first cycles (``held_until``).
 """
 
 from __future__ import annotations
@@ -82,10 +83,14 @@ class SimulatedDevice:
         The IMU (None: no IMU).
     hand : Hand, optional
         The hand (None: nobody holds the handle).
+    held_until : float
+        Until this time [s] a fixture holds the device at ``q0`` (homing): :meth:`write` advances
+        the clock but not the motion.
     """
 
     def __init__(self, device: Device, q0: ArrayLike, dt: float = 1e-3, encoders: Encoders | None = None,
-                 drive: MotorDrive | None = None, imu: SimulatedIMU | None = None, hand: Hand | None = None) -> None:
+                 drive: MotorDrive | None = None, imu: SimulatedIMU | None = None, hand: Hand | None = None,
+                 held_until: float = 0.0) -> None:
         self.device = device
         self.q, self.v = check_initial_state(device.chain, np.asarray(q0, dtype=float), np.zeros(device.model.nv))
         self.dt = float(dt)
@@ -97,6 +102,7 @@ class SimulatedDevice:
         self._integrator = Integrator(device.dynamics)
         self._frozen: NDArray[np.int64] | None = None
         self.freeze_time = float("inf")
+        self.held_until = float(held_until)
         self.log: list[tuple[float, Array, Array]] = []  # (t, q, motor torques) per cycle
 
     def freeze_encoders(self, at: float) -> None:
@@ -126,7 +132,10 @@ class SimulatedDevice:
             f = self.hand.force(self.t, terms.placement.translation, twist[:3])
             efforts = efforts + terms.J_h[:3].T @ f
         self.log.append((self.t, self.q.copy(), tau_m))
-        self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt)
+        if self.t < self.held_until:  # in the fixture: at rest whatever the efforts
+            self.v = np.zeros_like(self.v)
+        else:
+            self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt)
         self.t += self.dt
 
     def handle_position(self) -> Array:

@@ -188,10 +188,12 @@ class Design:
         """The mechanical home ``(psi, theta, phi, T)`` [rad, rad, rad, m] used for homing.
 
         The handle upright on the cone axis (``theta = 0``, hence ``psi`` irrelevant), no
-        self-rotation, the translation at the lower end of its stroke: the pose a homing
-        fixture (or the mechanical stops) holds while the encoder offsets are calibrated.
+        self-rotation, the translation at mid-stroke: the pose a homing fixture holds while the
+        encoder offsets are calibrated. Every joint is then away from its limits, so the first
+        readings after the fixture lets go (the device settles by a few encoder counts while the
+        gravity compensation comes in at the slew limit) stay inside the joint range.
         """
-        return (0.0, 0.0, 0.0, self.stroke_offset)
+        return (0.0, 0.0, 0.0, self.workspace.mid_stroke)
 
     @property
     def design_vector(self) -> NDArray[np.float64]:

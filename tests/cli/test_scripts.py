@@ -1,6 +1,7 @@
 """End-to-end runs of the scripts, as a user would call them (marked slow: they start processes)."""
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -64,8 +65,32 @@ def test_wrench_rendering_script(tmp_path):
 
 def test_simulate_haptics_script(tmp_path):
     out = run("scripts/simulate_haptics.py", "--out", str(tmp_path), "--duration", "1.2").stdout
-    assert "any limit exceeded: False" in out
+    assert "any limit exceeded: False" in out and "encoder offsets calibrated" in out
     assert (tmp_path / "wall_push.png").stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, "scripts/simulate_haptics.py", "--stiffness", "-5"], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "positive" in bad.stderr
+
+
+def test_pose_sensing_script(tmp_path):
+    out = run("scripts/pose_sensing.py", "--out", str(tmp_path), "--poses", "40", "--replay-duration", "2",
+              "--rim-phis", "1").stdout
+    assert "0 wrong, " in out and "normal-status cycles on a wrong configuration: 0" in out
+    report = json.loads((tmp_path / "pose_sensing.json").read_text())
+    assert report["census"]["poses"] == 40 and report["census"]["fk_with_imu"]["wrong"] == 0
+    for name in ("mode_census.png", "replay_workspace.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_safety_report_script(tmp_path):
+    out = run("scripts/safety_report.py", "--out", str(tmp_path), "--fuzz-calls", "400", "--kick-duration", "2",
+              "--stiffnesses", "2000").stdout
+    assert "commands beyond limits 0, non-finite 0, untyped errors 0" in out
+    report = json.loads((tmp_path / "safety_report.json").read_text())
+    assert report["fuzz"]["renderer_calls"] + report["fuzz"]["loop_calls"] == 400
+    assert report["wall"]["with_imu"]["faults"] == {}
+    for name in ("wall_scenario.png", "kicks.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
 
 
 def test_bench_scripts_run_small():

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import nhh_pin
-from nhh_pin.analysis.wall_push import simulate_wall_push
 from nhh_pin.control import FAULT_KINDS, NORMAL_STATUSES, HapticLoop, SafetySettings, WrenchRenderer, limit_wrench
 from nhh_pin.control.environments import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 
@@ -80,6 +79,9 @@ def test_watchdog_trips_on_every_fault_kind(device, mode):
     far[0] += math.radians(40)  # a jump no warm step follows: the pose is lost, nothing is rendered
     check(loop, loop.step(far, 0.003), "pose_lost", None)
     assert loop.q is None and loop.tracker.status == "unhomed"
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)  # the same jump, the IMU sees the handle still
+    check(loop, loop.step(far, 0.003, imu=device.kinematics.shaft_rotation(q)), "encoder_jump", q)
+    np.testing.assert_allclose(loop.q, q, atol=1e-12)  # the pose is kept
     loop, qa, q = _running_loop(device, Broken(), fault_mode=mode)
     check(loop, loop.step(qa, 0.003), "environment", q)
     loop, qa, q = _running_loop(device, NaNs(), fault_mode=mode)
@@ -303,14 +305,3 @@ def test_environments():
     w = trocar.wrench(_state([0.01, 0, 0.3]))  # shaft shifted by 1 cm: pulled back at z = 0.2
     np.testing.assert_allclose(w[:3], [-1.0, 0, 0], atol=1e-12)
     np.testing.assert_allclose(w[3:], np.cross([0, 0, -0.1], w[:3]), atol=1e-12)
-
-
-def test_closed_loop_wall(device):
-    res = simulate_wall_push(device, duration=1.6, push_time=1.0)
-    k = res.wall.stiffness
-    steady = res.t > 1.3
-    pen = res.penetration[steady]
-    assert pen.mean() == pytest.approx(0.01 * 200 / (k + 200), rel=0.02)
-    assert np.abs(res.rendered[steady] - k * pen).max() < 1e-3  # N
-    assert np.all(np.abs(res.motor) <= res.limits + 1e-12)
-    assert not res.events

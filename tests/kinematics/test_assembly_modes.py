@@ -1,0 +1,110 @@
+"""Assembly modes: fk never picks one silently; the IMU singles one out; warm steps refuse a mode change."""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import nhh_pin
+from nhh_pin.analysis.pose_sensing import mode_census, sample_poses
+from nhh_pin.hardware import SimulatedIMU
+
+
+def _gap(device, a, b, axis_only=False):
+    Ra, Rb = device.kinematics.shaft_rotation(a), device.kinematics.shaft_rotation(b)
+    if axis_only:
+        return math.acos(min(1.0, float(Ra[:, 2] @ Rb[:, 2])))
+    return float(np.linalg.norm(pin.log3(Ra.T @ Rb)))
+
+
+def _multi_mode_pose(device, rng, axis_only=False):
+    """A random task pose whose actuated values allow two or more assembly modes, with its q."""
+    while True:
+        pose = device.random_pose(rng)
+        q = device.ik(*pose)
+        modes = device.assembly_modes(device.actuated(q))
+        if len(modes) >= 2:
+            angles = [_gap(device, q, m, axis_only) for m in modes if np.abs(m - q).max() > 1e-6]
+            if min(angles) > math.radians(10):  # modes the IMU can tell apart
+                return pose, q, modes
+
+
+def test_fk_without_sensing_refuses_several_modes_with_every_candidate(device, rng):
+    pose, q, modes = _multi_mode_pose(device, rng)
+    qa = device.actuated(q)
+    with pytest.raises(nhh_pin.AmbiguousAssembly) as info:
+        device.fk(qa)
+    cands = info.value.candidates
+    assert len(cands) == len(modes) >= 2
+    assert any(np.abs(c - q).max() < 1e-9 for c in cands)  # the true one is among them
+    for c in cands:  # each a genuine assembly: loops closed, same actuated values, distinct handle poses
+        assert device.closure_residual(c) < 1e-10
+        np.testing.assert_allclose(device.actuated(c), qa, atol=1e-12)
+    p = [device.pose(c).placement.translation for c in cands]
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(p) for b in p[i + 1:]) > 1e-3
+    assert isinstance(info.value, nhh_pin.AssemblyError) and isinstance(info.value, nhh_pin.NhhError)
+
+
+@pytest.mark.parametrize("output", ["rotation", "quaternion", "axis"])
+def test_fk_with_the_shaft_orientation_picks_the_true_mode(device, rng, output):
+    imu = SimulatedIMU(output=output, seed=4)
+    for _ in range(3):
+        _, q, _ = _multi_mode_pose(device, rng, axis_only=output == "axis")
+        got = device.fk(device.actuated(q), shaft_orientation=imu.measure(device.kinematics.shaft_rotation(q)))
+        np.testing.assert_allclose(got, q, atol=1e-9)
+
+
+def test_an_orientation_that_fits_no_mode_is_an_assembly_error(device, rng):
+    _, q, modes = _multi_mode_pose(device, rng)
+    R = device.kinematics.shaft_rotation(q)
+    far = pin.exp3(np.array([0.0, 0.0, 1.0]) * 0.0) @ pin.exp3(np.array([1.0, 0.0, 0.0]) * math.radians(40)) @ R
+    if all(np.linalg.norm(pin.log3(far.T @ device.kinematics.shaft_rotation(m))) > math.radians(3) for m in modes):
+        with pytest.raises(nhh_pin.AssemblyError, match="deg"):
+            device.fk(device.actuated(q), shaft_orientation=far)
+    with pytest.raises(nhh_pin.InputError):
+        device.fk(device.actuated(q), shaft_orientation=[0.0, 0.0, 2.0])  # not a unit axis
+
+
+def test_fk_with_a_unique_mode_needs_no_sensing(device):
+    q = device.home()
+    assert len(device.assembly_modes(device.actuated(q))) == 1
+    np.testing.assert_allclose(device.fk(device.actuated(q)), q, atol=1e-9)
+
+
+def test_a_warm_step_never_crosses_to_the_other_side_of_a_mode_boundary(device, rng):
+    """The documented rule: the kernel determinant keeps its sign across an accepted warm step."""
+    kin = device.kinematics
+    both_reached = 0
+    for _ in range(4):
+        _, q, modes = _multi_mode_pose(device, rng)
+        qa = device.actuated(q)
+        for other in (m for m in modes if np.abs(m - q).max() > 1e-6):
+            reached = set()
+            b0, p0 = kin.reduced(q)
+            b1, p1 = kin.reduced(other)
+            for s_ in np.linspace(0.05, 0.95, 19):  # guesses between the two modes
+                guess = kin.tree(qa, b0 + s_ * (b1 - b0), p0 + s_ * (p1 - p0))
+                res = kin.warm_checked(qa, guess, max_step=10.0)
+                if res.q is None:
+                    continue
+                assert np.sign(res.determinant) == np.sign(kin.determinant(guess))
+                hit = [k for k, m in enumerate(modes) if np.abs(res.q - m).max() < 1e-9]
+                assert hit  # lands on a genuine mode
+                reached.add(hit[0])
+            both_reached += len(reached) >= 2
+        np.testing.assert_allclose(kin.warm(qa, q), q, atol=1e-12)  # and from the mode itself, stays there
+    assert both_reached > 0  # guesses on either side reach their own mode: the rule is not vacuous
+
+
+def test_mode_census_imu_never_picks_a_wrong_mode(device):
+    """The README's 10,000-pose census, in small: every pick of the IMU-based fk is right."""
+    rng = np.random.default_rng(2024)
+    census = mode_census(device, sample_poses(device, 150, rng), SimulatedIMU(seed=9))
+    assert census.poses == 150 and census.missed == 0
+    assert census.imu_wrong == 0 and census.imu_inconsistent == 0
+    assert census.unique_right + census.refused == 150  # without the IMU: right or refused, never wrong
+    assert census.refused > 30  # several modes are common: the refusal is exercised
+    assert census.imu_right > census.unique_right  # the IMU resolves most of them
+    assert census.imu_right + census.imu_ambiguous == 150
+    assert len(census.multi_mode) == census.refused and len(census.ambiguous) == census.imu_ambiguous
