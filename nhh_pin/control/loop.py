@@ -154,9 +154,10 @@ class HapticLoop:
     def start(self, q0: ArrayLike | None = None) -> None:
         """Seed the pose with the known configuration ``q0`` (default: the design's mechanical home).
 
-        The homing procedure: hold the device at its mechanical home
-        (:meth:`~nhh_pin.Device.home`), calibrate the encoder offsets there
-        (:meth:`~nhh_pin.hardware.Encoders.calibrate`), then ``start()``.
+        The homing procedure (:mod:`nhh_pin.hardware.homing`): hold the device at its mechanical
+        home (:meth:`~nhh_pin.Device.home`), calibrate the encoder offsets there
+        (:func:`~nhh_pin.hardware.calibrate_at_home`), then ``start()``;
+        :meth:`nhh_pin.hardware.DeployedLoop.home` does both.
 
         Raises
         ------

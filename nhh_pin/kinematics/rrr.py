@@ -231,18 +231,24 @@ def reduced_determinant(k: RRRConstants, theta: Any, beta1: float, phi: float) -
     return float(j2b * j3p - j2p * j3b)
 
 
-def solve_reduced(k: RRRConstants, theta: Any, beta1: float, phi: float, tol: float = 1e-14, max_iter: int = 8,
+def solve_reduced(k: RRRConstants, theta: Any, beta1: float, phi: float, tol: float = 1e-14, max_iter: int = 20,
                   max_step: float = 0.3) -> tuple[float, float] | None:
     """Newton on :func:`legs23_closure` from ``(beta1, phi)`` for the actuated angles ``theta`` (floats).
 
-    Returns ``(beta1, phi_p)`` [rad] once both Newton steps are below ``tol`` [rad], or ``None``:
+    Returns ``(beta1, phi_p)`` [rad] once both Newton steps are below ``tol`` [rad], or once,
+    after at least one step, both closure residuals are at round-off (below ``tol L2^2`` [m^2]:
+    near a parallel singularity the 2 x 2 Jacobian is ill-conditioned and the steps stay at
+    round-off divided by its determinant, ~1e-14 rad, although the loops close); or ``None``:
     no convergence within ``max_iter``, a singular 2 x 2 Jacobian, or a total step larger than
     ``max_step`` [rad] (which would mean leaving the start's assembly mode).
     """
     B = k.elbows(theta)
     b0, p0 = beta1, phi
-    for _ in range(max_iter):
+    f_tol = tol * k.L2 * k.L2
+    for i in range(max_iter):
         f2, f3, j2b, j2p, j3b, j3p = legs23_closure(k, B, beta1, phi)
+        if i > 0 and abs(f2) < f_tol and abs(f3) < f_tol:
+            return beta1, phi
         det = j2b * j3p - j2p * j3b
         if det == 0.0 or not math.isfinite(det):
             return None
@@ -324,7 +330,9 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
     reach); the roots of leg 3's residual along the closed curve so formed (sampled on
     ``n_samples`` points, refined by bisection) are the assembly modes, polished by a
     vectorised Newton on both equations (also seeded at local minima of ``|f3|``, where two
-    roots closer than the sampling show no sign change). ``iters`` bisection steps bracket each
+    roots closer than the sampling show no sign change, at the ends of leg 2's reach, where
+    a root shows no sign change on either branch, and on a small grid around every mode found,
+    which reaches a twin mode across a nearby fold). ``iters`` bisection steps bracket each
     root to ``2 pi / n_samples / 2^iters`` before the Newton polish closes both equations to
     round-off. ``starts`` (leg-1 distal angles and platform angles [rad], two arrays) add Newton
     starts of the caller's (near a parallel singularity two roots can be closer than any
@@ -353,6 +361,7 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
         los, his, flos = [lo[ok]], [hi[ok]], [fb[:-1][ok]]
         # intervals where leg 2 stops closing: bracket the end point, then look for a root before it
         edge = valid[:-1] != valid[1:]
+        ends = np.empty(0)
         if np.any(edge):
             inside0 = np.where(valid[:-1][edge], lo[edge], hi[edge])
             vin, vout = inside0.copy(), np.where(valid[:-1][edge], hi[edge], lo[edge])
@@ -361,6 +370,7 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
                 inside = np.isfinite(_leg2_branches(k, B, mid)[1][branch])
                 vin, vout = np.where(inside, mid, vin), np.where(inside, vout, mid)
             f_in, f_end = fun(inside0), fun(vin)
+            ends = vin
             sc = np.sign(f_in) != np.sign(f_end)
             los.append(inside0[sc])
             his.append(vin[sc])
@@ -372,7 +382,9 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
         minima = np.flatnonzero(inner & (af[1:-1] <= af[:-2]) & (af[1:-1] <= af[2:])
                                 & (af[1:-1] < 0.05 * k.L2 ** 2)) + 1
         h = grid[1] - grid[0]
-        seeds = np.concatenate([roots, grid[minima], grid[minima] - 0.3 * h, grid[minima] + 0.3 * h])
+        # the end points too: a mode where leg 2 is at the end of its reach (the branches meet there)
+        # shows no sign change on either branch, and near a parallel singularity two modes meet there
+        seeds = np.concatenate([roots, grid[minima], grid[minima] - 0.3 * h, grid[minima] + 0.3 * h, ends])
         if seeds.size == 0:
             continue
         phis = _leg2_branches(k, B, seeds, clip=True)[0][branch]
@@ -383,6 +395,20 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
             if any(abs(wrap_angle(p_w - o[1])) < 1e-7 and abs(wrap_angle(b_w - o[0])) < 1e-7 for o in found):
                 continue
             found.append((b_w, p_w))
+    if found:
+        # near a fold two modes can lie closer than any sampling (1e-3 rad apart, one of them a
+        # near-double root with no sign change): Newton from a small grid around every mode found
+        # reaches its twin on the other side of the fold
+        d = np.array([-6e-2, -2e-2, -6e-3, -2e-3, -6e-4, 0.0, 6e-4, 2e-3, 6e-3, 2e-2, 6e-2])
+        db, dp = (x.ravel() for x in np.meshgrid(d, d))
+        fb_arr = np.array([o[0] for o in found])
+        fp_arr = np.array([o[1] for o in found])
+        beta, phi, conv = _newton_vectorised(k, B, (fb_arr[:, None] + db[None, :]).ravel(),
+                                             (fp_arr[:, None] + dp[None, :]).ravel(), clip=0.01)
+        for b_r, p_r in zip(beta[conv], phi[conv]):
+            p_w, b_w = float(wrap_angle(p_r)), float(wrap_angle(b_r))
+            if not any(abs(wrap_angle(p_w - o[1])) < 1e-7 and abs(wrap_angle(b_w - o[0])) < 1e-7 for o in found):
+                found.append((b_w, p_w))
     if starts is not None and len(starts[0]):
         beta, phi, conv = _newton_vectorised(k, B, np.asarray(starts[0], dtype=float), np.asarray(starts[1], dtype=float))
         for b_r, p_r in zip(beta[conv], phi[conv]):

@@ -108,3 +108,24 @@ def test_mode_census_imu_never_picks_a_wrong_mode(device):
     assert census.imu_right > census.unique_right  # the IMU resolves most of them
     assert census.imu_right + census.imu_ambiguous == 150
     assert len(census.multi_mode) == census.refused and len(census.ambiguous) == census.imu_ambiguous
+
+
+#: Poses of the 10,000-pose census (seed 0) whose true mode the enumeration once missed: near a fold,
+#: its twin lies 5e-4 to 9e-2 rad away, one of the two a near-double root with no sign change.
+NEAR_FOLD = [(2.062330853421334, 0.4259245128630719, -0.8364863950782152, 0.30013157894193443),
+             (-2.1629273606605497, 0.4487081783461596, 0.18452295739171765, 0.27484917722805924),
+             (2.0147855780864576, 0.4390544275374095, -0.8294011421231156, 0.31790896913154315),
+             (-0.14923672225212758, 0.4338183377809757, 0.15038702653402447, 0.2278612102444917),
+             (1.2566331690604144, 0.38314154064992034, -0.4937959388948217, 0.24766879083931215),
+             (1.251173038719008, 0.23646745234902136, -0.5409292996100756, 0.28169935012876157),
+             (2.8833346236121997, 0.3300702701538401, -0.5610165347337767, 0.2850998006982034)]
+
+
+@pytest.mark.parametrize("pose", NEAR_FOLD)
+def test_the_enumeration_finds_both_modes_of_a_near_fold_pair(device, pose):
+    q = device.ik(*pose)
+    modes = device.assembly_modes(device.actuated(q))
+    assert any(np.abs(m - q).max() < 1e-9 for m in modes)
+    assert len(modes) >= 2  # and its twin: with an IMU this pose is refused as ambiguous, never picked wrong
+    with pytest.raises(nhh_pin.AmbiguousAssembly):
+        device.fk(device.actuated(q), shaft_orientation=device.kinematics.shaft_rotation(q))
