@@ -28,7 +28,8 @@ from ..hardware import DeployedLoop, Hand, SimulatedDevice, SimulatedIMU
 from ..kinematics import parse_shaft_orientation
 from ..model import Device
 
-__all__ = ["ModeCensus", "ReplayResult", "RunawayResult", "frozen_runaway", "mode_census", "replay", "rim_path",
+__all__ = ["ModeCensus", "ReplayResult", "RunawayResult", "frozen_runaway", "hand_tremor", "mode_census", "replay",
+           "rim_path",
            "sample_poses", "workspace_path"]
 
 Array = NDArray[np.float64]
@@ -179,17 +180,29 @@ def workspace_path(device: Device, duration: float = 20.0, rate: float = 1000.0)
     return t, np.stack([psi, theta, phi, T], axis=1)
 
 
+def hand_tremor(t: Array, amplitude: float = 1e-4, frequency: float = 9.0) -> Array:
+    """A physiological tremor (N,) [m]: ``amplitude`` at ``frequency`` [Hz], as the simulated hand's.
+
+    Added to the translation of the paths that hold it: a hand never holds the handle still to
+    one encoder count (6.8 um along the shaft), and a replay that did would be the case the
+    frozen-encoder rule takes for a dead encoder.
+    """
+    return amplitude * np.sin(2 * math.pi * frequency * np.asarray(t, dtype=float))
+
+
 def rim_path(device: Device, phi: float, T: float | None = None, duration: float = 6.0,
              rate: float = 1000.0) -> tuple[Array, Array]:
     """``(t, poses)``: a full turn of the azimuth at 98 % of the cone's half-angle.
 
-    At self-rotation ``phi`` [rad] and translation ``T`` [m] (default mid-stroke).
+    At self-rotation ``phi`` [rad] and translation ``T`` [m] (default mid-stroke, kept inside the
+    stroke), with the hand's tremor (:func:`hand_tremor`) on the translation.
     """
     w = device.design.workspace
     t = np.arange(0.0, duration, 1.0 / rate)
     psi = 2 * math.pi * t / duration
+    T0 = min(max(w.mid_stroke if T is None else T, w.stroke_offset + 1e-4), w.stroke_offset + w.stroke - 1e-4)
     return t, np.stack([psi, np.full_like(t, 0.98 * w.cone_half_angle), np.full_like(t, phi),
-                        np.full_like(t, w.mid_stroke if T is None else T)], axis=1)
+                        T0 + hand_tremor(t)], axis=1)
 
 
 @dataclass

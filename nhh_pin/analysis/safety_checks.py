@@ -1,8 +1,9 @@
 """Checks of the safety layer on scenarios and under fuzzing, with their figures.
 
 * :func:`wall_scenario`: the README's wall (``point = (0.1, 0, 0.3)`` m, ``normal = (-1, 0, 0)``,
-  2000 N/m) and a handle tilting towards +x at ``T = 0.30`` m, replayed at 1 kHz on clean time
-  stamps into the wall and out again: faults by kind, the force rendered inside the wall;
+  2000 N/m) and a handle tilting towards +x at ``T = 0.30`` m (with the hand's tremor along the
+  shaft), replayed at 1 kHz on clean time stamps into the wall and out again: faults by kind, the
+  force rendered inside the wall;
 * :func:`kick_replay`: a fault-free replay over the whole task workspace (every rim lobe) with a
   wall the gesture crosses again and again: the largest change of a motor command from one cycle
   to the next, with the per-cycle slew limit and without it (what the rest of the safety layer
@@ -24,7 +25,7 @@ from ..control import NORMAL_STATUSES, HapticLoop, SafetySettings, VirtualWall, 
 from ..errors import NhhError
 from ..hardware import SimulatedIMU
 from ..model import Device
-from .pose_sensing import workspace_path
+from .pose_sensing import hand_tremor, workspace_path
 
 __all__ = ["FuzzResult", "KickResult", "WallResult", "fuzz", "kick_replay", "wall_scenario"]
 
@@ -81,7 +82,8 @@ def wall_scenario(device: Device, with_imu: bool = True, theta_max: float = math
     loop = HapticLoop(device, wall)
     t = np.arange(0.0, duration, 1e-3)
     theta = theta_max * np.sin(math.pi * t / duration) ** 2
-    qs = [device.ik(math.pi / 2, th, 0.0, 0.30) for th in theta]
+    T = 0.30 + hand_tremor(t)
+    qs = [device.ik(math.pi / 2, th, 0.0, float(Tk)) for th, Tk in zip(theta, T, strict=True)]
     loop.start(qs[0])
     imu = SimulatedIMU(seed=seed) if with_imu else None
     pen, wanted, rendered, status = [], [], [], []

@@ -27,19 +27,32 @@ Statuses (:attr:`HapticLoop.status`): ``"unhomed"`` (no pose: zero torque, nothi
 watchdog's fallback), ``"recovering"`` (a fault clearing: gravity compensation only), or the
 renderer's status (``"exact"``, ``"qp"``, ``"fallback"``, ``"gravity_clipped"``: normal operation).
 
-Frozen encoders. Four bit-identical readings for ``frozen_cycles`` cycles while the commanded
-force exceeds ``frozen_force`` (the handle must then move, unless a hand holds it perfectly
-still to the encoders' resolution, the false alarm this rule accepts: a hand's tremor moves the
-encoders by several counts every few milliseconds) or after the handle was moving faster than
-``frozen_speed`` (an exact stop from that speed is not physical) is a "frozen_encoder" fault. The
-encoders then no longer tell the pose: the loop loses it (zero torque, unhomed until started
-again or established by the IMU).
+Frozen encoders (:attr:`SafetySettings.frozen_cycles` = N, default 30). Two rules, per joint:
 
-Encoder jumps. A reading the warm step cannot follow (farther than ``TrackingSettings.max_step``
-from the tracked pose) is either a real change of mode or a glitch. With an IMU that still sees
-the tracked pose and no assembly mode of the reading, it is a glitch: an "encoder_jump" fault
-that keeps the pose (gravity compensation at it) until the readings agree again. Otherwise the
-pose is lost ("pose_lost").
+* an exact stop: a reading unchanged for N cycles right after it was moving faster than
+  ``frozen_joint_rate`` (revolute) or ``frozen_speed`` (translation), averaged over the 20
+  readings before it stopped (a physical stop decelerates; a dead encoder stops at once). The
+  encoders no longer tell the pose: it is lost (zero torque, unhomed; the IMU re-establishes it
+  only once the readings change);
+* pushed but still: the translation reading (6.8 um per count with the default encoders), or all
+  four readings, unchanged for N cycles while the environment pushes more than
+  ``frozen_force`` along that joint's motion (``|J_h[:, k] . F| / |J_h[:3, k]|``). Unless a hand
+  holds it perfectly still, the handle must then move. The pose is kept (gravity compensation at
+  it) and no wrench is rendered until the readings move. A hand that holds the translation still to
+  one count for N ms while pushing is the false alarm this accepts (a hand's tremor moves it by
+  several counts); the revolute readings alone (0.37 mrad per count, 40-110 um at the handle) are
+  not used, a firm grip can hold them.
+
+Encoder jumps. A reading is not followed ("encoder_jump" fault: the tracked pose is kept,
+gravity compensation at it) when the handle displacement it implies from the last accepted pose
+exceeds what ``SafetySettings.jump_speed`` and ``max_acceleration`` allow (plus one count of
+every encoder), while the readings keep the offset they jumped by (from the extrapolation of the
+last accepted ones), or when the warm step cannot follow it and the IMU still sees the tracked pose
+and no assembly mode of the reading. Readings that keep jumping for
+``TrackingSettings.jump_timeout`` (an encoder that slipped on its capstan, a wrong count) lose
+the pose, and only a new :meth:`HapticLoop.start` (homing) re-establishes it: the IMU alone
+cannot tell a slipped encoder's pose (a few mm away, within the IMU's tolerance) from the true
+one. A reading the warm step cannot follow and the IMU does not confirm loses the pose.
 """
 
 from __future__ import annotations
@@ -53,7 +66,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
-from ..errors import InputError, NhhError, SingularConfigurationError
+from ..errors import InputError, NhhError
 from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
@@ -70,6 +83,27 @@ STAGES = ("fk", "terms", "environment", "render", "total")
 #: Statuses of normal operation (the renderer's): the loop renders the environment.
 NORMAL_STATUSES = frozenset({"exact", "qp", "fallback", "gravity_clipped"})
 _TWO_PI = 2.0 * math.pi
+#: Twist updates after which the velocity estimate has settled (95 % of a step at 1 kHz, 100 Hz cutoff).
+_SETTLED_UPDATES = 5
+#: Readings the frozen-encoder rule averages the rate over before a joint stops [cycles].
+_RATE_WINDOW = 20
+
+
+def _positive_vector(value: object, name: str) -> Vector:
+    """``value`` as 4 finite positive floats, or an InputError naming ``name``."""
+    try:
+        arr = np.array(value, dtype=float).reshape(4)
+    except Exception as exc:  # noqa: BLE001 - anything that is not 4 numbers
+        raise InputError(f"{name}: expected 4 finite positive values, got {value!r}") from exc
+    if not (np.isfinite(arr).all() and (arr > 0).all()):
+        raise InputError(f"{name}: expected 4 finite positive values, got {arr.tolist()}")
+    return arr
+
+
+def _frozen_view(a: Vector) -> Vector:
+    """``a`` made read-only (what the environment gets: it must not write into the loop's arrays)."""
+    a.flags.writeable = False
+    return a
 
 
 class HapticLoop:
@@ -110,16 +144,22 @@ class HapticLoop:
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
                  limit: str | ArrayLike = "nominal", profile: bool = False, renderer: WrenchRenderer | None = None,
                  tracking: TrackingSettings | None = None) -> None:
+        if not isinstance(device, Device):
+            raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
         if not isinstance(environment, Environment):
             raise InputError(f"environment: expected an object with a wrench(state) method, got {environment!r}")
+        if safety is not None and not isinstance(safety, SafetySettings):
+            raise InputError(f"safety: expected SafetySettings, got {type(safety).__name__}")
+        if tracking is not None and not isinstance(tracking, TrackingSettings):
+            raise InputError(f"tracking: expected TrackingSettings, got {type(tracking).__name__}")
         self.device = device
         self.environment = environment
         self.safety = safety or SafetySettings()
         self.renderer = renderer if renderer is not None else WrenchRenderer(device, limit=limit)
-        self.limits = np.asarray(self.renderer.limits, dtype=float).copy()
-        self._ratios = np.asarray(self.renderer.ratios, dtype=float).copy()
+        self.limits = _positive_vector(getattr(self.renderer, "limits", None), "renderer.limits [N m]")
+        self._ratios = _positive_vector(getattr(self.renderer, "ratios", None), "renderer.ratios")
         act = device.actuated_idx
-        self._lo, self._hi = device.lower[act], device.upper[act]
+        self._lo, self._hi = device.lower[act].copy(), device.upper[act].copy()
         self._centers = device.q_home[act[:3]].copy()
         self._chain_state = ChainState(device.chain)
         self._filter = LowPassFilter(self.safety.velocity_cutoff, 4)
@@ -129,27 +169,54 @@ class HapticLoop:
         self.profile = profile
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
         self._command = np.zeros(4)
+        self._window: deque[tuple[float, Vector]] = deque(maxlen=_RATE_WINDOW + 1)
+        self._freeze_rates = np.array([self.safety.frozen_joint_rate] * 3 + [self.safety.frozen_speed])
+        self._resolution = np.array(self.safety.encoder_resolution)
+        self._tau_filter = 1.0 / (2.0 * math.pi * self.safety.velocity_cutoff)
         self.reset()
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self) -> None:
-        """Unhomed: forget the pose, the velocity estimate and the ramp (the watchdog's record is kept)."""
+        """Unhomed: forget the pose, the velocity estimate and the ramp (the watchdog's record is kept).
+
+        The motor command is not reset: the next commands move from it at the slew limit.
+        """
         self.tracker.lose()
-        self._qa_prev: Vector | None = None
         self._t_prev: float | None = None
         self._t_ramp: float | None = None
-        self._filter.reset()
-        self._twist_filter.reset()
-        self._placement_prev: tuple[Vector, Vector] | None = None
-        self._unchanged = 0
-        self._speed_at_change = 0.0
+        self._reset_rates()
+        self._reset_stillness()
+        self._frozen_reading: Vector | None = None
+        self._needs_start = False
         self._gravity_fallback = np.zeros(4)
         self._last_index = 1.0
+        self._t_imu = -math.inf
         self.state: HandleState | None = None
         self.terms: HandleTerms | None = None
         self.wanted = np.zeros(6)
         self.fade = 0.0
         self.status = "unhomed"
+
+    def _reset_rates(self) -> None:
+        """Forget the velocity estimates and the pose references they difference against."""
+        self._qa_prev: Vector | None = None
+        self._t_qa_prev = 0.0
+        self._placement_prev: tuple[Vector, Vector, float] | None = None
+        self._p_accepted: Vector | None = None
+        self._t_accepted = 0.0
+        self._qa_accepted = np.zeros(4)
+        self._jump_since: float | None = None
+        self._jump_offset: Vector | None = None
+        self._filter.reset()
+        self._twist_filter.reset()
+        self._twist_updates = 0
+
+    def _reset_stillness(self) -> None:
+        """Forget the frozen-encoder bookkeeping."""
+        self._still = np.zeros(4, dtype=np.int64)
+        self._rate_at_change = np.zeros(4)
+        self._qa_seen: Vector | None = None
+        self._window.clear()
 
     def start(self, q0: ArrayLike | None = None) -> None:
         """Seed the pose with the known configuration ``q0`` (default: the design's mechanical home).
@@ -157,7 +224,8 @@ class HapticLoop:
         The homing procedure (:mod:`nhh_pin.hardware.homing`): hold the device at its mechanical
         home (:meth:`~nhh_pin.Device.home`), calibrate the encoder offsets there
         (:func:`~nhh_pin.hardware.calibrate_at_home`), then ``start()``;
-        :meth:`nhh_pin.hardware.DeployedLoop.home` does both.
+        :meth:`nhh_pin.hardware.DeployedLoop.home` does both. The velocity estimates and the
+        frozen-encoder bookkeeping restart; the watchdog's record and the motor command are kept.
 
         Raises
         ------
@@ -167,6 +235,10 @@ class HapticLoop:
         q = self.device.home() if q0 is None else self.device.check_q(q0)
         self.tracker.start(q)
         self._t_ramp = None
+        self._reset_rates()
+        self._reset_stillness()
+        self._frozen_reading = None
+        self._needs_start = False
         self.status = "tracking"
 
     @property
@@ -189,9 +261,20 @@ class HapticLoop:
         """The filtered actuated rates (4,) [rad/s, m/s] (a copy)."""
         return self._filter.value.copy()
 
+    @property
+    def command(self) -> Vector:
+        """The last motor command (4,) [N m] (a copy)."""
+        return self._command.copy()
+
+    def ramp_down(self) -> Vector:
+        """The next command (4,) [N m] towards zero at the slew limit (to stop, or before homing)."""
+        self.wanted = np.zeros(6)
+        return self._output(np.zeros(4))
+
     # ------------------------------------------------------------------ outputs
     def _output(self, tau: Vector) -> Vector:
-        """The final command: clipped to the limits, then slew-limited from the previous one."""
+        """The final command: non-finite entries zeroed, clipped to the limits, slew-limited from the previous one."""
+        tau = np.where(np.isfinite(tau), tau, 0.0)
         tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
         tau = slew_limit(tau, self._command, self.safety.max_torque_step)
         self._command = np.minimum(np.maximum(tau, -self.limits), self.limits)
@@ -209,14 +292,95 @@ class HapticLoop:
     def _lose_pose(self, t: float, message: str) -> Vector:
         self.tracker.lose()
         self._gravity_fallback = np.zeros(4)
+        self._reset_rates()
+        self._reset_stillness()
         return self._fault(t, "pose_lost", message)
+
+    def _encoder_jump(self, t: float, qa: Vector, why: str) -> Vector:
+        """A reading not followed: the tracked pose is kept, a fault until the readings agree again."""
+        if self._jump_since is None:
+            self._jump_since = t
+        elif t - self._jump_since > self.tracker.settings.jump_timeout:
+            self._needs_start = True  # the encoders slipped or are wrong: only a homing can re-establish the pose
+            return self._lose_pose(t, f"the readings kept jumping away from the tracked pose for "
+                                      f"{(t - self._jump_since) * 1000:.0f} ms ({why}): home the device again")
+        return self._fault(t, "encoder_jump", f"reading {np.round(qa, 6).tolist()} not followed: {why}; the pose is kept")
+
+    def _terms_at(self, q: Vector) -> HandleTerms | None:
+        """The handle terms at ``q``, or None exactly at a singular root (or if not finite)."""
+        try:
+            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
+        except (NhhError, np.linalg.LinAlgError, FloatingPointError, ValueError):
+            return None
+        if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
+            return None
+        return terms
+
+    def _hold_singular(self, q: Vector) -> Vector:
+        """Exactly on a singular root: stay on the pose, keep the last compensation, render nothing."""
+        self.tracker.q = q
+        self.tracker.status = "uncertain"
+        self.status = "uncertain"
+        self.wanted = np.zeros(6)
+        self.fade = 0.0
+        self._placement_prev = None
+        self._p_accepted = None
+        self._twist_filter.reset()
+        self._twist_updates = 0
+        return self._output(self._gravity_fallback)
+
+    def _observe_stillness(self, qa: Vector, t: float) -> None:
+        """Count, per joint, the cycles its reading has not changed; the rate before it stopped."""
+        seen = self._qa_seen
+        if seen is not None:
+            same = qa == seen
+            if not same.all() and self._window:
+                t_old, qa_old = self._window[0]
+                if t > t_old:
+                    changed = ~same
+                    self._rate_at_change[changed] = np.abs(qa - qa_old)[changed] / (t - t_old)
+            self._still = np.where(same, self._still + 1, 0)
+        seen = qa.copy()
+        self._qa_seen = seen
+        self._window.append((t, seen))
+
+    def _frozen(self, t: float, qa: Vector, terms: HandleTerms, F_env: Vector) -> Vector | None:
+        """The frozen-encoder rules (module docstring): a fault command, or None."""
+        s = self.safety
+        still = self._still >= s.frozen_cycles
+        if not still.any():
+            return None
+        stopped = still & (self._rate_at_change > self._freeze_rates)
+        if stopped.any():
+            k = int(np.flatnonzero(stopped)[0])
+            rate = float(self._rate_at_change[k])
+            n = int(self._still[k])
+            unit = "m/s" if k == 3 else "rad/s"
+            self._frozen_reading = qa.copy()
+            self.tracker.lose()
+            self._gravity_fallback = np.zeros(4)
+            self._reset_rates()
+            self._reset_stillness()
+            return self._fault(t, "frozen_encoder", f"joint {k + 1} reading unchanged for {n} cycles right after "
+                                                    f"moving at {rate:.3g} {unit}: pose lost")
+        # pushed but still: the translation (a fine reading), or all four readings
+        J = terms.J_h
+        push = np.abs(J.T @ F_env) / np.maximum(np.sqrt((J[:3] * J[:3]).sum(axis=0)), 1e-3)
+        pushed = still & (push > s.frozen_force)
+        if pushed[3] or (still.all() and pushed.any()):
+            k = 3 if pushed[3] else int(np.flatnonzero(pushed)[0])
+            which = "the translation reading" if k == 3 else "all four readings"
+            return self._fault(t, "frozen_encoder", f"{which} unchanged for {int(self._still[k])} cycles while the "
+                                                    f"environment pushes {push[k]:.2f} N along joint {k + 1}'s motion: "
+                                                    "no wrench until it moves (the pose is kept)")
+        return None
 
     # ------------------------------------------------------------------ cycle
     def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
         """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` at time ``t`` [s].
 
-        ``imu`` is an optional shaft-orientation measurement (module docstring). Never raises:
-        every failure is a watchdog fault.
+        ``imu`` is an optional shaft-orientation measurement (module docstring), None on a cycle
+        without a fresh sample. Never raises: every failure is a watchdog fault.
         """
         prof = self.profile
         s = self.safety
@@ -224,39 +388,43 @@ class HapticLoop:
         try:
             qa = np.array(encoders, dtype=float).reshape(4)  # a copy: drivers may refill one buffer
             t = float(t)
-        except (TypeError, ValueError):
-            return self._fault(self._t_prev or 0.0, "non_finite_encoder", f"unreadable sample {encoders!r} at {t!r}")
+        except Exception as exc:  # noqa: BLE001 - a driver's buffer may fail in any way: a fault, never a raise
+            return self._fault(self._t_prev or 0.0, "non_finite_encoder",
+                               f"unreadable sample ({type(exc).__name__}: {exc})")
         if not math.isfinite(t):
             return self._fault(self._t_prev or 0.0, "clock", f"non-finite time stamp {t}")
         # the clock: the stamp is taken on every readable sample, so one late sample is one fault
         t_prev, self._t_prev = self._t_prev, t
         dt = None if t_prev is None else t - t_prev
         if not np.isfinite(qa).all():
-            self._qa_prev = None
             return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()} at t = {t}")
         c = self._centers
         qa[:3] = c - ((c - qa[:3] + math.pi) % _TWO_PI - math.pi)  # unwrap into the limit branch, home +- pi
-        if not ((qa >= self._lo - s.range_margin).all() and (qa <= self._hi + s.range_margin).all()):
-            self._qa_prev = None
+        lo, hi = self._lo, self._hi
+        if not ((qa >= lo - s.range_margin).all() and (qa <= hi + s.range_margin).all()):
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
+        np.minimum(np.maximum(qa, lo), hi, out=qa)  # a count or two past a mechanical stop reads at the stop
         measured: ShaftOrientation | None = None
         if imu is not None:
             try:
                 measured = parse_shaft_orientation(imu, tolerance=1e-3)
-            except InputError as exc:
-                return self._fault(t, "imu", str(exc))
+            except Exception as exc:  # noqa: BLE001 - any unusable IMU sample is a fault, never a raise
+                return self._fault(t, "imu", f"{type(exc).__name__}: {exc}")
+            self._t_imu = t
         if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
-            self._qa_prev = None  # the velocity estimates restart from rest
-            self._placement_prev = None
-            self._filter.reset()
-            self._twist_filter.reset()
+            self._reset_rates()  # the velocity estimates restart from rest
             return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
                                            f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
+        self._observe_stillness(qa, t)
+        if self._frozen_reading is not None and not np.array_equal(qa, self._frozen_reading):
+            self._frozen_reading = None  # the encoders move again: the pose may be re-established
         # ------------------------------------------------------------ the pose
         tracker = self.tracker
-        jumped = False
+        ts = tracker.settings
+        jumped = held = False
         if tracker.status == "unhomed":
-            if measured is None or not tracker.may_attempt(t):
+            if (measured is None or self._frozen_reading is not None or self._needs_start
+                    or not tracker.may_attempt(t)):
                 return self._unhomed(qa, t)
             sel, why = tracker.establish(qa, measured, t)
             if sel is None:
@@ -268,60 +436,56 @@ class HapticLoop:
         else:
             q_warm, why = tracker.warm(qa)
             if q_warm is None:
-                if measured is not None:
-                    if tracker.status == "uncertain" and not tracker.may_attempt(t):
-                        q_warm = tracker.q  # hold the provisional pose until the next attempt is due
-                    else:
-                        sel, why_imu = tracker.establish(qa, measured, t)
-                        if sel is not None:
-                            q_warm = sel.q
-                            tracker.start(q_warm)
-                            self._t_ramp = None
-                            jumped = True
-                        elif tracker.provisional is not None:  # the modes still meet: hold, render nothing
-                            q_warm = tracker.provisional
-                            tracker.status = "uncertain"
-                            jumped = True
-                        elif self._last_index < tracker.settings.certain_above:
-                            # at a double root the enumeration itself may miss the meeting modes:
-                            # hold the last pose, render nothing, try again
-                            q_warm = tracker.q
-                            tracker.status = "uncertain"
-                        elif (tracker.status == "tracking" and tracker.q is not None
-                              and tracker.imu_error(measured, self.device.kinematics.shaft_rotation(tracker.q))
-                              <= tracker.settings.imu_tolerance):
-                            # the IMU still sees the tracked pose and no mode of the reading: the
-                            # encoders jumped, not the handle. Keep the pose; a fault until they agree
-                            self._qa_prev = None
-                            return self._fault(t, "encoder_jump", f"reading {qa.tolist()} fits no pose the IMU "
-                                                                  f"allows ({why}); the pose is kept")
-                        else:
-                            why = f"{why}; the IMU cannot re-establish it ({why_imu})"
-                if q_warm is None:
+                if measured is None:
                     return self._lose_pose(t, why)
+                due = tracker.may_attempt(t)
+                sees_tracked = (tracker.status == "tracking" and tracker.q is not None
+                                and tracker.imu_error(measured, self.device.kinematics.shaft_rotation(tracker.q))
+                                <= ts.imu_tolerance)
+                if tracker.status == "uncertain" and not due:
+                    q_warm, held = tracker.q, True  # hold the provisional pose until the next attempt is due
+                elif not due:
+                    if sees_tracked:  # the IMU still sees the tracked pose: the encoders jumped, not the handle
+                        return self._encoder_jump(t, qa, why)
+                    return self._lose_pose(t, f"{why}; the IMU does not see the tracked pose")
+                else:
+                    sel, why_imu = tracker.establish(qa, measured, t)
+                    if sel is not None:
+                        q_warm = sel.q
+                        tracker.start(q_warm)
+                        self._t_ramp = None
+                        jumped = True
+                    elif tracker.provisional is not None:  # the modes still meet: hold, render nothing
+                        q_warm = tracker.provisional
+                        tracker.status = "uncertain"
+                        jumped = True
+                    elif self._last_index < ts.certain_above:
+                        # at a double root the enumeration itself may miss the meeting modes:
+                        # hold the last pose, render nothing, try again
+                        q_warm, held = tracker.q, True
+                        tracker.status = "uncertain"
+                    elif sees_tracked:  # no mode of the reading fits the IMU, which sees the tracked pose
+                        return self._encoder_jump(t, qa, f"{why}; {why_imu}")
+                    else:
+                        return self._lose_pose(t, f"{why}; the IMU cannot re-establish it ({why_imu})")
+            if q_warm is None:  # every branch above sets it or returns; kept for safety
+                return self._lose_pose(t, why)
             q = q_warm
         t1 = time.perf_counter() if prof else 0.0
-        try:
-            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
-        except SingularConfigurationError:
-            terms = None
-        if terms is None or not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
-            # exactly on a singular root: keep the last compensation, render nothing, stay on the pose
-            tracker.q = q
-            tracker.status = "uncertain"
-            self.status = "uncertain"
-            self.wanted = np.zeros(6)
-            return self._output(self._gravity_fallback)
+        terms = self._terms_at(q)
+        if terms is None:
+            return self._hold_singular(q)
         # ------------------------------------------------------------ near singularities, the IMU
-        ts = tracker.settings
         index = self._last_index = terms.singularity_index
         if tracker.status == "tracking" and index < ts.uncertain_below:
             tracker.status = "uncertain"
         elif tracker.status == "uncertain" and index > ts.certain_above:
             if measured is None:
-                return self._lose_pose(t, f"left a near-singular zone (index {index:.1e}) with no IMU to confirm the "
-                                          "assembly mode")
-            if tracker.may_attempt(t):
+                if t - self._t_imu > ts.imu_max_age:
+                    return self._lose_pose(t, f"left a near-singular zone (index {index:.1e}) with no IMU to confirm "
+                                              "the assembly mode")
+                held = True  # an IMU slower than the loop: stay uncertain until its next sample
+            elif tracker.may_attempt(t):
                 sel, why = tracker.establish(qa, measured, t)
                 if sel is None and not why.startswith("ambiguous"):
                     return self._lose_pose(t, f"after a near-singular zone: {why}")
@@ -331,10 +495,14 @@ class HapticLoop:
                     if np.abs(sel.q - q).max() > 1e-9:
                         q = sel.q
                         jumped = True
-                        terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
+                        terms = self._terms_at(q)
+                        if terms is None:
+                            return self._hold_singular(q)
         if tracker.status == "tracking" and measured is not None:
             err = tracker.imu_error(measured, terms.placement.rotation)
-            if err > ts.imu_tolerance:
+            if not err <= ts.imu_tolerance:
+                if not tracker.may_attempt(t):
+                    return self._lose_pose(t, f"the IMU disagrees with the tracked pose by {math.degrees(err):.2f} deg")
                 sel, why = tracker.establish(qa, measured, t)
                 if sel is None:
                     return self._lose_pose(t, f"the IMU disagrees with the tracked pose by {math.degrees(err):.2f} deg "
@@ -343,64 +511,91 @@ class HapticLoop:
                 self._t_ramp = None
                 q = sel.q
                 jumped = True
-                terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
-        tracker.q = q
-        self.terms = terms
-        self._gravity_fallback = np.minimum(np.maximum(terms.tau_g / self._ratios, -self.limits), self.limits)
-        # ------------------------------------------------------------ velocity and the handle state
-        moved = self._qa_prev is None or not np.array_equal(qa, self._qa_prev)
+                terms = self._terms_at(q)
+                if terms is None:
+                    return self._hold_singular(q)
         M = terms.placement
         p, R = M.translation.copy(), M.rotation.copy()
-        if self._qa_prev is not None and dt is not None:
-            self._filter.update((qa - self._qa_prev) / dt, dt)
-            if self._placement_prev is not None and not jumped:
-                p0, R0 = self._placement_prev
-                self._twist_filter.update(np.concatenate([(p - p0) / dt, pin.log3(R @ R0.T) / dt]), dt)
-        if jumped:  # the pose was re-established on another configuration: no rate across the jump
+        # ------------------------------------------------------------ a physically impossible step
+        if not (jumped or held) and tracker.status == "tracking" and self._p_accepted is not None:
+            elapsed = t - self._t_accepted
+            offset = qa - (self._qa_accepted + self._filter.value * elapsed)  # from the readings' extrapolation
+            if self._jump_offset is not None:
+                o = self._jump_offset
+                if np.abs(offset - o).max() < 0.5 * np.abs(o).max():  # the offset of the jump is still there
+                    return self._encoder_jump(t, qa, f"the readings keep the offset {np.round(o, 6).tolist()} they "
+                                                     "jumped by (a slipped encoder?)")
+            d = float(np.linalg.norm(p - self._p_accepted))
+            reach = s.jump_speed * elapsed
+            if self._twist_updates >= _SETTLED_UPDATES:  # a settled velocity estimate bounds it closer
+                v_prev = self._twist_filter.value[:3]
+                reach = min(reach, math.sqrt(float(v_prev @ v_prev)) * elapsed
+                            + s.max_acceleration * (self._tau_filter + 0.5 * elapsed) * elapsed)
+            J3 = terms.J_h[:3]
+            quantum = float(np.sqrt((J3 * J3).sum(axis=0)) @ self._resolution)  # one count of each encoder
+            if d > reach + quantum:
+                if self._jump_offset is None:
+                    self._jump_offset = offset
+                return self._encoder_jump(t, qa, f"the handle would move {d * 1000:.2f} mm in {elapsed * 1000:.1f} ms "
+                                                 f"(at most {(reach + quantum) * 1000:.2f} mm)")
+        tracker.q = q
+        self.terms = terms
+        self._jump_since = None
+        self._jump_offset = None
+        self._gravity_fallback = np.minimum(np.maximum(terms.tau_g / self._ratios, -self.limits), self.limits)
+        # ------------------------------------------------------------ velocity and the handle state
+        if self._qa_prev is not None and t > self._t_qa_prev:
+            dtq = t - self._t_qa_prev
+            self._filter.update((qa - self._qa_prev) / dtq, dtq)
+        self._qa_prev, self._t_qa_prev = qa, t
+        if jumped or held:  # no rate across a re-established or held pose
             self._twist_filter.reset()
-        self._qa_prev = qa
-        self._placement_prev = (p, R)
+            self._twist_updates = 0
+            self._placement_prev = None
+        elif self._placement_prev is not None:
+            p0, R0, tp = self._placement_prev
+            if t > tp:
+                dtp = t - tp
+                self._twist_filter.update(np.concatenate([(p - p0) / dtp, pin.log3(R @ R0.T) / dtp]), dtp)
+                self._twist_updates += 1
+        if not held:
+            self._placement_prev = (p, R, t)
+        if tracker.status == "tracking" and not held:
+            self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
+        else:
+            self._p_accepted = None
         qa_dot = self._filter.value.copy()
         twist = self._twist_filter.value.copy()
         v = twist[:3]
         speed = math.sqrt(float(v @ v))
         if not math.isfinite(speed):
-            self._filter.reset()
-            self._twist_filter.reset()
+            self._reset_rates()
             return self._fault(t, "clock", "non-finite velocity estimate")
-        self.state = HandleState(t, q, qa, qa_dot, p, R, v, twist[3:])
-        if moved:
-            self._unchanged = 0
-            self._speed_at_change = speed
-        else:
-            self._unchanged += 1
+        self.state = HandleState(t, _frozen_view(q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
+                                 _frozen_view(R), _frozen_view(v), _frozen_view(twist[3:]))
         t2 = time.perf_counter() if prof else 0.0
         if speed > s.max_speed:
             return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
         # ------------------------------------------------------------ the wrench
-        rendering = tracker.status == "tracking"
+        rendering = tracker.status == "tracking" and not held
         if rendering:
             try:
-                F = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
+                F_env = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
             except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
                 return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-            if not np.isfinite(F).all():
-                return self._fault(t, "environment", f"non-finite wrench {F.tolist()}")
+            if not np.isfinite(F_env).all():
+                return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+            self.fade = terms.fade
+            F_env = F_env * self.fade
+            if self._t_ramp is None:
+                self._t_ramp = t
+            F = limit_wrench(F_env, (t - self._t_ramp) / s.ramp_time, v, speed, s, self.fade)
         else:
-            F = np.zeros(6)
-        self.fade = terms.fade if rendering else 0.0
-        if self._t_ramp is None and rendering:
-            self._t_ramp = t
-        ramp = (t - self._t_ramp) / s.ramp_time if self._t_ramp is not None else 0.0
-        F = limit_wrench(F * self.fade, ramp, v, speed, s)
-        if self._unchanged >= s.frozen_cycles and (math.hypot(*F[:3]) > s.frozen_force
-                                                   or self._speed_at_change > s.frozen_speed):
-            # the encoders no longer tell where the handle is: the pose is lost (zero torque, unhomed)
-            self.tracker.lose()
-            self._gravity_fallback = np.zeros(4)
-            return self._fault(t, "frozen_encoder", f"readings unchanged for {self._unchanged} cycles while the handle "
-                                                    f"must move (force {math.hypot(*F[:3]):.2f} N, speed before "
-                                                    f"{self._speed_at_change:.3f} m/s): pose lost")
+            self.fade = 0.0
+            F_env = F = np.zeros(6)
+        frozen = self._frozen(t, qa, terms, F_env)
+        if frozen is not None:
+            return frozen
         if not self.watchdog.good():  # a fault is clearing: gravity compensation only, the ramp waits
             self.status = "recovering"
             self.wanted = np.zeros(6)
@@ -424,7 +619,12 @@ class HapticLoop:
         return out
 
     def _unhomed(self, qa: Vector, t: float) -> Vector:
-        self._qa_prev = qa
+        if self._qa_prev is not None and t > self._t_qa_prev:
+            dtq = t - self._t_qa_prev
+            self._filter.update((qa - self._qa_prev) / dtq, dtq)
+        self._qa_prev, self._t_qa_prev = qa, t
+        self._placement_prev = None
+        self._p_accepted = None
         self.status = "unhomed"
         self.wanted = np.zeros(6)
         self.fade = 0.0

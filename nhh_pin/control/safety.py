@@ -92,17 +92,34 @@ class SafetySettings:
     recovery_cycles : int
         Consecutive good cycles after which a fault clears.
     frozen_cycles : int
-        Bit-identical encoder readings for this many cycles, while the handle must be moving,
+        A joint's reading bit-identical for this many cycles, while the handle must be moving,
         is a "frozen_encoder" fault (see :class:`~nhh_pin.HapticLoop`).
     frozen_force : float
-        Commanded force [N] above which still readings mean the handle must be moving.
+        Force [N] the environment asks along a joint's motion above which a still reading of that
+        joint means the handle must be moving (unless a hand holds it still).
     frozen_speed : float
-        Handle speed [m/s] before the readings stopped above which a sudden, exact stop is not
-        physical.
+        Rate of the translation reading [m/s], averaged over the 20 cycles before it stopped,
+        above which an exact stop is not physical.
+    frozen_joint_rate : float
+        The same for the revolute readings [rad/s].
+    jump_speed : float
+        Largest handle speed [m/s] a reading may imply from the last accepted pose (default
+        3 m/s, 1.5 x ``max_speed``; must not be below it).
+    max_acceleration : float
+        Largest handle acceleration [m/s^2] a reading may imply: a cycle whose handle displacement
+        from the last accepted pose exceeds ``min(jump_speed dt, |v| dt + a (tau + dt / 2) dt)``
+        (``dt`` since that pose, ``v`` the velocity estimate, ``tau`` its filter's time
+        constant) plus one count of every encoder through the Jacobian is an "encoder_jump": the
+        reading is not followed.
+    encoder_resolution : tuple of float
+        One count of each encoder [rad x 3, m] (default: 4096 counts per motor revolution through
+        the default capstans), the quantisation the jump test allows.
     range_margin : float
-        Readings up to this far [rad for the revolute joints, m for the translation] beyond a
-        joint limit are accepted (a device resting on a mechanical stop reads one encoder count
-        either side of it); farther is an "encoder_out_of_range" fault.
+        A translation reading up to this far [m] beyond its limits is accepted and clamped to
+        them (a device resting on a mechanical stop reads an encoder count or two beyond it; the
+        default 1 mm is ~150 counts of the default encoders); farther is an
+        "encoder_out_of_range" fault. Revolute readings are unwrapped into the joint-limit branch
+        (home +- pi), which always lies inside the limits.
     event_log_size : int
         Length of the ring buffer of events.
     fault_mode : {"gravity", "zero"}
@@ -124,8 +141,12 @@ class SafetySettings:
     max_torque_step: float = 0.08
     recovery_cycles: int = 10
     frozen_cycles: int = 30
-    frozen_force: float = 1.0
+    frozen_force: float = 0.5
     frozen_speed: float = 0.05
+    frozen_joint_rate: float = 0.5
+    jump_speed: float = 3.0
+    max_acceleration: float = 200.0
+    encoder_resolution: tuple[float, float, float, float] = (3.741e-4, 3.741e-4, 3.741e-4, 6.768e-6)
     range_margin: float = 1e-3
     event_log_size: int = 256
     fault_mode: FaultMode = "gravity"
@@ -134,7 +155,7 @@ class SafetySettings:
     def __post_init__(self) -> None:
         for name in ("ramp_time", "max_force", "max_torque", "speed_limit", "max_speed", "stale_timeout", "min_dt",
                      "velocity_cutoff", "singularity_full", "singularity_damping", "max_torque_step", "frozen_force",
-                     "frozen_speed"):
+                     "frozen_speed", "frozen_joint_rate", "jump_speed", "max_acceleration"):
             _positive(name, getattr(self, name))
         for name in ("overspeed_damping", "singularity_zero", "range_margin"):
             _non_negative(name, getattr(self, name))
@@ -144,6 +165,13 @@ class SafetySettings:
                 raise InputError(f"SafetySettings.{name}: expected an integer >= 1, got {v!r}")
         if self.speed_limit > self.max_speed:
             raise InputError(f"SafetySettings: speed_limit {self.speed_limit} must not exceed max_speed {self.max_speed}")
+        res = self.encoder_resolution
+        if not (isinstance(res, tuple) and len(res) == 4
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+                        for x in res)):
+            raise InputError(f"SafetySettings.encoder_resolution: expected 4 positive values [rad x 3, m], got {res!r}")
+        if self.jump_speed < self.max_speed:
+            raise InputError(f"SafetySettings: jump_speed {self.jump_speed} must not be below max_speed {self.max_speed}")
         if self.min_dt >= self.stale_timeout:
             raise InputError(f"SafetySettings: min_dt {self.min_dt} must be below stale_timeout {self.stale_timeout}")
         if self.singularity_zero >= self.singularity_full:
@@ -212,7 +240,8 @@ class Watchdog:
         return sum(self.counts.values())
 
 
-def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: SafetySettings) -> Vector:
+def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: SafetySettings,
+                 fade: float = 1.0) -> Vector:
     """The environment's wrench ``F`` (6,) [N, N m] after the ramp, the overspeed damping and the caps.
 
     Parameters
@@ -227,6 +256,8 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
         ``|v|`` [m/s].
     settings : SafetySettings
         The limits.
+    fade : float
+        Singularity fade in [0, 1] applied to the overspeed damping too (``F`` comes faded).
 
     Returns
     -------
@@ -237,7 +268,7 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
     out = F * ramp if ramp < 1.0 else F.copy()
     f, m = out[:3], out[3:]  # views into out
     if speed > s.speed_limit:  # safety braking first, then the caps apply to the total
-        f -= s.overspeed_damping * (1.0 - s.speed_limit / speed) * v
+        f -= fade * s.overspeed_damping * (1.0 - s.speed_limit / speed) * v
     nf, nm = math.hypot(*f), math.hypot(*m)  # hypot does not overflow for huge requests
     if nf > s.max_force:
         f *= s.max_force / nf

@@ -61,8 +61,15 @@ class TrackingSettings:
     uncertain_below, certain_above : float
         Estimated parallel-singularity index entering and leaving the uncertain zone.
     reestablish_period : float
-        Time [s] between attempts to re-establish the pose from the IMU while unhomed or while
-        the IMU cannot yet tell the modes apart (an attempt enumerates the assembly modes: ~8 ms).
+        Smallest time [s] between two attempts to establish the pose from the IMU (an attempt
+        enumerates the assembly modes: ~8 ms, so it is never made every cycle).
+    imu_max_age : float
+        An IMU slower than the loop: leaving a near-singular zone on a cycle without a fresh
+        sample, the loop stays uncertain if the last sample is at most this old [s], and loses
+        the pose otherwise (no IMU).
+    jump_timeout : float
+        Readings that keep jumping away from the tracked pose (``encoder_jump``) for this long [s]
+        lose the pose.
     """
 
     max_step: float = 0.1
@@ -71,10 +78,12 @@ class TrackingSettings:
     uncertain_below: float = 2e-4
     certain_above: float = 4e-4
     reestablish_period: float = 0.05
+    imu_max_age: float = 0.05
+    jump_timeout: float = 0.05
 
     def __post_init__(self) -> None:
         for name in ("max_step", "imu_tolerance", "imu_separation", "uncertain_below", "certain_above",
-                     "reestablish_period"):
+                     "reestablish_period", "imu_max_age", "jump_timeout"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise InputError(f"TrackingSettings.{name}: expected a positive finite value, got {v!r}")

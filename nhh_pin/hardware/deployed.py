@@ -6,13 +6,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control import HapticLoop
-from ..errors import InputError
+from ..errors import HomingError, InputError
 from .driver import Driver
 from .drives import MotorDrive
 from .encoders import Encoders
 from .homing import calibrate_at_home
 
 __all__ = ["DeployedLoop"]
+
+#: Cycles allowed to ramp the motors down before homing (the largest command / the slew limit is ~10).
+_RAMP_DOWN_CYCLES = 1000
 
 
 class DeployedLoop:
@@ -36,7 +39,9 @@ class DeployedLoop:
     def home(self, driver: Driver, samples: int = 100, max_spread: int = 2) -> Encoders:
         """Homing (:mod:`nhh_pin.hardware.homing`): calibrate the encoders at the mechanical home, start the loop there.
 
-        The device must be held still at :attr:`nhh_pin.Design.home_pose` for ``samples`` cycles.
+        The motor command is first ramped to zero at the loop's slew limit (no torque step), then
+        the device must be held still at :attr:`nhh_pin.Design.home_pose` for ``samples`` cycles;
+        the loop is reset and started at the home.
         Returns the calibrated encoders (also kept in :attr:`encoders`).
 
         Raises
@@ -44,8 +49,17 @@ class DeployedLoop:
         HomingError
             The device moved, was not at its home (IMU), or a reading was unusable.
         """
-        self.encoders = calibrate_at_home(driver, self.encoders, self.loop.device, samples, max_spread)
-        self.loop.start(self.loop.device.home())
+        loop = self.loop
+        for _ in range(_RAMP_DOWN_CYCLES):  # the motors to zero at the slew limit first: no torque step
+            if not np.any(loop.command):
+                break
+            driver.read()
+            driver.write(self.drive.currents(loop.ramp_down()))
+        if np.any(loop.command):
+            raise HomingError(f"the motor command did not reach zero before homing: {loop.command.tolist()}")
+        self.encoders = calibrate_at_home(driver, self.encoders, loop.device, samples, max_spread)
+        loop.reset()
+        loop.start(loop.device.home())
         return self.encoders
 
     def cycle(self, driver: Driver) -> NDArray[np.float64]:

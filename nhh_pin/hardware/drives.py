@@ -42,10 +42,14 @@ class MotorDrive:
     def __post_init__(self) -> None:
         for name in ("torque_constant", "current_limit"):
             v = getattr(self, name)
-            if len(v) != 4 or not all(isinstance(x, (int, float)) and math.isfinite(x) and x > 0 for x in v):
+            if not (isinstance(v, (tuple, list)) and len(v) == 4
+                    and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+                            for x in v)):
                 raise InputError(f"MotorDrive.{name}: expected 4 positive values, got {v!r}")
-        if len(self.direction) != 4 or any(d not in (1, -1) for d in self.direction):
-            raise InputError(f"MotorDrive.direction: expected 4 values +1 or -1, got {self.direction!r}")
+        d = self.direction
+        if not (isinstance(d, (tuple, list)) and len(d) == 4
+                and all(isinstance(x, int) and not isinstance(x, bool) and x in (1, -1) for x in d)):
+            raise InputError(f"MotorDrive.direction: expected 4 values +1 or -1, got {d!r}")
 
     @property
     def torque_limit(self) -> Array:

@@ -58,13 +58,16 @@ class Encoders:
     home_counts: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("ratios", "counts_per_rev", "direction", "home", "home_counts"):
-            v = getattr(self, name)
-            if len(v) != 4:
-                raise InputError(f"Encoders.{name}: expected 4 values, got {v!r}")
-        if not all(math.isfinite(r) and r > 0 for r in self.ratios):
+        for name in ("ratios", "home", "home_counts"):
+            as_vector(getattr(self, name), 4, f"Encoders.{name}")  # 4 finite real numbers, no booleans
+        if not all(r > 0 for r in self.ratios):
             raise InputError(f"Encoders.ratios: expected 4 positive ratios, got {self.ratios!r}")
-        if not all(isinstance(c, int) and c > 0 for c in self.counts_per_rev):
+        for name in ("counts_per_rev", "direction"):
+            v = getattr(self, name)
+            if not (isinstance(v, (tuple, list)) and len(v) == 4
+                    and all(isinstance(c, (int, np.integer)) and not isinstance(c, (bool, np.bool_)) for c in v)):
+                raise InputError(f"Encoders.{name}: expected 4 integers, got {v!r}")
+        if not all(c > 0 for c in self.counts_per_rev):
             raise InputError(f"Encoders.counts_per_rev: expected 4 positive integers, got {self.counts_per_rev!r}")
         if any(d not in (1, -1) for d in self.direction):
             raise InputError(f"Encoders.direction: expected 4 values +1 or -1, got {self.direction!r}")

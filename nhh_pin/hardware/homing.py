@@ -35,6 +35,10 @@ def calibrate_at_home(driver: Driver, encoders: Encoders, device: Device, sample
                       imu_tolerance: float = math.radians(5.0)) -> Encoders:
     """The ``encoders`` calibrated at the mechanical home from ``samples`` readings (module docstring).
 
+    The motors must already be at zero torque (:meth:`DeployedLoop.home
+    <nhh_pin.hardware.DeployedLoop.home>` ramps them down first): zero currents are written after
+    every reading.
+
     Parameters
     ----------
     driver : Driver
@@ -44,11 +48,12 @@ def calibrate_at_home(driver: Driver, encoders: Encoders, device: Device, sample
     device : Device
         The model; its :meth:`~nhh_pin.Device.home` gives the joint values at the home.
     samples : int
-        Readings averaged (median) (>= 1).
+        Readings (>= 2) whose median counts give the offsets.
     max_spread : int
         Largest allowed change of a count over the readings [counts]: the device must be still.
     imu_tolerance : float
-        Largest angle [rad] between the IMU's shaft axis and the home axis (when there is an IMU).
+        Largest angle [rad] between the IMU's measurement and the home: the whole rotation when
+        the IMU gives one (a device rolled about the shaft is refused), the shaft axis otherwise.
 
     Returns
     -------
@@ -58,32 +63,53 @@ def calibrate_at_home(driver: Driver, encoders: Encoders, device: Device, sample
     Raises
     ------
     HomingError
-        A reading is not 4 finite counts, the device moved, or the IMU says it is not at home.
+        A reading is not 4 integer counts, its time stamp does not advance (a stale sample), the
+        device moved, or the IMU says it is not at home.
     InputError
-        ``samples`` or ``max_spread`` out of range.
+        A bad argument (``driver`` not a :class:`Driver`, ``samples``, ``max_spread`` or
+        ``imu_tolerance`` out of range).
     """
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise InputError(f"samples: expected an integer >= 1, got {samples!r}")
+    if not isinstance(driver, Driver):
+        raise InputError(f"driver: expected a Driver (read() and write(currents)), got {type(driver).__name__}")
+    if not isinstance(encoders, Encoders):
+        raise InputError(f"encoders: expected Encoders, got {type(encoders).__name__}")
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
+        raise InputError(f"samples: expected an integer >= 2, got {samples!r}")
     if isinstance(max_spread, bool) or not isinstance(max_spread, int) or max_spread < 0:
         raise InputError(f"max_spread: expected an integer >= 0 [counts], got {max_spread!r}")
+    if not (isinstance(imu_tolerance, (int, float)) and not isinstance(imu_tolerance, bool)
+            and math.isfinite(imu_tolerance) and 0 < imu_tolerance < math.pi):
+        raise InputError(f"imu_tolerance: expected an angle in (0, pi) [rad], got {imu_tolerance!r}")
     q_home = device.home()
-    home_axis = device.kinematics.shaft_rotation(q_home)[:, 2]
+    R_home = device.kinematics.shaft_rotation(q_home)
     counts: list[NDArray[np.float64]] = []
+    t_last = -math.inf
     for k in range(samples):
         reading = driver.read()
         driver.write(np.zeros(4))
-        c = np.asarray(reading.counts, dtype=float).reshape(-1)
-        if c.shape != (4,) or not np.all(np.isfinite(c)):
-            raise HomingError(f"reading {k}: expected 4 finite encoder counts, got {reading.counts!r}")
+        try:
+            raw = np.asarray(reading.counts)
+            c = raw.astype(float).reshape(-1)
+            t = float(reading.t)
+        except Exception as exc:  # noqa: BLE001 - whatever the driver returns, a HomingError
+            raise HomingError(f"reading {k}: expected 4 integer counts and a time stamp ({type(exc).__name__}: "
+                              f"{exc})") from None
+        if (raw.dtype.kind not in "iuf" or c.shape != (4,) or not np.all(np.isfinite(c))
+                or not np.array_equal(c, np.round(c))):
+            raise HomingError(f"reading {k}: expected 4 integer encoder counts, got {reading.counts!r}")
+        if not (math.isfinite(t) and t > t_last):
+            raise HomingError(f"reading {k}: time stamp {t!r} does not advance from {t_last!r}: a stale sample")
+        t_last = t
         counts.append(c)
         if reading.imu is not None:
             try:
-                axis = parse_shaft_orientation(reading.imu, tolerance=1e-3).axis
+                measured = parse_shaft_orientation(reading.imu, tolerance=1e-3)
             except InputError as exc:
                 raise HomingError(f"reading {k}: the IMU's measurement is unusable ({exc})") from None
-            angle = math.acos(float(np.clip(axis @ home_axis, -1.0, 1.0)))
-            if angle > imu_tolerance:
-                raise HomingError(f"the IMU says the shaft is {math.degrees(angle):.1f} deg from the home axis "
+            angle = measured.angle_to(R_home)
+            what = "the shaft" if measured.rotation is None else "the shaft's orientation (with its roll)"
+            if not angle <= imu_tolerance:
+                raise HomingError(f"the IMU says {what} is {math.degrees(angle):.1f} deg from the home "
                                   f"(tolerance {math.degrees(imu_tolerance):.1f} deg): is the device at its home?")
     C = np.array(counts)
     spread = C.max(axis=0) - C.min(axis=0)

@@ -44,8 +44,10 @@ class SimulatedIMU:
     def __init__(self, noise_rms: float = math.radians(0.5), bias: float = math.radians(1.0),
                  output: Output = "rotation", seed: int | None = None) -> None:
         for name, v in (("noise_rms", noise_rms), ("bias", bias)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
                 raise InputError(f"SimulatedIMU.{name}: expected a finite angle >= 0 [rad], got {v!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise InputError(f"SimulatedIMU.seed: expected an integer or None, got {seed!r}")
         if output not in ("rotation", "quaternion", "axis"):
             raise InputError(f"SimulatedIMU.output: expected 'rotation', 'quaternion' or 'axis', got {output!r}")
         self.noise_rms = float(noise_rms)

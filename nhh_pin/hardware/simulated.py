@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import Integrator, check_initial_state
+from ..errors import InputError
 from ..model import Device
 from .driver import Reading
 from .drives import MotorDrive
@@ -102,20 +103,24 @@ class SimulatedDevice:
         self._integrator = Integrator(device.dynamics)
         self._frozen: NDArray[np.int64] | None = None
         self.freeze_time = float("inf")
+        self._frozen_joints = np.arange(4)
         self.held_until = float(held_until)
         self.log: list[tuple[float, Array, Array]] = []  # (t, q, motor torques) per cycle
 
-    def freeze_encoders(self, at: float) -> None:
-        """From time ``at`` [s] on, the encoders report the counts they read then (a fault)."""
+    def freeze_encoders(self, at: float, joints: tuple[int, ...] = (0, 1, 2, 3)) -> None:
+        """From time ``at`` [s] on, the encoders of ``joints`` (0-3) report the counts they read then (a fault)."""
+        if not joints or any(isinstance(j, bool) or j not in (0, 1, 2, 3) for j in joints):
+            raise InputError(f"joints: expected indices among 0, 1, 2, 3, got {joints!r}")
         self.freeze_time = float(at)
+        self._frozen_joints = np.array(sorted(set(joints)))
 
     def read(self) -> Reading:
         """Quantised counts, the IMU's measurement of the shaft (or None) and the time stamp."""
         counts = self.encoders.to_counts(self.device.actuated(self.q))
         if self.t >= self.freeze_time:
             if self._frozen is None:
-                self._frozen = counts
-            counts = self._frozen
+                self._frozen = counts.copy()
+            counts[self._frozen_joints] = self._frozen[self._frozen_joints]
         imu = None
         if self.imu is not None:
             imu = self.imu.measure(self.device.kinematics.shaft_rotation(self.q))

@@ -281,14 +281,16 @@ class ForwardKinematics:
             raise AssemblyError(f"no assembly of the closed chain at qa = {np.round(qa, 6).tolist()} in the working "
                                 f"mode {self.geometry.elbow_signs} within the joint limits")
         errors = [measured.angle_to(self.shaft_rotation(q)) for q in modes]
+        if not all(math.isfinite(e) for e in errors):
+            raise AssemblyError(f"the measured shaft orientation gives non-finite angles {errors}: not usable")
         order = np.argsort(errors)
         best = float(errors[order[0]])
         second = float(errors[order[1]]) if len(modes) > 1 else math.inf
-        if best > tolerance:
+        if not best <= tolerance:
             raise AssemblyError(f"the measured shaft orientation is {math.degrees(best):.2f} deg from the nearest of the "
                                 f"{len(modes)} assembly mode(s) (tolerance {math.degrees(tolerance):.2f} deg): sensors "
                                 "disagree", residual=best)
-        if second < separation:
+        if not second >= separation:
             raise AmbiguousAssembly(f"{len(modes)} assembly modes at qa = {np.round(qa, 6).tolist()}: the measurement is "
                                     f"{math.degrees(best):.2f} and {math.degrees(second):.2f} deg from the two nearest, "
                                     f"closer than the {math.degrees(separation):.2f} deg it needs to tell them apart",

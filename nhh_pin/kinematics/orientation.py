@@ -50,11 +50,15 @@ def parse_shaft_orientation(value: Any, tolerance: float = 1e-6) -> ShaftOrienta
         Not one of those shapes, not finite, not unit within ``tolerance``, or not a rotation.
     """
     if isinstance(value, ShaftOrientation):
+        if value.rotation is not None:
+            parsed = parse_shaft_orientation(value.rotation, tolerance)
+            if not np.allclose(parsed.axis, value.axis, atol=max(tolerance, 1e-12)):
+                raise InputError("shaft orientation: the axis is not the rotation's z column")
+            return value
+        parse_shaft_orientation(value.axis, tolerance)
         return value
     if isinstance(value, pin.Quaternion):
-        q = value.normalized()
-        R = np.array(q.toRotationMatrix())
-        return ShaftOrientation(R[:, 2].copy(), R)
+        value = np.array([value.w, value.x, value.y, value.z])
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:

@@ -99,7 +99,23 @@ def test_watchdog_trips_on_every_fault_kind(device, mode):
     for k in range(4, 4 + n - 1):
         loop.step(qa + 1e-6, k * DT)
         assert loop.fault is None  # still readings, not yet a fault
-    check(loop, loop.step(qa + 1e-6, (4 + n - 1) * DT), "frozen_encoder", None)  # the n-th identical reading
+    q_still = loop.q.copy()
+    check(loop, loop.step(qa + 1e-6, (4 + n - 1) * DT), "frozen_encoder", q_still)  # the n-th identical reading
+    assert loop.q is not None and np.abs(loop.q - q_still).max() < 1e-12  # pushed but still: the pose is kept
+    loop.step(qa + 2e-6, (4 + n) * DT)  # the readings move again: the fault clears after the recovery cycles
+    for k in range(loop.safety.recovery_cycles + 1):
+        loop.step(qa + 2e-6 + 1e-7 * (k + 1), (5 + n + k) * DT)
+    assert loop.fault is None
+    # an exact stop right after moving (0.9 rad/s on the base joints): the pose is lost
+    loop, qa, q = _running_loop(device, Zero(), fault_mode=mode)
+    u = np.array([0.9, -0.9, 0.9, 0.0])
+    for k in range(3, 30):
+        loop.step(qa + u * (k - 2) * DT, k * DT)
+    stopped = qa + u * 27 * DT
+    for k in range(30, 30 + n - 1):
+        loop.step(stopped, k * DT)
+        assert loop.fault is None
+    check(loop, loop.step(stopped, (30 + n - 1) * DT), "frozen_encoder", None)
     assert loop.q is None and loop.tracker.status == "unhomed"  # the pose is lost
     assert seen == set(FAULT_KINDS)
 

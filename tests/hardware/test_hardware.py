@@ -121,13 +121,60 @@ def test_homing_refuses_a_device_that_moves_or_is_not_at_home(device):
         calibrate_at_home(moving, enc, device, samples=20)
     R_tilted = device.kinematics.shaft_rotation(device.ik(0.0, math.radians(12), 0.0, 0.28))
     elsewhere = MockDriver(Reading(np.zeros(4, dtype=int), R_tilted, k * 1e-3) for k in range(20))
-    with pytest.raises(nhh_pin.HomingError, match="deg from the home axis"):
+    with pytest.raises(nhh_pin.HomingError, match="12.0 deg from the home"):
         calibrate_at_home(elsewhere, enc, device, samples=20)
-    garbage = MockDriver([Reading(np.array([0, np.nan, 0, 0]), None, 0.0)])
-    with pytest.raises(nhh_pin.HomingError, match="finite"):
-        calibrate_at_home(garbage, enc, device, samples=1)
-    with pytest.raises(nhh_pin.InputError):
-        calibrate_at_home(garbage, enc, device, samples=0)
+    # upright but rolled 30 deg about the shaft: the full rotation of the IMU sees it
+    R_home = device.kinematics.shaft_rotation(device.home())
+    rolled = R_home @ pin.exp3(np.array([0.0, 0.0, math.radians(30)]))
+    with pytest.raises(nhh_pin.HomingError, match="with its roll"):
+        calibrate_at_home(MockDriver(Reading(np.zeros(4, dtype=int), rolled, k * 1e-3) for k in range(20)), enc,
+                          device, samples=20)
+    stale = MockDriver([Reading(np.zeros(4, dtype=int), None, 0.0)] * 20)  # one sample repeated
+    with pytest.raises(nhh_pin.HomingError, match="stale"):
+        calibrate_at_home(stale, enc, device, samples=20)
+    for counts in (np.array([0, np.nan, 0, 0]), np.array([0.5, 0, 0, 0]), np.array(["a", "b", "c", "d"]),
+                   np.array([True, False, True, False])):
+        with pytest.raises(nhh_pin.HomingError, match="counts"):
+            calibrate_at_home(MockDriver([Reading(counts, None, 0.0)] * 3), enc, device, samples=2)
+    for bad in ({"samples": 1}, {"max_spread": -1}, {"imu_tolerance": float("nan")}, {"imu_tolerance": -1.0}):
+        with pytest.raises(nhh_pin.InputError):
+            calibrate_at_home(stale, enc, device, **bad)
+    with pytest.raises(nhh_pin.InputError, match="Driver"):
+        calibrate_at_home(None, enc, device)
+
+
+def test_homing_ramps_the_motors_down_first_and_starts_from_zero(device):
+    """A re-homing while the loop commands torque: no step beyond the slew limit, before or after."""
+    sim = _powered_up(device, held=10.0)  # in the fixture all along
+    target = device.pose(device.home()).placement.translation + [0.03, 0.0, 0.0]
+    loop = HapticLoop(device, Spring(target_position=target, stiffness=200.0, damping=0.0),
+                      SafetySettings(ramp_time=0.01))
+    deployed = DeployedLoop(loop, Encoders.for_device(device), sim.drive)
+    deployed.home(sim, samples=20)
+    for _ in range(25):  # (before the still readings under a push are taken for frozen encoders)
+        deployed.cycle(sim)
+    assert loop.status == "exact" and np.abs(loop.command).max() > 0.1  # a spring pulling 6 N
+    deployed.home(sim, samples=20)  # again, with the motors on
+    for _ in range(30):
+        deployed.cycle(sim)
+    written = np.array([tau for _, _, tau in sim.log])
+    assert np.abs(np.diff(written, axis=0)).max() <= loop.safety.max_torque_step + 1e-12
+
+
+def test_hardware_constructors_refuse_bad_values(device):
+    r = tuple(float(x) for x in device.transmission.ratios)
+    for kwargs in ({"ratios": ("a", 1, 1, 1)}, {"ratios": (1, 1, 1, True)}, {"ratios": r, "home": (np.nan, 0, 0, 0)},
+                   {"ratios": r, "home_counts": (np.inf, 0, 0, 0)}, {"ratios": r, "counts_per_rev": (4096.0,) * 4},
+                   {"ratios": r, "direction": (True, 1, 1, 1)}):
+        with pytest.raises(nhh_pin.InputError):
+            Encoders(**kwargs)
+    for kwargs in ({"torque_constant": 5}, {"torque_constant": (0.1, 0.1, 0.1, True)}, {"current_limit": (8.0,) * 3},
+                   {"direction": (1, 1, 1, 2)}):
+        with pytest.raises(nhh_pin.InputError):
+            MotorDrive(**kwargs)
+    for kwargs in ({"noise_rms": True}, {"seed": "x"}, {"bias": float("nan")}, {"output": "euler"}):
+        with pytest.raises(nhh_pin.InputError):
+            SimulatedIMU(**kwargs)
 
 
 def test_deployed_loop_homes_then_holds_the_handle_against_gravity(device):

@@ -199,9 +199,11 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
     ramp_time = 0.02
     loop = _loop(device, Constant(F), q0, ramp_time=ramp_time, recovery_cycles=1)
     t_start = 0.25  # not 0: the ramp runs from the first cycle's stamp
+    # a hand's tremor along the shaft (one count), else the still readings under a push are a frozen encoder
+    tremor = [np.r_[0.0, 0.0, 0.0, 1e-6 * (k % 2)] for k in range(30)]
     for k in range(30):
         t = t_start + k * DT
-        loop.step(qa0, t)
+        loop.step(qa0 + tremor[k], t)
         np.testing.assert_allclose(loop.wanted, F * min(1.0, (t - t_start) / ramp_time), rtol=1e-9, atol=1e-15)
     t_fault = t_start + 30 * DT
     loop.step(np.r_[qa0[:3], np.nan], t_fault)
@@ -209,7 +211,7 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
     t_back = t_fault + DT  # one good cycle clears the fault (recovery_cycles=1): the ramp restarts there
     for k in range(25):
         t = t_back + k * DT
-        loop.step(qa0, t)
+        loop.step(qa0 + tremor[k], t)
         np.testing.assert_allclose(loop.wanted, F * min(1.0, (t - t_back) / ramp_time), rtol=1e-9, atol=1e-15)
 
 

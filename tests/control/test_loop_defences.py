@@ -1,0 +1,248 @@
+"""Defences of the haptic loop found by an independent review: each test is a reproduction that once failed."""
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import nhh_pin
+from nhh_pin.analysis.pose_sensing import workspace_path
+from nhh_pin.control import NORMAL_STATUSES, HapticLoop, SafetySettings, Spring, WrenchRenderer
+from nhh_pin.hardware import DeployedLoop, Encoders, Hand, SimulatedDevice, SimulatedIMU
+
+DT = 1e-3
+
+
+def _still():
+    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
+
+
+def _R(device, q):
+    return device.kinematics.shaft_rotation(q)
+
+
+@pytest.mark.parametrize("quaternion", [pin.Quaternion(0.0, 0.0, 0.0, 0.0), pin.Quaternion(math.nan, 0.0, 0.0, 0.0),
+                                        pin.Quaternion(1e6, 0.0, 0.0, 0.0)])
+def test_a_garbage_quaternion_from_the_imu_is_a_fault_never_a_pose(device, quaternion):
+    with pytest.raises(nhh_pin.InputError):
+        nhh_pin.kinematics.parse_shaft_orientation(quaternion)
+    loop = HapticLoop(device, _still())  # unhomed: the garbage must not establish a pose
+    for k in range(60):
+        loop.step(device.actuated(device.home()), k * DT, quaternion)
+    assert loop.q is None and loop.watchdog.counts["imu"] == 60
+
+
+def test_an_encoder_that_slips_a_motor_turn_is_never_followed(device):
+    """One motor turn lost (1.53 rad of joint) near the rim: the IMU is within its tolerance of the slipped pose."""
+    pose0 = np.array([0.67, 0.4515, 0.4005, 0.2809])
+    imu = SimulatedIMU(seed=3)
+    loop = HapticLoop(device, _still())
+    loop.start(device.ik(*pose0))
+    wrong = 0
+    for k in range(300):
+        pose = pose0 + [0.003 * math.sin(2 * math.pi * 2 * k * DT), 0.0, 0.01 * math.sin(2 * math.pi * 1.3 * k * DT),
+                        0.0]
+        q = device.ik(*pose)
+        reading = device.actuated(q)
+        if k >= 20:
+            reading[2] += 2 * math.pi / 4.1
+        loop.step(reading, k * DT, imu.measure(_R(device, q)))
+        wrong += loop.status in NORMAL_STATUSES and np.abs(loop.q - q).max() > 1e-6
+    assert wrong == 0
+    assert loop.watchdog.counts["encoder_jump"] > 0 and loop.watchdog.counts["pose_lost"] == 1
+    assert loop.q is None and "home the device again" in [e for e in loop.events if e.kind == "pose_lost"][0].message
+    loop.start(device.ik(*pose0))  # only a new start (homing) re-establishes it
+    assert loop.q is not None
+
+
+def test_a_one_cycle_translation_glitch_is_not_followed(device):
+    loop = HapticLoop(device, _still())
+    loop.start()
+    q = device.home()
+    qa = device.actuated(q)
+    for k in range(30):
+        reading = qa.copy()
+        if k == 20:
+            reading[3] += 0.002  # 2 mm in 1 ms from rest
+        loop.step(reading, k * DT, _R(device, q))
+        if k == 20:
+            assert loop.fault.kind == "encoder_jump" and np.abs(loop.q - q).max() < 1e-12
+            assert np.linalg.norm(loop.state.linear_velocity) < 1e-9  # the glitch did not enter the velocity
+    assert np.abs(loop.q - q).max() < 1e-12
+
+
+def test_no_wrench_while_uncertain_not_even_the_overspeed_damping(device):
+    t, poses = workspace_path(device, duration=3.0)  # fast: the damping acts above 0.5 m/s
+    imu = SimulatedIMU(seed=2)
+    loop = HapticLoop(device, _still(), SafetySettings(speed_limit=0.05))
+    loop.start(device.ik(*poses[0]))
+    uncertain = 0
+    for k, pose in enumerate(poses):
+        q = device.ik(*pose)
+        loop.step(device.actuated(q), float(t[k]), imu.measure(_R(device, q)))
+        if loop.status == "uncertain":
+            uncertain += 1
+            assert np.all(loop.wanted == 0.0) and loop.fade == 0.0
+    assert uncertain > 0
+
+
+def test_a_reading_a_count_past_the_stroke_end_is_read_at_the_stop(device):
+    for imu in (False, True):
+        loop = HapticLoop(device, _still())
+        T_end = device.upper[device.actuated_idx][3]
+        q = device.ik(0.3, math.radians(8), 0.0, T_end)
+        loop.start(q)
+        qa = device.actuated(q)
+        for k in range(20):
+            reading = qa + [0.0, 0.0, 0.0, 6.8e-6 * (k % 2)]  # one count beyond, every other cycle
+            loop.step(reading, k * DT, _R(device, q) if imu else None)
+        assert loop.status in NORMAL_STATUSES and loop.fault is None
+        assert loop.state.qa[3] == T_end
+
+
+class _Raises:
+    def __array__(self, *args, **kwargs):
+        raise RuntimeError("driver buffer")
+
+    def __float__(self):
+        raise RuntimeError("clock")
+
+
+@pytest.mark.parametrize("encoders, t, imu", [(np.zeros(4), 10**400, None), ([10**400, 0, 0, 0], 0.0, None),
+                                              (_Raises(), 0.0, None), (np.zeros(4), _Raises(), None),
+                                              (np.zeros(4), 0.0, [10**400, 0, 0]), (np.zeros(4), 0.0, _Raises())])
+def test_step_never_raises_whatever_the_driver_hands_it(device, encoders, t, imu):
+    loop = HapticLoop(device, _still())
+    loop.start()
+    tau = loop.step(encoders, t, imu)
+    assert loop.status == "fault" and np.all(np.isfinite(tau))
+
+
+def test_renderer_limits_and_settings_are_checked_at_construction(device):
+    class BadLimits(WrenchRenderer):
+        @property
+        def limits(self):
+            return np.full(4, np.nan)
+
+        @limits.setter
+        def limits(self, value):
+            pass
+
+    with pytest.raises(nhh_pin.InputError, match="limits"):
+        HapticLoop(device, _still(), renderer=BadLimits(device))
+    for kwargs in ({"safety": "fast"}, {"tracking": "strict"}):
+        with pytest.raises(nhh_pin.InputError):
+            HapticLoop(device, _still(), **kwargs)
+    with pytest.raises(nhh_pin.InputError, match="Device"):
+        HapticLoop(None, _still())
+
+
+def test_start_after_a_lost_pose_restarts_the_velocity_and_frozen_bookkeeping(device):
+    loop = HapticLoop(device, _still())
+    loop.start()
+    qa = device.actuated(device.home())
+    for k in range(30):  # moving
+        loop.step(qa + [0.3 * k * DT, 0, 0, 0], k * DT)
+    loop.step(qa + [1.0, 0, 0, 0], 30 * DT)  # a jump no warm step follows (no IMU): the pose is lost
+    assert loop.q is None
+    for k in range(31, 80):
+        loop.step(qa, k * DT)  # unhomed, still readings
+    loop.start()
+    for k in range(80, 85):
+        loop.step(qa, k * DT)
+        assert loop.fault is None or loop.fault.kind == "pose_lost", loop.fault  # no false overspeed or frozen fault
+    assert np.linalg.norm(loop.state.linear_velocity) < 1e-9
+
+
+def test_the_velocity_estimate_survives_a_streak_of_imu_faults(device):
+    loop = HapticLoop(device, _still())
+    q0 = device.ik(0.3, math.radians(10), 0.0, 0.25)
+    loop.start(q0)
+    qa0 = device.actuated(q0)
+    u = np.array([0.0, 0.0, 0.0, 0.3])  # 0.3 m/s along the shaft
+    for k in range(60):
+        imu = [0.0, 0.0, 2.0] if 30 <= k < 45 else None  # 15 malformed IMU packets
+        loop.step(qa0 + u * k * DT, k * DT, imu)
+    assert loop.fault is None or loop.fault.kind == "imu"
+    assert loop.qa_dot[3] == pytest.approx(0.3, rel=1e-6)
+    assert np.linalg.norm(loop.state.linear_velocity) == pytest.approx(0.3, rel=1e-3)
+
+
+def test_mode_enumeration_is_never_run_every_cycle(device):
+    loop = HapticLoop(device, _still())
+    loop.start()
+    q = device.home()
+    qa, R = device.actuated(q), _R(device, q)
+    calls = []
+    establish = loop.tracker.establish
+    loop.tracker.establish = lambda *a: calls.append(a[2]) or establish(*a)
+    bad = qa + [1.0, 0.0, 0.0, 0.0]  # an encoder stuck 1 rad off
+    for k in range(200):
+        loop.step(qa if k < 10 else bad, k * DT, R)
+    assert len(calls) >= 1 and np.all(np.diff(calls) >= loop.tracker.settings.reestablish_period - 1e-12)
+
+
+def test_the_environment_cannot_write_into_the_loop(device):
+    class Aliasing:
+        def wrench(self, state):
+            d = state.position
+            d -= np.array([0.0, 0.0, 0.3])  # a common slip: in place on the loop's array
+            return np.zeros(6)
+
+    loop = HapticLoop(device, Aliasing())
+    loop.start()
+    qa = device.actuated(device.home())
+    loop.step(qa, 0.0)
+    assert loop.fault.kind == "environment" and "read-only" in loop.fault.message
+    np.testing.assert_allclose(loop.q, device.home(), atol=1e-12)  # the tracked pose is intact
+
+
+@pytest.mark.parametrize("every", [2, 10])
+def test_an_imu_slower_than_the_loop_keeps_the_pose_through_singular_zones(device, every):
+    t, poses = workspace_path(device, duration=6.0)
+    imu = SimulatedIMU(seed=0)
+    loop = HapticLoop(device, _still())
+    loop.start(device.ik(*poses[0]))
+    for k, pose in enumerate(poses):
+        q = device.ik(*pose)
+        loop.step(device.actuated(q), float(t[k]), imu.measure(_R(device, q)) if k % every == 0 else None)
+        assert not (loop.status in NORMAL_STATUSES and np.abs(loop.q - q).max() > 1e-6)
+    assert loop.watchdog.counts["pose_lost"] == 0
+
+
+def test_a_frozen_translation_encoder_alone_is_caught(device):
+    q0 = device.ik(0.6, math.radians(12), 0.0, 0.25)
+    pl = device.pose(q0).placement
+    p0, axis = pl.translation.copy(), pl.rotation[:, 2]
+    sim = SimulatedDevice(device, q0, imu=SimulatedIMU(seed=3),
+                          hand=Hand(lambda t: p0, stiffness=400.0, damping=10.0, release_time=0.1))
+    sim.freeze_encoders(0.1, joints=(3,))
+    loop = HapticLoop(device, Spring(target_position=p0 + 0.02 * axis, stiffness=200.0, damping=0.0),
+                      SafetySettings(ramp_time=0.02))
+    loop.start(q0)
+    deployed = DeployedLoop(loop, sim.encoders, sim.drive)
+    caught = None
+    for k in range(200):
+        deployed.cycle(sim)
+        if caught is None and loop.watchdog.counts["frozen_encoder"]:
+            caught = k - 100
+    assert caught is not None and caught <= loop.safety.frozen_cycles + 1
+    assert np.linalg.norm(loop.wanted) == 0.0  # no wrench while the reading is frozen
+
+
+def test_a_smooth_stop_is_not_a_frozen_encoder(device, rng):
+    enc = Encoders.for_device(device).calibrated(np.zeros(4), device.actuated(device.home()))
+    for _ in range(15):
+        psi0, th0, phi0, T0 = rng.uniform(-3, 3), rng.uniform(0.05, 0.4), rng.uniform(-0.5, 0.5), rng.uniform(0.23, 0.32)
+        d = rng.normal(size=4)
+        d /= np.linalg.norm(d)
+        loop = HapticLoop(device, _still())
+        loop.start(device.ik(psi0, th0, phi0, T0))
+        for k in range(400):  # a raised-cosine move of 0.3 s, then rest
+            u = min(k / 300, 1.0)
+            frac = u - math.sin(2 * math.pi * u) / (2 * math.pi)
+            q = device.ik(psi0 + 0.02 * d[0] * frac, th0 + 0.02 * d[1] * frac, phi0 + 0.02 * d[2] * frac,
+                          T0 + 0.002 * d[3] * frac)
+            loop.step(enc.to_joint(enc.to_counts(device.actuated(q))), k * DT, _R(device, q))
+        assert loop.watchdog.counts["frozen_encoder"] == 0
