@@ -1,0 +1,163 @@
+"""The design's mass model in actuated coordinates, vectorised over poses.
+
+The bodies are the links of the generated URDF tree with the mass properties of their solid
+primitives, taken from the same functions that write the URDF (:func:`nhh_pin.urdf._solids` for
+the solids, :func:`nhh_pin.urdf._joints` for the joint placements and axes), so any change to
+the mass model (e.g. which solids a link carries) is followed here. The motors' rotor inertia is
+reflected on the actuated joints as ``rotor_inertia * ratio^2``, as the Pinocchio model's armature.
+
+With every tree joint's rate ``q_dot = S qa_dot`` (:mod:`nhh_pin.analysis.chain_kinematics`), a
+body's centre-of-mass velocity and angular velocity are ``Jv S qa_dot`` and ``Jw S qa_dot`` with the
+tree's geometric Jacobian columns (``a_j x (c - o_j)``, ``a_j`` for a revolute joint ``j`` on its
+path, ``a_j``, ``0`` for a prismatic one). Virtual work then gives the actuated efforts that hold
+the chain against gravity, ``tau = sum_b m_b (Jv_b S)^T (-g)`` [N m, N m, N m, N] (= ``S^T g(q)``
+of :meth:`nhh_pin.Device.gravity_torques`) and the actuated inertia ``M_a = sum_b m_b (Jv S)^T (Jv S)
++ (Jw S)^T I_b (Jw S) + diag(armature)`` (= ``S^T M S``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..inertia import combine
+from ..transmission import Transmission
+from ..urdf import _joints, _solids
+from .chain_kinematics import JOINT_INDEX, ChainKinematics
+
+
+def _rpy(rpy) -> np.ndarray:
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return (np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+            @ np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]]))
+
+
+def _axis_rotation(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Rotations (N, 3, 3) by the angles ``q`` (N,) about the unit ``axis`` (Rodrigues)."""
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    c, s = np.cos(q)[:, None, None], np.sin(q)[:, None, None]
+    return np.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A moving link: ``mass`` [kg], centre of mass ``com`` [m] and inertia about it [kg m^2]
+    in the link frame, and the movable tree joints on its path from the base."""
+
+    name: str
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    path: tuple
+
+
+@dataclass(frozen=True)
+class MassModel:
+    """The moving bodies of a design, its tree joints (name, type, parent, child, origin
+    rotation, origin position [m], unit axis) and the reflected rotor inertia ``armature`` (4,)
+    [kg m^2, kg m^2, kg m^2, kg] of the actuated joints."""
+
+    bodies: tuple
+    joints: tuple
+    armature: np.ndarray
+
+    @property
+    def moving_mass(self) -> float:
+        """Sum of the moving bodies' masses [kg] (rotor inertia not included)."""
+        return float(sum(b.mass for b in self.bodies))
+
+
+def mass_model(design) -> MassModel:
+    """:class:`MassModel` of a :class:`~nhh_pin.Design` or
+    :class:`~nhh_pin.analysis.candidate.Candidate`."""
+    solids = _solids(design)
+    joints = []
+    path = {"base": ()}
+    for jt in _joints(design, {}):
+        axis = np.asarray(jt["axis"], dtype=float)
+        joints.append((jt["name"], jt["type"], jt["parent"], jt["child"], _rpy(jt["rpy"]),
+                       np.asarray(jt["xyz"], dtype=float), axis / np.linalg.norm(axis)))
+        path[jt["child"]] = path[jt["parent"]] + ((jt["name"],) if jt["type"] != "fixed" else ())
+    bodies = []
+    for link, items in solids.items():
+        if not path.get(link) or not any(s.mass > 0 for s in items):
+            continue  # fixed to the base (or no mass)
+        m, com, inertia = combine(items)
+        bodies.append(Body(link, float(m), np.asarray(com), np.asarray(inertia), path[link]))
+    ratios = Transmission.from_design(design).ratios
+    return MassModel(bodies=tuple(bodies), joints=tuple(joints), armature=design.motor_rotor_inertia * ratios ** 2)
+
+
+@dataclass(frozen=True)
+class BodyJacobians:
+    """Per body ``b``: centre of mass ``com[b]`` (N, 3) [m], rotation ``R[b]`` (N, 3, 3), and the
+    Jacobians per actuated rate of its COM velocity ``Jv[b]`` (N, 3, 4) [m/s] and angular velocity
+    ``Jw[b]`` (N, 3, 4) [rad/s], base frame."""
+
+    com: list
+    R: list
+    Jv: list
+    Jw: list
+
+
+def body_jacobians(model: MassModel, kin: ChainKinematics) -> BodyJacobians:
+    """Forward kinematics of the tree at ``kin.joints`` and each body's Jacobians through ``kin.S``."""
+    n = kin.joints.shape[0]
+    place = {"base": (np.broadcast_to(np.eye(3), (n, 3, 3)), np.zeros((n, 3)))}
+    axes, origins = {}, {}
+    for name, kind, parent, child, Ro, xyz, axis in model.joints:
+        Rp, pp = place[parent]
+        Rj = Rp @ Ro
+        pj = pp + Rp @ xyz
+        if kind == "fixed":
+            place[child] = (Rj, pj)
+            continue
+        q = kin.joints[:, JOINT_INDEX[name]]
+        a = Rj @ axis
+        axes[name], origins[name] = (a, pj)
+        if kind == "revolute":
+            place[child] = (Rj @ _axis_rotation(axis, q), pj)
+        else:
+            place[child] = (Rj, pj + a * q[:, None])
+    kinds = {j[0]: j[1] for j in model.joints}
+    out = BodyJacobians([], [], [], [])
+    for b in model.bodies:
+        Rb, pb = place[b.name]
+        c = pb + Rb @ b.com
+        Jv = np.zeros((n, 3, 4))
+        Jw = np.zeros((n, 3, 4))
+        for jn in b.path:
+            Sj = kin.S[:, JOINT_INDEX[jn], None, :]
+            a = axes[jn]
+            if kinds[jn] == "revolute":
+                Jv += np.cross(a, c - origins[jn])[:, :, None] * Sj
+                Jw += a[:, :, None] * Sj
+            else:
+                Jv += a[:, :, None] * Sj
+        out.com.append(c)
+        out.R.append(Rb)
+        out.Jv.append(Jv)
+        out.Jw.append(Jw)
+    return out
+
+
+def actuated_gravity(model: MassModel, jac: BodyJacobians, gravity) -> np.ndarray:
+    """Actuated efforts (N, 4) [N m, N m, N m, N] that hold the chain static against ``gravity``
+    [m/s^2, base frame]: ``sum_b m_b (Jv_b S)^T (-g)``."""
+    g = -np.asarray(gravity, dtype=float)
+    tau = 0.0
+    for b, Jv in zip(model.bodies, jac.Jv):
+        tau = tau + b.mass * np.einsum("nij,i->nj", Jv, g)
+    return tau
+
+
+def actuated_inertia(model: MassModel, jac: BodyJacobians) -> np.ndarray:
+    """Actuated inertia ``S^T M S`` (N, 4, 4) [kg m^2 / kg], rotor inertia included."""
+    Ma = np.diag(model.armature).astype(float)
+    for b, Rb, Jv, Jw in zip(model.bodies, jac.R, jac.Jv, jac.Jw):
+        Iw = Rb @ b.inertia @ np.swapaxes(Rb, -1, -2)
+        Ma = Ma + b.mass * np.einsum("nij,nik->njk", Jv, Jv) + np.einsum("nij,nik,nkl->njl", Jw, Iw, Jw)
+    return Ma
