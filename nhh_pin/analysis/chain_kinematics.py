@@ -44,7 +44,8 @@ class ChainKinematics:
     """Velocity maps of the closed chain at ``N`` poses (see the module docstring).
 
     ``R`` (N, 3, 3) handle (= shaft) orientation, ``T`` (N,) [m], ``joints`` the tree joint
-    values (TREE_JOINTS order, shape (N, 14), [rad or m], zeros where not reachable), ``JP``
+    values (TREE_JOINTS order, shape (N, 14), [rad or m], zeros where not reachable),
+    ``leg_distance`` (N, 3) the distances ``|C_i - A_i|`` [m] the legs must span, ``JP``
     (N, 3, 3) the parallel Jacobian ``J_P = Jtheta^-1 Jx``, ``K`` (N, 3, 3), ``S`` (N, 14, 4),
     ``Jh`` (N, 6, 4), ``Jt`` (N, 4, 4); masks ``reachable`` and ``regular`` (N,)."""
 
@@ -58,6 +59,7 @@ class ChainKinematics:
     Jt: np.ndarray
     reachable: np.ndarray
     regular: np.ndarray
+    leg_distance: np.ndarray
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -183,4 +185,4 @@ def chain_kinematics(design, psi, theta, phi, T) -> ChainKinematics:
     joints = np.stack([np.asarray(sol.joints[name], dtype=float).reshape(n) for name in TREE_JOINTS], axis=-1)
     joints = np.where(reachable[:, None], joints, 0.0)
     return ChainKinematics(R=R, T=T, joints=joints, JP=JP, K=K, S=S, Jh=Jh, Jt=Jt, reachable=reachable,
-                           regular=regular)
+                           regular=regular, leg_distance=np.asarray(legs.distance).reshape(n, 3))

@@ -45,12 +45,14 @@ def _axis_rotation(axis: np.ndarray, q: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Body:
     """A moving link: ``mass`` [kg], centre of mass ``com`` [m] and inertia about it [kg m^2]
-    in the link frame, and the movable tree joints on its path from the base."""
+    in the link frame (and its symmetric square root ``inertia_sqrt``), and the movable tree
+    joints on its path from the base."""
 
     name: str
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    inertia_sqrt: np.ndarray
     path: tuple
 
 
@@ -86,7 +88,9 @@ def mass_model(design) -> MassModel:
         if not path.get(link) or not any(s.mass > 0 for s in items):
             continue  # fixed to the base (or no mass)
         m, com, inertia = combine(items)
-        bodies.append(Body(link, float(m), np.asarray(com), np.asarray(inertia), path[link]))
+        w, V = np.linalg.eigh(inertia)
+        sqrt = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        bodies.append(Body(link, float(m), np.asarray(com), np.asarray(inertia), sqrt, path[link]))
     ratios = Transmission.from_design(design).ratios
     return MassModel(bodies=tuple(bodies), joints=tuple(joints), armature=design.motor_rotor_inertia * ratios ** 2)
 
@@ -103,44 +107,54 @@ class BodyJacobians:
     Jw: list
 
 
+def _cross_mat(r: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``r x J[:, :, k]`` for every column ``k``: (N, 3) x (N, 3, m) -> (N, 3, m)."""
+    out = np.empty_like(J)
+    out[:, 0] = r[:, 1, None] * J[:, 2] - r[:, 2, None] * J[:, 1]
+    out[:, 1] = r[:, 2, None] * J[:, 0] - r[:, 0, None] * J[:, 2]
+    out[:, 2] = r[:, 0, None] * J[:, 1] - r[:, 1, None] * J[:, 0]
+    return out
+
+
 def body_jacobians(model: MassModel, kin: ChainKinematics) -> BodyJacobians:
-    """Forward kinematics of the tree at ``kin.joints`` and each body's Jacobians through ``kin.S``."""
+    """Forward kinematics of the tree at ``kin.joints`` and each body's Jacobians through
+    ``kin.S``, by the usual recursion from the base: ``w_child = w_parent (+ a S_j)``,
+    ``v_child = v_parent + w_parent x (p_child - p_parent) (+ a S_j for a prismatic joint)``."""
     n = kin.joints.shape[0]
-    place = {"base": (np.broadcast_to(np.eye(3), (n, 3, 3)), np.zeros((n, 3)))}
-    axes, origins = {}, {}
+    # (R, p, v, w) of each link; v, w None while identically zero (links near the base)
+    place = {"base": (np.broadcast_to(np.eye(3), (n, 3, 3)), np.zeros((n, 3)), None, None)}
     for name, kind, parent, child, Ro, xyz, axis in model.joints:
-        Rp, pp = place[parent]
+        Rp, pp, vp, wp = place[parent]
         Rj = Rp @ Ro
-        pj = pp + Rp @ xyz
+        moved = bool(np.any(xyz))
+        pj = pp + Rp @ xyz if moved else pp
+        vj = vp
+        if wp is not None and moved:
+            vj = (0.0 if vp is None else vp) - _cross_mat(pj - pp, wp)  # w x d = -d x w
         if kind == "fixed":
-            place[child] = (Rj, pj)
+            place[child] = (Rj, pj, vj, wp)
             continue
         q = kin.joints[:, JOINT_INDEX[name]]
         a = Rj @ axis
-        axes[name], origins[name] = (a, pj)
+        aS = a[:, :, None] * kin.S[:, JOINT_INDEX[name], None, :]
         if kind == "revolute":
-            place[child] = (Rj @ _axis_rotation(axis, q), pj)
+            place[child] = (Rj @ _axis_rotation(axis, q), pj, vj, aS if wp is None else wp + aS)
         else:
-            place[child] = (Rj, pj + a * q[:, None])
-    kinds = {j[0]: j[1] for j in model.joints}
+            d = a * q[:, None]
+            vc = aS if vj is None else vj + aS
+            if wp is not None:
+                vc = vc - _cross_mat(d, wp)
+            place[child] = (Rj, pj + d, vc, wp)
+    zero = np.zeros((n, 3, 4))
     out = BodyJacobians([], [], [], [])
     for b in model.bodies:
-        Rb, pb = place[b.name]
-        c = pb + Rb @ b.com
-        Jv = np.zeros((n, 3, 4))
-        Jw = np.zeros((n, 3, 4))
-        for jn in b.path:
-            Sj = kin.S[:, JOINT_INDEX[jn], None, :]
-            a = axes[jn]
-            if kinds[jn] == "revolute":
-                Jv += np.cross(a, c - origins[jn])[:, :, None] * Sj
-                Jw += a[:, :, None] * Sj
-            else:
-                Jv += a[:, :, None] * Sj
-        out.com.append(c)
+        Rb, pb, vb, wb = place[b.name]
+        vb, wb = (zero if vb is None else vb), (zero if wb is None else wb)
+        r = Rb @ b.com
+        out.com.append(pb + r)
         out.R.append(Rb)
-        out.Jv.append(Jv)
-        out.Jw.append(Jw)
+        out.Jv.append(vb - _cross_mat(r, wb))  # v_c = v_o + w x r = v_o - r x w
+        out.Jw.append(wb)
     return out
 
 
@@ -148,16 +162,16 @@ def actuated_gravity(model: MassModel, jac: BodyJacobians, gravity) -> np.ndarra
     """Actuated efforts (N, 4) [N m, N m, N m, N] that hold the chain static against ``gravity``
     [m/s^2, base frame]: ``sum_b m_b (Jv_b S)^T (-g)``."""
     g = -np.asarray(gravity, dtype=float)
-    tau = 0.0
-    for b, Jv in zip(model.bodies, jac.Jv):
-        tau = tau + b.mass * np.einsum("nij,i->nj", Jv, g)
-    return tau
+    total = sum(b.mass * Jv for b, Jv in zip(model.bodies, jac.Jv))
+    return np.einsum("nij,i->nj", total, g)
 
 
 def actuated_inertia(model: MassModel, jac: BodyJacobians) -> np.ndarray:
-    """Actuated inertia ``S^T M S`` (N, 4, 4) [kg m^2 / kg], rotor inertia included."""
-    Ma = np.diag(model.armature).astype(float)
+    """Actuated inertia ``S^T M S`` (N, 4, 4) [kg m^2 / kg], rotor inertia included: ``Y^T Y`` with
+    ``Y`` the stack of ``sqrt(m_b) Jv_b`` and ``I_b^(1/2) R_b^T Jw_b`` over the bodies."""
+    rows = []
     for b, Rb, Jv, Jw in zip(model.bodies, jac.R, jac.Jv, jac.Jw):
-        Iw = Rb @ b.inertia @ np.swapaxes(Rb, -1, -2)
-        Ma = Ma + b.mass * np.einsum("nij,nik->njk", Jv, Jv) + np.einsum("nij,nik,nkl->njl", Jw, Iw, Jw)
-    return Ma
+        rows.append(math.sqrt(b.mass) * Jv)
+        rows.append(b.inertia_sqrt @ (np.swapaxes(Rb, -1, -2) @ Jw))
+    Y = np.concatenate(rows, axis=1)
+    return np.swapaxes(Y, -1, -2) @ Y + np.diag(model.armature)

@@ -1,0 +1,250 @@
+"""Physical performance of a design over its task workspace, vectorised over poses.
+
+Per pose (:func:`pose_metrics`), from the analytic model (:mod:`~nhh_pin.analysis.chain_kinematics`,
+:mod:`~nhh_pin.analysis.mass_model`, :mod:`~nhh_pin.analysis.zonotope`):
+
+* ``force`` [N]: guaranteed handle force (every force of that magnitude, lateral and axial, zero
+  torsion, reachable with the motor budget left after gravity compensation), exact;
+* ``torsion`` [N m]: torque about the shaft reachable in both senses, same budget;
+* ``gravity_load`` [-]: largest gravity-compensation motor torque over the rating;
+* ``apparent_mass`` [kg]: largest eigenvalue of the lateral 2 x 2 block of the handle's apparent
+  inertia ``Jt^-T (S^T M S) Jt^-1`` (rotor inertia included);
+* ``mu_p`` [-]: the 3-RRR dexterity ``1 / cond(J_P diag(1, 1, 1/Lc))`` (``Lc = L3`` unless given,
+  as :mod:`nhh_pin.dexterity`), the parallel-singularity margin.
+
+Poses that are not reachable or where the velocity map does not exist (a leg stretched or folded,
+a parallel singularity) are flagged, never NaN: their force and torsion are 0, gravity load and
+apparent mass ``inf`` and ``mu_p`` 0 (the worst values), so a design with one is infeasible.
+
+Per design (:func:`evaluate`): the worst case of each over a set of poses, the footprint (base
+circumradius), the moving mass and the reach violation. The task workspace is the design's own:
+cone half-angle, full stroke, ``|phi| <= self_rotation_max``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..dexterity import inverse_condition
+from ..errors import InputError
+from ..transmission import Transmission
+from .chain_kinematics import chain_kinematics
+from .mass_model import MassModel, actuated_gravity, actuated_inertia, body_jacobians, mass_model
+from .zonotope import capability
+
+#: worst-case sense of each pose metric: +1 larger is better (worst = min), -1 smaller is better
+METRIC_SENSE = {"force": 1, "torsion": 1, "gravity_load": -1, "apparent_mass": -1, "mu_p": 1}
+#: units of the metrics (SI)
+METRIC_UNITS = {"force": "N", "torsion": "N m", "gravity_load": "-", "apparent_mass": "kg", "mu_p": "-"}
+CHUNK = 4096  # poses evaluated at once (bounds the memory of the body Jacobians)
+
+
+@dataclass(frozen=True)
+class WorkspaceGrid:
+    """A regular grid over the task workspace: ``n_psi`` azimuths in [0, 2 pi), ``n_theta``
+    tilts in [0, cone half-angle], ``n_phi`` self-rotations in [-max, max] and ``n_T``
+    translations over the stroke (both ends included for all but ``psi``)."""
+
+    n_psi: int = 12
+    n_theta: int = 4
+    n_phi: int = 5
+    n_T: int = 2
+
+    def __post_init__(self):
+        if self.n_psi < 1 or min(self.n_theta, self.n_phi, self.n_T) < 2:
+            raise InputError(f"grid: expected n_psi >= 1 and n_theta, n_phi, n_T >= 2, got {self}")
+
+    @property
+    def size(self) -> int:
+        """Number of poses."""
+        return self.n_psi * self.n_theta * self.n_phi * self.n_T
+
+    def refined(self, factor: int) -> "WorkspaceGrid":
+        """The grid with every spacing divided by ``factor`` (nested: it contains this grid)."""
+        if int(factor) != factor or factor < 1:
+            raise InputError(f"factor: expected an integer >= 1, got {factor!r}")
+        f = int(factor)
+        return WorkspaceGrid(self.n_psi * f, (self.n_theta - 1) * f + 1, (self.n_phi - 1) * f + 1, (self.n_T - 1) * f + 1)
+
+    def poses(self, design):
+        """Flattened ``(psi, theta, phi [rad], T [m])`` of the grid for ``design``'s workspace."""
+        psi = np.linspace(0.0, 2 * math.pi, self.n_psi, endpoint=False)
+        theta = np.linspace(0.0, design.cone_half_angle, self.n_theta)
+        phi = np.linspace(-design.self_rotation_max, design.self_rotation_max, self.n_phi)
+        T = np.linspace(*design.stroke_range, self.n_T)
+        return tuple(x.ravel() for x in np.meshgrid(psi, theta, phi, T, indexing="ij"))
+
+    def label(self) -> str:
+        """``"n_psi x n_theta x n_phi x n_T"``."""
+        return f"{self.n_psi} x {self.n_theta} x {self.n_phi} x {self.n_T}"
+
+
+def random_poses(design, n: int, rng: np.random.Generator):
+    """``n`` task poses drawn uniformly over the cone's solid angle, the self-rotation range and
+    the stroke (as :meth:`nhh_pin.Device.random_pose`)."""
+    cos_t = rng.uniform(math.cos(design.cone_half_angle), 1.0, n)
+    psi = rng.uniform(-math.pi, math.pi, n)
+    phi = rng.uniform(-design.self_rotation_max, design.self_rotation_max, n)
+    T = rng.uniform(*design.stroke_range, n)
+    return psi, np.arccos(cos_t), phi, T
+
+
+@dataclass(frozen=True)
+class PoseMetrics:
+    """Metrics at ``N`` poses (see the module docstring): the poses ``psi, theta, phi`` [rad],
+    ``T`` [m]; masks ``reachable``, ``regular``; ``force`` [N], ``torsion`` [N m],
+    ``gravity_motor`` (N, 4) [N m], ``gravity_load`` [-], ``apparent_mass`` [kg], ``mu_p`` [-] and
+    ``reach_violation`` [m] (how far the farthest leg is from closing, 0 when it closes)."""
+
+    psi: np.ndarray
+    theta: np.ndarray
+    phi: np.ndarray
+    T: np.ndarray
+    reachable: np.ndarray
+    regular: np.ndarray
+    force: np.ndarray
+    torsion: np.ndarray
+    gravity_motor: np.ndarray
+    gravity_load: np.ndarray
+    apparent_mass: np.ndarray
+    mu_p: np.ndarray
+    reach_violation: np.ndarray
+
+    @staticmethod
+    def concatenate(parts: list["PoseMetrics"]) -> "PoseMetrics":
+        """One :class:`PoseMetrics` of all ``parts``' poses."""
+        names = PoseMetrics.__dataclass_fields__
+        return PoseMetrics(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names})
+
+
+def _lateral_max_eig(L: np.ndarray) -> np.ndarray:
+    a, b, c = L[:, 0, 0], 0.5 * (L[:, 0, 1] + L[:, 1, 0]), L[:, 1, 1]
+    return 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
+
+
+def _chunk_metrics(design, model: MassModel, psi, theta, phi, T, limits, char_length) -> PoseMetrics:
+    kin = chain_kinematics(design, psi, theta, phi, T)
+    ok = kin.regular
+    jac = body_jacobians(model, kin)
+    ratios = Transmission.from_design(design).ratios
+    g_motor = np.where(ok[:, None], actuated_gravity(model, jac, design.gravity) / ratios, 0.0)
+    eye = np.broadcast_to(np.eye(4), kin.Jt.shape)
+    Jt = np.where(ok[:, None, None], kin.Jt, eye)
+    cap = capability(Jt, ratios, limits, g_motor)
+    Ma = actuated_inertia(model, jac)
+    Jinv = np.linalg.inv(Jt)
+    Lam = np.swapaxes(Jinv, -1, -2) @ Ma @ Jinv
+    Lc = design.L3 if char_length is None else char_length
+    mu = inverse_condition(kin.JP * np.array([1.0, 1.0, 1.0 / Lc]))
+    # how far each leg is from closing [m]: |C - A| outside [|L1 - L2|, L1 + L2]
+    d = kin.leg_distance
+    viol = np.maximum(d - (design.L1 + design.L2), abs(design.L1 - design.L2) - d).max(axis=-1)
+    inf = np.inf
+    return PoseMetrics(
+        psi=psi, theta=theta, phi=phi, T=T, reachable=kin.reachable, regular=ok,
+        force=np.where(ok, cap.force, 0.0), torsion=np.where(ok, cap.torsion, 0.0), gravity_motor=g_motor,
+        gravity_load=np.where(ok, np.abs(g_motor).max(axis=-1) / np.asarray(limits).min(), inf),
+        apparent_mass=np.where(ok, _lateral_max_eig(Lam), inf), mu_p=np.where(ok, mu, 0.0),
+        reach_violation=np.maximum(viol, 0.0))
+
+
+def _check_poses(psi, theta, phi, T, design):
+    arrs = [np.ravel(np.asarray(x, dtype=float)) for x in np.broadcast_arrays(psi, theta, phi, T)]
+    if not all(np.isfinite(a).all() for a in arrs):
+        raise InputError("poses: expected finite psi, theta, phi [rad] and T [m]")
+    th = arrs[1]
+    if np.any((th < 0) | (th >= math.pi / 2)):
+        raise InputError(f"theta: expected tilts in [0, 90 deg) [rad], got range [{th.min():.6g}, {th.max():.6g}]")
+    return arrs
+
+
+def pose_metrics(design, psi, theta, phi, T, limits=None, char_length: float | None = None,
+                 model: MassModel | None = None) -> PoseMetrics:
+    """:class:`PoseMetrics` of ``design`` (a :class:`~nhh_pin.Design` or
+    :class:`~nhh_pin.analysis.candidate.Candidate`) at the task poses ``(psi, theta, phi)`` [rad],
+    ``T`` [m] (broadcast and flattened).
+
+    ``limits`` (4,) [N m] defaults to the motors' nominal torque; ``char_length`` [m] of ``mu_p``
+    defaults to ``L3``; ``model`` reuses a :func:`~nhh_pin.analysis.mass_model.mass_model`.
+    """
+    psi, theta, phi, T = _check_poses(psi, theta, phi, T, design)
+    lim = (np.full(4, design.motor_nominal_torque) if limits is None else np.asarray(limits, dtype=float))
+    if lim.shape != (4,) or not np.all(lim > 0):
+        raise InputError(f"limits: expected 4 positive motor torques [N m], got {limits!r}")
+    model = model or mass_model(design)
+    parts = [_chunk_metrics(design, model, psi[i:i + CHUNK], theta[i:i + CHUNK], phi[i:i + CHUNK], T[i:i + CHUNK],
+                            lim, char_length) for i in range(0, psi.size, CHUNK)]
+    return parts[0] if len(parts) == 1 else PoseMetrics.concatenate(parts)
+
+
+@dataclass(frozen=True)
+class Performance:
+    """Worst cases of a design over a set of poses.
+
+    ``force`` [N] (min), ``torsion`` [N m] (min), ``gravity_load`` [-] (max), ``apparent_mass``
+    [kg] (max), ``mu_p`` [-] (min), over all poses (unreachable and singular ones count with the
+    worst values); ``footprint`` [m] the base circumradius; ``moving_mass`` [kg];
+    ``n_poses``, ``n_unreachable``, ``n_singular`` (reachable, no velocity map);
+    ``reach_violation`` [m] (0 when every pose is reachable); ``worst_pose`` maps each metric to
+    the pose ``(psi, theta, phi [rad], T [m])`` of its worst case."""
+
+    force: float
+    torsion: float
+    gravity_load: float
+    apparent_mass: float
+    mu_p: float
+    footprint: float
+    moving_mass: float
+    n_poses: int
+    n_unreachable: int
+    n_singular: int
+    reach_violation: float
+    worst_pose: dict = field(default_factory=dict)
+
+    @property
+    def reachable(self) -> bool:
+        """Every pose reachable and regular."""
+        return self.n_unreachable == 0 and self.n_singular == 0
+
+    def as_dict(self) -> dict:
+        """The fields as plain floats / ints (poses as lists)."""
+        out = {k: getattr(self, k) for k in ("force", "torsion", "gravity_load", "apparent_mass", "mu_p", "footprint",
+                                            "moving_mass", "n_poses", "n_unreachable", "n_singular",
+                                            "reach_violation")}
+        out["worst_pose"] = {k: [float(x) for x in v] for k, v in self.worst_pose.items()}
+        return out
+
+
+def worst_index(metrics: PoseMetrics, name: str) -> int:
+    """Index of the pose with the worst value of metric ``name`` (a key of :data:`METRIC_SENSE`)."""
+    if name not in METRIC_SENSE:
+        raise InputError(f"metric: expected one of {sorted(METRIC_SENSE)}, got {name!r}")
+    v = getattr(metrics, name)
+    return int(np.argmin(v) if METRIC_SENSE[name] > 0 else np.argmax(v))
+
+
+def summarize(design, metrics: PoseMetrics, model: MassModel | None = None) -> Performance:
+    """:class:`Performance` of ``design`` from its :class:`PoseMetrics`."""
+    model = model or mass_model(design)
+    worst, where = {}, {}
+    for name in METRIC_SENSE:
+        k = worst_index(metrics, name)
+        worst[name] = float(getattr(metrics, name)[k])
+        where[name] = (metrics.psi[k], metrics.theta[k], metrics.phi[k], metrics.T[k])
+    return Performance(**worst, footprint=float(design.base_radius), moving_mass=model.moving_mass,
+                       n_poses=int(metrics.psi.size), n_unreachable=int((~metrics.reachable).sum()),
+                       n_singular=int((metrics.reachable & ~metrics.regular).sum()),
+                       reach_violation=float(metrics.reach_violation.max()), worst_pose=where)
+
+
+def evaluate(design, poses=None, grid: WorkspaceGrid | None = None, limits=None,
+             char_length: float | None = None) -> Performance:
+    """Worst-case :class:`Performance` of ``design`` over ``poses`` (a tuple ``(psi, theta, phi,
+    T)``) or, by default, over ``grid`` (default :class:`WorkspaceGrid`)."""
+    model = mass_model(design)
+    if poses is None:
+        poses = (grid or WorkspaceGrid()).poses(design)
+    return summarize(design, pose_metrics(design, *poses, limits=limits, char_length=char_length, model=model), model)
