@@ -24,12 +24,14 @@ cone half-angle, full stroke, ``|phi| <= self_rotation_max``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..dexterity import inverse_condition
 from ..errors import InputError
+from ..jacobians import parallel_jacobian
+from ..kinematics import platform_from_rotation, rotation_tilt_torsion, rrr_ik
 from ..transmission import Transmission
 from .chain_kinematics import chain_kinematics
 from .mass_model import MassModel, actuated_gravity, actuated_inertia, body_jacobians, mass_model
@@ -240,11 +242,59 @@ def summarize(design, metrics: PoseMetrics, model: MassModel | None = None) -> P
                        reach_violation=float(metrics.reach_violation.max()), worst_pose=where)
 
 
-def evaluate(design, poses=None, grid: WorkspaceGrid | None = None, limits=None,
-             char_length: float | None = None) -> Performance:
+@dataclass(frozen=True)
+class DexterityScan:
+    """The 3-RRR alone over poses ``(psi, theta, phi)`` (it does not depend on ``T``): smallest
+    ``mu_p`` [-] and its pose, largest reach violation [m], number of poses and of unreachable
+    ones."""
+
+    mu_p: float
+    worst_pose: tuple
+    reach_violation: float
+    n_poses: int
+    n_unreachable: int
+
+
+def dexterity_scan(design, grid: WorkspaceGrid, char_length: float | None = None) -> DexterityScan:
+    """:class:`DexterityScan` on the ``(psi, theta, phi)`` nodes of ``grid`` (its ``T`` axis is
+    ignored): about 3 us a pose against 30 us for :func:`pose_metrics`, so the singularity
+    margin can be sampled much more densely than the dynamic metrics."""
+    psi, theta, phi, T = grid.poses(design)
+    one = T == T.min()
+    psi, theta, phi = psi[one], theta[one], phi[one]
+    R = rotation_tilt_torsion(psi, theta, phi)
+    P, phi_p, _ = platform_from_rotation(design, R)
+    legs = rrr_ik(design, P, phi_p)
+    reachable = np.all(legs.reachable, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        JP = parallel_jacobian(design, P, phi_p, legs)
+    Lc = design.L3 if char_length is None else char_length
+    mu = np.where(reachable, inverse_condition(np.where(reachable[:, None, None], JP, 0.0)
+                                               * np.array([1.0, 1.0, 1.0 / Lc])), 0.0)
+    d = legs.distance
+    viol = np.maximum(d - (design.L1 + design.L2), abs(design.L1 - design.L2) - d).max(axis=-1)
+    k = int(np.argmin(mu))
+    return DexterityScan(mu_p=float(mu[k]), worst_pose=(psi[k], theta[k], phi[k], float(T.min())),
+                         reach_violation=float(max(viol.max(), 0.0)), n_poses=int(psi.size),
+                         n_unreachable=int((~reachable).sum()))
+
+
+def evaluate(design, poses=None, grid: WorkspaceGrid | None = None, mu_grid: WorkspaceGrid | None = None,
+             limits=None, char_length: float | None = None) -> Performance:
     """Worst-case :class:`Performance` of ``design`` over ``poses`` (a tuple ``(psi, theta, phi,
-    T)``) or, by default, over ``grid`` (default :class:`WorkspaceGrid`)."""
+    T)``) or, by default, over ``grid`` (default :class:`WorkspaceGrid`). With ``mu_grid`` the
+    singularity margin and reachability are also scanned on that (denser) grid
+    (:func:`dexterity_scan`) and the worst of both is reported."""
     model = mass_model(design)
     if poses is None:
         poses = (grid or WorkspaceGrid()).poses(design)
-    return summarize(design, pose_metrics(design, *poses, limits=limits, char_length=char_length, model=model), model)
+    perf = summarize(design, pose_metrics(design, *poses, limits=limits, char_length=char_length, model=model), model)
+    if mu_grid is None:
+        return perf
+    scan = dexterity_scan(design, mu_grid, char_length)
+    where = dict(perf.worst_pose)
+    if scan.mu_p < perf.mu_p:
+        where["mu_p"] = scan.worst_pose
+    return replace(perf, mu_p=min(perf.mu_p, scan.mu_p), reach_violation=max(perf.reach_violation, scan.reach_violation),
+                   n_unreachable=perf.n_unreachable + scan.n_unreachable, n_poses=perf.n_poses + scan.n_poses,
+                   worst_pose=where)
