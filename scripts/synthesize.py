@@ -45,7 +45,7 @@ def main() -> None:
     ap.add_argument("--max-refinements", type=int, default=1)
     ap.add_argument("--n-random", type=int, default=10_000, help="random poses of the verification")
     ap.add_argument("--workers", type=int, default=2, help="Dask LocalCluster workers (0: serial evaluation)")
-    ap.add_argument("--scheduler", default=None, 
+    ap.add_argument("--scheduler", default=None,
                     help="address of an existing Dask scheduler (instead of a LocalCluster)")
     ap.add_argument("--tradeoff", default="",
                     help="self-rotation ranges [deg] of the mu_P trade-off study, e.g. 20,30,40,50")
@@ -56,7 +56,8 @@ def main() -> None:
     g = _grid(args.grid, 4)
     mg = _grid(args.mu_grid, 3)
     spec = SynthesisSpec(grid=WorkspaceGrid(*g), mu_grid=WorkspaceGrid(*mg, 2),
-                         min_platform_radius=args.min_platform / 1000, mu_p_min=args.mu_min, max_gravity_load=args.max_gravity / 100, base=base)
+                         min_platform_radius=args.min_platform / 1000, mu_p_min=args.mu_min,
+                         max_gravity_load=args.max_gravity / 100, base=base)
     summary = {"phi_max_deg": args.phi_max, "min_platform_mm": args.min_platform, "mu_min": args.mu_min,
                "max_gravity_percent": args.max_gravity}
 

@@ -32,7 +32,7 @@ from pymoo.core.problem import ElementwiseProblem
 from ..design import Design
 from ..errors import InputError
 from .candidate import Candidate
-from .performance import WorkspaceGrid, evaluate
+from .performance import WorkspaceGrid, dexterity_scan, evaluate
 
 LOWER_MM = np.array([10.0, 10.0, 20.0, 100.0, 100.0])
 UPPER_MM = np.array([100.0, 100.0, 70.0, 300.0, 250.0])
@@ -48,8 +48,8 @@ class SynthesisSpec:
     ``mu_p_min`` [-], ``max_gravity_load`` [-], bounds ``lower_mm``/``upper_mm`` and the ``base``
     design (angles, workspace, transmission, masses)."""
 
-    grid: WorkspaceGrid = field(default_factory=WorkspaceGrid)
-    mu_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(36, 7, 17, 2))
+    grid: WorkspaceGrid = field(default_factory=lambda: WorkspaceGrid(36, 3, 5, 2))
+    mu_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(36, 5, 13, 2))
     min_platform_radius: float = 0.040
     mu_p_min: float = 0.05
     max_gravity_load: float = 0.5
@@ -83,8 +83,18 @@ class SynthesisSpec:
 
     def objectives_and_constraints(self, x) -> tuple[np.ndarray, np.ndarray]:
         """``(F, G)`` of design vector ``x`` [m]: ``F = (-force [N], apparent_mass [kg],
-        footprint [m])``, ``G = (mu_p_min - mu_p, gravity_load - max, reach violation [mm])``."""
+        footprint [m])``, ``G = (mu_p_min - mu_p, gravity_load - max, reach violation [mm])``.
+
+        Lazy: when the singularity scan on ``mu_grid`` already fails (a pose unreachable or
+        ``mu_p < mu_p_min``) the dynamic metrics are skipped: ``F = (0, BIG, footprint)`` and the
+        gravity constraint 0. Under NSGA-II's constraint domination an infeasible design is
+        ranked by its violation only, so its objectives are never used."""
         cand = Candidate.from_vector(x, self.base)
+        if self.mu_grid is not None:  # the cheap scan first: a design failing it is not worth the rest
+            s = dexterity_scan(cand, self.mu_grid)
+            if s.n_unreachable or s.mu_p < self.mu_p_min:
+                return (np.array([0.0, BIG, cand.base_radius]),
+                        np.array([self.mu_p_min - s.mu_p, 0.0, 1000 * s.reach_violation + 1e-3 * s.n_unreachable]))
         p = evaluate(cand, grid=self.grid, mu_grid=self.mu_grid)
         F = np.array([-p.force, min(p.apparent_mass, BIG), p.footprint])
         G = np.array([self.mu_p_min - p.mu_p, min(p.gravity_load, BIG) - self.max_gravity_load,

@@ -48,7 +48,8 @@ CHUNK = 4096  # poses evaluated at once (bounds the memory of the body Jacobians
 class WorkspaceGrid:
     """A regular grid over the task workspace: ``n_psi`` azimuths in [0, 2 pi), ``n_theta``
     tilts in [0, cone half-angle], ``n_phi`` self-rotations in [-max, max] and ``n_T``
-    translations over the stroke (both ends included for all but ``psi``)."""
+    translations over the stroke (both ends included for all but ``psi``); the axis
+    ``theta = 0`` is taken once (not once per azimuth)."""
 
     n_psi: int = 12
     n_theta: int = 4
@@ -61,8 +62,8 @@ class WorkspaceGrid:
 
     @property
     def size(self) -> int:
-        """Number of poses."""
-        return self.n_psi * self.n_theta * self.n_phi * self.n_T
+        """Number of distinct poses (at ``theta = 0`` the azimuth is void: one ``psi`` only)."""
+        return (self.n_psi * (self.n_theta - 1) + 1) * self.n_phi * self.n_T
 
     def refined(self, factor: int) -> "WorkspaceGrid":
         """The grid with every spacing divided by ``factor`` (nested: it contains this grid)."""
@@ -77,7 +78,9 @@ class WorkspaceGrid:
         theta = np.linspace(0.0, design.cone_half_angle, self.n_theta)
         phi = np.linspace(-design.self_rotation_max, design.self_rotation_max, self.n_phi)
         T = np.linspace(*design.stroke_range, self.n_T)
-        return tuple(x.ravel() for x in np.meshgrid(psi, theta, phi, T, indexing="ij"))
+        grids = [x.ravel() for x in np.meshgrid(psi, theta, phi, T, indexing="ij")]
+        keep = (grids[1] > 0) | (grids[0] == 0)  # theta = 0: every psi is the same pose
+        return tuple(x[keep] for x in grids)
 
     def label(self) -> str:
         """``"n_psi x n_theta x n_phi x n_T"``."""
