@@ -6,6 +6,7 @@ and the comparison table (paper L_op, dexterity GA optimum, knee), verified valu
 import argparse
 import json
 import math
+import signal
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -39,6 +40,8 @@ def main() -> None:
     ap.add_argument("--min-platform", type=float, default=40.0, help="minimum platform radius L3 [mm]")
     ap.add_argument("--mu-min", type=float, default=0.05, help="constraint: mu_P >= this everywhere")
     ap.add_argument("--max-gravity", type=float, default=50.0, help="constraint: gravity load <= this [%% rating]")
+    ap.add_argument("--lower", default="10,10,20,100,100", help="lower bounds of L1,L2,L3,a,H [mm] (Table 1, corrected)")
+    ap.add_argument("--upper", default="100,100,70,300,250", help="upper bounds of L1,L2,L3,a,H [mm]")
     ap.add_argument("--grid", default="36,3,5,2", help="optimisation grid n_psi,n_theta,n_phi,n_T (dynamic metrics)")
     ap.add_argument("--mu-grid", default="36,7,17", help="singularity scan n_psi,n_theta,n_phi")
     ap.add_argument("--gap", type=float, default=5.0, help="refine the grid until the knee's gap is below this [%%]")
@@ -49,15 +52,19 @@ def main() -> None:
                     help="address of an existing Dask scheduler (instead of a LocalCluster)")
     ap.add_argument("--tradeoff", default="",
                     help="self-rotation ranges [deg] of the mu_P trade-off study, e.g. 20,30,40,50")
+    ap.add_argument("--tradeoff-only", action="store_true", help="run the trade-off study only (no synthesis)")
     ap.add_argument("--out", type=Path, default=Path("out/synthesize"), help="output folder")
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # SIGTERM closes the Dask cluster too
     args.out.mkdir(parents=True, exist_ok=True)
     base = replace(Design(), self_rotation_max=math.radians(args.phi_max)) if args.phi_max != 50.0 else Design()
     g = _grid(args.grid, 4)
     mg = _grid(args.mu_grid, 3)
     spec = SynthesisSpec(grid=WorkspaceGrid(*g), mu_grid=WorkspaceGrid(*mg, 2),
                          min_platform_radius=args.min_platform / 1000, mu_p_min=args.mu_min,
-                         max_gravity_load=args.max_gravity / 100, base=base)
+                         max_gravity_load=args.max_gravity / 100, base=base,
+                         lower_mm=tuple(float(v) for v in args.lower.split(",")),
+                         upper_mm=tuple(float(v) for v in args.upper.split(",")))
     summary = {"phi_max_deg": args.phi_max, "min_platform_mm": args.min_platform, "mu_min": args.mu_min,
                "max_gravity_percent": args.max_gravity}
 
@@ -74,6 +81,9 @@ def main() -> None:
                                    f"L3 >= {args.min_platform:g} mm)")
         summary["tradeoff"] = [{"phi_max_deg": math.degrees(p.phi_max), "mu_p": p.mu_p, "L_mm": (1000 * p.x).tolist()}
                                for p in pts]
+        if args.tradeoff_only:
+            (args.out / "tradeoff.json").write_text(json.dumps(summary, indent=1))
+            return
 
     cluster = client = None
     if args.scheduler:

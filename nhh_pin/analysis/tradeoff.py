@@ -1,5 +1,6 @@
-"""Why a constraint set is infeasible: the best worst-case singularity margin a design within the
-bounds can reach, as a function of the self-rotation range ``|phi| <= phi_max``.
+"""Why a constraint set is infeasible: the best worst-case singularity margin (and guaranteed
+force) a design within the bounds can reach, as a function of the self-rotation range
+``|phi| <= phi_max``.
 
 For each ``phi_max`` a real-coded GA (pymoo) maximises the worst-case ``mu_p`` of
 :func:`~nhh_pin.analysis.performance.dexterity_scan` over the design vector, subject to every pose
@@ -61,6 +62,37 @@ def best_margin(spec: SynthesisSpec, phi_max_values, population: int = 40, gener
         else:
             k = int(np.argmin(pop.get("CV").ravel()))
             out.append(MarginPoint(float(phi_max), 0.0, pop.get("X")[k], False))
+    return out
+
+
+class _ForceProblem(ElementwiseProblem):
+    def __init__(self, spec: SynthesisSpec):
+        super().__init__(n_var=5, n_obj=1, n_ieq_constr=3, xl=spec.lower, xu=spec.upper)
+        self.spec = spec
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        F, G = self.spec.objectives_and_constraints(x)
+        out["F"], out["G"] = [F[0]], G
+
+
+def best_force(spec: SynthesisSpec, phi_max_values, population: int = 30, generations: int = 30,
+               seed: int = 1) -> list[MarginPoint]:
+    """The largest worst-case guaranteed force [N] a GA finds for each self-rotation range
+    ``phi_max`` [rad], under ``spec``'s constraints (singularity margin, gravity, reach) and
+    grids; returned as :class:`MarginPoint` with the force in place of ``mu_p`` (0 if no
+    feasible design was found)."""
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.optimize import minimize
+
+    out = []
+    for phi_max in phi_max_values:
+        s = replace(spec, base=replace(spec.base, self_rotation_max=float(phi_max)))
+        res = minimize(_ForceProblem(s), GA(pop_size=population, eliminate_duplicates=True), ("n_gen", generations),
+                       seed=seed, verbose=False)
+        if res.X is not None:
+            out.append(MarginPoint(float(phi_max), float(-res.F[0]), np.asarray(res.X), True))
+        else:
+            out.append(MarginPoint(float(phi_max), 0.0, res.pop.get("X")[0], False))
     return out
 
 

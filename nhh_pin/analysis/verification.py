@@ -3,8 +3,9 @@
 :func:`verify` evaluates a design on the optimisation grid (the *claimed* worst cases), then on
 a grid with every spacing divided by ``factor`` (default 4; nested, so it contains the
 optimisation grid), on ``n_random`` random poses, and finally polishes each metric's worst case
-by a local zoom: around the few worst poses found, a 5^4 grid of half-width one dense spacing is
-evaluated and re-centred on its worst pose, the half-width halved, six times. The *verified*
+by a local pattern search: around each of the few worst poses found, the 3^4 poses at plus or
+minus one step on each axis (first step: one dense spacing) are evaluated, the search re-centred on
+the worst and the step halved, eight times. The *verified*
 worst case of each metric is the worst over all of these poses. Its relative ``gap`` to the
 claimed value (``(claimed - verified) / |claimed|`` for a metric to maximise, the opposite for
 one to minimise; >= 0 since the dense grid contains the optimisation grid) says whether the
@@ -83,7 +84,7 @@ def _zoom(design, model, metrics: PoseMetrics, name: str, spacing, k_starts: int
     v = getattr(metrics, name)
     order = np.argsort(METRIC_SENSE[name] * v)  # worst first
     starts = np.stack([metrics.psi, metrics.theta, metrics.phi, metrics.T], axis=-1)[order[:k_starts]]
-    steps = np.linspace(-1.0, 1.0, 5)
+    steps = np.linspace(-1.0, 1.0, 3)
     offsets = np.stack(np.meshgrid(steps, steps, steps, steps, indexing="ij"), axis=-1).reshape(-1, 4)
     half = np.asarray(spacing, dtype=float)
     found = []
@@ -120,7 +121,7 @@ def verify(design, grid: WorkspaceGrid, mu_grid: WorkspaceGrid | None = None, fa
         lo_T, hi_T = design.stroke_range
         spacing = (2 * math.pi / dense.n_psi, design.cone_half_angle / (dense.n_theta - 1),
                    2 * design.self_rotation_max / (dense.n_phi - 1), (hi_T - lo_T) / (dense.n_T - 1))
-        zoomed = [_zoom(design, model, allm, name, spacing, k_starts, 6, limits, char_length) for name in GAP_METRICS]
+        zoomed = [_zoom(design, model, allm, name, spacing, k_starts, 8, limits, char_length) for name in GAP_METRICS]
         n_polish = sum(z.psi.size for z in zoomed)
         allm = PoseMetrics.concatenate([allm] + zoomed)
     verified = summarize(design, allm, model)

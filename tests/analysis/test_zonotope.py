@@ -22,6 +22,15 @@ def _lp_max_along(A, lb, ub, u):
     return -res.fun
 
 
+def _torsion_lp(A, lb, ub, sign):
+    """max m such that the pure torsion sign * m (zero force) fits the motor budget (HiGHS)."""
+    c = np.array([-1.0, 0, 0, 0, 0])
+    A_eq = np.hstack([-(sign * A[:, 3])[:, None], np.eye(4)])
+    res = linprog(c, A_eq=A_eq, b_eq=np.zeros(4), bounds=[(0, None)] + list(zip(lb, ub)), method="highs")
+    assert res.status == 0
+    return -res.fun
+
+
 def _device_terms(dev, q):
     """Motor torques per unit task wrench A (4 x 4) and the budget [lb, ub] after gravity, from the
     Pinocchio Device path (tau = Jt^T F, tau_m = tau / r)."""
@@ -67,12 +76,7 @@ def test_guaranteed_force_equals_lp_and_qhull(device):
         lp = np.array([_lp_max_along(A, lb, ub, u) for u in dirs])
         assert lp.min() >= f * (1 - 1e-9)
         # torsion: LP in both senses with zero force
-        def torsion_lp(sign):
-            c = np.array([-1.0, 0, 0, 0, 0])
-            A_eq = np.hstack([-(sign * A[:, 3])[:, None], np.eye(4)])
-            res = linprog(c, A_eq=A_eq, b_eq=np.zeros(4), bounds=[(0, None)] + list(zip(lb, ub)), method="highs")
-            return -res.fun
-        assert m.torsion[k] == pytest.approx(min(torsion_lp(1.0), torsion_lp(-1.0)), rel=1e-7)
+        assert m.torsion[k] == pytest.approx(min(_torsion_lp(A, lb, ub, 1.0), _torsion_lp(A, lb, ub, -1.0)), rel=1e-7)
         checked += 1
     assert checked >= 10
 
