@@ -19,7 +19,7 @@ from nhh_pin.analysis.multiobjective import SynthesisSpec, local_cluster
 from nhh_pin.analysis.performance import WorkspaceGrid
 from nhh_pin.analysis.plots import plot_margin_tradeoff, plot_pareto
 from nhh_pin.analysis.report import REFERENCE_DESIGNS, Column, comparison_table, synthesize_verified, write_pareto
-from nhh_pin.analysis.tradeoff import best_margin
+from nhh_pin.analysis.tradeoff import best_force, best_margin
 from nhh_pin.analysis.verification import verify
 from nhh_pin.urdf import write_urdf
 
@@ -52,6 +52,8 @@ def main() -> None:
                     help="address of an existing Dask scheduler (instead of a LocalCluster)")
     ap.add_argument("--tradeoff", default="",
                     help="self-rotation ranges [deg] of the mu_P trade-off study, e.g. 20,30,40,50")
+    ap.add_argument("--force-tradeoff", default="",
+                    help="self-rotation ranges [deg] of the guaranteed-force trade-off study (GA under the constraints)")
     ap.add_argument("--tradeoff-only", action="store_true", help="run the trade-off study only (no synthesis)")
     ap.add_argument("--out", type=Path, default=Path("out/synthesize"), help="output folder")
     args = ap.parse_args()
@@ -72,12 +74,20 @@ def main() -> None:
         phis = [math.radians(float(v)) for v in args.tradeoff.split(",")]
         t0 = time.perf_counter()
         pts = best_margin(spec, phis, seed=args.seed)
+        fpts = None
+        if args.force_tradeoff:
+            fpts = best_force(spec, [math.radians(float(v)) for v in args.force_tradeoff.split(",")], seed=args.seed)
+            for p in fpts:
+                print(f"  |phi| <= {math.degrees(p.phi_max):4.0f} deg: best worst-case force {p.mu_p:.2f} N at L = "
+                      f"{np.round(1000 * p.x, 1).tolist()} mm{'' if p.feasible else ' (no feasible design found)'}")
+            summary["force_tradeoff"] = [{"phi_max_deg": math.degrees(p.phi_max), "force": p.mu_p,
+                                          "L_mm": (1000 * p.x).tolist(), "feasible": p.feasible} for p in fpts]
         print(f"mu_P trade-off ({time.perf_counter() - t0:.0f} s): best worst-case mu_P found per self-rotation range")
         for p in pts:
             print(f"  |phi| <= {math.degrees(p.phi_max):4.0f} deg: mu_P = {p.mu_p:.4f}  at L = "
                   f"{np.round(1000 * p.x, 1).tolist()} mm{'' if p.feasible else ' (no design reaches the workspace)'}")
-        plot_margin_tradeoff(pts, args.out / "mu_tradeoff.png", args.mu_min, 0.1,
-                             title=f"Best worst-case mu_P vs self-rotation range (cone 26 deg, full stroke, "
+        plot_margin_tradeoff(pts, args.out / "mu_tradeoff.png", args.mu_min, 0.1, force_points=fpts,
+                             title=f"What the self-rotation range costs (cone 26 deg, full stroke, Table 1 bounds, "
                                    f"L3 >= {args.min_platform:g} mm)")
         summary["tradeoff"] = [{"phi_max_deg": math.degrees(p.phi_max), "mu_p": p.mu_p, "L_mm": (1000 * p.x).tolist()}
                                for p in pts]
@@ -138,7 +148,8 @@ def main() -> None:
     marks = {label: (c.verification.verified.force, c.verification.verified.apparent_mass,
                      f"mu_P min {c.verification.verified.mu_p:.2g}")
              for label, c in columns.items() if label != "knee design"}
-    plot_pareto(run.F, marks, args.out / "pareto.png", knee=res.knee,
+    kv = res.knee_verification.verified
+    plot_pareto(run.F, marks, args.out / "pareto.png", knee=res.knee, knee_verified=(kv.force, kv.apparent_mass),
                 title=f"Pareto set ({len(run.X)} designs), worst cases over cone 26 deg x full stroke x |phi| <= "
                       f"{args.phi_max:g} deg\n(grid {res.spec.grid.label()}; reference designs verified)")
     summary["knee"] = {"L_mm": (1000 * knee_x).tolist(), "verification": res.knee_verification.as_dict()}

@@ -49,7 +49,7 @@ class SynthesisSpec:
     design (angles, workspace, transmission, masses)."""
 
     grid: WorkspaceGrid = field(default_factory=lambda: WorkspaceGrid(36, 3, 5, 2))
-    mu_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(36, 5, 13, 2))
+    mu_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(36, 7, 17, 2))
     min_platform_radius: float = 0.040
     mu_p_min: float = 0.05
     max_gravity_load: float = 0.5
