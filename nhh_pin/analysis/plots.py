@@ -60,10 +60,11 @@ def plot_pareto(F: np.ndarray, marks: dict, path, title: str, knee: int | None =
 
 
 def plot_margin_tradeoff(points, path, mu_min: float = 0.05, mu_goal: float = 0.1, title: str = "",
-                         force_points=None, force_goal: float = 12.0) -> Path:
+                         force_points=None, force_goal: float = 12.0, extra_force: dict | None = None) -> Path:
     """Best worst-case ``mu_p`` found against the self-rotation range ``phi_max`` [deg]
     (``points``: :class:`~nhh_pin.analysis.tradeoff.MarginPoint`), and, with ``force_points``, the
-    best worst-case guaranteed force [N] found under the synthesis constraints (second panel)."""
+    best worst-case guaranteed force [N] found under the synthesis constraints (second panel);
+    ``extra_force`` maps a label to ``(phi_max [deg], force [N])`` of other results to mark there."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -87,6 +88,8 @@ def plot_margin_tradeoff(points, path, mu_min: float = 0.05, mu_goal: float = 0.
         phf = [math.degrees(p.phi_max) for p in force_points]
         ax.plot(phf, [p.mu_p for p in force_points], "o-", color="tab:purple",
                 label="best design found (GA: mu_P >= 0.05, gravity <= 50 %)")
+        for label, (ph, f) in (extra_force or {}).items():
+            ax.plot([ph], [f], "*", ms=14, color="tab:red", label=label)
         ax.axhline(force_goal, color="tab:red", ls="--", label=f"goal {force_goal:g} N")
         ax.set_xlabel("self-rotation range |phi| <= phi_max [deg]")
         ax.set_ylabel("largest worst-case guaranteed force [N]")
