@@ -151,7 +151,7 @@ def _chunk_metrics(design, model: MassModel, psi, theta, phi, T, limits, char_le
     return PoseMetrics(
         psi=psi, theta=theta, phi=phi, T=T, reachable=kin.reachable, regular=ok,
         force=np.where(ok, cap.force, 0.0), torsion=np.where(ok, cap.torsion, 0.0), gravity_motor=g_motor,
-        gravity_load=np.where(ok, np.abs(g_motor).max(axis=-1) / np.asarray(limits).min(), inf),
+        gravity_load=np.where(ok, (np.abs(g_motor) / np.asarray(limits)).max(axis=-1), inf),
         apparent_mass=np.where(ok, _lateral_max_eig(Lam), inf), mu_p=np.where(ok, mu, 0.0),
         reach_violation=np.maximum(viol, 0.0))
 
