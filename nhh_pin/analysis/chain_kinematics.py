@@ -9,12 +9,12 @@ For task poses ``(psi, theta, phi, T)`` (tilt-and-torsion angles [rad] and trans
 * ``Jh`` (6 x 4): the handle twist ``[v; omega]`` [m/s, rad/s] at the handle centre, base-frame
   axes (LOCAL_WORLD_ALIGNED), per ``qa_dot``;
 * ``Jt`` (4 x 4): the rendered task velocities (handle-frame ``x``, ``y``, axial [m/s] and the
-  rotation rate about the shaft [rad/s]) per ``qa_dot``, as in :mod:`nhh_pin.wrench`.
+  rotation rate about the shaft [rad/s]) per ``qa_dot``, as in :class:`nhh_pin.model.HandleTerms`.
 
 Derivation. The platform pose ``x = (Px, Py, phi_p)`` is a function of the shaft orientation
 ``R`` (``P = H s_xy / s_z``, ``phi_p = atan2(-R01, R11)``), so ``x_dot = G omega`` with ``G`` from
 ``s_dot = omega x s`` and ``R_dot = [omega]x R``. The 3-RRR closes with ``Jtheta theta_dot = Jx x_dot``
-(:mod:`nhh_pin.jacobians`), hence ``omega = (Jx G)^-1 Jtheta theta_dot``. The leg elbows follow
+(:func:`nhh_pin.kinematics.rrr_jacobians`), hence ``omega = (Jx G)^-1 Jtheta theta_dot``. The leg elbows follow
 from ``|C_i - B_i| = L2``, the platform universal joint from ``omega = phi_p_dot z + u1_dot x' +
 u2_dot y''``, the pivot's universal joint and self-rotation from ``omega = Js beta_dot`` (Eq. 12),
 the slider from ``slide = H / s_z`` and the handle from ``p_h = T s``.
@@ -27,11 +27,17 @@ zeros (never NaN); callers must read the masks.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from ..jacobians import rrr_jacobians
-from ..kinematics import TREE_JOINTS, base_points, platform_points, rotation_tilt_torsion, tree_solution
+from ..kinematics import TREE_JOINTS, platform_points, rotation_tilt_torsion, rrr_jacobians, tree_solution
+from ..model import Design
+
+__all__ = ["JOINT_INDEX", "REGULARITY_TOL", "ChainKinematics", "chain_kinematics", "platform_rate_map", "skew"]
+
+Array = NDArray[np.float64]
 
 #: Index of each tree joint in ``S`` (the order of :data:`nhh_pin.kinematics.TREE_JOINTS`).
 JOINT_INDEX = {name: k for k, name in enumerate(TREE_JOINTS)}
@@ -47,22 +53,23 @@ class ChainKinematics:
     values (TREE_JOINTS order, shape (N, 14), [rad or m], zeros where not reachable),
     ``leg_distance`` (N, 3) the distances ``|C_i - A_i|`` [m] the legs must span, ``JP``
     (N, 3, 3) the parallel Jacobian ``J_P = Jtheta^-1 Jx``, ``K`` (N, 3, 3), ``S`` (N, 14, 4),
-    ``Jh`` (N, 6, 4), ``Jt`` (N, 4, 4); masks ``reachable`` and ``regular`` (N,)."""
+    ``Jh`` (N, 6, 4), ``Jt`` (N, 4, 4); masks ``reachable`` and ``regular`` (N,).
+    """
 
-    R: np.ndarray
-    T: np.ndarray
-    joints: np.ndarray
-    JP: np.ndarray
-    K: np.ndarray
-    S: np.ndarray
-    Jh: np.ndarray
-    Jt: np.ndarray
-    reachable: np.ndarray
-    regular: np.ndarray
-    leg_distance: np.ndarray
+    R: Array
+    T: Array
+    joints: Array
+    JP: Array
+    K: Array
+    S: Array
+    Jh: Array
+    Jt: Array
+    reachable: NDArray[np.bool_]
+    regular: NDArray[np.bool_]
+    leg_distance: Array
 
 
-def skew(v: np.ndarray) -> np.ndarray:
+def skew(v: Array) -> Array:
     """``[v]x`` (..., 3, 3) with ``[v]x w = v x w``."""
     S = np.zeros(v.shape[:-1] + (3, 3))
     S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
@@ -71,25 +78,26 @@ def skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
-def _cross2(a, b):
+def _cross2(a: Array, b: Array) -> Array:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def _safe_inv(A: np.ndarray, ok: np.ndarray) -> np.ndarray:
+def _safe_inv(A: Array, ok: NDArray[np.bool_]) -> Array:
     """Inverse of each ``A`` where ``ok``, zeros elsewhere."""
     eye = np.broadcast_to(np.eye(A.shape[-1]), A.shape)
     inv = np.linalg.inv(np.where(ok[..., None, None], A, eye))
     return np.where(ok[..., None, None], inv, 0.0)
 
 
-def platform_rate_map(design, R: np.ndarray) -> np.ndarray:
-    """``G`` (N, 3, 3): ``(Px_dot, Py_dot, phi_p_dot) = G omega`` for the shaft orientations ``R``
-    (N, 3, 3); ``P`` [m] is where the shaft meets the plane ``z = H``, ``phi_p`` [rad] the platform
-    angle set by its universal joint (:func:`nhh_pin.kinematics.platform_from_rotation`)."""
+def platform_rate_map(H: float, R: Array) -> Array:
+    """``G`` (N, 3, 3) with ``(Px_dot, Py_dot, phi_p_dot) = G omega`` for the shaft orientations ``R`` (N, 3, 3).
+
+    ``P`` [m] is where the shaft meets the plane ``z = H`` [m], ``phi_p`` [rad] the platform angle
+    set by its universal joint (:func:`nhh_pin.kinematics.platform_from_rotation`).
+    """
     s = R[:, :, 2]
     Rt = np.swapaxes(R, -1, -2)  # Rt[:, j] = column j of R
     G = np.empty(R.shape[:-2] + (3, 3))
-    H = design.H
     den = R[:, 0, 1] ** 2 + R[:, 1, 1] ** 2
     for k in range(3):
         e = np.zeros(3)
@@ -101,17 +109,18 @@ def platform_rate_map(design, R: np.ndarray) -> np.ndarray:
     return G
 
 
-def chain_kinematics(design, psi, theta, phi, T) -> ChainKinematics:
-    """:class:`ChainKinematics` at the task poses ``(psi, theta, phi)`` [rad] and ``T`` [m]
-    (arrays broadcast to one shape and flattened to ``N`` poses).
+def chain_kinematics(design: Design, psi: Any, theta: Any, phi: Any, T: Any) -> ChainKinematics:
+    """:class:`ChainKinematics` at the task poses ``(psi, theta, phi)`` [rad] and ``T`` [m].
 
-    ``design`` is a :class:`~nhh_pin.Design` or a
-    :class:`~nhh_pin.analysis.candidate.Candidate` (not validated: unreachable poses are flagged).
+    The arrays are broadcast to one shape and flattened to ``N`` poses. ``design`` is a
+    :class:`~nhh_pin.Design` or a :class:`~nhh_pin.analysis.candidate.Candidate` (unreachable
+    poses are flagged, not raised).
     """
     psi, theta, phi, T = (np.ravel(x) for x in np.broadcast_arrays(*(np.asarray(v, dtype=float)
                                                                         for v in (psi, theta, phi, T))))
     n = psi.size
-    sol = tree_solution(design, psi, theta, phi, T)
+    geometry = design.geometry
+    sol = tree_solution(geometry, psi, theta, phi, T)
     legs = sol.legs
     reachable = np.asarray(sol.valid, dtype=bool).reshape(n)
     R = rotation_tilt_torsion(psi, theta, phi).reshape(n, 3, 3)
@@ -119,10 +128,10 @@ def chain_kinematics(design, psi, theta, phi, T) -> ChainKinematics:
     P = np.where(reachable[:, None], sol.P, 0.0)
     phi_p = np.where(reachable, sol.phi_p, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        Jx, Jth, _ = rrr_jacobians(design, P, phi_p, legs)
+        Jx, Jth, _ = rrr_jacobians(geometry, P, phi_p, legs)
     Jx = np.where(reachable[:, None, None], Jx, 0.0)
     Jth = np.where(reachable[:, None], Jth, 0.0)
-    G = platform_rate_map(design, R)
+    G = platform_rate_map(design.H, R)
     A = Jx @ G
     hadamard = np.abs(np.linalg.det(A)) / np.maximum(np.prod(np.linalg.norm(A, axis=-1), axis=-1), 1e-300)
     leg_ok = np.min(np.abs(Jth), axis=-1) > REGULARITY_TOL * design.L1 * design.L2
@@ -137,9 +146,9 @@ def chain_kinematics(design, psi, theta, phi, T) -> ChainKinematics:
         S[:, JOINT_INDEX[name], i] = 1.0
     S[:, JOINT_INDEX["translation"], 3] = 1.0
     Xd = G @ K  # (Px_dot, Py_dot, phi_p_dot) per theta_dot
-    C = platform_points(design, P, phi_p)
+    C = platform_points(geometry, P, phi_p)
     th = np.where(reachable[:, None], legs.theta, 0.0)
-    Aj = base_points(design)
+    Aj = geometry.base_points()
     B = Aj + design.L1 * np.stack([np.cos(th), np.sin(th)], axis=-1)
     W = C - B
     beta_dot = np.empty((n, 3, 3))

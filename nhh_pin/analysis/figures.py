@@ -7,6 +7,7 @@ this module selects no backend and leaves the caller's matplotlib state alone.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -19,8 +20,8 @@ from .dexterity import SINGULAR_THRESHOLD, ConeMap
 from .workspace import boundary_points
 
 __all__ = [
-    "plot_comparison", "plot_cone_map", "plot_convergence", "plot_plane_map", "plot_polar_maps",
-    "plot_task_workspace_plane", "plot_trajectory", "plot_wall_push", "plot_workspace_3d",
+    "plot_comparison", "plot_cone_map", "plot_convergence", "plot_pareto", "plot_plane_map", "plot_polar_maps",
+    "plot_task_workspace_plane", "plot_tradeoff", "plot_trajectory", "plot_wall_push", "plot_workspace_3d",
 ]
 
 
@@ -251,4 +252,110 @@ def plot_convergence(best: Any, mean: Any, path: str | Path) -> Path:
     ax.set_title("GA convergence (feasible individuals)", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    return _close(fig, path)
+
+
+def plot_pareto(F: Any, marks: dict[str, tuple[float, float, str]], path: str | Path, title: str,
+                knee: int | None = None, knee_verified: tuple[float, float] | None = None, goal: float = 12.0) -> Path:
+    """Pareto front of the synthesis: worst-case guaranteed force [N] against worst-case apparent mass [kg].
+
+    Coloured by footprint (base circumradius) [mm]. ``F`` (n, 3) minimised objectives ``(-force
+    [N], mass [kg], footprint [m])`` on the optimisation grid; ``marks`` maps a label to ``(force
+    [N], mass [kg], note)`` of reference designs (drawn at the right edge, with their values in the
+    legend, when their mass is off the axis); ``knee`` the index of the knee design in ``F`` and
+    ``knee_verified`` its verified ``(force [N], mass [kg])``; ``goal`` [N] a horizontal line.
+    """
+    F = np.asarray(F, dtype=float)
+    fig = Figure(figsize=(8.4, 6.4))
+    ax = fig.subplots()
+    force, mass, foot = -F[:, 0], F[:, 1], 1000 * F[:, 2]
+    x_lo, x_hi = 0.8 * mass.min(), 1.25 * mass.max()
+    for _f, m, _ in marks.values():
+        if np.isfinite(m) and m < 3 * mass.max():
+            x_lo, x_hi = min(x_lo, 0.9 * m), max(x_hi, 1.1 * m)
+    sc = ax.scatter(mass, force, c=foot, cmap="viridis", s=28, edgecolors="k", linewidths=0.3,
+                    label=f"Pareto set ({len(F)} designs, optimisation grid)", zorder=3)
+    fig.colorbar(sc, ax=ax, label="footprint: base circumradius [mm]")
+    if knee is not None:
+        ax.scatter([mass[knee]], [force[knee]], marker="*", s=340, facecolors="none", edgecolors="red", linewidths=1.8,
+                   label=f"knee: {force[knee]:.2f} N, {mass[knee]:.3f} kg, {foot[knee]:.0f} mm (optimisation grid)",
+                   zorder=4)
+        if knee_verified is not None:
+            ax.scatter([knee_verified[1]], [knee_verified[0]], marker="x", s=80, color="red", zorder=4,
+                       label=f"knee verified: {knee_verified[0]:.2f} N, {knee_verified[1]:.3f} kg")
+    symbols = iter(["s", "D", "^", "v"])
+    for label, (f, m, note) in marks.items():
+        off = not (np.isfinite(m) and m <= x_hi)
+        ax.scatter([x_hi * 0.985 if off else m], [f], marker=">" if off else next(symbols), s=90, facecolors="none",
+                   edgecolors="k", linewidths=1.4, clip_on=False, zorder=4,
+                   label=f"{label} (verified): {f:.2f} N, {m:.3g} kg, {note}" + (" - mass off the axis" if off else ""))
+    ax.axhline(goal, color="tab:red", ls="--", lw=1, label=f"goal: {goal:g} N everywhere (omega.7 continuous)")
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(-0.3, max(goal, float(force.max())) * 1.08)
+    ax.set_xlabel("worst-case lateral apparent mass at the handle [kg]")
+    ax.set_ylabel("worst-case guaranteed handle force [N]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=1, frameon=False)
+    return _close(fig, path)
+
+
+def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Sequence[Any] = (),
+                  rating: Sequence[tuple[float, float]] = (), mu_min: float = 0.05, mu_goal: float = 0.1,
+                  force_goal: float = 12.0, rated_torque: float = 0.8, rating_label: str = "") -> Path:
+    """What the self-rotation range and the motors cost: up to three panels side by side.
+
+    ``margin``: :class:`~nhh_pin.analysis.tradeoff.MarginPoint` items, the best worst-case
+    ``mu_P`` [-] found per self-rotation range ``phi_max``; ``force``: the same for the
+    guaranteed force [N] under the synthesis constraints; ``rating``: ``(motor torque [N m],
+    worst-case guaranteed force [N])`` of one design (``rating_label`` names it) with scaled motors,
+    against the ``force_goal`` [N] and the ``rated_torque`` [N m] of the device's motors.
+    """
+    panels = 1 + bool(force) + bool(rating)
+    fig = Figure(figsize=(5.4 * panels, 4.6))
+    axes = np.atleast_1d(fig.subplots(1, panels))
+    ax = axes[0]
+    phi = [math.degrees(p.phi_max) for p in margin]
+    ax.semilogy(phi, np.maximum([p.value for p in margin], 1e-5), "o-", color="tab:blue",
+                label="best design found (GA per range)")
+    ax.axhline(mu_min, color="tab:orange", ls="--", label=f"constraint mu_P >= {mu_min:g}")
+    ax.axhline(mu_goal, color="tab:green", ls=":", label=f"goal mu_P >= {mu_goal:g}")
+    ax.set_xlabel("self-rotation range |phi| <= phi_max [deg]")
+    ax.set_ylabel("best worst-case mu_P [-] (log scale)")
+    ax.set_title("singularity margin", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    k = 1
+    if force:
+        ax = axes[k]
+        k += 1
+        phf = [math.degrees(p.phi_max) for p in force]
+        ax.plot(phf, [p.value for p in force], "o-", color="tab:purple",
+                label=f"best design found (GA: mu_P >= {mu_min:g}, gravity <= 50 %)")
+        ax.axhline(force_goal, color="tab:red", ls="--", label=f"goal {force_goal:g} N")
+        ax.set_xlabel("self-rotation range |phi| <= phi_max [deg]")
+        ax.set_ylabel("best worst-case guaranteed force [N]")
+        ax.set_title(f"guaranteed force, {rated_torque:g} N m motors\n(0 N: no feasible design found)", fontsize=10)
+        ax.set_ylim(0, 1.1 * max(force_goal, *(p.value for p in force)))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    if rating:
+        ax = axes[k]
+        tq = np.array([r[0] for r in rating])
+        fr = np.array([r[1] for r in rating])
+        ax.plot(tq, fr, "o-", color="tab:brown", label=rating_label or "design with scaled motors")
+        ax.axhline(force_goal, color="tab:red", ls="--", label=f"goal {force_goal:g} N")
+        ax.axvline(rated_torque, color="0.4", ls=":", label=f"the nHH's motors: {rated_torque:g} N m")
+        if fr.max() >= force_goal > fr.min():  # where the goal is met, by linear interpolation
+            need = float(np.interp(force_goal, fr, tq))
+            ax.plot([need], [force_goal], "v", color="tab:red", ms=9, label=f"goal met at about {need:.2f} N m")
+        ax.set_xlabel("motor torque rating [N m] (all four motors)")
+        ax.set_ylabel("worst-case guaranteed force [N]")
+        ax.set_title("guaranteed force against the motor rating", fontsize=10)
+        ax.set_xlim(0, 1.05 * tq.max())
+        ax.set_ylim(0, 1.1 * max(force_goal, float(fr.max())))
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle(title, fontsize=10)
+    fig.subplots_adjust(wspace=0.3, top=0.82)
     return _close(fig, path)

@@ -4,7 +4,8 @@ Problem (:class:`GuaranteeProblem`): the design vector ``L = [L1, L2, L3, a, H]`
 paper's Table 1 bounds (rows corrected: lower 10, 10, 20, 100, 100 mm; upper 100, 100, 70, 300,
 250 mm), with ``L3 >= min_platform_radius`` (a designer's choice, default 40 mm). Each design is
 a :class:`~nhh_pin.analysis.candidate.Candidate` (stroke moved out to clear the slider; the task
-workspace, cone, full stroke and ``|phi| <= 50 deg``, never narrowed), scored on a
+workspace, cone, full stroke and ``|phi| <= self_rotation_max`` of the base design, 50 deg by default,
+never narrowed), scored on a
 :class:`~nhh_pin.analysis.performance.WorkspaceGrid` by :func:`~nhh_pin.analysis.performance.evaluate`.
 
 Objectives (pymoo minimises): ``-force`` (maximise the worst-case guaranteed force [N]),
@@ -25,41 +26,59 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.callback import Callback
 from pymoo.core.problem import ElementwiseProblem
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.optimize import minimize
+from pymoo.termination.default import DefaultMultiObjectiveTermination
 
-from ..design import Design
+from .._progress import progress_bar
 from ..errors import InputError
+from ..model import Design
 from .candidate import Candidate
+from .paper import TABLE1_LOWER_MM, TABLE1_UPPER_MM
 from .performance import WorkspaceGrid, dexterity_scan, evaluate
 
-LOWER_MM = np.array([10.0, 10.0, 20.0, 100.0, 100.0])
-UPPER_MM = np.array([100.0, 100.0, 70.0, 300.0, 250.0])
+__all__ = ["BIG", "DaskCluster", "GuaranteeProblem", "SynthesisRun", "SynthesisSpec", "design_table_value", "knee_index",
+           "local_cluster", "run_nsga2"]
+
+Array = NDArray[np.float64]
 #: clip of objective / constraint values of hopeless designs (singular poses give inf)
 BIG = 1e3
 
 
 @dataclass(frozen=True)
 class SynthesisSpec:
-    """The synthesis problem's data: ``grid`` of poses of the dynamic metrics, ``mu_grid`` of the
-    singularity and reach scan (``(psi, theta, phi)`` only; ``None``: ``grid`` alone),
-    ``min_platform_radius`` [m],
+    """The synthesis problem's data.
+
+    ``grid`` of poses of the dynamic metrics, ``mu_grid`` of the singularity and reach scan
+    (``(psi, theta, phi)`` only; ``None``: ``grid`` alone), ``min_platform_radius`` [m],
     ``mu_p_min`` [-], ``max_gravity_load`` [-], bounds ``lower_mm``/``upper_mm`` and the ``base``
-    design (angles, workspace, transmission, masses)."""
+    design (angles, workspace, transmission, masses).
+    """
 
     grid: WorkspaceGrid = field(default_factory=lambda: WorkspaceGrid(36, 3, 5, 2))
     mu_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(36, 7, 17, 2))
     min_platform_radius: float = 0.040
     mu_p_min: float = 0.05
     max_gravity_load: float = 0.5
-    lower_mm: tuple = tuple(LOWER_MM)
-    upper_mm: tuple = tuple(UPPER_MM)
+    lower_mm: tuple[float, ...] = tuple(float(x) for x in TABLE1_LOWER_MM)
+    upper_mm: tuple[float, ...] = tuple(float(x) for x in TABLE1_UPPER_MM)
     base: Design = field(default_factory=Design)
 
-    def __post_init__(self):
-        lo, hi = np.asarray(self.lower_mm, float), np.asarray(self.upper_mm, float)
-        if lo.shape != (5,) or hi.shape != (5,) or not np.all(lo < hi) or not np.all(lo > 0):
+    def __post_init__(self) -> None:
+        try:
+            lo, hi = np.asarray(self.lower_mm, float), np.asarray(self.upper_mm, float)
+        except (TypeError, ValueError):
+            raise InputError(f"bounds: expected 5 numbers each [mm], got {self.lower_mm!r}, {self.upper_mm!r}") from None
+        if (lo.shape != (5,) or hi.shape != (5,) or not np.all(np.isfinite(lo) & np.isfinite(hi))
+                or not np.all(lo < hi) or not np.all(lo > 0)):
             raise InputError(f"bounds: expected 5 positive lower < upper [mm], got {self.lower_mm}, {self.upper_mm}")
         if not self.min_platform_radius * 1000 < hi[2]:
             raise InputError(f"min_platform_radius: expected below the L3 upper bound {hi[2]} mm, got "
@@ -70,25 +89,27 @@ class SynthesisSpec:
             raise InputError(f"max_gravity_load: expected a positive share of the rating, got {self.max_gravity_load!r}")
 
     @property
-    def lower(self) -> np.ndarray:
+    def lower(self) -> Array:
         """Lower bounds [m] (L3 raised to ``min_platform_radius``)."""
         lo = np.asarray(self.lower_mm, float) / 1000
         lo[2] = max(lo[2], self.min_platform_radius)
         return lo
 
     @property
-    def upper(self) -> np.ndarray:
+    def upper(self) -> Array:
         """Upper bounds [m]."""
         return np.asarray(self.upper_mm, float) / 1000
 
-    def objectives_and_constraints(self, x) -> tuple[np.ndarray, np.ndarray]:
-        """``(F, G)`` of design vector ``x`` [m]: ``F = (-force [N], apparent_mass [kg],
-        footprint [m])``, ``G = (mu_p_min - mu_p, gravity_load - max, reach violation [mm])``.
+    def objectives_and_constraints(self, x: Any) -> tuple[Array, Array]:
+        """``(F, G)`` of the design vector ``x`` [m].
 
-        Lazy: when the singularity scan on ``mu_grid`` already fails (a pose unreachable or
-        ``mu_p < mu_p_min``) the dynamic metrics are skipped: ``F = (0, BIG, footprint)`` and the
-        gravity constraint 0. Under NSGA-II's constraint domination an infeasible design is
-        ranked by its violation only, so its objectives are never used."""
+        ``F = (-force [N], apparent_mass [kg], footprint [m])``,
+        ``G = (mu_p_min - mu_p, gravity_load - max, reach violation [mm])``. Lazy: when the
+        singularity scan on ``mu_grid`` already fails (a pose unreachable or ``mu_p < mu_p_min``)
+        the dynamic metrics are skipped: ``F = (0, BIG, footprint)`` and the gravity constraint 0.
+        Under NSGA-II's constraint domination an infeasible design is ranked by its violation
+        only, so its objectives are never used.
+        """
         cand = Candidate.from_vector(x, self.base)
         if self.mu_grid is not None:  # the cheap scan first: a design failing it is not worth the rest
             s = dexterity_scan(cand, self.mu_grid)
@@ -105,35 +126,38 @@ class SynthesisSpec:
 class GuaranteeProblem(ElementwiseProblem):
     """pymoo view of a :class:`SynthesisSpec` (3 objectives, 3 inequality constraints)."""
 
-    def __init__(self, spec: SynthesisSpec, **kwargs):
+    def __init__(self, spec: SynthesisSpec, **kwargs: Any) -> None:
         super().__init__(n_var=5, n_obj=3, n_ieq_constr=3, xl=spec.lower, xu=spec.upper, **kwargs)
         self.spec = spec
 
-    def _evaluate(self, x, out, *args, **kwargs):
+    def _evaluate(self, x: Array, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
         out["F"], out["G"] = self.spec.objectives_and_constraints(x)
 
 
 @dataclass(frozen=True)
 class SynthesisRun:
-    """Result of :func:`run_nsga2`: the feasible Pareto set ``X`` (n, 5) [m] with objectives ``F``
+    """Result of :func:`run_nsga2`.
+
+    The feasible Pareto set ``X`` (n, 5) [m] with objectives ``F``
     and constraints ``G`` (sorted by decreasing force), ``n_gen``, ``n_eval``, ``seconds``,
     ``termination`` (which criterion stopped the run), per-generation history (``history``: dicts
     with the generation, the number of feasible and non-dominated designs and the best force),
     ``seed``, ``population``, ``max_generations`` and the final population's ``least_infeasible``
-    design ``(x, F, G)`` (the best design when none is feasible)."""
+    design ``(x, F, G)`` (the best design when none is feasible).
+    """
 
-    X: np.ndarray
-    F: np.ndarray
-    G: np.ndarray
+    X: Array
+    F: Array
+    G: Array
     n_gen: int
     n_eval: int
     seconds: float
     termination: str
-    history: list
+    history: list[dict[str, float]]
     seed: int
     population: int
     max_generations: int
-    least_infeasible: tuple = ()
+    least_infeasible: tuple[Array, Array, Array]
 
     @property
     def feasible(self) -> bool:
@@ -141,7 +165,7 @@ class SynthesisRun:
         return len(self.X) > 0
 
 
-def _termination_reason(term, n_gen: int, max_gen: int) -> str:
+def _termination_reason(term: Any, n_gen: int, max_gen: int) -> str:
     names = ("design-space tolerance (xtol)", "constraint-violation tolerance (cvtol)",
              "objective-space tolerance (ftol)", "generation cap", "evaluation cap")
     hits = [name for name, c in zip(names, getattr(term, "criteria", [])) if c.has_terminated()]
@@ -153,31 +177,33 @@ def _termination_reason(term, n_gen: int, max_gen: int) -> str:
 
 
 def run_nsga2(spec: SynthesisSpec, population: int = 100, max_generations: int = 200, seed: int = 1,
-              client=None, progress: bool = False, ftol: float = 0.0025, period: int = 30) -> SynthesisRun:
-    """Solve ``spec`` with NSGA-II. ``client``: a ``dask.distributed.Client`` to evaluate the
-    population on (pymoo's ``DaskParallelization``), ``None`` for serial evaluation. Terminates
-    by ``DefaultMultiObjectiveTermination(ftol=ftol, period=period, n_max_gen=max_generations)``."""
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.core.callback import Callback
-    from pymoo.operators.crossover.sbx import SBX
-    from pymoo.operators.mutation.pm import PM
-    from pymoo.optimize import minimize
-    from pymoo.termination.default import DefaultMultiObjectiveTermination
-    from tqdm import tqdm
+              client: Any = None, progress: bool = False, ftol: float = 0.0025, period: int = 30) -> SynthesisRun:
+    """Solve ``spec`` with NSGA-II.
 
+    ``client``: a ``dask.distributed.Client`` to evaluate the population on (pymoo's
+    ``DaskParallelization``), ``None`` for serial evaluation. Terminates by
+    ``DefaultMultiObjectiveTermination(ftol=ftol, period=period, n_max_gen=max_generations)``.
+
+    Raises
+    ------
+    InputError
+        ``population < 4``, ``max_generations < 1``, ``period < 1`` or ``ftol <= 0``.
+    """
     if population < 4 or max_generations < 1:
         raise InputError(f"population >= 4 and max_generations >= 1 expected, got {population}, {max_generations}")
-    kwargs = {}
+    if period < 1 or not ftol > 0:
+        raise InputError(f"period >= 1 and ftol > 0 expected, got {period}, {ftol}")
+    kwargs: dict[str, Any] = {}
     if client is not None:
-        from pymoo.parallelization.dask import DaskParallelization
+        from pymoo.parallelization.dask import DaskParallelization  # noqa: PLC0415 - needs dask (optional)
 
         kwargs["elementwise_runner"] = DaskParallelization(client)
     problem = GuaranteeProblem(spec, **kwargs)
-    history: list = []
-    bar = tqdm(total=max_generations, desc="NSGA-II", unit="gen", disable=not progress, leave=False)
+    history: list[dict[str, float]] = []
+    bar = progress_bar(max_generations, progress, "NSGA-II")
 
     class _Log(Callback):
-        def notify(self, algorithm):
+        def notify(self, algorithm: Any) -> None:
             pop = algorithm.pop
             feas = pop.get("CV").ravel() <= 0
             F = pop.get("F")
@@ -187,7 +213,8 @@ def run_nsga2(spec: SynthesisSpec, population: int = 100, max_generations: int =
             history.append({"generation": int(algorithm.n_gen), "feasible": int(feas.sum()), "pareto": n_nd,
                             "best_force": best})
             bar.update(1)
-            bar.set_postfix(feasible=int(feas.sum()), pareto=n_nd, best_force=f"{best:.2f} N")
+            if hasattr(bar, "set_postfix"):
+                bar.set_postfix(feasible=int(feas.sum()), pareto=n_nd, best_force=f"{best:.2f} N")
 
     termination = DefaultMultiObjectiveTermination(ftol=ftol, period=period, n_max_gen=max_generations)
     algorithm = NSGA2(pop_size=population, crossover=SBX(prob=0.9, eta=15), mutation=PM(eta=20),
@@ -212,9 +239,12 @@ def run_nsga2(spec: SynthesisSpec, population: int = 100, max_generations: int =
                         least_infeasible=least)
 
 
-def knee_index(F: np.ndarray) -> int:
-    """The compromise ("knee") of a Pareto set: the design nearest, in objectives normalised to
-    [0, 1] over the set, to the ideal point (best of every objective). ``F`` (n, k) minimised."""
+def knee_index(F: Any) -> int:
+    """The compromise ("knee") of a Pareto set ``F`` (n, k) of minimised objectives.
+
+    The design nearest, in objectives normalised to [0, 1] over the set, to the ideal point
+    (best of every objective).
+    """
     F = np.asarray(F, dtype=float)
     if F.ndim != 2 or F.shape[0] == 0:
         raise InputError(f"F: expected a non-empty (n, k) array of objectives, got shape {F.shape}")
@@ -223,15 +253,50 @@ def knee_index(F: np.ndarray) -> int:
     return int(np.argmin(np.linalg.norm((F - lo) / span, axis=1)))
 
 
-def local_cluster(n_workers: int = 2, processes: bool = True):
-    """A ``dask.distributed`` ``(cluster, client)`` on this machine with ``n_workers`` single-threaded
-    workers (close both when done: ``client.close(); cluster.close()``)."""
-    from dask.distributed import Client, LocalCluster
+def local_cluster(n_workers: int = 2, processes: bool = True) -> tuple[Any, Any]:
+    """A ``dask.distributed`` ``(cluster, client)`` on this machine with ``n_workers`` single-threaded workers.
+
+    Close both when done (``client.close(); cluster.close()``), or use :class:`DaskCluster`.
+    """
+    from dask.distributed import Client, LocalCluster  # noqa: PLC0415 - optional dependency
 
     if n_workers < 1:
         raise InputError(f"n_workers: expected >= 1, got {n_workers}")
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=processes, dashboard_address=None)
     return cluster, Client(cluster)
+
+
+class DaskCluster:
+    """A Dask client for the synthesis, closed on exit: ``with DaskCluster(2) as client: ...``.
+
+    ``n_workers >= 1`` single-threaded workers of a ``LocalCluster`` on this machine (no
+    dashboard), or, with ``scheduler``, a client of that existing scheduler (its address); with
+    ``n_workers = 0`` and no scheduler the client is ``None`` (serial evaluation). On exit, also
+    after an error, the client and the local cluster (its worker processes) are closed.
+    """
+
+    def __init__(self, n_workers: int = 2, processes: bool = True, scheduler: str | None = None) -> None:
+        if n_workers < 0:
+            raise InputError(f"workers: expected >= 0 Dask workers (0: serial), got {n_workers}")
+        self.n_workers, self.processes, self.scheduler = n_workers, processes, scheduler
+        self.cluster: Any = None
+        self.client: Any = None
+
+    def __enter__(self) -> Any:
+        if self.scheduler:
+            from dask.distributed import Client  # noqa: PLC0415 - optional dependency
+
+            self.client = Client(self.scheduler)
+        elif self.n_workers > 0:
+            self.cluster, self.client = local_cluster(self.n_workers, self.processes)
+        return self.client
+
+    def __exit__(self, *exc: object) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
 
 
 def design_table_value(name: str, value: float) -> str:

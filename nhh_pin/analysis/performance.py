@@ -10,7 +10,7 @@ Per pose (:func:`pose_metrics`), from the analytic model (:mod:`~nhh_pin.analysi
 * ``apparent_mass`` [kg]: largest eigenvalue of the lateral 2 x 2 block of the handle's apparent
   inertia ``Jt^-T (S^T M S) Jt^-1`` (rotor inertia included);
 * ``mu_p`` [-]: the 3-RRR dexterity ``1 / cond(J_P diag(1, 1, 1/Lc))`` (``Lc = L3`` unless given,
-  as :mod:`nhh_pin.dexterity`), the parallel-singularity margin.
+  as :mod:`nhh_pin.analysis.dexterity`), the parallel-singularity margin.
 
 Poses that are not reachable or where the velocity map does not exist (a leg stretched or folded,
 a parallel singularity) are flagged, never NaN: their force and torsion are 0, gravity load and
@@ -24,18 +24,26 @@ cone half-angle, full stroke, ``|phi| <= self_rotation_max``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from ..dexterity import inverse_condition
 from ..errors import InputError
-from ..jacobians import parallel_jacobian
-from ..kinematics import platform_from_rotation, rotation_tilt_torsion, rrr_ik
-from ..transmission import Transmission
+from ..kinematics import leg_ik, parallel_jacobian, platform_from_rotation, rotation_tilt_torsion
+from ..model import Design, Transmission
 from .chain_kinematics import chain_kinematics
+from .dexterity import inverse_condition
 from .mass_model import MassModel, actuated_gravity, actuated_inertia, body_jacobians, mass_model
 from .zonotope import capability
+
+__all__ = ["CHUNK", "METRIC_SENSE", "METRIC_UNITS", "DexterityScan", "Performance", "PoseMetrics", "Poses",
+           "WorkspaceGrid", "dexterity_scan", "evaluate", "pose_metrics", "random_poses", "summarize", "worst_index"]
+
+Array = NDArray[np.float64]
+#: Task poses ``(psi, theta, phi [rad], T [m])``, four flat arrays of one length.
+Poses = tuple[Array, Array, Array, Array]
 
 #: worst-case sense of each pose metric: +1 larger is better (worst = min), -1 smaller is better
 METRIC_SENSE = {"force": 1, "torsion": 1, "gravity_load": -1, "apparent_mass": -1, "mu_p": 1}
@@ -46,17 +54,19 @@ CHUNK = 4096  # poses evaluated at once (bounds the memory of the body Jacobians
 
 @dataclass(frozen=True)
 class WorkspaceGrid:
-    """A regular grid over the task workspace: ``n_psi`` azimuths in [0, 2 pi), ``n_theta``
-    tilts in [0, cone half-angle], ``n_phi`` self-rotations in [-max, max] and ``n_T``
-    translations over the stroke (both ends included for all but ``psi``); the axis
-    ``theta = 0`` is taken once (not once per azimuth)."""
+    """A regular grid over the task workspace.
+
+    ``n_psi`` azimuths in [0, 2 pi), ``n_theta`` tilts in [0, cone half-angle], ``n_phi``
+    self-rotations in [-max, max] and ``n_T`` translations over the stroke (both ends included for all but ``psi``); the axis
+    ``theta = 0`` is taken once (not once per azimuth).
+    """
 
     n_psi: int = 12
     n_theta: int = 4
     n_phi: int = 5
     n_T: int = 2
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.n_psi < 1 or min(self.n_theta, self.n_phi, self.n_T) < 2:
             raise InputError(f"grid: expected n_psi >= 1 and n_theta, n_phi, n_T >= 2, got {self}")
 
@@ -65,14 +75,14 @@ class WorkspaceGrid:
         """Number of distinct poses (at ``theta = 0`` the azimuth is void: one ``psi`` only)."""
         return (self.n_psi * (self.n_theta - 1) + 1) * self.n_phi * self.n_T
 
-    def refined(self, factor: int) -> "WorkspaceGrid":
+    def refined(self, factor: int) -> WorkspaceGrid:
         """The grid with every spacing divided by ``factor`` (nested: it contains this grid)."""
         if int(factor) != factor or factor < 1:
             raise InputError(f"factor: expected an integer >= 1, got {factor!r}")
         f = int(factor)
         return WorkspaceGrid(self.n_psi * f, (self.n_theta - 1) * f + 1, (self.n_phi - 1) * f + 1, (self.n_T - 1) * f + 1)
 
-    def poses(self, design):
+    def poses(self, design: Design) -> Poses:
         """Flattened ``(psi, theta, phi [rad], T [m])`` of the grid for ``design``'s workspace."""
         psi = np.linspace(0.0, 2 * math.pi, self.n_psi, endpoint=False)
         theta = np.linspace(0.0, design.cone_half_angle, self.n_theta)
@@ -80,16 +90,18 @@ class WorkspaceGrid:
         T = np.linspace(*design.stroke_range, self.n_T)
         grids = [x.ravel() for x in np.meshgrid(psi, theta, phi, T, indexing="ij")]
         keep = (grids[1] > 0) | (grids[0] == 0)  # theta = 0: every psi is the same pose
-        return tuple(x[keep] for x in grids)
+        return grids[0][keep], grids[1][keep], grids[2][keep], grids[3][keep]
 
     def label(self) -> str:
         """``"n_psi x n_theta x n_phi x n_T"``."""
         return f"{self.n_psi} x {self.n_theta} x {self.n_phi} x {self.n_T}"
 
 
-def random_poses(design, n: int, rng: np.random.Generator):
-    """``n`` task poses drawn uniformly over the cone's solid angle, the self-rotation range and
-    the stroke (as :meth:`nhh_pin.Device.random_pose`)."""
+def random_poses(design: Design, n: int, rng: np.random.Generator) -> Poses:
+    """``n`` task poses drawn uniformly over the cone's solid angle, the self-rotation range and the stroke.
+
+    The distribution of :meth:`nhh_pin.Device.random_pose`.
+    """
     cos_t = rng.uniform(math.cos(design.cone_half_angle), 1.0, n)
     psi = rng.uniform(-math.pi, math.pi, n)
     phi = rng.uniform(-design.self_rotation_max, design.self_rotation_max, n)
@@ -99,38 +111,41 @@ def random_poses(design, n: int, rng: np.random.Generator):
 
 @dataclass(frozen=True)
 class PoseMetrics:
-    """Metrics at ``N`` poses (see the module docstring): the poses ``psi, theta, phi`` [rad],
-    ``T`` [m]; masks ``reachable``, ``regular``; ``force`` [N], ``torsion`` [N m],
-    ``gravity_motor`` (N, 4) [N m], ``gravity_load`` [-], ``apparent_mass`` [kg], ``mu_p`` [-] and
-    ``reach_violation`` [m] (how far the farthest leg is from closing, 0 when it closes)."""
+    """Metrics at ``N`` poses (see the module docstring).
 
-    psi: np.ndarray
-    theta: np.ndarray
-    phi: np.ndarray
-    T: np.ndarray
-    reachable: np.ndarray
-    regular: np.ndarray
-    force: np.ndarray
-    torsion: np.ndarray
-    gravity_motor: np.ndarray
-    gravity_load: np.ndarray
-    apparent_mass: np.ndarray
-    mu_p: np.ndarray
-    reach_violation: np.ndarray
+    The poses ``psi, theta, phi`` [rad], ``T`` [m]; masks ``reachable``, ``regular``; ``force``
+    [N], ``torsion`` [N m], ``gravity_motor`` (N, 4) [N m], ``gravity_load`` [-],
+    ``apparent_mass`` [kg], ``mu_p`` [-] and ``reach_violation`` [m] (how far the farthest leg is
+    from closing, 0 when it closes).
+    """
+
+    psi: Array
+    theta: Array
+    phi: Array
+    T: Array
+    reachable: NDArray[np.bool_]
+    regular: NDArray[np.bool_]
+    force: Array
+    torsion: Array
+    gravity_motor: Array
+    gravity_load: Array
+    apparent_mass: Array
+    mu_p: Array
+    reach_violation: Array
 
     @staticmethod
-    def concatenate(parts: list["PoseMetrics"]) -> "PoseMetrics":
+    def concatenate(parts: list[PoseMetrics]) -> PoseMetrics:
         """One :class:`PoseMetrics` of all ``parts``' poses."""
-        names = PoseMetrics.__dataclass_fields__
-        return PoseMetrics(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in names})
+        return PoseMetrics(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(PoseMetrics)})
 
 
-def _lateral_max_eig(L: np.ndarray) -> np.ndarray:
+def _lateral_max_eig(L: Array) -> Array:
     a, b, c = L[:, 0, 0], 0.5 * (L[:, 0, 1] + L[:, 1, 0]), L[:, 1, 1]
     return 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
 
 
-def _chunk_metrics(design, model: MassModel, psi, theta, phi, T, limits, char_length) -> PoseMetrics:
+def _chunk_metrics(design: Design, model: MassModel, psi: Array, theta: Array, phi: Array, T: Array, limits: Array,
+                   char_length: float | None) -> PoseMetrics:
     kin = chain_kinematics(design, psi, theta, phi, T)
     ok = kin.regular
     jac = body_jacobians(model, kin)
@@ -156,28 +171,37 @@ def _chunk_metrics(design, model: MassModel, psi, theta, phi, T, limits, char_le
         reach_violation=np.maximum(viol, 0.0))
 
 
-def _check_poses(psi, theta, phi, T, design):
-    arrs = [np.ravel(np.asarray(x, dtype=float)) for x in np.broadcast_arrays(psi, theta, phi, T)]
-    if not all(np.isfinite(a).all() for a in arrs):
-        raise InputError("poses: expected finite psi, theta, phi [rad] and T [m]")
+def _check_poses(psi: Any, theta: Any, phi: Any, T: Any) -> Poses:
+    try:
+        arrs = [np.ravel(np.asarray(x, dtype=float)) for x in np.broadcast_arrays(psi, theta, phi, T)]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"poses: expected numbers psi, theta, phi [rad] and T [m] of one shape: {exc}") from None
+    for name, a in zip(("psi", "theta", "phi", "T"), arrs):
+        if not np.isfinite(a).all():
+            raise InputError(f"{name}: expected finite values (poses psi, theta, phi [rad] and T [m])")
     th = arrs[1]
     if np.any((th < 0) | (th >= math.pi / 2)):
         raise InputError(f"theta: expected tilts in [0, 90 deg) [rad], got range [{th.min():.6g}, {th.max():.6g}]")
-    return arrs
+    return arrs[0], arrs[1], arrs[2], arrs[3]
 
 
-def pose_metrics(design, psi, theta, phi, T, limits=None, char_length: float | None = None,
-                 model: MassModel | None = None) -> PoseMetrics:
-    """:class:`PoseMetrics` of ``design`` (a :class:`~nhh_pin.Design` or
-    :class:`~nhh_pin.analysis.candidate.Candidate`) at the task poses ``(psi, theta, phi)`` [rad],
-    ``T`` [m] (broadcast and flattened).
+def pose_metrics(design: Design, psi: Any, theta: Any, phi: Any, T: Any, limits: ArrayLike | None = None,
+                 char_length: float | None = None, model: MassModel | None = None) -> PoseMetrics:
+    """:class:`PoseMetrics` of ``design`` at the task poses ``(psi, theta, phi)`` [rad], ``T`` [m].
 
-    ``limits`` (4,) [N m] defaults to the motors' nominal torque; ``char_length`` [m] of ``mu_p``
-    defaults to ``L3``; ``model`` reuses a :func:`~nhh_pin.analysis.mass_model.mass_model`.
+    ``design`` is a :class:`~nhh_pin.Design` or a :class:`~nhh_pin.analysis.candidate.Candidate`;
+    the poses are broadcast and flattened. ``limits`` (4,) [N m] defaults to the motors' nominal
+    torque; ``char_length`` [m] of ``mu_p`` defaults to ``L3``; ``model`` reuses a
+    :func:`~nhh_pin.analysis.mass_model.mass_model`.
+
+    Raises
+    ------
+    InputError
+        Non-finite poses, tilts outside [0, 90 deg), or limits that are not 4 positive torques.
     """
-    psi, theta, phi, T = _check_poses(psi, theta, phi, T, design)
+    psi, theta, phi, T = _check_poses(psi, theta, phi, T)
     lim = (np.full(4, design.motor_nominal_torque) if limits is None else np.asarray(limits, dtype=float))
-    if lim.shape != (4,) or not np.all(lim > 0):
+    if lim.shape != (4,) or not np.all(np.isfinite(lim) & (lim > 0)):
         raise InputError(f"limits: expected 4 positive motor torques [N m], got {limits!r}")
     model = model or mass_model(design)
     parts = [_chunk_metrics(design, model, psi[i:i + CHUNK], theta[i:i + CHUNK], phi[i:i + CHUNK], T[i:i + CHUNK],
@@ -194,7 +218,8 @@ class Performance:
     worst values); ``footprint`` [m] the base circumradius; ``moving_mass`` [kg];
     ``n_poses``, ``n_unreachable``, ``n_singular`` (reachable, no velocity map);
     ``reach_violation`` [m] (0 when every pose is reachable); ``worst_pose`` maps each metric to
-    the pose ``(psi, theta, phi [rad], T [m])`` of its worst case."""
+    the pose ``(psi, theta, phi [rad], T [m])`` of its worst case.
+    """
 
     force: float
     torsion: float
@@ -207,14 +232,14 @@ class Performance:
     n_unreachable: int
     n_singular: int
     reach_violation: float
-    worst_pose: dict = field(default_factory=dict)
+    worst_pose: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
 
     @property
     def reachable(self) -> bool:
         """Every pose reachable and regular."""
         return self.n_unreachable == 0 and self.n_singular == 0
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """The fields as plain floats / ints (poses as lists)."""
         out = {k: getattr(self, k) for k in ("force", "torsion", "gravity_load", "apparent_mass", "mu_p", "footprint",
                                             "moving_mass", "n_poses", "n_unreachable", "n_singular",
@@ -231,14 +256,15 @@ def worst_index(metrics: PoseMetrics, name: str) -> int:
     return int(np.argmin(v) if METRIC_SENSE[name] > 0 else np.argmax(v))
 
 
-def summarize(design, metrics: PoseMetrics, model: MassModel | None = None) -> Performance:
+def summarize(design: Design, metrics: PoseMetrics, model: MassModel | None = None) -> Performance:
     """:class:`Performance` of ``design`` from its :class:`PoseMetrics`."""
     model = model or mass_model(design)
-    worst, where = {}, {}
+    worst: dict[str, float] = {}
+    where: dict[str, tuple[float, float, float, float]] = {}
     for name in METRIC_SENSE:
         k = worst_index(metrics, name)
         worst[name] = float(getattr(metrics, name)[k])
-        where[name] = (metrics.psi[k], metrics.theta[k], metrics.phi[k], metrics.T[k])
+        where[name] = (float(metrics.psi[k]), float(metrics.theta[k]), float(metrics.phi[k]), float(metrics.T[k]))
     return Performance(**worst, footprint=float(design.base_radius), moving_mass=model.moving_mass,
                        n_poses=int(metrics.psi.size), n_unreachable=int((~metrics.reachable).sum()),
                        n_singular=int((metrics.reachable & ~metrics.regular).sum()),
@@ -247,47 +273,55 @@ def summarize(design, metrics: PoseMetrics, model: MassModel | None = None) -> P
 
 @dataclass(frozen=True)
 class DexterityScan:
-    """The 3-RRR alone over poses ``(psi, theta, phi)`` (it does not depend on ``T``): smallest
-    ``mu_p`` [-] and its pose, largest reach violation [m], number of poses and of unreachable
-    ones."""
+    """The 3-RRR alone over poses ``(psi, theta, phi)`` (it does not depend on ``T``).
+
+    Smallest ``mu_p`` [-] and its pose, largest reach violation [m], number of poses and of
+    unreachable ones.
+    """
 
     mu_p: float
-    worst_pose: tuple
+    worst_pose: tuple[float, float, float, float]
     reach_violation: float
     n_poses: int
     n_unreachable: int
 
 
-def dexterity_scan(design, grid: WorkspaceGrid, char_length: float | None = None) -> DexterityScan:
-    """:class:`DexterityScan` on the ``(psi, theta, phi)`` nodes of ``grid`` (its ``T`` axis is
-    ignored): about 3 us a pose against 30 us for :func:`pose_metrics`, so the singularity
-    margin can be sampled much more densely than the dynamic metrics."""
+def dexterity_scan(design: Design, grid: WorkspaceGrid, char_length: float | None = None) -> DexterityScan:
+    """:class:`DexterityScan` on the ``(psi, theta, phi)`` nodes of ``grid`` (its ``T`` axis is ignored).
+
+    A few us a pose against tens of us for :func:`pose_metrics`, so the singularity margin can
+    be sampled much more densely than the dynamic metrics.
+    """
     psi, theta, phi, T = grid.poses(design)
     one = T == T.min()
     psi, theta, phi = psi[one], theta[one], phi[one]
+    geometry = design.geometry
     R = rotation_tilt_torsion(psi, theta, phi)
-    P, phi_p, _ = platform_from_rotation(design, R)
-    legs = rrr_ik(design, P, phi_p)
+    P, phi_p, _ = platform_from_rotation(geometry.H, R)
+    legs = leg_ik(geometry, P, phi_p)
     reachable = np.all(legs.reachable, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        JP = parallel_jacobian(design, P, phi_p, legs)
+        JP = parallel_jacobian(geometry, P, phi_p, legs)
     Lc = design.L3 if char_length is None else char_length
     mu = np.where(reachable, inverse_condition(np.where(reachable[:, None, None], JP, 0.0)
                                                * np.array([1.0, 1.0, 1.0 / Lc])), 0.0)
     d = legs.distance
     viol = np.maximum(d - (design.L1 + design.L2), abs(design.L1 - design.L2) - d).max(axis=-1)
     k = int(np.argmin(mu))
-    return DexterityScan(mu_p=float(mu[k]), worst_pose=(psi[k], theta[k], phi[k], float(T.min())),
+    return DexterityScan(mu_p=float(mu[k]), worst_pose=(float(psi[k]), float(theta[k]), float(phi[k]), float(T.min())),
                          reach_violation=float(max(viol.max(), 0.0)), n_poses=int(psi.size),
                          n_unreachable=int((~reachable).sum()))
 
 
-def evaluate(design, poses=None, grid: WorkspaceGrid | None = None, mu_grid: WorkspaceGrid | None = None,
-             limits=None, char_length: float | None = None) -> Performance:
-    """Worst-case :class:`Performance` of ``design`` over ``poses`` (a tuple ``(psi, theta, phi,
-    T)``) or, by default, over ``grid`` (default :class:`WorkspaceGrid`). With ``mu_grid`` the
-    singularity margin and reachability are also scanned on that (denser) grid
-    (:func:`dexterity_scan`) and the worst of both is reported."""
+def evaluate(design: Design, poses: Poses | None = None, grid: WorkspaceGrid | None = None,
+             mu_grid: WorkspaceGrid | None = None, limits: ArrayLike | None = None,
+             char_length: float | None = None) -> Performance:
+    """Worst-case :class:`Performance` of ``design`` over ``poses`` or, by default, over ``grid``.
+
+    ``poses`` is a tuple ``(psi, theta, phi, T)``; ``grid`` defaults to :class:`WorkspaceGrid`.
+    With ``mu_grid`` the singularity margin and reachability are also scanned on that (denser)
+    grid (:func:`dexterity_scan`) and the worst of both is reported.
+    """
     model = mass_model(design)
     if poses is None:
         poses = (grid or WorkspaceGrid()).poses(design)

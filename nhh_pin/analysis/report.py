@@ -1,5 +1,8 @@
-"""The verified synthesis end to end and its outputs: refine-until-verified loop, Pareto set files
-and the comparison table (paper L_op, the dexterity GA's optimum, the knee design)."""
+"""The verified synthesis end to end and its outputs.
+
+The refine-until-verified loop, the Pareto set files and the comparison table (paper L_op, the
+dexterity GA's optimum, the knee design).
+"""
 
 from __future__ import annotations
 
@@ -8,18 +11,26 @@ import json
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..errors import InputError
 from .candidate import Candidate
 from .multiobjective import SynthesisRun, SynthesisSpec, knee_index, run_nsga2
+from .paper import PAPER_OPTIMUM_MM
 from .performance import WorkspaceGrid
 from .verification import Verification, verify
 
-#: the paper's L_op and the optimum of scripts/optimize_design.py (dexterity GA), [m]
-REFERENCE_DESIGNS = {"paper L_op": np.array([80.0, 80.0, 70.0, 215.0, 125.0]) / 1000,
-                     "dexterity GA optimum": np.array([100.0, 100.0, 20.0, 259.2, 100.0]) / 1000}
+__all__ = ["DEXTERITY_GA_OPTIMUM_MM", "REFERENCE_DESIGNS", "TABLE_METRICS", "Column", "VerifiedSynthesis",
+           "comparison_table", "refine", "synthesize_verified", "write_pareto"]
+
+Array = NDArray[np.float64]
+#: The optimum of ``nhh-optimize-design`` (the paper's dexterity GA, README "Synthesis") [mm].
+DEXTERITY_GA_OPTIMUM_MM = np.array([100.0, 100.0, 20.0, 259.2, 100.0])
+#: the paper's L_op and the dexterity GA's optimum [m]
+REFERENCE_DESIGNS = {"paper L_op": PAPER_OPTIMUM_MM / 1000, "dexterity GA optimum": DEXTERITY_GA_OPTIMUM_MM / 1000}
 TABLE_METRICS = (("force", "guaranteed force [N]", 1.0), ("torsion", "torsion capability [N m]", 1.0),
                  ("gravity_load", "gravity load [% rating]", 100.0), ("apparent_mass", "apparent mass [kg]", 1.0),
                  ("mu_p", "mu_P min [-]", 1.0), ("footprint", "footprint (base radius) [mm]", 1000.0),
@@ -28,31 +39,46 @@ TABLE_METRICS = (("force", "guaranteed force [N]", 1.0), ("torsion", "torsion ca
 
 @dataclass(frozen=True)
 class VerifiedSynthesis:
-    """The last :class:`SynthesisRun`, its spec, the knee's index in the Pareto set and its
-    :class:`Verification`, and every attempt's ``(grid label, worst gap, seconds)``."""
+    """The outcome of :func:`synthesize_verified`.
+
+    The last :class:`SynthesisRun`, its spec, the knee's index in the Pareto set (-1 without a
+    feasible design) and its :class:`Verification`, and every attempt's ``(grid label, worst gap,
+    seconds)``.
+    """
 
     run: SynthesisRun
     spec: SynthesisSpec
     knee: int
     knee_verification: Verification | None
-    attempts: list
+    attempts: list[tuple[str, float, float]]
 
 
 def refine(grid: WorkspaceGrid) -> WorkspaceGrid:
-    """The next optimisation grid: azimuth and self-rotation spacings halved (the worst cases sit
-    on the cone's rim at the ends of the stroke, where these two axes decide)."""
+    """The next optimisation grid: azimuth and self-rotation spacings halved.
+
+    The worst cases sit on the cone's rim at the ends of the stroke, where these two axes decide.
+    """
     return WorkspaceGrid(2 * grid.n_psi, grid.n_theta, 2 * (grid.n_phi - 1) + 1, grid.n_T)
 
 
 def synthesize_verified(spec: SynthesisSpec, population: int = 100, max_generations: int = 200, seed: int = 1,
-                        client=None, progress: bool = False, gap_tol: float = 0.05, max_refinements: int = 1,
+                        client: Any = None, progress: bool = False, gap_tol: float = 0.05, max_refinements: int = 1,
                         n_random: int = 10_000) -> VerifiedSynthesis:
-    """NSGA-II on ``spec``, then :func:`verify` the knee; while its worst gap exceeds ``gap_tol``
-    (and at most ``max_refinements`` times) refine the optimisation grid (:func:`refine`) and
-    run again."""
+    """NSGA-II on ``spec``, then :func:`verify` the knee, refining the grid while the knee's gap is too large.
+
+    While the knee's worst gap exceeds ``gap_tol`` (and at most ``max_refinements`` times) the
+    optimisation grid is refined (:func:`refine`) and NSGA-II runs again.
+
+    Raises
+    ------
+    InputError
+        ``gap_tol`` not in (0, 1) or ``max_refinements < 0``.
+    """
     if not 0 < gap_tol < 1:
         raise InputError(f"gap_tol: expected a share in (0, 1), got {gap_tol!r}")
-    attempts = []
+    if max_refinements < 0:
+        raise InputError(f"max_refinements: expected >= 0, got {max_refinements}")
+    attempts: list[tuple[str, float, float]] = []
     for attempt in range(max_refinements + 1):
         run = run_nsga2(spec, population, max_generations, seed, client=client, progress=progress)
         if not run.feasible:
@@ -68,8 +94,7 @@ def synthesize_verified(spec: SynthesisSpec, population: int = 100, max_generati
 
 
 def write_pareto(run: SynthesisRun, spec: SynthesisSpec, out: Path, knee: int) -> tuple[Path, Path]:
-    """``pareto.csv`` (one row per design, mm / N / kg) and ``pareto.json`` (SI, with the run's
-    settings and history) in ``out``."""
+    """Write ``pareto.csv`` (one row per design, mm / N / kg) and ``pareto.json`` (SI, settings, history) in ``out``."""
     out = Path(out)
     csv_path, json_path = out / "pareto.csv", out / "pareto.json"
     with csv_path.open("w", newline="") as fh:
@@ -91,9 +116,11 @@ def write_pareto(run: SynthesisRun, spec: SynthesisSpec, out: Path, knee: int) -
     return csv_path, json_path
 
 
-def comparison_table(verifications: dict) -> str:
-    """Markdown table: one column per design (label -> :class:`Verification`), each metric's
-    verified worst case with the optimisation-grid claim in brackets."""
+def comparison_table(verifications: dict[str, Column]) -> str:
+    """Markdown table: one column per design (label -> :class:`Column`).
+
+    Each metric's verified worst case with the optimisation-grid claim in brackets.
+    """
     labels = list(verifications)
     lines = ["| metric | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     lines.append("| L = [L1, L2, L3, a, H] [mm] | " + " | ".join(
@@ -120,5 +147,5 @@ def comparison_table(verifications: dict) -> str:
 class Column:
     """A table column: the design vector [m] and its :class:`Verification`."""
 
-    design_vector: np.ndarray
+    design_vector: Array
     verification: Verification

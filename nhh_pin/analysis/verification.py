@@ -17,11 +17,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from .mass_model import mass_model
+from ..model import Design
+from .mass_model import MassModel, mass_model
 from .performance import (
     METRIC_SENSE,
     Performance,
@@ -34,18 +37,23 @@ from .performance import (
     summarize,
 )
 
+__all__ = ["GAP_METRICS", "Verification", "relative_gap", "verify"]
+
 #: metrics whose gap is checked against the tolerance (the design objectives and constraints)
 GAP_METRICS = ("force", "torsion", "gravity_load", "apparent_mass", "mu_p")
 
 
 @dataclass(frozen=True)
 class Verification:
-    """``claimed`` (optimisation grid) and ``verified`` :class:`Performance`, the relative
-    ``gap`` per metric, the grids, the number of random and polishing poses and the time [s]."""
+    """``claimed`` (optimisation grid) and ``verified`` :class:`Performance`, and how they differ.
+
+    The relative ``gap`` per metric, the grids, the number of random and polishing poses and the
+    time [s].
+    """
 
     claimed: Performance
     verified: Performance
-    gap: dict
+    gap: dict[str, float]
     grid: WorkspaceGrid
     dense: WorkspaceGrid
     mu_grid: WorkspaceGrid | None
@@ -58,7 +66,7 @@ class Verification:
         """Largest gap over :data:`GAP_METRICS`."""
         return max(self.gap[k] for k in GAP_METRICS)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """Plain-data view (for JSON)."""
         return {"claimed": self.claimed.as_dict(), "verified": self.verified.as_dict(), "gap": dict(self.gap),
                 "grid": self.grid.label(), "dense_grid": self.dense.label(),
@@ -76,8 +84,8 @@ def relative_gap(name: str, claimed: float, verified: float) -> float:
     return diff / abs(claimed) if claimed != 0 else math.inf
 
 
-def _zoom(design, model, metrics: PoseMetrics, name: str, spacing, k_starts: int, iterations: int,
-          limits, char_length) -> PoseMetrics:
+def _zoom(design: Design, model: MassModel, metrics: PoseMetrics, name: str, spacing: tuple[float, ...], k_starts: int,
+          iterations: int, limits: ArrayLike | None, char_length: float | None) -> PoseMetrics:
     """Local refinement of the worst poses of metric ``name`` (see the module docstring)."""
     lo = np.array([-np.inf, 0.0, -design.self_rotation_max, design.stroke_range[0]])
     hi = np.array([np.inf, design.cone_half_angle, design.self_rotation_max, design.stroke_range[1]])
@@ -90,7 +98,8 @@ def _zoom(design, model, metrics: PoseMetrics, name: str, spacing, k_starts: int
     found = []
     for _ in range(iterations):
         pts = np.clip(starts[:, None, :] + offsets[None] * half, lo, hi).reshape(-1, 4)
-        m = pose_metrics(design, *pts.T, limits=limits, char_length=char_length, model=model)
+        m = pose_metrics(design, pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3], limits=limits, char_length=char_length,
+                         model=model)
         found.append(m)
         val = getattr(m, name).reshape(len(starts), -1)
         best = np.argmin(val, axis=1) if METRIC_SENSE[name] > 0 else np.argmax(val, axis=1)
@@ -99,14 +108,23 @@ def _zoom(design, model, metrics: PoseMetrics, name: str, spacing, k_starts: int
     return PoseMetrics.concatenate(found)
 
 
-def verify(design, grid: WorkspaceGrid, mu_grid: WorkspaceGrid | None = None, factor: int = 4,
-           n_random: int = 10_000, seed: int = 0, polish: bool = True, k_starts: int = 4, limits=None,
-           char_length: float | None = None) -> Verification:
-    """:class:`Verification` of ``design`` (a :class:`~nhh_pin.Design` or
-    :class:`~nhh_pin.analysis.candidate.Candidate`) whose optimisation used ``grid`` (and the
-    singularity scan ``mu_grid``, refined by the same ``factor``)."""
+def verify(design: Design, grid: WorkspaceGrid, mu_grid: WorkspaceGrid | None = None, factor: int = 4,
+           n_random: int = 10_000, seed: int = 0, polish: bool = True, k_starts: int = 4,
+           limits: ArrayLike | None = None, char_length: float | None = None) -> Verification:
+    """:class:`Verification` of ``design`` whose optimisation used ``grid`` (and the singularity scan ``mu_grid``).
+
+    ``design`` is a :class:`~nhh_pin.Design` or a :class:`~nhh_pin.analysis.candidate.Candidate`;
+    the dense grids are ``grid`` and ``mu_grid`` refined by ``factor``.
+
+    Raises
+    ------
+    InputError
+        ``n_random < 0`` or ``k_starts < 1`` (and a bad ``factor``, see :meth:`WorkspaceGrid.refined`).
+    """
     if n_random < 0:
         raise InputError(f"n_random: expected >= 0 random poses, got {n_random}")
+    if k_starts < 1:
+        raise InputError(f"k_starts: expected >= 1 starting poses of the pattern search, got {k_starts}")
     t0 = time.perf_counter()
     model = mass_model(design)
     claimed = evaluate(design, grid=grid, mu_grid=mu_grid, limits=limits, char_length=char_length)

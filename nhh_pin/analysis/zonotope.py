@@ -2,7 +2,7 @@
 
 The motors' torques lie in a box ``x in [-lim - g_m, lim - g_m]`` [N m] (the rating less the
 gravity compensation ``g_m``). Through the capstans (``tau = r * x``) and the handle Jacobian
-(``tau = Jt^T F``, :mod:`nhh_pin.wrench`) the task wrenches the device can apply on the hand,
+(``tau = Jt^T F``, :class:`nhh_pin.model.HandleTerms`) the task wrenches the device can apply on the hand,
 ``F = (f_x, f_y, f_axial [N], m_torsion [N m])`` in the handle frame, form the zonotope
 
     Z = c + sum_k [-1, 1] g_k,   c = -Jt^-T (r * g_m),   g_k = Jt^-T (r_k lim_k e_k).
@@ -22,9 +22,14 @@ from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["WrenchCapability", "capability", "wrench_zonotope", "zonotope_facets"]
+
+Array = NDArray[np.float64]
 
 
-def zonotope_facets(center: np.ndarray, generators: np.ndarray):
+def zonotope_facets(center: ArrayLike, generators: ArrayLike) -> tuple[Array, Array]:
     """H-representation of zonotopes: ``(normals, offsets)`` with ``Z = {x : normals . x <= offsets}``.
 
     Parameters
@@ -59,23 +64,29 @@ def zonotope_facets(center: np.ndarray, generators: np.ndarray):
 
 
 @dataclass(frozen=True)
-class Capability:
-    """Exact capability at ``N`` poses: ``force`` (N,) [N] the largest ``f`` with every force
-    ``|f| <= force`` (zero torsion) reachable, ``torsion`` (N,) [N m] the largest torque about the
-    shaft reachable in both senses (zero force), ``direction`` (N, 3) the unit force direction
-    (handle frame) of the limiting facet (where the ball touches it), ``inside`` (N,) whether
-    the zero wrench is reachable at all (gravity compensation within the rating)."""
+class WrenchCapability:
+    """Exact capability at ``N`` poses.
 
-    force: np.ndarray
-    torsion: np.ndarray
-    direction: np.ndarray
-    inside: np.ndarray
+    ``force`` (N,) [N] the largest ``f`` with every force ``|f| <= force`` (zero torsion)
+    reachable, ``torsion`` (N,) [N m] the largest torque about the shaft reachable in both senses
+    (zero force), ``direction`` (N, 3) the unit force direction (handle frame) of the limiting
+    facet (where the ball touches it), ``inside`` (N,) whether the zero wrench is reachable at all
+    (gravity compensation within the rating).
+    """
+
+    force: Array
+    torsion: Array
+    direction: Array
+    inside: NDArray[np.bool_]
 
 
-def wrench_zonotope(Jt: np.ndarray, ratios: np.ndarray, limits: np.ndarray, gravity_motor: np.ndarray):
-    """``(center, generators)`` (N, 4), (N, 4, 4) of the task wrenches ``(f_x, f_y, f_axial [N],
-    m_torsion [N m])`` the motors can apply with the budget ``limits`` (4,) [N m] left after the
-    gravity compensation ``gravity_motor`` (N, 4) [N m]; ``Jt`` (N, 4, 4) regular, ``ratios`` (4,)."""
+def wrench_zonotope(Jt: Array, ratios: ArrayLike, limits: ArrayLike, gravity_motor: Array) -> tuple[Array, Array]:
+    """``(center, generators)`` (N, 4), (N, 4, 4) of the task wrenches the motors can apply.
+
+    Wrenches ``(f_x, f_y, f_axial [N], m_torsion [N m])`` with the budget ``limits`` (4,) [N m]
+    left after the gravity compensation ``gravity_motor`` (N, 4) [N m]; ``Jt`` (N, 4, 4) regular,
+    ``ratios`` (4,).
+    """
     JtinvT = np.linalg.inv(np.swapaxes(Jt, -1, -2))
     ratios = np.asarray(ratios, dtype=float)
     center = -np.einsum("nij,nj->ni", JtinvT, ratios * gravity_motor)
@@ -83,8 +94,8 @@ def wrench_zonotope(Jt: np.ndarray, ratios: np.ndarray, limits: np.ndarray, grav
     return center, generators
 
 
-def capability(Jt: np.ndarray, ratios, limits, gravity_motor) -> Capability:
-    """:class:`Capability` from the facets of the wrench zonotope (see the module docstring).
+def capability(Jt: Array, ratios: ArrayLike, limits: ArrayLike, gravity_motor: Array) -> WrenchCapability:
+    """:class:`WrenchCapability` from the facets of the wrench zonotope (see the module docstring).
 
     ``Jt`` (N, 4, 4) regular task maps, ``ratios`` (4,) capstan ratios [N m or N per N m],
     ``limits`` (4,) motor ratings [N m], ``gravity_motor`` (N, 4) [N m] the compensation.
@@ -94,7 +105,8 @@ def capability(Jt: np.ndarray, ratios, limits, gravity_motor) -> Capability:
     limiting distance of facet ``k`` in the zero-torsion force slice is
     ``(lim_k -+ g_k) r_k / |Jt[:3, k]|`` (no inversion of ``Jt``). :func:`zonotope_facets` gives
     the same facets for any number of generators. A pose where gravity compensation alone
-    exceeds a motor's rating has ``inside = False`` and zero capability."""
+    exceeds a motor's rating has ``inside = False`` and zero capability.
+    """
     ratios = np.asarray(ratios, dtype=float)
     lim = np.asarray(limits, dtype=float)
     margin = lim - np.abs(gravity_motor)  # (N, 4) the smaller of the two facets' supports, times lim
@@ -112,4 +124,4 @@ def capability(Jt: np.ndarray, ratios, limits, gravity_motor) -> Capability:
     direction = sign[:, None] * Jt[idx, :3, k] / np.where(nf[idx, k] > 0, nf[idx, k], 1.0)[:, None]
     force = np.where(inside, np.maximum(rf[idx, k], 0.0), 0.0)
     torsion = np.where(inside, np.maximum(rt.min(axis=-1), 0.0), 0.0)
-    return Capability(force=force, torsion=torsion, direction=direction, inside=inside)
+    return WrenchCapability(force=force, torsion=torsion, direction=direction, inside=inside)

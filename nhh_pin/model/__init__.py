@@ -5,9 +5,10 @@ from .device import CLOSURE_TOL, Device, Pose, load
 from .handle import HandleTerms, handle_terms
 from .inertia import Solid, combine, volume
 from .transmission import Transmission
-from .urdf import NAMED_FRAMES, NHH_CLOSURES, generate_urdf, joint_limits, write_urdf
+from .urdf import NAMED_FRAMES, NHH_CLOSURES, generate_urdf, joint_limits, link_solids, tree_joints, write_urdf
 
 __all__ = [
     "CLOSURE_TOL", "Design", "Device", "HandleTerms", "NAMED_FRAMES", "NHH_CLOSURES", "Pose", "Solid", "Transmission",
-    "combine", "generate_urdf", "handle_terms", "joint_limits", "load", "volume", "write_urdf",
+    "combine", "generate_urdf", "handle_terms", "joint_limits", "link_solids", "load", "tree_joints", "volume",
+    "write_urdf",
 ]

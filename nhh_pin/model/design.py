@@ -19,6 +19,7 @@ import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -132,6 +133,11 @@ class Design:
     # dynamics
     gravity: tuple[float, float, float] = field(default=(0.0, 0.0, -9.81))
 
+    #: Construction checks that the task workspace is reachable (raises :class:`InvalidDesignError`
+    #: otherwise). A subclass that must represent designs a device could not have, the synthesis'
+    #: :class:`~nhh_pin.analysis.candidate.Candidate`, turns it off; every value check still applies.
+    check_reach: ClassVar[bool] = True
+
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
         object.__setattr__(self, "base_angles", _three(self.base_angles, "base_angles"))
@@ -145,7 +151,7 @@ class Design:
             raise InvalidDesignError(f"elbow_signs: expected three of +1/-1 (exactly), got {self.elbow_signs!r}")
         object.__setattr__(self, "elbow_signs", tuple(int(x) for x in raw))
         self._check_values()
-        problem = workspace_reach_report(self.geometry, self.workspace)
+        problem = workspace_reach_report(self.geometry, self.workspace) if self.check_reach else ""
         if problem:
             raise InvalidDesignError(f"task workspace not reachable: {problem}")
 

@@ -8,7 +8,7 @@ import pytest
 
 import nhh_pin
 from nhh_pin.analysis.candidate import Candidate
-from nhh_pin.analysis.multiobjective import SynthesisSpec, knee_index, local_cluster, run_nsga2
+from nhh_pin.analysis.multiobjective import DaskCluster, SynthesisSpec, knee_index, run_nsga2
 from nhh_pin.analysis.performance import WorkspaceGrid, evaluate
 
 
@@ -28,12 +28,8 @@ def narrow_spec(spec):
 def test_dask_path_gives_the_serial_pareto_set(narrow_spec):
     spec = narrow_spec
     serial = run_nsga2(spec, population=8, max_generations=3, seed=4)
-    cluster, client = local_cluster(2, processes=False)
-    try:
+    with DaskCluster(2, processes=False) as client:
         dask = run_nsga2(spec, population=8, max_generations=3, seed=4, client=client)
-    finally:
-        client.close()
-        cluster.close()
     assert serial.n_eval == dask.n_eval == 24 and serial.n_gen == dask.n_gen == 3
     np.testing.assert_array_equal(serial.X, dask.X)
     np.testing.assert_array_equal(serial.F, dask.F)
@@ -51,7 +47,7 @@ def test_objectives_and_constraints_are_the_worst_cases(spec):
     assert G[0] == pytest.approx(spec.mu_p_min - p.mu_p) and G[1] == pytest.approx(p.gravity_load - 0.5)
     assert G[2] == 0.0 and p.footprint == pytest.approx(x[3] / math.sqrt(3))
     # the dexterity GA's optimum has a parallel singularity inside |phi| <= 50 deg: infeasible
-    F50, G50 = SynthesisSpec().objectives_and_constraints(np.array([100.0, 100.0, 40.0, 259.2, 100.0]) / 1000)
+    F50, G50 = SynthesisSpec().objectives_and_constraints(np.array([100.0, 100.0, 40.0, 259.2, 100.0]) / 1000)  # L3 40
     assert G50[0] > 0
 
 

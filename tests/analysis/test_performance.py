@@ -8,13 +8,15 @@ import pytest
 import nhh_pin
 from nhh_pin.analysis.candidate import Candidate
 from nhh_pin.analysis.chain_kinematics import chain_kinematics
+from nhh_pin.analysis.dexterity import pose_dexterity
 from nhh_pin.analysis.mass_model import actuated_gravity, actuated_inertia, body_jacobians, mass_model
 from nhh_pin.analysis.performance import WorkspaceGrid, dexterity_scan, evaluate, pose_metrics
-from nhh_pin.dexterity import pose_dexterity
+from nhh_pin.analysis.report import DEXTERITY_GA_OPTIMUM_MM
+from nhh_pin.analysis.synthesis import design_from_vector
 from nhh_pin.kinematics import TREE_JOINTS
-from nhh_pin.synthesis import design_from_vector
+from nhh_pin.model import link_solids
 
-GA_OPTIMUM = np.array([100.0, 100.0, 20.0, 259.2, 100.0]) / 1000
+GA_OPTIMUM = DEXTERITY_GA_OPTIMUM_MM / 1000
 
 
 @pytest.fixture(scope="module", params=["paper", "ga"])
@@ -40,10 +42,11 @@ def test_kinematics_mass_model_equal_device_path(case):
         q = dev.ik(*p)
         np.testing.assert_allclose(kin.S[k], dev.velocity_map(q)[v_of], atol=1e-9)
         np.testing.assert_allclose(kin.Jh[k], dev.handle_jacobian(q), atol=1e-9)
-        _, Jt, tau_g = dev.wrench_renderer._cycle_terms(q, True)
-        np.testing.assert_allclose(kin.Jt[k], Jt, atol=1e-9)
+        terms = dev.terms(q)  # the HandleTerms of the real-time path
+        np.testing.assert_allclose(kin.Jt[k], terms.Jt, atol=1e-9)
+        np.testing.assert_allclose(kin.Jh[k], terms.J_h, atol=1e-9)
         np.testing.assert_allclose(g[k], dev.gravity_torques(q), atol=1e-9)
-        np.testing.assert_allclose(g[k], tau_g, atol=1e-9)
+        np.testing.assert_allclose(g[k], terms.tau_g, atol=1e-9)
         np.testing.assert_allclose(Ma[k], dev.dynamics.actuated_inertia(q), atol=1e-9)
 
 
@@ -58,7 +61,7 @@ def test_pose_metrics_equal_device_path(case):
         assert m.gravity_load[k] == pytest.approx(np.abs(g_m).max() / rating, abs=1e-9)
         lat = np.linalg.eigvalsh(dev.apparent_inertia(q)[:2, :2]).max()
         assert m.apparent_mass[k] == pytest.approx(lat, rel=1e-9)
-        mu = pose_dexterity(d, p[0], p[1], p[2]).mu_p
+        mu = pose_dexterity(d.geometry, p[0], p[1], p[2]).mu_p
         assert m.mu_p[k] == pytest.approx(float(mu), abs=1e-9)
 
 
@@ -66,6 +69,21 @@ def test_moving_mass_is_the_pinocchio_models_mass(case):
     dev, _ = case
     pin_mass = sum(dev.model.inertias[i].mass for i in range(1, dev.model.njoints))
     assert mass_model(dev.design).moving_mass == pytest.approx(pin_mass, rel=1e-12)
+
+
+def test_mass_model_follows_the_one_bored_slider():
+    """The slider is one part: its shell rides the platform, its sleeve the slide; the mass is counted once."""
+    d = nhh_pin.Design()
+    model = mass_model(d)
+    solids = link_solids(d)
+    bodies = {b.name: b for b in model.bodies}
+    shell, sleeve = solids["slider"][0], solids["slider_seat"][0]
+    assert shell.shape == sleeve.shape == "tube" and shell.size[1] == sleeve.size[0]  # the bore of one part
+    assert bodies["slider"].mass == pytest.approx(shell.mass, rel=1e-12)
+    assert bodies["slider_seat"].mass == pytest.approx(sleeve.mass, rel=1e-12)
+    bored = d.density * np.pi * (d.slider_radius ** 2 - d.shaft_radius ** 2) * d.slider_length
+    assert shell.mass + sleeve.mass == pytest.approx(bored, rel=1e-12)
+    assert "platform_uy" in bodies["slider"].path and "slide" in bodies["slider_seat"].path
 
 
 def test_candidate_reproduces_its_design():

@@ -8,6 +8,7 @@ import pytest
 
 import nhh_pin
 from nhh_pin.analysis.candidate import Candidate
+from nhh_pin.analysis.capability import force_capability
 from nhh_pin.analysis.performance import METRIC_SENSE, WorkspaceGrid, pose_metrics, random_poses
 from nhh_pin.analysis.verification import relative_gap, verify
 
@@ -60,10 +61,9 @@ def test_verified_worst_force_on_the_device_path(verified):
     c, v = verified
     design = c.to_design()
     dev = nhh_pin.load(design)
-    from nhh_pin.force_feedback import force_capability
-
     pose = v.verified.worst_pose["force"]
-    sampled = force_capability(dev.wrench_renderer, dev.ik(*pose), 4000).guaranteed
+    tr = dev.transmission
+    sampled = force_capability(dev.terms(dev.ik(*pose)), tr.nominal, tr.ratios, 4000).guaranteed
     # the sampled estimate bounds the exact value from above, within a fraction of a percent
     assert v.verified.force <= sampled + 1e-9
     assert sampled <= v.verified.force * 1.01

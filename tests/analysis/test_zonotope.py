@@ -6,6 +6,7 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 import nhh_pin
+from nhh_pin.analysis.chain_kinematics import chain_kinematics
 from nhh_pin.analysis.performance import pose_metrics
 from nhh_pin.analysis.zonotope import capability, zonotope_facets
 
@@ -34,7 +35,8 @@ def _torsion_lp(A, lb, ub, sign):
 def _device_terms(dev, q):
     """Motor torques per unit task wrench A (4 x 4) and the budget [lb, ub] after gravity, from the
     Pinocchio Device path (tau = Jt^T F, tau_m = tau / r)."""
-    _, Jt, tau_g = dev.wrench_renderer._cycle_terms(q, True)
+    terms = dev.terms(q)
+    Jt, tau_g = terms.Jt, terms.tau_g
     r = dev.transmission.ratios
     lim = dev.transmission.nominal
     g_m = tau_g / r
@@ -64,8 +66,6 @@ def test_guaranteed_force_equals_lp_and_qhull(device):
         eq = ConvexHull(verts).equations  # n . x + off <= 0, |n| = 1
         assert f == pytest.approx(float(np.min(-eq[:, 3])), rel=1e-9)
         # LP along the direction where the ball touches the polytope: exactly f
-        from nhh_pin.analysis.chain_kinematics import chain_kinematics
-
         kin = chain_kinematics(d, *p)
         g = device.gravity_motor_torques(q)
         cap = capability(kin.Jt, device.transmission.ratios, device.transmission.nominal, g[None])
