@@ -85,6 +85,17 @@ class TreeJoint:
     xyz: Array
     axis: Array
 
+    @property
+    def identity(self) -> bool:
+        """The origin rotation is the identity (no product needed)."""
+        return bool(np.array_equal(self.rotation, np.eye(3)))
+
+    @property
+    def unit_axis(self) -> int:
+        """0, 1 or 2 when ``axis`` is the joint frame's x, y or z axis, else -1."""
+        hits = np.flatnonzero(np.abs(self.axis) == 1.0)
+        return int(hits[0]) if hits.size == 1 and self.axis[hits[0]] == 1.0 else -1
+
 
 @dataclass(frozen=True)
 class MassModel:
@@ -161,7 +172,7 @@ def body_jacobians(model: MassModel, kin: ChainKinematics) -> BodyJacobians:
     for jt in model.joints:
         name, kind, parent, child, Ro, xyz, axis = jt.name, jt.kind, jt.parent, jt.child, jt.rotation, jt.xyz, jt.axis
         Rp, pp, vp, wp = place[parent]
-        Rj = Rp @ Ro
+        Rj = Rp if jt.identity else Rp @ Ro
         moved = bool(np.any(xyz))
         pj = pp + Rp @ xyz if moved else pp
         vj = vp
@@ -172,7 +183,7 @@ def body_jacobians(model: MassModel, kin: ChainKinematics) -> BodyJacobians:
             place[child] = (Rj, pj, vj, wp)
             continue
         q = kin.joints[:, JOINT_INDEX[name]]
-        a = Rj @ axis
+        a = Rj[:, :, jt.unit_axis] if jt.unit_axis >= 0 else Rj @ axis
         aS = a[:, :, None] * kin.S[:, JOINT_INDEX[name], None, :]
         if kind == "revolute":
             place[child] = (Rj @ _axis_rotation(axis, q), pj, vj, aS if wp is None else wp + aS)

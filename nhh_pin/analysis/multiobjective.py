@@ -60,11 +60,17 @@ class SynthesisSpec:
     ``grid`` of poses of the dynamic metrics, ``mu_grid`` of the singularity and reach scan
     (``(psi, theta, phi)`` only; ``None``: ``grid`` alone), ``min_platform_radius`` [m],
     ``mu_p_min`` [-], ``max_gravity_load`` [-], bounds ``lower_mm``/``upper_mm`` and the ``base``
-    design (angles, workspace, transmission, masses).
+    design (angles, workspace, transmission, masses). ``dense_grid``: the verification's grid of
+    the dynamic metrics (:func:`~nhh_pin.analysis.verification.verify`; ``None``: ``grid`` refined
+    4x). The default optimisation grid takes the tilts 0 and the cone half-angle only (36 x 2 x 5
+    x 2: every worst case found sits on the cone's rim) and the default dense grid is that of the
+    earlier 36 x 3 x 5 x 2 grid refined 4x (144 x 9 x 17 x 5), which contains it: the
+    verification did not get coarser when the optimisation did.
     """
 
-    grid: WorkspaceGrid = field(default_factory=lambda: WorkspaceGrid(36, 3, 5, 2))
+    grid: WorkspaceGrid = field(default_factory=lambda: WorkspaceGrid(36, 2, 5, 2))
     mu_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(36, 7, 17, 2))
+    dense_grid: WorkspaceGrid | None = field(default_factory=lambda: WorkspaceGrid(144, 9, 17, 5))
     min_platform_radius: float = 0.040
     mu_p_min: float = 0.05
     max_gravity_load: float = 0.5
@@ -111,12 +117,13 @@ class SynthesisSpec:
         only, so its objectives are never used.
         """
         cand = Candidate.from_vector(x, self.base)
+        s = None
         if self.mu_grid is not None:  # the cheap scan first: a design failing it is not worth the rest
             s = dexterity_scan(cand, self.mu_grid)
             if s.n_unreachable or s.mu_p < self.mu_p_min:
                 return (np.array([0.0, BIG, cand.base_radius]),
                         np.array([self.mu_p_min - s.mu_p, 0.0, 1000 * s.reach_violation + 1e-3 * s.n_unreachable]))
-        p = evaluate(cand, grid=self.grid, mu_grid=self.mu_grid)
+        p = evaluate(cand, grid=self.grid, mu_grid=self.mu_grid, scan=s)
         F = np.array([-p.force, min(p.apparent_mass, BIG), p.footprint])
         G = np.array([self.mu_p_min - p.mu_p, min(p.gravity_load, BIG) - self.max_gravity_load,
                       1000 * p.reach_violation + 1e-3 * (p.n_unreachable + p.n_singular)])

@@ -34,12 +34,12 @@ from ..errors import InputError
 from ..kinematics import leg_ik, parallel_jacobian, platform_from_rotation, rotation_tilt_torsion
 from ..model import Design, Transmission
 from .chain_kinematics import chain_kinematics
-from .dexterity import inverse_condition
 from .mass_model import MassModel, actuated_gravity, actuated_inertia, body_jacobians, mass_model
 from .zonotope import capability
 
-__all__ = ["CHUNK", "METRIC_SENSE", "METRIC_UNITS", "DexterityScan", "Performance", "PoseMetrics", "Poses",
-           "WorkspaceGrid", "dexterity_scan", "evaluate", "pose_metrics", "random_poses", "summarize", "worst_index"]
+__all__ = ["CHUNK", "EXACT_BELOW", "METRIC_SENSE", "METRIC_UNITS", "DexterityScan", "Performance", "PoseMetrics", "Poses",
+           "WorkspaceGrid", "dexterity_scan", "evaluate", "inverse_condition3", "pose_metrics", "random_poses",
+           "summarize", "worst_index"]
 
 Array = NDArray[np.float64]
 #: Task poses ``(psi, theta, phi [rad], T [m])``, four flat arrays of one length.
@@ -96,6 +96,11 @@ class WorkspaceGrid:
         """``"n_psi x n_theta x n_phi x n_T"``."""
         return f"{self.n_psi} x {self.n_theta} x {self.n_phi} x {self.n_T}"
 
+    def contains(self, other: WorkspaceGrid) -> bool:
+        """Every node of ``other`` is a node of this grid (for any design's workspace)."""
+        return (self.n_psi % other.n_psi == 0 and (self.n_theta - 1) % (other.n_theta - 1) == 0
+                and (self.n_phi - 1) % (other.n_phi - 1) == 0 and (self.n_T - 1) % (other.n_T - 1) == 0)
+
 
 def random_poses(design: Design, n: int, rng: np.random.Generator) -> Poses:
     """``n`` task poses drawn uniformly over the cone's solid angle, the self-rotation range and the stroke.
@@ -139,6 +144,44 @@ class PoseMetrics:
         return PoseMetrics(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(PoseMetrics)})
 
 
+#: below this value the closed form of :func:`inverse_condition3` is replaced by an SVD (its round-off, about
+#: 1e-13 absolute, would matter relative to the value)
+EXACT_BELOW = 1e-3
+
+
+def inverse_condition3(J: Any) -> Array:
+    """``sigma_min / sigma_max`` of each 3 x 3 matrix of ``J`` (N, 3, 3).
+
+    The value of :func:`~nhh_pin.analysis.dexterity.inverse_condition`, computed faster.
+    About 20 times faster than its SVD: the squared singular values are the eigenvalues of the
+    symmetric ``J^T J``, in closed form (the trigonometric method for symmetric 3 x 3 matrices).
+    Where the result is below :data:`EXACT_BELOW` the SVD is used, so every value agrees with
+    :func:`~nhh_pin.analysis.dexterity.inverse_condition` to round-off. 0 for a matrix with
+    non-finite entries (a stretched or folded leg) or a zero matrix.
+    """
+    J = np.asarray(J, dtype=float)
+    finite = np.all(np.isfinite(J), axis=(-2, -1))
+    J = np.where(finite[..., None, None], J, 0.0)
+    A = np.einsum("nki,nkj->nij", J, J)
+    a00, a11, a22, a01, a02, a12 = A[:, 0, 0], A[:, 1, 1], A[:, 2, 2], A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)) / 6.0)
+    det_b = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+    ps = np.where(p > 0, p, 1.0)
+    angle = np.arccos(np.clip(det_b / (2.0 * ps ** 3), -1.0, 1.0)) / 3.0
+    top = q + 2.0 * p * np.cos(angle)
+    low = q + 2.0 * p * np.cos(angle + 2.0 * math.pi / 3.0)
+    mu = np.sqrt(np.maximum(low, 0.0) / np.where(top > 0, top, 1.0))
+    mu = np.where(finite & (top > 0), mu, 0.0)
+    redo = finite & (top > 0) & (mu < EXACT_BELOW)
+    if redo.any():
+        sv = np.linalg.svd(J[redo], compute_uv=False)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mu[redo] = np.where(sv[:, 0] > 0, sv[:, -1] / sv[:, 0], 0.0)
+    return mu
+
+
 def _lateral_max_eig(L: Array) -> Array:
     a, b, c = L[:, 0, 0], 0.5 * (L[:, 0, 1] + L[:, 1, 0]), L[:, 1, 1]
     return 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
@@ -158,7 +201,7 @@ def _chunk_metrics(design: Design, model: MassModel, psi: Array, theta: Array, p
     Jinv = np.linalg.inv(Jt)
     Lam = np.swapaxes(Jinv, -1, -2) @ Ma @ Jinv
     Lc = design.L3 if char_length is None else char_length
-    mu = inverse_condition(kin.JP * np.array([1.0, 1.0, 1.0 / Lc]))
+    mu = inverse_condition3(kin.JP * np.array([1.0, 1.0, 1.0 / Lc]))
     # how far each leg is from closing [m]: |C - A| outside [|L1 - L2|, L1 + L2]
     d = kin.leg_distance
     viol = np.maximum(d - (design.L1 + design.L2), abs(design.L1 - design.L2) - d).max(axis=-1)
@@ -289,10 +332,10 @@ class DexterityScan:
 def dexterity_scan(design: Design, grid: WorkspaceGrid, char_length: float | None = None) -> DexterityScan:
     """:class:`DexterityScan` on the ``(psi, theta, phi)`` nodes of ``grid`` (its ``T`` axis is ignored).
 
-    A few us a pose against tens of us for :func:`pose_metrics`, so the singularity margin can
+    About 0.7 us a pose against 15 us for :func:`pose_metrics`, so the singularity margin can
     be sampled much more densely than the dynamic metrics.
     """
-    psi, theta, phi, T = grid.poses(design)
+    psi, theta, phi, T = replace(grid, n_T=2).poses(design)
     one = T == T.min()
     psi, theta, phi = psi[one], theta[one], phi[one]
     geometry = design.geometry
@@ -303,8 +346,8 @@ def dexterity_scan(design: Design, grid: WorkspaceGrid, char_length: float | Non
     with np.errstate(invalid="ignore", divide="ignore"):
         JP = parallel_jacobian(geometry, P, phi_p, legs)
     Lc = design.L3 if char_length is None else char_length
-    mu = np.where(reachable, inverse_condition(np.where(reachable[:, None, None], JP, 0.0)
-                                               * np.array([1.0, 1.0, 1.0 / Lc])), 0.0)
+    mu = np.where(reachable, inverse_condition3(np.where(reachable[:, None, None], JP, 0.0)
+                                                * np.array([1.0, 1.0, 1.0 / Lc])), 0.0)
     d = legs.distance
     viol = np.maximum(d - (design.L1 + design.L2), abs(design.L1 - design.L2) - d).max(axis=-1)
     k = int(np.argmin(mu))
@@ -315,12 +358,13 @@ def dexterity_scan(design: Design, grid: WorkspaceGrid, char_length: float | Non
 
 def evaluate(design: Design, poses: Poses | None = None, grid: WorkspaceGrid | None = None,
              mu_grid: WorkspaceGrid | None = None, limits: ArrayLike | None = None,
-             char_length: float | None = None) -> Performance:
+             char_length: float | None = None, scan: DexterityScan | None = None) -> Performance:
     """Worst-case :class:`Performance` of ``design`` over ``poses`` or, by default, over ``grid``.
 
     ``poses`` is a tuple ``(psi, theta, phi, T)``; ``grid`` defaults to :class:`WorkspaceGrid`.
     With ``mu_grid`` the singularity margin and reachability are also scanned on that (denser)
-    grid (:func:`dexterity_scan`) and the worst of both is reported.
+    grid (:func:`dexterity_scan`) and the worst of both is reported; ``scan`` is that scan when
+    the caller already has it (it must be ``dexterity_scan(design, mu_grid, char_length)``).
     """
     model = mass_model(design)
     if poses is None:
@@ -328,7 +372,8 @@ def evaluate(design: Design, poses: Poses | None = None, grid: WorkspaceGrid | N
     perf = summarize(design, pose_metrics(design, *poses, limits=limits, char_length=char_length, model=model), model)
     if mu_grid is None:
         return perf
-    scan = dexterity_scan(design, mu_grid, char_length)
+    if scan is None:
+        scan = dexterity_scan(design, mu_grid, char_length)
     where = dict(perf.worst_pose)
     if scan.mu_p < perf.mu_p:
         where["mu_p"] = scan.worst_pose

@@ -85,7 +85,8 @@ def synthesize_verified(spec: SynthesisSpec, population: int = 100, max_generati
             attempts.append((spec.grid.label(), math.nan, run.seconds))
             return VerifiedSynthesis(run, spec, -1, None, attempts)
         k = knee_index(run.F)
-        v = verify(Candidate.from_vector(run.X[k], spec.base), spec.grid, spec.mu_grid, n_random=n_random, seed=seed)
+        v = verify(Candidate.from_vector(run.X[k], spec.base), spec.grid, spec.mu_grid, n_random=n_random, seed=seed,
+                   dense=spec.dense_grid)
         attempts.append((spec.grid.label(), v.worst_gap, run.seconds))
         if v.worst_gap <= gap_tol or attempt == max_refinements:
             return VerifiedSynthesis(run, spec, k, v, attempts)

@@ -119,11 +119,11 @@ def degrees(values: Iterable[float]) -> list[float]:
 
 def force_vs_rating(design: Design, ratings: Iterable[float], grid: WorkspaceGrid,
                     mu_grid: WorkspaceGrid | None = None, n_random: int = 2000, seed: int = 0,
-                    show_progress: bool = False) -> list[tuple[float, float]]:
+                    show_progress: bool = False, dense: WorkspaceGrid | None = None) -> list[tuple[float, float]]:
     """Verified worst-case guaranteed force [N] of ``design`` with all four motors rated at each torque [N m].
 
     Each rating is a :func:`~nhh_pin.analysis.verification.verify` of ``design`` (optimisation
-    ``grid`` and ``mu_grid``, refined 4x, ``n_random`` random poses, pattern search) with
+    ``grid`` and ``mu_grid``, refined 4x or the ``dense`` grid, ``n_random`` random poses, pattern search) with
     ``limits`` set to that torque; the gravity compensation is unchanged, so the force grows a
     little faster than the rating. Returns ``(rating [N m], force [N])`` pairs in the given order.
 
@@ -136,6 +136,6 @@ def force_vs_rating(design: Design, ratings: Iterable[float], grid: WorkspaceGri
     for r in progress(list(ratings), show_progress, "motor ratings"):
         if not (math.isfinite(r) and r > 0):
             raise InputError(f"ratings: expected positive motor torques [N m], got {r!r}")
-        v = verify(design, grid, mu_grid, n_random=n_random, seed=seed, limits=np.full(4, float(r)))
+        v = verify(design, grid, mu_grid, n_random=n_random, seed=seed, limits=np.full(4, float(r)), dense=dense)
         out.append((float(r), v.verified.force))
     return out

@@ -1,14 +1,14 @@
 """Verified worst cases: a design re-evaluated far more densely than the optimisation saw it.
 
 :func:`verify` evaluates a design on the optimisation grid (the *claimed* worst cases), then on
-a grid with every spacing divided by ``factor`` (default 4; nested, so it contains the
-optimisation grid), on ``n_random`` random poses, and finally polishes each metric's worst case
-by a local pattern search: around each of the few worst poses found, the 3^4 poses at plus or
-minus one step on each axis (first step: one dense spacing) are evaluated, the search re-centred on
-the worst and the step halved, eight times. The *verified*
-worst case of each metric is the worst over all of these poses. Its relative ``gap`` to the
-claimed value (``(claimed - verified) / |claimed|`` for a metric to maximise, the opposite for
-one to minimise; >= 0 since the dense grid contains the optimisation grid) says whether the
+a dense grid (by default the optimisation grid with every spacing divided by ``factor``, 4; a
+dense grid given must contain the optimisation grid's nodes), on ``n_random`` random poses, and
+finally polishes each metric's worst case by a local pattern search: around each of the few
+worst poses found, the 3^4 poses at plus or minus one step on each axis (first step: one dense
+spacing) are evaluated, the search re-centred on the worst and the step halved, eight times. The
+*verified* worst case of each metric is the worst over all of these poses. Its relative ``gap``
+to the claimed value (``(claimed - verified) / |claimed|`` for a metric to maximise, the opposite
+for one to minimise; >= 0 since the dense grid contains the optimisation grid) says whether the
 optimisation grid was fine enough.
 """
 
@@ -110,16 +110,19 @@ def _zoom(design: Design, model: MassModel, metrics: PoseMetrics, name: str, spa
 
 def verify(design: Design, grid: WorkspaceGrid, mu_grid: WorkspaceGrid | None = None, factor: int = 4,
            n_random: int = 10_000, seed: int = 0, polish: bool = True, k_starts: int = 4,
-           limits: ArrayLike | None = None, char_length: float | None = None) -> Verification:
+           limits: ArrayLike | None = None, char_length: float | None = None,
+           dense: WorkspaceGrid | None = None) -> Verification:
     """:class:`Verification` of ``design`` whose optimisation used ``grid`` (and the singularity scan ``mu_grid``).
 
     ``design`` is a :class:`~nhh_pin.Design` or a :class:`~nhh_pin.analysis.candidate.Candidate`;
-    the dense grids are ``grid`` and ``mu_grid`` refined by ``factor``.
+    the dense grids are ``dense`` (default: ``grid`` refined by ``factor``) and ``mu_grid`` refined
+    by ``factor``.
 
     Raises
     ------
     InputError
-        ``n_random < 0`` or ``k_starts < 1`` (and a bad ``factor``, see :meth:`WorkspaceGrid.refined`).
+        ``n_random < 0``, ``k_starts < 1``, a ``dense`` grid that does not contain ``grid`` (and a
+        bad ``factor``, see :meth:`WorkspaceGrid.refined`).
     """
     if n_random < 0:
         raise InputError(f"n_random: expected >= 0 random poses, got {n_random}")
@@ -128,7 +131,9 @@ def verify(design: Design, grid: WorkspaceGrid, mu_grid: WorkspaceGrid | None = 
     t0 = time.perf_counter()
     model = mass_model(design)
     claimed = evaluate(design, grid=grid, mu_grid=mu_grid, limits=limits, char_length=char_length)
-    dense = grid.refined(factor)
+    dense = grid.refined(factor) if dense is None else dense
+    if not dense.contains(grid):
+        raise InputError(f"dense: expected a grid that contains the optimisation grid {grid.label()}, got {dense.label()}")
     parts = [pose_metrics(design, *dense.poses(design), limits=limits, char_length=char_length, model=model)]
     if n_random:
         parts.append(pose_metrics(design, *random_poses(design, n_random, np.random.default_rng(seed)),

@@ -63,30 +63,32 @@ def _floats(n: int | None) -> Any:
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     p = make_parser(__doc__, PROG)
-    p.add_argument("--population", type=int, default=100)
+    p.add_argument("--population", type=int, default=100, help="NSGA-II population")
     p.add_argument("--max-generations", type=int, default=200, help="cap; the run stops earlier on convergence")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=1, help="seed of NSGA-II, the trade-off GAs and the random poses")
     p.add_argument("--phi-max", type=float, default=50.0, help="self-rotation range |phi| <= this [deg]")
     p.add_argument("--min-platform", type=float, default=40.0, help="minimum platform radius L3 [mm]")
     p.add_argument("--mu-min", type=float, default=0.05, help="constraint: mu_P >= this everywhere")
     p.add_argument("--max-gravity", type=float, default=50.0, help="constraint: gravity load <= this [%% rating]")
-    p.add_argument("--lower", type=_floats(5), default=(10.0, 10.0, 20.0, 100.0, 100.0),
+    p.add_argument("--lower", type=_floats(5), default="10,10,20,100,100",
                    help="lower bounds of L1,L2,L3,a,H [mm] (Table 1, rows corrected)")
-    p.add_argument("--upper", type=_floats(5), default=(100.0, 100.0, 70.0, 300.0, 250.0),
+    p.add_argument("--upper", type=_floats(5), default="100,100,70,300,250",
                    help="upper bounds of L1,L2,L3,a,H [mm]")
-    p.add_argument("--grid", type=_ints(4), default=(36, 3, 5, 2),
+    p.add_argument("--grid", type=_ints(4), default="36,2,5,2",
                    help="optimisation grid n_psi,n_theta,n_phi,n_T (dynamic metrics)")
-    p.add_argument("--mu-grid", type=_ints(3), default=(36, 7, 17), help="singularity scan n_psi,n_theta,n_phi")
+    p.add_argument("--dense-grid", type=_ints(4), default="144,9,17,5",
+                   help="verification grid of the dynamic metrics (must contain the optimisation grid's nodes)")
+    p.add_argument("--mu-grid", type=_ints(3), default="36,7,17", help="singularity scan n_psi,n_theta,n_phi")
     p.add_argument("--gap", type=float, default=5.0, help="refine the grid until the knee's gap is below this [%%]")
-    p.add_argument("--max-refinements", type=int, default=1)
+    p.add_argument("--max-refinements", type=int, default=1, help="at most this many refined re-runs")
     p.add_argument("--n-random", type=int, default=10_000, help="random poses of the verification")
     p.add_argument("--workers", type=int, default=2, help="Dask LocalCluster workers (0: serial evaluation)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (instead of a LocalCluster)")
-    p.add_argument("--ratings", type=_floats(None), default=(0.8, 1.6, 2.4, 3.2),
+    p.add_argument("--ratings", type=_floats(None), default="0.8,1.6,2.4,3.2",
                    help="motor ratings [N m] of the knee's force-vs-rating study (empty: skip)")
-    p.add_argument("--tradeoff", type=_floats(None), default=(),
+    p.add_argument("--tradeoff", type=_floats(None), default="",
                    help="self-rotation ranges [deg] of the mu_P trade-off study, e.g. 20,30,40,50")
-    p.add_argument("--force-tradeoff", type=_floats(None), default=(),
+    p.add_argument("--force-tradeoff", type=_floats(None), default="",
                    help="self-rotation ranges [deg] of the guaranteed-force trade-off study (GA under the constraints)")
     p.add_argument("--tradeoff-only", action="store_true", help="run the trade-off study only (no synthesis)")
     p.add_argument("--out", type=Path, default=Path("out/synthesize"), help="output folder")
@@ -109,7 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     base = replace(Design(), self_rotation_max=math.radians(args.phi_max)) if args.phi_max != 50.0 else Design()
     (n_psi, n_theta, n_phi), (m_psi, m_theta, m_phi) = args.grid[:3], args.mu_grid
     spec = SynthesisSpec(grid=WorkspaceGrid(n_psi, n_theta, n_phi, args.grid[3]),
-                         mu_grid=WorkspaceGrid(m_psi, m_theta, m_phi, 2),
+                         mu_grid=WorkspaceGrid(m_psi, m_theta, m_phi, 2), dense_grid=WorkspaceGrid(*args.dense_grid),
                          min_platform_radius=args.min_platform / 1000, mu_p_min=args.mu_min,
                          max_gravity_load=args.max_gravity / 100, base=base, lower_mm=args.lower, upper_mm=args.upper)
     workspace = (f"cone {math.degrees(base.cone_half_angle):.0f} deg x full stroke {1000 * base.stroke:.0f} mm x "
@@ -183,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     columns = {}
     for label, x in REFERENCE_DESIGNS.items():
         columns[label] = Column(x, verify(Candidate.from_vector(x, base), res.spec.grid, res.spec.mu_grid,
-                                          n_random=args.n_random, seed=args.seed))
+                                          n_random=args.n_random, seed=args.seed, dense=res.spec.dense_grid))
     columns["knee design"] = Column(knee_x, res.knee_verification)
     table = comparison_table(columns)
     print(f"\nworkspace: {workspace}; verified worst case (optimisation-grid claim in brackets)\n{table}")
@@ -203,7 +205,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rating: list[tuple[float, float]] = []
     if args.ratings:
         rating = force_vs_rating(knee_design, args.ratings, res.spec.grid, res.spec.mu_grid,
-                                 n_random=min(args.n_random, 2000), seed=args.seed, show_progress=True)
+                                 n_random=min(args.n_random, 2000), seed=args.seed, show_progress=True,
+                                 dense=res.spec.dense_grid)
         print("knee's verified guaranteed force against the motor rating: "
               + ", ".join(f"{r:g} N m -> {f:.2f} N" for r, f in rating))
         summary["force_vs_rating"] = [{"rating_Nm": r, "force_N": f} for r, f in rating]

@@ -8,11 +8,12 @@ import pytest
 import nhh_pin
 from nhh_pin.analysis.candidate import Candidate
 from nhh_pin.analysis.chain_kinematics import chain_kinematics
-from nhh_pin.analysis.dexterity import pose_dexterity
+from nhh_pin.analysis.dexterity import inverse_condition, pose_dexterity
 from nhh_pin.analysis.mass_model import actuated_gravity, actuated_inertia, body_jacobians, mass_model
-from nhh_pin.analysis.performance import WorkspaceGrid, dexterity_scan, evaluate, pose_metrics
+from nhh_pin.analysis.performance import WorkspaceGrid, dexterity_scan, evaluate, inverse_condition3, pose_metrics
 from nhh_pin.analysis.report import DEXTERITY_GA_OPTIMUM_MM
 from nhh_pin.analysis.synthesis import design_from_vector
+from nhh_pin.analysis.verification import verify
 from nhh_pin.kinematics import TREE_JOINTS
 from nhh_pin.model import link_solids
 
@@ -129,3 +130,36 @@ def test_bad_input_raises_typed_errors():
         Candidate.from_vector([0.1, 0.1, 0.1, 0.2])
     with pytest.raises(nhh_pin.InputError, match="grid"):
         WorkspaceGrid(0, 3, 3, 2)
+
+
+def test_fast_inverse_condition_equals_the_svd():
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(2000, 3, 3))
+    J[:500, 2] = J[:500, 0] + rng.normal(scale=1e-6, size=(500, 3))  # near singular
+    J[500:600, :, 1] *= 1e-9
+    J[600] = 0.0
+    J[601, 0, 0] = np.inf
+    J[602] = np.diag([1.0, 1.0, 1.0])
+    got, ref = inverse_condition3(J), inverse_condition(J)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    assert got[600] == 0.0 and got[601] == 0.0 and got[602] == pytest.approx(1.0, abs=1e-15)
+
+
+def test_candidate_is_a_design_unchecked_for_reach():
+    L = np.array([30.0, 30.0, 40.0, 250.0, 150.0]) / 1000  # cannot reach its workspace
+    c = Candidate.from_vector(L)
+    assert isinstance(c, nhh_pin.Design) and c.geometry.L1 == pytest.approx(0.030)
+    assert c.stroke_offset >= c.min_stroke_offset
+    with pytest.raises(nhh_pin.InvalidDesignError, match="not reachable"):
+        c.to_design()
+    with pytest.raises(nhh_pin.InvalidDesignError, match="L1"):
+        Candidate.from_vector([3.0, 0.1, 0.05, 0.2, 0.1])  # metres, not millimetres: named
+    assert Candidate.from_design(nhh_pin.Design()).to_design() == nhh_pin.Design()
+
+
+def test_dense_grid_must_contain_the_optimisation_grid():
+    assert WorkspaceGrid(144, 9, 17, 5).contains(WorkspaceGrid(36, 2, 5, 2))
+    assert WorkspaceGrid(144, 9, 17, 5).contains(WorkspaceGrid(36, 3, 5, 2))
+    assert not WorkspaceGrid(144, 9, 17, 5).contains(WorkspaceGrid(36, 4, 5, 2))
+    with pytest.raises(nhh_pin.InputError, match="dense"):
+        verify(nhh_pin.Design(), WorkspaceGrid(6, 2, 3, 2), dense=WorkspaceGrid(10, 3, 5, 3), n_random=0)
