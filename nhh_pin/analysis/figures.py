@@ -302,14 +302,17 @@ def plot_pareto(F: Any, marks: dict[str, tuple[float, float, str]], path: str | 
 
 def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Sequence[Any] = (),
                   rating: Sequence[tuple[float, float]] = (), mu_min: float = 0.05, mu_goal: float = 0.1,
-                  force_goal: float = 12.0, rated_torque: float = 0.8, rating_label: str = "") -> Path:
+                  force_goal: float = 12.0, rated_torque: float = 0.8, rating_label: str = "",
+                  extra_force: dict[str, tuple[float, float]] | None = None) -> Path:
     """What the self-rotation range and the motors cost: up to three panels side by side.
 
     ``margin``: :class:`~nhh_pin.analysis.tradeoff.MarginPoint` items, the best worst-case
     ``mu_P`` [-] found per self-rotation range ``phi_max``; ``force``: the same for the
     guaranteed force [N] under the synthesis constraints; ``rating``: ``(motor torque [N m],
     worst-case guaranteed force [N])`` of one design (``rating_label`` names it) with scaled motors,
-    against the ``force_goal`` [N] and the ``rated_torque`` [N m] of the device's motors.
+    against the ``force_goal`` [N] and the ``rated_torque`` [N m] of the device's motors;
+    ``extra_force`` maps a label to ``(phi_max [deg], force [N])`` of other results to mark on
+    the force panel (e.g. the NSGA-II knee).
     """
     panels = 1 + bool(force) + bool(rating)
     fig = Figure(figsize=(5.4 * panels, 4.6))
@@ -322,9 +325,10 @@ def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Se
     ax.axhline(mu_goal, color="tab:green", ls=":", label=f"goal mu_P >= {mu_goal:g}")
     ax.set_xlabel("self-rotation range |phi| <= phi_max [deg]")
     ax.set_ylabel("best worst-case mu_P [-] (log scale)")
+    ax.set_ylim(top=2 * max(mu_goal, *(p.value for p in margin)))
     ax.set_title("singularity margin", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=8, loc="upper right")
     k = 1
     if force:
         ax = axes[k]
@@ -332,13 +336,15 @@ def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Se
         phf = [math.degrees(p.phi_max) for p in force]
         ax.plot(phf, [p.value for p in force], "o-", color="tab:purple",
                 label=f"best design found (GA: mu_P >= {mu_min:g}, gravity <= 50 %)")
+        for label, (ph, f) in (extra_force or {}).items():
+            ax.plot([ph], [f], "*", ms=14, color="tab:red", label=label)
         ax.axhline(force_goal, color="tab:red", ls="--", label=f"goal {force_goal:g} N")
         ax.set_xlabel("self-rotation range |phi| <= phi_max [deg]")
         ax.set_ylabel("best worst-case guaranteed force [N]")
         ax.set_title(f"guaranteed force, {rated_torque:g} N m motors\n(0 N: no feasible design found)", fontsize=10)
-        ax.set_ylim(0, 1.1 * max(force_goal, *(p.value for p in force)))
+        ax.set_ylim(0, 1.25 * max(force_goal, *(p.value for p in force)))
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="lower left")
     if rating:
         ax = axes[k]
         tq = np.array([r[0] for r in rating])
@@ -353,7 +359,7 @@ def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Se
         ax.set_ylabel("worst-case guaranteed force [N]")
         ax.set_title("guaranteed force against the motor rating", fontsize=10)
         ax.set_xlim(0, 1.05 * tq.max())
-        ax.set_ylim(0, 1.1 * max(force_goal, float(fr.max())))
+        ax.set_ylim(0, 1.25 * max(force_goal, float(fr.max())))
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
     fig.suptitle(title, fontsize=10)

@@ -45,8 +45,8 @@ from .candidate import Candidate
 from .paper import TABLE1_LOWER_MM, TABLE1_UPPER_MM
 from .performance import WorkspaceGrid, dexterity_scan, evaluate
 
-__all__ = ["BIG", "DaskCluster", "GuaranteeProblem", "SynthesisRun", "SynthesisSpec", "design_table_value", "knee_index",
-           "local_cluster", "run_nsga2"]
+__all__ = ["BIG", "DaskBatches", "DaskCluster", "GuaranteeProblem", "SynthesisRun", "SynthesisSpec", "design_table_value",
+           "knee_index", "local_cluster", "run_nsga2"]
 
 Array = NDArray[np.float64]
 #: clip of objective / constraint values of hopeless designs (singular poses give inf)
@@ -183,25 +183,64 @@ def _termination_reason(term: Any, n_gen: int, max_gen: int) -> str:
     return ", ".join(h for h in hits if h != "generation cap") + f" met at generation {n_gen}"
 
 
+def _evaluate_batch(f: Any, xs: list[Array]) -> list[Any]:
+    return [f(x) for x in xs]
+
+
+class DaskBatches:
+    """A pymoo elementwise runner that evaluates a population in ``batches`` Dask tasks.
+
+    pymoo's ``DaskParallelization`` submits one task per design, each hashed (``pure``) and
+    scheduled on its own; here the population is cut into ``batches`` contiguous slices (at most
+    one per design), each one task (``pure=False``: no hashing), and the results are returned in
+    the population's order. The values are those of a serial evaluation.
+    """
+
+    def __init__(self, client: Any, batches: int) -> None:
+        if batches < 1:
+            raise InputError(f"batches: expected >= 1 Dask tasks per population, got {batches}")
+        self.client, self.batches = client, int(batches)
+
+    def __call__(self, f: Any, X: Any) -> list[Any]:
+        """Evaluate ``f`` at every row of ``X`` through the client."""
+        slices = [s for s in np.array_split(np.arange(len(X)), min(self.batches, len(X))) if s.size]
+        futures = [self.client.submit(_evaluate_batch, f, [X[i] for i in s], pure=False) for s in slices]
+        out: list[Any] = []
+        for fut in futures:
+            out.extend(fut.result())
+        return out
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("client", None)  # never sent to the workers
+        return state
+
+
 def run_nsga2(spec: SynthesisSpec, population: int = 100, max_generations: int = 200, seed: int = 1,
-              client: Any = None, progress: bool = False, ftol: float = 0.0025, period: int = 30) -> SynthesisRun:
+              client: Any = None, progress: bool = False, ftol: float = 0.0025, period: int = 30,
+              batches: int = 0) -> SynthesisRun:
     """Solve ``spec`` with NSGA-II.
 
-    ``client``: a ``dask.distributed.Client`` to evaluate the population on (pymoo's
-    ``DaskParallelization``), ``None`` for serial evaluation. Terminates by
+    ``client``: a ``dask.distributed.Client`` to evaluate the population on, ``None`` for serial
+    evaluation; ``batches``: 0 for one Dask task per design (pymoo's ``DaskParallelization``),
+    else that many tasks per population (:class:`DaskBatches`). Terminates by
     ``DefaultMultiObjectiveTermination(ftol=ftol, period=period, n_max_gen=max_generations)``.
 
     Raises
     ------
     InputError
-        ``population < 4``, ``max_generations < 1``, ``period < 1`` or ``ftol <= 0``.
+        ``population < 4``, ``max_generations < 1``, ``period < 1``, ``ftol <= 0`` or ``batches < 0``.
     """
     if population < 4 or max_generations < 1:
         raise InputError(f"population >= 4 and max_generations >= 1 expected, got {population}, {max_generations}")
     if period < 1 or not ftol > 0:
         raise InputError(f"period >= 1 and ftol > 0 expected, got {period}, {ftol}")
+    if batches < 0:
+        raise InputError(f"batches: expected >= 0 (0: one Dask task per design), got {batches}")
     kwargs: dict[str, Any] = {}
-    if client is not None:
+    if client is not None and batches:
+        kwargs["elementwise_runner"] = DaskBatches(client, batches)
+    elif client is not None:
         from pymoo.parallelization.dask import DaskParallelization  # noqa: PLC0415 - needs dask (optional)
 
         kwargs["elementwise_runner"] = DaskParallelization(client)

@@ -63,11 +63,12 @@ def refine(grid: WorkspaceGrid) -> WorkspaceGrid:
 
 def synthesize_verified(spec: SynthesisSpec, population: int = 100, max_generations: int = 200, seed: int = 1,
                         client: Any = None, progress: bool = False, gap_tol: float = 0.05, max_refinements: int = 1,
-                        n_random: int = 10_000) -> VerifiedSynthesis:
+                        n_random: int = 10_000, batches: int = 0) -> VerifiedSynthesis:
     """NSGA-II on ``spec``, then :func:`verify` the knee, refining the grid while the knee's gap is too large.
 
     While the knee's worst gap exceeds ``gap_tol`` (and at most ``max_refinements`` times) the
-    optimisation grid is refined (:func:`refine`) and NSGA-II runs again.
+    optimisation grid is refined (:func:`refine`) and NSGA-II runs again. ``client`` and
+    ``batches`` as in :func:`~nhh_pin.analysis.multiobjective.run_nsga2`.
 
     Raises
     ------
@@ -80,7 +81,7 @@ def synthesize_verified(spec: SynthesisSpec, population: int = 100, max_generati
         raise InputError(f"max_refinements: expected >= 0, got {max_refinements}")
     attempts: list[tuple[str, float, float]] = []
     for attempt in range(max_refinements + 1):
-        run = run_nsga2(spec, population, max_generations, seed, client=client, progress=progress)
+        run = run_nsga2(spec, population, max_generations, seed, client=client, progress=progress, batches=batches)
         if not run.feasible:
             attempts.append((spec.grid.label(), math.nan, run.seconds))
             return VerifiedSynthesis(run, spec, -1, None, attempts)
@@ -131,8 +132,10 @@ def comparison_table(verifications: dict[str, Column]) -> str:
         for k in labels:
             v = verifications[k].verification
             ver, cl = getattr(v.verified, name) * scale, getattr(v.claimed, name) * scale
-            if name in ("footprint", "moving_mass"):
-                cells.append(f"{ver:.3g}")
+            if name == "footprint":
+                cells.append(f"{ver:.1f}")
+            elif name == "moving_mass":
+                cells.append(f"{ver:.3f}")
             else:
                 cells.append(f"{ver:.3g} ({cl:.3g})")
         lines.append(f"| {text} | " + " | ".join(cells) + " |")
@@ -140,8 +143,13 @@ def comparison_table(verifications: dict[str, Column]) -> str:
         f"{verifications[k].verification.verified.n_unreachable} / {verifications[k].verification.verified.n_singular}"
         for k in labels) + " |")
     lines.append("| worst gap claimed vs verified | " + " | ".join(
-        f"{100 * verifications[k].verification.worst_gap:.1f} %" for k in labels) + " |")
+        _gap_text(verifications[k].verification.worst_gap) for k in labels) + " |")
     return "\n".join(lines)
+
+
+def _gap_text(gap: float) -> str:
+    """A relative gap as a percentage; beyond 1000 % (a singularity the grid missed) as ``> 1000 %``."""
+    return "> 1000 %" if not gap <= 10 else f"{100 * gap:.1f} %"
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-random", type=int, default=10_000, help="random poses of the verification")
     p.add_argument("--workers", type=int, default=2, help="Dask LocalCluster workers (0: serial evaluation)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (instead of a LocalCluster)")
+    p.add_argument("--dask-batches", type=int, default=0,
+                   help="Dask tasks per population (0: one task per design, pymoo's DaskParallelization)")
     p.add_argument("--ratings", type=_floats(None), default="0.8,1.6,2.4,3.2",
                    help="motor ratings [N m] of the knee's force-vs-rating study (empty: skip)")
     p.add_argument("--tradeoff", type=_floats(None), default="",
@@ -147,7 +149,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     with DaskCluster(args.workers, scheduler=args.scheduler) as client:
         t0 = time.perf_counter()
         res = synthesize_verified(spec, args.population, args.max_generations, args.seed, client=client, progress=True,
-                                  gap_tol=args.gap / 100, max_refinements=args.max_refinements, n_random=args.n_random)
+                                  gap_tol=args.gap / 100, max_refinements=args.max_refinements, n_random=args.n_random,
+                                  batches=args.dask_batches)
         total = time.perf_counter() - t0
     run = res.run
     per_design = run.seconds / max(run.n_eval, 1)
@@ -213,7 +216,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if margin:
         written.append(plot_tradeoff(margin, args.out / "tradeoff.png", trade_title, force=forces, rating=rating,
                                      mu_min=args.mu_min, rated_torque=base.motor_nominal_torque,
-                                     rating_label=f"knee design, |phi| <= {args.phi_max:g} deg (verified)"))
+                                     rating_label=f"knee design, |phi| <= {args.phi_max:g} deg (verified)",
+                                     extra_force={f"NSGA-II knee, verified: {kv.force:.2f} N": (args.phi_max, kv.force)}))
     summary["knee"] = {"L_mm": (1000 * knee_x).tolist(), "verification": res.knee_verification.as_dict()}
     summary["references"] = {k: c.verification.as_dict() for k, c in columns.items()}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))

@@ -28,14 +28,17 @@ def narrow_spec(spec):
 def test_dask_path_gives_the_serial_pareto_set(narrow_spec):
     spec = narrow_spec
     serial = run_nsga2(spec, population=8, max_generations=3, seed=4)
-    with DaskCluster(2, processes=False) as client:
-        dask = run_nsga2(spec, population=8, max_generations=3, seed=4, client=client)
-    assert serial.n_eval == dask.n_eval == 24 and serial.n_gen == dask.n_gen == 3
-    np.testing.assert_array_equal(serial.X, dask.X)
-    np.testing.assert_array_equal(serial.F, dask.F)
-    for a, b in zip(serial.least_infeasible, dask.least_infeasible):
-        np.testing.assert_array_equal(a, b)
-    np.testing.assert_equal(serial.history, dask.history)
+    cluster = DaskCluster(2, processes=False)
+    with cluster as client:
+        runs = [run_nsga2(spec, population=8, max_generations=3, seed=4, client=client, batches=b) for b in (0, 3)]
+    assert cluster.client is None and cluster.cluster is None  # closed on exit
+    for dask in runs:  # one task per design, and 3 tasks per population
+        assert serial.n_eval == dask.n_eval == 24 and serial.n_gen == dask.n_gen == 3
+        np.testing.assert_array_equal(serial.X, dask.X)
+        np.testing.assert_array_equal(serial.F, dask.F)
+        for a, b in zip(serial.least_infeasible, dask.least_infeasible):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_equal(serial.history, dask.history)
     assert len(serial.X) >= 1  # a non-empty Pareto set was compared
 
 
@@ -71,3 +74,9 @@ def test_bad_spec_raises():
         SynthesisSpec(mu_p_min=1.5)
     with pytest.raises(nhh_pin.InputError, match="population"):
         run_nsga2(SynthesisSpec(), population=2)
+    with pytest.raises(nhh_pin.InputError, match="batches"):
+        run_nsga2(SynthesisSpec(), batches=-1)
+    with pytest.raises(nhh_pin.InputError, match="workers"):
+        DaskCluster(-1)
+    with pytest.raises(nhh_pin.InputError, match="bounds"):
+        SynthesisSpec(lower_mm=(10.0, 10.0, 20.0, 100.0), upper_mm=(100.0, 100.0, 70.0, 300.0, 250.0))
