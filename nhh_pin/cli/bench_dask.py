@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--phi-max", type=float, default=35.0, help="self-rotation range [deg]")
     p.add_argument("--seed", type=int, default=1, help="seed of (b)")
     p.add_argument("--repeats", type=positive_int, default=3, help="runs of each setting (the machine may be shared)")
-    p.add_argument("--batches", type=positive_int, default=4, help="Dask tasks per population of the batched settings")
+    p.add_argument("--batches", type=positive_int, default=8,
+                   help="Dask tasks per population of the batched settings (nhh-synthesize's default)")
     p.add_argument("--designs", type=Path, default=None, help="pareto.json of nhh-synthesize: the population of (a)")
     p.add_argument("--skip-run", action="store_true", help="only (a): no NSGA-II run")
     return p

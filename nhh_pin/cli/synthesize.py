@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import signal
 import time
 from collections.abc import Sequence
@@ -84,8 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-random", type=int, default=10_000, help="random poses of the verification")
     p.add_argument("--workers", type=int, default=2, help="Dask LocalCluster workers (0: serial evaluation)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (instead of a LocalCluster)")
-    p.add_argument("--dask-batches", type=int, default=0,
-                   help="Dask tasks per population (0: one task per design, pymoo's DaskParallelization)")
+    p.add_argument("--dask-batches", type=int, default=8,
+                   help="Dask tasks per population (0: one task per design, pymoo's DaskParallelization; a task "
+                        "costs a few ms, a rejected design about 3 ms)")
     p.add_argument("--ratings", type=_floats(None), default="0.8,1.6,2.4,3.2",
                    help="motor ratings [N m] of the knee's force-vs-rating study (empty: skip)")
     p.add_argument("--tradeoff", type=_floats(None), default="",
@@ -146,27 +148,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(wrote(written))
         return 0
 
+    load0 = os.getloadavg()[0]
     with DaskCluster(args.workers, scheduler=args.scheduler) as client:
         t0 = time.perf_counter()
         res = synthesize_verified(spec, args.population, args.max_generations, args.seed, client=client, progress=True,
                                   gap_tol=args.gap / 100, max_refinements=args.max_refinements, n_random=args.n_random,
                                   batches=args.dask_batches)
         total = time.perf_counter() - t0
+    load1 = os.getloadavg()[0]
     run = res.run
     per_design = run.seconds / max(run.n_eval, 1)
     mu_grid = res.spec.mu_grid
     n_scan = 0 if mu_grid is None else mu_grid.size // mu_grid.n_T
     workers = "scheduler " + args.scheduler if args.scheduler else f"{args.workers or 'serial, 1'} worker(s)"
+    if args.workers or args.scheduler:
+        workers += f", {args.dask_batches or run.population} Dask tasks per population"
     print(f"NSGA-II: population {args.population}, {run.n_gen} generations ({run.termination}), {run.n_eval} "
           f"evaluations in {run.seconds:.1f} s = {1e3 * per_design:.1f} ms per design (wall, {workers}), "
           f"grid {res.spec.grid.label()} ({res.spec.grid.size} poses) + singularity scan "
-          f"{'none' if mu_grid is None else mu_grid.label()} ({n_scan} poses)")
+          f"{'none' if mu_grid is None else mu_grid.label()} ({n_scan} poses); machine load average "
+          f"{load0:.1f} at the start, {load1:.1f} at the end ({os.cpu_count()} cores)")
     for label, gap, sec in res.attempts:
         print(f"  attempt on grid {label}: {sec:.0f} s, knee's worst gap {100 * gap:.1f} %")
     summary.update({"n_gen": run.n_gen, "n_eval": run.n_eval, "run_seconds": run.seconds, "total_seconds": total,
                     "termination": run.termination, "ms_per_design": 1e3 * per_design,
                     "poses_per_design": res.spec.grid.size + n_scan, "attempts": res.attempts,
-                    "workers": args.workers, "grid": res.spec.grid.label()})
+                    "workers": args.workers, "dask_batches": args.dask_batches, "grid": res.spec.grid.label(),
+                    "load_average": [load0, load1], "cpu_count": os.cpu_count()})
     if not run.feasible or res.knee_verification is None:
         x, F, G = run.least_infeasible
         print(f"no feasible design over {workspace}: least infeasible L = {np.round(1000 * x, 1).tolist()} mm, "
