@@ -335,16 +335,16 @@ def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Se
         k += 1
         phf = [math.degrees(p.phi_max) for p in force]
         ax.plot(phf, [p.value for p in force], "o-", color="tab:purple",
-                label=f"best design found (GA: mu_P >= {mu_min:g}, gravity <= 50 %)")
+                label=f"best found by a GA (mu_P >= {mu_min:g}, gravity <= 50 %)")
         for label, (ph, f) in (extra_force or {}).items():
             ax.plot([ph], [f], "*", ms=14, color="tab:red", label=label)
         ax.axhline(force_goal, color="tab:red", ls="--", label=f"goal {force_goal:g} N")
         ax.set_xlabel("self-rotation range |phi| <= phi_max [deg]")
         ax.set_ylabel("best worst-case guaranteed force [N]")
         ax.set_title(f"guaranteed force, {rated_torque:g} N m motors\n(0 N: no feasible design found)", fontsize=10)
-        ax.set_ylim(0, 1.25 * max(force_goal, *(p.value for p in force)))
+        ax.set_ylim(0, 1.5 * max(force_goal, *(p.value for p in force)))
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(fontsize=8, loc="upper right")
     if rating:
         ax = axes[k]
         tq = np.array([r[0] for r in rating])
@@ -359,7 +359,7 @@ def plot_tradeoff(margin: Sequence[Any], path: str | Path, title: str, force: Se
         ax.set_ylabel("worst-case guaranteed force [N]")
         ax.set_title("guaranteed force against the motor rating", fontsize=10)
         ax.set_xlim(0, 1.05 * tq.max())
-        ax.set_ylim(0, 1.25 * max(force_goal, float(fr.max())))
+        ax.set_ylim(0, 1.3 * max(force_goal, float(fr.max())))
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper left")
     fig.suptitle(title, fontsize=10)

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..analysis.candidate import Candidate
 from ..analysis.figures import plot_pareto, plot_tradeoff
-from ..analysis.multiobjective import DaskCluster, SynthesisSpec
+from ..analysis.multiobjective import BIG, DaskCluster, SynthesisSpec
 from ..analysis.performance import WorkspaceGrid
 from ..analysis.report import REFERENCE_DESIGNS, Column, comparison_table, synthesize_verified, write_pareto
 from ..analysis.tradeoff import MarginPoint, best_force, best_margin, force_vs_rating
@@ -169,7 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{'none' if mu_grid is None else mu_grid.label()} ({n_scan} poses); machine load average "
           f"{load0:.1f} at the start, {load1:.1f} at the end ({os.cpu_count()} cores)")
     for label, gap, sec in res.attempts:
-        print(f"  attempt on grid {label}: {sec:.0f} s, knee's worst gap {100 * gap:.1f} %")
+        verdict = f"knee's worst gap {100 * gap:.1f} %" if math.isfinite(gap) else "no feasible design to verify"
+        print(f"  attempt on grid {label}: {sec:.0f} s, {verdict}")
     summary.update({"n_gen": run.n_gen, "n_eval": run.n_eval, "run_seconds": run.seconds, "total_seconds": total,
                     "termination": run.termination, "ms_per_design": 1e3 * per_design,
                     "poses_per_design": res.spec.grid.size + n_scan, "attempts": res.attempts,
@@ -177,8 +178,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "load_average": [load0, load1], "cpu_count": os.cpu_count()})
     if not run.feasible or res.knee_verification is None:
         x, F, G = run.least_infeasible
-        print(f"no feasible design over {workspace}: least infeasible L = {np.round(1000 * x, 1).tolist()} mm, "
-              f"mu_P margin {-G[0]:+.4f} (constraint mu_P >= {args.mu_min:g}), gravity margin {-G[1]:+.3f}, reach "
+        scan_only = F[1] >= BIG  # the singularity scan failed: the dynamic metrics were not evaluated
+        gravity = ("gravity not evaluated (the scan failed first)" if scan_only
+                   else f"gravity load {100 * (G[1] + spec.max_gravity_load):.1f} % (constraint <= {args.max_gravity:g} %)")
+        print(f"no feasible design over {workspace}: the least infeasible, L = {np.round(1000 * x, 1).tolist()} mm, "
+              f"has worst-case mu_P {args.mu_min - G[0]:.4f} (constraint mu_P >= {args.mu_min:g}), {gravity}, reach "
               f"violation {G[2]:.3f} mm; see --tradeoff for what each self-rotation range allows")
         summary["least_infeasible"] = {"L_mm": (1000 * x).tolist(), "F": F.tolist(), "G": G.tolist()}
         if margin:

@@ -2,6 +2,7 @@
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ import pytest
 import nhh_pin
 from nhh_pin.analysis.candidate import Candidate
 from nhh_pin.analysis.capability import force_capability
+from nhh_pin.analysis.multiobjective import SynthesisSpec
 from nhh_pin.analysis.performance import METRIC_SENSE, WorkspaceGrid, pose_metrics, random_poses
 from nhh_pin.analysis.verification import relative_gap, verify
 
@@ -74,3 +76,15 @@ def test_bad_arguments():
         verify(nhh_pin.Design(), WorkspaceGrid(), n_random=-1)
     with pytest.raises(nhh_pin.InputError):
         WorkspaceGrid().refined(0)
+
+
+def test_committed_knee_is_the_documented_one():
+    """docs/synthesis_knee.toml + .urdf (the knee of docs/synthesis_guarantees.md) agree with the code."""
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    knee = nhh_pin.Design.load(docs / "synthesis_knee.toml")
+    assert (docs / "synthesis_knee.urdf").read_text() == nhh_pin.generate_urdf(knee)
+    spec = SynthesisSpec(base=knee)
+    v = verify(knee, spec.grid, spec.mu_grid, n_random=2000, seed=1, dense=spec.dense_grid)
+    assert v.verified.force == pytest.approx(3.48, abs=0.005)  # the table of the doc
+    assert v.verified.mu_p >= 0.05 and v.verified.gravity_load <= 0.5 and v.verified.reachable
+    assert v.worst_gap < 0.05
