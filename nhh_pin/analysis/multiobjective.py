@@ -302,13 +302,19 @@ def knee_index(F: Any) -> int:
 def local_cluster(n_workers: int = 2, processes: bool = True) -> tuple[Any, Any]:
     """A ``dask.distributed`` ``(cluster, client)`` on this machine with ``n_workers`` single-threaded workers.
 
+    With worker processes, the scheduler and the workers listen on 127.0.0.1 only.
+
     Close both when done (``client.close(); cluster.close()``), or use :class:`DaskCluster`.
     """
     from dask.distributed import Client, LocalCluster  # noqa: PLC0415 - optional dependency
 
     if n_workers < 1:
         raise InputError(f"n_workers: expected >= 1, got {n_workers}")
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=processes, dashboard_address=None)
+    # worker processes talk over the loopback interface only (threads in-process, without a network); the
+    # diagnostics server on a free loopback port (several clusters may coexist)
+    network = {"host": "127.0.0.1"} if processes else {}
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=processes,
+                           dashboard_address="127.0.0.1:0", **network)
     return cluster, Client(cluster)
 
 

@@ -1,13 +1,14 @@
 """Dask speed-up of the synthesis (issue 17): serial evaluation against a LocalCluster of 1 and of 2 workers.
 
-Each setting runs --repeats times (the machine may be shared: ranges are printed): serial; 1 and 2 workers
+Each setting runs --repeats times, interleaved (the machine may be shared: ranges are printed): serial; 1 and 2 workers
 with one Dask task per design (pymoo's DaskParallelization, as nhh-synthesize by default); 1 and 2 workers
 with the population cut into --batches tasks (DaskBatches). (a) With --designs pareto.json (from
 nhh-synthesize): the evaluation of that population (e.g. a Pareto set: designs that pass the singularity
 scan and get every metric, the late-run workload); (b) the same seeded NSGA-II run of --generations
 generations (the early-run workload: mostly infeasible designs that stop at the cheap scan). Prints wall
 times per design, the speed-ups, Dask's overhead per task (1 worker less serial, per task), and checks that
-every setting gives the same results. A benchmark: it asserts nothing about time.
+every setting gives the same results; first, Dask's round trip of an empty task. A benchmark: it asserts
+nothing about time.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -54,20 +56,30 @@ def _settings(batches: int) -> list[tuple[str, int, int]]:
 
 
 def _time(settings: list[tuple[str, int, int]], repeats: int, work: Callable[[Any, int], Any],
-          n_designs: Callable[[Any], int], tag: str) -> tuple[dict[str, list[float]], dict[str, Any]]:
-    times: dict[str, list[float]] = {}
+          n_designs: Callable[[Any], int], tag: str, clients: dict[int, Any]) -> tuple[dict[str, list[float]],
+                                                                                       dict[str, Any]]:
+    """Time every setting ``repeats`` times, the settings interleaved (a change of the machine's load hits all)."""
+    times: dict[str, list[float]] = {label: [] for label, _, _ in settings}
     results: dict[str, Any] = {}
-    for label, workers, batches in settings:
-        times[label] = []
-        with DaskCluster(workers) as client:
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                results[label] = work(client, batches)
-                times[label].append(time.perf_counter() - t0)
+    for _ in range(repeats):
+        for label, workers, batches in settings:
+            t0 = time.perf_counter()
+            results[label] = work(clients[workers], batches)
+            times[label].append(time.perf_counter() - t0)
+    for label, _, _ in settings:
         t, n = times[label], n_designs(results[label])
         print(f"{tag} {label:>26}: {min(t):.2f}-{max(t):.2f} s for {n} designs "
               f"({1e3 * min(t) / n:.1f}-{1e3 * max(t) / n:.1f} ms per design)", flush=True)
     return times, results
+
+
+def _round_trip(client: Any, n: int = 200) -> float:
+    """Seconds per task of ``n`` empty tasks submitted at once (Dask's own cost per task)."""
+    futures = [client.submit(abs, -k, pure=False) for k in range(n)]
+    client.gather(futures)
+    t0 = time.perf_counter()
+    client.gather([client.submit(abs, -k, pure=False) for k in range(n)])
+    return (time.perf_counter() - t0) / n
 
 
 def _report(times: dict[str, list[float]], n: int, batches: int, tag: str, evaluations: int = 1) -> None:
@@ -86,6 +98,15 @@ def _report(times: dict[str, list[float]], n: int, batches: int, tag: str, evalu
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
+    with DaskCluster(1) as one, DaskCluster(2) as two:
+        print(f"load average {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores); Dask round trip of an empty task "
+              f"(200 at once): {1e3 * _round_trip(one):.2f} ms on 1 worker, {1e3 * _round_trip(two):.2f} ms on 2")
+        _benchmarks(args, {0: None, 1: one, 2: two})
+        print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def _benchmarks(args: argparse.Namespace, clients: dict[int, Any]) -> None:
     spec = SynthesisSpec(base=replace(Design(), self_rotation_max=math.radians(args.phi_max)))
     settings = _settings(args.batches)
     if args.designs is not None:
@@ -102,22 +123,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             problem = GuaranteeProblem(spec, **({} if runner is None else {"elementwise_runner": runner}))
             return problem.evaluate(X, return_values_of=["F"])
 
-        times, values = _time(settings, args.repeats, evaluate, lambda F: len(F), "(a)")
+        times, values = _time(settings, args.repeats, evaluate, lambda F: len(F), "(a)", clients)
         _report(times, len(X), args.batches, "(a)")
         same = all(np.array_equal(values["serial"], v) for v in values.values())
         print(f"(a) same objectives in every setting: {same}")
     if args.skip_run:
-        return 0
+        return
 
     def optimise(client: Any, batches: int) -> Any:
         return run_nsga2(spec, args.population, args.generations, args.seed, client=client, batches=batches)
 
-    run_times, runs = _time(settings, args.repeats, optimise, lambda r: r.n_eval, "(b)")
+    run_times, runs = _time(settings, args.repeats, optimise, lambda r: r.n_eval, "(b)", clients)
     _report(run_times, runs["serial"].n_eval, args.batches, "(b)", evaluations=runs["serial"].n_gen)
     ref = runs["serial"]
     same = all(np.array_equal(ref.F, r.F) and np.array_equal(ref.X, r.X) for r in runs.values())
     print(f"(b) same Pareto set in every setting: {same}")
-    return 0
 
 
 def run() -> None:
