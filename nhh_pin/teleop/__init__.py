@@ -1,0 +1,1 @@
+"""Teleoperation: the nHH as the master of a simulated laparoscopic tele-surgery system."""
