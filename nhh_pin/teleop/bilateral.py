@@ -1,0 +1,319 @@
+"""Simulation of the whole bilateral chain at 1 kHz: the nHH in its constrained dynamics in the
+hand of a simulated surgeon, its haptic loop, the mapping and clutch, the delayed channels, the
+slave's RCM IK and joint servo, and the tissue at the instrument tip.
+
+One cycle (``dt``), in order: the master's haptic loop reads the encoders and renders the last
+received tip force (position-force architecture, through :class:`~nhh_pin.teleop.master.TeleopFeedback`
+and the passivity controller); the passivity observer books the rendered wrench; the mapping
+turns the master pose into a slave target (held while the clutch is pressed, re-indexed at release);
+the target crosses the master-to-slave delay line; the slave IK computes a joint velocity on its
+commanded configuration, integrated into the joint command; the first-order servo moves the
+joints; the tissue force at the actual tip crosses the slave-to-master delay line. The hand's
+wrench and the motor torques then drive the master's dynamics over the cycle.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import InputError, NhhError, SafetySettings
+from .clutch import ClutchSchedule
+from .delay import DelayLine
+from .mapping import TeleopMapping
+from .master import HandModel, TeleopFeedback, start_master_loop
+from .passivity import PassivityController
+from .rcm_ik import RcmIkController, RcmIkSettings
+from .scenario import GestureTarget, Scenario
+from .servo import FirstOrderServo
+from .slave import SlaveRobot
+from .tissue import SoftTissue, StiffObstacle, TissueScene
+
+IK_KINDS = ("qp", "pink")
+
+
+@dataclass(frozen=True)
+class TeleopConfig:
+    """Settings of a bilateral run (SI units).
+
+    ``robot``: slave arm (:data:`~nhh_pin.teleop.slave.ARMS`); ``mapping``: ``"fulcrum"`` or
+    ``"natural"``; ``scale``: motion scaling k (1:k); ``force_scale``: k_f of the force map (default
+    ``scale``: the axial tip force is felt 1:1); ``delay``: one-way delay [s] on each channel;
+    ``passivity``: enable the passivity controller; ``dt``: cycle [s]; ``servo_tau``: slave joint
+    servo time constant [s]; ``ik``: ``"qp"`` (hand-written, :mod:`~nhh_pin.teleop.rcm_ik`) or
+    ``"pink"``; ``solver``: the ``qpsolvers`` backend; ``tissue_stiffness`` [N/m] and
+    ``tissue_damping`` [N s/m] of the soft surface; ``obstacle``: add a stiff sphere under the
+    tissue; ``hand``: the :class:`~nhh_pin.teleop.master.HandModel`; ``safety``: the master's
+    :class:`nhh_pin.SafetySettings`.
+    """
+
+    robot: str = "panda"
+    mapping: str = "fulcrum"
+    scale: float = 2.0
+    force_scale: float | None = None
+    delay: float = 0.0
+    passivity: bool = False
+    dt: float = 1e-3
+    servo_tau: float = 0.005
+    ik: str = "qp"
+    solver: str = "daqp"
+    tissue_stiffness: float = 400.0
+    tissue_damping: float = 2.0
+    obstacle: bool = True
+    insertion: float = 0.08
+    hand: HandModel = field(default_factory=HandModel)
+    safety: SafetySettings | None = None
+
+    def __post_init__(self):
+        if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 0):
+            raise InputError(f"scale: expected a positive motion scaling k (1:k, e.g. 1 to 5), got {self.scale!r}")
+        if self.ik not in IK_KINDS:
+            raise InputError(f"ik: expected one of {IK_KINDS}, got {self.ik!r}")
+
+
+@dataclass
+class TeleopLog:
+    """Per-cycle samples (N rows): see :func:`simulate_teleoperation` for the columns' meaning."""
+
+    columns: dict
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.columns[key]
+
+
+@dataclass
+class TeleopResult:
+    """A run: ``log`` (per cycle), the ``scenario``, ``config``, the ``slave``, the ``tissue`` scene,
+    the master's motor ``limits`` [N m], watchdog ``events`` and the IK's ``holds``."""
+
+    log: TeleopLog
+    scenario: Scenario
+    config: TeleopConfig
+    slave: SlaveRobot
+    tissue: TissueScene
+    limits: np.ndarray
+    events: list
+    holds: int
+    clutch_events: list
+
+
+def _make_ik(slave, cfg: TeleopConfig):
+    settings = RcmIkSettings(solver=cfg.solver)
+    if cfg.ik == "pink":
+        from .pink_ik import PinkRcmController
+
+        return PinkRcmController(slave, cfg.dt, settings)
+    return RcmIkController(slave, cfg.dt, settings)
+
+
+def _preview(device, target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave_R0, depth0,
+             dt: float = 0.01):
+    """The slave tip targets along the scenario if the master followed the hand's target exactly
+    (no push): used to place the tissue below every free-motion tip position."""
+    clutch = ClutchSchedule(scenario.clutch)
+    p, R = target.handle(0.0)
+    mapping.engage(R, float(p @ R[:, 2]), slave_R0, depth0)
+    held, out = None, []
+    for t in np.arange(0.0, scenario.duration + dt / 2, dt):
+        p, R = target.handle(t)
+        T = float(p @ R[:, 2])
+        if clutch.pressed(t):
+            if held is None:
+                held = mapping.target(*last)
+            out.append((t, held))
+            continue
+        if held is not None:
+            mapping.engage(R, T, held.rotation, held.depth)
+            held = None
+        last = (R, T)
+        out.append((t, mapping.target(R, T)))
+    return out
+
+
+def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave: SlaveRobot,
+                 cfg: TeleopConfig, margin: float = 0.004) -> TissueScene:
+    """The soft surface (horizontal, normal +z) ``margin`` [m] below the lowest tip target of the
+    free-motion phases, a stiff obstacle 15 mm under the surface below the contact point, and the
+    hand's push (``target.push_depth``) sized for the scenario's target penetration."""
+    M0 = slave.tip(slave.q0)
+    preview = _preview(device, target, mapping, scenario, M0.rotation, slave.insertion)
+    contact = scenario.contact
+    free = [tg for t, tg in preview if contact is None or not (contact[0] <= t <= contact[1])]
+    z_surface = min(tg.position[2] for tg in free) - margin
+    scene = TissueScene()
+    if contact is None:
+        scene.contacts.append(SoftTissue(point=[0.0, 0.0, z_surface], stiffness=cfg.tissue_stiffness,
+                                         damping=cfg.tissue_damping))
+        return scene
+    at = min(preview, key=lambda x: abs(x[0] - contact[0]))[1]
+    dz = -float(at.direction[2])  # depth increase per unit insertion
+    if dz < 0.2:
+        raise NhhError(f"the instrument is too flat at the contact phase (axis z = {-dz:.2f}) to push into the tissue")
+    insert = (at.position[2] - z_surface + scenario.target_penetration) / dz
+    target.push_depth = insert * mapping.scale
+    _, _, _, T_start = target.pose(contact[0])
+    lo, hi = target.stroke
+    if T_start - target.push_depth < lo:
+        raise NhhError(f"the contact push of {target.push_depth * 1000:.1f} mm leaves the master's stroke "
+                       f"(T = {T_start * 1000:.1f} mm, lower end {lo * 1000:.1f} mm): use a smaller target_penetration")
+    contact_xy = at.position + insert * at.direction
+    scene.contacts.append(SoftTissue(point=[contact_xy[0], contact_xy[1], z_surface], stiffness=cfg.tissue_stiffness,
+                                     damping=cfg.tissue_damping))
+    if cfg.obstacle:
+        r = 0.01
+        scene.contacts.append(StiffObstacle(center=[contact_xy[0] + 0.03, contact_xy[1], z_surface - 0.015 - r],
+                                            radius=r))
+    return scene
+
+
+COLUMNS = ("t", "handle", "hand_target", "T", "target", "target_rx", "tip", "tip_error", "rcm_error", "q_slave",
+           "q_cmd", "tip_force", "force_received", "requested", "wanted", "rendered", "motor", "clutch", "energy",
+           "pc_damping", "ik_ok", "penetration", "cycle_time", "qp_time", "loop_time", "map_time")
+
+
+def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Scenario | None = None,
+                           progress: bool = False, tissue: TissueScene | None = None) -> TeleopResult:
+    """Run the bilateral chain along ``scenario`` (default: the whole gesture with its clutch and
+    contact phases) at ``cfg.dt``.
+
+    Log columns (per cycle): ``t`` [s]; ``handle`` (3) master handle position [m] (nHH base);
+    ``hand_target`` (3) [m]; ``T`` [m]; ``target`` (3) the tip target the slave received [m] (slave
+    world) and ``target_rx`` its full rotation (9); ``tip`` (3) the actual tip [m]; ``tip_error``
+    [m] |tip - received target|; ``rcm_error`` [m] trocar to shaft line, actual joints;
+    ``q_slave``, ``q_cmd`` joints [rad]; ``tip_force`` (3) on the tip [N] (slave world);
+    ``force_received`` (3) the tip force as received at the master [N]; ``requested`` (3) the
+    scaled, mapped master force before the passivity controller [N]; ``wanted`` (3) the loop's
+    request after PC and safety [N]; ``rendered`` (3) the force the motor torques apply on the hand
+    [N] (nHH base); ``motor`` (4) [N m]; ``clutch`` (0/1); ``energy`` the passivity observer [J];
+    ``pc_damping`` [N s/m]; ``ik_ok`` (0/1); ``penetration`` [m] of the tip in the soft tissue;
+    ``cycle_time`` [s] the teleoperation cycle (master loop + mapping + delay + slave IK + servo +
+    tip kinematics + tissue), ``qp_time`` [s] the slave QP's own solve, ``loop_time`` [s] the
+    master's haptic loop, ``map_time`` [s] mapping + clutch.
+    """
+    cfg = cfg or TeleopConfig()
+    scenario = scenario or Scenario()
+    dt = cfg.dt
+    slave = SlaveRobot(cfg.robot, insertion=cfg.insertion)
+    ik = _make_ik(slave, cfg)
+    mapping = TeleopMapping(slave.trocar, kind=cfg.mapping, scale=cfg.scale,
+                            force_scale=cfg.scale if cfg.force_scale is None else cfg.force_scale)
+    target = GestureTarget(scenario, device.design.stroke_range)
+    if tissue is None:
+        tissue = build_tissue(device, target, mapping, scenario, slave, cfg)
+    soft = tissue.contacts[0] if tissue.contacts else None
+    psi, theta, phi, T0 = target.pose(0.0)
+    q0 = device.ik(psi, theta, phi, T0)
+    pose0 = device.pose(q0)
+    M0 = slave.tip(slave.q0)
+    mapping.engage(pose0.placement.rotation, pose0.T, M0.rotation, slave.insertion)
+    passivity = PassivityController(dt, enabled=cfg.passivity)
+    feedback = TeleopFeedback(mapping, passivity)
+    loop = start_master_loop(device, feedback, q0, cfg.safety)
+    clutch = ClutchSchedule(scenario.clutch)
+    first = mapping.target(pose0.placement.rotation, pose0.T)
+    down = DelayLine(cfg.delay, dt, initial=first)
+    up = DelayLine(cfg.delay, dt, initial=np.zeros(3))
+    servo = FirstOrderServo(slave.q0, cfg.servo_tau, dt)
+    q_cmd = slave.q0.copy()
+    ratios = device.transmission.ratios
+    n = int(round(scenario.duration / dt)) + 1
+    widths = {"handle": 3, "hand_target": 3, "target": 3, "target_rx": 9, "tip": 3, "q_slave": slave.model.nq,
+              "q_cmd": slave.model.nq, "tip_force": 3, "force_received": 3, "requested": 3, "wanted": 3,
+              "rendered": 3, "motor": 4}
+    log = {c: np.zeros((n, widths[c])) if c in widths else np.zeros(n) for c in COLUMNS}
+    st = {"k": 0, "held": None, "last": first, "tip_prev": M0.translation.copy(), "pressed": False}
+    clutch_events = []
+
+    def efforts(t, q, v):
+        k = st["k"]
+        c0 = time.perf_counter()
+        feedback.target = None
+        tau_m = loop.step(device.actuated(q), t)
+        c1 = time.perf_counter()
+        s = loop.state
+        twist = np.r_[s.linear_velocity, s.angular_velocity] if s is not None else np.zeros(6)
+        passivity.observe(loop.wanted, twist)
+        # mapping and clutch (master side)
+        pressed = clutch.pressed(t)
+        if pressed != st["pressed"]:
+            clutch_events.append((float(t), "press" if pressed else "release"))
+            if not pressed and s is not None:  # re-index at the current poses: the offset is kept
+                held = st["held"]
+                mapping.engage(s.rotation, float(s.position @ s.shaft_axis), held.rotation, held.depth)
+                st["held"] = None
+            st["pressed"] = pressed
+        if pressed:
+            if st["held"] is None:
+                st["held"] = st["last"]
+            tgt = st["held"]
+        elif feedback.target is not None:  # computed by the haptic loop's environment at this cycle's pose
+            tgt = feedback.target
+        elif s is not None:
+            tgt = mapping.target(s.rotation, float(s.position @ s.shaft_axis))
+        else:
+            tgt = st["last"]
+        st["last"] = tgt
+        feedback.active = not pressed
+        c2 = time.perf_counter()
+        # slave side
+        rx = down.transmit(tgt)
+        step = ik.step(q_cmd, rx.position, rx.rotation)
+        q_cmd[:] = q_cmd + step.v * dt
+        qs = servo.step(q_cmd)
+        Mt = slave.tip(qs)
+        p_tip = Mt.translation.copy()
+        v_tip = (p_tip - st["tip_prev"]) / dt
+        st["tip_prev"] = p_tip
+        F_tip = tissue.force(p_tip, v_tip)
+        feedback.tip_force = up.transmit(F_tip)
+        c3 = time.perf_counter()
+        # logging (not timed)
+        if k < n:
+            hp, hR = target.handle(t)
+            L = log
+            L["t"][k] = t
+            L["hand_target"][k] = hp
+            if s is not None:
+                L["handle"][k] = s.position
+                L["T"][k] = float(s.position @ s.shaft_axis)
+            L["target"][k] = rx.position
+            L["target_rx"][k] = rx.rotation.reshape(-1)
+            L["tip"][k] = p_tip
+            L["tip_error"][k] = float(np.linalg.norm(p_tip - rx.position))
+            L["rcm_error"][k] = float(np.linalg.norm(slave.rcm_error(qs)))
+            L["q_slave"][k] = qs
+            L["q_cmd"][k] = q_cmd
+            L["tip_force"][k] = F_tip
+            L["force_received"][k] = feedback.tip_force
+            L["requested"][k] = feedback.requested[:3]
+            L["wanted"][k] = loop.wanted[:3]
+            L["rendered"][k] = loop.applied_force(tau_m) if s is not None else 0.0
+            L["motor"][k] = tau_m
+            L["clutch"][k] = float(pressed)
+            L["energy"][k] = passivity.energy
+            L["pc_damping"][k] = passivity.damping
+            L["ik_ok"][k] = float(step.status == "ok")
+            L["penetration"][k] = soft.penetration(p_tip) if soft is not None else 0.0
+            L["cycle_time"][k] = c3 - c0
+            L["qp_time"][k] = step.solve_time
+            L["loop_time"][k] = c1 - c0
+            L["map_time"][k] = c2 - c1
+        st["k"] = k + 1
+        # the hand on the handle
+        J = device.handle_jacobian(q, check_closure=False)
+        qa_dot = v[device.actuated_idx]
+        if s is not None:
+            pos, R = s.position, s.rotation
+        else:
+            P = device.pose(q, check_closure=False).placement
+            pos, R = P.translation, P.rotation
+        w_hand = cfg.hand.wrench(pos, R, J[:3] @ qa_dot, J[3:] @ qa_dot, hp, hR)
+        return tau_m * ratios + J.T @ w_hand
+
+    device.simulate(q0, np.zeros(device.model.nv), efforts, dt=dt, duration=scenario.duration, progress=progress)
+    return TeleopResult(log=TeleopLog(log), scenario=scenario, config=cfg, slave=slave, tissue=tissue,
+                        limits=loop.limits.copy(), events=list(loop.events), holds=ik.holds,
+                        clutch_events=clutch_events)

@@ -1,0 +1,100 @@
+"""The hand's target along the shipped surgical gesture, with a clutch phase and a contact phase."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..comparison import Trajectory, load_trajectory
+from ..errors import InputError
+from .master import tilt_torsion_rotation
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Timeline [s] of a teleoperation run.
+
+    The hand follows the gesture (``nhh_pin/data/gesture.csv`` by default, at its own speed) except
+    during ``contact = (start, end)``: there the gesture is frozen and the hand pushes the handle
+    along the shaft towards O, ramping in over ``ramp`` and out at the end (the push is sized by
+    the simulation so that the instrument aims ``target_penetration`` [m] into the tissue).
+    ``clutch`` holds ``(press, release)`` intervals. ``duration`` is the simulated time.
+    """
+
+    duration: float = 20.0
+    clutch: tuple = ((6.0, 8.0),)
+    contact: tuple | None = (12.0, 15.0)
+    ramp: float = 0.5
+    target_penetration: float = 0.02
+    gesture: Trajectory | None = None
+
+    def __post_init__(self):
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise InputError(f"Scenario.duration: expected a positive time [s], got {self.duration!r}")
+        if self.contact is not None:
+            a, b = self.contact
+            if not (0 <= a and a + 2 * self.ramp < b <= self.duration):
+                raise InputError(f"Scenario.contact: expected 0 <= start, start + 2 ramp < end <= duration, got "
+                                 f"{self.contact!r} (ramp {self.ramp} s, duration {self.duration} s)")
+
+    def trajectory(self) -> Trajectory:
+        """The gesture (loaded on demand)."""
+        return self.gesture if self.gesture is not None else load_trajectory()
+
+    def gesture_time(self, t: float) -> float:
+        """Time [s] along the gesture at run time ``t`` (frozen during the contact phase)."""
+        if self.contact is None or t < self.contact[0]:
+            return t
+        a, b = self.contact
+        return a if t < b else t - (b - a)
+
+    def push_fraction(self, t: float) -> float:
+        """0..1: how far the hand's contact push has ramped in at ``t`` (smooth, C1)."""
+        if self.contact is None:
+            return 0.0
+        a, b = self.contact
+        if t <= a or t >= b:
+            return 0.0
+        x = min((t - a) / self.ramp, (b - t) / self.ramp, 1.0)
+        return 0.5 - 0.5 * math.cos(math.pi * x)
+
+    def steady_contact(self) -> tuple[float, float] | None:
+        """The window [s] of steady contact: the hold, without its first 0.6 s of settling."""
+        if self.contact is None:
+            return None
+        a, b = self.contact
+        return (a + self.ramp + 0.6, b - self.ramp)
+
+
+class GestureTarget:
+    """The hand's target pose (psi, theta, phi [rad], T [m]) along the gesture, linearly
+    interpolated (psi unwrapped), with ``push(t)`` [m] subtracted from T."""
+
+    def __init__(self, scenario: Scenario, stroke: tuple[float, float]):
+        tr = scenario.trajectory()
+        self.scenario = scenario
+        self.t = tr.t - tr.t[0]
+        self.psi = np.unwrap(tr.psi)
+        self.theta = tr.theta
+        self.phi = tr.phi if tr.phi is not None else np.zeros_like(tr.t)
+        self.T = tr.T if tr.T is not None else np.full_like(tr.t, 0.5 * sum(stroke))
+        self.push_depth = 0.0
+        self.stroke = stroke
+        needed = scenario.gesture_time(scenario.duration)
+        if needed > self.t[-1] + 1e-9:
+            raise InputError(f"the gesture lasts {self.t[-1]:.2f} s, the scenario needs {needed:.2f} s of it")
+
+    def pose(self, t: float) -> tuple[float, float, float, float]:
+        """Target task pose at run time ``t`` [s]."""
+        g = self.scenario.gesture_time(t)
+        psi, theta, phi, T = (float(np.interp(g, self.t, a)) for a in (self.psi, self.theta, self.phi, self.T))
+        T -= self.push_depth * self.scenario.push_fraction(t)
+        return psi, theta, phi, T
+
+    def handle(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Target handle position (3,) [m] and rotation (3, 3) in the nHH base frame."""
+        psi, theta, phi, T = self.pose(t)
+        R = tilt_torsion_rotation(psi, theta, phi)
+        return T * R[:, 2], R
