@@ -1,0 +1,64 @@
+"""Figures of merit of a teleoperation run (:class:`~nhh_pin.teleop.bilateral.TeleopResult`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def phase_masks(result, settle: float = 0.5) -> dict:
+    """Boolean masks over the log's cycles: ``free`` (no clutch, no contact phase, no tissue contact,
+    after the first ``settle`` [s] and the delay), ``clutch``, ``steady_contact`` (the scenario's
+    steady window), ``contact`` (the tip in the soft tissue)."""
+    L, sc = result.log, result.scenario
+    t = L["t"]
+    contact_phase = np.zeros(t.size, bool)
+    if sc.contact is not None:
+        a, b = sc.contact
+        contact_phase = (t >= a) & (t <= b + 0.5)
+    clutch = L["clutch"] > 0
+    touching = np.linalg.norm(L["tip_force"], axis=1) > 0
+    free = (t >= settle + result.config.delay) & ~clutch & ~contact_phase & ~touching
+    steady = np.zeros(t.size, bool)
+    win = sc.steady_contact()
+    if win is not None:
+        steady = (t >= win[0]) & (t <= win[1])
+    return {"free": free, "clutch": clutch, "steady_contact": steady, "contact": touching}
+
+
+def summary(result) -> dict:
+    """The run's figures (SI units): RCM error max/RMS [m], free-motion tip error RMS/max [m],
+    steady-contact force tracking (rendered vs scaled tip force, relative), largest master motor
+    command over its limit, whether any slave joint left its limits or exceeded its speed limit,
+    the slave's joint speed ratio, IK holds, watchdog events, cycle-time statistics [s]."""
+    L = result.log
+    m = phase_masks(result)
+    slave = result.slave
+    q = L["q_slave"]
+    dq = np.abs(np.diff(q, axis=0)) / result.config.dt
+    out = {
+        "rcm_max": float(L["rcm_error"].max()),
+        "rcm_rms": float(np.sqrt(np.mean(L["rcm_error"] ** 2))),
+        "tip_rms_free": float(np.sqrt(np.mean(L["tip_error"][m["free"]] ** 2))) if m["free"].any() else float("nan"),
+        "tip_max_free": float(L["tip_error"][m["free"]].max()) if m["free"].any() else float("nan"),
+        "motor_ratio_max": float((np.abs(L["motor"]) / result.limits).max()),
+        "slave_within_limits": bool(np.all(q >= slave.lower - 1e-9) and np.all(q <= slave.upper + 1e-9)),
+        "slave_speed_ratio_max": float((dq / slave.velocity_limit).max()) if dq.size else 0.0,
+        "ik_holds": int(result.holds),
+        "watchdog_events": len(result.events),
+        "cycle_median": float(np.median(L["cycle_time"])),
+        "cycle_p99": float(np.percentile(L["cycle_time"], 99)),
+        "qp_median": float(np.median(L["qp_time"])),
+        "qp_p99": float(np.percentile(L["qp_time"], 99)),
+        "loop_median": float(np.median(L["loop_time"])),
+        "cycles": int(L["t"].size),
+    }
+    s = m["steady_contact"]
+    if s.any():
+        want = L["requested"][s].mean(axis=0)
+        got = L["rendered"][s].mean(axis=0)
+        out["force_scaled"] = float(np.linalg.norm(want))
+        out["force_rendered"] = float(np.linalg.norm(got))
+        out["force_error"] = float(np.linalg.norm(got - want) / max(np.linalg.norm(want), 1e-12))
+        out["tip_force_steady"] = float(np.linalg.norm(L["tip_force"][s].mean(axis=0)))
+        out["penetration_steady"] = float(L["penetration"][s].mean())
+    return out
