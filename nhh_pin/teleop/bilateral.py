@@ -87,7 +87,8 @@ class TeleopLog:
 @dataclass
 class TeleopResult:
     """A run: ``log`` (per cycle), the ``scenario``, ``config``, the ``slave``, the ``tissue`` scene,
-    the master's motor ``limits`` [N m], watchdog ``events`` and the IK's ``holds``."""
+    the master's motor ``limits`` [N m], watchdog ``events``, the IK's ``holds``, the clutch events and
+    the ``hold_events`` (the slave held because the master's loop was in a watchdog fault)."""
 
     log: TeleopLog
     scenario: Scenario
@@ -98,6 +99,7 @@ class TeleopResult:
     events: list
     holds: int
     clutch_events: list
+    hold_events: list
 
 
 def _make_ik(slave, cfg: TeleopConfig):
@@ -116,6 +118,7 @@ def _preview(device, target: GestureTarget, mapping: TeleopMapping, scenario: Sc
     clutch = ClutchSchedule(scenario.clutch)
     p, R = target.handle(0.0)
     mapping.engage(R, float(p @ R[:, 2]), slave_R0, depth0)
+    last = (R, float(p @ R[:, 2]))
     held, out = None, []
     for t in np.arange(0.0, scenario.duration + dt / 2, dt):
         p, R = target.handle(t)
@@ -134,44 +137,55 @@ def _preview(device, target: GestureTarget, mapping: TeleopMapping, scenario: Sc
 
 
 def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave: SlaveRobot,
-                 cfg: TeleopConfig, margin: float = 0.004) -> TissueScene:
-    """The soft surface (horizontal, normal +z) ``margin`` [m] below the lowest tip target of the
-    free-motion phases, a stiff obstacle 15 mm under the surface below the contact point, and the
-    hand's push (``target.push_depth``) sized for the scenario's target penetration."""
+                 cfg: TeleopConfig, margin: float = 0.004, gap: float = 0.003, radius: float = 0.02) -> TissueScene:
+    """The tissue of a scenario, from the slave targets the gesture would give (``_preview``):
+
+    * a soft patch (horizontal, normal +z, ``radius`` [m]) centred under the tip's position at the
+      start of the contact phase, its surface ``gap`` [m] below that tip, and lower if needed so
+      that every free-motion tip target over the patch stays ``margin`` [m] above it;
+    * a stiff obstacle (sphere of 10 mm) 15 mm under the surface, 30 mm beside the contact point;
+    * the hand's push along the shaft (``target.push_depth`` [m]) sized so that the tip aims
+      ``scenario.target_penetration`` into the tissue. Raises :class:`nhh_pin.NhhError` if that
+      push leaves the master's stroke.
+
+    Without a contact phase: a whole plane ``margin`` below every tip target."""
     M0 = slave.tip(slave.q0)
     preview = _preview(device, target, mapping, scenario, M0.rotation, slave.insertion)
     contact = scenario.contact
-    free = [tg for t, tg in preview if contact is None or not (contact[0] <= t <= contact[1])]
-    z_surface = min(tg.position[2] for tg in free) - margin
     scene = TissueScene()
     if contact is None:
+        z_surface = min(tg.position[2] for _, tg in preview) - margin
         scene.contacts.append(SoftTissue(point=[0.0, 0.0, z_surface], stiffness=cfg.tissue_stiffness,
                                          damping=cfg.tissue_damping))
         return scene
     at = min(preview, key=lambda x: abs(x[0] - contact[0]))[1]
+    xy = at.position[:2]
+    near = [tg.position[2] for t, tg in preview if not (contact[0] <= t <= contact[1])
+            and float(np.sum((tg.position[:2] - xy) ** 2)) < (radius + margin) ** 2]
+    z_surface = min([at.position[2] - gap] + [z - margin for z in near])
     dz = -float(at.direction[2])  # depth increase per unit insertion
     if dz < 0.2:
         raise NhhError(f"the instrument is too flat at the contact phase (axis z = {-dz:.2f}) to push into the tissue")
     insert = (at.position[2] - z_surface + scenario.target_penetration) / dz
     target.push_depth = insert * mapping.scale
     _, _, _, T_start = target.pose(contact[0])
-    lo, hi = target.stroke
+    lo, _ = target.stroke
     if T_start - target.push_depth < lo:
         raise NhhError(f"the contact push of {target.push_depth * 1000:.1f} mm leaves the master's stroke "
-                       f"(T = {T_start * 1000:.1f} mm, lower end {lo * 1000:.1f} mm): use a smaller target_penetration")
-    contact_xy = at.position + insert * at.direction
-    scene.contacts.append(SoftTissue(point=[contact_xy[0], contact_xy[1], z_surface], stiffness=cfg.tissue_stiffness,
-                                     damping=cfg.tissue_damping))
+                       f"(T = {T_start * 1000:.1f} mm, lower end {lo * 1000:.1f} mm): use a smaller target_penetration "
+                       f"or scale")
+    scene.contacts.append(SoftTissue(point=[xy[0], xy[1], z_surface], stiffness=cfg.tissue_stiffness,
+                                     damping=cfg.tissue_damping, radius=radius))
     if cfg.obstacle:
         r = 0.01
-        scene.contacts.append(StiffObstacle(center=[contact_xy[0] + 0.03, contact_xy[1], z_surface - 0.015 - r],
-                                            radius=r))
+        scene.contacts.append(StiffObstacle(center=[xy[0] + 0.03, xy[1], z_surface - 0.015 - r], radius=r))
     return scene
 
 
 COLUMNS = ("t", "handle", "hand_target", "T", "target", "target_rx", "tip", "tip_error", "rcm_error", "q_slave",
            "q_cmd", "tip_force", "force_received", "requested", "wanted", "rendered", "motor", "clutch", "energy",
-           "pc_damping", "ik_ok", "penetration", "cycle_time", "qp_time", "loop_time", "map_time")
+           "pc_damping", "ik_ok", "penetration", "cycle_time", "qp_time", "loop_time", "map_time", "q_master",
+           "cycle_cpu", "coupled")
 
 
 def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Scenario | None = None,
@@ -191,7 +205,10 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
     ``pc_damping`` [N s/m]; ``ik_ok`` (0/1); ``penetration`` [m] of the tip in the soft tissue;
     ``cycle_time`` [s] the teleoperation cycle (master loop + mapping + delay + slave IK + servo +
     tip kinematics + tissue), ``qp_time`` [s] the slave QP's own solve, ``loop_time`` [s] the
-    master's haptic loop, ``map_time`` [s] mapping + clutch.
+    master's haptic loop, ``map_time`` [s] mapping + clutch; ``q_master`` the nHH's tree configuration;
+    ``cycle_cpu`` [s] the cycle's CPU time (this thread only: without the preemption by other
+    processes that the wall-clock ``cycle_time`` includes); ``coupled`` (0/1) master and slave
+    coupled (not clutched, master loop not in a watchdog fault).
     """
     cfg = cfg or TeleopConfig()
     scenario = scenario or Scenario()
@@ -222,41 +239,46 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
     n = int(round(scenario.duration / dt)) + 1
     widths = {"handle": 3, "hand_target": 3, "target": 3, "target_rx": 9, "tip": 3, "q_slave": slave.model.nq,
               "q_cmd": slave.model.nq, "tip_force": 3, "force_received": 3, "requested": 3, "wanted": 3,
-              "rendered": 3, "motor": 4}
+              "rendered": 3, "motor": 4, "q_master": device.model.nq}
     log = {c: np.zeros((n, widths[c])) if c in widths else np.zeros(n) for c in COLUMNS}
-    st = {"k": 0, "held": None, "last": first, "tip_prev": M0.translation.copy(), "pressed": False}
-    clutch_events = []
+    st = {"k": 0, "held": None, "last": first, "tip_prev": M0.translation.copy(), "pressed": False, "master_ok": True}
+    clutch_events, hold_events = [], []
 
     def efforts(t, q, v):
         k = st["k"]
         c0 = time.perf_counter()
+        u0 = time.thread_time()
         feedback.target = None
         tau_m = loop.step(device.actuated(q), t)
         c1 = time.perf_counter()
         s = loop.state
         twist = np.r_[s.linear_velocity, s.angular_velocity] if s is not None else np.zeros(6)
         passivity.observe(loop.wanted, twist)
-        # mapping and clutch (master side)
+        # mapping and clutch (master side). A master watchdog fault decouples like the clutch: the
+        # slave holds its last target and the mapping is re-indexed when the master is valid again.
         pressed = clutch.pressed(t)
+        master_ok = s is not None and loop.status != "fault"
         if pressed != st["pressed"]:
             clutch_events.append((float(t), "press" if pressed else "release"))
-            if not pressed and s is not None:  # re-index at the current poses: the offset is kept
-                held = st["held"]
-                mapping.engage(s.rotation, float(s.position @ s.shaft_axis), held.rotation, held.depth)
-                st["held"] = None
             st["pressed"] = pressed
-        if pressed:
+        if master_ok != st["master_ok"]:
+            hold_events.append((float(t), "resume" if master_ok else f"hold ({loop.fault.kind})"))
+            st["master_ok"] = master_ok
+        decoupled = pressed or not master_ok
+        if decoupled:
             if st["held"] is None:
                 st["held"] = st["last"]
             tgt = st["held"]
-        elif feedback.target is not None:  # computed by the haptic loop's environment at this cycle's pose
-            tgt = feedback.target
-        elif s is not None:
-            tgt = mapping.target(s.rotation, float(s.position @ s.shaft_axis))
         else:
-            tgt = st["last"]
+            if st["held"] is not None:  # re-index at the current poses: the offset is kept
+                held = st["held"]
+                mapping.engage(s.rotation, float(s.position @ s.shaft_axis), held.rotation, held.depth)
+                st["held"] = None
+                feedback.target = None
+            tgt = feedback.target if feedback.target is not None else \
+                mapping.target(s.rotation, float(s.position @ s.shaft_axis))
         st["last"] = tgt
-        feedback.active = not pressed
+        feedback.active = not decoupled
         c2 = time.perf_counter()
         # slave side
         rx = down.transmit(tgt)
@@ -270,6 +292,7 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
         F_tip = tissue.force(p_tip, v_tip)
         feedback.tip_force = up.transmit(F_tip)
         c3 = time.perf_counter()
+        u3 = time.thread_time()
         # logging (not timed)
         if k < n:
             hp, hR = target.handle(t)
@@ -285,6 +308,7 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
             L["tip_error"][k] = float(np.linalg.norm(p_tip - rx.position))
             L["rcm_error"][k] = float(np.linalg.norm(slave.rcm_error(qs)))
             L["q_slave"][k] = qs
+            L["q_master"][k] = q
             L["q_cmd"][k] = q_cmd
             L["tip_force"][k] = F_tip
             L["force_received"][k] = feedback.tip_force
@@ -298,6 +322,8 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
             L["ik_ok"][k] = float(step.status == "ok")
             L["penetration"][k] = soft.penetration(p_tip) if soft is not None else 0.0
             L["cycle_time"][k] = c3 - c0
+            L["cycle_cpu"][k] = u3 - u0
+            L["coupled"][k] = float(not decoupled)
             L["qp_time"][k] = step.solve_time
             L["loop_time"][k] = c1 - c0
             L["map_time"][k] = c2 - c1
@@ -316,4 +342,4 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
     device.simulate(q0, np.zeros(device.model.nv), efforts, dt=dt, duration=scenario.duration, progress=progress)
     return TeleopResult(log=TeleopLog(log), scenario=scenario, config=cfg, slave=slave, tissue=tissue,
                         limits=loop.limits.copy(), events=list(loop.events), holds=ik.holds,
-                        clutch_events=clutch_events)
+                        clutch_events=clutch_events, hold_events=hold_events)

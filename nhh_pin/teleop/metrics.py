@@ -6,8 +6,8 @@ import numpy as np
 
 
 def phase_masks(result, settle: float = 0.5) -> dict:
-    """Boolean masks over the log's cycles: ``free`` (no clutch, no contact phase, no tissue contact,
-    after the first ``settle`` [s] and the delay), ``clutch``, ``steady_contact`` (the scenario's
+    """Boolean masks over the log's cycles: ``free`` (coupled, no clutch, no contact phase, no tissue
+    contact, after the first ``settle`` [s] and the delay), ``clutch``, ``steady_contact`` (the scenario's
     steady window), ``contact`` (the tip in the soft tissue)."""
     L, sc = result.log, result.scenario
     t = L["t"]
@@ -17,7 +17,7 @@ def phase_masks(result, settle: float = 0.5) -> dict:
         contact_phase = (t >= a) & (t <= b + 0.5)
     clutch = L["clutch"] > 0
     touching = np.linalg.norm(L["tip_force"], axis=1) > 0
-    free = (t >= settle + result.config.delay) & ~clutch & ~contact_phase & ~touching
+    free = (t >= settle + result.config.delay) & ~clutch & ~contact_phase & ~touching & (L["coupled"] > 0)
     steady = np.zeros(t.size, bool)
     win = sc.steady_contact()
     if win is not None:
@@ -45,7 +45,11 @@ def summary(result) -> dict:
         "slave_speed_ratio_max": float((dq / slave.velocity_limit).max()) if dq.size else 0.0,
         "ik_holds": int(result.holds),
         "watchdog_events": len(result.events),
+        "coupled_share": float(np.mean(L["coupled"])),
+        "hold_events": len(result.hold_events),
         "cycle_median": float(np.median(L["cycle_time"])),
+        "cycle_cpu_median": float(np.median(L["cycle_cpu"])),
+        "cycle_cpu_p99": float(np.percentile(L["cycle_cpu"], 99)),
         "cycle_p99": float(np.percentile(L["cycle_time"], 99)),
         "qp_median": float(np.median(L["qp_time"])),
         "qp_p99": float(np.percentile(L["qp_time"], 99)),

@@ -20,14 +20,18 @@ class Scenario:
     during ``contact = (start, end)``: there the gesture is frozen and the hand pushes the handle
     along the shaft towards O, ramping in over ``ramp`` and out at the end (the push is sized by
     the simulation so that the instrument aims ``target_penetration`` [m] into the tissue).
-    ``clutch`` holds ``(press, release)`` intervals. ``duration`` is the simulated time.
+    ``clutch`` holds ``(press, release)`` intervals; during each, on top of the gesture, the hand
+    **re-centres** the master by pulling the handle ``recentre`` [m] out along the shaft (smoothly,
+    kept afterwards) while the slave holds: after the release the master has that much more stroke
+    to insert the instrument. ``duration`` is the simulated time.
     """
 
     duration: float = 20.0
-    clutch: tuple = ((6.0, 8.0),)
-    contact: tuple | None = (12.0, 15.0)
+    clutch: tuple = ((9.0, 11.0),)
+    contact: tuple | None = (14.0, 17.0)
+    recentre: float = 0.04
     ramp: float = 0.5
-    target_penetration: float = 0.02
+    target_penetration: float = 0.012
     gesture: Trajectory | None = None
 
     def __post_init__(self):
@@ -60,6 +64,14 @@ class Scenario:
         x = min((t - a) / self.ramp, (b - t) / self.ramp, 1.0)
         return 0.5 - 0.5 * math.cos(math.pi * x)
 
+    def recentred(self, t: float) -> float:
+        """How far [m] the hand has pulled the handle out by the clutch phases up to ``t``."""
+        out = 0.0
+        for a, b in self.clutch:
+            x = min(max((t - a) / (b - a), 0.0), 1.0)
+            out += self.recentre * (0.5 - 0.5 * math.cos(math.pi * x))
+        return out
+
     def steady_contact(self) -> tuple[float, float] | None:
         """The window [s] of steady contact: the hold, without its first 0.6 s of settling."""
         if self.contact is None:
@@ -85,12 +97,17 @@ class GestureTarget:
         needed = scenario.gesture_time(scenario.duration)
         if needed > self.t[-1] + 1e-9:
             raise InputError(f"the gesture lasts {self.t[-1]:.2f} s, the scenario needs {needed:.2f} s of it")
+        ts = np.arange(0.0, scenario.duration, 0.01)
+        T_max = max(self.pose(t)[3] for t in ts)
+        if T_max > stroke[1]:
+            raise InputError(f"the hand's target leaves the master's stroke (T up to {T_max * 1000:.1f} mm > "
+                             f"{stroke[1] * 1000:.1f} mm): use a smaller Scenario.recentre")
 
     def pose(self, t: float) -> tuple[float, float, float, float]:
         """Target task pose at run time ``t`` [s]."""
         g = self.scenario.gesture_time(t)
         psi, theta, phi, T = (float(np.interp(g, self.t, a)) for a in (self.psi, self.theta, self.phi, self.T))
-        T -= self.push_depth * self.scenario.push_fraction(t)
+        T += self.scenario.recentred(t) - self.push_depth * self.scenario.push_fraction(t)
         return psi, theta, phi, T
 
     def handle(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -29,13 +29,15 @@ def _unit(name: str, v) -> np.ndarray:
 @dataclass
 class SoftTissue:
     """A soft surface: the plane through ``point`` [m] with unit ``normal`` pointing out of the
-    tissue (towards free space); ``stiffness`` [N/m] (soft tissue: 100-1000 N/m) and ``damping``
-    [N s/m]. Force ``n max(0, K x - B v.n)`` at a penetration ``x > 0``."""
+    tissue (towards free space), limited to a disc of ``radius`` [m] about ``point`` (an organ's
+    patch; ``inf``: the whole plane); ``stiffness`` [N/m] (soft tissue: 100-1000 N/m) and
+    ``damping`` [N s/m]. Force ``n max(0, K x - B v.n)`` at a penetration ``x > 0`` within the disc."""
 
     point: np.ndarray
     normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     stiffness: float = 400.0
     damping: float = 2.0
+    radius: float = math.inf
 
     def __post_init__(self):
         self.point = np.asarray(self.point, dtype=float).reshape(3)
@@ -44,10 +46,20 @@ class SoftTissue:
         self.normal = _unit("SoftTissue.normal", self.normal)
         self.stiffness = _positive("SoftTissue.stiffness [N/m]", self.stiffness)
         self.damping = _positive("SoftTissue.damping [N s/m]", self.damping, allow_zero=True)
+        if not (isinstance(self.radius, (int, float)) and self.radius > 0):
+            raise InputError(f"SoftTissue.radius: expected a positive radius [m] (inf for a plane), got {self.radius!r}")
 
     def penetration(self, p) -> float:
-        """Depth [m] of ``p`` below the surface (0 outside)."""
-        return max(0.0, float((self.point - np.asarray(p)) @ self.normal))
+        """Depth [m] of ``p`` below the surface (0 outside, or beside the disc)."""
+        r = self.point - np.asarray(p)
+        depth = float(r @ self.normal)
+        if depth <= 0.0:
+            return 0.0
+        if self.radius < math.inf:
+            lateral = r - depth * self.normal
+            if float(lateral @ lateral) > self.radius**2:
+                return 0.0
+        return depth
 
     def force(self, p, v) -> np.ndarray:
         """Force (3,) [N] on the tip."""

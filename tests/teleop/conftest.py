@@ -6,7 +6,7 @@ import nhh_pin
 from nhh_pin.teleop.bilateral import TeleopConfig, simulate_teleoperation
 from nhh_pin.teleop.scenario import Scenario
 
-SHORT = Scenario(duration=4.2, clutch=((1.0, 1.6),), contact=(2.0, 4.0))
+SHORT = Scenario(duration=4.2, clutch=((1.0, 1.6),), contact=(2.0, 4.0), recentre=0.02)
 
 
 @pytest.fixture(scope="session")

@@ -113,3 +113,23 @@ def test_bad_configurations_raise():
         TeleopConfig(ik="magic")
     with pytest.raises(nhh_pin.InputError, match="contact"):
         Scenario(duration=2.0, contact=(1.5, 1.8))
+
+
+def test_master_watchdog_fault_holds_the_slave(master):
+    """Between 3.1 and 3.6 s the shipped gesture passes near a parallel singularity of the nHH: the
+    master's watchdog trips; the slave must hold, then resume without a jump."""
+    run = simulate_teleoperation(master, TeleopConfig(), Scenario(duration=3.8, clutch=(), contact=None))
+    assert run.events and {e.kind for e in run.events} <= {"singular", "stale"}
+    assert run.hold_events[0][1].startswith("hold") and run.hold_events[-1][1] == "resume"
+    L = run.log
+    t = L["t"]
+    off = L["coupled"] == 0
+    assert off.any() and not L["requested"][off].any()  # nothing rendered while decoupled
+    # cycles decoupled for the last 50 ms (10 servo time constants): the slave holds still
+    settled = np.convolve(off.astype(float), np.ones(50), mode="full")[: t.size] >= 50
+    assert settled.sum() > 50
+    step = np.linalg.norm(np.diff(L["tip"], axis=0), axis=1)
+    assert step[settled[1:]].max() < 1e-6
+    s = summary(run)
+    assert s["rcm_max"] <= 0.5e-3 and s["tip_max_free"] < 2e-3  # and resumes without a jump
+    assert np.abs(np.diff(L["target"], axis=0)).max() < 1e-3
