@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import InputError, NhhError, SafetySettings
 from .clutch import ClutchSchedule
-from .delay import DelayLine
+from .delay import MAX_DELAY, DelayLine
 from .mapping import TeleopMapping
 from .master import HandModel, TeleopFeedback, start_master_loop
 from .passivity import PassivityController
@@ -70,6 +70,8 @@ class TeleopConfig:
     def __post_init__(self):
         if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 0):
             raise InputError(f"scale: expected a positive motion scaling k (1:k, e.g. 1 to 5), got {self.scale!r}")
+        if not (isinstance(self.delay, (int, float)) and 0.0 <= self.delay <= MAX_DELAY):
+            raise InputError(f"delay: expected a one-way delay in [0, {MAX_DELAY}] s, got {self.delay!r}")
         if self.ik not in IK_KINDS:
             raise InputError(f"ik: expected one of {IK_KINDS}, got {self.ik!r}")
 
@@ -145,8 +147,8 @@ def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario
       that every free-motion tip target over the patch stays ``margin`` [m] above it;
     * a stiff obstacle (sphere of 10 mm) 15 mm under the surface, 30 mm beside the contact point;
     * the hand's push along the shaft (``target.push_depth`` [m]) sized so that the tip aims
-      ``scenario.target_penetration`` into the tissue. Raises :class:`nhh_pin.NhhError` if that
-      push leaves the master's stroke.
+      ``scenario.target_penetration`` into the tissue, or less if the master's stroke does not allow
+      it (at large motion scalings). Raises :class:`nhh_pin.NhhError` if it cannot aim 2 mm deep.
 
     Without a contact phase: a whole plane ``margin`` below every tip target."""
     M0 = slave.tip(slave.q0)
@@ -166,14 +168,17 @@ def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario
     dz = -float(at.direction[2])  # depth increase per unit insertion
     if dz < 0.2:
         raise NhhError(f"the instrument is too flat at the contact phase (axis z = {-dz:.2f}) to push into the tissue")
-    insert = (at.position[2] - z_surface + scenario.target_penetration) / dz
-    target.push_depth = insert * mapping.scale
     _, _, _, T_start = target.pose(contact[0])
     lo, _ = target.stroke
-    if T_start - target.push_depth < lo:
-        raise NhhError(f"the contact push of {target.push_depth * 1000:.1f} mm leaves the master's stroke "
-                       f"(T = {T_start * 1000:.1f} mm, lower end {lo * 1000:.1f} mm): use a smaller target_penetration "
-                       f"or scale")
+    room = (T_start - lo - 0.005) / mapping.scale / dz  # the deepest aim the stroke allows (5 mm spare) [m]
+    gap_z = at.position[2] - z_surface
+    penetration = min(scenario.target_penetration, room - gap_z)
+    if penetration < 0.002:
+        raise NhhError(f"the contact push leaves the master's stroke: at 1:{mapping.scale:g} the handle (T = "
+                       f"{T_start * 1000:.1f} mm, lower end {lo * 1000:.1f} mm) cannot push the tip "
+                       f"{(gap_z + 0.002) * 1000:.1f} mm down to the tissue: use a smaller scale or a larger recentre")
+    insert = (gap_z + penetration) / dz
+    target.push_depth = insert * mapping.scale
     scene.contacts.append(SoftTissue(point=[xy[0], xy[1], z_surface], stiffness=cfg.tissue_stiffness,
                                      damping=cfg.tissue_damping, radius=radius))
     if cfg.obstacle:
@@ -293,15 +298,16 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
         feedback.tip_force = up.transmit(F_tip)
         c3 = time.perf_counter()
         u3 = time.thread_time()
-        # logging (not timed)
+        # logging (not timed); the hand acts on the true handle pose (the loop's may be stale in a fault)
+        P = device.pose(q, check_closure=False).placement
+        pos, R = P.translation, P.rotation
+        hp, hR = target.handle(t)
         if k < n:
-            hp, hR = target.handle(t)
             L = log
             L["t"][k] = t
             L["hand_target"][k] = hp
-            if s is not None:
-                L["handle"][k] = s.position
-                L["T"][k] = float(s.position @ s.shaft_axis)
+            L["handle"][k] = pos
+            L["T"][k] = float(pos @ R[:, 2])
             L["target"][k] = rx.position
             L["target_rx"][k] = rx.rotation.reshape(-1)
             L["tip"][k] = p_tip
@@ -331,11 +337,6 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
         # the hand on the handle
         J = device.handle_jacobian(q, check_closure=False)
         qa_dot = v[device.actuated_idx]
-        if s is not None:
-            pos, R = s.position, s.rotation
-        else:
-            P = device.pose(q, check_closure=False).placement
-            pos, R = P.translation, P.rotation
         w_hand = cfg.hand.wrench(pos, R, J[:3] @ qa_dot, J[3:] @ qa_dot, hp, hR)
         return tau_m * ratios + J.T @ w_hand
 

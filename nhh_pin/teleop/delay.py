@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from ..errors import InputError
+from .. import InputError
 
 MAX_DELAY = 0.1  # [s] largest one-way delay accepted (the range is 0-50 ms)
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InputError
+from .. import InputError
 from .slave import minimal_rotation
 
 MAPPINGS = ("fulcrum", "natural")

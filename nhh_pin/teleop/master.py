@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .. import HapticLoop, SafetySettings
-from ..environments import Environment, HandleState
+from .. import HandleState, HapticLoop, SafetySettings
+from ..environments import Environment
 from .mapping import TeleopMapping
 from .passivity import PassivityController
 

@@ -28,7 +28,7 @@ def _pink():
         import pink
         from pink.tasks import Task
     except ImportError as exc:  # pragma: no cover - optional extra
-        from ..errors import NhhError
+        from .. import NhhError
 
         raise NhhError("pin-pink is not installed (pip install 'nhh_pin[teleop]')") from exc
     return pink, Task

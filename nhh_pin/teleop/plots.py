@@ -18,14 +18,29 @@ def _pyplot():
     return plt
 
 
+def _spans(mask: np.ndarray, t: np.ndarray) -> list:
+    """``(start, end)`` times [s] of the runs of True in ``mask``."""
+    m = np.r_[False, mask, False].astype(int)
+    d = np.diff(m)
+    return [(t[a], t[min(b, t.size - 1)]) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
+
+
 def _shade(ax, result, legend: bool = False) -> None:
-    t = result.log["t"]
+    """Shade the clutch (orange), contact (red) and master-fault hold (grey) phases."""
+    L = result.log
+    t = L["t"]
+    labelled = set()
+
+    def span(a, b, color, alpha, label):
+        ax.axvspan(a, b, color=color, alpha=alpha, lw=0, label=label if legend and label not in labelled else None)
+        labelled.add(label)
+
     for a, b in result.scenario.clutch:
-        ax.axvspan(a, b, color="tab:orange", alpha=0.15, lw=0, label="clutch pressed" if legend else None)
-        legend = legend and False
+        span(a, b, "tab:orange", 0.15, "clutch pressed")
     if result.scenario.contact is not None:
-        a, b = result.scenario.contact
-        ax.axvspan(a, b, color="tab:red", alpha=0.08, lw=0, label="contact phase" if legend else None)
+        span(*result.scenario.contact, "tab:red", 0.08, "contact phase")
+    for a, b in _spans((L["coupled"] == 0) & (L["clutch"] == 0), t):
+        span(a, b, "0.5", 0.3, "master watchdog fault: slave held")
     ax.set_xlim(t[0], t[-1])
 
 
@@ -128,10 +143,11 @@ def plot_passivity(runs: dict, path: str | Path) -> Path:
         a1.plot(t, np.linalg.norm(r.log["tip_force"], axis=1), color=c, lw=0.9, label=label)
         a2.plot(t, r.log["energy"], color=c, lw=0.9, label=label)
     a1.set_ylabel("slave tip force [N]")
+    a1.set_ylim(top=1.3 * max(np.linalg.norm(r.log["tip_force"], axis=1).max() for r in runs.values()))
     cfg = first.config
     a1.set_title(f"Delayed contact ({cfg.delay * 1000:.0f} ms each way, tissue {cfg.tissue_stiffness:.0f} N/m, "
                  f"1:{cfg.scale:g}): passivity observer/controller", fontsize=10)
-    a1.legend(loc="upper right", fontsize=8)
+    a1.legend(loc="upper right", fontsize=8, ncol=2)
     a2.axhline(0, color="k", lw=0.6)
     a2.set_ylabel("observed energy [J]")
     a2.set_xlabel("time [s]")

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 import qpsolvers
 
-from ..errors import InputError
+from .. import InputError
 from .slave import SlaveRobot, rcm_vector
 
 SOLVERS = ("daqp", "proxqp", "osqp", "quadprog", "clarabel", "piqp", "highs")

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import InputError
 from ..comparison import Trajectory, load_trajectory
-from ..errors import InputError
 from .master import tilt_torsion_rotation
 
 

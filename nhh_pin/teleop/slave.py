@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InputError, NhhError
+from .. import InputError, NhhError
 from ..robots import example_robot_file
 
 

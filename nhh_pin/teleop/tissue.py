@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from .. import InputError
 
 
 def _positive(name: str, v, allow_zero: bool = False) -> float:
