@@ -66,7 +66,7 @@ def run(a) -> None:
                        solver=a.solver, tissue_stiffness=a.tissue_stiffness)
     scenario = Scenario(duration=a.duration) if a.duration >= 17 else Scenario(
         duration=a.duration, clutch=((0.3 * a.duration, 0.4 * a.duration),), recentre=0.02,
-        contact=(0.55 * a.duration, 0.9 * a.duration) if a.duration >= 4 else None)
+        contact=(0.45 * a.duration, 0.95 * a.duration) if a.duration >= 4 else None)
     dev = nhh_pin.load()
     res, s = report.run_report(dev, cfg, scenario, a.out, progress=True)
     print(report.format_summary(s, cfg))

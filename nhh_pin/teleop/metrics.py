@@ -63,6 +63,22 @@ def summary(result) -> dict:
         out["force_scaled"] = float(np.linalg.norm(want))
         out["force_rendered"] = float(np.linalg.norm(got))
         out["force_error"] = float(np.linalg.norm(got - want) / max(np.linalg.norm(want), 1e-12))
-        out["tip_force_steady"] = float(np.linalg.norm(L["tip_force"][s].mean(axis=0)))
+        tip = L["tip_force"][s].mean(axis=0)
+        out["tip_force_steady"] = float(np.linalg.norm(tip))
         out["penetration_steady"] = float(L["penetration"][s].mean())
+        # independent checks: the tissue law at the actual tip, the axial part through the mapping's
+        # k_f / k, and the master's equilibrium with the hand's spring
+        soft = result.tissue.contacts[0] if result.tissue.contacts else None
+        if soft is not None and hasattr(soft, "stiffness"):
+            out["tissue_law_error"] = float(abs(out["tip_force_steady"] - soft.stiffness * out["penetration_steady"])
+                                            / max(out["tip_force_steady"], 1e-12))
+        cfg = result.config
+        k_f = cfg.scale if cfg.force_scale is None else cfg.force_scale
+        d = L["target_rx"][s].mean(axis=0).reshape(3, 3)[:, 2]
+        h = L["handle"][s].mean(axis=0)
+        shaft = h / np.linalg.norm(h)
+        axial_expected = -k_f / cfg.scale * float(tip @ d)
+        out["axial_error"] = float(abs(got @ shaft - axial_expected) / max(abs(axial_expected), 1e-12))
+        hand = cfg.hand.stiffness * (L["hand_target"][s] - L["handle"][s]).mean(axis=0)
+        out["hand_balance_error"] = float(np.linalg.norm(hand + got) / max(np.linalg.norm(got), 1e-12))
     return out

@@ -124,7 +124,7 @@ def plot_clutch(result, path: str | Path) -> Path:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("path length travelled [mm]")
     ax.set_title(f"Clutch: the slave holds while the master moves — {_title(result)}", fontsize=10)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

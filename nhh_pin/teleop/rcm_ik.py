@@ -106,6 +106,8 @@ class RcmIkController:
         self.holds = 0
         self.solve_times: list[float] = []
         self._prev_target: tuple[np.ndarray, np.ndarray] | None = None
+        s = self.settings
+        self._P0 = (s.damping + s.posture_weight**2) * np.eye(self.model.nv)  # constant part of the Hessian
 
     def reset(self) -> None:
         """Forget the previous target (no feed-forward on the next cycle)."""
@@ -136,9 +138,9 @@ class RcmIkController:
         Jr = z @ Jt[3:]
         wr2 = s.roll_weight**2
         wp2 = s.posture_weight**2
-        n = m.nv
-        P = Jt[:3].T @ Jt[:3] + wr2 * np.outer(Jr, Jr) + (s.damping + wp2) * np.eye(n)
-        c = -(Jt[:3].T @ ref_p + wr2 * Jr * ref_r + wp2 * s.posture_gain * (self.slave.reference - q))
+        Jp = Jt[:3]
+        P = Jp.T @ Jp + wr2 * (Jr[:, None] * Jr[None, :]) + self._P0
+        c = -(Jp.T @ ref_p + wr2 * ref_r * Jr + wp2 * s.posture_gain * (self.slave.reference - q))
         # RCM equality
         e = rcm_vector(self.slave.trocar, b, z)
         lam = float((self.slave.trocar - b) @ z)
@@ -150,7 +152,7 @@ class RcmIkController:
         g = s.limit_gain / dt
         lb = np.maximum(-self.v_max, g * (self.slave.lower - q))
         ub = np.minimum(self.v_max, g * (self.slave.upper - q))
-        return (P, c, A, bb, lb, ub), float(np.linalg.norm(e)), float(np.linalg.norm(e_p))
+        return (P, c, A, bb, lb, ub), math.sqrt(float(e @ e)), math.sqrt(float(e_p @ e_p))
 
     def step(self, q, position, rotation) -> IkStep:
         """Joint velocity [rad/s] for this cycle at ``q`` towards the tip ``position`` [m] and

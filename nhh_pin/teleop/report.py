@@ -58,9 +58,12 @@ def format_summary(s: dict, cfg: TeleopConfig) -> str:
     ]
     if "force_error" in s:
         rows.append(("steady contact: rendered vs scaled", f"{s['force_rendered']:.3f} N vs {s['force_scaled']:.3f} N "
-                     f"({s['force_error'] * 100:.2f} %)", "<= 5 %"))
+                     f"(rel. error {s['force_error']:.1e})", "<= 5 %"))
         rows.append(("  tip force, penetration", f"{s['tip_force_steady']:.3f} N, {s['penetration_steady'] * 1e3:.2f} mm",
                      ""))
+        rows.append(("  axial force vs k_f/k x tip force . d", f"rel. error {s['axial_error']:.1e}", "independent"))
+        rows.append(("  hand spring + rendered force", f"rel. {s['hand_balance_error']:.1e} of the rendered",
+                     "equilibrium"))
     rows += [
         ("master motor command max", f"{s['motor_ratio_max'] * 100:.1f} % of limit", "<= 100 %"),
         ("slave joints within limits", str(s["slave_within_limits"]), "True"),
