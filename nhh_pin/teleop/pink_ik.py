@@ -4,7 +4,7 @@ formulation the tests compare the hand-written QP with).
 Pink's design fits the problem: the tip position and the roll are one :class:`pink.tasks.FrameTask`
 on ``instrument_tip`` (position cost 1 [1/m], orientation cost ``(0, 0, roll_weight)`` [1/rad] in
 the tip frame: only the rotation about the shaft is penalised), the RCM is a custom
-:class:`RcmTask` passed to ``solve_ik(..., constraints=[...])`` (pink >= 3 turns tasks into hard
+:class:`RcmTask` passed to ``solve_ik(..., constraints=[...])`` (pink 4.x, tested with 4.4, turns tasks into hard
 equality constraints), the joint limits are pink's ``ConfigurationLimit`` and ``VelocityLimit``.
 Differences from :class:`~nhh_pin.teleop.rcm_ik.RcmIkController`: pink's frame error is the
 SE(3) logarithm in the tip frame (position and rotation coupled, equal to first order), its tasks
