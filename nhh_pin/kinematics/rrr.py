@@ -231,18 +231,24 @@ def reduced_determinant(k: RRRConstants, theta: Any, beta1: float, phi: float) -
     return float(j2b * j3p - j2p * j3b)
 
 
-def solve_reduced(k: RRRConstants, theta: Any, beta1: float, phi: float, tol: float = 1e-14, max_iter: int = 8,
+def solve_reduced(k: RRRConstants, theta: Any, beta1: float, phi: float, tol: float = 1e-14, max_iter: int = 20,
                   max_step: float = 0.3) -> tuple[float, float] | None:
     """Newton on :func:`legs23_closure` from ``(beta1, phi)`` for the actuated angles ``theta`` (floats).
 
-    Returns ``(beta1, phi_p)`` [rad] once both Newton steps are below ``tol`` [rad], or ``None``:
+    Returns ``(beta1, phi_p)`` [rad] once both Newton steps are below ``tol`` [rad], or once,
+    after at least one step, both closure residuals are at round-off (below ``tol L2^2`` [m^2]:
+    near a parallel singularity the 2 x 2 Jacobian is ill-conditioned and the steps stay at
+    round-off divided by its determinant, ~1e-14 rad, although the loops close); or ``None``:
     no convergence within ``max_iter``, a singular 2 x 2 Jacobian, or a total step larger than
     ``max_step`` [rad] (which would mean leaving the start's assembly mode).
     """
     B = k.elbows(theta)
     b0, p0 = beta1, phi
-    for _ in range(max_iter):
+    f_tol = tol * k.L2 * k.L2
+    for i in range(max_iter):
         f2, f3, j2b, j2p, j3b, j3p = legs23_closure(k, B, beta1, phi)
+        if i > 0 and abs(f2) < f_tol and abs(f3) < f_tol:
+            return beta1, phi
         det = j2b * j3p - j2p * j3b
         if det == 0.0 or not math.isfinite(det):
             return None
@@ -324,7 +330,8 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
     reach); the roots of leg 3's residual along the closed curve so formed (sampled on
     ``n_samples`` points, refined by bisection) are the assembly modes, polished by a
     vectorised Newton on both equations (also seeded at local minima of ``|f3|``, where two
-    roots closer than the sampling show no sign change). ``iters`` bisection steps bracket each
+    roots closer than the sampling show no sign change, and at the ends of leg 2's reach, where
+    a root shows no sign change on either branch). ``iters`` bisection steps bracket each
     root to ``2 pi / n_samples / 2^iters`` before the Newton polish closes both equations to
     round-off.
 
@@ -351,6 +358,7 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
         los, his, flos = [lo[ok]], [hi[ok]], [fb[:-1][ok]]
         # intervals where leg 2 stops closing: bracket the end point, then look for a root before it
         edge = valid[:-1] != valid[1:]
+        ends = np.empty(0)
         if np.any(edge):
             inside0 = np.where(valid[:-1][edge], lo[edge], hi[edge])
             vin, vout = inside0.copy(), np.where(valid[:-1][edge], hi[edge], lo[edge])
@@ -359,6 +367,7 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
                 inside = np.isfinite(_leg2_branches(k, B, mid)[1][branch])
                 vin, vout = np.where(inside, mid, vin), np.where(inside, vout, mid)
             f_in, f_end = fun(inside0), fun(vin)
+            ends = vin
             sc = np.sign(f_in) != np.sign(f_end)
             los.append(inside0[sc])
             his.append(vin[sc])
@@ -370,7 +379,9 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
         minima = np.flatnonzero(inner & (af[1:-1] <= af[:-2]) & (af[1:-1] <= af[2:])
                                 & (af[1:-1] < 0.05 * k.L2 ** 2)) + 1
         h = grid[1] - grid[0]
-        seeds = np.concatenate([roots, grid[minima], grid[minima] - 0.3 * h, grid[minima] + 0.3 * h])
+        # the end points too: a mode where leg 2 is at the end of its reach (the branches meet there)
+        # shows no sign change on either branch, and near a parallel singularity two modes meet there
+        seeds = np.concatenate([roots, grid[minima], grid[minima] - 0.3 * h, grid[minima] + 0.3 * h, ends])
         if seeds.size == 0:
             continue
         phis = _leg2_branches(k, B, seeds, clip=True)[0][branch]

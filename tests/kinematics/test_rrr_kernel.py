@@ -81,3 +81,38 @@ def test_warm_fk_reproduces_ik(device, tilt):
     q = device.ik(0.4, tilt, 0.1, 0.3)
     near = device.ik(0.41, tilt + 0.002, 0.105, 0.3)
     np.testing.assert_allclose(device.kinematics.warm(device.actuated(q), near), q, atol=1e-12)
+
+
+# Two task poses 1 ms apart where the teleoperation gesture passes close to a parallel singularity
+# (estimated index 4e-5; from the bilateral simulation at 3.346 and 3.347 s), and one at 3.599 s
+# where leg 2 is at the end of its reach (the two branches of its closure meet there).
+NEAR_SINGULAR = ((-0.4510222782707481, 0.37783388140001356, 0.0830891465594501, 0.3078779745986594),
+                 (-0.45073422214580194, 0.3779302619794919, 0.08387747518735456, 0.30781638996201804))
+LEG2_AT_REACH = (-0.40016312979262697, 0.3764917630562131, 0.11724852637695005, 0.3048788431988932)
+
+
+def test_reduced_newton_converges_near_a_parallel_singularity(device):
+    """Near a singularity Newton converges linearly first and its steps stay at round-off / det
+    (~1e-14 rad) while the loops close: accepted on the residual, the result is the ik's pose."""
+    q0, q1 = (device.ik(*p) for p in NEAR_SINGULAR)
+    assert device.parallel_singularity_index(q1) < 1e-4
+    kin = device.kinematics
+    k = rrr_constants(device.design.geometry)
+    theta = device.actuated(q1)[:3]
+    sol = solve_reduced(k, theta, *kin.reduced(q0))
+    assert sol is not None
+    beta1, phi = kin.reduced(q1)
+    assert abs(sol[0] - beta1) < 1e-9 and abs(wrap_angle(sol[1] - phi)) < 1e-9
+    f2, f3, *_ = legs23_closure(k, k.elbows(theta), *sol)
+    assert abs(f2) < 1e-16 and abs(f3) < 1e-16  # m^2: closed to round-off
+    res = kin.warm_checked(device.actuated(q1), q0, 0.1)  # the pose tracker's warm step
+    assert res.status == "ok" and np.abs(res.q - q1).max() < 1e-9
+
+
+def test_assembly_modes_find_a_mode_with_leg2_at_the_end_of_its_reach(device):
+    q = device.ik(*LEG2_AT_REACH)
+    modes = device.assembly_modes(device.actuated(q))
+    assert min(np.abs(m - q).max() for m in modes) < 1e-9
+    theta = device.actuated(q)[:3]
+    _, phi = device.kinematics.reduced(q)
+    assert any(abs(wrap_angle(p - phi)) < 1e-9 for _, p, _ in rrr_assembly_modes(device.design.geometry, theta))
