@@ -1,86 +1,116 @@
-"""Benchmarks of the slave controller: the ``qpsolvers`` backends on the same sequence of RCM QPs,
-and the hand-written controller against the pink one (median / p99 over many cycles)."""
+"""Benchmarks of the slave controller: the ``qpsolvers`` backends on the same RCM QPs, and the controller vs pink.
+
+Median and p99 [s] over many cycles (wall clock, ``time.perf_counter``); the Panda tracking a
+moving tip target through the trocar (slave world frame, SI units).
+"""
 
 from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 import qpsolvers
+from numpy.typing import NDArray
 
 from .pink_ik import PinkRcmController
-from .rcm_ik import RcmIkController, RcmIkSettings
+from .rcm_ik import SOLVERS, QPProblem, RcmIkController, RcmIkSettings
 from .slave import SlaveRobot, minimal_rotation
 
+__all__ = ["bench_backends", "bench_controllers", "moving_target", "record_problems"]
 
-def _target(slave, M0, t):
+Vector = NDArray[np.float64]
+
+
+def moving_target(slave: SlaveRobot, M0: pin.SE3, t: float) -> tuple[Vector, Vector]:
+    """A tip target (position [m], rotation (3, 3)) at ``t`` [s] moving through the trocar, rolling."""
     p = M0.translation + np.array([0.02 * np.sin(2 * t), 0.02 * np.sin(3 * t), 0.01 * np.sin(t)])
     d = (p - slave.trocar) / np.linalg.norm(p - slave.trocar)
-    return p, minimal_rotation(M0.rotation[:, 2], d) @ M0.rotation @ pin.exp3(np.array([0, 0, 0.3 * np.sin(t)]))
+    R = minimal_rotation(M0.rotation[:, 2], d) @ M0.rotation @ pin.exp3(np.array([0, 0, 0.3 * np.sin(t)]))
+    return p, R
 
 
-def record_problems(slave: SlaveRobot, cycles: int = 2000, dt: float = 1e-3) -> list:
-    """The QPs ``(P, c, A, b, lb, ub)`` of ``cycles`` cycles tracking a moving tip target (daqp)."""
+def _solve(p: QPProblem, solver: str) -> Vector | None:
+    v = qpsolvers.solve_qp(p.P, p.c, A=p.A, b=p.b, lb=p.lb, ub=p.ub, solver=solver)
+    return None if v is None else np.asarray(v, dtype=float)
+
+
+def record_problems(slave: SlaveRobot, cycles: int = 2000, dt: float = 1e-3) -> list[QPProblem]:
+    """The QPs of ``cycles`` cycles [of ``dt`` s] tracking :func:`moving_target` (solved by daqp)."""
     ctl = RcmIkController(slave, dt)
     q = slave.q0.copy()
     M0 = slave.tip(q)
     out = []
     for k in range(cycles):
-        p, R = _target(slave, M0, k * dt)
+        p, R = moving_target(slave, M0, k * dt)
         qp, _, _ = ctl.build(q, p, R)
-        ctl._prev_target = (p, R)
+        ctl.remember(p, R)
         out.append(qp)
-        v = qpsolvers.solve_qp(*qp[:2], A=qp[2], b=qp[3], lb=qp[4], ub=qp[5], solver="daqp")
-        q = q + v * dt
+        v = _solve(qp, "daqp")
+        if v is not None:
+            q = q + v * dt
     return out
 
 
-def bench_backends(problems: list, solvers=None, repeats: int = 1) -> dict:
-    """solver -> dict(median, p99 [s], failures, max deviation from daqp's solution [rad/s],
-    max RCM-row residual |A v - b| [m/s])."""
-    solvers = solvers or [s for s in ("daqp", "proxqp", "osqp", "quadprog", "clarabel", "piqp", "highs")
-                          if s in qpsolvers.available_solvers]
-    ref = [qpsolvers.solve_qp(*p[:2], A=p[2], b=p[3], lb=p[4], ub=p[5], solver="daqp") for p in problems]
-    out = {}
-    for name in solvers:
-        times, dev, res, fails = [], 0.0, 0.0, 0
+def bench_backends(problems: Sequence[QPProblem], solvers: Sequence[str] | None = None, repeats: int = 1
+                   ) -> dict[str, dict[str, Any]]:
+    """Each backend on the same problems.
+
+    Returns solver -> ``median``, ``p99`` [s], ``failures``, ``deviation`` (max deviation from
+    daqp's solution [rad/s]), ``rcm_residual`` (max |A v - b| [m/s]), ``solves``.
+    """
+    names = list(solvers) if solvers is not None else [s for s in SOLVERS if s in qpsolvers.available_solvers]
+    ref = [_solve(p, "daqp") for p in problems]
+    out: dict[str, dict[str, Any]] = {}
+    for name in names:
+        times: list[float] = []
+        dev, res, fails = 0.0, 0.0, 0
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             for _ in range(repeats):
-                for p, r in zip(problems, ref):
+                for p, r in zip(problems, ref, strict=True):
                     t0 = time.perf_counter()
-                    v = qpsolvers.solve_qp(*p[:2], A=p[2], b=p[3], lb=p[4], ub=p[5], solver=name)
+                    v = _solve(p, name)
                     times.append(time.perf_counter() - t0)
-                    if v is None:
-                        fails += 1
+                    if v is None or r is None:
+                        fails += v is None
                         continue
                     dev = max(dev, float(np.abs(v - r).max()))
-                    res = max(res, float(np.abs(p[2] @ v - p[3]).max()))
+                    res = max(res, float(np.abs(p.A @ v - p.b).max()))
         out[name] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)), "failures": fails,
                      "deviation": dev, "rcm_residual": res, "solves": len(times)}
     return out
 
 
-def bench_controllers(slave: SlaveRobot, cycles: int = 3000, dt: float = 1e-3, solver: str = "daqp") -> dict:
-    """name -> dict(step median, p99 [s], QP median [s], max RCM error [m], max tip error [m]) for the
-    hand-written and the pink controller tracking the same moving target."""
+def bench_controllers(slave: SlaveRobot, cycles: int = 3000, dt: float = 1e-3, solver: str = "daqp"
+                      ) -> dict[str, dict[str, float]]:
+    """The hand-written and the pink controller tracking the same moving target.
+
+    Returns name -> ``median``, ``p99`` of the step [s], ``qp_median`` [s], ``rcm_max`` and
+    ``tip_max`` [m] (after the first 50 cycles).
+    """
     out = {}
-    for name, cls in (("hand-written QP", RcmIkController), ("pink", PinkRcmController)):
+    controllers: tuple[tuple[str, type[RcmIkController] | type[PinkRcmController]], ...] = (
+        ("hand-written QP", RcmIkController), ("pink", PinkRcmController))
+    for name, cls in controllers:
         ctl = cls(slave, dt, RcmIkSettings(solver=solver))
         q = slave.q0.copy()
         M0 = slave.tip(q)
-        steps, rcm, tip = [], 0.0, 0.0
+        steps: list[float] = []
+        rcm, tip = 0.0, 0.0
         for k in range(cycles):
-            p, R = _target(slave, M0, k * dt)
+            p, R = moving_target(slave, M0, k * dt)
             t0 = time.perf_counter()
             st = ctl.step(q, p, R)
             steps.append(time.perf_counter() - t0)
             q = q + st.v * dt
             if k > 50:
                 rcm = max(rcm, float(np.linalg.norm(slave.rcm_error(q))))
-                tip = max(tip, float(np.linalg.norm(slave.tip(q).translation - _target(slave, M0, (k + 1) * dt)[0])))
+                nxt = moving_target(slave, M0, (k + 1) * dt)[0]
+                tip = max(tip, float(np.linalg.norm(slave.tip(q).translation - nxt)))
         out[name] = {"median": float(np.median(steps)), "p99": float(np.percentile(steps, 99)),
                      "qp_median": float(np.median(ctl.solve_times)), "rcm_max": rcm, "tip_max": tip}
     return out

@@ -1,15 +1,21 @@
-"""Simulation of the whole bilateral chain at 1 kHz: the nHH in its constrained dynamics in the
-hand of a simulated surgeon, its haptic loop, the mapping and clutch, the delayed channels, the
-slave's RCM IK and joint servo, and the tissue at the instrument tip.
+"""Simulation of the whole bilateral chain at 1 kHz.
 
-One cycle (``dt``), in order: the master's haptic loop reads the encoders and renders the last
-received tip force (position-force architecture, through :class:`~nhh_pin.teleop.master.TeleopFeedback`
-and the passivity controller); the passivity observer books the rendered wrench; the mapping
-turns the master pose into a slave target (held while the clutch is pressed, re-indexed at release);
-the target crosses the master-to-slave delay line; the slave IK computes a joint velocity on its
-commanded configuration, integrated into the joint command; the first-order servo moves the
+The nHH in its constrained dynamics in the hand of a simulated surgeon, its haptic loop (fed by
+the encoders and the master's IMU), the mapping and clutch, the delayed channels, the slave's RCM
+IK and joint servo, and the tissue at the instrument tip.
+
+One cycle (``dt``), in order: the master's haptic loop reads the encoders and the IMU's shaft
+orientation and renders the last received tip force (position-force architecture, through
+:class:`~nhh_pin.teleop.master.TeleopFeedback` and the passivity controller); the passivity
+observer books the rendered wrench; the mapping turns the master pose into a slave target (held
+while the clutch is pressed or the master's loop is not in normal operation, re-indexed when they
+end); the target crosses the master-to-slave delay line; the slave IK computes a joint velocity on
+its commanded configuration, integrated into the joint command; the first-order servo moves the
 joints; the tissue force at the actual tip crosses the slave-to-master delay line. The hand's
 wrench and the motor torques then drive the master's dynamics over the cycle.
+
+Frames: the master in the nHH base frame (origin at the pivot O), the slave in its world frame
+(the arm's base); SI units.
 """
 
 from __future__ import annotations
@@ -19,35 +25,87 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
-from .. import InputError, NhhError, SafetySettings
+from ..control import NORMAL_STATUSES, SafetySettings
+from ..control.safety import Event
+from ..errors import InputError, NhhError
+from ..hardware import SimulatedIMU
+from ..model import Device
 from .clutch import ClutchSchedule
 from .delay import MAX_DELAY, DelayLine
-from .mapping import TeleopMapping
+from .mapping import MAPPINGS, SlaveTarget, TeleopMapping
 from .master import HandModel, TeleopFeedback, start_master_loop
 from .passivity import PassivityController
+from .pink_ik import PinkRcmController
 from .rcm_ik import RcmIkController, RcmIkSettings
 from .scenario import GestureTarget, Scenario
 from .servo import FirstOrderServo
 from .slave import SlaveRobot
 from .tissue import SoftTissue, StiffObstacle, TissueScene
 
+__all__ = ["COLUMNS", "IK_KINDS", "MASTER_STATUSES", "TeleopConfig", "TeleopLog", "TeleopResult", "build_tissue",
+           "simulate_teleoperation"]
+
+Vector = NDArray[np.float64]
+#: The slave IK formulations: the hand-written QP or pin-pink.
 IK_KINDS = ("qp", "pink")
+#: The master loop's statuses, in the order of their codes in the log's ``master_status`` column.
+MASTER_STATUSES = ("exact", "qp", "fallback", "gravity_clipped", "uncertain", "recovering", "fault", "unhomed",
+                   "tracking")
+_STATUS_CODE = {s: i for i, s in enumerate(MASTER_STATUSES)}
 
 
 @dataclass(frozen=True)
 class TeleopConfig:
     """Settings of a bilateral run (SI units).
 
-    ``robot``: slave arm (:data:`~nhh_pin.teleop.slave.ARMS`); ``mapping``: ``"fulcrum"`` or
-    ``"natural"``; ``scale``: motion scaling k (1:k); ``force_scale``: k_f of the force map (default
-    ``scale``: the axial tip force is felt 1:1); ``delay``: one-way delay [s] on each channel;
-    ``passivity``: enable the passivity controller; ``dt``: cycle [s]; ``servo_tau``: slave joint
-    servo time constant [s]; ``ik``: ``"qp"`` (hand-written, :mod:`~nhh_pin.teleop.rcm_ik`) or
-    ``"pink"``; ``solver``: the ``qpsolvers`` backend; ``tissue_stiffness`` [N/m] and
-    ``tissue_damping`` [N s/m] of the soft surface; ``obstacle``: add a stiff sphere under the
-    tissue; ``hand``: the :class:`~nhh_pin.teleop.master.HandModel`; ``safety``: the master's
-    :class:`nhh_pin.SafetySettings`.
+    Parameters
+    ----------
+    robot : str
+        Slave arm (:data:`~nhh_pin.teleop.slave.ARMS`).
+    mapping : {"fulcrum", "natural"}
+        The master-to-slave mapping.
+    scale : float
+        Motion scaling k (1:k).
+    force_scale : float, optional
+        k_f of the force map (default ``scale``: the axial tip force is felt 1:1).
+    delay : float
+        One-way delay [s] on each channel.
+    passivity : bool
+        Enable the passivity controller.
+    dt : float
+        The cycle [s].
+    servo_tau : float
+        Slave joint servo time constant [s].
+    ik : {"qp", "pink"}
+        Hand-written QP (:mod:`~nhh_pin.teleop.rcm_ik`) or pin-pink.
+    solver : str
+        The ``qpsolvers`` backend of the slave QP.
+    tissue_stiffness : float
+        [N/m] of the soft surface.
+    tissue_damping : float
+        [N s/m].
+    obstacle : bool
+        Add a stiff sphere under the tissue.
+    insertion : float
+        Initial depth [m] of the instrument tip beyond the trocar.
+    hand : HandModel
+        The surgeon's hand on the master.
+    safety : SafetySettings, optional
+        The master loop's safety settings.
+    imu : bool
+        The master carries a simulated IMU on its shaft (:class:`nhh_pin.hardware.SimulatedIMU`:
+        1 deg bias, 0.5 deg RMS noise, a unit quaternion (w, x, y, z) as IMUs report it), fed to
+        the loop every cycle (the real nHH has one). Without it the loop loses the pose after a
+        near-singular stretch.
+    imu_seed : int
+        Seed of the IMU's noise and bias.
+
+    Raises
+    ------
+    InputError
+        A scale that is not positive, a delay out of ``[0, MAX_DELAY]``, an unknown IK or mapping.
     """
 
     robot: str = "panda"
@@ -66,81 +124,125 @@ class TeleopConfig:
     insertion: float = 0.08
     hand: HandModel = field(default_factory=HandModel)
     safety: SafetySettings | None = None
+    imu: bool = True
+    imu_seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 0):
             raise InputError(f"scale: expected a positive motion scaling k (1:k, e.g. 1 to 5), got {self.scale!r}")
+        if self.force_scale is not None and not (isinstance(self.force_scale, (int, float))
+                                                 and math.isfinite(self.force_scale) and self.force_scale > 0):
+            raise InputError(f"force_scale: expected a positive force scaling k_f, got {self.force_scale!r}")
         if not (isinstance(self.delay, (int, float)) and 0.0 <= self.delay <= MAX_DELAY):
             raise InputError(f"delay: expected a one-way delay in [0, {MAX_DELAY}] s, got {self.delay!r}")
         if self.ik not in IK_KINDS:
             raise InputError(f"ik: expected one of {IK_KINDS}, got {self.ik!r}")
+        if self.mapping not in MAPPINGS:
+            raise InputError(f"mapping: expected one of {MAPPINGS}, got {self.mapping!r}")
+        for name in ("dt", "servo_tau"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name}: expected a positive time [s], got {v!r}")
+
+    @property
+    def k_f(self) -> float:
+        """The force scaling in effect (``force_scale``, default ``scale``)."""
+        return self.scale if self.force_scale is None else self.force_scale
 
 
 @dataclass
 class TeleopLog:
-    """Per-cycle samples (N rows): see :func:`simulate_teleoperation` for the columns' meaning."""
+    """Per-cycle samples (N rows): see :func:`simulate_teleoperation` for the columns and their units."""
 
-    columns: dict
+    columns: dict[str, Vector]
 
-    def __getitem__(self, key: str) -> np.ndarray:
+    def __getitem__(self, key: str) -> Vector:
+        """The column ``key``."""
         return self.columns[key]
 
 
 @dataclass
 class TeleopResult:
-    """A run: ``log`` (per cycle), the ``scenario``, ``config``, the ``slave``, the ``tissue`` scene,
-    the master's motor ``limits`` [N m], watchdog ``events``, the IK's ``holds``, the clutch events and
-    the ``hold_events`` (the slave held because the master's loop was in a watchdog fault)."""
+    """A bilateral run.
+
+    Attributes
+    ----------
+    log : TeleopLog
+        Per cycle.
+    scenario : Scenario
+        The timeline.
+    config : TeleopConfig
+        The settings.
+    slave : SlaveRobot
+        The slave arm.
+    tissue : TissueScene
+        The tissue scene.
+    limits : numpy.ndarray
+        The master's motor limits (4,) [N m].
+    events : list of Event
+        The master watchdog's events (fault onsets).
+    fault_counts : dict
+        The master watchdog's count of faulty cycles per kind.
+    holds : int
+        The slave IK's holds.
+    clutch_events : list of (float, str)
+        ``(t [s], "press" | "release")``.
+    hold_events : list of (float, str)
+        ``(t [s], "hold (<master status>)" | "resume")``: the slave held because the master's
+        loop was not in normal operation (:data:`nhh_pin.control.NORMAL_STATUSES`).
+    """
 
     log: TeleopLog
     scenario: Scenario
     config: TeleopConfig
     slave: SlaveRobot
     tissue: TissueScene
-    limits: np.ndarray
-    events: list
+    limits: Vector
+    events: list[Event]
+    fault_counts: dict[str, int]
     holds: int
-    clutch_events: list
-    hold_events: list
+    clutch_events: list[tuple[float, str]]
+    hold_events: list[tuple[float, str]]
 
 
-def _make_ik(slave, cfg: TeleopConfig):
+def _make_ik(slave: SlaveRobot, cfg: TeleopConfig) -> RcmIkController | PinkRcmController:
     settings = RcmIkSettings(solver=cfg.solver)
     if cfg.ik == "pink":
-        from .pink_ik import PinkRcmController
-
         return PinkRcmController(slave, cfg.dt, settings)
     return RcmIkController(slave, cfg.dt, settings)
 
 
-def _preview(device, target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave_R0, depth0,
-             dt: float = 0.01):
-    """The slave tip targets along the scenario if the master followed the hand's target exactly
-    (no push): used to place the tissue below every free-motion tip position."""
+def _preview(target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave_R0: Vector, depth0: float,
+             dt: float = 0.01) -> list[tuple[float, SlaveTarget]]:
+    """The slave tip targets ``(t [s], target)`` along the scenario if the master followed the hand's target exactly.
+
+    No push: used to place the tissue below every free-motion tip position.
+    """
     clutch = ClutchSchedule(scenario.clutch)
     p, R = target.handle(0.0)
     mapping.engage(R, float(p @ R[:, 2]), slave_R0, depth0)
     last = (R, float(p @ R[:, 2]))
-    held, out = None, []
+    held: SlaveTarget | None = None
+    out = []
     for t in np.arange(0.0, scenario.duration + dt / 2, dt):
-        p, R = target.handle(t)
+        p, R = target.handle(float(t))
         T = float(p @ R[:, 2])
-        if clutch.pressed(t):
+        if clutch.pressed(float(t)):
             if held is None:
                 held = mapping.target(*last)
-            out.append((t, held))
+            out.append((float(t), held))
             continue
         if held is not None:
             mapping.engage(R, T, held.rotation, held.depth)
             held = None
         last = (R, T)
-        out.append((t, mapping.target(R, T)))
+        out.append((float(t), mapping.target(R, T)))
     return out
 
 
-def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave: SlaveRobot,
+def build_tissue(target: GestureTarget, mapping: TeleopMapping, scenario: Scenario, slave: SlaveRobot,
                  cfg: TeleopConfig, margin: float = 0.004, gap: float = 0.003, radius: float = 0.02) -> TissueScene:
-    """The tissue of a scenario, from the slave targets the gesture would give (``_preview``):
+    """The tissue of a scenario (slave world), from the slave targets the gesture would give.
 
     * a soft patch (horizontal, normal +z, ``radius`` [m]) centred under the tip's position at the
       start of the contact phase, its surface ``gap`` [m] below that tip, and lower if needed so
@@ -148,16 +250,22 @@ def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario
     * a stiff obstacle (sphere of 10 mm) 15 mm under the surface, 30 mm beside the contact point;
     * the hand's push along the shaft (``target.push_depth`` [m]) sized so that the tip aims
       ``scenario.target_penetration`` into the tissue, or less if the master's stroke does not allow
-      it (at large motion scalings). Raises :class:`nhh_pin.NhhError` if it cannot aim 2 mm deep.
+      it (at large motion scalings).
 
-    Without a contact phase: a whole plane ``margin`` below every tip target."""
+    Without a contact phase: a whole plane ``margin`` below every tip target.
+
+    Raises
+    ------
+    NhhError
+        The instrument is too flat to push into the tissue, or the stroke cannot aim 2 mm deep.
+    """
     M0 = slave.tip(slave.q0)
-    preview = _preview(device, target, mapping, scenario, M0.rotation, slave.insertion)
+    preview = _preview(target, mapping, scenario, M0.rotation, slave.insertion)
     contact = scenario.contact
     scene = TissueScene()
     if contact is None:
         z_surface = min(tg.position[2] for _, tg in preview) - margin
-        scene.contacts.append(SoftTissue(point=[0.0, 0.0, z_surface], stiffness=cfg.tissue_stiffness,
+        scene.contacts.append(SoftTissue(point=np.array([0.0, 0.0, z_surface]), stiffness=cfg.tissue_stiffness,
                                          damping=cfg.tissue_damping))
         return scene
     at = min(preview, key=lambda x: abs(x[0] - contact[0]))[1]
@@ -179,53 +287,84 @@ def build_tissue(device, target: GestureTarget, mapping: TeleopMapping, scenario
                        f"{(gap_z + 0.002) * 1000:.1f} mm down to the tissue: use a smaller scale or a larger recentre")
     insert = (gap_z + penetration) / dz
     target.push_depth = insert * mapping.scale
-    scene.contacts.append(SoftTissue(point=[xy[0], xy[1], z_surface], stiffness=cfg.tissue_stiffness,
+    scene.contacts.append(SoftTissue(point=np.array([xy[0], xy[1], z_surface]), stiffness=cfg.tissue_stiffness,
                                      damping=cfg.tissue_damping, radius=radius))
     if cfg.obstacle:
         r = 0.01
-        scene.contacts.append(StiffObstacle(center=[xy[0] + 0.03, xy[1], z_surface - 0.015 - r], radius=r))
+        scene.contacts.append(StiffObstacle(center=np.array([xy[0] + 0.03, xy[1], z_surface - 0.015 - r]), radius=r))
     return scene
 
 
+#: The log's columns (see :func:`simulate_teleoperation`).
 COLUMNS = ("t", "handle", "hand_target", "T", "target", "target_rx", "tip", "tip_error", "rcm_error", "q_slave",
            "q_cmd", "tip_force", "force_received", "requested", "wanted", "rendered", "motor", "clutch", "energy",
-           "pc_damping", "ik_ok", "penetration", "cycle_time", "qp_time", "loop_time", "map_time", "q_master",
-           "cycle_cpu", "coupled")
+           "pc_damping", "ik_ok", "penetration", "cycle_time", "qp_time", "loop_time", "map_time", "slave_time",
+           "q_master", "cycle_cpu", "coupled", "master_status", "singularity_index")
 
 
-def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Scenario | None = None,
+@dataclass
+class _Run:
+    """The mutable state of a run between cycles."""
+
+    k: int
+    last: SlaveTarget
+    tip_prev: Vector
+    held: SlaveTarget | None = None
+    pressed: bool = False
+    master_ok: bool = True
+
+
+def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scenario: Scenario | None = None,
                            progress: bool = False, tissue: TissueScene | None = None) -> TeleopResult:
-    """Run the bilateral chain along ``scenario`` (default: the whole gesture with its clutch and
-    contact phases) at ``cfg.dt``.
+    """Run the bilateral chain along ``scenario`` at ``cfg.dt``.
 
-    Log columns (per cycle): ``t`` [s]; ``handle`` (3) master handle position [m] (nHH base);
-    ``hand_target`` (3) [m]; ``T`` [m]; ``target`` (3) the tip target the slave received [m] (slave
-    world) and ``target_rx`` its full rotation (9); ``tip`` (3) the actual tip [m]; ``tip_error``
-    [m] |tip - received target|; ``rcm_error`` [m] trocar to shaft line, actual joints;
-    ``q_slave``, ``q_cmd`` joints [rad]; ``tip_force`` (3) on the tip [N] (slave world);
-    ``force_received`` (3) the tip force as received at the master [N]; ``requested`` (3) the
-    scaled, mapped master force before the passivity controller [N]; ``wanted`` (3) the loop's
-    request after PC and safety [N]; ``rendered`` (3) the force the motor torques apply on the hand
-    [N] (nHH base); ``motor`` (4) [N m]; ``clutch`` (0/1); ``energy`` the passivity observer [J];
-    ``pc_damping`` [N s/m]; ``ik_ok`` (0/1); ``penetration`` [m] of the tip in the soft tissue;
-    ``cycle_time`` [s] the teleoperation cycle (master loop + mapping + delay + slave IK + servo +
-    tip kinematics + tissue), ``qp_time`` [s] the slave QP's own solve, ``loop_time`` [s] the
-    master's haptic loop, ``map_time`` [s] mapping + clutch; ``q_master`` the nHH's tree configuration;
-    ``cycle_cpu`` [s] the cycle's CPU time (this thread only: without the preemption by other
-    processes that the wall-clock ``cycle_time`` includes); ``coupled`` (0/1) master and slave
-    coupled (not clutched, master loop not in a watchdog fault).
+    Parameters
+    ----------
+    device : Device
+        The master (nHH).
+    cfg : TeleopConfig, optional
+        The settings (default :class:`TeleopConfig`).
+    scenario : Scenario, optional
+        The timeline (default: the whole gesture with its clutch and contact phases).
+    progress : bool
+        Show a progress bar.
+    tissue : TissueScene, optional
+        The tissue (default :func:`build_tissue`).
+
+    Returns
+    -------
+    TeleopResult
+        The log's columns, per cycle: ``t`` [s]; ``handle`` (3) master handle position [m] (nHH
+        base); ``hand_target`` (3) [m]; ``T`` [m]; ``target`` (3) the tip target the slave received
+        [m] (slave world) and ``target_rx`` its full rotation (9); ``tip`` (3) the actual tip [m];
+        ``tip_error`` [m] |tip - received target|; ``rcm_error`` [m] trocar to shaft line, actual
+        joints; ``q_slave``, ``q_cmd`` joints [rad]; ``tip_force`` (3) on the tip [N] (slave world);
+        ``force_received`` (3) the tip force as received at the master [N]; ``requested`` (3) the
+        scaled, mapped master force before the passivity controller [N]; ``wanted`` (3) the loop's
+        request after PC, singularity fade and safety [N]; ``rendered`` (3) the force the motor
+        torques apply on the hand [N] (nHH base); ``motor`` (4) [N m]; ``clutch`` (0/1); ``energy``
+        the passivity observer [J]; ``pc_damping`` [N s/m]; ``ik_ok`` (0/1); ``penetration`` [m] of
+        the tip in the soft tissue; ``cycle_time`` [s] the teleoperation cycle (master loop +
+        mapping + delay + slave IK + servo + tip kinematics + tissue; the sensors' simulation
+        excluded), of which ``loop_time`` [s] the master's haptic loop, ``map_time`` [s] mapping
+        and clutch, ``slave_time`` [s] the slave side, ``qp_time`` [s] the slave QP's own solve;
+        ``cycle_cpu`` [s] the cycle's CPU time (this thread only: without the preemption by other
+        processes that the wall-clock ``cycle_time`` includes); ``q_master`` the nHH's tree
+        configuration; ``coupled`` (0/1) master and slave coupled (not clutched, master loop in
+        normal operation); ``master_status`` the loop's status as an index of
+        :data:`MASTER_STATUSES`; ``singularity_index`` the master's estimated parallel-singularity
+        index (the loop's, NaN without a pose).
     """
     cfg = cfg or TeleopConfig()
     scenario = scenario or Scenario()
     dt = cfg.dt
     slave = SlaveRobot(cfg.robot, insertion=cfg.insertion)
     ik = _make_ik(slave, cfg)
-    mapping = TeleopMapping(slave.trocar, kind=cfg.mapping, scale=cfg.scale,
-                            force_scale=cfg.scale if cfg.force_scale is None else cfg.force_scale)
+    mapping = TeleopMapping(slave.trocar, kind=cfg.mapping, scale=cfg.scale, force_scale=cfg.k_f)
     target = GestureTarget(scenario, device.design.stroke_range)
     if tissue is None:
-        tissue = build_tissue(device, target, mapping, scenario, slave, cfg)
-    soft = tissue.contacts[0] if tissue.contacts else None
+        tissue = build_tissue(target, mapping, scenario, slave, cfg)
+    soft = next((c for c in tissue.contacts if isinstance(c, SoftTissue)), None)
     psi, theta, phi, T0 = target.pose(0.0)
     q0 = device.ik(psi, theta, phi, T0)
     pose0 = device.pose(q0)
@@ -234,6 +373,7 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
     passivity = PassivityController(dt, enabled=cfg.passivity)
     feedback = TeleopFeedback(mapping, passivity)
     loop = start_master_loop(device, feedback, q0, cfg.safety)
+    imu = SimulatedIMU(output="quaternion", seed=cfg.imu_seed) if cfg.imu else None
     clutch = ClutchSchedule(scenario.clutch)
     first = mapping.target(pose0.placement.rotation, pose0.T)
     down = DelayLine(cfg.delay, dt, initial=first)
@@ -241,48 +381,57 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
     servo = FirstOrderServo(slave.q0, cfg.servo_tau, dt)
     q_cmd = slave.q0.copy()
     ratios = device.transmission.ratios
+    act = device.actuated_idx
+    kin = device.kinematics
     n = int(round(scenario.duration / dt)) + 1
     widths = {"handle": 3, "hand_target": 3, "target": 3, "target_rx": 9, "tip": 3, "q_slave": slave.model.nq,
               "q_cmd": slave.model.nq, "tip_force": 3, "force_received": 3, "requested": 3, "wanted": 3,
               "rendered": 3, "motor": 4, "q_master": device.model.nq}
     log = {c: np.zeros((n, widths[c])) if c in widths else np.zeros(n) for c in COLUMNS}
-    st = {"k": 0, "held": None, "last": first, "tip_prev": M0.translation.copy(), "pressed": False, "master_ok": True}
-    clutch_events, hold_events = [], []
+    run = _Run(k=0, last=first, tip_prev=M0.translation.copy())
+    twist = np.zeros(6)  # the handle twist of the last cycle with a pose (linear [m/s], angular [rad/s])
+    clutch_events: list[tuple[float, str]] = []
+    hold_events: list[tuple[float, str]] = []
 
-    def efforts(t, q, v):
-        k = st["k"]
+    def efforts(t: float, q: Vector, v: Vector) -> Vector:
+        k = run.k
+        # the sensors (simulated hardware, not timed): encoders and the IMU on the shaft
+        encoders = q[act]
+        shaft = imu.measure(kin.shaft_rotation(q)) if imu is not None else None
         c0 = time.perf_counter()
         u0 = time.thread_time()
         feedback.target = None
-        tau_m = loop.step(device.actuated(q), t)
+        tau_m = loop.step(encoders, t, imu=shaft)
         c1 = time.perf_counter()
         s = loop.state
-        twist = np.r_[s.linear_velocity, s.angular_velocity] if s is not None else np.zeros(6)
+        if s is not None:
+            twist[:3], twist[3:] = s.linear_velocity, s.angular_velocity
         passivity.observe(loop.wanted, twist)
-        # mapping and clutch (master side). A master watchdog fault decouples like the clutch: the
-        # slave holds its last target and the mapping is re-indexed when the master is valid again.
+        # mapping and clutch (master side). The master's loop out of normal operation (near a
+        # singularity, a fault, no pose) decouples like the clutch: the slave holds its last target
+        # and the mapping is re-indexed when the loop is back in normal operation.
         pressed = clutch.pressed(t)
-        master_ok = s is not None and loop.status != "fault"
-        if pressed != st["pressed"]:
+        master_ok = s is not None and loop.status in NORMAL_STATUSES
+        if pressed != run.pressed:
             clutch_events.append((float(t), "press" if pressed else "release"))
-            st["pressed"] = pressed
-        if master_ok != st["master_ok"]:
-            hold_events.append((float(t), "resume" if master_ok else f"hold ({loop.fault.kind})"))
-            st["master_ok"] = master_ok
+            run.pressed = pressed
+        if master_ok != run.master_ok:
+            hold_events.append((float(t), "resume" if master_ok else f"hold ({loop.status})"))
+            run.master_ok = master_ok
         decoupled = pressed or not master_ok
-        if decoupled:
-            if st["held"] is None:
-                st["held"] = st["last"]
-            tgt = st["held"]
+        if decoupled or s is None:
+            if run.held is None:
+                run.held = run.last
+            tgt = run.held
         else:
-            if st["held"] is not None:  # re-index at the current poses: the offset is kept
-                held = st["held"]
+            if run.held is not None:  # re-index at the current poses: the offset is kept
+                held = run.held
                 mapping.engage(s.rotation, float(s.position @ s.shaft_axis), held.rotation, held.depth)
-                st["held"] = None
+                run.held = None
                 feedback.target = None
             tgt = feedback.target if feedback.target is not None else \
                 mapping.target(s.rotation, float(s.position @ s.shaft_axis))
-        st["last"] = tgt
+        run.last = tgt
         feedback.active = not decoupled
         c2 = time.perf_counter()
         # slave side
@@ -292,14 +441,15 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
         qs = servo.step(q_cmd)
         Mt = slave.tip(qs)
         p_tip = Mt.translation.copy()
-        v_tip = (p_tip - st["tip_prev"]) / dt
-        st["tip_prev"] = p_tip
+        v_tip = (p_tip - run.tip_prev) / dt
+        run.tip_prev = p_tip
         F_tip = tissue.force(p_tip, v_tip)
         feedback.tip_force = up.transmit(F_tip)
         c3 = time.perf_counter()
         u3 = time.thread_time()
-        # logging (not timed); the hand acts on the true handle pose (the loop's may be stale in a fault)
-        P = device.pose(q, check_closure=False).placement
+        # logging (not timed); the hand acts on the true handle pose (the loop's may be stale)
+        terms = device.terms(q, check_closure=False, gravity=False)
+        P = terms.placement
         pos, R = P.translation, P.rotation
         hp, hR = target.handle(t)
         if k < n:
@@ -320,7 +470,7 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
             L["force_received"][k] = feedback.tip_force
             L["requested"][k] = feedback.requested[:3]
             L["wanted"][k] = loop.wanted[:3]
-            L["rendered"][k] = loop.applied_force(tau_m) if s is not None else 0.0
+            L["rendered"][k] = loop.applied_force(tau_m) if loop.terms is not None else 0.0
             L["motor"][k] = tau_m
             L["clutch"][k] = float(pressed)
             L["energy"][k] = passivity.energy
@@ -333,14 +483,17 @@ def simulate_teleoperation(device, cfg: TeleopConfig | None = None, scenario: Sc
             L["qp_time"][k] = step.solve_time
             L["loop_time"][k] = c1 - c0
             L["map_time"][k] = c2 - c1
-        st["k"] = k + 1
+            L["slave_time"][k] = c3 - c2
+            L["master_status"][k] = _STATUS_CODE.get(loop.status, -1)
+            L["singularity_index"][k] = loop.terms.singularity_index if loop.terms is not None else math.nan
+        run.k = k + 1
         # the hand on the handle
-        J = device.handle_jacobian(q, check_closure=False)
-        qa_dot = v[device.actuated_idx]
-        w_hand = cfg.hand.wrench(pos, R, J[:3] @ qa_dot, J[3:] @ qa_dot, hp, hR)
-        return tau_m * ratios + J.T @ w_hand
+        J = terms.J_h
+        qa_dot = v[act]
+        w_hand = cfg.hand.wrench(t, pos, R, J[:3] @ qa_dot, J[3:] @ qa_dot, hp, hR)
+        return np.asarray(tau_m * ratios + J.T @ w_hand)
 
     device.simulate(q0, np.zeros(device.model.nv), efforts, dt=dt, duration=scenario.duration, progress=progress)
     return TeleopResult(log=TeleopLog(log), scenario=scenario, config=cfg, slave=slave, tissue=tissue,
-                        limits=loop.limits.copy(), events=list(loop.events), holds=ik.holds,
-                        clutch_events=clutch_events, hold_events=hold_events)
+                        limits=loop.limits.copy(), events=list(loop.events), fault_counts=dict(loop.watchdog.counts),
+                        holds=ik.holds, clutch_events=clutch_events, hold_events=hold_events)

@@ -35,34 +35,49 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
 
-from .. import InputError
+from ..errors import InputError
 from .slave import minimal_rotation
 
+__all__ = ["MAPPINGS", "SlaveTarget", "TeleopMapping"]
+
+Vector = NDArray[np.float64]
+#: The mapping kinds: laparoscopic (fulcrum effect) or natural.
 MAPPINGS = ("fulcrum", "natural")
 
 
 @dataclass(frozen=True)
 class SlaveTarget:
-    """The instrument pose the mapping asks for: ``position`` of the tip (3,) [m], ``rotation`` (3, 3)
-    of the tip frame, ``direction`` (3,) (its ``z``), ``depth`` [m] beyond the trocar (world)."""
+    """The instrument pose the mapping asks for (slave world frame).
 
-    position: np.ndarray
-    rotation: np.ndarray
-    direction: np.ndarray
+    Attributes
+    ----------
+    position : numpy.ndarray
+        The tip (3,) [m].
+    rotation : numpy.ndarray
+        The tip frame (3, 3).
+    direction : numpy.ndarray
+        Its ``z`` (3,): the instrument axis, into the patient.
+    depth : float
+        Depth [m] of the tip beyond the trocar.
+    """
+
+    position: Vector
+    rotation: Vector
+    direction: Vector
     depth: float
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _cross(a: Vector, b: Vector) -> Vector:
     """Cross product of two 3-vectors (numpy's ``cross`` costs ~10 us a call; this ~1 us)."""
     a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
     b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
-def _swing(s0: np.ndarray, s: np.ndarray) -> tuple[float, np.ndarray]:
-    """Angle [rad] and unit axis of the smallest rotation from ``s0`` to ``s`` (an axis normal to
-    ``s0`` when they coincide)."""
+def _swing(s0: Vector, s: Vector) -> tuple[float, Vector]:
+    """Angle [rad] and unit axis of the smallest rotation from ``s0`` to ``s`` (an axis normal to ``s0`` if equal)."""
     axis = _cross(s0, s)
     n = math.sqrt(float(axis @ axis))
     angle = math.atan2(n, float(s0 @ s))
@@ -79,17 +94,30 @@ class TeleopMapping:
 
     Parameters
     ----------
-    trocar: the trocar point (3,) [m], slave world.
-    kind: ``"fulcrum"`` or ``"natural"``.
-    scale: motion scaling ``k`` >= 1 (the issue's range is 1:1 to 1:5; any value > 0 is accepted).
-    force_scale: ``k_f`` > 0, multiplies the power-consistent force map.
-    alignment: (3, 3) rotation from the master's base axes to the slave world's axes.
-    roll_gain: instrument roll per master self-rotation.
-    min_depth, max_depth: insertion limits [m] of the tip beyond the trocar.
+    trocar : array_like
+        The trocar point (3,) [m], slave world.
+    kind : {"fulcrum", "natural"}
+        The mapping.
+    scale : float
+        Motion scaling ``k`` (1:k; the issue's range is 1:1 to 1:5; any value > 0 is accepted).
+    force_scale : float
+        ``k_f`` > 0, multiplies the power-consistent force map.
+    alignment : array_like, optional
+        Rotation (3, 3) from the master's base axes to the slave world's axes (default identity).
+    roll_gain : float
+        Instrument roll per master self-rotation [rad/rad].
+    min_depth, max_depth : float
+        Insertion limits [m] of the tip beyond the trocar.
+
+    Raises
+    ------
+    InputError
+        An unknown ``kind``, a scale that is not positive and finite, a bad alignment or depth limits.
     """
 
-    def __init__(self, trocar, kind: str = "fulcrum", scale: float = 2.0, force_scale: float = 1.0,
-                 alignment=None, roll_gain: float = 1.0, min_depth: float = 0.02, max_depth: float = 0.25):
+    def __init__(self, trocar: ArrayLike, kind: str = "fulcrum", scale: float = 2.0, force_scale: float = 1.0,
+                 alignment: ArrayLike | None = None, roll_gain: float = 1.0, min_depth: float = 0.02,
+                 max_depth: float = 0.25) -> None:
         if kind not in MAPPINGS:
             raise InputError(f"mapping: expected one of {MAPPINGS}, got {kind!r}")
         for name, v in (("scale", scale), ("force_scale", force_scale)):
@@ -108,11 +136,23 @@ class TeleopMapping:
         self.alignment, self.roll_gain = A, float(roll_gain)
         self.min_depth, self.max_depth = float(min_depth), float(max_depth)
         self.engaged = False
+        # the indexed poses (set by engage)
+        self.Rm0: Vector = np.eye(3)
+        self.s0: Vector = np.array([0.0, 0.0, 1.0])
+        self.T0 = 0.0
+        self.Rs0: Vector = np.eye(3)
+        self.d0: Vector = np.array([0.0, 0.0, 1.0])
+        self.l0 = 0.0
+        self.A: Vector = A
 
     # ------------------------------------------------------------------ indexing
-    def engage(self, master_rotation, master_T: float, slave_rotation, slave_depth: float) -> None:
-        """Index the mapping: the current master pose (handle rotation, ``T`` [m]) corresponds to the
-        current slave tip rotation (its ``z`` = the instrument axis) and depth [m]."""
+    def engage(self, master_rotation: ArrayLike, master_T: float, slave_rotation: ArrayLike, slave_depth: float) -> None:
+        """Index the mapping at the current poses.
+
+        The master pose (handle rotation (3, 3) in the nHH base frame, distance ``master_T`` [m]
+        from O) corresponds to the slave tip rotation (3, 3) (world; its ``z`` = the instrument
+        axis) and depth ``slave_depth`` [m] beyond the trocar.
+        """
         Rm = np.asarray(master_rotation, dtype=float)
         Rs = np.asarray(slave_rotation, dtype=float)
         self.Rm0, self.s0, self.T0 = Rm.copy(), Rm[:, 2].copy(), float(master_T)
@@ -125,8 +165,14 @@ class TeleopMapping:
             raise InputError("TeleopMapping: call engage(...) before mapping a pose")
 
     # ------------------------------------------------------------------ motion
-    def target(self, master_rotation, master_T: float) -> SlaveTarget:
-        """The slave target for the master handle rotation (3, 3) and distance ``T`` [m] from O."""
+    def target(self, master_rotation: ArrayLike, master_T: float) -> SlaveTarget:
+        """The slave target for the master handle rotation (3, 3) (nHH base) and distance ``master_T`` [m] from O.
+
+        Raises
+        ------
+        InputError
+            Not engaged yet.
+        """
         self._check()
         Rm = np.asarray(master_rotation, dtype=float)
         s = Rm[:, 2]
@@ -143,12 +189,15 @@ class TeleopMapping:
         return SlaveTarget(position=self.trocar + depth * d, rotation=R, direction=d, depth=depth)
 
     # ------------------------------------------------------------------ force
-    def master_wrench(self, tip_force, master_rotation, master_T: float, target: SlaveTarget | None = None
-                      ) -> np.ndarray:
-        """Wrench (6,) [N, N m] the master applies on the hand (LOCAL_WORLD_ALIGNED at the handle,
-        as :class:`nhh_pin.HapticLoop` renders it) for the tip force ``tip_force`` (3,) [N] (exerted
-        on the instrument, slave world), through the transpose of the tip's velocity map, times
-        ``force_scale``. ``target``: :meth:`target` at the same master pose, if already computed."""
+    def master_wrench(self, tip_force: ArrayLike, master_rotation: ArrayLike, master_T: float,
+                      target: SlaveTarget | None = None) -> Vector:
+        """Wrench (6,) [N, N m] the master applies on the hand for the tip force ``tip_force``.
+
+        ``tip_force`` (3,) [N] is exerted on the instrument (slave world); the wrench is
+        LOCAL_WORLD_ALIGNED at the handle (nHH base axes, as :class:`nhh_pin.HapticLoop` renders
+        it), through the transpose of the tip's velocity map, times ``force_scale``. ``target``:
+        :meth:`target` at the same master pose, if already computed.
+        """
         self._check()
         F = np.asarray(tip_force, dtype=float).reshape(3)
         if not F.any():

@@ -1,5 +1,6 @@
-"""Differential inverse kinematics of the slave under a remote-centre-of-motion constraint, solved
-as a QP every cycle through ``qpsolvers``.
+"""Differential inverse kinematics of the slave under a remote-centre-of-motion constraint: a QP per cycle.
+
+The QP is solved every cycle through ``qpsolvers`` (default backend daqp).
 
 Decision variable: the joint velocity ``v`` [rad/s] over one cycle ``dt`` [s]. At the
 configuration ``q`` (world frame = the arm's base, LOCAL_WORLD_ALIGNED Jacobians):
@@ -28,26 +29,55 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
+import daqp
 import numpy as np
 import pinocchio as pin
 import qpsolvers
+from numpy.typing import ArrayLike, NDArray
 
-from .. import InputError
+from ..errors import InputError
 from .slave import SlaveRobot, rcm_vector
 
+__all__ = ["SOLVERS", "IkStep", "QPProblem", "RcmIkController", "RcmIkSettings", "feasible", "skew"]
+
+Vector = NDArray[np.float64]
+#: The ``qpsolvers`` backends the benchmark tries (those installed).
 SOLVERS = ("daqp", "proxqp", "osqp", "quadprog", "clarabel", "piqp", "highs")
 
 
 @dataclass(frozen=True)
 class RcmIkSettings:
-    """Gains [1/s], weights and limits of :class:`RcmIkController` (SI units).
+    """Gains, weights and limits of :class:`RcmIkController` (SI units).
 
-    ``position_gain``, ``roll_gain``: task feedback gains [1/s]; ``rcm_gain``: share of the RCM
-    error removed per cycle (0..1]; ``roll_weight`` [m/rad]: 1 rad of roll error costs as much as
-    ``roll_weight`` m of tip error; ``damping`` [m^2/rad^2]; ``posture_weight`` [m/rad] and
-    ``posture_gain`` [1/s]; ``limit_gain`` (0..1); ``velocity_fraction`` of the URDF speed limits;
-    ``solver``: a ``qpsolvers`` backend; ``feedforward``: use the targets' rates.
+    Parameters
+    ----------
+    position_gain, roll_gain : float
+        Task feedback gains [1/s].
+    rcm_gain : float
+        Share of the RCM error removed per cycle, in (0, 1].
+    roll_weight : float
+        [m/rad]: 1 rad of roll error costs as much as ``roll_weight`` m of tip error.
+    damping : float
+        Tikhonov damping [m^2/rad^2].
+    posture_weight : float
+        [m/rad], with ``posture_gain`` [1/s]: the weak posture task towards the reference configuration.
+    posture_gain : float
+        [1/s].
+    limit_gain : float
+        In (0, 1]: share of the distance to a joint limit allowed per cycle.
+    velocity_fraction : float
+        In (0, 1]: share of the URDF speed limits allowed.
+    solver : str
+        A ``qpsolvers`` backend.
+    feedforward : bool
+        Use the targets' rates.
+
+    Raises
+    ------
+    InputError
+        A value out of its range, or a backend ``qpsolvers`` does not offer.
     """
 
     position_gain: float = 300.0
@@ -62,7 +92,7 @@ class RcmIkSettings:
     solver: str = "daqp"
     feedforward: bool = True
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("position_gain", "roll_gain", "roll_weight", "damping", "posture_weight", "posture_gain"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -76,109 +106,190 @@ class RcmIkSettings:
                              f"{sorted(qpsolvers.available_solvers)}")
 
 
+class QPProblem(NamedTuple):
+    """One cycle's QP: minimise ``v^T P v / 2 + c^T v`` s.t. ``A v = b``, ``lb <= v <= ub`` (``v`` [rad/s])."""
+
+    P: Vector
+    c: Vector
+    A: Vector
+    b: Vector
+    lb: Vector
+    ub: Vector
+
+
 @dataclass(frozen=True)
 class IkStep:
-    """One cycle of the controller: joint velocity ``v`` [rad/s], ``status`` (``"ok"`` or ``"hold"``),
-    the RCM error [m] and tip position error [m] at the input ``q``, the QP's own ``solve_time`` [s]."""
+    """One cycle of the controller.
 
-    v: np.ndarray
+    Attributes
+    ----------
+    v : numpy.ndarray
+        Joint velocity [rad/s] over the cycle.
+    status : {"ok", "hold"}
+        ``"hold"``: the QP failed, ``v = 0``.
+    rcm_error, tip_error : float
+        RCM error and tip position error [m] at the input configuration.
+    solve_time : float
+        The QP's own solve [s] (wall clock).
+    """
+
+    v: Vector
     status: str
     rcm_error: float
     tip_error: float
     solve_time: float
 
 
-def _skew(z: np.ndarray) -> np.ndarray:
+def skew(z: Vector) -> Vector:
+    """The cross-product matrix (3, 3) of ``z`` (3,): ``skew(z) @ x = z x x``."""
     return np.array([[0.0, -z[2], z[1]], [z[2], 0.0, -z[0]], [-z[1], z[0], 0.0]])
 
 
 class RcmIkController:
-    """Persistent RCM differential-IK controller of a :class:`~nhh_pin.teleop.slave.SlaveRobot`
-    (build once, call :meth:`step` every ``dt`` [s])."""
+    """Persistent RCM differential-IK controller of a :class:`~nhh_pin.teleop.slave.SlaveRobot`.
 
-    def __init__(self, slave: SlaveRobot, dt: float = 1e-3, settings: RcmIkSettings | None = None):
+    Build once, call :meth:`step` every ``dt`` (module docstring).
+
+    Parameters
+    ----------
+    slave : SlaveRobot
+        The arm, instrument and trocar.
+    dt : float
+        The cycle [s].
+    settings : RcmIkSettings, optional
+        Gains and limits.
+
+    Attributes
+    ----------
+    holds : int
+        Cycles that ended in a hold (``v = 0``).
+    solve_times : list of float
+        The QP solve time [s] of every cycle.
+    v_max : numpy.ndarray
+        The joint speed bounds [rad/s].
+    """
+
+    def __init__(self, slave: SlaveRobot, dt: float = 1e-3, settings: RcmIkSettings | None = None) -> None:
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise InputError(f"dt: expected a positive cycle time [s], got {dt!r}")
         self.slave, self.dt = slave, float(dt)
         self.settings = settings or RcmIkSettings()
         self.model, self.data = slave.model, slave.model.createData()
-        self.v_max = self.settings.velocity_fraction * slave.velocity_limit
+        self.v_max: Vector = self.settings.velocity_fraction * slave.velocity_limit
         self.holds = 0
         self.solve_times: list[float] = []
-        self._prev_target: tuple[np.ndarray, np.ndarray] | None = None
+        self._prev_target: tuple[Vector, Vector] | None = None
         s = self.settings
-        self._P0 = (s.damping + s.posture_weight**2) * np.eye(self.model.nv)  # constant part of the Hessian
+        nv = self.model.nv
+        self._P0 = (s.damping + s.posture_weight**2) * np.eye(nv)  # constant part of the Hessian
+        self._posture_k = s.posture_weight**2 * s.posture_gain
+        self._length = slave.instrument.shaft_length
+        # daqp's constraint vectors: nv simple bounds, then the 2 RCM rows as equalities (sense 5)
+        self._upper, self._lower = np.zeros(nv + 2), np.zeros(nv + 2)
+        self._sense = np.zeros(nv + 2, dtype=np.intc)
+        self._sense[nv:] = 5
 
     def reset(self) -> None:
         """Forget the previous target (no feed-forward on the next cycle)."""
         self._prev_target = None
 
-    def build(self, q: np.ndarray, position: np.ndarray, rotation: np.ndarray):
-        """The QP ``(P, c, A, b, lb, ub)`` of one cycle at ``q`` for the tip target ``position`` [m]
-        and ``rotation`` (3, 3) (world), plus the RCM and tip errors [m]."""
+    def remember(self, position: Vector, rotation: Vector) -> None:
+        """Take the tip target ``position`` [m], ``rotation`` (3, 3) as the previous one (the feed-forward's reference)."""
+        self._prev_target = (np.array(position, dtype=float), np.array(rotation, dtype=float))
+
+    def build(self, q: Vector, position: Vector, rotation: Vector) -> tuple[QPProblem, float, float]:
+        """The QP of one cycle at ``q`` [rad] for the tip target ``position`` [m] and ``rotation`` (3, 3) (world).
+
+        Returns the problem and the RCM and tip position errors [m] at ``q``. One Pinocchio pass
+        (joint Jacobians) and one frame Jacobian: the tip and the shaft's point at the trocar are
+        on the same body as ``instrument_base``, so their Jacobians are ``J_v - d [z]x J_w`` with
+        ``d`` their distance along the shaft.
+        """
         s, m, d, dt = self.settings, self.model, self.data, self.dt
+        slave = self.slave
         pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        Mb = d.oMf[self.slave.base_frame]
-        Mt = d.oMf[self.slave.tip_frame]
-        Jb = pin.getFrameJacobian(m, d, self.slave.base_frame, pin.LOCAL_WORLD_ALIGNED)
-        Jt = pin.getFrameJacobian(m, d, self.slave.tip_frame, pin.LOCAL_WORLD_ALIGNED)
+        Mb = pin.updateFramePlacement(m, d, slave.base_frame)
+        Jb = pin.getFrameJacobian(m, d, slave.base_frame, pin.LOCAL_WORLD_ALIGNED)
         R = Mb.rotation
-        z, b, p = R[:, 2], Mb.translation, Mt.translation
-        # tasks
-        ff_p = np.zeros(3)
-        ff_r = 0.0
+        z, b = R[:, 2], Mb.translation
+        p = b + self._length * z
+        Jv, Jw = Jb[:3], Jb[3:]
+        S = skew(z) @ Jw  # moves a point of the shaft at unit distance along z: J_point = Jv - dist S
+        Jp = Jv - self._length * S
+        Jr = z @ Jw
+        # tasks (the tip frame has the base frame's rotation)
         if s.feedforward and self._prev_target is not None:
-            ff_p = (position - self._prev_target[0]) / dt
+            ff_p = (position - self._prev_target[0]) * (1.0 / dt)
             ff_r = float(z @ pin.log3(rotation @ self._prev_target[1].T)) / dt
+        else:
+            ff_p, ff_r = 0.0 * position, 0.0
         e_p = position - p
-        e_r = float(z @ pin.log3(rotation @ Mt.rotation.T))
         ref_p = ff_p + s.position_gain * e_p
-        ref_r = ff_r + s.roll_gain * e_r
-        Jr = z @ Jt[3:]
+        ref_r = ff_r + s.roll_gain * float(z @ pin.log3(rotation @ R.T))
         wr2 = s.roll_weight**2
-        wp2 = s.posture_weight**2
-        Jp = Jt[:3]
-        P = Jp.T @ Jp + wr2 * (Jr[:, None] * Jr[None, :]) + self._P0
-        c = -(Jp.T @ ref_p + wr2 * ref_r * Jr + wp2 * s.posture_gain * (self.slave.reference - q))
+        P = Jp.T @ Jp + np.outer(wr2 * Jr, Jr) + self._P0
+        c = -(Jp.T @ ref_p + (wr2 * ref_r) * Jr + self._posture_k * (slave.reference - q))
         # RCM equality
-        e = rcm_vector(self.slave.trocar, b, z)
-        lam = float((self.slave.trocar - b) @ z)
-        J_pt = Jb[:3] - lam * _skew(z) @ Jb[3:]
+        r = slave.trocar - b
+        lam = float(r @ z)
+        e = r - lam * z
         N = R[:, :2].T
-        A = N @ J_pt
+        A = N @ (Jv - lam * S)
         bb = (s.rcm_gain / dt) * (N @ e)
         # joint limits
         g = s.limit_gain / dt
-        lb = np.maximum(-self.v_max, g * (self.slave.lower - q))
-        ub = np.minimum(self.v_max, g * (self.slave.upper - q))
-        return (P, c, A, bb, lb, ub), math.sqrt(float(e @ e)), math.sqrt(float(e_p @ e_p))
+        lb = np.maximum(-self.v_max, g * (slave.lower - q))
+        ub = np.minimum(self.v_max, g * (slave.upper - q))
+        return QPProblem(P, c, A, bb, lb, ub), math.sqrt(float(e @ e)), math.sqrt(float(e_p @ e_p))
 
-    def step(self, q, position, rotation) -> IkStep:
-        """Joint velocity [rad/s] for this cycle at ``q`` towards the tip ``position`` [m] and
-        ``rotation`` (world); ``v = 0`` (hold) if the QP fails."""
+    def solve(self, qp: QPProblem) -> Vector | None:
+        """The QP's solution [rad/s], or None if the backend fails.
+
+        daqp is called directly (the bounds as simple bounds, the RCM rows as equalities: the same
+        call ``qpsolvers`` makes, without its problem checks); any other backend through
+        ``qpsolvers.solve_qp``.
+        """
+        if self.settings.solver == "daqp":
+            nv = qp.lb.size
+            upper, lower = self._upper, self._lower
+            upper[:nv], upper[nv:] = qp.ub, qp.b
+            lower[:nv], lower[nv:] = qp.lb, qp.b
+            x, _, exitflag, _ = daqp.solve(qp.P, qp.c, qp.A, upper, lower, self._sense)
+            return np.asarray(x, dtype=float) if exitflag == 1 else None
+        v = qpsolvers.solve_qp(qp.P, qp.c, A=qp.A, b=qp.b, lb=qp.lb, ub=qp.ub, solver=self.settings.solver)
+        return None if v is None else np.asarray(v, dtype=float)
+
+    def step(self, q: ArrayLike, position: ArrayLike, rotation: ArrayLike) -> IkStep:
+        """Joint velocity [rad/s] for this cycle at ``q`` [rad] towards the tip ``position`` [m] and ``rotation`` (world).
+
+        ``v = 0`` (a hold, counted in :attr:`holds`) if the target is not finite, the QP fails, or
+        its solution violates the constraints.
+        """
         q = np.asarray(q, dtype=float)
         position = np.asarray(position, dtype=float)
         rotation = np.asarray(rotation, dtype=float)
         if not (np.isfinite(q).all() and np.isfinite(position).all() and np.isfinite(rotation).all()):
             self.holds += 1
             return IkStep(np.zeros(self.model.nv), "hold", float("nan"), float("nan"), 0.0)
-        (P, c, A, b, lb, ub), rcm, tip = self.build(q, position, rotation)
+        qp, rcm, tip = self.build(q, position, rotation)
         self._prev_target = (position.copy(), rotation.copy())
         t0 = time.perf_counter()
         try:
-            v = qpsolvers.solve_qp(P, c, A=A, b=b, lb=lb, ub=ub, solver=self.settings.solver)
+            v = self.solve(qp)
         except Exception:  # noqa: BLE001 - any solver failure must end in a safe hold
             v = None
         dt_solve = time.perf_counter() - t0
         self.solve_times.append(dt_solve)
-        if v is None or not np.isfinite(v).all() or not self._feasible(v, A, b, lb, ub):
+        if v is None or not feasible(v, qp):
             self.holds += 1
             return IkStep(np.zeros(self.model.nv), "hold", rcm, tip, dt_solve)
-        v = np.minimum(np.maximum(v, lb), ub)  # solver round-off only: the limits hold exactly
+        v = np.minimum(np.maximum(v, qp.lb), qp.ub)  # solver round-off only: the limits hold exactly
         return IkStep(v, "ok", rcm, tip, dt_solve)
 
-    @staticmethod
-    def _feasible(v, A, b, lb, ub, tol: float = 1e-5) -> bool:
-        scale = 1.0 + float(np.abs(b).max(initial=0.0))
-        return bool(np.abs(A @ v - b).max() <= tol * scale and (v >= lb - tol).all() and (v <= ub + tol).all())
+
+def feasible(v: Vector, qp: QPProblem, tol: float = 1e-5) -> bool:
+    """Whether ``v`` is finite and meets the equality (relative ``tol``) and the bounds (``tol`` [rad/s]) of ``qp``."""
+    r = qp.A @ v - qp.b
+    scale = 1.0 + float(np.abs(qp.b).max(initial=0.0))
+    bounds = min(float((v - qp.lb).min()), float((qp.ub - v).min()))
+    return bool(float(np.abs(r).max()) <= tol * scale and bounds >= -tol)  # NaN compares False: refused

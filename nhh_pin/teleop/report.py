@@ -1,36 +1,63 @@
-"""What ``scripts/teleoperate.py`` does: run, plot, log, summarise (and the passivity experiment,
-the benchmarks and the meshcat view)."""
+"""What the ``nhh-teleoperate`` job does: run, plot, log, summarise; the passivity experiment; the meshcat view."""
 
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .bilateral import TeleopConfig, simulate_teleoperation
+from ..model import Device
+from .bilateral import TeleopConfig, TeleopResult, simulate_teleoperation
 from .metrics import summary
 from .plots import plot_clutch, plot_force, plot_passivity, plot_tracking, write_csv
 from .scenario import Scenario
+from .scene import MasterView, TeleopViewer
+
+__all__ = ["REPORT_FILES", "format_summary", "load_average", "oscillation", "passivity_experiment", "run_report",
+           "show_meshcat"]
+
+#: The files :func:`run_report` writes (after the prefix).
+REPORT_FILES = ("tracking.png", "force.png", "clutch.png", "log.csv")
 
 
-def run_report(device, cfg: TeleopConfig, scenario: Scenario, out: Path, prefix: str = "teleop_",
-               progress: bool = False):
-    """Simulate, write ``{prefix}tracking.png``, ``force.png``, ``clutch.png`` and ``log.csv`` in
-    ``out``; return ``(result, summary)``."""
+def load_average() -> float:
+    """The 1-minute load average of the machine (NaN where the OS does not tell)."""
+    try:
+        return float(os.getloadavg()[0])
+    except OSError:  # pragma: no cover - not on Linux/macOS
+        return float("nan")
+
+
+def run_report(device: Device, cfg: TeleopConfig, scenario: Scenario, out: Path, prefix: str = "teleop_",
+               progress: bool = False) -> tuple[TeleopResult, dict[str, Any]]:
+    """Simulate, then write ``{prefix}tracking.png``, ``force.png``, ``clutch.png`` and ``log.csv`` in ``out``.
+
+    Returns the result and its :func:`~nhh_pin.teleop.metrics.summary` (plus ``load_before``,
+    ``load_after``: the 1-minute load average around the run).
+    """
     out.mkdir(parents=True, exist_ok=True)
+    load0 = load_average()
     res = simulate_teleoperation(device, cfg, scenario, progress=progress)
+    s = summary(res)
+    s["load_before"], s["load_after"] = load0, load_average()
     plot_tracking(res, out / f"{prefix}tracking.png")
     plot_force(res, out / f"{prefix}force.png")
     plot_clutch(res, out / f"{prefix}clutch.png")
     write_csv(res, out / f"{prefix}log.csv")
-    return res, summary(res)
+    return res, s
 
 
-def passivity_experiment(device, cfg: TeleopConfig, out: Path, delay: float = 0.05, stiffness: float = 1000.0,
-                         duration: float = 4.0, prefix: str = "teleop_"):
-    """The delayed contact without and with the passivity controller (the hand pushes into the
-    tissue from 0.5 s on); writes ``{prefix}passivity.png``; returns label -> (result, summary)."""
+def passivity_experiment(device: Device, cfg: TeleopConfig, out: Path, delay: float = 0.05, stiffness: float = 1000.0,
+                         duration: float = 4.0, prefix: str = "teleop_") -> dict[str, tuple[TeleopResult, dict[str, Any]]]:
+    """The delayed contact without and with the passivity controller; writes ``{prefix}passivity.png``.
+
+    The hand pushes the tip ``0.02`` m into a tissue of ``stiffness`` [N/m] from 0.5 s on, with
+    ``delay`` [s] each way. Returns label -> (result, summary).
+    """
     out.mkdir(parents=True, exist_ok=True)
     sc = Scenario(duration=duration, clutch=(), contact=(0.5, duration), target_penetration=0.02)
     runs = {}
@@ -42,15 +69,15 @@ def passivity_experiment(device, cfg: TeleopConfig, out: Path, delay: float = 0.
     return {k: (r, summary(r)) for k, r in runs.items()}
 
 
-def oscillation(result, window: tuple[float, float]) -> float:
+def oscillation(result: TeleopResult, window: tuple[float, float]) -> float:
     """Peak-to-peak of the tip force norm [N] within ``window`` [s]."""
     L = result.log
     w = (L["t"] >= window[0]) & (L["t"] <= window[1])
     return float(np.ptp(np.linalg.norm(L["tip_force"][w], axis=1)))
 
 
-def format_summary(s: dict, cfg: TeleopConfig) -> str:
-    """The summary table (mm, us, %)."""
+def format_summary(s: dict[str, Any], cfg: TeleopConfig) -> str:
+    """The summary table of :func:`~nhh_pin.teleop.metrics.summary` (mm, um, %)."""
     rows = [
         ("RCM error max / RMS", f"{s['rcm_max'] * 1e3:.4f} / {s['rcm_rms'] * 1e3:.4f} mm", "<= 0.5 mm max"),
         ("tip error, free motion RMS / max", f"{s['tip_rms_free'] * 1e3:.3f} / {s['tip_max_free'] * 1e3:.3f} mm",
@@ -59,45 +86,56 @@ def format_summary(s: dict, cfg: TeleopConfig) -> str:
     if "force_error" in s:
         rows.append(("steady contact: rendered vs scaled", f"{s['force_rendered']:.3f} N vs {s['force_scaled']:.3f} N "
                      f"(rel. error {s['force_error']:.1e})", "<= 5 %"))
-        rows.append(("  tip force, penetration", f"{s['tip_force_steady']:.3f} N, {s['penetration_steady'] * 1e3:.2f} mm",
-                     ""))
+        rows.append(("  tip force, penetration", f"{s['tip_force_steady']:.3f} N, {s['penetration_steady'] * 1e3:.2f} mm "
+                     f"(vs tissue law: rel. {s.get('tissue_law_error', float('nan')):.1e})", "independent"))
         rows.append(("  axial force vs k_f/k x tip force . d", f"rel. error {s['axial_error']:.1e}", "independent"))
         rows.append(("  hand spring + rendered force", f"rel. {s['hand_balance_error']:.1e} of the rendered",
                      "equilibrium"))
+    unc = s["uncertain_stretches"]
+    stretches = ", ".join(f"{a:.3f}-{b:.3f}" for a, b in unc[:4]) + (" ..." if len(unc) > 4 else "")
+    faults = ", ".join(f"{k} {v}" for k, v in s["fault_counts"].items()) or "none"
     rows += [
         ("master motor command max", f"{s['motor_ratio_max'] * 100:.1f} % of limit", "<= 100 %"),
         ("slave joints within limits", str(s["slave_within_limits"]), "True"),
         ("slave joint speed max", f"{s['slave_speed_ratio_max'] * 100:.1f} % of limit", "<= 100 %"),
-        ("IK holds / master watchdog events", f"{s['ik_holds']} / {s['watchdog_events']}", "0 / 0"),
-        ("slave held for a master fault", f"{s['hold_events'] // 2} time(s), coupled {s['coupled_share'] * 100:.1f} % "
+        ("IK holds", f"{s['ik_holds']}", "0"),
+        ("master near-singular (uncertain)", f"{len(unc)} stretch(es), {s['uncertain_time']:.3f} s"
+         + (f": {stretches} s" if unc else ""), "slave holds"),
+        ("master watchdog events / faulty cycles", f"{s['watchdog_events']} / {faults}", "pose_lost 0"),
+        ("slave held for the master", f"{s['holds_for_master']} time(s), coupled {s['coupled_share'] * 100:.1f} % "
          "of cycles", ""),
         ("teleop cycle median / p99 (wall)", f"{s['cycle_median'] * 1e6:.0f} / {s['cycle_p99'] * 1e6:.0f} us "
          f"({s['cycles']} cycles)", "median <= 400 us"),
         ("teleop cycle median / p99 (CPU)", f"{s['cycle_cpu_median'] * 1e6:.0f} / {s['cycle_cpu_p99'] * 1e6:.0f} us",
          ""),
-        ("  master haptic loop median", f"{s['loop_median'] * 1e6:.0f} us", ""),
+        ("  master haptic loop median / p99", f"{s['loop_median'] * 1e6:.0f} / {s['loop_p99'] * 1e6:.0f} us", ""),
+        ("  mapping + clutch, slave side medians", f"{s['map_median'] * 1e6:.0f}, {s['slave_median'] * 1e6:.0f} us", ""),
         ("  slave QP solve median / p99", f"{s['qp_median'] * 1e6:.0f} / {s['qp_p99'] * 1e6:.0f} us "
          f"({cfg.solver})", ""),
     ]
+    if "load_before" in s:
+        rows.append(("load average (1 min) before / after", f"{s['load_before']:.2f} / {s['load_after']:.2f} "
+                     f"on {os.cpu_count()} cores", ""))
     w = max(len(r[0]) for r in rows)
     w2 = max(len(r[1]) for r in rows)
     head = (f"{cfg.robot}, {cfg.mapping} mapping 1:{cfg.scale:g}, delay {cfg.delay * 1000:.0f} ms, passivity "
-            f"{'on' if cfg.passivity else 'off'}, ik {cfg.ik}, servo tau {cfg.servo_tau * 1000:.0f} ms")
+            f"{'on' if cfg.passivity else 'off'}, ik {cfg.ik}, servo tau {cfg.servo_tau * 1000:.0f} ms, master IMU "
+            f"{'on' if cfg.imu else 'off'}")
     lines = [head, f"{'figure':>{w}} | {'measured':<{w2}} | goal"]
     lines += [f"{a:>{w}} | {b:<{w2}} | {c}" for a, b, c in rows]
     return "\n".join(lines)
 
 
-def show_meshcat(device, result, out: Path, page: str = "teleop_scene.html", frames: int = 200, dt: float = 0.02):
-    """Play the run in meshcat (master and slave side by side, trocar, tissue), then export the last
-    frame as a self-contained page; the server is stopped before returning."""
-    import time
+def show_meshcat(master: MasterView, result: TeleopResult, out: Path, page: str = "teleop_scene.html",
+                 frames: int = 200, dt: float = 0.02) -> Path:
+    """Play the run in meshcat, then export the last frame as a self-contained page.
 
-    from .scene import TeleopViewer
-
+    ``master`` is the nHH's viewer (:class:`nhh_pin.viz.Viewer`); master and slave are shown side
+    by side with the trocar and the tissue. The server is stopped (by PID) before returning.
+    """
     L = result.log
     idx = np.linspace(0, L["t"].size - 1, frames).astype(int)
-    with TeleopViewer(device, result.slave, result.tissue) as view:
+    with TeleopViewer(master, result.slave, result.tissue) as view:
         print(f"meshcat: {view.url}")
         for k in idx:
             view.show_slave(L["q_slave"][k])

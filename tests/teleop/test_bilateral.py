@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import nhh_pin
-from nhh_pin.teleop.bilateral import TeleopConfig, simulate_teleoperation
+from nhh_pin.control import NORMAL_STATUSES, TrackingSettings
+from nhh_pin.teleop.bilateral import MASTER_STATUSES, TeleopConfig, simulate_teleoperation
 from nhh_pin.teleop.metrics import phase_masks, summary
 from nhh_pin.teleop.scenario import Scenario
 
@@ -115,21 +116,56 @@ def test_bad_configurations_raise():
         Scenario(duration=2.0, contact=(1.5, 1.8))
 
 
-def test_master_watchdog_fault_holds_the_slave(master):
-    """Between 3.1 and 3.6 s the shipped gesture passes near a parallel singularity of the nHH: the
-    master's watchdog trips; the slave must hold, then resume without a jump."""
-    run = simulate_teleoperation(master, TeleopConfig(), Scenario(duration=3.8, clutch=(), contact=None))
-    assert run.events and {e.kind for e in run.events} <= {"singular", "stale"}
-    assert run.hold_events[0][1].startswith("hold") and run.hold_events[-1][1] == "resume"
+NEAR_SINGULAR = Scenario(duration=3.8, clutch=(), contact=None)
+
+
+@pytest.fixture(scope="module")
+def singular_runs(master):
+    return {imu: simulate_teleoperation(master, TeleopConfig(imu=imu), NEAR_SINGULAR) for imu in (True, False)}
+
+
+def test_master_near_singularity_holds_the_slave_and_the_imu_keeps_the_pose(singular_runs):
+    """Between 3.1 and 3.7 s the shipped gesture passes near a parallel singularity of the nHH: the
+    loop goes "uncertain" (gravity compensation only, nothing rendered) and the slave holds; the
+    master's IMU re-establishes the assembly mode after it, so the pose is never lost and the
+    slave resumes without a jump."""
+    run = singular_runs[True]
+    s = summary(run)
+    assert s["pose_lost"] == 0 and s["watchdog_events"] == 0 and not s["fault_counts"]
+    unc = s["uncertain_stretches"]
+    assert unc and unc[0][0] >= 3.1 and unc[-1][1] <= 3.7 and s["uncertain_time"] > 0.1
     L = run.log
     t = L["t"]
+    # near the singularity the estimated index is below the tracker's threshold: that is the stretch
+    inside = (t >= unc[0][0]) & (t < unc[0][1])
+    assert L["singularity_index"][inside].min() < TrackingSettings().uncertain_below
+    assert run.hold_events[0][1] == "hold (uncertain)" and run.hold_events[-1][1] == "resume"
     off = L["coupled"] == 0
-    assert off.any() and not L["requested"][off].any()  # nothing rendered while decoupled
+    assert off.any() and not L["requested"][off].any() and not L["wanted"][off].any()  # nothing rendered
     # cycles decoupled for the last 50 ms (10 servo time constants): the slave holds still
     settled = np.convolve(off.astype(float), np.ones(50), mode="full")[: t.size] >= 50
     assert settled.sum() > 50
     step = np.linalg.norm(np.diff(L["tip"], axis=0), axis=1)
     assert step[settled[1:]].max() < 1e-6
-    s = summary(run)
     assert s["rcm_max"] <= 0.5e-3 and s["tip_max_free"] < 2e-3  # and resumes without a jump
     assert np.abs(np.diff(L["target"], axis=0)).max() < 1e-3
+    # back in normal operation at the end, rendering again
+    assert set(L["master_status"][t > unc[-1][1] + 0.05].astype(int)) <= {MASTER_STATUSES.index(k) for k in
+                                                                            NORMAL_STATUSES}
+    assert s["motor_ratio_max"] <= 1.0
+
+
+def test_without_the_imu_the_master_loses_the_pose_and_the_slave_stays_held(singular_runs):
+    """The same gesture with no IMU on the master: leaving the near-singular stretch, the encoders
+    alone cannot tell the assembly mode, the loop loses the pose (unhomed until homed again) and
+    the slave holds to the end."""
+    run = singular_runs[False]
+    s = summary(run)
+    assert s["pose_lost"] >= 1 and {e.kind for e in run.events} == {"pose_lost"}
+    L = run.log
+    lost = next(e.t for e in run.events if e.kind == "pose_lost")
+    after = L["t"] > lost
+    assert not L["coupled"][after].any() and not L["wanted"][after].any()
+    assert not L["motor"][L["t"] > lost + 0.1].any()  # unhomed: zero torque (after the slew limit's ramp down)
+    assert run.hold_events[-1][1].startswith("hold")
+    assert s["motor_ratio_max"] <= 1.0 and s["slave_within_limits"]

@@ -36,10 +36,10 @@ def test_delay_line_delays_by_whole_cycles():
     line = DelayLine(0.005, 1e-3, initial=-1)
     out = [line.transmit(k) for k in range(10)]
     assert out == [-1] * 5 + [0, 1, 2, 3, 4]
-    assert DelayLine(0.0, 1e-3).transmit("x") == "x"
+    assert DelayLine(0.0, 1e-3, initial="").transmit("x") == "x"
     for bad in (-0.01, 0.5, float("nan")):
         with pytest.raises(nhh_pin.InputError, match="delay"):
-            DelayLine(bad, 1e-3)
+            DelayLine(bad, 1e-3, initial=0)
 
 
 def test_servo_step_response_is_first_order():

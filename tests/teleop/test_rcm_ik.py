@@ -3,9 +3,11 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+import qpsolvers
 
 import nhh_pin
 from nhh_pin.teleop import rcm_ik
+from nhh_pin.teleop.bench import record_problems
 from nhh_pin.teleop.pink_ik import PinkRcmController
 from nhh_pin.teleop.rcm_ik import RcmIkController, RcmIkSettings
 from nhh_pin.teleop.slave import SlaveRobot, minimal_rotation
@@ -78,20 +80,45 @@ def test_limits_hold_for_an_unreachable_target(panda):
 
 
 def test_solver_failure_holds_the_joints(panda, monkeypatch):
-    ctl = RcmIkController(panda)
+    ctl = RcmIkController(panda)  # daqp, called directly
     M0 = panda.tip(panda.q0)
 
     def broken(*args, **kwargs):
         raise RuntimeError("backend crashed")
 
-    monkeypatch.setattr(rcm_ik.qpsolvers, "solve_qp", broken)
+    monkeypatch.setattr(rcm_ik.daqp, "solve", broken)
     st = ctl.step(panda.q0, M0.translation + 0.01, M0.rotation)
     assert st.status == "hold" and not st.v.any() and ctl.holds == 1
-    monkeypatch.setattr(rcm_ik.qpsolvers, "solve_qp", lambda *a, **k: np.full(panda.model.nv, 1e3))
+    monkeypatch.setattr(rcm_ik.daqp, "solve", lambda *a, **k: (np.zeros(panda.model.nv), 0.0, -1, {}))
+    st = ctl.step(panda.q0, M0.translation + 0.01, M0.rotation)  # daqp reports no optimum
+    assert st.status == "hold" and not st.v.any()
+    monkeypatch.setattr(rcm_ik.daqp, "solve", lambda *a, **k: (np.full(panda.model.nv, 1e3), 0.0, 1, {}))
     st = ctl.step(panda.q0, M0.translation, M0.rotation)  # a "solution" violating the bounds
     assert st.status == "hold" and not st.v.any()
     st = ctl.step(panda.q0, np.full(3, np.nan), M0.rotation)
     assert st.status == "hold" and not st.v.any()
+    # any other backend goes through qpsolvers, with the same checks
+    other = RcmIkController(panda, settings=RcmIkSettings(solver="proxqp"))
+    monkeypatch.setattr(rcm_ik.qpsolvers, "solve_qp", broken)
+    assert other.step(panda.q0, M0.translation, M0.rotation).status == "hold"
+    monkeypatch.setattr(rcm_ik.qpsolvers, "solve_qp", lambda *a, **k: np.full(panda.model.nv, np.nan))
+    assert other.step(panda.q0, M0.translation, M0.rotation).status == "hold" and other.holds == 2
+
+
+def test_direct_daqp_is_the_qpsolvers_solution(panda):
+    """The direct daqp call solves the same problem as qpsolvers' daqp, and (no bound active) the
+    KKT system of the equality-constrained QP solved by numpy, on the QPs of a moving target."""
+    ctl = RcmIkController(panda)
+    nv = panda.model.nv
+    for qp in record_problems(panda, 200)[::10]:
+        v = ctl.solve(qp)
+        ref = qpsolvers.solve_qp(qp.P, qp.c, A=qp.A, b=qp.b, lb=qp.lb, ub=qp.ub, solver="daqp")
+        assert v is not None and np.abs(v - ref).max() < 1e-12
+        assert np.abs(qp.A @ v - qp.b).max() < 1e-9 and np.all(v >= qp.lb - 1e-12) and np.all(v <= qp.ub + 1e-12)
+        assert np.all(v > qp.lb + 1e-6) and np.all(v < qp.ub - 1e-6)  # a moving target well within the bounds
+        K = np.block([[qp.P, qp.A.T], [qp.A, np.zeros((2, 2))]])
+        kkt = np.linalg.solve(K, np.r_[-qp.c, qp.b])[:nv]
+        assert np.abs(v - kkt).max() < 1e-8 * (1 + np.abs(kkt).max())
 
 
 def test_settings_are_checked():
