@@ -64,8 +64,9 @@ def plot_tracking(result: TeleopResult, path: str | Path) -> Path:
     a1.axhline(1.0, color="tab:red", ls=":", lw=1, label="goal 1 mm RMS")
     a1.set_ylabel("tip tracking error [mm]")
     a1.set_yscale("log")
+    a1.set_ylim(1e-5, 1e3)  # room above the data for the legend
     _shade(a1, result, legend=True)
-    a1.legend(loc="upper right", fontsize=7, ncol=3)
+    a1.legend(loc="upper center", fontsize=7, ncol=3)
     a1.set_title(f"Slave tip tracking, RCM error, master singularity: {_title(result)}", fontsize=9)
     a2.plot(t, L["rcm_error"] * 1e6, lw=0.8, color="tab:green", label="trocar to shaft line")
     a2.set_ylabel("RCM error [µm]")
@@ -76,6 +77,7 @@ def plot_tracking(result: TeleopResult, path: str | Path) -> Path:
     a3.semilogy(t, L["singularity_index"], lw=0.8, color="tab:purple", label="master singularity index (estimate)")
     a3.axhline(ts.uncertain_below, color="tab:red", ls=":", lw=1, label=f"uncertain below {ts.uncertain_below:.0e}")
     a3.axhline(ts.certain_above, color="tab:green", ls=":", lw=1, label=f"certain above {ts.certain_above:.0e}")
+    a3.set_ylim(top=10 * max(float(np.nanmax(L["singularity_index"])), ts.certain_above))  # room for the legend
     a3.set_ylabel("index [-]")
     a3.set_xlabel("time [s]")
     _shade(a3, result)
@@ -131,7 +133,7 @@ def plot_clutch(result: TeleopResult, path: str | Path) -> Path:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("path length travelled [mm]")
     ax.set_title(f"Clutch: the slave holds while the master moves: {_title(result)}", fontsize=9)
-    ax.legend(loc="center left", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 

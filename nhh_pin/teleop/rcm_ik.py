@@ -38,7 +38,7 @@ import qpsolvers
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from .slave import SlaveRobot, rcm_vector
+from .slave import SlaveRobot
 
 __all__ = ["SOLVERS", "IkStep", "QPProblem", "RcmIkController", "RcmIkSettings", "feasible", "skew"]
 

@@ -10,7 +10,7 @@ from matplotlib.image import imread
 from nhh_pin.teleop.scene import TeleopViewer
 from nhh_pin.teleop.slave import SlaveRobot
 from nhh_pin.teleop.tissue import SoftTissue, StiffObstacle, TissueScene
-from nhh_pin.viz import screenshot
+from nhh_pin.viz import Viewer, screenshot
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no Chromium installed (Debian: apt-get install chromium)")
@@ -30,8 +30,9 @@ def test_master_and_slave_side_by_side(master, tmp_path):
     slave = SlaveRobot("panda")
     tissue = TissueScene([SoftTissue(point=slave.trocar + [0, 0, -0.11], radius=0.03),
                           StiffObstacle(center=slave.trocar + [0.03, 0, -0.135])])
-    view = TeleopViewer(master, slave, tissue)
-    server = view.master.server_proc
+    viewer = Viewer(master)
+    server = viewer.server_proc
+    view = TeleopViewer(viewer, slave, tissue)
     try:
         assert view.url.startswith("http://127.0.0.1:")
         view.show_master(master.ik(0.5, 0.3, 0.0, 0.30))

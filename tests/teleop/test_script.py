@@ -1,45 +1,42 @@
-"""scripts/teleoperate.py: help with defaults, clear errors for bad input, a short run's outputs."""
+"""The nhh-teleoperate job (scripts/teleoperate.py): help with defaults, one-line errors for bad input, a short run."""
 
 import csv
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "teleoperate.py"
-
-
-def _run(*args, timeout=300):
-    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=timeout)
+from nhh_pin.cli import teleoperate
 
 
 def test_help_shows_defaults():
-    out = _run("--help")
-    assert out.returncode == 0
-    for flag in ("--robot", "--scale", "--delay", "--passivity", "--mapping", "--out", "--meshcat"):
-        assert flag in out.stdout
-    assert "(default: panda)" in out.stdout and "(default: 2.0)" in out.stdout
+    text = teleoperate.build_parser().format_help()
+    for flag in ("--robot", "--scale", "--delay", "--passivity", "--mapping", "--out", "--meshcat", "--no-imu"):
+        assert flag in text
+    assert "(default: panda)" in text and "(default: 2.0)" in text
 
 
 @pytest.mark.parametrize("args, message", [
-    (("--robot", "kuka"), "unknown slave robot 'kuka'"),
-    (("--scale", "0"), "scale: expected a positive motion scaling"),
-    (("--scale", "-1"), "scale: expected a positive motion scaling"),
-    (("--delay", "500"), "delay: expected a one-way delay in [0, 0.1] s"),
+    (("--robot", "kuka"), "error: UnknownRobotError: unknown slave robot 'kuka'"),
+    (("--scale", "0"), "error: InputError: scale: expected a positive motion scaling"),
+    (("--scale", "-1"), "error: InputError: scale: expected a positive motion scaling"),
+    (("--delay", "500"), "error: InputError: delay: expected a one-way delay in [0, 0.1] s"),
 ])
-def test_bad_inputs_give_clear_errors(args, message):
-    out = _run(*args, "--duration", "1")
-    assert out.returncode == 2
-    assert message in out.stderr and "Traceback" not in out.stderr
+def test_bad_inputs_give_one_line_and_exit_status_2(args, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["nhh-teleoperate", *args, "--duration", "1", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit) as exc:
+        teleoperate.run()  # the entry point
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(message), err
 
 
-def test_short_run_writes_plots_and_log(tmp_path):
-    out = _run("--duration", "2.0", "--out", str(tmp_path))
-    assert out.returncode == 0, out.stderr
+def test_short_run_writes_plots_and_log(tmp_path, capsys):
+    assert teleoperate.main(["--duration", "2.0", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
     for name in ("teleop_tracking.png", "teleop_force.png", "teleop_clutch.png", "teleop_log.csv"):
         assert (tmp_path / name).stat().st_size > 1000
-    assert "RCM error max" in out.stdout and "teleop cycle median" in out.stdout
+    assert "RCM error max" in out and "teleop cycle median" in out and "master IMU on" in out
+    assert out.strip().splitlines()[-1].startswith("wrote ") and "teleop_log.csv" in out
     with open(tmp_path / "teleop_log.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2001 and float(rows[-1]["t_s"]) == pytest.approx(2.0)
