@@ -31,7 +31,7 @@ finite differences).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -45,10 +45,11 @@ __all__ = ["MAPPINGS", "SlaveTarget", "TeleopMapping"]
 Vector = NDArray[np.float64]
 #: The mapping kinds: laparoscopic (fulcrum effect) or natural.
 MAPPINGS = ("fulcrum", "natural")
+_X_AXIS = np.array([1.0, 0.0, 0.0])
+_X_AXIS.flags.writeable = False
 
 
-@dataclass(frozen=True)
-class SlaveTarget:
+class SlaveTarget(NamedTuple):
     """The instrument pose the mapping asks for (slave world frame).
 
     Attributes
@@ -61,12 +62,18 @@ class SlaveTarget:
         Its ``z`` (3,): the instrument axis, into the patient.
     depth : float
         Depth [m] of the tip beyond the trocar.
+    swing_angle : float
+        The master's swing [rad] from its engaged shaft axis (what the target was mapped from).
+    swing_axis : numpy.ndarray
+        Its unit axis (3,) (nHH base frame).
     """
 
     position: Vector
     rotation: Vector
     direction: Vector
     depth: float
+    swing_angle: float = 0.0
+    swing_axis: Vector = _X_AXIS
 
 
 def _cross(a: Vector, b: Vector) -> Vector:
@@ -78,15 +85,17 @@ def _cross(a: Vector, b: Vector) -> Vector:
 
 def _swing(s0: Vector, s: Vector) -> tuple[float, Vector]:
     """Angle [rad] and unit axis of the smallest rotation from ``s0`` to ``s`` (an axis normal to ``s0`` if equal)."""
-    axis = _cross(s0, s)
-    n = math.sqrt(float(axis @ axis))
-    angle = math.atan2(n, float(s0 @ s))
-    if n < 1e-12:
-        perp = np.cross(s0, [1.0, 0.0, 0.0])
-        if np.linalg.norm(perp) < 1e-6:
-            perp = np.cross(s0, [0.0, 1.0, 0.0])
-        return angle, perp / np.linalg.norm(perp)
-    return angle, axis / n
+    a0, a1, a2 = s0.tolist()
+    b0, b1, b2 = s.tolist()
+    x, y, z = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    n = math.sqrt(x * x + y * y + z * z)
+    angle = math.atan2(n, a0 * b0 + a1 * b1 + a2 * b2)
+    if n >= 1e-12:
+        return angle, np.array([x / n, y / n, z / n])
+    perp = np.cross(s0, [1.0, 0.0, 0.0])
+    if np.linalg.norm(perp) < 1e-6:
+        perp = np.cross(s0, [0.0, 1.0, 0.0])
+    return angle, perp / np.linalg.norm(perp)
 
 
 class TeleopMapping:
@@ -138,6 +147,7 @@ class TeleopMapping:
         self.engaged = False
         # the indexed poses (set by engage)
         self.Rm0: Vector = np.eye(3)
+        self._Rm0T: Vector = np.eye(3)
         self.s0: Vector = np.array([0.0, 0.0, 1.0])
         self.T0 = 0.0
         self.Rs0: Vector = np.eye(3)
@@ -156,6 +166,7 @@ class TeleopMapping:
         Rm = np.asarray(master_rotation, dtype=float)
         Rs = np.asarray(slave_rotation, dtype=float)
         self.Rm0, self.s0, self.T0 = Rm.copy(), Rm[:, 2].copy(), float(master_T)
+        self._Rm0T = self.Rm0.T.copy()
         self.Rs0, self.d0, self.l0 = Rs.copy(), Rs[:, 2].copy(), float(slave_depth)
         self.A = minimal_rotation(self.alignment @ self.s0, -self.d0) @ self.alignment
         self.engaged = True
@@ -178,15 +189,20 @@ class TeleopMapping:
         s = Rm[:, 2]
         theta, u = _swing(self.s0, s)
         swing_m = pin.exp3(theta * u)
-        twist = swing_m.T @ Rm @ self.Rm0.T  # rotation about s0 left after the swing
-        tw = float(self.s0 @ pin.log3(twist))
+        # the rotation about s0 left after the swing, and its angle (axis-angle of a rotation about s0)
+        W = swing_m.T @ Rm @ self._Rm0T
+        s0 = self.s0
+        sin_w = 0.5 * (s0[0] * (W[2, 1] - W[1, 2]) + s0[1] * (W[0, 2] - W[2, 0]) + s0[2] * (W[1, 0] - W[0, 1]))
+        tw = math.atan2(sin_w, 0.5 * (W[0, 0] + W[1, 1] + W[2, 2] - 1.0))
         swing_s = pin.exp3(self.sigma * theta / self.scale * (self.A @ u))
         d = swing_s @ self.d0
         # roll by roll_gain * tw about -d (the outward axis), i.e. -roll_gain * tw about the tip's z
-        R = swing_s @ self.Rs0 @ pin.exp3(np.array([0.0, 0.0, -self.roll_gain * tw]))
+        c, sn = math.cos(self.roll_gain * tw), math.sin(self.roll_gain * tw)
+        R = swing_s @ self.Rs0 @ np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
         depth = self.l0 - (float(master_T) - self.T0) / self.scale
         depth = min(max(depth, self.min_depth), self.max_depth)
-        return SlaveTarget(position=self.trocar + depth * d, rotation=R, direction=d, depth=depth)
+        return SlaveTarget(position=self.trocar + depth * d, rotation=R, direction=d, depth=depth, swing_angle=theta,
+                           swing_axis=u)
 
     # ------------------------------------------------------------------ force
     def master_wrench(self, tip_force: ArrayLike, master_rotation: ArrayLike, master_T: float,
@@ -206,7 +222,7 @@ class TeleopMapping:
         T = float(master_T)
         tgt = target if target is not None else self.target(master_rotation, T)
         d, depth = tgt.direction, tgt.depth
-        theta, u = _swing(self.s0, s)
+        theta, u = tgt.swing_angle, tgt.swing_axis
         M = depth * _cross(d, F)  # moment of the tip force about the trocar
         u_s = self.sigma * (self.A @ u)
         # swing rate theta_dot = w . u moves d about u_s at theta_dot / k; azimuth rate about s0,
