@@ -59,9 +59,9 @@ def _bench(robot: str, solver: str) -> None:
     probs = record_problems(slave, 2000)
     print(f"load average (1 min) {report.load_average():.2f}")
     print(f"slave QP ({robot}, {slave.model.nv} variables, 2 equalities, bounds), 2000 cycles x 5:")
-    print(f"{'backend':>10} | {'median [us]':>11} | {'p99 [us]':>9} | failures | max |v - v_daqp| | max |A v - b|")
-    for name, r in bench_backends(probs, repeats=5).items():
-        print(f"{name:>10} | {r['median'] * 1e6:11.1f} | {r['p99'] * 1e6:9.1f} | {r['failures']:8d} | "
+    print(f"{'backend':>13} | {'median [us]':>11} | {'p99 [us]':>9} | failures | max |v - v_daqp| | max |A v - b|")
+    for name, r in bench_backends(slave, probs, repeats=5).items():
+        print(f"{name:>13} | {r['median'] * 1e6:11.1f} | {r['p99'] * 1e6:9.1f} | {r['failures']:8d} | "
               f"{r['deviation']:16.2e} | {r['rcm_residual']:.2e}")
     print("controller step (kinematics + QP build + solve), 5000 cycles of a moving target:")
     for name, c in bench_controllers(slave, 5000, solver=solver).items():

@@ -20,7 +20,7 @@ from .pink_ik import PinkRcmController
 from .rcm_ik import SOLVERS, QPProblem, RcmIkController, RcmIkSettings
 from .slave import SlaveRobot, minimal_rotation
 
-__all__ = ["bench_backends", "bench_controllers", "moving_target", "record_problems"]
+__all__ = ["DIRECT", "bench_backends", "bench_controllers", "moving_target", "record_problems"]
 
 Vector = NDArray[np.float64]
 
@@ -55,17 +55,22 @@ def record_problems(slave: SlaveRobot, cycles: int = 2000, dt: float = 1e-3) -> 
     return out
 
 
-def bench_backends(problems: Sequence[QPProblem], solvers: Sequence[str] | None = None, repeats: int = 1
-                   ) -> dict[str, dict[str, Any]]:
-    """Each backend on the same problems.
+#: The name of the direct daqp call (:meth:`RcmIkController.solve`, the controller's default path) in the results.
+DIRECT = "daqp (direct)"
+
+
+def bench_backends(slave: SlaveRobot, problems: Sequence[QPProblem], solvers: Sequence[str] | None = None,
+                   repeats: int = 1) -> dict[str, dict[str, Any]]:
+    """Each backend on the same problems: the controller's direct daqp call, then each through ``qpsolvers``.
 
     Returns solver -> ``median``, ``p99`` [s], ``failures``, ``deviation`` (max deviation from
     daqp's solution [rad/s]), ``rcm_residual`` (max |A v - b| [m/s]), ``solves``.
     """
     names = list(solvers) if solvers is not None else [s for s in SOLVERS if s in qpsolvers.available_solvers]
     ref = [_solve(p, "daqp") for p in problems]
+    direct = RcmIkController(slave)
     out: dict[str, dict[str, Any]] = {}
-    for name in names:
+    for name in [DIRECT, *names]:
         times: list[float] = []
         dev, res, fails = 0.0, 0.0, 0
         with warnings.catch_warnings():
@@ -73,7 +78,7 @@ def bench_backends(problems: Sequence[QPProblem], solvers: Sequence[str] | None 
             for _ in range(repeats):
                 for p, r in zip(problems, ref, strict=True):
                     t0 = time.perf_counter()
-                    v = _solve(p, name)
+                    v = direct.solve(p) if name == DIRECT else _solve(p, name)
                     times.append(time.perf_counter() - t0)
                     if v is None or r is None:
                         fails += v is None

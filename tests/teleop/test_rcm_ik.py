@@ -7,7 +7,7 @@ import qpsolvers
 
 import nhh_pin
 from nhh_pin.teleop import rcm_ik
-from nhh_pin.teleop.bench import record_problems
+from nhh_pin.teleop.bench import DIRECT, bench_backends, record_problems
 from nhh_pin.teleop.pink_ik import PinkRcmController
 from nhh_pin.teleop.rcm_ik import RcmIkController, RcmIkSettings
 from nhh_pin.teleop.slave import SlaveRobot, minimal_rotation
@@ -126,3 +126,11 @@ def test_settings_are_checked():
         RcmIkSettings(solver="no_such_solver")
     with pytest.raises(nhh_pin.InputError, match="rcm_gain"):
         RcmIkSettings(rcm_gain=0.0)
+
+
+def test_backend_benchmark_runs_small(panda):
+    res = bench_backends(panda, record_problems(panda, 50), solvers=["daqp", "proxqp"])
+    assert list(res) == [DIRECT, "daqp", "proxqp"]
+    assert res[DIRECT]["deviation"] < 1e-12 and res["daqp"]["deviation"] == 0.0
+    assert all(r["failures"] == 0 and r["solves"] == 50 and r["median"] > 0 for r in res.values())
+    assert res[DIRECT]["rcm_residual"] < 1e-9
