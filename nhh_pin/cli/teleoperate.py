@@ -11,14 +11,16 @@ times with the load average).
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
 from ..model import Device
 from ..teleop import report
-from ..teleop.bench import bench_backends, bench_controllers, record_problems
-from ..teleop.bilateral import IK_KINDS, TeleopConfig
+from ..teleop.bench import bench_backends, bench_controllers, bench_cycle, record_problems
+from ..teleop.bilateral import IK_KINDS, TeleopConfig, simulate_teleoperation
 from ..teleop.mapping import MAPPINGS
+from ..teleop.metrics import summary
 from ..teleop.scenario import Scenario
 from ..teleop.slave import ARMS, SlaveRobot
 from ._common import load_design, make_parser, run_main, wrote
@@ -49,15 +51,27 @@ def build_parser() -> argparse.ArgumentParser:
                    "and export the page to OUT/teleop_scene.html")
     p.add_argument("--passivity-experiment", action="store_true", help="also run the delayed contact (50 ms, "
                    "1000 N/m) without and with the passivity controller: OUT/teleop_passivity.png")
-    p.add_argument("--bench", action="store_true", help="benchmark the qpsolvers backends and pink on the slave QP, "
-                   "then exit")
+    p.add_argument("--bench", action="store_true", help="benchmark the teleop cycle (in the run of --duration, then "
+                   "replayed alone), the qpsolvers backends and pink on the slave QP, then exit")
     return p
 
 
-def _bench(robot: str, solver: str) -> None:
+def _bench(dev: Device, cfg: TeleopConfig, scenario: Scenario) -> None:
+    robot, solver = cfg.robot, cfg.solver
+    print(f"load average (1 min) {report.load_average():.2f} on {os.cpu_count()} cores")
+    res = simulate_teleoperation(dev, cfg, scenario)
+    s = summary(res)
+    print(f"teleop cycle in the simulation ({s['cycles']} cycles): median {s['cycle_median'] * 1e6:.0f} us, p99 "
+          f"{s['cycle_p99'] * 1e6:.0f} us (CPU {s['cycle_cpu_median'] * 1e6:.0f} / {s['cycle_cpu_p99'] * 1e6:.0f} us); "
+          f"master loop {s['loop_median'] * 1e6:.0f}, mapping {s['map_median'] * 1e6:.0f}, slave "
+          f"{s['slave_median'] * 1e6:.0f} (QP {s['qp_median'] * 1e6:.0f}) us")
+    b = bench_cycle(dev, res)
+    print(f"teleop cycle replayed alone ({b['cycles']} cycles, torques equal to the run's within "
+          f"{b['torque_error']:.1e} N m): median {b['median'] * 1e6:.0f} us, p99 {b['p99'] * 1e6:.0f} us (CPU "
+          f"{b['cpu_median'] * 1e6:.0f} / {b['cpu_p99'] * 1e6:.0f} us); master loop {b['loop'] * 1e6:.0f}, mapping "
+          f"{b['map'] * 1e6:.0f}, slave {b['slave'] * 1e6:.0f} (QP {b['qp'] * 1e6:.0f}) us")
     slave = SlaveRobot(robot)
     probs = record_problems(slave, 2000)
-    print(f"load average (1 min) {report.load_average():.2f}")
     print(f"slave QP ({robot}, {slave.model.nv} variables, 2 equalities, bounds), 2000 cycles x 5:")
     print(f"{'backend':>13} | {'median [us]':>11} | {'p99 [us]':>9} | failures | max |v - v_daqp| | max |A v - b|")
     for name, r in bench_backends(slave, probs, repeats=5).items():
@@ -76,15 +90,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = TeleopConfig(robot=a.robot, mapping=a.mapping, scale=a.scale, force_scale=a.force_scale,
                        delay=a.delay / 1000, passivity=a.passivity, servo_tau=a.servo_tau / 1000, ik=a.ik,
                        solver=a.solver, tissue_stiffness=a.tissue_stiffness, imu=not a.no_imu)
-    if a.bench:
-        _bench(a.robot, a.solver)
-        return 0
     if a.duration >= 17:
         scenario = Scenario(duration=a.duration)
     else:
         scenario = Scenario(duration=a.duration, clutch=((0.3 * a.duration, 0.4 * a.duration),), recentre=0.02,
                             contact=(0.45 * a.duration, 0.95 * a.duration) if a.duration >= 4 else None)
     dev = Device(load_design(a.design))
+    if a.bench:
+        _bench(dev, cfg, scenario)
+        return 0
     res, s = report.run_report(dev, cfg, scenario, a.out, progress=True)
     print(report.format_summary(s, cfg))
     print(f"clutch events: {res.clutch_events}; slave held for the master: {res.hold_events}")

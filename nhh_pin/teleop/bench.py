@@ -1,7 +1,13 @@
-"""Benchmarks of the slave controller: the ``qpsolvers`` backends on the same RCM QPs, and the controller vs pink.
+"""Benchmarks of the teleoperation cycle and of the slave controller (median and p99 [s] over many cycles).
 
-Median and p99 [s] over many cycles (wall clock, ``time.perf_counter``); the Panda tracking a
-moving tip target through the trocar (slave world frame, SI units).
+* :func:`bench_cycle`: the whole cycle (:class:`~nhh_pin.teleop.bilateral.TeleopCycle`: master
+  loop, mapping, delayed channels, slave QP, servo, tissue) replayed on the master's recorded
+  readings, with nothing else running between cycles (no dynamics simulation, no logging);
+* :func:`bench_backends`: the ``qpsolvers`` backends on the same RCM QPs;
+* :func:`bench_controllers`: the hand-written controller against pink.
+
+Wall clock (``time.perf_counter``) and the thread's CPU time (``time.thread_time``); the Panda
+tracking a moving tip target through the trocar (slave world frame, SI units).
 """
 
 from __future__ import annotations
@@ -16,11 +22,15 @@ import pinocchio as pin
 import qpsolvers
 from numpy.typing import NDArray
 
+from ..hardware import SimulatedIMU
+from ..model import Device
+from .bilateral import TeleopCycle, TeleopResult
+from .clutch import ClutchSchedule
 from .pink_ik import PinkRcmController
 from .rcm_ik import SOLVERS, QPProblem, RcmIkController, RcmIkSettings
 from .slave import SlaveRobot, minimal_rotation
 
-__all__ = ["DIRECT", "bench_backends", "bench_controllers", "moving_target", "record_problems"]
+__all__ = ["DIRECT", "bench_backends", "bench_controllers", "bench_cycle", "moving_target", "record_problems"]
 
 Vector = NDArray[np.float64]
 
@@ -119,3 +129,39 @@ def bench_controllers(slave: SlaveRobot, cycles: int = 3000, dt: float = 1e-3, s
         out[name] = {"median": float(np.median(steps)), "p99": float(np.percentile(steps, 99)),
                      "qp_median": float(np.median(ctl.solve_times)), "rcm_max": rcm, "tip_max": tip}
     return out
+
+
+def bench_cycle(device: Device, result: TeleopResult) -> dict[str, Any]:
+    """Replay the master's recorded readings of ``result`` through a fresh teleoperation cycle, timing each cycle.
+
+    The encoders and the IMU measurements (same seed: the same sequence) are computed beforehand,
+    so the timed loop runs the cycle alone, back to back. The replay is the same computation as
+    the run: ``torque_error`` [N m] is its largest deviation from the run's motor torques.
+
+    Returns ``cycles``, ``median``, ``p99`` [s] (wall), ``cpu_median``, ``cpu_p99`` [s], the stage
+    medians ``loop``, ``map``, ``slave``, ``qp`` [s] and ``torque_error``.
+    """
+    cfg, L = result.config, result.log
+    act = device.actuated_idx
+    kin = device.kinematics
+    qs = L["q_master"]
+    imu = SimulatedIMU(output="quaternion", seed=cfg.imu_seed) if cfg.imu else None
+    readings = [(q[act].copy(), imu.measure(kin.shaft_rotation(q)) if imu is not None else None) for q in qs]
+    cycle = TeleopCycle(device, cfg, result.slave, result.tissue, ClutchSchedule(result.scenario.clutch), qs[0])
+    n = len(readings)
+    wall, cpu = np.zeros(n), np.zeros(n)
+    stages = np.zeros((n, 4))
+    tau = np.zeros((n, 4))
+    for k, ((enc, shaft), t) in enumerate(zip(readings, L["t"], strict=True)):
+        c0 = time.perf_counter()
+        u0 = time.thread_time()
+        tau[k] = cycle.step(enc, float(t), shaft)
+        u1 = time.thread_time()
+        c1 = time.perf_counter()
+        wall[k], cpu[k] = c1 - c0, u1 - u0
+        stages[k] = (cycle.loop_time, cycle.map_time, cycle.slave_time, cycle.ik_step.solve_time)
+    med = np.median(stages, axis=0)
+    return {"cycles": n, "median": float(np.median(wall)), "p99": float(np.percentile(wall, 99)),
+            "cpu_median": float(np.median(cpu)), "cpu_p99": float(np.percentile(cpu, 99)),
+            "loop": float(med[0]), "map": float(med[1]), "slave": float(med[2]), "qp": float(med[3]),
+            "torque_error": float(np.abs(tau - L["motor"]).max())}

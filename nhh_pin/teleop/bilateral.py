@@ -38,14 +38,14 @@ from .mapping import MAPPINGS, SlaveTarget, TeleopMapping
 from .master import HandModel, TeleopFeedback, start_master_loop
 from .passivity import PassivityController
 from .pink_ik import PinkRcmController
-from .rcm_ik import RcmIkController, RcmIkSettings
+from .rcm_ik import IkStep, RcmIkController, RcmIkSettings
 from .scenario import GestureTarget, Scenario
 from .servo import FirstOrderServo
 from .slave import SlaveRobot
 from .tissue import SoftTissue, StiffObstacle, TissueScene
 
-__all__ = ["COLUMNS", "IK_KINDS", "MASTER_STATUSES", "TeleopConfig", "TeleopLog", "TeleopResult", "build_tissue",
-           "simulate_teleoperation"]
+__all__ = ["COLUMNS", "IK_KINDS", "MASTER_STATUSES", "TeleopConfig", "TeleopCycle", "TeleopLog", "TeleopResult",
+           "build_tissue", "simulate_teleoperation"]
 
 Vector = NDArray[np.float64]
 #: The slave IK formulations: the hand-written QP or pin-pink.
@@ -302,16 +302,135 @@ COLUMNS = ("t", "handle", "hand_target", "T", "target", "target_rx", "tip", "tip
            "q_master", "cycle_cpu", "coupled", "master_status", "singularity_index")
 
 
-@dataclass
-class _Run:
-    """The mutable state of a run between cycles."""
+class TeleopCycle:
+    """One teleoperation cycle, both sides: master loop, mapping and clutch, delayed channels, slave IK, servo, tissue.
 
-    k: int
-    last: SlaveTarget
-    tip_prev: Vector
-    held: SlaveTarget | None = None
-    pressed: bool = False
-    master_ok: bool = True
+    Build once per run, call :meth:`step` every ``cfg.dt`` with the master's readings; it returns
+    the master's motor torques [N m] and leaves what the cycle did in its attributes (for logs).
+    The master's loop out of normal operation (near a singularity, a fault, no pose) decouples
+    like the clutch: the slave holds its last target and the mapping is re-indexed at the current
+    poses when the loop is back in normal operation (:data:`nhh_pin.control.NORMAL_STATUSES`).
+
+    Parameters
+    ----------
+    device : Device
+        The master.
+    cfg : TeleopConfig
+        The settings.
+    slave : SlaveRobot
+        The slave arm (at its inserted configuration ``q0``).
+    tissue : TissueScene
+        What the tip touches (slave world).
+    clutch : ClutchSchedule
+        The clutch presses.
+    q0 : array_like
+        The master's initial tree configuration (its loop is started there).
+
+    Attributes
+    ----------
+    loop : HapticLoop
+        The master's haptic loop.
+    received : SlaveTarget
+        The tip target the slave received this cycle (after the delay).
+    ik_step : IkStep
+        The slave IK's step this cycle.
+    q_cmd, q_slave : numpy.ndarray
+        The slave's joint command and joints [rad].
+    tip, tip_force : numpy.ndarray
+        The actual tip (3,) [m] and the tissue's force on it (3,) [N] (slave world).
+    pressed, coupled : bool
+        Clutch pressed; master and slave coupled.
+    loop_time, map_time, slave_time : float
+        The cycle's stages [s] (wall clock).
+    clutch_events, hold_events : list of (float, str)
+        See :class:`TeleopResult`.
+    """
+
+    def __init__(self, device: Device, cfg: TeleopConfig, slave: SlaveRobot, tissue: TissueScene,
+                 clutch: ClutchSchedule, q0: Vector) -> None:
+        self.cfg, self.slave, self.tissue, self.clutch = cfg, slave, tissue, clutch
+        dt = self.dt = cfg.dt
+        self.ik = _make_ik(slave, cfg)
+        self.mapping = TeleopMapping(slave.trocar, kind=cfg.mapping, scale=cfg.scale, force_scale=cfg.k_f)
+        pose0 = device.pose(q0)
+        M0 = slave.tip(slave.q0)
+        self.mapping.engage(pose0.placement.rotation, pose0.T, M0.rotation, slave.insertion)
+        self.passivity = PassivityController(dt, enabled=cfg.passivity)
+        self.feedback = TeleopFeedback(self.mapping, self.passivity)
+        self.loop = start_master_loop(device, self.feedback, q0, cfg.safety)
+        first = self.mapping.target(pose0.placement.rotation, pose0.T)
+        self.down = DelayLine(cfg.delay, dt, initial=first)
+        self.up = DelayLine(cfg.delay, dt, initial=np.zeros(3))
+        self.servo = FirstOrderServo(slave.q0, cfg.servo_tau, dt)
+        self.q_cmd = slave.q0.copy()
+        self.q_slave = slave.q0.copy()
+        self.tip = M0.translation.copy()
+        self.tip_force = np.zeros(3)
+        self.received = first
+        self.ik_step = IkStep(np.zeros(slave.model.nv), "ok", 0.0, 0.0, 0.0)
+        self.pressed, self.coupled = False, True
+        self.loop_time = self.map_time = self.slave_time = 0.0
+        self.clutch_events: list[tuple[float, str]] = []
+        self.hold_events: list[tuple[float, str]] = []
+        self._held: SlaveTarget | None = None
+        self._last = first
+        self._master_ok = True
+        self._twist = np.zeros(6)  # the handle twist of the last cycle with a pose (linear [m/s], angular [rad/s])
+
+    def step(self, encoders: Vector, t: float, imu: object = None) -> Vector:
+        """One cycle at time ``t`` [s] with the master's readings ``(theta1, theta2, theta3, T)`` and its IMU.
+
+        Returns the master's motor torques (4,) [N m].
+        """
+        loop, feedback, mapping = self.loop, self.feedback, self.mapping
+        c0 = time.perf_counter()
+        feedback.target = None
+        tau_m = loop.step(encoders, t, imu=imu)
+        c1 = time.perf_counter()
+        s = loop.state
+        twist = self._twist
+        if s is not None:
+            twist[:3], twist[3:] = s.linear_velocity, s.angular_velocity
+        self.passivity.observe(loop.wanted, twist)
+        # mapping and clutch (master side)
+        pressed = self.clutch.pressed(t)
+        master_ok = s is not None and loop.status in NORMAL_STATUSES
+        if pressed != self.pressed:
+            self.clutch_events.append((float(t), "press" if pressed else "release"))
+            self.pressed = pressed
+        if master_ok != self._master_ok:
+            self.hold_events.append((float(t), "resume" if master_ok else f"hold ({loop.status})"))
+            self._master_ok = master_ok
+        decoupled = pressed or not master_ok
+        if decoupled or s is None:
+            if self._held is None:
+                self._held = self._last
+            tgt = self._held
+        else:
+            if self._held is not None:  # re-index at the current poses: the offset is kept
+                held = self._held
+                mapping.engage(s.rotation, float(s.position @ s.shaft_axis), held.rotation, held.depth)
+                self._held = None
+                feedback.target = None
+            tgt = feedback.target if feedback.target is not None else \
+                mapping.target(s.rotation, float(s.position @ s.shaft_axis))
+        self._last = tgt
+        feedback.active = not decoupled
+        self.coupled = not decoupled
+        c2 = time.perf_counter()
+        # slave side
+        rx = self.received = self.down.transmit(tgt)
+        step = self.ik_step = self.ik.step(self.q_cmd, rx.position, rx.rotation)
+        self.q_cmd += step.v * self.dt
+        self.q_slave = self.servo.step(self.q_cmd)
+        p_tip = self.slave.tip(self.q_slave).translation.copy()
+        v_tip = (p_tip - self.tip) / self.dt
+        self.tip = p_tip
+        self.tip_force = self.tissue.force(p_tip, v_tip)
+        feedback.tip_force = self.up.transmit(self.tip_force)
+        c3 = time.perf_counter()
+        self.loop_time, self.map_time, self.slave_time = c1 - c0, c2 - c1, c3 - c2
+        return tau_m
 
 
 def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scenario: Scenario | None = None,
@@ -344,42 +463,31 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
         request after PC, singularity fade and safety [N]; ``rendered`` (3) the force the motor
         torques apply on the hand [N] (nHH base); ``motor`` (4) [N m]; ``clutch`` (0/1); ``energy``
         the passivity observer [J]; ``pc_damping`` [N s/m]; ``ik_ok`` (0/1); ``penetration`` [m] of
-        the tip in the soft tissue; ``cycle_time`` [s] the teleoperation cycle (master loop +
-        mapping + delay + slave IK + servo + tip kinematics + tissue; the sensors' simulation
-        excluded), of which ``loop_time`` [s] the master's haptic loop, ``map_time`` [s] mapping
-        and clutch, ``slave_time`` [s] the slave side, ``qp_time`` [s] the slave QP's own solve;
-        ``cycle_cpu`` [s] the cycle's CPU time (this thread only: without the preemption by other
-        processes that the wall-clock ``cycle_time`` includes); ``q_master`` the nHH's tree
-        configuration; ``coupled`` (0/1) master and slave coupled (not clutched, master loop in
-        normal operation); ``master_status`` the loop's status as an index of
-        :data:`MASTER_STATUSES`; ``singularity_index`` the master's estimated parallel-singularity
-        index (the loop's, NaN without a pose).
+        the tip in the soft tissue; ``cycle_time`` [s] the teleoperation cycle
+        (:meth:`TeleopCycle.step`: master loop + mapping + delay + slave IK + servo + tip
+        kinematics + tissue; the sensors' simulation excluded), of which ``loop_time`` [s] the
+        master's haptic loop, ``map_time`` [s] mapping and clutch, ``slave_time`` [s] the slave
+        side, ``qp_time`` [s] the slave QP's own solve; ``cycle_cpu`` [s] the cycle's CPU time
+        (this thread only: without the preemption by other processes that the wall-clock
+        ``cycle_time`` includes); ``q_master`` the nHH's tree configuration; ``coupled`` (0/1)
+        master and slave coupled (not clutched, master loop in normal operation);
+        ``master_status`` the loop's status as an index of :data:`MASTER_STATUSES`;
+        ``singularity_index`` the master's estimated parallel-singularity index (the loop's, NaN
+        without a pose).
     """
     cfg = cfg or TeleopConfig()
     scenario = scenario or Scenario()
     dt = cfg.dt
     slave = SlaveRobot(cfg.robot, insertion=cfg.insertion)
-    ik = _make_ik(slave, cfg)
-    mapping = TeleopMapping(slave.trocar, kind=cfg.mapping, scale=cfg.scale, force_scale=cfg.k_f)
     target = GestureTarget(scenario, device.design.stroke_range)
     if tissue is None:
-        tissue = build_tissue(target, mapping, scenario, slave, cfg)
+        tissue = build_tissue(target, TeleopMapping(slave.trocar, kind=cfg.mapping, scale=cfg.scale,
+                                                    force_scale=cfg.k_f), scenario, slave, cfg)
     soft = next((c for c in tissue.contacts if isinstance(c, SoftTissue)), None)
-    psi, theta, phi, T0 = target.pose(0.0)
-    q0 = device.ik(psi, theta, phi, T0)
-    pose0 = device.pose(q0)
-    M0 = slave.tip(slave.q0)
-    mapping.engage(pose0.placement.rotation, pose0.T, M0.rotation, slave.insertion)
-    passivity = PassivityController(dt, enabled=cfg.passivity)
-    feedback = TeleopFeedback(mapping, passivity)
-    loop = start_master_loop(device, feedback, q0, cfg.safety)
+    q0 = device.ik(*target.pose(0.0))
+    cycle = TeleopCycle(device, cfg, slave, tissue, ClutchSchedule(scenario.clutch), q0)
+    loop, feedback, passivity = cycle.loop, cycle.feedback, cycle.passivity
     imu = SimulatedIMU(output="quaternion", seed=cfg.imu_seed) if cfg.imu else None
-    clutch = ClutchSchedule(scenario.clutch)
-    first = mapping.target(pose0.placement.rotation, pose0.T)
-    down = DelayLine(cfg.delay, dt, initial=first)
-    up = DelayLine(cfg.delay, dt, initial=np.zeros(3))
-    servo = FirstOrderServo(slave.q0, cfg.servo_tau, dt)
-    q_cmd = slave.q0.copy()
     ratios = device.transmission.ratios
     act = device.actuated_idx
     kin = device.kinematics
@@ -388,65 +496,18 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
               "q_cmd": slave.model.nq, "tip_force": 3, "force_received": 3, "requested": 3, "wanted": 3,
               "rendered": 3, "motor": 4, "q_master": device.model.nq}
     log = {c: np.zeros((n, widths[c])) if c in widths else np.zeros(n) for c in COLUMNS}
-    run = _Run(k=0, last=first, tip_prev=M0.translation.copy())
-    twist = np.zeros(6)  # the handle twist of the last cycle with a pose (linear [m/s], angular [rad/s])
-    clutch_events: list[tuple[float, str]] = []
-    hold_events: list[tuple[float, str]] = []
+    counter = [0]
 
     def efforts(t: float, q: Vector, v: Vector) -> Vector:
-        k = run.k
+        k = counter[0]
         # the sensors (simulated hardware, not timed): encoders and the IMU on the shaft
         encoders = q[act]
         shaft = imu.measure(kin.shaft_rotation(q)) if imu is not None else None
         c0 = time.perf_counter()
         u0 = time.thread_time()
-        feedback.target = None
-        tau_m = loop.step(encoders, t, imu=shaft)
+        tau_m = cycle.step(encoders, t, shaft)
+        u1 = time.thread_time()
         c1 = time.perf_counter()
-        s = loop.state
-        if s is not None:
-            twist[:3], twist[3:] = s.linear_velocity, s.angular_velocity
-        passivity.observe(loop.wanted, twist)
-        # mapping and clutch (master side). The master's loop out of normal operation (near a
-        # singularity, a fault, no pose) decouples like the clutch: the slave holds its last target
-        # and the mapping is re-indexed when the loop is back in normal operation.
-        pressed = clutch.pressed(t)
-        master_ok = s is not None and loop.status in NORMAL_STATUSES
-        if pressed != run.pressed:
-            clutch_events.append((float(t), "press" if pressed else "release"))
-            run.pressed = pressed
-        if master_ok != run.master_ok:
-            hold_events.append((float(t), "resume" if master_ok else f"hold ({loop.status})"))
-            run.master_ok = master_ok
-        decoupled = pressed or not master_ok
-        if decoupled or s is None:
-            if run.held is None:
-                run.held = run.last
-            tgt = run.held
-        else:
-            if run.held is not None:  # re-index at the current poses: the offset is kept
-                held = run.held
-                mapping.engage(s.rotation, float(s.position @ s.shaft_axis), held.rotation, held.depth)
-                run.held = None
-                feedback.target = None
-            tgt = feedback.target if feedback.target is not None else \
-                mapping.target(s.rotation, float(s.position @ s.shaft_axis))
-        run.last = tgt
-        feedback.active = not decoupled
-        c2 = time.perf_counter()
-        # slave side
-        rx = down.transmit(tgt)
-        step = ik.step(q_cmd, rx.position, rx.rotation)
-        q_cmd[:] = q_cmd + step.v * dt
-        qs = servo.step(q_cmd)
-        Mt = slave.tip(qs)
-        p_tip = Mt.translation.copy()
-        v_tip = (p_tip - run.tip_prev) / dt
-        run.tip_prev = p_tip
-        F_tip = tissue.force(p_tip, v_tip)
-        feedback.tip_force = up.transmit(F_tip)
-        c3 = time.perf_counter()
-        u3 = time.thread_time()
         # logging (not timed); the hand acts on the true handle pose (the loop's may be stale)
         terms = device.terms(q, check_closure=False, gravity=False)
         P = terms.placement
@@ -454,39 +515,40 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
         hp, hR = target.handle(t)
         if k < n:
             L = log
+            rx, qs = cycle.received, cycle.q_slave
             L["t"][k] = t
             L["hand_target"][k] = hp
             L["handle"][k] = pos
             L["T"][k] = float(pos @ R[:, 2])
             L["target"][k] = rx.position
             L["target_rx"][k] = rx.rotation.reshape(-1)
-            L["tip"][k] = p_tip
-            L["tip_error"][k] = float(np.linalg.norm(p_tip - rx.position))
+            L["tip"][k] = cycle.tip
+            L["tip_error"][k] = float(np.linalg.norm(cycle.tip - rx.position))
             L["rcm_error"][k] = float(np.linalg.norm(slave.rcm_error(qs)))
             L["q_slave"][k] = qs
             L["q_master"][k] = q
-            L["q_cmd"][k] = q_cmd
-            L["tip_force"][k] = F_tip
+            L["q_cmd"][k] = cycle.q_cmd
+            L["tip_force"][k] = cycle.tip_force
             L["force_received"][k] = feedback.tip_force
             L["requested"][k] = feedback.requested[:3]
             L["wanted"][k] = loop.wanted[:3]
             L["rendered"][k] = loop.applied_force(tau_m) if loop.terms is not None else 0.0
             L["motor"][k] = tau_m
-            L["clutch"][k] = float(pressed)
+            L["clutch"][k] = float(cycle.pressed)
             L["energy"][k] = passivity.energy
             L["pc_damping"][k] = passivity.damping
-            L["ik_ok"][k] = float(step.status == "ok")
-            L["penetration"][k] = soft.penetration(p_tip) if soft is not None else 0.0
-            L["cycle_time"][k] = c3 - c0
-            L["cycle_cpu"][k] = u3 - u0
-            L["coupled"][k] = float(not decoupled)
-            L["qp_time"][k] = step.solve_time
-            L["loop_time"][k] = c1 - c0
-            L["map_time"][k] = c2 - c1
-            L["slave_time"][k] = c3 - c2
+            L["ik_ok"][k] = float(cycle.ik_step.status == "ok")
+            L["penetration"][k] = soft.penetration(cycle.tip) if soft is not None else 0.0
+            L["cycle_time"][k] = c1 - c0
+            L["cycle_cpu"][k] = u1 - u0
+            L["coupled"][k] = float(cycle.coupled)
+            L["qp_time"][k] = cycle.ik_step.solve_time
+            L["loop_time"][k] = cycle.loop_time
+            L["map_time"][k] = cycle.map_time
+            L["slave_time"][k] = cycle.slave_time
             L["master_status"][k] = _STATUS_CODE.get(loop.status, -1)
             L["singularity_index"][k] = loop.terms.singularity_index if loop.terms is not None else math.nan
-        run.k = k + 1
+        counter[0] = k + 1
         # the hand on the handle
         J = terms.J_h
         qa_dot = v[act]
@@ -496,4 +558,4 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
     device.simulate(q0, np.zeros(device.model.nv), efforts, dt=dt, duration=scenario.duration, progress=progress)
     return TeleopResult(log=TeleopLog(log), scenario=scenario, config=cfg, slave=slave, tissue=tissue,
                         limits=loop.limits.copy(), events=list(loop.events), fault_counts=dict(loop.watchdog.counts),
-                        holds=ik.holds, clutch_events=clutch_events, hold_events=hold_events)
+                        holds=cycle.ik.holds, clutch_events=cycle.clutch_events, hold_events=cycle.hold_events)

@@ -7,7 +7,7 @@ import qpsolvers
 
 import nhh_pin
 from nhh_pin.teleop import rcm_ik
-from nhh_pin.teleop.bench import DIRECT, bench_backends, record_problems
+from nhh_pin.teleop.bench import DIRECT, bench_backends, bench_cycle, record_problems
 from nhh_pin.teleop.pink_ik import PinkRcmController
 from nhh_pin.teleop.rcm_ik import RcmIkController, RcmIkSettings
 from nhh_pin.teleop.slave import SlaveRobot, minimal_rotation
@@ -134,3 +134,11 @@ def test_backend_benchmark_runs_small(panda):
     assert res[DIRECT]["deviation"] < 1e-12 and res["daqp"]["deviation"] == 0.0
     assert all(r["failures"] == 0 and r["solves"] == 50 and r["median"] > 0 for r in res.values())
     assert res[DIRECT]["rcm_residual"] < 1e-9
+
+
+def test_cycle_benchmark_replays_the_run_exactly(master, short_run):
+    """The benchmark replays the master's readings through a fresh cycle: the same computation as the run."""
+    b = bench_cycle(master, short_run)
+    assert b["cycles"] == short_run.log["t"].size
+    assert b["torque_error"] == 0.0
+    assert 0 < b["qp"] < b["slave"] and 0 < b["loop"] < b["median"]
