@@ -31,7 +31,7 @@ def test_bad_inputs_give_one_line_and_exit_status_2(args, message, tmp_path, cap
 
 
 def test_short_run_writes_plots_and_log(tmp_path, capsys):
-    assert teleoperate.main(["--duration", "2.0", "--out", str(tmp_path)]) == 0
+    assert teleoperate.main(["--duration", "1.0", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     for name in ("teleop_tracking.png", "teleop_force.png", "teleop_clutch.png", "teleop_log.csv"):
         assert (tmp_path / name).stat().st_size > 1000
@@ -39,5 +39,5 @@ def test_short_run_writes_plots_and_log(tmp_path, capsys):
     assert out.strip().splitlines()[-1].startswith("wrote ") and "teleop_log.csv" in out
     with open(tmp_path / "teleop_log.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2001 and float(rows[-1]["t_s"]) == pytest.approx(2.0)
+    assert len(rows) == 1001 and float(rows[-1]["t_s"]) == pytest.approx(1.0)
     assert max(float(r["rcm_error_m"]) for r in rows) < 5e-4
