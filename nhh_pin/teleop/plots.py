@@ -133,7 +133,7 @@ def plot_clutch(result: TeleopResult, path: str | Path) -> Path:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("path length travelled [mm]")
     ax.set_title(f"Clutch: the slave holds while the master moves: {_title(result)}", fontsize=9)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.2, 1.0), fontsize=8)  # right of the early shaded phases
     fig.tight_layout()
     return _save(fig, path)
 
