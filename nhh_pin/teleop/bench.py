@@ -153,11 +153,11 @@ def bench_cycle(device: Device, result: TeleopResult) -> dict[str, Any]:
     stages = np.zeros((n, 4))
     tau = np.zeros((n, 4))
     for k, ((enc, shaft), t) in enumerate(zip(readings, L["t"], strict=True)):
-        c0 = time.perf_counter()
         u0 = time.thread_time()
+        c0 = time.perf_counter()
         tau[k] = cycle.step(enc, float(t), shaft)
-        u1 = time.thread_time()
         c1 = time.perf_counter()
+        u1 = time.thread_time()
         wall[k], cpu[k] = c1 - c0, u1 - u0
         stages[k] = (cycle.loop_time, cycle.map_time, cycle.slave_time, cycle.ik_step.solve_time)
     med = np.median(stages, axis=0)

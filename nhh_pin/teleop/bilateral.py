@@ -503,11 +503,11 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
         # the sensors (simulated hardware, not timed): encoders and the IMU on the shaft
         encoders = q[act]
         shaft = imu.measure(kin.shaft_rotation(q)) if imu is not None else None
-        c0 = time.perf_counter()
         u0 = time.thread_time()
+        c0 = time.perf_counter()
         tau_m = cycle.step(encoders, t, shaft)
-        u1 = time.thread_time()
         c1 = time.perf_counter()
+        u1 = time.thread_time()
         # logging (not timed); the hand acts on the true handle pose (the loop's may be stale)
         terms = device.terms(q, check_closure=False, gravity=False)
         P = terms.placement

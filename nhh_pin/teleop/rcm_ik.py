@@ -184,6 +184,10 @@ class RcmIkController:
         self._P0 = (s.damping + s.posture_weight**2) * np.eye(nv)  # constant part of the Hessian
         self._posture_k = s.posture_weight**2 * s.posture_gain
         self._length = slave.instrument.shaft_length
+        self._skew = np.zeros((3, 3))
+        self._tasks, self._ref = np.zeros((4, nv)), np.zeros(4)
+        g = s.limit_gain / self.dt
+        self._g_lower, self._g_upper, self._v_lo = g * slave.lower, g * slave.upper, -self.v_max
         # daqp's constraint vectors: nv simple bounds, then the 2 RCM rows as equalities (sense 5)
         self._upper, self._lower = np.zeros(nv + 2), np.zeros(nv + 2)
         self._sense = np.zeros(nv + 2, dtype=np.intc)
@@ -212,23 +216,26 @@ class RcmIkController:
         Jb = pin.getFrameJacobian(m, d, slave.base_frame, pin.LOCAL_WORLD_ALIGNED)
         R = Mb.rotation
         z, b = R[:, 2], Mb.translation
-        p = b + self._length * z
+        z0, z1, z2 = z.tolist()
+        K = self._skew  # [z]x
+        K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -z2, z1, z2, -z0, -z1, z0
         Jv, Jw = Jb[:3], Jb[3:]
-        S = skew(z) @ Jw  # moves a point of the shaft at unit distance along z: J_point = Jv - dist S
-        Jp = Jv - self._length * S
-        Jr = z @ Jw
-        # tasks (the tip frame has the base frame's rotation)
+        S = K @ Jw  # moves a point of the shaft at unit distance along z: J_point = Jv - dist S
+        # the weighted task rows: tip position (3), roll about the shaft (1; the tip frame has the base's rotation)
+        W, ref = self._tasks, self._ref
+        W[:3] = Jv - self._length * S
+        W[3] = s.roll_weight * (z @ Jw)
+        e_p = position - (b + self._length * z)
+        e_r = float(z @ pin.log3(rotation @ R.T))
         if s.feedforward and self._prev_target is not None:
-            ff_p = (position - self._prev_target[0]) * (1.0 / dt)
-            ff_r = float(z @ pin.log3(rotation @ self._prev_target[1].T)) / dt
+            ref[:3] = (position - self._prev_target[0]) * (1.0 / dt) + s.position_gain * e_p
+            ref[3] = s.roll_weight * (float(z @ pin.log3(rotation @ self._prev_target[1].T)) / dt + s.roll_gain * e_r)
         else:
-            ff_p, ff_r = 0.0 * position, 0.0
-        e_p = position - p
-        ref_p = ff_p + s.position_gain * e_p
-        ref_r = ff_r + s.roll_gain * float(z @ pin.log3(rotation @ R.T))
-        wr2 = s.roll_weight**2
-        P = Jp.T @ Jp + np.outer(wr2 * Jr, Jr) + self._P0
-        c = -(Jp.T @ ref_p + (wr2 * ref_r) * Jr + self._posture_k * (slave.reference - q))
+            ref[:3] = s.position_gain * e_p
+            ref[3] = s.roll_weight * s.roll_gain * e_r
+        WT = W.T
+        P = WT @ W + self._P0
+        c = self._posture_k * (q - slave.reference) - WT @ ref
         # RCM equality
         r = slave.trocar - b
         lam = float(r @ z)
@@ -237,9 +244,9 @@ class RcmIkController:
         A = N @ (Jv - lam * S)
         bb = (s.rcm_gain / dt) * (N @ e)
         # joint limits
-        g = s.limit_gain / dt
-        lb = np.maximum(-self.v_max, g * (slave.lower - q))
-        ub = np.minimum(self.v_max, g * (slave.upper - q))
+        gq = (s.limit_gain / dt) * q
+        lb = np.maximum(self._v_lo, self._g_lower - gq)
+        ub = np.minimum(self.v_max, self._g_upper - gq)
         return QPProblem(P, c, A, bb, lb, ub), math.sqrt(float(e @ e)), math.sqrt(float(e_p @ e_p))
 
     def solve(self, qp: QPProblem) -> Vector | None:
