@@ -120,7 +120,7 @@ def plot_clutch(result: TeleopResult, path: str | Path) -> Path:
     t = L["t"]
     hand = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(L["handle"], axis=0), axis=1))] * 1e3
     tip = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(L["tip"], axis=0), axis=1))] * 1e3
-    fig = Figure(figsize=(9, 4))
+    fig = Figure(figsize=(11, 4))
     ax = fig.subplots()
     ax.plot(t, hand, color="tab:blue", label="master handle")
     ax.plot(t, tip, color="tab:green", label="slave tip")
@@ -133,7 +133,7 @@ def plot_clutch(result: TeleopResult, path: str | Path) -> Path:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("path length travelled [mm]")
     ax.set_title(f"Clutch: the slave holds while the master moves: {_title(result)}", fontsize=9)
-    ax.legend(loc="upper left", bbox_to_anchor=(0.2, 1.0), fontsize=8)  # right of the early shaded phases
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # outside: clear of the curves and labels
     fig.tight_layout()
     return _save(fig, path)
 
