@@ -32,7 +32,8 @@ def plot_mode_census(census: ModeCensus, cone_half_angle: float, path: str | Pat
     Left: the poses over the cone (azimuth psi, tilt theta [deg]), every self-rotation and
     translation projected. Right: the outcome of ``fk`` without and with the IMU.
     """
-    fig = Figure(figsize=(11, 4.8))
+    fig = Figure(figsize=(12, 5))
+    fig.subplots_adjust(wspace=0.45)
     ax = cast(PolarAxes, fig.add_subplot(1, 2, 1, projection="polar"))
     multi = np.array(census.multi_mode).reshape(-1, 4)
     amb = np.array(census.ambiguous).reshape(-1, 4)
@@ -42,7 +43,8 @@ def plot_mode_census(census: ModeCensus, cone_half_angle: float, path: str | Pat
                label=f"IMU cannot tell ({len(amb)} poses)")
     ax.set_rmax(math.degrees(cone_half_angle) * 1.02)
     ax.set_rlabel_position(135)
-    ax.set_title(f"{census.poses} random task poses (all phi, T): angle psi, radius theta [deg]", fontsize=9)
+    ax.set_title(f"{census.poses:,} random task poses (all phi, T): angle psi, radius theta [deg]".replace(",", " "),
+                 fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(-0.15, -0.05), fontsize=8, ncol=2)
     ax2 = fig.add_subplot(1, 2, 2)
     labels = ["without IMU", "with IMU"]

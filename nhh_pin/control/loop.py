@@ -574,7 +574,8 @@ class HapticLoop:
         self.state = HandleState(t, _frozen_view(q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
                                  _frozen_view(R), _frozen_view(v), _frozen_view(twist[3:]))
         t2 = time.perf_counter() if prof else 0.0
-        if speed > s.max_speed:
+        if speed > s.max_speed and tracker.status == "tracking":
+            # (while uncertain the tracked pose may follow the other branch of a fold: its rate is no speed)
             return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
         # ------------------------------------------------------------ the wrench
         rendering = tracker.status == "tracking" and not held

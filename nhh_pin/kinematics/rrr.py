@@ -310,6 +310,11 @@ def _leg2_branches(k: RRRConstants, B: list[tuple[Any, Any]], beta1: Array, clip
     return phis, f3
 
 
+#: Kernel determinant [m^4/rad^2] below which a mode may have a twin across a nearby fold (the
+#: determinant is ~0.012 x the singularity index; twins were seen up to index 9e-4, det 1.1e-5).
+_TWIN_DET = 5e-5
+
+
 def _bisect(fun: Any, lo: Array, hi: Array, flo: Array, iters: int) -> Array:
     """Vectorised bisection of ``fun`` on brackets ``[lo, hi]`` with ``fun(lo) = flo``."""
     for _ in range(iters):
@@ -395,14 +400,16 @@ def rrr_assembly_modes(geometry: Geometry, theta: Any, n_samples: int = 720, ite
             if any(abs(wrap_angle(p_w - o[1])) < 1e-7 and abs(wrap_angle(b_w - o[0])) < 1e-7 for o in found):
                 continue
             found.append((b_w, p_w))
-    if found:
+    if found and any(abs(reduced_determinant(k, theta, o[0], o[1])) < _TWIN_DET for o in found):
         # near a fold two modes can lie closer than any sampling (1e-3 rad apart, one of them a
         # near-double root with no sign change): Newton from a small grid around every mode found
         # reaches its twin on the other side of the fold
+        # (only near a fold: a kernel determinant below _TWIN_DET, i.e. a singularity index below ~4e-3)
+        near = [o for o in found if abs(reduced_determinant(k, theta, o[0], o[1])) < _TWIN_DET]
         d = np.array([-6e-2, -2e-2, -6e-3, -2e-3, -6e-4, 0.0, 6e-4, 2e-3, 6e-3, 2e-2, 6e-2])
         db, dp = (x.ravel() for x in np.meshgrid(d, d))
-        fb_arr = np.array([o[0] for o in found])
-        fp_arr = np.array([o[1] for o in found])
+        fb_arr = np.array([o[0] for o in near])
+        fp_arr = np.array([o[1] for o in near])
         beta, phi, conv = _newton_vectorised(k, B, (fb_arr[:, None] + db[None, :]).ravel(),
                                              (fp_arr[:, None] + dp[None, :]).ravel(), clip=0.01)
         for b_r, p_r in zip(beta[conv], phi[conv]):

@@ -129,3 +129,22 @@ def test_the_enumeration_finds_both_modes_of_a_near_fold_pair(device, pose):
     assert len(modes) >= 2  # and its twin: with an IMU this pose is refused as ambiguous, never picked wrong
     with pytest.raises(nhh_pin.AmbiguousAssembly):
         device.fk(device.actuated(q), shaft_orientation=device.kinematics.shaft_rotation(q))
+
+
+@pytest.mark.slow
+def test_imu_based_fk_over_10000_poses_never_picks_a_wrong_mode(device):
+    """The issue's sweep: 10,000 random task poses (whole cone, full stroke, |phi| <= 50 deg, a quarter at the rim)."""
+    rng = np.random.default_rng(0)
+    imu = SimulatedIMU(seed=1)
+    right = ambiguous = 0
+    for pose in sample_poses(device, 10_000, rng):
+        q = device.ik(*pose)
+        try:
+            got = device.fk(device.actuated(q), shaft_orientation=imu.measure(device.kinematics.shaft_rotation(q)))
+        except nhh_pin.AmbiguousAssembly as exc:
+            ambiguous += 1
+            assert any(np.abs(c - q).max() < 1e-7 for c in exc.candidates)  # refused, the true mode among them
+            continue
+        assert np.abs(got - q).max() < 1e-7, pose  # never a wrong mode
+        right += 1
+    assert right + ambiguous == 10_000 and ambiguous < 1500
