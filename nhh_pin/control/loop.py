@@ -276,8 +276,8 @@ class HapticLoop:
         """The final command: non-finite entries zeroed, clipped to the limits, slew-limited from the previous one."""
         tau = np.where(np.isfinite(tau), tau, 0.0)
         tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        tau = slew_limit(tau, self._command, self.safety.max_torque_step)
-        self._command = np.minimum(np.maximum(tau, -self.limits), self.limits)
+        # between two commands within the limits, so within the limits too
+        self._command = slew_limit(tau, self._command, self.safety.max_torque_step)
         return self._command.copy()
 
     def _fault(self, t: float, kind: FaultKind, message: str) -> Vector:

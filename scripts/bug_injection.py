@@ -1,0 +1,108 @@
+"""Inject known, plausible bugs into a scratch copy of nhh_pin and report which test catches each.
+
+The nine bugs that survived the suite before issue 19 (and a few more): for each, the library (never
+the tests) is copied to a scratch folder, one line is changed, and the in-process suite runs with
+``-x`` on that copy; the first failing test is the one that catches the bug. A bug no test catches is
+reported as SURVIVED (exit status 1). A development tool, not a job of the library.
+
+  python scripts/bug_injection.py                # every bug
+  python scripts/bug_injection.py --only 1 5     # some of them
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: (description, file, the exact text, its replacement)
+BUGS: list[tuple[str, str, str, str]] = [
+    ("gravity upside down in the Pinocchio model", "nhh_pin/model/device.py",
+     "self.model.gravity = pin.Motion(np.array(self.design.gravity), np.zeros(3))",
+     "self.model.gravity = pin.Motion(-np.array(self.design.gravity), np.zeros(3))"),
+    ("the motors' reflected rotor inertia (armature) missing", "nhh_pin/model/device.py",
+     "self.model.armature[self.model.joints[self.model.getJointId(name)].idx_v] = inertia",
+     "self.model.armature[self.model.joints[self.model.getJointId(name)].idx_v] = 0.0 * inertia"),
+    ("armature with the wrong capstan ratio (ratio, not ratio squared)", "nhh_pin/model/transmission.py",
+     "return self.rotor_inertia * self.ratios**2", "return self.rotor_inertia * self.ratios"),
+    ("apparent inertia through the wrong map (Jt^T M Jt)", "nhh_pin/model/device.py",
+     "return Jinv.T @ Ma @ Jinv", "return terms.Jt.T @ Ma @ terms.Jt"),
+    ("overspeed damping of the safety layer removed", "nhh_pin/control/safety.py",
+     "f -= fade * s.overspeed_damping * (1.0 - s.speed_limit / speed) * v", "f -= 0.0 * v"),
+    ("velocity filter removed (raw differences)", "nhh_pin/control/filters.py",
+     "self.value += self.gain(dt) * (x - self.value)", "self.value[:] = x"),
+    ("warm fk Newton tolerance loosened from 1e-14 to 1e-6", "nhh_pin/kinematics/rrr.py",
+     "tol: float = 1e-14, max_iter: int = 20", "tol: float = 1e-6, max_iter: int = 20"),
+    ("a dexterity summary's minimum replaced by the mean", "nhh_pin/analysis/dexterity.py",
+     '"mu_p_min": float(mp.min())', '"mu_p_min": float(mp.mean())'),
+    ("the final clip of HapticLoop's command to the motor limits removed", "nhh_pin/control/loop.py",
+     "tau = np.minimum(np.maximum(tau, -self.limits), self.limits)\n        # between", "tau = tau\n        # between"),
+    ("the slew limit removed", "nhh_pin/control/loop.py",
+     "self._command = slew_limit(tau, self._command, self.safety.max_torque_step)", "self._command = tau"),
+    ("the frozen-encoder rule after motion removed", "nhh_pin/control/loop.py",
+     "stopped = still & (self._rate_at_change > self._freeze_rates)", "stopped = still & False"),
+    ("the impossible-motion test (encoder_jump) removed", "nhh_pin/control/loop.py",
+     "if d > reach + quantum:", "if d > 1e9:"),
+    ("the mode-change test of the warm step removed", "nhh_pin/kinematics/fk.py",
+     "if det * det0 < 0.0:", "if False:"),
+    ("the twin search near folds removed", "nhh_pin/kinematics/rrr.py",
+     "if found and any(abs(reduced_determinant(k, theta, o[0], o[1])) < _TWIN_DET for o in found):", "if False:"),
+    ("the IMU separation test removed (the nearest mode always chosen)", "nhh_pin/kinematics/fk.py",
+     "if not second >= separation:", "if False:"),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The tool's command-line arguments."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", type=int, nargs="+", help="numbers of the bugs to inject (1-based)")
+    parser.add_argument("--timeout", type=int, default=1200, help="per bug [s]")
+    return parser
+
+
+def main() -> int:
+    """Inject each bug, run the suite, print the catching test; exit 1 if any survived."""
+    args = build_parser().parse_args()
+    chosen = [(i, b) for i, b in enumerate(BUGS, 1) if not args.only or i in args.only]
+    survived = 0
+    for i, (what, path, old, new) in chosen:
+        with tempfile.TemporaryDirectory() as tmp:
+            work = Path(tmp)
+            for name in ("nhh_pin", "tests", "robots", "docs"):
+                shutil.copytree(ROOT / name, work / name, symlinks=True)
+            for name in ("pyproject.toml", "README.md"):
+                shutil.copy(ROOT / name, work / name)
+            target = work / path
+            text = target.read_text()
+            if text.count(old) != 1:
+                print(f"{i:2d}. {what}: the text to change is not found once in {path} (update the tool)")
+                survived += 1
+                continue
+            target.write_text(text.replace(old, new))
+            env = dict(os.environ, PYTHONPATH=str(work))
+            t0 = time.perf_counter()
+            cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-m", "not slow",
+                   "--ignore=tests/cli", "--ignore=tests/test_viz.py", "tests"]
+            run = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=args.timeout)
+            dt = time.perf_counter() - t0
+            failed = re.findall(r"^FAILED (\S+)", run.stdout, flags=re.M)
+            if run.returncode == 0:
+                survived += 1
+                print(f"{i:2d}. {what}: SURVIVED ({dt:.0f} s)")
+            else:
+                catcher = failed[0] if failed else run.stdout.strip().splitlines()[-1]
+                print(f"{i:2d}. {what}: caught by {catcher} ({dt:.0f} s)")
+            sys.stdout.flush()
+    return 1 if survived else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
