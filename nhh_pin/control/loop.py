@@ -58,6 +58,7 @@ from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
+from .kernel import CycleKernel, limit_wrench_into, output_into, render_exact, update_rates
 from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -92,6 +93,10 @@ class HapticLoop:
         and ``limits`` (fault injection, another solver).
     tracking : TrackingSettings, optional
         Thresholds of the pose tracking.
+    compiled : bool
+        Run the warm fk and the handle terms in the compiled kernel
+        (:class:`~nhh_pin.control.kernel.CycleKernel`: the same results, ~10 x faster); False, or
+        a model the kernel does not support, keeps the Python path (one Pinocchio pass per cycle).
 
     Attributes
     ----------
@@ -109,7 +114,7 @@ class HapticLoop:
 
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
                  limit: str | ArrayLike = "nominal", profile: bool = False, renderer: WrenchRenderer | None = None,
-                 tracking: TrackingSettings | None = None) -> None:
+                 tracking: TrackingSettings | None = None, compiled: bool = True) -> None:
         if not isinstance(environment, Environment):
             raise InputError(f"environment: expected an object with a wrench(state) method, got {environment!r}")
         self.device = device
@@ -124,7 +129,20 @@ class HapticLoop:
         self._chain_state = ChainState(device.chain)
         self._filter = LowPassFilter(self.safety.velocity_cutoff, 4)
         self._twist_filter = LowPassFilter(self.safety.velocity_cutoff, 6)
-        self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings())
+        # --- compiled kernel (issue 15): same results as the Python path, see control/kernel.py
+        self.kernel: CycleKernel | None = None
+        if compiled:
+            try:
+                self.kernel = CycleKernel(device, self.safety.blend)
+            except InputError:  # a model the kernel does not support: the Python path
+                self.kernel = None
+        warm = self.kernel.warm if self.kernel is not None else None
+        self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings(), warm)
+        if self.kernel is not None:
+            s, ts = self.safety, self.tracker.settings
+            self.kernel.configure(self._centers, self._lo, self._hi, s.range_margin, s.min_dt, s.stale_timeout,
+                                  ts.max_step, ts.uncertain_below, self._ratios, self.limits)
+            self._wrench_limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
         self.watchdog = Watchdog(self.safety.recovery_cycles, self.safety.event_log_size)
         self.profile = profile
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
@@ -218,6 +236,10 @@ class HapticLoop:
         ``imu`` is an optional shaft-orientation measurement (module docstring). Never raises:
         every failure is a watchdog fault.
         """
+        if self.kernel is not None:  # a normal cycle through the compiled kernel (issue 15), the same results
+            fast = self._step_compiled(encoders, t, imu)
+            if fast is not None:
+                return fast
         prof = self.profile
         s = self.safety
         t0 = time.perf_counter() if prof else 0.0
@@ -302,7 +324,7 @@ class HapticLoop:
             q = q_warm
         t1 = time.perf_counter() if prof else 0.0
         try:
-            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
+            terms = self._handle_terms(q)
         except SingularConfigurationError:
             terms = None
         if terms is None or not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
@@ -331,7 +353,7 @@ class HapticLoop:
                     if np.abs(sel.q - q).max() > 1e-9:
                         q = sel.q
                         jumped = True
-                        terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
+                        terms = self._handle_terms(q)
         if tracker.status == "tracking" and measured is not None:
             err = tracker.imu_error(measured, terms.placement.rotation)
             if err > ts.imu_tolerance:
@@ -343,7 +365,7 @@ class HapticLoop:
                 self._t_ramp = None
                 q = sel.q
                 jumped = True
-                terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, s.blend)
+                terms = self._handle_terms(q)
         tracker.q = q
         self.terms = terms
         self._gravity_fallback = np.minimum(np.maximum(terms.tau_g / self._ratios, -self.limits), self.limits)
@@ -422,6 +444,128 @@ class HapticLoop:
             for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
                 self.stage_times[k].append(dt_stage)
         return out
+
+    # ------------------------------------------------------------------ compiled cycle (issue 15)
+    def _step_compiled(self, encoders: ArrayLike, t: float, imu: object) -> Vector | None:
+        """A normal cycle through the compiled kernel, or None, having changed nothing, for :meth:`step` to run.
+
+        The same operations as :meth:`step` for a cycle that is tracking, with a valid sample and
+        clock, a warm step taken, terms away from parallel singularities and the IMU (if any)
+        agreeing with the pose; every other cycle goes through :meth:`step`'s general path (the
+        tests compare both paths on recorded gestures, faults included).
+        """
+        kernel, tracker, t_prev = self.kernel, self.tracker, self._t_prev
+        if kernel is None or tracker.status != "tracking" or t_prev is None or tracker.q is None:
+            return None
+        prof = self.profile
+        t0 = time.perf_counter() if prof else 0.0
+        try:
+            qa = np.array(encoders, dtype=float).reshape(4)
+            t = float(t)
+        except (TypeError, ValueError):
+            return None
+        measured: ShaftOrientation | None = None
+        if imu is not None:
+            try:
+                measured = parse_shaft_orientation(imu, tolerance=1e-3)
+            except InputError:
+                return None
+        code, q, out = kernel.pre(qa, t, t_prev, tracker.q)
+        if code:
+            return None
+        terms = kernel.unpack(out)
+        if measured is not None and tracker.imu_error(measured, terms.placement.rotation) > tracker.settings.imu_tolerance:
+            return None
+        # ---- from here on, the general path's normal cycle
+        s = self.safety
+        dt = t - t_prev
+        self._t_prev = t
+        t1 = time.perf_counter() if prof else 0.0
+        self._last_index = terms.singularity_index
+        tracker.q = q
+        self.terms = terms
+        self._gravity_fallback = kernel.gravity_fallback(out)
+        qa_prev, placement_prev = self._qa_prev, self._placement_prev
+        moved = qa_prev is None or bool((qa != qa_prev).any())
+        p, R = kernel.placement(out)
+        if qa_prev is not None and placement_prev is not None:
+            p0, R0 = placement_prev
+            w = pin.log3(R @ R0.T)
+        else:
+            p0, w = p, p
+        update_rates(qa, qa if qa_prev is None else qa_prev, qa_prev is not None, dt, self._filter.cutoff,
+                     self._filter.value, p, p0, w, placement_prev is not None, self._twist_filter.value)
+        self._qa_prev = qa
+        self._placement_prev = (p, R)
+        qa_dot = self._filter.value.copy()
+        twist = self._twist_filter.value.copy()
+        v = twist[:3]
+        speed = math.sqrt(float(v @ v))
+        if not math.isfinite(speed):
+            self._filter.reset()
+            self._twist_filter.reset()
+            return self._fault(t, "clock", "non-finite velocity estimate")
+        self.state = HandleState(t, q, qa, qa_dot, p, R, v, twist[3:])
+        if moved:
+            self._unchanged = 0
+            self._speed_at_change = speed
+        else:
+            self._unchanged += 1
+        t2 = time.perf_counter() if prof else 0.0
+        if speed > s.max_speed:
+            return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
+        try:
+            F_env = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
+        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
+            return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+        if not np.isfinite(F_env).all():
+            return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+        self.fade = terms.fade
+        if self._t_ramp is None:
+            self._t_ramp = t
+        F = np.empty(6)
+        limit_wrench_into(F_env, self.fade, (t - self._t_ramp) / s.ramp_time, v, speed, self._wrench_limits, F)
+        if self._unchanged >= s.frozen_cycles and (math.hypot(*F[:3]) > s.frozen_force
+                                                   or self._speed_at_change > s.frozen_speed):
+            self.tracker.lose()
+            self._gravity_fallback = np.zeros(4)
+            return self._fault(t, "frozen_encoder", f"readings unchanged for {self._unchanged} cycles while the handle "
+                                                    f"must move (force {math.hypot(*F[:3]):.2f} N, speed before "
+                                                    f"{self._speed_at_change:.3f} m/s): pose lost")
+        if not self.watchdog.good():
+            self.status = "recovering"
+            self.wanted = np.zeros(6)
+            self._t_ramp = None
+            return self._output(self._gravity_fallback)
+        self.wanted = F
+        t3 = time.perf_counter() if prof else 0.0
+        renderer = self.renderer
+        tau = np.empty(4)
+        rcode = render_exact(out, F, renderer.ratios, renderer.limits, tau) if type(renderer) is WrenchRenderer else 2
+        if rcode < 2:
+            status: str = "exact" if rcode == 0 else "gravity_clipped"
+        else:
+            try:
+                tau, status = renderer.command(terms, F)
+                tau = np.asarray(tau, dtype=float)
+            except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
+                return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
+            if tau.shape != (4,) or not np.isfinite(tau).all():
+                return self._fault(t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
+        self.status = status
+        output_into(tau, self._command, self.limits, s.max_torque_step)
+        result = self._command.copy()
+        if prof:
+            t4 = time.perf_counter()
+            for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
+                self.stage_times[k].append(dt_stage)
+        return result
+
+    def _handle_terms(self, q: Vector) -> HandleTerms:
+        """The handle terms at ``q``: the compiled kernel's, or one Pinocchio pass (the same results)."""
+        if self.kernel is not None:
+            return self.kernel.terms(q)
+        return handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
 
     def _unhomed(self, qa: Vector, t: float) -> Vector:
         self._qa_prev = qa

@@ -28,6 +28,7 @@ them are closer than a cycle's motion. :class:`PoseTracker` keeps the loop's bel
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -35,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import AmbiguousAssembly, AssemblyError, InputError
-from ..kinematics import ForwardKinematics, ModeSelection, ShaftOrientation
+from ..kinematics import ForwardKinematics, ModeSelection, ShaftOrientation, WarmResult
 
 __all__ = ["PoseTracker", "TrackingSettings", "TrackingStatus"]
 
@@ -95,6 +96,10 @@ class PoseTracker:
         The device's forward kinematics.
     settings : TrackingSettings
         Thresholds.
+    warm : callable, optional
+        The warm step ``warm(qa, q_guess, max_step) -> WarmResult`` (default
+        ``kinematics.warm_checked``; the haptic loop passes its compiled kernel's, which gives the
+        same results).
 
     Attributes
     ----------
@@ -104,9 +109,11 @@ class PoseTracker:
         The tracked configuration (None while unhomed).
     """
 
-    def __init__(self, kinematics: ForwardKinematics, settings: TrackingSettings) -> None:
+    def __init__(self, kinematics: ForwardKinematics, settings: TrackingSettings,
+                 warm: Callable[[Vector, Vector, float], WarmResult] | None = None) -> None:
         self.kinematics = kinematics
         self.settings = settings
+        self._warm = warm if warm is not None else kinematics.warm_checked
         self.status: TrackingStatus = "unhomed"
         self.q: Vector | None = None
         #: the IMU's best candidate when it could not tell two modes apart (held, not rendered on)
@@ -127,7 +134,7 @@ class PoseTracker:
         """The warm step from the tracked pose: ``(q, "ok")`` or ``(None, why it was refused)``."""
         if self.q is None:
             return None, "unhomed"
-        res = self.kinematics.warm_checked(qa, self.q, self.settings.max_step)
+        res = self._warm(qa, self.q, self.settings.max_step)
         if res.q is None:
             why = {"no_convergence": f"the warm step did not converge within {self.settings.max_step:.2g} rad",
                    "mode_change": "the warm step would change the assembly mode",
