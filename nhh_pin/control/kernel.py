@@ -52,8 +52,10 @@ from ..kinematics.ik import home_wrap_centers
 from ..kinematics.rrr import rrr_constants
 from ..model import Device, HandleTerms
 from ..model.handle import SingularityBlend
+from .wrench import _TIE_BREAK, WrenchRenderer
 
-__all__ = ["PRE_CODES", "CycleKernel", "limit_wrench_into", "output_into", "render_exact", "update_rates"]
+__all__ = ["PRE_CODES", "CycleKernel", "limit_wrench_into", "output_into", "qp_finish", "qp_prepare", "render_exact",
+           "render_saturated", "update_rates"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
@@ -651,6 +653,116 @@ def render_exact(terms: Vector, F: Vector, ratios: Vector, limits: Vector, tau: 
     return 0 if fits else 2
 
 
+#: Layout of :func:`qp_prepare`'s buffer: Px (10), q, l, u (4 each), unit, lower, upper, gravity share (4 each),
+#: A (16), target (4).
+_Q_PX, _Q_Q, _Q_L, _Q_U, _Q_UNIT, _Q_LO, _Q_HI, _Q_GM, _Q_A, _Q_T, _Q_SIZE = 0, 10, 14, 18, 22, 23, 27, 31, 35, 51, 55
+
+
+@_jit
+def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights: Vector, tie_break: float,
+               buf: Vector) -> int:
+    """The box QP of :meth:`~nhh_pin.control.wrench.WrenchRenderer._box_qp` for OSQP, formed in ``buf``.
+
+    For a request that saturates (:func:`render_exact` code 2): the budget, ``A = W Jt^-T R``, the
+    target, its unit, the ridge, then ``P = A^T A + ridge I`` (upper triangle, column by column),
+    ``q = -A^T target / unit`` and the bounds in units of ``unit``. Returns 0, or 1 when ``Jt``
+    cannot be inverted or ``A`` / the target is not finite (the renderer's own path then runs).
+    """
+    inv = np.zeros((4, 4))
+    Jt = np.empty((4, 4))
+    for r in range(4):
+        inv[r, r] = 1.0
+        for c in range(4):
+            Jt[r, c] = terms[_O_JT + 4 * r + c]
+    if not _solve_inplace(Jt, inv):
+        return 1
+    tau_w = np.empty(4)
+    for c in range(4):
+        lim = limits[c]
+        g_m = min(max(terms[_O_TG + c] / ratios[c], -lim), lim)
+        buf[_Q_GM + c] = g_m
+        buf[_Q_LO + c] = -lim - g_m
+        buf[_Q_HI + c] = lim - g_m
+        acc = 0.0
+        for r in range(6):
+            acc += terms[_O_JH + 4 * r + c] * F[r]
+        tau_w[c] = acc
+    A = buf[_Q_A:_Q_A + 16].reshape((4, 4))
+    target = buf[_Q_T:_Q_T + 4]
+    unit = 1.0
+    for r in range(4):
+        acc = 0.0
+        for c in range(4):
+            A[r, c] = (weights[r] * inv[c, r]) * ratios[c]
+            if not math.isfinite(A[r, c]):
+                return 1
+            acc += inv[c, r] * tau_w[c]
+        target[r] = weights[r] * acc
+        if not math.isfinite(target[r]):
+            return 1
+        unit = max(unit, abs(target[r]))
+    col = 0.0
+    for c in range(4):
+        acc = 0.0
+        for r in range(4):
+            acc += A[r, c] * A[r, c]
+        col = max(col, acc)
+    ridge = (tie_break * col ** 0.5) ** 2
+    k = 0
+    for j in range(4):
+        for i in range(j + 1):
+            acc = 0.0
+            for r in range(4):
+                acc += A[r, i] * A[r, j]
+            buf[_Q_PX + k] = acc + ridge if i == j else acc
+            k += 1
+        acc = 0.0
+        for r in range(4):
+            acc += A[r, j] * (target[r] / unit)
+        buf[_Q_Q + j] = -acc
+        buf[_Q_L + j] = buf[_Q_LO + j] / unit
+        buf[_Q_U + j] = buf[_Q_HI + j] / unit
+    buf[_Q_UNIT] = unit
+    return 0
+
+
+@_jit
+def qp_finish(x: Vector, buf: Vector, limits: Vector, tau: Vector) -> bool:
+    """The motor torques ``tau`` (4,) [N m] of OSQP's solution ``x`` (in units of ``unit``); False if not finite."""
+    unit = buf[_Q_UNIT]
+    for c in range(4):
+        v = x[c] * unit
+        if not math.isfinite(v):
+            return False
+        v = min(max(v, buf[_Q_LO + c]), buf[_Q_HI + c])
+        lim = limits[c]
+        tau[c] = min(max(buf[_Q_GM + c] + v, -lim), lim)
+    return True
+
+
+def render_saturated(renderer: WrenchRenderer, packed: Vector, F: Vector, terms: HandleTerms) -> tuple[Vector, str]:
+    """:meth:`~nhh_pin.control.wrench.WrenchRenderer.command` for a saturating request, the QP formed compiled.
+
+    ``renderer`` a :class:`~nhh_pin.control.wrench.WrenchRenderer` with its persistent
+    :class:`~nhh_pin.control.qp.BoxLeastSquares` (OSQP, through its public API); ``packed`` the
+    kernel's outputs of ``terms``. The same problem, solved by the same OSQP workspace, as the
+    renderer's own path; its fallbacks (OSQP not successful) through the renderer's
+    :meth:`~nhh_pin.control.wrench.WrenchRenderer.qp_outcome`.
+    """
+    buf = np.empty(_Q_SIZE)
+    lim = renderer.limits
+    if qp_prepare(packed, F, renderer.ratios, lim, renderer.weights, _TIE_BREAK, buf):
+        cmd = renderer.command(terms, F)
+        return cmd.motor_torques, cmd.status
+    res = renderer.qp.solve_normal(buf[_Q_PX:_Q_Q], buf[_Q_Q:_Q_L], buf[_Q_L:_Q_U], buf[_Q_U:_Q_UNIT])
+    tau = np.empty(4)
+    if res.solved and qp_finish(res.x, buf, lim, tau):
+        return tau, "qp"
+    b = renderer.budget(terms, F)
+    x, status = renderer.qp_outcome(res, buf[_Q_A:_Q_T].reshape(4, 4), buf[_Q_T:_Q_SIZE].copy(), float(buf[_Q_UNIT]), b)
+    return np.minimum(np.maximum(b.gravity_motor + x, -lim), lim), status
+
+
 @_jit
 def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> None:
     """The final command in place: ``tau`` clipped to the limits, slew-limited from ``command``, clipped again."""
@@ -752,6 +864,9 @@ class CycleKernel:
         limit_wrench_into(z6, 1.0, 1.0, z4[:3], 0.0, np.ones(4), np.zeros(6))
         render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
+        buf = np.zeros(_Q_SIZE)
+        qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, buf)
+        qp_finish(z4, buf, np.ones(4), np.zeros(4))
 
     def warm(self, qa: Vector, q_guess: Vector, max_step: float = 0.3) -> WarmResult:
         """:meth:`~nhh_pin.kinematics.ForwardKinematics.warm_checked` (same arguments, same results)."""
@@ -786,6 +901,8 @@ class CycleKernel:
         """The loop's constants for :meth:`pre` (see :class:`~nhh_pin.HapticLoop`; SI units)."""
         self._ca = np.concatenate([centers, lower, upper, [range_margin, min_dt, stale_timeout, max_step,
                                                            uncertain_below], ratios, limits]).astype(float)
+        q_home = self.device.home()
+        self.pre(self.device.actuated(q_home), 1e-3, 0.0, q_home)  # compile (or load the cache) now
 
     def pre(self, qa: Vector, t: float, t_prev: float, q_guess: Vector) -> tuple[int, Vector, Vector]:
         """The first half of a normal cycle: ``(code, q, packed outputs)``.

@@ -58,7 +58,8 @@ from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
-from .kernel import CycleKernel, limit_wrench_into, output_into, render_exact, update_rates
+from .kernel import CycleKernel, limit_wrench_into, output_into, render_exact, render_saturated, update_rates
+from .qp import BoxLeastSquares
 from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -541,12 +542,16 @@ class HapticLoop:
         t3 = time.perf_counter() if prof else 0.0
         renderer = self.renderer
         tau = np.empty(4)
-        rcode = render_exact(out, F, renderer.ratios, renderer.limits, tau) if type(renderer) is WrenchRenderer else 2
+        plain = type(renderer) is WrenchRenderer
+        rcode = render_exact(out, F, renderer.ratios, renderer.limits, tau) if plain else 3
         if rcode < 2:
             status: str = "exact" if rcode == 0 else "gravity_clipped"
         else:
             try:
-                tau, status = renderer.command(terms, F)
+                if rcode == 2 and type(renderer.qp) is BoxLeastSquares:
+                    tau, status = render_saturated(renderer, out, F, terms)
+                else:
+                    tau, status = renderer.command(terms, F)
                 tau = np.asarray(tau, dtype=float)
             except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
                 return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")

@@ -89,8 +89,18 @@ class BoxLeastSquares:
         P = A.T @ A
         if ridge > 0.0:
             P[np.diag_indices_from(P)] += ridge
+        return self.solve_normal(P[self._rows, self._cols], -(A.T @ b), lb, ub)
+
+    def solve_normal(self, Px: Vector, q: Vector, lb: Vector, ub: Vector) -> QPResult:
+        """Solve ``min x^T P x / 2 + q^T x`` subject to ``lb <= x <= ub`` from the upper triangle of ``P``.
+
+        ``Px`` holds ``P``'s upper triangle column by column (``P[0, 0], P[0, 1], P[1, 1], P[0, 2],
+        ...``: OSQP's CSC order of the pattern set up). :meth:`solve` is this with
+        ``P = A^T A + ridge I`` and ``q = -A^T b``; callers that form those in compiled code call it
+        directly.
+        """
         try:
-            self._solver.update(Px=P[self._rows, self._cols], q=-(A.T @ b), l=lb, u=ub)
+            self._solver.update(Px=Px, q=q, l=lb, u=ub)
             res = self._solver.solve(raise_error=False)
         except (ValueError, RuntimeError, osqp.OSQPException):
             self.reset()

@@ -35,7 +35,7 @@ from ..closed_chain import ChainState
 from ..errors import InputError, SingularConfigurationError
 from ..model import Device, HandleTerms, handle_terms
 from ..validation import as_vector
-from .qp import BoxLeastSquares
+from .qp import BoxLeastSquares, QPResult
 
 _HUGE = 1e150  # requests above this [N, N m] are handled in units of their size (J_h^T F must not overflow)
 _TIE_BREAK = 1e-7  # relative ridge of the box QP
@@ -263,6 +263,17 @@ class WrenchRenderer:
         ridge = (_TIE_BREAK * float(np.max(np.sum(A * A, axis=0)) ** 0.5)) ** 2
         lower, upper = b.lower / b.scale / unit, b.upper / b.scale / unit  # the problem in units of scale x unit
         res = self.qp.solve(A, target / unit, lower, upper, ridge)
+        return self.qp_outcome(res, A, target, unit, b)
+
+    def qp_outcome(self, res: QPResult, A: NDArray[Any], target: Vector, unit: float, b: WrenchBudget
+                   ) -> tuple[Vector, RenderStatus]:
+        """The wrench torques from the box QP's result: OSQP's solution, else the better fallback.
+
+        ``A``, ``target`` and ``unit`` as in :meth:`_box_qp` (the problem solved was ``A x = target /
+        unit`` within the budget in units of ``b.scale unit``); the compiled cycle
+        (:mod:`nhh_pin.control.kernel`) forms them itself and calls this for the outcome.
+        """
+        lower, upper = b.lower / b.scale / unit, b.upper / b.scale / unit
         with np.errstate(over="ignore", invalid="ignore"):
             x = (res.x * unit) * b.scale
         if res.solved and np.isfinite(x).all():

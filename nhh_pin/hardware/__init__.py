@@ -9,16 +9,21 @@
 * :class:`SimulatedIMU`: the shaft orientation with white noise and a constant bias;
 * :func:`calibrate_at_home`: the homing procedure (encoder offsets at the mechanical home);
 * :class:`DeployedLoop`: one cycle of a :class:`~nhh_pin.HapticLoop` as deployed: counts and IMU in,
-  currents out.
+  currents out;
+* :class:`RealtimeRunner`: a deployed loop at a fixed rate (absolute-time scheduling, GC frozen,
+  optional CPU affinity and SCHED_FIFO) with per-run deadline statistics (:class:`RunStats`);
+  :class:`ReplayDriver` plays recorded counts back at the runner's pace.
 """
 
 from .deployed import DeployedLoop
-from .driver import Driver, MockDriver, Reading
+from .driver import Driver, MockDriver, Reading, ReplayDriver
 from .drives import MotorDrive
 from .encoders import CounterExtender, Encoders
 from .homing import calibrate_at_home
 from .imu import SimulatedIMU
+from .realtime import PHASES, RealtimeRunner, RunnerError, RunStats
 from .simulated import Hand, SimulatedDevice
 
-__all__ = ["CounterExtender", "DeployedLoop", "Driver", "Encoders", "Hand", "MockDriver", "MotorDrive", "Reading",
-           "SimulatedDevice", "SimulatedIMU", "calibrate_at_home"]
+__all__ = ["PHASES", "CounterExtender", "DeployedLoop", "Driver", "Encoders", "Hand", "MockDriver", "MotorDrive",
+           "Reading", "RealtimeRunner", "ReplayDriver", "RunStats", "RunnerError", "SimulatedDevice", "SimulatedIMU",
+           "calibrate_at_home"]

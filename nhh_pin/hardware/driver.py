@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import time
+from collections.abc import Callable, Iterable
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
@@ -10,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import NhhError
 
-__all__ = ["Driver", "MockDriver", "Reading"]
+__all__ = ["Driver", "MockDriver", "Reading", "ReplayDriver"]
 
 
 class Reading(NamedTuple):
@@ -74,3 +75,55 @@ class MockDriver:
     def write(self, currents: ArrayLike) -> None:
         """Record a current command [A]."""
         self.written.append(np.array(currents, dtype=float))
+
+
+class ReplayDriver:
+    """Recorded encoder counts played back one per :meth:`read`, stamped with a clock (a light device for timing).
+
+    What a real driver costs is a bus transfer, not a simulation: this one returns the next
+    recorded sample (cycling at the end) with the time stamp ``clock() - t0`` [s] of the read,
+    and keeps the commanded currents [A] in a preallocated ring buffer.
+
+    Parameters
+    ----------
+    counts : array_like
+        (n, 4) integer encoder counts, one row per cycle.
+    clock : callable
+        The time stamp source [s] (default ``time.perf_counter``).
+    imu : sequence, optional
+        One IMU measurement per row (None: no IMU).
+    """
+
+    def __init__(self, counts: ArrayLike, clock: Callable[[], float] = time.perf_counter,
+                 imu: list[object] | None = None) -> None:
+        c = np.asarray(counts)
+        if c.ndim != 2 or c.shape[1] != 4 or c.shape[0] < 1 or not np.issubdtype(c.dtype, np.integer):
+            raise NhhError(f"ReplayDriver: expected (n, 4) integer counts, got an array of shape {c.shape} ({c.dtype})")
+        if imu is not None and len(imu) != c.shape[0]:
+            raise NhhError(f"ReplayDriver: {len(imu)} IMU samples for {c.shape[0]} count rows")
+        self.counts = c.astype(np.int64)
+        self.imu = imu
+        self.clock = clock
+        self.t0 = clock()
+        self.reads = 0
+        self.writes = 0
+        #: the last ``n`` current commands [A] (row ``k % n`` for the ``k``-th write)
+        self.currents = np.zeros((c.shape[0], 4))
+
+    def read(self) -> Reading:
+        """The next recorded sample, stamped now."""
+        k = self.reads % self.counts.shape[0]
+        self.reads += 1
+        return Reading(self.counts[k], None if self.imu is None else self.imu[k], self.clock() - self.t0)
+
+    def write(self, currents: ArrayLike) -> None:
+        """Keep a current command [A]."""
+        self.currents[self.writes % self.currents.shape[0]] = currents
+        self.writes += 1
+
+    @property
+    def last(self) -> NDArray[np.float64]:
+        """The last current command [A] (zeros before the first)."""
+        if not self.writes:
+            return np.zeros(4)
+        return self.currents[(self.writes - 1) % self.currents.shape[0]].copy()
