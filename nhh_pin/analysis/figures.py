@@ -20,7 +20,7 @@ from .workspace import boundary_points
 
 __all__ = [
     "plot_comparison", "plot_cone_map", "plot_convergence", "plot_plane_map", "plot_polar_maps",
-    "plot_task_workspace_plane", "plot_trajectory", "plot_wall_push", "plot_workspace_3d",
+    "plot_runner_histograms", "plot_task_workspace_plane", "plot_trajectory", "plot_wall_push", "plot_workspace_3d",
 ]
 
 
@@ -267,4 +267,39 @@ def plot_convergence(best: Any, mean: Any, path: str | Path) -> Path:
     ax.set_title("GA convergence (feasible individuals)", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    return _close(fig, path)
+
+
+def plot_runner_histograms(runs: Any, path: str | Path, title: str) -> Path:
+    """Cycle-time and start-jitter histograms of real-time runs, deadlines marked.
+
+    ``runs``: ``(label, RunStats)`` pairs (:class:`~nhh_pin.hardware.RunStats`); log-scale counts,
+    times in microseconds, each run's deadline (its period) as a dashed line, cycles past it
+    counted in the legend.
+    """
+    fig = Figure(figsize=(10, 4.2))
+    ax_c, ax_j = fig.subplots(1, 2)
+    top = max(float(max(st.cycle_time.max(), st.period)) for _, st in runs) * 1e6
+    top_j = max(float(st.jitter.max()) for _, st in runs) * 1e6
+    bins = np.geomspace(1.0, max(top, 10.0) * 1.05, 90)
+    bins_j = np.geomspace(0.1, max(top_j, 1.0) * 1.05, 90)
+    for k, (label, st) in enumerate(runs):
+        color = f"C{k}"
+        missed = int(st.missed.sum())
+        ax_c.hist(st.cycle_time * 1e6, bins=bins, histtype="step", color=color, lw=1.2,
+                  label=f"{label}: median {np.median(st.cycle_time) * 1e6:.0f} us, {missed} missed")
+        ax_c.axvline(st.period * 1e6, color=color, ls="--", lw=0.9)
+        ax_j.hist(np.maximum(st.jitter, 1e-7) * 1e6, bins=bins_j, histtype="step", color=color, lw=1.2,
+                  label=f"{label}: p99 {np.percentile(st.jitter, 99) * 1e6:.0f} us, max {st.jitter.max() * 1e6:.0f} us")
+    for ax in (ax_c, ax_j):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylabel("cycles")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8, loc="upper right")
+    ax_c.set_xlabel("cycle time, read to write [us] (dashed: the deadline, one period)")
+    ax_c.set_title("cycle time", fontsize=10)
+    ax_j.set_xlabel("start time minus due time [us]")
+    ax_j.set_title("start-time jitter", fontsize=10)
+    fig.suptitle(title, fontsize=10)
     return _close(fig, path)

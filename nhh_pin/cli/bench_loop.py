@@ -1,8 +1,17 @@
-"""Benchmark the haptic loop.
+"""Benchmark the haptic loop: today's Python path against the compiled kernel, and the real-time runner.
 
-Median, p99 and max cycle time over a simulated encoder stream, per stage (fk, handle terms, environment,
-rendering) and whole, against the floor of the compiled Pinocchio kernels the cycle calls (counted with the
-chain's counters).
+Default: three paths of HapticLoop (compiled=False; compiled=True; compiled=True with the box QP solved
+in compiled code, ExactBoxQP, an option) on the same gesture-like encoder stream at 1 kHz, with a
+5000 N/m wall that the handle crosses half of the time (about 46 % of the cycles saturate and go
+through the box QP), in alternating blocks of cycles so that all see the same machine load. Per stage
+and whole: median, p99, p99.9 and max; the saturated cycles alone; the compiled-kernel floor (the
+Pinocchio kernels one Python cycle calls, without Python around them) measured between the blocks of
+the same run, and each path's ratio to it; the saturated cycles' QPs through the persistent OSQP
+against the same QPs solved in compiled code.
+
+--runner: the real-time runner (RealtimeRunner) drives the deployed loop for --duration seconds at each
+--rate, on a replay of recorded encoder counts (or the simulated device), and reports the deadline
+statistics; --histogram writes the cycle-time and jitter histograms as a PNG.
 """
 
 from __future__ import annotations
@@ -10,26 +19,32 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from ..control import STAGES, HapticLoop, SafetySettings, VirtualWall
+from ..analysis.figures import plot_runner_histograms
+from ..control import STAGES, BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
+from ..control.kernel import ExactBoxQP, box_qp_exact
+from ..hardware import DeployedLoop, Encoders, Hand, MotorDrive, RealtimeRunner, ReplayDriver, RunStats, SimulatedDevice
 from ..model import Device
-from ._common import make_parser, positive_int, run_main
+from ._common import make_parser, positive_float, positive_int, run_main
 
 PROG = "nhh-bench-loop"
 
 
-def row(name: str, samples: Sequence[float]) -> str:
-    """One line of statistics of ``samples`` [s], in microseconds."""
+def row(name: str, samples: Sequence[float] | np.ndarray) -> str:
+    """One line of statistics of ``samples`` [s], in microseconds: median, p99, p99.9, max."""
     us = np.asarray(samples) * 1e6
+    if not us.size:
+        return f"{name:>18}: no samples"
     return (f"{name:>18}: median {np.median(us):7.1f} us  p99 {np.percentile(us, 99):7.1f} us  "
-            f"max {us.max():8.1f} us")
+            f"p99.9 {np.percentile(us, 99.9):7.1f} us  max {us.max():8.1f} us")
 
 
 def kernel_floor(device: Device, q: np.ndarray, repeats: int = 2000) -> dict[str, float]:
-    """Median time [s] of each compiled Pinocchio kernel one cycle calls, without Python around it.
+    """Median time [s] of each compiled Pinocchio kernel one Python cycle calls, without Python around it.
 
     ``kinematics``: joint placements and Jacobians plus frame placements; ``constraints``: the
     three constraint models' ``calc`` and ``getConstraintsJacobian``; ``gravity``:
@@ -62,49 +77,186 @@ def kernel_floor(device: Device, q: np.ndarray, repeats: int = 2000) -> dict[str
     return out
 
 
-def gesture_stream(device: Device, cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(t, poses, encoders)`` of a gesture-like motion at 1 kHz (tilt circling, self-rotation and stroke oscillating)."""
-    t = np.arange(cycles) * 1e-3
+def gesture_stream(device: Device, cycles: int, rate: float = 1000.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(t, poses, encoders)`` of a gesture-like motion at ``rate`` [Hz] (tilt circling, self-rotation, stroke).
+
+    Periodic over 20 s (tilt azimuth 0.3 Hz, tilt 0.2 Hz, self-rotation 0.5 Hz, stroke 0.25 Hz).
+    """
+    t = np.arange(cycles) / rate
     poses = np.stack([2 * np.pi * 0.3 * t, np.radians(12 + 6 * np.sin(2 * np.pi * 0.2 * t)),
                       np.radians(20) * np.sin(2 * np.pi * 0.5 * t), 0.276 + 0.04 * np.sin(2 * np.pi * 0.25 * t)], axis=1)
     encoders = np.array([device.actuated(device.ik(*p)) for p in poses])
     return t, poses, encoders
 
 
+def _wall_loop(device: Device, p_mid: np.ndarray, compiled: bool, profile: bool = True,
+               exact_qp: bool = False) -> HapticLoop:
+    wall = VirtualWall(point=p_mid, normal=np.array([1.0, 0.0, 0.0]), stiffness=5000.0, damping=5.0)
+    renderer = WrenchRenderer(device, qp=ExactBoxQP()) if exact_qp else None
+    return HapticLoop(device, wall, SafetySettings(max_force=200.0, ramp_time=0.01), profile=profile,
+                      compiled=compiled, renderer=renderer)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("--cycles", type=positive_int, default=10000, help="number of 1 kHz cycles")
+    parser.add_argument("--cycles", type=positive_int, default=10000, help="1 kHz cycles per path")
+    parser.add_argument("--block", type=positive_int, default=500, help="cycles per block (the paths alternate)")
+    parser.add_argument("--runner", action="store_true", help="run the real-time runner instead")
+    parser.add_argument("--duration", type=positive_float, default=10.0, help="runner: seconds per rate")
+    parser.add_argument("--rate", type=positive_float, nargs="+", default=[1000.0], help="runner: rates [Hz]")
+    parser.add_argument("--driver", choices=["replay", "simulated"], default="replay",
+                        help="runner: replayed encoder counts of the gesture, or the simulated device in the loop")
+    parser.add_argument("--cpu", type=int, default=None, help="runner: pin to this core")
+    parser.add_argument("--fifo", type=int, default=None, help="runner: SCHED_FIFO priority (1-99) where permitted")
+    parser.add_argument("--spin", type=float, default=2e-4, help="runner: spin this long [s] before each due time")
+    parser.add_argument("--histogram", type=Path, default=None, help="runner: write the histograms to this PNG")
     return parser
+
+
+# ---------------------------------------------------------------------------- the two paths
+def bench_paths(dev: Device, cycles: int, block: int) -> int:
+    """Both paths on the same stream, alternating blocks; prints the table."""
+    t, poses, encoders = gesture_stream(dev, cycles)
+    q_start = dev.ik(*poses[0])
+    p_mid = dev.pose(q_start).placement.translation
+    loops = {"python": _wall_loop(dev, p_mid, False), "compiled": _wall_loop(dev, p_mid, True),
+             "compiled, compiled QP": _wall_loop(dev, p_mid, True, exact_qp=True)}
+    problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    qp = loops["compiled"].renderer.qp
+    solve_normal = qp.solve_normal
+
+    def recording(Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray):  # type: ignore[no-untyped-def]
+        res = solve_normal(Px, q, lb, ub)
+        problems.append((Px.copy(), q.copy(), lb.copy(), ub.copy(), res.x.copy()))
+        return res
+
+    qp.solve_normal = recording  # type: ignore[method-assign]
+    whole: dict[str, np.ndarray] = {k: np.zeros(cycles) for k in loops}
+    status: dict[str, list[str]] = {k: [] for k in loops}
+    floors: list[dict[str, float]] = []
+    pc = time.perf_counter
+    for loop in loops.values():
+        loop.start(q_start)
+    for k0 in range(0, cycles, block):
+        for name, loop in loops.items():
+            w, st = whole[name], status[name]
+            for k in range(k0, min(k0 + block, cycles)):
+                a = pc()
+                loop.step(encoders[k], t[k])
+                w[k] = pc() - a
+                st.append(loop.status)
+        floors.append(kernel_floor(dev, dev.ik(*poses[k0]), repeats=200))
+    floor = {key: float(np.median([f[key] for f in floors])) for key in floors[0]}
+    per_cycle = floor["kinematics"] + floor["constraints"] + floor["gravity"]
+    counts = {s: status["python"].count(s) for s in sorted(set(status["python"]))}
+    same = status["python"] == status["compiled"]
+    events = " / ".join(str(len(loop.events)) for loop in loops.values())
+    print(f"{cycles} cycles per path in blocks of {block}, statuses {counts} (the same on the compiled path: {same}), "
+          f"watchdog events {events}")
+    for name, loop in loops.items():
+        print(f"--- {name} path")
+        for stage in STAGES:
+            print(row(stage, loop.stage_times[stage]))
+        sat = whole[name][np.array(status[name]) == "qp"]
+        print(row("whole (step call)", whole[name]))
+        print(row("saturated (qp)", sat))
+        print(row("not saturated", whole[name][np.array(status[name]) != "qp"]))
+    print(f"compiled-kernel floor: {per_cycle * 1e6:.1f} us per cycle (kinematics {floor['kinematics'] * 1e6:.2f} us, "
+          f"constraints {floor['constraints'] * 1e6:.2f} us, gravity {floor['gravity'] * 1e6:.2f} us; median over "
+          f"{len(floors)} measurements between the blocks)")
+    for name in loops:
+        med = float(np.median(whole[name]))
+        print(f"{name}: whole cycle / kernel floor = {med / per_cycle:.1f}x  (=> {1 / med:.0f} Hz achievable at the "
+              "median)")
+    py, co = np.median(whole["python"]), np.median(whole["compiled"])
+    print(f"speed-up of the median cycle: {py / co:.1f}x")
+    if problems:
+        qp_comparison(problems)
+    return 0
+
+
+def qp_comparison(problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> None:
+    """The recorded box QPs through a fresh persistent OSQP (the same warm-start sequence) and in compiled code."""
+    osqp_qp = BoxLeastSquares(4)
+    t_osqp, t_exact, diff = [], [], 0.0
+    x = np.empty(4)
+    box_qp_exact(*problems[0][:4], x)
+    for Px, q, lb, ub, _ in problems:
+        a = time.perf_counter()
+        res = osqp_qp.solve_normal(Px, q, lb, ub)
+        b = time.perf_counter()
+        box_qp_exact(Px, q, lb, ub, x)
+        c = time.perf_counter()
+        t_osqp.append(b - a)
+        t_exact.append(c - b)
+        if res.solved:
+            diff = max(diff, float(np.abs(res.x - x).max()) / max(1.0, float(np.abs(x).max())))
+    print(f"box QP of the {len(problems)} saturated cycles (4 variables):")
+    print(row("OSQP (public API)", t_osqp))
+    print(row("compiled (exact)", t_exact))
+    print(f"largest difference of the solutions: {diff:.1e} (relative)")
+
+
+# ---------------------------------------------------------------------------- the runner
+def _replay_setup(dev: Device, rate: float) -> tuple[DeployedLoop, ReplayDriver]:
+    """The deployed loop on a periodic 20 s replay of the gesture's encoder counts at ``rate``."""
+    t_ref, poses, qa_ref = gesture_stream(dev, 20000)
+    n = int(round(20.0 * rate))
+    t = np.arange(n) / rate
+    qa = np.stack([np.interp(t, t_ref, qa_ref[:, j], period=20.0) for j in range(4)], axis=1)
+    q_start = dev.ik(*poses[0])
+    enc = Encoders.for_device(dev).calibrated(np.zeros(4), dev.actuated(q_start))
+    counts = np.array([enc.to_counts(x) for x in qa])
+    loop = _wall_loop(dev, dev.pose(q_start).placement.translation, True, profile=False)
+    loop.start(q_start)
+    return DeployedLoop(loop, enc, MotorDrive()), ReplayDriver(counts)
+
+
+def _simulated_setup(dev: Device, rate: float) -> tuple[DeployedLoop, SimulatedDevice]:
+    """The deployed loop on the simulated device, a hand pushing the handle into the wall."""
+    q_start = dev.ik(0.3, np.radians(12.0), 0.0, 0.28)
+    p0 = dev.pose(q_start).placement.translation
+
+    def target(t: float) -> np.ndarray:
+        return p0 + np.array([0.01 * min(t, 1.0), 0.0, 0.0])
+
+    sim = SimulatedDevice(dev, q_start, dt=1.0 / rate, hand=Hand(target))
+    loop = _wall_loop(dev, p0 + np.array([0.003, 0.0, 0.0]), True, profile=False)
+    loop.environment = VirtualWall(point=p0 + np.array([0.003, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]),
+                                   stiffness=2000.0)
+    loop.start(q_start)
+    return DeployedLoop(loop, sim.encoders, sim.drive), sim
+
+
+def run_runner(dev: Device, args: argparse.Namespace) -> int:
+    """The real-time runner at each rate; prints the deadline statistics, optionally the PNG."""
+    runs: list[tuple[str, RunStats]] = []
+    for rate in args.rate:
+        deployed, driver = (_replay_setup if args.driver == "replay" else _simulated_setup)(dev, rate)
+        runner = RealtimeRunner(deployed, driver, rate_hz=rate, spin=args.spin, cpu=args.cpu, fifo_priority=args.fifo)
+        stats = runner.run(duration=args.duration)
+        loop = deployed.loop
+        print(stats.report())
+        faults = {k: v for k, v in loop.watchdog.counts.items() if v}
+        print(f"  loop: status {loop.status}, watchdog faults {faults or 'none'}")
+        runs.append((f"{rate:g} Hz", stats))
+    if args.histogram is not None:
+        what = "replayed encoder counts" if args.driver == "replay" else "the simulated device"
+        title = (f"Real-time runner, deployed haptic loop on {what}: {args.duration:g} s at "
+                 f"{' and '.join(label for label, _ in runs)}")
+        path = plot_runner_histograms(runs, args.histogram, title)
+        print(f"wrote {path}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
     dev = Device()
-    t, poses, encoders = gesture_stream(dev, args.cycles)
-    # a wall the handle crosses half of the time, stiff enough to saturate now and then
-    p_mid = dev.pose(dev.ik(*poses[0])).placement.translation
-    wall = VirtualWall(point=p_mid, normal=np.array([1.0, 0.0, 0.0]), stiffness=5000.0, damping=5.0)
-    loop = HapticLoop(dev, wall, SafetySettings(max_force=200.0, ramp_time=0.01), profile=True)
-    loop.start(dev.ik(*poses[0]))
-    statuses: dict[str, int] = {}
-    dev.chain.counters.reset()
-    for k in range(args.cycles):
-        loop.step(encoders[k], t[k])
-        statuses[loop.status] = statuses.get(loop.status, 0) + 1
-    passes = dev.chain.counters.kinematics / args.cycles
-    floor = kernel_floor(dev, dev.ik(*poses[0]))
-    per_cycle = passes * (floor["kinematics"] + floor["constraints"]) + floor["gravity"]
-    print(f"{args.cycles} cycles, statuses {statuses}, watchdog events {len(loop.events)}")
-    for name in STAGES:
-        print(row(name, loop.stage_times[name]))
-    total = float(np.median(loop.stage_times["total"]))
-    print(f"Pinocchio kinematics passes per cycle: {passes:.2f}")
-    print(f"compiled-kernel floor: {per_cycle * 1e6:.1f} us per cycle (kinematics {floor['kinematics'] * 1e6:.2f} us, "
-          f"constraints {floor['constraints'] * 1e6:.2f} us, gravity {floor['gravity'] * 1e6:.2f} us)")
-    print(f"whole cycle / kernel floor = {total / per_cycle:.0f}x  (=> {1 / total:.0f} Hz achievable at the median)")
-    return 0
+    if args.runner:
+        return run_runner(dev, args)
+    return bench_paths(dev, args.cycles, args.block)
 
 
 def run() -> None:

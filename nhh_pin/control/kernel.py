@@ -18,9 +18,9 @@ Python and numpy it is almost all call overhead. :class:`CycleKernel` compiles i
   subspace); then the velocity map through the inverse of the passive closure Jacobian
   (Gauss-Jordan with partial pivoting), the singularity estimate, the
   :class:`~nhh_pin.model.handle.SingularityBlend` of the gravity compensation and its fade;
-* :meth:`CycleKernel.pre` is the first half of a normal cycle of
-  :meth:`~nhh_pin.HapticLoop.step` in one call (readings checked and unwrapped, the clock, the
-  warm step, the terms, the gravity fallback), and the module functions :func:`update_rates`,
+* :meth:`CycleKernel.pre_pose` and :meth:`CycleKernel.pre_terms` are the first half of a normal
+  cycle of :meth:`~nhh_pin.HapticLoop.step` in two calls (readings checked and unwrapped, the
+  clock, the warm step; the terms and the gravity fallback), and the module functions :func:`update_rates`,
   :func:`limit_wrench_into`, :func:`render_exact` and :func:`output_into` are the rest of it
   (the rate filters, :func:`~nhh_pin.control.safety.limit_wrench`, the exact path of
   :meth:`~nhh_pin.control.wrench.WrenchRenderer.command`, the clip and the slew limit).
@@ -52,10 +52,11 @@ from ..kinematics.ik import home_wrap_centers
 from ..kinematics.rrr import rrr_constants
 from ..model import Device, HandleTerms
 from ..model.handle import SingularityBlend
+from .qp import BoxLeastSquares, QPResult
 from .wrench import _TIE_BREAK, WrenchRenderer
 
-__all__ = ["PRE_CODES", "CycleKernel", "limit_wrench_into", "output_into", "qp_finish", "qp_prepare", "render_exact",
-           "render_saturated", "update_rates"]
+__all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "limit_wrench_into", "output_into", "qp_finish",
+           "qp_prepare", "render_exact", "render_saturated", "update_rates"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
@@ -520,9 +521,9 @@ def _warm_entry(ci: IntVector, cf: Vector, qa: Vector, q_guess: Vector, max_step
 
 
 @_jit
-def _pre(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_prev: float, q_guess: Vector, q: Vector,
-         out: Vector) -> int:
-    """The first half of a normal cycle (:meth:`CycleKernel.pre`): a :data:`PRE_CODES` index.
+def _pre_pose(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_prev: float, q_guess: Vector,
+              q: Vector) -> int:
+    """The pose of a normal cycle (:meth:`CycleKernel.pre_pose`): a :data:`PRE_CODES` index.
 
     ``ca = (centres (3), lower (4), upper (4), range_margin, min_dt, stale_timeout, max_step,
     uncertain_below, ratios (4), limits (4))``.
@@ -543,19 +544,31 @@ def _pre(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_prev: fl
     _, _, _, _, _, _, _, ki = _int_views(ci)
     _, _, _, _, _, _, _, _, _, _, kf, home, lo_q, hi_q = _float_views(ci, cf)
     code, _ = _warm(kf, ki, home, lo_q, hi_q, qa, q_guess, ca[14], q)
-    if code:
-        return 3 + code
+    return 3 + code if code else 0
+
+
+@_jit
+def _pre_terms(ci: IntVector, cf: Vector, ca: Vector, q: Vector, out: Vector
+               ) -> tuple[int, Vector, Vector, Vector, Vector, Vector, Vector]:
+    """The terms of a normal cycle (:meth:`CycleKernel.pre_terms`): a :data:`PRE_CODES` index and fresh arrays.
+
+    ``(code, J_h, Jt, tau_g, R, p, gravity fallback)``, copies of the packed ``out``.
+    """
+    code = 0
     if _terms(ci, cf, q, True, out):
-        return 7
-    for j in range(_O_INDEX):
-        if not math.isfinite(out[j]):
-            return 8
-    if out[_O_INDEX] < ca[15]:
-        return 9
-    for j in range(4):
-        lim = ca[20 + j]
-        out[_O_GFB + j] = min(max(out[_O_TG + j] / ca[16 + j], -lim), lim)
-    return 0
+        code = 7
+    else:
+        for j in range(_O_INDEX):
+            if not math.isfinite(out[j]):
+                code = 8
+        if code == 0 and out[_O_INDEX] < ca[15]:
+            code = 9
+        for j in range(4):
+            lim = ca[20 + j]
+            out[_O_GFB + j] = min(max(out[_O_TG + j] / ca[16 + j], -lim), lim)
+    return (code, out[_O_JH:_O_JT].reshape((6, 4)).copy(), out[_O_JT:_O_TG].reshape((4, 4)).copy(),
+            out[_O_TG:_O_R].copy(), out[_O_R:_O_P].reshape((3, 3)).copy(), out[_O_P:_O_INDEX].copy(),
+            out[_O_GFB:_O_SIZE].copy())
 
 
 # ---------------------------------------------------------------------------- the rest of a normal cycle
@@ -591,11 +604,14 @@ def _norm3(x0: float, x1: float, x2: float) -> float:
 
 @_jit
 def limit_wrench_into(F: Vector, fade: float, ramp: float, v: Vector, speed: float, limits: Vector, out: Vector
-                      ) -> None:
-    """:func:`~nhh_pin.control.safety.limit_wrench` of ``F fade`` into ``out`` (6,) [N, N m].
+                      ) -> bool:
+    """:func:`~nhh_pin.control.safety.limit_wrench` of ``F fade`` into ``out`` (6,) [N, N m]; False if ``F`` is not finite.
 
     ``limits = (speed_limit [m/s], overspeed_damping [N s/m], max_force [N], max_torque [N m])``.
     """
+    for j in range(6):
+        if not math.isfinite(F[j]):
+            return False
     for j in range(6):
         x = F[j] * fade
         out[j] = x * ramp if ramp < 1.0 else x
@@ -613,6 +629,7 @@ def limit_wrench_into(F: Vector, fade: float, ramp: float, v: Vector, speed: flo
         s = limits[3] / nm
         for j in range(3, 6):
             out[j] *= s
+    return True
 
 
 @_jit
@@ -738,6 +755,128 @@ def qp_finish(x: Vector, buf: Vector, limits: Vector, tau: Vector) -> bool:
         lim = limits[c]
         tau[c] = min(max(buf[_Q_GM + c] + v, -lim), lim)
     return True
+
+
+@_jit
+def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bool:
+    """The 4-variable box QP of :meth:`~nhh_pin.control.qp.BoxLeastSquares.solve_normal`, solved exactly.
+
+    ``min x^T P x / 2 + q^T x`` subject to ``lb <= x <= ub`` (``P`` positive definite, its upper
+    triangle ``Px`` column by column): every one of the 3^4 assignments of the variables to free,
+    at the lower bound or at the upper bound is solved for the free ones, and the one meeting the
+    KKT conditions (feasible, gradient signs of the bound ones) kept. For the benchmark's
+    comparison with OSQP only (``nhh-bench-loop`` reports both); the loop keeps OSQP. Returns
+    False when no assignment passes (then ``x`` is the feasible one of least objective).
+    """
+    n = 4
+    P = np.empty((n, n))
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            P[i, j] = Px[k]
+            P[j, i] = Px[k]
+            k += 1
+    scale = 0.0
+    for i in range(n):
+        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
+        for j in range(n):
+            scale = max(scale, abs(P[i, j]))
+    tol = 1e-10 * max(1.0, scale)
+    best = np.inf
+    cand = np.empty(n)
+    A = np.empty((n, n))
+    rhs = np.empty((n, 1))
+    free = np.empty(n, dtype=np.int64)
+    for code in range(81):
+        c = code
+        nf = 0
+        for i in range(n):
+            s = c % 3
+            c //= 3
+            if s == 0:
+                free[nf] = i
+                nf += 1
+                cand[i] = 0.0
+            else:
+                cand[i] = lb[i] if s == 1 else ub[i]
+        if nf:
+            Af = A[:nf, :nf]
+            bf = rhs[:nf]
+            for a in range(nf):
+                i = free[a]
+                acc = -q[i]
+                for j in range(n):
+                    is_free = False
+                    for b2 in range(nf):
+                        if free[b2] == j:
+                            is_free = True
+                    if not is_free:
+                        acc -= P[i, j] * cand[j]
+                bf[a, 0] = acc
+                for b2 in range(nf):
+                    Af[a, b2] = P[i, free[b2]]
+            if not _solve_inplace(Af, bf):
+                continue
+            for a in range(nf):
+                cand[free[a]] = bf[a, 0]
+        feasible = True
+        for i in range(n):
+            if cand[i] < lb[i] - tol or cand[i] > ub[i] + tol:
+                feasible = False
+        if not feasible:
+            continue
+        obj = 0.0
+        kkt = True
+        c = code
+        for i in range(n):
+            s = c % 3
+            c //= 3
+            g = q[i]
+            for j in range(n):
+                g += P[i, j] * cand[j]
+            obj += cand[i] * (0.5 * (g - q[i]) + q[i])
+            if (s == 1 and g < -tol) or (s == 2 and g > tol):
+                kkt = False
+        if kkt:
+            for i in range(n):
+                x[i] = min(max(cand[i], lb[i]), ub[i])
+            return True
+        if obj < best:
+            best = obj
+            for i in range(n):
+                x[i] = min(max(cand[i], lb[i]), ub[i])
+    return False
+
+
+class ExactBoxQP(BoxLeastSquares):
+    """The 4-variable box least squares of :class:`~nhh_pin.control.qp.BoxLeastSquares`, solved in compiled code.
+
+    :func:`box_qp_exact` (active-set enumeration, exact to round-off) behind the same interface,
+    for ``WrenchRenderer(qp=ExactBoxQP())``: an option the benchmark compares with the default
+    persistent OSQP (which the design card specifies and the loop keeps by default).
+    """
+
+    def __init__(self, n: int = 4) -> None:
+        if n != 4:
+            raise InputError(f"ExactBoxQP: 4 variables only, got {n}")
+        self.n = 4
+        self.resets = 0
+        order = np.array([[i, j] for j in range(4) for i in range(j + 1)])  # as BoxLeastSquares (no OSQP set up)
+        self._rows, self._cols = order[:, 0], order[:, 1]
+        self.solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.zeros(4), -np.ones(4), np.ones(4))  # compile
+
+    def solve_normal(self, Px: Vector, q: Vector, lb: Vector, ub: Vector) -> QPResult:
+        """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (see :meth:`BoxLeastSquares.solve_normal`)."""
+        x = np.empty(4)
+        ok = box_qp_exact(np.ascontiguousarray(Px, dtype=float), np.ascontiguousarray(q, dtype=float),
+                          np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float), x)
+        if not np.isfinite(x).all():
+            return QPResult(np.full(4, np.nan), "failed", 0)
+        return QPResult(x, "solved" if ok else "inaccurate", 1)
+
+    def reset(self) -> None:
+        """Nothing to forget (no warm start)."""
+        self.resets += 1
 
 
 def render_saturated(renderer: WrenchRenderer, packed: Vector, F: Vector, terms: HandleTerms) -> tuple[Vector, str]:
@@ -902,29 +1041,36 @@ class CycleKernel:
         self._ca = np.concatenate([centers, lower, upper, [range_margin, min_dt, stale_timeout, max_step,
                                                            uncertain_below], ratios, limits]).astype(float)
         q_home = self.device.home()
-        self.pre(self.device.actuated(q_home), 1e-3, 0.0, q_home)  # compile (or load the cache) now
+        self.pre_pose(self.device.actuated(q_home), 1e-3, 0.0, q_home)  # compile (or load the cache) now
+        self.pre_terms(q_home)
 
-    def pre(self, qa: Vector, t: float, t_prev: float, q_guess: Vector) -> tuple[int, Vector, Vector]:
-        """The first half of a normal cycle: ``(code, q, packed outputs)``.
+    def pre_pose(self, qa: Vector, t: float, t_prev: float, q_guess: Vector) -> tuple[int, Vector]:
+        """The pose of a normal cycle: ``(code, q)``.
 
-        ``qa`` (4,) is checked (finite, within the range margin) and unwrapped in place; the time
-        step ``t - t_prev`` [s] checked; the warm step taken from ``q_guess``; the terms computed
-        and the gravity fallback clipped. Code 0 (:data:`PRE_CODES`) when all of it is a normal
-        cycle; otherwise the caller runs the general path. Needs :meth:`configure`.
+        ``qa`` (4,) is checked (finite, within the range margin) and unwrapped in place, the time
+        step ``t - t_prev`` [s] checked and the warm step taken from ``q_guess``. Code 0
+        (:data:`PRE_CODES`) for a normal cycle; otherwise the caller runs the general path.
+        Needs :meth:`configure`.
         """
         if self._ca is None:
-            raise InputError("CycleKernel.pre: call configure() first")
+            raise InputError("CycleKernel.pre_pose: call configure() first")
         q = np.empty(self._nq)
+        return _pre_pose(self._ci, self._cf, self._ca, qa, t, t_prev, q_guess, q), q
+
+    def pre_terms(self, q: Vector) -> tuple[int, Vector, HandleTerms | None, Vector, Vector, Vector]:
+        """The terms of a normal cycle at ``q``: ``(code, packed, terms, R, p, gravity fallback)``.
+
+        Code 0 (:data:`PRE_CODES`) when the terms are finite and away from a parallel singularity
+        (index at least the tracker's ``uncertain_below``); ``packed`` the kernel's outputs (for
+        :func:`render_exact`, :func:`qp_prepare`), ``terms`` the
+        :class:`~nhh_pin.model.HandleTerms` (None unless code 0), ``R`` (3, 3) and ``p`` (3,) the
+        handle placement [m] (arrays of their own), the gravity fallback (4,) [N m] clipped to the
+        limits.
+        """
+        if self._ca is None:
+            raise InputError("CycleKernel.pre_terms: call configure() first")
         out = np.empty(_O_SIZE)
-        code = _pre(self._ci, self._cf, self._ca, qa, t, t_prev, q_guess, q, out)
-        return code, q, out
-
-    @staticmethod
-    def placement(out: Vector) -> tuple[Vector, Vector]:
-        """The handle position (3,) [m] and rotation (3, 3) of packed outputs (copies)."""
-        return out[_O_P:_O_INDEX].copy(), out[_O_R:_O_P].reshape(3, 3).copy()
-
-    @staticmethod
-    def gravity_fallback(out: Vector) -> Vector:
-        """The clipped gravity compensation (4,) [N m] of packed outputs (a view)."""
-        return out[_O_GFB:_O_SIZE]
+        code, J_h, Jt, tau_g, R, p, gfb = _pre_terms(self._ci, self._cf, self._ca, q, out)
+        if code:
+            return code, out, None, R, p, gfb
+        return code, out, HandleTerms(J_h, Jt, tau_g, pin.SE3(R, p), float(out[_O_INDEX]), float(out[_O_FADE])), R, p, gfb

@@ -58,7 +58,7 @@ from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
-from .kernel import CycleKernel, limit_wrench_into, output_into, render_exact, render_saturated, update_rates
+from .kernel import CycleKernel, ExactBoxQP, limit_wrench_into, output_into, render_exact, render_saturated, update_rates
 from .qp import BoxLeastSquares
 from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings
@@ -461,7 +461,10 @@ class HapticLoop:
         prof = self.profile
         t0 = time.perf_counter() if prof else 0.0
         try:
-            qa = np.array(encoders, dtype=float).reshape(4)
+            if type(encoders) is np.ndarray and encoders.dtype == np.float64 and encoders.shape == (4,):
+                qa = encoders.copy()
+            else:
+                qa = np.array(encoders, dtype=float).reshape(4)
             t = float(t)
         except (TypeError, ValueError):
             return None
@@ -471,37 +474,37 @@ class HapticLoop:
                 measured = parse_shaft_orientation(imu, tolerance=1e-3)
             except InputError:
                 return None
-        code, q, out = kernel.pre(qa, t, t_prev, tracker.q)
+        code, q = kernel.pre_pose(qa, t, t_prev, tracker.q)
         if code:
             return None
-        terms = kernel.unpack(out)
+        t1 = time.perf_counter() if prof else 0.0
+        code, out, terms, R, p, gravity_fallback = kernel.pre_terms(q)
+        if terms is None:
+            return None
         if measured is not None and tracker.imu_error(measured, terms.placement.rotation) > tracker.settings.imu_tolerance:
             return None
         # ---- from here on, the general path's normal cycle
         s = self.safety
         dt = t - t_prev
         self._t_prev = t
-        t1 = time.perf_counter() if prof else 0.0
         self._last_index = terms.singularity_index
         tracker.q = q
         self.terms = terms
-        self._gravity_fallback = kernel.gravity_fallback(out)
+        self._gravity_fallback = gravity_fallback
         qa_prev, placement_prev = self._qa_prev, self._placement_prev
         moved = qa_prev is None or bool((qa != qa_prev).any())
-        p, R = kernel.placement(out)
         if qa_prev is not None and placement_prev is not None:
             p0, R0 = placement_prev
             w = pin.log3(R @ R0.T)
         else:
             p0, w = p, p
-        update_rates(qa, qa if qa_prev is None else qa_prev, qa_prev is not None, dt, self._filter.cutoff,
-                     self._filter.value, p, p0, w, placement_prev is not None, self._twist_filter.value)
+        speed = update_rates(qa, qa if qa_prev is None else qa_prev, qa_prev is not None, dt, self._filter.cutoff,
+                             self._filter.value, p, p0, w, placement_prev is not None, self._twist_filter.value)
         self._qa_prev = qa
         self._placement_prev = (p, R)
         qa_dot = self._filter.value.copy()
         twist = self._twist_filter.value.copy()
         v = twist[:3]
-        speed = math.sqrt(float(v @ v))
         if not math.isfinite(speed):
             self._filter.reset()
             self._twist_filter.reset()
@@ -519,13 +522,12 @@ class HapticLoop:
             F_env = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
         except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
             return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-        if not np.isfinite(F_env).all():
+        t_ramp = t if self._t_ramp is None else self._t_ramp
+        F = np.empty(6)
+        if not limit_wrench_into(F_env, terms.fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits, F):
             return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
         self.fade = terms.fade
-        if self._t_ramp is None:
-            self._t_ramp = t
-        F = np.empty(6)
-        limit_wrench_into(F_env, self.fade, (t - self._t_ramp) / s.ramp_time, v, speed, self._wrench_limits, F)
+        self._t_ramp = t_ramp
         if self._unchanged >= s.frozen_cycles and (math.hypot(*F[:3]) > s.frozen_force
                                                    or self._speed_at_change > s.frozen_speed):
             self.tracker.lose()
@@ -548,7 +550,7 @@ class HapticLoop:
             status: str = "exact" if rcode == 0 else "gravity_clipped"
         else:
             try:
-                if rcode == 2 and type(renderer.qp) is BoxLeastSquares:
+                if rcode == 2 and type(renderer.qp) in (BoxLeastSquares, ExactBoxQP):
                     tau, status = render_saturated(renderer, out, F, terms)
                 else:
                     tau, status = renderer.command(terms, F)

@@ -243,7 +243,9 @@ def test_motor_limits_hold_on_the_compiled_path(device):
 def test_the_kernel_needs_its_constants_for_the_cycle(device):
     k = CycleKernel(device)
     with pytest.raises(InputError):
-        k.pre(np.zeros(4), 1e-3, 0.0, device.home())
+        k.pre_pose(np.zeros(4), 1e-3, 0.0, device.home())
+    with pytest.raises(InputError):
+        k.pre_terms(device.home())
 
 
 def test_encoders_and_drive_round_trip_through_the_compiled_loop(device):
@@ -258,3 +260,39 @@ def test_encoders_and_drive_round_trip_through_the_compiled_loop(device):
         tau = dl.cycle(sim)
         assert np.isfinite(tau).all()
     assert loop.fault is None
+
+
+def test_the_compiled_box_qp_solves_what_osqp_solves(rng):
+    from nhh_pin.control import BoxLeastSquares
+    from nhh_pin.control.kernel import ExactBoxQP
+
+    osqp_qp, exact = BoxLeastSquares(4), ExactBoxQP()
+    worst = 0.0
+    for _ in range(200):
+        A = rng.normal(size=(4, 4))
+        b = rng.normal(size=4) * 3
+        lb, ub = -rng.uniform(0.1, 1.0, 4), rng.uniform(0.1, 1.0, 4)
+        r1, r2 = osqp_qp.solve(A, b, lb, ub, 1e-12), exact.solve(A, b, lb, ub, 1e-12)
+        assert r2.solved and np.all(r2.x >= lb) and np.all(r2.x <= ub)
+        if r1.solved:
+            worst = max(worst, float(np.abs(r1.x - r2.x).max()))
+    assert worst < 1e-5
+    with pytest.raises(InputError):
+        ExactBoxQP(3)
+
+
+def test_a_loop_with_the_compiled_box_qp_saturates_within_the_limits(device):
+    from nhh_pin.control.kernel import ExactBoxQP
+
+    q0 = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    p0 = device.pose(q0).placement.translation
+    loop = HapticLoop(device, Spring(target_position=p0 + [0.5, 0.0, 0.0], stiffness=2000.0),
+                      SafetySettings(max_force=200.0, ramp_time=1e-3), renderer=WrenchRenderer(device, qp=ExactBoxQP()))
+    loop.start(q0)
+    qa = device.actuated(q0)
+    statuses = set()
+    for k in range(30):
+        tau = loop.step(qa + 1e-6 * (k % 2), k * 1e-3)
+        statuses.add(loop.status)
+        assert np.isfinite(tau).all() and np.all(np.abs(tau) <= loop.limits + 1e-15)
+    assert "qp" in statuses
