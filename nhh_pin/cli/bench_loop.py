@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="runner: replayed encoder counts of the gesture, or the simulated device in the loop")
     parser.add_argument("--cpu", type=int, default=None, help="runner: pin to this core")
     parser.add_argument("--fifo", type=int, default=None, help="runner: SCHED_FIFO priority (1-99) where permitted")
-    parser.add_argument("--spin", type=float, default=2e-4, help="runner: spin this long [s] before each due time")
+    parser.add_argument("--spin", type=float, default=3e-4, help="runner: spin this long [s] before each due time")
     parser.add_argument("--histogram", type=Path, default=None, help="runner: write the histograms to this PNG")
     return parser
 

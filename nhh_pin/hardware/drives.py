@@ -8,7 +8,7 @@ limit; direction +1 when a positive current turns the motor the way a positive j
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,6 +38,7 @@ class MotorDrive:
     torque_constant: tuple[float, float, float, float] = (0.1, 0.1, 0.1, 0.1)
     current_limit: tuple[float, float, float, float] = (8.0, 8.0, 8.0, 8.0)
     direction: tuple[int, int, int, int] = (1, 1, 1, 1)
+    _arrays: tuple[Array, Array, Array] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("torque_constant", "current_limit"):
@@ -46,6 +47,9 @@ class MotorDrive:
                 raise InputError(f"MotorDrive.{name}: expected 4 positive values, got {v!r}")
         if len(self.direction) != 4 or any(d not in (1, -1) for d in self.direction):
             raise InputError(f"MotorDrive.direction: expected 4 values +1 or -1, got {self.direction!r}")
+        # the per-cycle arrays, built once
+        object.__setattr__(self, "_arrays", (np.asarray(self.direction), np.asarray(self.torque_constant),
+                                             np.asarray(self.current_limit)))
 
     @property
     def torque_limit(self) -> Array:
@@ -55,8 +59,8 @@ class MotorDrive:
     def currents(self, motor_torques: ArrayLike) -> Array:
         """Current commands (4,) [A] for ``motor_torques`` (4,) [N m], clipped to the current limit."""
         tau = as_vector(motor_torques, 4, "motor_torques")
-        i = np.asarray(self.direction) * tau / np.asarray(self.torque_constant)
-        lim = np.asarray(self.current_limit)
+        direction, torque_constant, lim = self._arrays
+        i = direction * tau / torque_constant
         return np.minimum(np.maximum(i, -lim), lim)
 
     def torques(self, currents: ArrayLike) -> Array:

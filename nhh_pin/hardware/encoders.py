@@ -19,7 +19,7 @@ with :class:`CounterExtender`, which follows the overflow from one reading to th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,6 +56,7 @@ class Encoders:
     direction: tuple[int, int, int, int] = (1, 1, 1, 1)
     home: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     home_counts: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    _arrays: tuple[Array, Array, Array, Array, Array] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("ratios", "counts_per_rev", "direction", "home", "home_counts"):
@@ -68,6 +69,10 @@ class Encoders:
             raise InputError(f"Encoders.counts_per_rev: expected 4 positive integers, got {self.counts_per_rev!r}")
         if any(d not in (1, -1) for d in self.direction):
             raise InputError(f"Encoders.direction: expected 4 values +1 or -1, got {self.direction!r}")
+        # the per-cycle arrays, built once (the fields stay the tuples they are)
+        object.__setattr__(self, "_arrays", (np.asarray(self.home), np.asarray(self.direction),
+                                             np.asarray(self.home_counts), self.resolution,
+                                             np.asarray(self.home[:3])))
 
     @classmethod
     def for_device(cls, device: Device, counts_per_rev: int = 4096, direction: tuple[int, int, int, int] = (1, 1, 1, 1)
@@ -92,9 +97,12 @@ class Encoders:
 
     def to_joint(self, counts: ArrayLike) -> Array:
         """Actuated joint values (4,) [rad, rad, rad, m] of ``counts`` (4,), revolute ones home +- pi."""
-        c = as_vector(counts, 4, "counts")
-        qa = np.asarray(self.home) + np.asarray(self.direction) * (c - np.asarray(self.home_counts)) * self.resolution
-        h = np.asarray(self.home[:3])
+        if type(counts) is np.ndarray and counts.shape == (4,) and counts.dtype.kind in "iu":
+            c = counts.astype(np.float64)  # integer counts (a driver's): finite, no checks needed
+        else:
+            c = as_vector(counts, 4, "counts")
+        home, direction, home_counts, resolution, h = self._arrays
+        qa = home + direction * (c - home_counts) * resolution
         qa[:3] = h - ((h - qa[:3] + math.pi) % (2.0 * math.pi) - math.pi)
         return qa
 

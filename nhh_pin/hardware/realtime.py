@@ -17,7 +17,10 @@ read the driver, step the :class:`~nhh_pin.HapticLoop`, write the currents) once
 * optional **CPU affinity** (``cpu``: pin the calling thread to one core) and **SCHED_FIFO**
   (``fifo_priority``: 1-99) where the process is allowed to (Linux: root or ``CAP_SYS_NICE``,
   and a real-time budget for the container); never required: a refusal is recorded in
-  :attr:`RunStats.notes` and the run goes on without it. Both are restored afterwards;
+  :attr:`RunStats.notes` and the run goes on without it. Both are restored afterwards. Under
+  SCHED_FIFO the spin window is capped at half the period, so that the thread sleeps: the
+  kernel's real-time throttling (``sched_rt_runtime_us``) stops a FIFO thread that uses more than
+  95 % of a CPU for 50 ms every second;
 * if a cycle raises (a driver error: the loop itself never raises), the motors are commanded
   to zero current at once, the run stops and :class:`RunnerError` carries the statistics so far.
 
@@ -210,7 +213,9 @@ class RealtimeRunner:
     rate_hz : float
         Cycle rate [Hz] (> 0).
     spin : float
-        Time [s] before each due time from which the runner spins instead of sleeping.
+        Time [s] before each due time from which the runner spins instead of sleeping (under
+        ``SCHED_FIFO`` at most half the period: a real-time thread that never sleeps is throttled
+        by the kernel for 50 ms every second).
     cpu : int, optional
         Pin the calling thread to this core while running.
     fifo_priority : int, optional
@@ -219,7 +224,7 @@ class RealtimeRunner:
         The clock [s] and the sleep [s] (tests pass their own).
     """
 
-    def __init__(self, loop: Cycler, driver: Driver, rate_hz: float = 1000.0, spin: float = 2e-4,
+    def __init__(self, loop: Cycler, driver: Driver, rate_hz: float = 1000.0, spin: float = 3e-4,
                  cpu: int | None = None, fifo_priority: int | None = None,
                  clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep) -> None:
         if not hasattr(loop, "cycle"):
@@ -316,6 +321,11 @@ class RealtimeRunner:
         gc.freeze()
         gc.disable()
         notes.append("GC frozen and disabled")
+        if scheduler is not None and spin > 0.5 * period:
+            # a SCHED_FIFO thread that never sleeps is throttled by the kernel's real-time budget
+            # (sched_rt_runtime_us, 950 ms of every second by default): a 50 ms stall every second
+            spin = 0.5 * period
+            notes.append(f"spin window capped at half the period ({spin * 1e6:.0f} us) under SCHED_FIFO")
         self._stop = False
         k = 0
         skipped = 0
