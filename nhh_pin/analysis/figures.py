@@ -281,7 +281,7 @@ def plot_runner_histograms(runs: Any, path: str | Path, title: str) -> Path:
     ax_c, ax_j = fig.subplots(1, 2)
     top = max(float(max(st.cycle_time.max(), st.period)) for _, st in runs) * 1e6
     top_j = max(float(st.jitter.max()) for _, st in runs) * 1e6
-    bins = np.geomspace(1.0, max(top, 10.0) * 1.05, 90)
+    bins = np.geomspace(10.0, max(top, 100.0) * 1.05, 90)
     bins_j = np.geomspace(0.1, max(top_j, 1.0) * 1.05, 90)
     for k, (label, st) in enumerate(runs):
         color = f"C{k}"

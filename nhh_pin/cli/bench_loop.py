@@ -27,7 +27,17 @@ import pinocchio as pin
 from ..analysis.figures import plot_runner_histograms
 from ..control import STAGES, BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
 from ..control.kernel import ExactBoxQP, box_qp_exact
-from ..hardware import DeployedLoop, Encoders, Hand, MotorDrive, RealtimeRunner, ReplayDriver, RunStats, SimulatedDevice
+from ..hardware import (
+    DeployedLoop,
+    Encoders,
+    Hand,
+    MotorDrive,
+    RealtimeRunner,
+    ReplayDriver,
+    RunStats,
+    SimulatedDevice,
+    realtime_settings,
+)
 from ..model import Device
 from ._common import make_parser, positive_float, positive_int, run_main
 
@@ -107,10 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rate", type=positive_float, nargs="+", default=[1000.0], help="runner: rates [Hz]")
     parser.add_argument("--driver", choices=["replay", "simulated"], default="replay",
                         help="runner: replayed encoder counts of the gesture, or the simulated device in the loop")
-    parser.add_argument("--cpu", type=int, default=None, help="runner: pin to this core")
-    parser.add_argument("--fifo", type=int, default=None, help="runner: SCHED_FIFO priority (1-99) where permitted")
+    parser.add_argument("--cpu", type=int, default=None, help="pin to this core")
+    parser.add_argument("--fifo", type=int, default=None, help="SCHED_FIFO priority (1-99) where permitted")
     parser.add_argument("--spin", type=float, default=3e-4, help="runner: spin this long [s] before each due time")
     parser.add_argument("--histogram", type=Path, default=None, help="runner: write the histograms to this PNG")
+    parser.add_argument("--note", default="", help="runner: conditions of the run, added to the figure's title")
     return parser
 
 
@@ -244,7 +255,7 @@ def run_runner(dev: Device, args: argparse.Namespace) -> int:
     if args.histogram is not None:
         what = "replayed encoder counts" if args.driver == "replay" else "the simulated device"
         title = (f"Real-time runner, deployed haptic loop on {what}: {args.duration:g} s at "
-                 f"{' and '.join(label for label, _ in runs)}")
+                 f"{' and '.join(label for label, _ in runs)}" + (f"\n{args.note}" if args.note else ""))
         path = plot_runner_histograms(runs, args.histogram, title)
         print(f"wrote {path}")
     return 0
@@ -256,7 +267,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     dev = Device()
     if args.runner:
         return run_runner(dev, args)
-    return bench_paths(dev, args.cycles, args.block)
+    with realtime_settings(args.cpu, args.fifo) as notes:
+        if notes:
+            print("; ".join(notes))
+        return bench_paths(dev, args.cycles, args.block)
 
 
 def run() -> None:

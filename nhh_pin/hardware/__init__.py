@@ -21,9 +21,9 @@ from .drives import MotorDrive
 from .encoders import CounterExtender, Encoders
 from .homing import calibrate_at_home
 from .imu import SimulatedIMU
-from .realtime import PHASES, RealtimeRunner, RunnerError, RunStats
+from .realtime import PHASES, RealtimeRunner, RunnerError, RunStats, realtime_settings
 from .simulated import Hand, SimulatedDevice
 
 __all__ = ["PHASES", "CounterExtender", "DeployedLoop", "Driver", "Encoders", "Hand", "MockDriver", "MotorDrive",
            "Reading", "RealtimeRunner", "ReplayDriver", "RunStats", "RunnerError", "SimulatedDevice", "SimulatedIMU",
-           "calibrate_at_home"]
+           "calibrate_at_home", "realtime_settings"]

@@ -34,7 +34,8 @@ import gc
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -44,7 +45,7 @@ from numpy.typing import NDArray
 from ..errors import InputError, NhhError
 from .driver import Driver, Reading
 
-__all__ = ["PHASES", "Cycler", "RealtimeRunner", "RunStats", "RunnerError"]
+__all__ = ["PHASES", "Cycler", "RealtimeRunner", "RunStats", "RunnerError", "realtime_settings"]
 
 Array = NDArray[np.float64]
 #: Phases of a cycle, in order: late wake-up (start - due), read, step, write.
@@ -154,6 +155,14 @@ class RunStats:
         k = int(np.argmax(late))
         return k, float(late[k]), PHASES[int(np.argmax(self.phases()[k]))]
 
+    def missed_by_phase(self) -> dict[str, int]:
+        """How many missed deadlines each phase of :data:`PHASES` took the longest part of."""
+        out = dict.fromkeys(PHASES, 0)
+        if self.cycles:
+            for k in np.argmax(self.phases()[self.missed], axis=1):
+                out[PHASES[int(k)]] += 1
+        return out
+
     def histogram(self, bins: int = 60, top: float | None = None) -> tuple[NDArray[np.int64], Array]:
         """Counts and edges [s] of the cycle times (``top`` default: the period; longer ones in the last bin)."""
         top = self.period if top is None else top
@@ -194,11 +203,55 @@ class RunStats:
             f"  longest stall: cycle {k}, ended {late * us:.0f} us after it was due, mostly in '{phase}' "
             f"(wake {ph[0]:.0f}, read {ph[1]:.0f}, step {ph[2]:.0f}, write {ph[3]:.0f} us)",
         ]
+        if s["missed"]:
+            by = ", ".join(f"{name} {n}" for name, n in self.missed_by_phase().items())
+            lines.append(f"  missed deadlines by the phase that took longest: {by}")
         if self.notes:
             lines.append("  " + "; ".join(self.notes))
         if self.error:
             lines.append(f"  stopped by: {self.error}")
         return "\n".join(lines)
+
+
+@contextmanager
+def realtime_settings(cpu: int | None = None, fifo_priority: int | None = None) -> Iterator[list[str]]:
+    """Pin the calling thread to ``cpu`` and run it under ``SCHED_FIFO`` at ``fifo_priority``, where permitted.
+
+    Yields the notes (what was applied or refused); restores the affinity and the scheduling
+    policy on exit. Neither is required: a refusal (no ``CAP_SYS_NICE``, no such CPU) is a note.
+    """
+    notes: list[str] = []
+    affinity: set[int] | None = None
+    scheduler: tuple[int, int] | None = None
+    if cpu is not None:
+        try:
+            affinity = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {cpu})
+            notes.append(f"pinned to CPU {cpu}")
+        except (OSError, AttributeError, ValueError) as exc:
+            affinity = None
+            notes.append(f"CPU affinity refused ({exc})")
+    if fifo_priority is not None:
+        try:
+            scheduler = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
+            notes.append(f"SCHED_FIFO priority {fifo_priority}")
+        except (OSError, AttributeError) as exc:
+            scheduler = None
+            notes.append(f"SCHED_FIFO refused ({exc})")
+    try:
+        yield notes
+    finally:
+        if scheduler is not None:
+            try:
+                os.sched_setscheduler(0, scheduler[0], os.sched_param(scheduler[1]))
+            except OSError:
+                pass
+        if affinity is not None:
+            try:
+                os.sched_setaffinity(0, affinity)
+            except OSError:
+                pass
 
 
 class RealtimeRunner:
@@ -254,41 +307,6 @@ class RealtimeRunner:
         """Ask a running :meth:`run` to end after the current cycle (from another thread or a signal handler)."""
         self._stop = True
 
-    # ------------------------------------------------------------------ process settings
-    def _apply_settings(self, notes: list[str]) -> tuple[set[int] | None, tuple[int, int] | None]:
-        affinity = None
-        if self.cpu is not None:
-            try:
-                affinity = os.sched_getaffinity(0)
-                os.sched_setaffinity(0, {self.cpu})
-                notes.append(f"pinned to CPU {self.cpu}")
-            except (OSError, AttributeError, ValueError) as exc:
-                affinity = None
-                notes.append(f"CPU affinity refused ({exc})")
-        scheduler = None
-        if self.fifo_priority is not None:
-            try:
-                scheduler = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.fifo_priority))
-                notes.append(f"SCHED_FIFO priority {self.fifo_priority}")
-            except (OSError, AttributeError) as exc:
-                scheduler = None
-                notes.append(f"SCHED_FIFO refused ({exc})")
-        return affinity, scheduler
-
-    @staticmethod
-    def _restore_settings(affinity: set[int] | None, scheduler: tuple[int, int] | None) -> None:
-        if scheduler is not None:
-            try:
-                os.sched_setscheduler(0, scheduler[0], os.sched_param(scheduler[1]))
-            except OSError:
-                pass
-        if affinity is not None:
-            try:
-                os.sched_setaffinity(0, affinity)
-            except OSError:
-                pass
-
     # ------------------------------------------------------------------ the run
     def run(self, duration: float | None = None, cycles: int | None = None) -> RunStats:
         """Run for ``duration`` [s] or ``cycles`` cycles (or until :meth:`stop`); the statistics.
@@ -308,20 +326,25 @@ class RealtimeRunner:
         if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
             raise InputError(f"run: expected a positive number of cycles, got {cycles!r}")
         n = cycles
+        notes: list[str] = []
+        with realtime_settings(self.cpu, self.fifo_priority) as applied:
+            notes += applied
+            fifo = any(note.startswith("SCHED_FIFO priority") for note in applied)
+            return self._run(n, notes, fifo)
+
+    def _run(self, n: int, notes: list[str], fifo: bool) -> RunStats:
         due, start, end = np.zeros(n), np.zeros(n), np.zeros(n)
         read_end, write_start = np.zeros(n), np.zeros(n)
-        notes: list[str] = []
         clock, sleep, spin = self.clock, self.sleep, self.spin
         period = 1.0 / self.rate_hz
         proxy = _StampingDriver(self.driver, clock, read_end, write_start)
         loop = self.loop
         gc_was_enabled, frozen_before = gc.isenabled(), gc.get_freeze_count()
-        affinity, scheduler = self._apply_settings(notes)
         gc.collect()
         gc.freeze()
         gc.disable()
         notes.append("GC frozen and disabled")
-        if scheduler is not None and spin > 0.5 * period:
+        if fifo and spin > 0.5 * period:
             # a SCHED_FIFO thread that never sleeps is throttled by the kernel's real-time budget
             # (sched_rt_runtime_us, 950 ms of every second by default): a 50 ms stall every second
             spin = 0.5 * period
@@ -366,7 +389,6 @@ class RealtimeRunner:
                 gc.unfreeze()
             if gc_was_enabled:
                 gc.enable()
-            self._restore_settings(affinity, scheduler)
         stats = RunStats(self.rate_hz, due[:k], start[:k], read_end[:k], write_start[:k], end[:k], skipped, notes,
                          None if error is None else f"{type(error).__name__}: {error}")
         if error is not None:

@@ -92,6 +92,7 @@ def test_deadline_statistics_of_a_synthetic_slow_step():
     assert counts.sum() == 20 and counts[-1] == 2 and edges[-1] == pytest.approx(period)
     text = stats.report()
     assert "2 missed deadlines" in text and "'step'" in text
+    assert stats.missed_by_phase() == {"wake": 0, "read": 0, "step": 2, "write": 0}
 
 
 def test_the_runner_sleeps_then_spins_and_never_starts_early():
