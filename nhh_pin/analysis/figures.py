@@ -277,7 +277,7 @@ def plot_runner_histograms(runs: Any, path: str | Path, title: str) -> Path:
     times in microseconds, each run's deadline (its period) as a dashed line, cycles past it
     counted in the legend.
     """
-    fig = Figure(figsize=(10, 4.2))
+    fig = Figure(figsize=(10, 4.8), layout="constrained")
     ax_c, ax_j = fig.subplots(1, 2)
     top = max(float(max(st.cycle_time.max(), st.period)) for _, st in runs) * 1e6
     top_j = max(float(st.jitter.max()) for _, st in runs) * 1e6
@@ -294,6 +294,7 @@ def plot_runner_histograms(runs: Any, path: str | Path, title: str) -> Path:
     for ax in (ax_c, ax_j):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.set_ylim(0.5, ax.get_ylim()[1] * 40)  # headroom for the legend
         ax.set_ylabel("cycles")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8, loc="upper right")

@@ -226,3 +226,19 @@ def test_bad_arguments_are_typed_errors(device):
             runner.run(**kw)
     with pytest.raises(NhhError):
         ReplayDriver(np.zeros((3, 3), dtype=np.int64))
+
+
+def test_the_readme_real_time_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    start = text.index("## Real-time")
+    section = text[start:text.index("\n## ", start + 1)]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert blocks
+    namespace: dict = {}
+    for code in blocks:
+        exec(compile(code, "README Real-time", "exec"), namespace)  # noqa: S102 - the README's own example
+    assert namespace["stats"].cycles == 100
+    assert "missed deadlines" in capsys.readouterr().out
