@@ -538,6 +538,8 @@ def _pre_pose(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_pre
     for j in range(4):
         if not (qa[j] >= ca[3 + j] - margin and qa[j] <= ca[7 + j] + margin):
             return 2
+    for j in range(4):  # a count or two past a mechanical stop reads at the stop
+        qa[j] = min(max(qa[j], ca[3 + j]), ca[7 + j])
     dt = t - t_prev
     if not (ca[12] <= dt <= ca[13]):
         return 3
@@ -573,22 +575,25 @@ def _pre_terms(ci: IntVector, cf: Vector, ca: Vector, q: Vector, out: Vector
 
 # ---------------------------------------------------------------------------- the rest of a normal cycle
 @_jit
-def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dt: float, cutoff: float, rates: Vector,
-                 p: Vector, p_prev: Vector, w: Vector, has_placement_prev: bool, twist: Vector) -> float:
+def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dtq: float, cutoff_q: float, rates: Vector,
+                 p: Vector, p_prev: Vector, w: Vector, has_placement_prev: bool, dtp: float, cutoff_t: float,
+                 twist: Vector) -> float:
     """The rate filters of a cycle (:class:`~nhh_pin.control.filters.LowPassFilter`, in place); the handle speed.
 
-    ``rates`` (4,) [rad/s, m/s] follows ``(qa - qa_prev) / dt``, ``twist`` (6,) [m/s, rad/s]
-    follows ``((p - p_prev) / dt, w / dt)`` (``w = log3(R R_prev^T)`` [rad]), each only when the
-    previous sample exists; returns ``|twist[:3]|`` [m/s].
+    ``rates`` (4,) [rad/s, m/s] follows ``(qa - qa_prev) / dtq`` when ``has_qa_prev``; ``twist``
+    (6,) [m/s, rad/s] follows ``((p - p_prev) / dtp, w / dtp)`` (``w = log3(R R_prev^T)`` [rad])
+    when ``has_placement_prev``; each with its filter's gain ``1 - exp(-2 pi f_c dt)``. Returns
+    ``|twist[:3]|`` [m/s].
     """
     if has_qa_prev:
-        a = 1.0 - math.exp(-2.0 * math.pi * cutoff * dt)
+        a = 1.0 - math.exp(-2.0 * math.pi * cutoff_q * dtq)
         for j in range(4):
-            rates[j] += a * ((qa[j] - qa_prev[j]) / dt - rates[j])
-        if has_placement_prev:
-            for j in range(3):
-                twist[j] += a * ((p[j] - p_prev[j]) / dt - twist[j])
-                twist[3 + j] += a * (w[j] / dt - twist[3 + j])
+            rates[j] += a * ((qa[j] - qa_prev[j]) / dtq - rates[j])
+    if has_placement_prev:
+        a = 1.0 - math.exp(-2.0 * math.pi * cutoff_t * dtp)
+        for j in range(3):
+            twist[j] += a * ((p[j] - p_prev[j]) / dtp - twist[j])
+            twist[3 + j] += a * (w[j] / dtp - twist[3 + j])
     return math.sqrt(twist[0] * twist[0] + twist[1] * twist[1] + twist[2] * twist[2])
 
 
@@ -605,18 +610,19 @@ def _norm3(x0: float, x1: float, x2: float) -> float:
 @_jit
 def limit_wrench_into(F: Vector, fade: float, ramp: float, v: Vector, speed: float, limits: Vector, out: Vector
                       ) -> bool:
-    """:func:`~nhh_pin.control.safety.limit_wrench` of ``F fade`` into ``out`` (6,) [N, N m]; False if ``F`` is not finite.
+    """:func:`~nhh_pin.control.safety.limit_wrench` of the faded wrench ``F`` into ``out`` (6,) [N, N m].
 
-    ``limits = (speed_limit [m/s], overspeed_damping [N s/m], max_force [N], max_torque [N m])``.
+    ``fade`` scales the overspeed damping too (``F`` comes faded); ``limits = (speed_limit [m/s],
+    overspeed_damping [N s/m], max_force [N], max_torque [N m])``. False (``out`` untouched) if
+    ``F`` is not finite.
     """
     for j in range(6):
         if not math.isfinite(F[j]):
             return False
     for j in range(6):
-        x = F[j] * fade
-        out[j] = x * ramp if ramp < 1.0 else x
+        out[j] = F[j] * ramp if ramp < 1.0 else F[j]
     if speed > limits[0]:
-        k = limits[1] * (1.0 - limits[0] / speed)
+        k = fade * limits[1] * (1.0 - limits[0] / speed)
         for j in range(3):
             out[j] -= k * v[j]
     nf = _norm3(out[0], out[1], out[2])
@@ -904,10 +910,11 @@ def render_saturated(renderer: WrenchRenderer, packed: Vector, F: Vector, terms:
 
 @_jit
 def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> None:
-    """The final command in place: ``tau`` clipped to the limits, slew-limited from ``command``, clipped again."""
+    """The final command in place: ``tau``, non-finite entries zeroed, clipped, slew-limited from ``command``, clipped."""
     for j in range(4):
         lim = limits[j]
-        x = min(max(tau[j], -lim), lim)
+        x = tau[j] if math.isfinite(tau[j]) else 0.0
+        x = min(max(x, -lim), lim)
         x = min(max(x, command[j] - step), command[j] + step)
         command[j] = min(max(x, -lim), lim)
 
@@ -999,7 +1006,7 @@ class CycleKernel:
         self.terms(q_home)
         self.terms(q_home, gravity=False)
         z4, z6 = np.zeros(4), np.zeros(6)
-        update_rates(z4, z4, True, 1e-3, 100.0, np.zeros(4), z4[:3], z4[:3], z4[:3], True, np.zeros(6))
+        update_rates(z4, z4, True, 1e-3, 100.0, np.zeros(4), z4[:3], z4[:3], z4[:3], True, 1e-3, 100.0, np.zeros(6))
         limit_wrench_into(z6, 1.0, 1.0, z4[:3], 0.0, np.ones(4), np.zeros(6))
         render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
