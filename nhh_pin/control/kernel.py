@@ -55,8 +55,8 @@ from ..model.handle import SingularityBlend
 from .qp import BoxLeastSquares, QPResult
 from .wrench import _TIE_BREAK, WrenchRenderer
 
-__all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "limit_wrench_into", "output_into", "qp_finish",
-           "qp_prepare", "render_exact", "render_saturated", "update_rates"]
+__all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "jump_bounds", "limit_wrench_into", "output_into",
+           "qp_finish", "qp_prepare", "render_exact", "render_saturated", "stillness_into", "update_rates"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
@@ -550,27 +550,34 @@ def _pre_pose(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_pre
 
 
 @_jit
-def _pre_terms(ci: IntVector, cf: Vector, ca: Vector, q: Vector, out: Vector
-               ) -> tuple[int, Vector, Vector, Vector, Vector, Vector, Vector]:
-    """The terms of a normal cycle (:meth:`CycleKernel.pre_terms`): a :data:`PRE_CODES` index and fresh arrays.
+def _pre_terms(ci: IntVector, cf: Vector, ca: Vector, q: Vector, out: Vector, J_h: Vector, Jt: Vector, tau_g: Vector,
+               R: Vector, p: Vector, gfb: Vector) -> int:
+    """The terms of a normal cycle (:meth:`CycleKernel.pre_terms`): a :data:`PRE_CODES` index.
 
-    ``(code, J_h, Jt, tau_g, R, p, gravity fallback)``, copies of the packed ``out``.
+    Packed into ``out`` and copied into the arrays ``J_h`` (6, 4), ``Jt`` (4, 4), ``tau_g`` (4,),
+    ``R`` (3, 3), ``p`` (3,) and ``gfb`` (4,) (the gravity fallback, clipped to the limits).
     """
-    code = 0
     if _terms(ci, cf, q, True, out):
-        code = 7
-    else:
-        for j in range(_O_INDEX):
-            if not math.isfinite(out[j]):
-                code = 8
-        if code == 0 and out[_O_INDEX] < ca[15]:
-            code = 9
-        for j in range(4):
-            lim = ca[20 + j]
-            out[_O_GFB + j] = min(max(out[_O_TG + j] / ca[16 + j], -lim), lim)
-    return (code, out[_O_JH:_O_JT].reshape((6, 4)).copy(), out[_O_JT:_O_TG].reshape((4, 4)).copy(),
-            out[_O_TG:_O_R].copy(), out[_O_R:_O_P].reshape((3, 3)).copy(), out[_O_P:_O_INDEX].copy(),
-            out[_O_GFB:_O_SIZE].copy())
+        return 7
+    for j in range(_O_INDEX):
+        if not math.isfinite(out[j]):
+            return 8
+    if out[_O_INDEX] < ca[15]:
+        return 9
+    for j in range(4):
+        lim = ca[20 + j]
+        gfb[j] = min(max(out[_O_TG + j] / ca[16 + j], -lim), lim)
+        tau_g[j] = out[_O_TG + j]
+        for c in range(4):
+            Jt[j, c] = out[_O_JT + 4 * j + c]
+    for r in range(6):
+        for c in range(4):
+            J_h[r, c] = out[_O_JH + 4 * r + c]
+    for r in range(3):
+        p[r] = out[_O_P + r]
+        for c in range(3):
+            R[r, c] = out[_O_R + 3 * r + c]
+    return 0
 
 
 # ---------------------------------------------------------------------------- the rest of a normal cycle
@@ -595,6 +602,56 @@ def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dtq: float, cut
             twist[j] += a * ((p[j] - p_prev[j]) / dtp - twist[j])
             twist[3 + j] += a * (w[j] / dtp - twist[3 + j])
     return math.sqrt(twist[0] * twist[0] + twist[1] * twist[1] + twist[2] * twist[2])
+
+
+@_jit
+def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector, still: IntVector,
+                   rate_at_change: Vector) -> int:
+    """The frozen-encoder bookkeeping of a reading (``HapticLoop._observe_stillness``), in place.
+
+    Per joint: ``still`` counts the cycles the reading equals ``seen`` (the previous one), reset to
+    0 when it changes; where a reading changes, ``rate_at_change`` becomes its rate [rad/s, m/s]
+    against the oldest reading of the window (``qa_old`` at ``t_old``, when ``has_old`` and
+    ``t > t_old``). Returns the largest count.
+    """
+    changed = False
+    for j in range(4):
+        if qa[j] != seen[j]:
+            changed = True
+    if changed and has_old and t > t_old:
+        for j in range(4):
+            if qa[j] != seen[j]:
+                rate_at_change[j] = abs(qa[j] - qa_old[j]) / (t - t_old)
+    top = 0
+    for j in range(4):
+        still[j] = still[j] + 1 if qa[j] == seen[j] else 0
+        top = max(top, still[j])
+    return top
+
+
+@_jit
+def jump_bounds(qa: Vector, qa_accepted: Vector, rates: Vector, elapsed: float, p: Vector, p_accepted: Vector,
+                settled: bool, twist: Vector, jump_speed: float, max_acceleration: float, tau_filter: float,
+                J_h: Vector, resolution: Vector, offset: Vector) -> tuple[float, float]:
+    """The impossible-step check of the haptic loop: ``(d, bound)`` [m], and the readings' ``offset`` (4,).
+
+    ``d = |p - p_accepted|``; the bound ``min(jump_speed dt, |v| dt + a (tau + dt / 2) dt)`` (the
+    second once the velocity estimate has ``settled``) plus one count of every encoder through the
+    handle Jacobian; ``offset = qa - (qa_accepted + rates dt)``, the readings' departure from their
+    extrapolation (``dt = elapsed`` [s]).
+    """
+    for j in range(4):
+        offset[j] = qa[j] - (qa_accepted[j] + rates[j] * elapsed)
+    dx, dy, dz = p[0] - p_accepted[0], p[1] - p_accepted[1], p[2] - p_accepted[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    reach = jump_speed * elapsed
+    if settled:
+        vn = math.sqrt(twist[0] * twist[0] + twist[1] * twist[1] + twist[2] * twist[2])
+        reach = min(reach, vn * elapsed + max_acceleration * (tau_filter + 0.5 * elapsed) * elapsed)
+    quantum = 0.0
+    for c in range(4):
+        quantum += math.sqrt(J_h[0, c] * J_h[0, c] + J_h[1, c] * J_h[1, c] + J_h[2, c] * J_h[2, c]) * resolution[c]
+    return d, reach + quantum
 
 
 @_jit
@@ -1010,6 +1067,8 @@ class CycleKernel:
         limit_wrench_into(z6, 1.0, 1.0, z4[:3], 0.0, np.ones(4), np.zeros(6))
         render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
+        stillness_into(z4, z4, 1.0, True, 0.0, z4, np.zeros(4, dtype=np.int64), np.zeros(4))
+        jump_bounds(z4, z4, z4, 1e-3, z4[:3], z4[:3], True, np.zeros(6), 1.0, 1.0, 1.0, np.zeros((6, 4)), z4, np.zeros(4))
         buf = np.zeros(_Q_SIZE)
         qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, buf)
         qp_finish(z4, buf, np.ones(4), np.zeros(4))
@@ -1077,7 +1136,9 @@ class CycleKernel:
         if self._ca is None:
             raise InputError("CycleKernel.pre_terms: call configure() first")
         out = np.empty(_O_SIZE)
-        code, J_h, Jt, tau_g, R, p, gfb = _pre_terms(self._ci, self._cf, self._ca, q, out)
+        J_h, Jt, tau_g = np.empty((6, 4)), np.empty((4, 4)), np.empty(4)
+        R, p, gfb = np.empty((3, 3)), np.empty(3), np.empty(4)
+        code = _pre_terms(self._ci, self._cf, self._ca, q, out, J_h, Jt, tau_g, R, p, gfb)
         if code:
             return code, out, None, R, p, gfb
         return code, out, HandleTerms(J_h, Jt, tau_g, pin.SE3(R, p), float(out[_O_INDEX]), float(out[_O_FADE])), R, p, gfb

@@ -71,7 +71,17 @@ from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
-from .kernel import CycleKernel, ExactBoxQP, limit_wrench_into, output_into, render_exact, render_saturated, update_rates
+from .kernel import (
+    CycleKernel,
+    ExactBoxQP,
+    jump_bounds,
+    limit_wrench_into,
+    output_into,
+    render_exact,
+    render_saturated,
+    stillness_into,
+    update_rates,
+)
 from .qp import BoxLeastSquares
 from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings
@@ -688,7 +698,16 @@ class HapticLoop:
         self._t_prev = t
         if measured is not None:
             self._t_imu = t
-        self._observe_stillness(qa, t)
+        seen = self._qa_seen  # _observe_stillness, compiled
+        if seen is not None:
+            window = self._window
+            t_old, qa_old = window[0] if window else (0.0, qa)
+            most_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, self._still, self._rate_at_change)
+        else:
+            most_still = int(self._still.max())
+        seen = qa.copy()
+        self._qa_seen = seen
+        self._window.append((t, seen))
         if self._frozen_reading is not None and not np.array_equal(qa, self._frozen_reading):
             self._frozen_reading = None
         t1 = time.perf_counter() if prof else 0.0
@@ -696,25 +715,20 @@ class HapticLoop:
         # a physically impossible step (as in step)
         if self._p_accepted is not None:
             elapsed = t - self._t_accepted
-            offset = qa - (self._qa_accepted + self._filter.value * elapsed)
+            offset = np.empty(4)
+            d, bound = jump_bounds(qa, self._qa_accepted, self._filter.value, elapsed, p, self._p_accepted,
+                                   self._twist_updates >= _SETTLED_UPDATES, self._twist_filter.value, s.jump_speed,
+                                   s.max_acceleration, self._tau_filter, terms.J_h, self._resolution, offset)
             if self._jump_offset is not None:
                 o = self._jump_offset
                 if np.abs(offset - o).max() < 0.5 * np.abs(o).max():
                     return self._encoder_jump(t, qa, f"the readings keep the offset {np.round(o, 6).tolist()} they "
                                                      "jumped by (a slipped encoder?)")
-            d = float(np.linalg.norm(p - self._p_accepted))
-            reach = s.jump_speed * elapsed
-            if self._twist_updates >= _SETTLED_UPDATES:
-                v_prev = self._twist_filter.value[:3]
-                reach = min(reach, math.sqrt(float(v_prev @ v_prev)) * elapsed
-                            + s.max_acceleration * (self._tau_filter + 0.5 * elapsed) * elapsed)
-            J3 = terms.J_h[:3]
-            quantum = float(np.sqrt((J3 * J3).sum(axis=0)) @ self._resolution)
-            if d > reach + quantum:
+            if d > bound:
                 if self._jump_offset is None:
                     self._jump_offset = offset
                 return self._encoder_jump(t, qa, f"the handle would move {d * 1000:.2f} mm in {elapsed * 1000:.1f} ms "
-                                                 f"(at most {(reach + quantum) * 1000:.2f} mm)")
+                                                 f"(at most {bound * 1000:.2f} mm)")
         tracker.q = q
         self.terms = terms
         self._jump_since = None
@@ -762,9 +776,10 @@ class HapticLoop:
             return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
         self.fade = fade
         self._t_ramp = t_ramp
-        frozen = self._frozen(t, qa, terms, F_faded)
-        if frozen is not None:
-            return frozen
+        if most_still >= s.frozen_cycles:  # _frozen returns None below that
+            frozen = self._frozen(t, qa, terms, F_faded)
+            if frozen is not None:
+                return frozen
         if not self.watchdog.good():
             self.status = "recovering"
             self.wanted = np.zeros(6)
