@@ -976,6 +976,13 @@ def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> No
         command[j] = min(max(x, -lim), lim)
 
 
+def _read_only(a: Vector) -> Vector:
+    """A read-only copy of ``a`` (compiled functions are typed by writability too: warm both up)."""
+    b = np.array(a, dtype=float)
+    b.flags.writeable = False
+    return b
+
+
 # ---------------------------------------------------------------------------- the kernel object
 class CycleKernel:
     """The compiled per-cycle kinematics of a :class:`~nhh_pin.Device` (module docstring).
@@ -1063,12 +1070,17 @@ class CycleKernel:
         self.terms(q_home)
         self.terms(q_home, gravity=False)
         z4, z6 = np.zeros(4), np.zeros(6)
-        update_rates(z4, z4, True, 1e-3, 100.0, np.zeros(4), z4[:3], z4[:3], z4[:3], True, 1e-3, 100.0, np.zeros(6))
+        r4, r3 = _read_only(z4), _read_only(z4[:3])  # the loop hands the previous cycle's arrays read-only
+        for a4, a3 in ((z4, z4[:3]), (r4, r3)):
+            update_rates(z4, a4, True, 1e-3, 100.0, np.zeros(4), z4[:3], a3, z4[:3], True, 1e-3, 100.0, np.zeros(6))
+            jump_bounds(z4, a4, z4, 1e-3, z4[:3], a3, True, np.zeros(6), 1.0, 1.0, 1.0, np.zeros((6, 4)), z4,
+                        np.zeros(4))
+        self.warm(device.actuated(q_home), _read_only(q_home))
         limit_wrench_into(z6, 1.0, 1.0, z4[:3], 0.0, np.ones(4), np.zeros(6))
+        limit_wrench_into(z6, 1.0, 1.0, r3, 0.0, np.ones(4), np.zeros(6))
         render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
         stillness_into(z4, z4, 1.0, True, 0.0, z4, np.zeros(4, dtype=np.int64), np.zeros(4))
-        jump_bounds(z4, z4, z4, 1e-3, z4[:3], z4[:3], True, np.zeros(6), 1.0, 1.0, 1.0, np.zeros((6, 4)), z4, np.zeros(4))
         buf = np.zeros(_Q_SIZE)
         qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, buf)
         qp_finish(z4, buf, np.ones(4), np.zeros(4))
@@ -1108,7 +1120,9 @@ class CycleKernel:
                                                            uncertain_below], ratios, limits]).astype(float)
         q_home = self.device.home()
         self.pre_pose(self.device.actuated(q_home), 1e-3, 0.0, q_home)  # compile (or load the cache) now
+        self.pre_pose(self.device.actuated(q_home), 1e-3, 0.0, _read_only(q_home))
         self.pre_terms(q_home)
+        self.pre_terms(_read_only(q_home))
 
     def pre_pose(self, qa: Vector, t: float, t_prev: float, q_guess: Vector) -> tuple[int, Vector]:
         """The pose of a normal cycle: ``(code, q)``.
