@@ -71,6 +71,18 @@ from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
+from .kernel import (
+    CycleKernel,
+    ExactBoxQP,
+    jump_bounds,
+    limit_wrench_into,
+    output_into,
+    render_exact,
+    render_saturated,
+    stillness_into,
+    update_rates,
+)
+from .qp import BoxLeastSquares
 from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -126,6 +138,10 @@ class HapticLoop:
         and ``limits`` (fault injection, another solver).
     tracking : TrackingSettings, optional
         Thresholds of the pose tracking.
+    compiled : bool
+        Run the normal cycles through the compiled kernel (:class:`~nhh_pin.control.kernel.CycleKernel`:
+        the same results, ~7 x faster); False, or a model the kernel does not support, keeps the
+        Python path (one Pinocchio pass per cycle).
 
     Attributes
     ----------
@@ -143,7 +159,7 @@ class HapticLoop:
 
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
                  limit: str | ArrayLike = "nominal", profile: bool = False, renderer: WrenchRenderer | None = None,
-                 tracking: TrackingSettings | None = None) -> None:
+                 tracking: TrackingSettings | None = None, compiled: bool = True) -> None:
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
         if not isinstance(environment, Environment):
@@ -164,7 +180,20 @@ class HapticLoop:
         self._chain_state = ChainState(device.chain)
         self._filter = LowPassFilter(self.safety.velocity_cutoff, 4)
         self._twist_filter = LowPassFilter(self.safety.velocity_cutoff, 6)
-        self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings())
+        # --- compiled kernel (issue 15): the same results as the Python path, see control/kernel.py
+        self.kernel: CycleKernel | None = None
+        if compiled:
+            try:
+                self.kernel = CycleKernel(device, self.safety.blend)
+            except InputError:  # a model the kernel does not support: the Python path
+                self.kernel = None
+        warm = self.kernel.warm if self.kernel is not None else None
+        self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings(), warm)
+        if self.kernel is not None:
+            s, ts = self.safety, self.tracker.settings
+            self.kernel.configure(self._centers, self._lo, self._hi, s.range_margin, s.min_dt, s.stale_timeout,
+                                  ts.max_step, ts.uncertain_below, self._ratios, self.limits)
+            self._wrench_limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
         self.watchdog = Watchdog(self.safety.recovery_cycles, self.safety.event_log_size)
         self.profile = profile
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
@@ -309,7 +338,10 @@ class HapticLoop:
     def _terms_at(self, q: Vector) -> HandleTerms | None:
         """The handle terms at ``q``, or None exactly at a singular root (or if not finite)."""
         try:
-            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
+            if self.kernel is not None:  # the compiled kernel: the same terms
+                terms = self.kernel.terms(q)
+            else:
+                terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
         except (NhhError, np.linalg.LinAlgError, FloatingPointError, ValueError):
             return None
         if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
@@ -382,6 +414,10 @@ class HapticLoop:
         ``imu`` is an optional shaft-orientation measurement (module docstring), None on a cycle
         without a fresh sample. Never raises: every failure is a watchdog fault.
         """
+        if self.kernel is not None:  # a normal cycle through the compiled kernel (issue 15), the same results
+            fast = self._step_compiled(encoders, t, imu)
+            if fast is not None:
+                return fast
         prof = self.profile
         s = self.safety
         t0 = time.perf_counter() if prof else 0.0
@@ -618,6 +654,164 @@ class HapticLoop:
             for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
                 self.stage_times[k].append(dt_stage)
         return out
+
+    # ------------------------------------------------------------------ compiled cycle (issue 15)
+    def _step_compiled(self, encoders: ArrayLike, t: float, imu: object) -> Vector | None:
+        """A normal cycle through the compiled kernel, or None, having changed nothing, for :meth:`step` to run.
+
+        The same operations, in the same order, as :meth:`step` for a cycle that is tracking, with
+        a valid sample and clock, a warm step taken, terms away from parallel singularities and the
+        IMU (if any) agreeing with the pose; every other cycle goes through :meth:`step`'s general
+        path. The tests compare both paths on recorded gestures, faults included: a change to the
+        normal path of :meth:`step` is a change here too.
+        """
+        kernel, tracker, t_prev = self.kernel, self.tracker, self._t_prev
+        if kernel is None or tracker.status != "tracking" or t_prev is None or tracker.q is None:
+            return None
+        prof = self.profile
+        t0 = time.perf_counter() if prof else 0.0
+        try:
+            if type(encoders) is np.ndarray and encoders.dtype == np.float64 and encoders.shape == (4,):
+                qa = encoders.copy()
+            else:
+                qa = np.array(encoders, dtype=float).reshape(4)
+            t = float(t)
+        except Exception:  # noqa: BLE001 - the general path reports it
+            return None
+        measured: ShaftOrientation | None = None
+        if imu is not None:
+            try:
+                measured = parse_shaft_orientation(imu, tolerance=1e-3)
+            except Exception:  # noqa: BLE001 - the general path reports it
+                return None
+        # readings (finite, unwrapped, in range, clamped to the stops), the clock, the warm step
+        code, q = kernel.pre_pose(qa, t, t_prev, tracker.q)
+        if code:
+            return None
+        code, packed, terms, R, p, gravity_fallback = kernel.pre_terms(q)
+        if terms is None:
+            return None
+        ts = tracker.settings
+        if measured is not None and not tracker.imu_error(measured, terms.placement.rotation) <= ts.imu_tolerance:
+            return None
+        # ---- from here on, the general path's normal cycle
+        s = self.safety
+        self._t_prev = t
+        if measured is not None:
+            self._t_imu = t
+        seen = self._qa_seen  # _observe_stillness, compiled
+        if seen is not None:
+            window = self._window
+            t_old, qa_old = window[0] if window else (0.0, qa)
+            most_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, self._still, self._rate_at_change)
+        else:
+            most_still = int(self._still.max())
+        seen = qa.copy()
+        self._qa_seen = seen
+        self._window.append((t, seen))
+        if self._frozen_reading is not None and not np.array_equal(qa, self._frozen_reading):
+            self._frozen_reading = None
+        t1 = time.perf_counter() if prof else 0.0
+        self._last_index = terms.singularity_index
+        # a physically impossible step (as in step)
+        if self._p_accepted is not None:
+            elapsed = t - self._t_accepted
+            offset = np.empty(4)
+            d, bound = jump_bounds(qa, self._qa_accepted, self._filter.value, elapsed, p, self._p_accepted,
+                                   self._twist_updates >= _SETTLED_UPDATES, self._twist_filter.value, s.jump_speed,
+                                   s.max_acceleration, self._tau_filter, terms.J_h, self._resolution, offset)
+            if self._jump_offset is not None:
+                o = self._jump_offset
+                if np.abs(offset - o).max() < 0.5 * np.abs(o).max():
+                    return self._encoder_jump(t, qa, f"the readings keep the offset {np.round(o, 6).tolist()} they "
+                                                     "jumped by (a slipped encoder?)")
+            if d > bound:
+                if self._jump_offset is None:
+                    self._jump_offset = offset
+                return self._encoder_jump(t, qa, f"the handle would move {d * 1000:.2f} mm in {elapsed * 1000:.1f} ms "
+                                                 f"(at most {bound * 1000:.2f} mm)")
+        tracker.q = q
+        self.terms = terms
+        self._jump_since = None
+        self._jump_offset = None
+        self._gravity_fallback = gravity_fallback
+        # velocity and the handle state
+        qa_prev, placement_prev = self._qa_prev, self._placement_prev
+        has_q = qa_prev is not None and t > self._t_qa_prev
+        dtq = t - self._t_qa_prev
+        has_p = False
+        p0, w, dtp = p, p, 1.0
+        if placement_prev is not None:
+            p0, R0, tp = placement_prev
+            if t > tp:
+                has_p, dtp = True, t - tp
+                w = pin.log3(R @ R0.T)
+        speed = update_rates(qa, qa if qa_prev is None else qa_prev, has_q, dtq, self._filter.cutoff, self._filter.value,
+                             p, p0, w, has_p, dtp, self._twist_filter.cutoff, self._twist_filter.value)
+        if has_p:
+            self._twist_updates += 1
+        self._qa_prev, self._t_qa_prev = qa, t
+        self._placement_prev = (p, R, t)
+        self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
+        qa_dot = self._filter.value.copy()
+        twist = self._twist_filter.value.copy()
+        v = twist[:3]
+        if not math.isfinite(speed):
+            self._reset_rates()
+            return self._fault(t, "clock", "non-finite velocity estimate")
+        self.state = HandleState(t, _frozen_view(q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
+                                 _frozen_view(R), _frozen_view(v), _frozen_view(twist[3:]))
+        t2 = time.perf_counter() if prof else 0.0
+        if speed > s.max_speed:
+            return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
+        # the wrench
+        try:
+            F_env = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
+        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
+            return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+        fade = terms.fade
+        F_faded = F_env * fade
+        t_ramp = t if self._t_ramp is None else self._t_ramp
+        F = np.empty(6)
+        if not limit_wrench_into(F_faded, fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits, F):
+            return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+        self.fade = fade
+        self._t_ramp = t_ramp
+        if most_still >= s.frozen_cycles:  # _frozen returns None below that
+            frozen = self._frozen(t, qa, terms, F_faded)
+            if frozen is not None:
+                return frozen
+        if not self.watchdog.good():
+            self.status = "recovering"
+            self.wanted = np.zeros(6)
+            self._t_ramp = None
+            return self._output(self._gravity_fallback)
+        self.wanted = F
+        t3 = time.perf_counter() if prof else 0.0
+        renderer = self.renderer
+        tau = np.empty(4)
+        rcode = render_exact(packed, F, renderer.ratios, renderer.limits, tau) if type(renderer) is WrenchRenderer else 3
+        if rcode < 2:
+            status: str = "exact" if rcode == 0 else "gravity_clipped"
+        else:
+            try:
+                if rcode == 2 and type(renderer.qp) in (BoxLeastSquares, ExactBoxQP):
+                    tau, status = render_saturated(renderer, packed, F, terms)
+                else:
+                    tau, status = renderer.command(terms, F)
+                tau = np.asarray(tau, dtype=float)
+            except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
+                return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
+            if tau.shape != (4,) or not np.isfinite(tau).all():
+                return self._fault(t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
+        self.status = status
+        output_into(tau, self._command, self.limits, s.max_torque_step)
+        result = self._command.copy()
+        if prof:
+            t4 = time.perf_counter()
+            for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
+                self.stage_times[k].append(dt_stage)
+        return result
 
     def _unhomed(self, qa: Vector, t: float) -> Vector:
         if self._qa_prev is not None and t > self._t_qa_prev:
