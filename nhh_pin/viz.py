@@ -139,8 +139,12 @@ class Viewer:
             self.q = np.array(qs[-1], dtype=float)
 
     # ------------------------------------------------------------------ workspace
-    def draw_workspace(self, opacity: float = 0.18) -> None:
-        """The task cone (to the end of the stroke), its section by the 3-RRR plane, the pivot."""
+    def draw_workspace(self, opacity: float = 0.18, section_lift: float = 0.0) -> None:
+        """The task cone (to the end of the stroke), its section by the 3-RRR plane, the pivot.
+
+        ``section_lift`` [m]: draw the section circle that far above the plane (so that the
+        platform disc, which lies in it, does not hide the circle).
+        """
         d = self.device.design
         height = d.stroke_range[1]
         radius = height * math.tan(d.cone_half_angle)
@@ -153,20 +157,20 @@ class Viewer:
         self.meshcat["workspace/cone"].set_transform(pose)
         t = np.linspace(0, 2 * math.pi, 97)
         r = d.section_radius
-        pts = np.stack([r * np.cos(t), r * np.sin(t), np.full_like(t, d.H)])
+        pts = np.stack([r * np.cos(t), r * np.sin(t), np.full_like(t, d.H + section_lift)])
         self.meshcat["workspace/section"].set_object(g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=0xff2222,
                                                                                                          linewidth=3)))
         self.meshcat["workspace/pivot"].set_object(g.Sphere(0.008), g.MeshLambertMaterial(color=0x111111))
 
-    def draw_points(self, points: Array, values: Array, vmax: float = 1.0) -> None:
-        """Workspace points (N, 3) [m] coloured by ``values`` (e.g. dexterity), blue 0 -> yellow ``vmax``."""
+    def draw_points(self, points: Array, values: Array, vmax: float = 1.0, size: float = 0.006) -> None:
+        """Workspace points (N, 3) [m] coloured by ``values`` (e.g. dexterity), blue 0 -> yellow ``vmax``; ``size`` [m]."""
         points = np.asarray(points, dtype=float)
         values = np.asarray(values, dtype=float)
         if points.ndim != 2 or points.shape[1] != 3 or values.shape != (points.shape[0],):
             raise InputError(f"points (N, 3) and values (N,) expected, got {points.shape} and {values.shape}")
         colors = matplotlib.colormaps["viridis"](np.clip(values / vmax, 0, 1))[:, :3].T
         self.meshcat["workspace/points"].set_object(g.PointsGeometry(points.T, color=colors),
-                                                    g.PointsMaterial(size=0.006))
+                                                    g.PointsMaterial(size=size))
 
     def draw_wrench(self, F: ArrayLike, q: ArrayLike | None = None, scale: float = 0.01) -> None:
         """Draw the wrench ``F`` (6,) at the handle.
@@ -201,6 +205,22 @@ class Viewer:
             node[name].set_object(geom, mat)
             node[name].set_transform(T @ to_z)
 
+    def set_opacity(self, geometry: str, opacity: float) -> None:
+        """Make the visual ``geometry`` (a name of the URDF's visuals, e.g. ``platform_link_0``) see-through.
+
+        ``opacity`` in [0, 1] (1: opaque).
+        """
+        objects = {o.name: o for o in self.visual_model.geometryObjects}
+        if geometry not in objects:
+            raise InputError(f"geometry: expected one of {sorted(objects)}, got {geometry!r}")
+        if not 0.0 <= opacity <= 1.0:
+            raise InputError(f"opacity: expected a number in [0, 1], got {opacity!r}")
+        obj = objects[geometry]
+        rgba = np.array(obj.meshColor, dtype=float)
+        rgba[3] = opacity
+        self.viz.loadViewerGeometryObject(obj, pin.GeometryType.VISUAL, color=rgba)  # reloaded with a transparent material
+        self.display(self.q)
+
     def show_frames(self, names: Sequence[str] = ("cor", "platform", "handle"), visible: bool = True,
                     length: float = 0.04) -> None:
         """Show (or hide) Pinocchio's triads at the named frames (``displayFrames``), ``length`` [m]."""
@@ -211,15 +231,25 @@ class Viewer:
             self.viz.updateFrames()
 
     # ------------------------------------------------------------------ export
-    def static_html(self) -> str:
-        """A self-contained HTML page of the current scene (needs the live server)."""
-        return self.meshcat.static_html()
+    def static_html(self, controls: bool = True) -> str:
+        """A self-contained HTML page of the current scene (needs the live server).
 
-    def export(self, path: str | Path) -> Path:
-        """Write :meth:`static_html` to ``path``."""
+        ``controls=False`` hides meshcat's control panel (its "Open Controls" bar), e.g. for a picture.
+        """
+        html = self.meshcat.static_html()
+        if not controls:
+            html = html.replace("</head>", f"{_HIDE_CONTROLS}</head>", 1) if "</head>" in html else _HIDE_CONTROLS + html
+        return html
+
+    def export(self, path: str | Path, controls: bool = True) -> Path:
+        """Write :meth:`static_html` to ``path`` (``controls``: keep meshcat's control panel)."""
         p = Path(path)
-        p.write_text(self.static_html())
+        p.write_text(self.static_html(controls))
         return p
+
+
+#: CSS that hides meshcat's control panel (dat.GUI) in an exported page.
+_HIDE_CONTROLS = "<style>.dg.main, .dg.ac { display: none !important; }</style>"
 
 
 def screenshot(html: str | Path, png: str | Path, size: tuple[int, int] = (900, 700), timeout: float = 90.0,

@@ -7,12 +7,13 @@ this module selects no backend and leaves the caller's matplotlib state alone.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
+from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.projections.polar import PolarAxes
 
@@ -38,7 +39,7 @@ def plot_cone_map(cmap: ConeMap, field: str, title: str, path: str | Path) -> Pa
     grey, singular ones (mu < 0.01) outlined.
     """
     mu = getattr(cmap.dexterity, field)
-    fig = Figure(figsize=(5.6, 4.8))
+    fig = Figure(figsize=(5.8, 5.4), layout="constrained")
     ax = cast(PolarAxes, fig.add_subplot(projection="polar"))
     psi = np.concatenate([cmap.psi, cmap.psi[:, :1] + 2 * math.pi], axis=1)
     th = np.degrees(np.concatenate([cmap.theta, cmap.theta[:, :1]], axis=1))
@@ -48,13 +49,19 @@ def plot_cone_map(cmap: ConeMap, field: str, title: str, path: str | Path) -> Pa
     mesh = ax.pcolormesh(psi, th, shown, shading="gouraud", cmap="viridis", vmin=0, vmax=1)
     if (~reach).any():
         ax.contourf(psi, th, (~reach).astype(float), levels=[0.5, 1.5], colors=["0.6"])
-    if field == "mu_p" and (val < SINGULAR_THRESHOLD).any():
+    if (val < SINGULAR_THRESHOLD).any():
         ax.contour(psi, th, val, levels=[SINGULAR_THRESHOLD], colors="red", linewidths=0.8)
     ax.set_title(title, fontsize=10)
-    ax.set_rlabel_position(135)
-    fig.colorbar(mesh, ax=ax, shrink=0.8, label=field.replace("_", " "))
-    ax.text(0.0, -0.12, "angle: psi, radius: theta [deg]" + ("; red: mu < 0.01" if field == "mu_p" else ""),
-            transform=ax.transAxes, fontsize=8)
+    _radial_ticks(ax, float(th.max()))
+    name = {"mu_p": "mu_P", "mu_s": "mu_S"}.get(field, field)
+    cbar = fig.colorbar(mesh, ax=ax, shrink=0.75, pad=0.1, location="bottom",
+                        label=f"{name} [-] (inverse condition number; singular below {SINGULAR_THRESHOLD:g})")
+    cbar.ax.axvline(SINGULAR_THRESHOLD, color="red", lw=1.5)
+    singular = float(np.mean(val[:, :-1][reach[:, :-1]] < SINGULAR_THRESHOLD)) if reach.any() else 0.0
+    note = (f"red: {name} = {SINGULAR_THRESHOLD:g} ({100 * singular:.1f} % of the cone below)" if singular else
+            f"{name} never below {SINGULAR_THRESHOLD:g} (min {float(val[reach].min()):.3f})")
+    ax.text(0.5, -0.07, "angle: azimuth psi [deg], radius: tilt theta [deg]\n" + note + "; grey: unreachable",
+            transform=ax.transAxes, ha="center", va="top", fontsize=7.5)
     return _close(fig, path)
 
 
@@ -67,15 +74,17 @@ def plot_plane_map(design: Any, X: Any, Y: Any, mu: Any, reachable: Any, path: s
     ax.contour(X * 1000, Y * 1000, mu, levels=[SINGULAR_THRESHOLD], colors="red", linewidths=0.8)
     t = np.linspace(0, 2 * math.pi, 200)
     r = design.section_radius * 1000
-    ax.plot(r * np.cos(t), r * np.sin(t), "w--", lw=1.2, label=f"cone section r = {r:.0f} mm")
+    ax.plot(r * np.cos(t), r * np.sin(t), "w--", lw=1.2, label=f"section of the 26 deg cone, r = {r:.0f} mm")
     ax.set_aspect("equal")
     ax.set_xlabel("Px [mm]")
     ax.set_ylabel("Py [mm]")
-    ax.set_title(f"3-RRR dexterity mu_P in the platform plane, phi_p = {math.degrees(phi_p):.0f} deg\n"
-                 "(grey: unreachable, red: mu < 0.01)", fontsize=9)
+    ax.set_title(f"3-RRR dexterity mu_P over the platform plane z = H = {design.H * 1000:.0f} mm, platform angle "
+                 f"phi_p = {math.degrees(phi_p):.0f} deg\n(grey: unreachable; red: mu_P = {SINGULAR_THRESHOLD:g}, "
+                 "singular inside)", fontsize=9)
     ax.set_facecolor("0.6")
-    ax.legend(loc="lower right", fontsize=8)
-    fig.colorbar(mesh, ax=ax, label="mu_P")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=8, frameon=False)
+    cbar = fig.colorbar(mesh, ax=ax, label="mu_P [-] (inverse condition number)")
+    cbar.ax.axhline(SINGULAR_THRESHOLD, color="red", lw=1.5)
     return _close(fig, path)
 
 
@@ -106,8 +115,9 @@ def plot_task_workspace_plane(design: Any, delta: float, reachable_xy: Any, path
     ax.set_ylim(-lim, lim)
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title("Task workspace in the 3-RRR plane (green: reachable platform centre at phi = 0)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(f"Task workspace in the 3-RRR plane z = H = {design.H * 1000:.0f} mm\n"
+                 "(green: platform centres reachable at self-rotation phi = 0)", fontsize=9)
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False)
     return _close(fig, path)
 
 
@@ -134,9 +144,11 @@ def plot_workspace_3d(device: Any, q: Any, path: str | Path) -> Path:
     H = d.H * 1000
     rs = d.section_radius * 1000
     ax.plot(rs * np.cos(t), rs * np.sin(t), H, "r-", lw=1.5, label="section by the 3-RRR plane")
-    for z, lab in zip(np.array(d.stroke_range) * 1000, ("stroke start", "stroke end"), strict=True):
+    for z, lab, style, color in zip(np.array(d.stroke_range) * 1000, ("stroke start", "stroke end"), ("--", "-."),
+                                    ("C1", "C2"), strict=True):
         rz = z * math.tan(d.cone_half_angle)
-        ax.plot(rz * np.cos(t), rz * np.sin(t), z, "--", lw=0.8, color="C1", label=lab)
+        ax.plot(rz * np.cos(t), rz * np.sin(t), z, style, lw=1.0, color=color,
+                label=f"cone at the {lab}, T = {z:.0f} mm")
     for i in (1, 2, 3):
         pts = [p(f"leg{i}_proximal"), p(f"leg{i}_distal"),
                p("platform_link") if i == 1 else p(f"leg{i}_tip")]
@@ -150,32 +162,102 @@ def plot_workspace_3d(device: Any, q: Any, path: str | Path) -> Path:
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("z [mm]")
     ax.set_box_aspect((1, 1, 1.3))
-    ax.set_title("Task workspace (cone 26 deg, 112 mm stroke) and the nHH", fontsize=10)
+    pose = device.pose(q, check_closure=False)
+    ax.set_title(f"Task workspace (cone {math.degrees(d.cone_half_angle):.0f} deg, "
+                 f"{(d.stroke_range[1] - d.stroke_range[0]) * 1000:.0f} mm stroke) and the nHH at\npsi "
+                 f"{math.degrees(pose.psi):.0f}, theta {math.degrees(pose.theta):.0f}, "
+                 f"phi {math.degrees(pose.phi):.0f} deg, T {pose.T * 1000:.0f} mm", fontsize=10)
     ax.legend(fontsize=7, loc="upper left")
     return _close(fig, path)
 
 
-def plot_polar_maps(psi: Any, theta: Any, fields: dict[str, Any], label: str, path: str | Path,
-                    symmetric: bool = False) -> Path:
-    """Side-by-side polar maps over the cone (azimuth ``psi``, radius ``theta`` in deg).
+def _radial_ticks(ax: PolarAxes, r_max: float) -> None:
+    """Tilt ticks every 5 deg inside the rim, their labels on a light box (readable on any colour)."""
+    ticks = [t for t in range(5, int(r_max) + 1, 5) if t < r_max - 2]
+    ax.set_rticks(ticks)
+    ax.set_rlabel_position(112)
+    ax.tick_params(labelsize=7)
+    for lbl in ax.get_yticklabels():
+        lbl.set_bbox({"facecolor": "white", "alpha": 0.7, "pad": 0.6, "linewidth": 0})
 
-    One panel per array in ``fields`` (title -> values on the (n_theta, n_psi) grid), one colour bar each.
+
+def plot_polar_maps(psi: Any, theta: Any, fields: dict[str, Any], label: str | Sequence[str], path: str | Path,
+                    symmetric: bool = False, title: str | None = None,
+                    levels: Mapping[str, Sequence[tuple[float, str]]] | None = None, log: bool = False,
+                    shared_scale: bool = False) -> Path:
+    """Side-by-side polar maps over the cone: azimuth ``psi`` as the angle, tilt ``theta`` [deg] as the radius.
+
+    Parameters
+    ----------
+    psi, theta : numpy.ndarray
+        Grids (n_theta, n_psi) [rad].
+    fields : dict
+        Panel title -> values on the grid; one panel and one colour bar each.
+    label : str or sequence of str
+        The colour-bar label with its unit, one for all panels or one per panel.
+    path : str or pathlib.Path
+        The PNG to write.
+    symmetric : bool
+        A diverging map centred on 0 for the panels whose values change sign (others get a
+        sequential map over their own range, so that a nearly constant panel still shows its variation).
+    title : str, optional
+        The figure's title: what the maps are and the slice they show.
+    levels : dict, optional
+        Panel title -> ``(value, text)`` thresholds drawn as black contours on the map and as lines on
+        its colour bar (``text`` goes in the panel's note, e.g. ``"rating 0.8 N m"``).
+    log : bool
+        Logarithmic colour scale (positive values).
+    shared_scale : bool
+        One colour range for all panels (their common min and max).
     """
     n = len(fields)
-    fig = Figure(figsize=(4.2 * n, 4.2))
+    labels = [label] * n if isinstance(label, str) else list(label)
+    fig = Figure(figsize=(4.3 * n, 4.9), layout="constrained")
     P = np.concatenate([psi, psi[:, :1] + 2 * math.pi], axis=1)
     T = np.degrees(np.concatenate([theta, theta[:, :1]], axis=1))
-    for k, (title, val) in enumerate(fields.items()):
+    values = [np.concatenate([np.asarray(v, dtype=float), np.asarray(v, dtype=float)[:, :1]], axis=1)
+              for v in fields.values()]
+    common = (min(float(v.min()) for v in values), max(float(v.max()) for v in values))
+    for k, (name, V) in enumerate(zip(fields, values, strict=True)):
         ax = cast(PolarAxes, fig.add_subplot(1, n, k + 1, projection="polar"))
-        V = np.concatenate([val, val[:, :1]], axis=1)
-        lim = np.abs(V).max() or 1.0
-        mesh = ax.pcolormesh(P, T, V, shading="gouraud", cmap="coolwarm" if symmetric else "viridis",
-                             vmin=-lim if symmetric else None, vmax=lim if symmetric else None)
-        ax.set_title(title, fontsize=9)
-        ax.set_rlabel_position(135)
-        ax.tick_params(labelsize=7)
-        fig.colorbar(mesh, ax=ax, shrink=0.7, label=label)
-    fig.text(0.01, 0.01, "angle: psi, radius: theta [deg]", fontsize=8)
+        lo, hi = common if shared_scale else (float(V.min()), float(V.max()))
+        norm: Any
+        if log:
+            floor = max(lo, hi * 1e-4, 1e-12)
+            norm = LogNorm(vmin=floor, vmax=max(hi, floor * 10))
+            cmap = "viridis"
+            V = np.maximum(V, floor)
+        elif symmetric and lo < 0 < hi:
+            lim = max(abs(lo), abs(hi))
+            norm, cmap = Normalize(-lim, lim), "coolwarm"
+        else:
+            pad = 1e-9 * max(abs(lo), abs(hi), 1.0) if hi <= lo else 0.0
+            norm, cmap = Normalize(lo - pad, hi + pad), "viridis"
+        mesh = ax.pcolormesh(P, T, V, shading="gouraud", cmap=cmap, norm=norm)
+        ax.set_title(name, fontsize=9)
+        _radial_ticks(ax, float(T.max()))
+        cbar = fig.colorbar(mesh, ax=ax, shrink=0.65, pad=0.08, location="bottom")
+        cbar.set_label(labels[k], fontsize=8)
+        cbar.ax.tick_params(labelsize=7)
+        notes = []
+        if hi - lo <= 1e-6 * max(abs(hi), 1e-12):
+            notes.append(f"constant over the cone: {hi:.4g}")
+        for value, text in (levels or {}).get(name, ()):
+            for v in ((-value, value) if symmetric and lo < 0 < hi else (value,)):
+                if lo < v < hi and V.shape[0] > 1:
+                    ax.contour(P, T, V, levels=[v], colors="k", linewidths=1.2, linestyles="solid")
+                if norm.vmin <= v <= norm.vmax:
+                    cbar.ax.axvline(v, color="k", lw=1.5)
+            magnitude = np.abs(np.asarray(fields[name], dtype=float))
+            share = float(np.mean(magnitude > value))
+            notes.append(f"black: {text} ({100 * share:.1f} % of the grid points above)" if share else
+                         f"{text}: not reached (largest {magnitude.max():.3g})")
+        if notes:
+            ax.text(0.5, -0.08, "\n".join(notes), transform=ax.transAxes, ha="center", va="top", fontsize=7)
+    if title:
+        fig.suptitle(title + "\nangle: azimuth psi [deg], radius: tilt theta [deg]", fontsize=10)
+    else:
+        fig.suptitle("angle: azimuth psi [deg], radius: tilt theta [deg]", fontsize=9)
     return _close(fig, path)
 
 
@@ -227,18 +309,20 @@ def plot_wall_push(res: Any, path: str | Path) -> Path:
 
 def plot_trajectory(traj: Any, path: str | Path) -> Path:
     """The gesture in the cone (Fig. 19 analogue): polar plot of (psi, theta) with time as colour."""
-    fig = Figure(figsize=(5, 4.6))
+    fig = Figure(figsize=(5.4, 5.0), layout="constrained")
     ax = cast(PolarAxes, fig.add_subplot(projection="polar"))
     sc = ax.scatter(traj.psi, np.degrees(traj.theta), c=traj.t, s=4, cmap="viridis")
     ax.set_rmax(26)
-    ax.set_title("Surgical gesture (synthetic), psi and theta [deg]", fontsize=10)
-    fig.colorbar(sc, ax=ax, shrink=0.8, label="t [s]")
+    _radial_ticks(ax, 26.0)
+    ax.set_title("Surgical gesture (synthetic) in the cone\nangle: azimuth psi [deg], radius: tilt theta [deg]",
+                 fontsize=10)
+    fig.colorbar(sc, ax=ax, shrink=0.8, pad=0.1, label="t [s]")
     return _close(fig, path)
 
 
 def plot_comparison(cmp: Any, path: str | Path, paper: dict[str, Any] | None = None) -> Path:
     """Dexterity of the nHH and the SPM along the gesture at one self-rotation (Figs. 20-22)."""
-    fig = Figure(figsize=(8, 3.6))
+    fig = Figure(figsize=(8, 4.4), layout="constrained")
     ax = fig.subplots()
     for mu, reach, label, color in ((cmp.mu_nhh, cmp.reach_nhh, "nHH (3-RRR, mu_P)", "C0"),
                                     (cmp.mu_spm, cmp.reach_spm, "SPM", "C3")):
@@ -247,26 +331,39 @@ def plot_comparison(cmp: Any, path: str | Path, paper: dict[str, Any] | None = N
             ax.plot(cmp.t[~reach], np.zeros((~reach).sum()), "x", color=color, label=f"{label}: unreachable")
     if paper:
         for name, color in (("nHH", "C0"), ("SPM", "C3")):
-            ax.axhline(paper[name][2], color=color, ls=":", lw=1, label=f"paper mean, {name}")
+            ax.axhline(paper[name][2], color=color, ls=":", lw=1, label=f"paper's mean, {name}")
+    ax.axhline(SINGULAR_THRESHOLD, color="k", ls="--", lw=0.9, label=f"singular below mu = {SINGULAR_THRESHOLD:g}")
+    low = cmp.t[np.asarray(cmp.reach_nhh) & (np.asarray(cmp.mu_nhh) < SINGULAR_THRESHOLD)]
+    if low.size:
+        ax.plot(low, np.full(low.size, SINGULAR_THRESHOLD), "v", color="C0", ms=4, label="nHH below the threshold")
     ax.set_ylim(0, 1)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("dexterity")
-    ax.set_title(f"Dexterity along the gesture, self-rotation {math.degrees(cmp.phi):.0f} deg", fontsize=10)
-    ax.legend(fontsize=7, ncol=2)
+    ax.set_ylabel("dexterity [-] (inverse condition number)")
+    ax.set_title(f"Dexterity along the gesture, slice self-rotation phi = {math.degrees(cmp.phi):.0f} deg held "
+                 "(any T: neither index depends on it)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7.5, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False)
     return _close(fig, path)
 
 
-def plot_convergence(best: Any, mean: Any, path: str | Path) -> Path:
-    """Best and mean objective M of the feasible individuals per generation."""
-    fig = Figure(figsize=(6.5, 3.8))
+def plot_convergence(best: Any, mean: Any, path: str | Path, title: str = "GA convergence (feasible individuals)",
+                     reference: tuple[float, str] | None = None) -> Path:
+    """Best and mean objective M [-] of the feasible individuals per generation.
+
+    ``reference``: ``(M, label)`` of a design to compare with (e.g. the paper's L_op), drawn as a
+    horizontal line.
+    """
+    fig = Figure(figsize=(6.5, 4.2), layout="constrained")
     ax = fig.subplots()
     g = np.arange(1, len(best) + 1)
     ax.plot(g, best, label="best M")
     ax.plot(g, mean, label="population mean M")
+    if reference is not None:
+        ax.axhline(reference[0], color="k", ls="--", lw=1, label=f"{reference[1]}: M = {reference[0]:.4f}")
     ax.set_xlabel("generation")
-    ax.set_ylabel("M = sigma mu_P + (1 - sigma) mu_S")
-    ax.set_title("GA convergence (feasible individuals)", fontsize=10)
-    ax.legend(fontsize=8)
+    ax.set_ylabel("M = sigma mu_P + (1 - sigma) mu_S [-]")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
     return _close(fig, path)
 

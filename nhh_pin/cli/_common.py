@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -11,14 +12,20 @@ from typing import NoReturn
 from ..errors import InputError, NhhError
 from ..model import Design
 
-__all__ = ["load_design", "make_parser", "positive_float", "positive_int", "run_main", "wrote"]
+__all__ = ["finite_float", "float_in", "int_at_least", "load_design", "make_parser", "nonnegative_float",
+           "nonnegative_int", "positive_float", "positive_int", "run_main", "wrote"]
 
 #: Exit status of a run stopped by an :class:`~nhh_pin.NhhError` (bad input, unreachable, ...).
 EXIT_NHH_ERROR = 2
 
 
 class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Show defaults and keep the description's line breaks."""
+    """Show defaults (except None and off switches, whose help says what happens) and keep the description's line breaks."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
 
 
 def make_parser(doc: str | None, prog: str | None = None) -> argparse.ArgumentParser:
@@ -32,7 +39,7 @@ def positive_float(text: str) -> float:
         x = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (x > 0 and x < float("inf")):
+    if not (x > 0 and math.isfinite(x)):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
     return x
 
@@ -46,6 +53,63 @@ def positive_int(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {n}")
     return n
+
+
+def _number(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text}")
+    return x
+
+
+def finite_float(text: str) -> float:
+    """An ``argparse`` type: a finite number (no NaN, no infinity)."""
+    return _number(text)
+
+
+def nonnegative_float(text: str) -> float:
+    """An ``argparse`` type: a finite number >= 0."""
+    x = _number(text)
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return x
+
+
+def float_in(lo: float, hi: float) -> Callable[[str], float]:
+    """An ``argparse`` type: a finite number in ``[lo, hi]``."""
+
+    def parse(text: str) -> float:
+        x = _number(text)
+        if not lo <= x <= hi:
+            raise argparse.ArgumentTypeError(f"expected a number in [{lo:g}, {hi:g}], got {text}")
+        return x
+
+    parse.__name__ = f"number in [{lo:g}, {hi:g}]"
+    return parse
+
+
+def int_at_least(n: int) -> Callable[[str], int]:
+    """An ``argparse`` type: an integer >= ``n``."""
+
+    def parse(text: str) -> int:
+        try:
+            k = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if k < n:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {n}, got {k}")
+        return k
+
+    parse.__name__ = f"integer >= {n}"
+    return parse
+
+
+def nonnegative_int(text: str) -> int:
+    """An ``argparse`` type: an integer >= 0."""
+    return int_at_least(0)(text)
 
 
 def load_design(path: Path | None) -> Design:

@@ -22,7 +22,7 @@ from ..analysis.rendering import reference_qp
 from ..closed_chain import Assembler
 from ..control import WrenchRenderer
 from ..model import Device
-from ._common import make_parser, positive_int, run_main
+from ._common import make_parser, nonnegative_int, positive_int, run_main
 
 PROG = "nhh-bench"
 
@@ -49,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--n", type=positive_int, default=5000, help="samples of the 1 kHz trajectory (warm fk, ik)")
     parser.add_argument("--cold", type=positive_int, default=100, help="samples of cold fk")
     parser.add_argument("--maps", type=positive_int, default=20, help="repetitions of the 200 x 200 cone dexterity map")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random poses")
     return parser
 
 

@@ -29,7 +29,7 @@ from pymoo.parallelization.dask import DaskParallelization
 from ..analysis.multiobjective import DaskBatches, DaskCluster, GuaranteeProblem, SynthesisSpec, run_nsga2
 from ..errors import InputError
 from ..model import Design
-from ._common import make_parser, positive_int, run_main
+from ._common import float_in, make_parser, nonnegative_int, positive_int, run_main
 
 PROG = "nhh-bench-dask"
 
@@ -39,8 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = make_parser(__doc__, PROG)
     p.add_argument("--population", type=positive_int, default=100, help="NSGA-II population of (b)")
     p.add_argument("--generations", type=positive_int, default=5, help="generations of the NSGA-II run (b)")
-    p.add_argument("--phi-max", type=float, default=35.0, help="self-rotation range [deg]")
-    p.add_argument("--seed", type=int, default=1, help="seed of (b)")
+    p.add_argument("--phi-max", type=float_in(0.0, 180.0), default=35.0, help="self-rotation range [deg]")
+    p.add_argument("--seed", type=nonnegative_int, default=1, help="seed of (b)")
     p.add_argument("--repeats", type=positive_int, default=3, help="runs of each setting (the machine may be shared)")
     p.add_argument("--batches", type=positive_int, default=8,
                    help="Dask tasks per population of the batched settings (nhh-synthesize's default)")

@@ -15,7 +15,7 @@ from ..analysis.comparison import compare, load_trajectory
 from ..analysis.figures import plot_comparison, plot_trajectory
 from ..analysis.paper import SPM_TABLES
 from ..analysis.spm import SPM
-from ._common import load_design, make_parser, run_main
+from ._common import float_in, load_design, make_parser, run_main, wrote
 
 PROG = "nhh-compare-spm"
 
@@ -27,7 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--trajectory", type=Path, help="gesture CSV (time_s, psi_deg, theta_deg[, phi_deg, T_mm]); "
                         "default: the shipped synthetic gesture")
     parser.add_argument("--design", type=Path, help="nHH design TOML file; default: the paper's optimum")
-    parser.add_argument("--phis", type=float, nargs="+", default=[0.0, 50.0, -10.0], help="self-rotations [deg]")
+    parser.add_argument("--phis", type=float_in(-179.0, 179.0), nargs="+", default=[0.0, 50.0, -10.0],
+                        help="self-rotations held along the gesture [deg]")
     return parser
 
 
@@ -38,7 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     design = load_design(args.design)
     traj = load_trajectory(args.trajectory)
     spm = SPM()
-    plot_trajectory(traj, args.out / "gesture.png")
+    written = [plot_trajectory(traj, args.out / "gesture.png")]
     d = spm.design
     print(f"gesture: {traj.t.size} samples over {traj.t[-1]:.1f} s, tilt up to {math.degrees(traj.theta.max()):.1f} deg; "
           f"SPM alpha1 {math.degrees(d.alpha1):.2f}, alpha2 {math.degrees(d.alpha2):.2f}, beta {math.degrees(d.beta):.2f}, "
@@ -50,12 +51,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         cmp = compare(design.geometry, spm, traj, math.radians(phi))
         paper = SPM_TABLES.get(float(phi))
         tag = f"{phi:+.0f}".replace("+", "p").replace("-", "m")
-        plot_comparison(cmp, args.out / f"dexterity_phi{tag}.png", paper)
+        written.append(plot_comparison(cmp, args.out / f"dexterity_phi{tag}.png", paper))
         for name, (mx, mn, me, unreach) in cmp.table().items():
             ref = paper[name] if paper else (float("nan"),) * 3
             print(f"{phi:5.0f} {name:>6} | {mx:8.4f} {mn:7.4f} {me:7.4f} {unreach:8d} | {ref[0]:9.4f} {ref[1]:7.4f} "
                   f"{ref[2]:7.4f}")
-    print(f"wrote {args.out}/gesture.png and dexterity_phi*.png")
+    print(wrote(written))
     return 0
 
 

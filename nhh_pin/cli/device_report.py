@@ -16,7 +16,7 @@ import numpy as np
 from .._progress import progress
 from ..kinematics import ACTUATED_JOINTS, task_grid
 from ..model import Device
-from ._common import load_design, make_parser, run_main
+from ._common import load_design, make_parser, positive_int, run_main
 
 PROG = "nhh-device-report"
 
@@ -25,14 +25,18 @@ def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
     parser.add_argument("--design", type=Path, help="design TOML file (SI units); default: the paper's optimum")
-    parser.add_argument("--grid", type=int, nargs=3, default=(36, 7, 5), metavar=("N_PSI", "N_THETA", "N_PHI"),
-                        help="task-workspace grid for the singularity scan")
+    parser.add_argument("--grid", type=positive_int, nargs=3, default=(36, 7, 5), metavar=("N_PSI", "N_THETA", "N_PHI"),
+                        help="task-workspace grid for the singularity scan: azimuths, tilts (>= 2: the axis and the "
+                             "cone's edge), self-rotations")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.grid[1] < 2:
+        parser.error(f"--grid: N_THETA must be >= 2 (the cone's axis and its edge), got {args.grid[1]}")
     design = load_design(args.design)
     dev = Device(design)
     m = dev.model

@@ -19,7 +19,7 @@ from ..analysis.dexterity import SINGULAR_THRESHOLD, ConeMap, cone_map, global_i
 from ..analysis.figures import plot_cone_map, plot_plane_map, plot_task_workspace_plane, plot_workspace_3d
 from ..analysis.workspace import DEFAULT_SAFETY_MARGIN, reach_constraint
 from ..model import Device
-from ._common import load_design, make_parser, run_main
+from ._common import float_in, int_at_least, load_design, make_parser, nonnegative_float, positive_int, run_main, wrote
 
 PROG = "nhh-dexterity-maps"
 
@@ -40,11 +40,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser = make_parser(__doc__, PROG)
     parser.add_argument("--out", type=Path, default=Path("out/dexterity"), help="output folder")
     parser.add_argument("--design", type=Path, help="design TOML file (SI units); default: the paper's optimum")
-    parser.add_argument("--n-psi", type=int, default=200, help="azimuth samples of the cone maps")
-    parser.add_argument("--n-theta", type=int, default=100, help="tilt samples of the cone maps")
-    parser.add_argument("--phis", type=float, nargs="+", default=[-20.0, 0.0, 20.0],
-                        help="self-rotations of the mu_P maps [deg]")
-    parser.add_argument("--delta", type=float, default=DEFAULT_SAFETY_MARGIN * 1000,
+    parser.add_argument("--n-psi", type=positive_int, default=200, help="azimuth samples of the cone maps (over 360 deg)")
+    parser.add_argument("--n-theta", type=int_at_least(2), default=100,
+                        help="tilt samples of the cone maps (from 0 to the cone's edge)")
+    parser.add_argument("--phis", type=float_in(-180.0, 180.0), nargs="+", default=[-20.0, 0.0, 20.0],
+                        help="self-rotations of the mu_P maps [deg] (0 is always added)")
+    parser.add_argument("--delta", type=nonnegative_float, default=DEFAULT_SAFETY_MARGIN * 1000,
                         help="safety margin of Eq. 34 [mm]")
     return parser
 
@@ -57,30 +58,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     dev = Device(design)
     g, ws = design.geometry, design.workspace
 
+    written: list[Path] = []
     rows: list[dict[str, float]] = []
     maps = {}
     for phi in progress(sorted(set(args.phis) | {0.0}), True, "cone maps"):
         cm = cone_map(g, ws, math.radians(phi), args.n_psi, args.n_theta)
         maps[phi] = cm
         tag = f"{phi:+.0f}".replace("+", "p").replace("-", "m")
-        plot_cone_map(cm, "mu_p", f"3-RRR dexterity mu_P over the cone, self-rotation {phi:.0f} deg",
-                      args.out / f"mu_p_cone_phi{tag}.png")
+        written.append(plot_cone_map(cm, "mu_p", f"3-RRR dexterity mu_P over the cone, slice self-rotation phi = "
+                                     f"{phi:.0f} deg\n(any T: the 3-RRR does not depend on the stroke)",
+                                     args.out / f"mu_p_cone_phi{tag}.png"))
         write_cone_csv(args.out / f"dexterity_cone_phi{tag}.csv", cm)
+        written.append(args.out / f"dexterity_cone_phi{tag}.csv")
         rows.append(cm.summary() | {"global_mu_p": global_index(cm.dexterity.mu_p, cm.dexterity.reachable),
                                     "global_mu_s": global_index(cm.dexterity.mu_s)})
-    plot_cone_map(maps[0.0], "mu_s", "Serial-chain dexterity mu_S over the cone (Fig. 7)", args.out / "mu_s_cone.png")
+    written.append(plot_cone_map(maps[0.0], "mu_s", "Serial-chain dexterity mu_S over the cone (Fig. 7)\n"
+                                 "(any phi and T: mu_S depends on the tilt only)", args.out / "mu_s_cone.png"))
     X, Y, mu, reach = plane_map(g, ws, 0.0)
-    plot_plane_map(design, X, Y, mu, reach, args.out / "mu_p_plane_phi0.png")
+    written.append(plot_plane_map(design, X, Y, mu, reach, args.out / "mu_p_plane_phi0.png"))
     with open(args.out / "dexterity_plane_phi0.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["x_mm", "y_mm", "mu_p", "reachable"])
         for x, y, m, ok in zip(X.ravel() * 1000, Y.ravel() * 1000, mu.ravel(), reach.ravel(), strict=True):
             w.writerow([f"{x:.3f}", f"{y:.3f}", f"{m:.6f}", int(ok)])
+    written.append(args.out / "dexterity_plane_phi0.csv")
     delta = args.delta / 1000
     Xw, Yw, _, reach_w = plane_map(g, ws, 0.0, half_width=0.2, n=241)
-    plot_task_workspace_plane(design, delta, (Xw, Yw, reach_w), args.out / "task_workspace_plane.png")
-    plot_workspace_3d(dev, dev.ik(math.radians(30), math.radians(20), 0.0, sum(design.stroke_range) / 2),
-                      args.out / "task_workspace_3d.png")
+    written.append(plot_task_workspace_plane(design, delta, (Xw, Yw, reach_w), args.out / "task_workspace_plane.png"))
+    written.append(plot_workspace_3d(dev, dev.ik(math.radians(30), math.radians(20), 0.0, sum(design.stroke_range) / 2),
+                                     args.out / "task_workspace_3d.png"))
 
     print(f"design L = {np.round(design.design_vector * 1000, 1).tolist()} mm; mu_P normalised by Lc = L3 = "
           f"{design.L3 * 1000:.0f} mm; singular means mu < {SINGULAR_THRESHOLD}; grid {args.n_psi} x {args.n_theta}")
@@ -102,7 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{'holds' if chk.satisfied else 'fails'} (every E_i within reach: {chk.all_inside})")
     print(f"no singularity inside for phi in [-20, 20] deg  | min mu_P = "
           f"{min(r['mu_p_min'] for r in in_range):.1e}: {'fails' if singular else 'holds'}")
-    print(f"\nwrote figures and CSV to {args.out}/")
+    print("\n" + wrote(written))
     return 0
 
 

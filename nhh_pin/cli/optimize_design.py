@@ -17,7 +17,17 @@ import numpy as np
 from ..analysis.figures import plot_convergence
 from ..analysis.synthesis import PAPER_OPTIMUM_MM, SynthesisProblem, design_from_vector, run_ga
 from ..model import write_urdf
-from ._common import make_parser, run_main
+from ._common import (
+    float_in,
+    int_at_least,
+    make_parser,
+    nonnegative_float,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    run_main,
+    wrote,
+)
 
 PROG = "nhh-optimize-design"
 
@@ -25,15 +35,15 @@ PROG = "nhh-optimize-design"
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("--population", type=int, default=50)
-    parser.add_argument("--generations", type=int, default=300)
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--sigma", type=float, default=0.7, help="weight of the parallel chain in M")
-    parser.add_argument("--delta", type=float, default=10.0, help="safety margin of Eq. 34 [mm]")
-    parser.add_argument("--cone-angle", type=float, default=26.0, help="task cone half-angle [deg]")
-    parser.add_argument("--char-length", type=float, default=None,
+    parser.add_argument("--population", type=int_at_least(2), default=50, help="individuals per generation")
+    parser.add_argument("--generations", type=positive_int, default=300, help="generations of the GA")
+    parser.add_argument("--seed", type=nonnegative_int, default=1, help="seed of the GA (the same seed, the same design)")
+    parser.add_argument("--sigma", type=float_in(0.0, 1.0), default=0.7, help="weight of the parallel chain in M [-]")
+    parser.add_argument("--delta", type=nonnegative_float, default=10.0, help="safety margin of Eq. 34 [mm]")
+    parser.add_argument("--cone-angle", type=float_in(1.0, 60.0), default=26.0, help="task cone half-angle [deg]")
+    parser.add_argument("--char-length", type=positive_float, default=None,
                         help="fixed characteristic length of mu_P [mm] (default: L3 of each design)")
-    parser.add_argument("--workers", type=int, default=1, help="processes for the population's evaluation")
+    parser.add_argument("--workers", type=positive_int, default=1, help="processes for the population's evaluation")
     parser.add_argument("--out", type=Path, default=Path("out/synthesis"), help="output folder")
     return parser
 
@@ -63,7 +73,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{name:>22} | {str(a):>12} | {str(b):>12}")
         else:
             print(f"{name:>22} | {a:12.4f} | {b:12.4f}")
-    plot_convergence(res.best, res.mean, args.out / "convergence.png")
+    plot_convergence(res.best, res.mean, args.out / "convergence.png",
+                     title=f"GA convergence (feasible individuals): population {args.population}, seed {args.seed}, "
+                           f"sigma {args.sigma:g}, delta {args.delta:g} mm, cone {args.cone_angle:g} deg",
+                     reference=(paper.M, "the paper's L_op"))
     result = {"L_mm": L_mm.tolist(), "M": ev.M, "mu_p_bar": ev.mu_p_bar, "mu_s_bar": ev.mu_s_bar, "mu_p_min": ev.mu_p_min,
               "W_E_m2": ev.W_E, "feasible": ev.feasible, "seed": args.seed, "population": args.population,
               "generations": args.generations, "sigma": args.sigma, "delta_mm": args.delta, "cone_deg": args.cone_angle,
@@ -74,8 +87,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     design = design_from_vector(res.L)
     design.save(args.out / "optimum.toml")
     write_urdf(args.out / "optimum.urdf", design)
-    print(f"\nwrote {args.out}/result.json, optimum.toml, optimum.urdf (self-rotation range "
-          f"+-{math.degrees(design.self_rotation_max):.0f} deg), convergence.png")
+    print(f"\n{wrote([args.out / n for n in ('result.json', 'optimum.toml', 'optimum.urdf', 'convergence.png')])} "
+          f"(the URDF's self-rotation range +-{math.degrees(design.self_rotation_max):.0f} deg)")
     return 0
 
 

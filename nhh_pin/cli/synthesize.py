@@ -32,7 +32,7 @@ from ..analysis.report import REFERENCE_DESIGNS, Column, comparison_table, synth
 from ..analysis.tradeoff import MarginPoint, best_force, best_margin, force_vs_rating
 from ..analysis.verification import verify
 from ..model import Design, write_urdf
-from ._common import make_parser, run_main, wrote
+from ._common import float_in, int_at_least, make_parser, nonnegative_int, positive_float, positive_int, run_main, wrote
 
 PROG = "nhh-synthesize"
 
@@ -43,8 +43,8 @@ def _ints(n: int) -> Any:
             parts = tuple(int(v) for v in text.split(","))
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {n} comma-separated integers, got {text!r}") from None
-        if len(parts) != n:
-            raise argparse.ArgumentTypeError(f"expected {n} comma-separated integers, got {text!r}")
+        if len(parts) != n or min(parts) < 1:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated integers >= 1, got {text!r}")
         return parts
     return parse
 
@@ -64,13 +64,13 @@ def _floats(n: int | None) -> Any:
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     p = make_parser(__doc__, PROG)
-    p.add_argument("--population", type=int, default=100, help="NSGA-II population")
-    p.add_argument("--max-generations", type=int, default=200, help="cap; the run stops earlier on convergence")
-    p.add_argument("--seed", type=int, default=1, help="seed of NSGA-II, the trade-off GAs and the random poses")
-    p.add_argument("--phi-max", type=float, default=50.0, help="self-rotation range |phi| <= this [deg]")
-    p.add_argument("--min-platform", type=float, default=40.0, help="minimum platform radius L3 [mm]")
-    p.add_argument("--mu-min", type=float, default=0.05, help="constraint: mu_P >= this everywhere")
-    p.add_argument("--max-gravity", type=float, default=50.0, help="constraint: gravity load <= this [%% rating]")
+    p.add_argument("--population", type=int_at_least(2), default=100, help="NSGA-II population")
+    p.add_argument("--max-generations", type=positive_int, default=200, help="cap; the run stops earlier on convergence")
+    p.add_argument("--seed", type=nonnegative_int, default=1, help="seed of NSGA-II, the trade-off GAs and the random poses")
+    p.add_argument("--phi-max", type=float_in(0.0, 180.0), default=50.0, help="self-rotation range |phi| <= this [deg]")
+    p.add_argument("--min-platform", type=positive_float, default=40.0, help="minimum platform radius L3 [mm]")
+    p.add_argument("--mu-min", type=float_in(0.0, 1.0), default=0.05, help="constraint: mu_P >= this everywhere [-]")
+    p.add_argument("--max-gravity", type=positive_float, default=50.0, help="constraint: gravity load <= this [%% rating]")
     p.add_argument("--lower", type=_floats(5), default="10,10,20,100,100",
                    help="lower bounds of L1,L2,L3,a,H [mm] (Table 1, rows corrected)")
     p.add_argument("--upper", type=_floats(5), default="100,100,70,300,250",
@@ -80,12 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dense-grid", type=_ints(4), default="144,9,17,5",
                    help="verification grid of the dynamic metrics (must contain the optimisation grid's nodes)")
     p.add_argument("--mu-grid", type=_ints(3), default="36,7,17", help="singularity scan n_psi,n_theta,n_phi")
-    p.add_argument("--gap", type=float, default=5.0, help="refine the grid until the knee's gap is below this [%%]")
-    p.add_argument("--max-refinements", type=int, default=1, help="at most this many refined re-runs")
-    p.add_argument("--n-random", type=int, default=10_000, help="random poses of the verification")
-    p.add_argument("--workers", type=int, default=2, help="Dask LocalCluster workers (0: serial evaluation)")
+    p.add_argument("--gap", type=positive_float, default=5.0, help="refine the grid until the knee's gap is below this [%%]")
+    p.add_argument("--max-refinements", type=nonnegative_int, default=1, help="at most this many refined re-runs")
+    p.add_argument("--n-random", type=nonnegative_int, default=10_000, help="random poses of the verification")
+    p.add_argument("--workers", type=nonnegative_int, default=2, help="Dask LocalCluster workers (0: serial evaluation)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler (instead of a LocalCluster)")
-    p.add_argument("--dask-batches", type=int, default=8,
+    p.add_argument("--dask-batches", type=nonnegative_int, default=8,
                    help="Dask tasks per population (0: one task per design, pymoo's DaskParallelization; a task "
                         "costs a few ms, a rejected design about 3 ms)")
     p.add_argument("--ratings", type=_floats(None), default="0.8,1.6,2.4,3.2",

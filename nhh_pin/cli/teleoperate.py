@@ -23,7 +23,7 @@ from ..teleop.mapping import MAPPINGS
 from ..teleop.metrics import summary
 from ..teleop.scenario import Scenario
 from ..teleop.slave import ARMS, SlaveRobot
-from ._common import load_design, make_parser, run_main, wrote
+from ._common import load_design, make_parser, nonnegative_float, positive_float, run_main, wrote
 
 PROG = "nhh-teleoperate"
 
@@ -34,17 +34,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--design", type=Path, help="design TOML file of the master (SI units); default: the paper's optimum")
     p.add_argument("--robot", default="panda", help=f"slave arm of example-robot-data: {', '.join(sorted(ARMS))}")
     p.add_argument("--scale", type=float, default=2.0, help="motion scaling k (1:k), 1 to 5")
-    p.add_argument("--force-scale", type=float, default=None, help="force scaling k_f (default: the motion scaling)")
-    p.add_argument("--delay", type=float, default=0.0, help="one-way communication delay [ms], 0 to 50 (max 100)")
+    p.add_argument("--force-scale", type=positive_float, default=None,
+                   help="force scaling k_f (default: the motion scaling)")
+    p.add_argument("--delay", type=nonnegative_float, default=0.0,
+                   help="one-way communication delay [ms], 0 to 50 (max 100)")
     p.add_argument("--passivity", action="store_true", help="enable the time-domain passivity controller")
     p.add_argument("--mapping", default="fulcrum", choices=MAPPINGS, help="laparoscopic (fulcrum) or natural")
     p.add_argument("--ik", default="qp", choices=IK_KINDS, help="slave IK: hand-written QP or pin-pink")
     p.add_argument("--solver", default="daqp", help="qpsolvers backend of the slave QP")
-    p.add_argument("--servo-tau", type=float, default=5.0, help="slave joint servo time constant [ms]")
-    p.add_argument("--tissue-stiffness", type=float, default=400.0, help="soft tissue stiffness [N/m]")
+    p.add_argument("--servo-tau", type=positive_float, default=5.0, help="slave joint servo time constant [ms]")
+    p.add_argument("--tissue-stiffness", type=positive_float, default=400.0, help="soft tissue stiffness [N/m]")
     p.add_argument("--no-imu", action="store_true", help="no IMU on the master's shaft (the loop then loses the pose "
                    "after a near-singular stretch)")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated time [s] (>= 17 for the clutch and "
+    p.add_argument("--duration", type=positive_float, default=20.0, help="simulated time [s] (>= 17 for the clutch and "
                    "contact phases at 9-11 s and 14-17 s)")
     p.add_argument("--out", type=Path, default=Path("out/teleop"), help="output folder")
     p.add_argument("--meshcat", action="store_true", help="play the run in meshcat (master and slave side by side) "

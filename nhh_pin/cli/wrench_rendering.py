@@ -23,7 +23,7 @@ from ..analysis.paper import PUBLISHED_DEVICES, TABLE2
 from ..analysis.rendering import alternatives
 from ..control import WrenchRenderer
 from ..model import Device
-from ._common import load_design, make_parser, run_main, wrote
+from ._common import load_design, make_parser, nonnegative_int, positive_int, run_main, wrote
 
 PROG = "nhh-wrench-rendering"
 
@@ -33,16 +33,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser = make_parser(__doc__, PROG)
     parser.add_argument("--design", type=Path, help="design TOML file (SI units); default: the paper's optimum")
     parser.add_argument("--out", type=Path, default=Path("out/wrench"), help="output folder")
-    parser.add_argument("--grid", type=int, nargs=2, default=(36, 7), metavar=("N_PSI", "N_THETA"),
-                        help="cone grid of the capability map")
-    parser.add_argument("--samples", type=int, default=300, help="random saturated requests for the QP comparison")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--grid", type=positive_int, nargs=2, default=(36, 7), metavar=("N_PSI", "N_THETA"),
+                        help="cone grid of the capability map: azimuths, tilts (>= 2: the axis and the cone's edge)")
+    parser.add_argument("--samples", type=positive_int, default=300,
+                        help="random saturated requests for the QP comparison")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the random requests")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.grid[1] < 2:
+        parser.error(f"--grid: N_THETA must be >= 2 (the cone's axis and its edge), got {args.grid[1]}")
     args.out.mkdir(parents=True, exist_ok=True)
     design = load_design(args.design)
     dev = Device(design)
@@ -71,9 +75,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{np.mean(errs['scaling']):.2f} N")
 
     cm = capability_map(dev, args.grid[0], args.grid[1], show_progress=True)
-    plot_polar_maps(cm.psi, cm.theta, {"guaranteed force [N]": cm.guaranteed, "best-direction force [N]": cm.best,
-                                       "axial torque [N m]": cm.axial_torque}, "capability",
-                    args.out / "force_capability.png")
+    goal = 12.0  # [N] the continuous force of an omega.7 / sigma.7
+    plot_polar_maps(cm.psi, cm.theta, {"guaranteed force, every direction": cm.guaranteed,
+                                       "force in the best direction": cm.best, "torque about the shaft": cm.axial_torque},
+                    ["force [N]", "force [N]", "torque [N m]"], args.out / "force_capability.png",
+                    levels={"guaranteed force, every direction": [(goal, f"{goal:g} N (omega.7 continuous)")]},
+                    title=f"Force capability at the handle, slice phi = 0 deg, T = {cm.T * 1000:.0f} mm; motors "
+                          f"{design.motor_nominal_torque:g} N m, gravity compensation out of the budget")
     with open(args.out / "force_capability.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["psi_deg", "theta_deg", "phi_deg", "T_mm", "guaranteed_N", "best_N", "axial_torque_Nm"])
@@ -88,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"  force in the best direction:         min {b.min():.1f} N, median {np.median(b):.1f} N, max {b.max():.1f} N")
     print(f"  axial torque (both senses):          min {t.min():.3f} N m, median {np.median(t):.2f} N m, "
           f"max {t.max():.2f} N m")
-    print(f"  share of the cone guaranteeing 12 N: {np.mean(g >= 12) * 100:.0f} %")
+    print(f"  share of the cone guaranteeing {goal:g} N: {np.mean(g >= goal) * 100:.0f} %")
     print("\n  device                    | force            | torque")
     print(f"  nHH (this model, median)  | {np.median(g):.1f} N guaranteed | {np.median(t):.2f} N m")
     for name, f_, t_ in PUBLISHED_DEVICES:

@@ -57,6 +57,12 @@ class Pose:
     T: float
     placement: pin.SE3
 
+    def __repr__(self) -> str:
+        p = np.asarray(self.placement.translation) * 1000
+        return (f"Pose(psi={math.degrees(self.psi):.2f} deg, theta={math.degrees(self.theta):.2f} deg, "
+                f"phi={math.degrees(self.phi):.2f} deg, T={self.T * 1000:.2f} mm, handle at "
+                f"[{p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}] mm)")
+
 
 class Device:
     """The nHH device model. Build it with :func:`load`.
