@@ -334,7 +334,7 @@ def frozen_runaway(device: Device, frozen_detector: bool = True, with_imu: bool 
                           hand=Hand(lambda t: p0, stiffness=400.0, damping=10.0, release_time=t_freeze))
     sim.freeze_encoders(t_freeze)
     safety = SafetySettings(ramp_time=0.02) if frozen_detector else SafetySettings(ramp_time=0.02,
-                                                                                   frozen_cycles=10**9)
+                                                                                   frozen_time=1e9)
     loop = HapticLoop(device, Spring(target_position=target, stiffness=200.0, damping=0.0), safety)
     loop.start(q0)
     deployed = DeployedLoop(loop, sim.encoders, sim.drive)

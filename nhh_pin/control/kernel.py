@@ -605,14 +605,15 @@ def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dtq: float, cut
 
 
 @_jit
-def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector, still: IntVector,
-                   rate_at_change: Vector) -> int:
+def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector,
+                   still_since: Vector, rate_at_change: Vector) -> float:
     """The frozen-encoder bookkeeping of a reading (``HapticLoop._observe_stillness``), in place.
 
-    Per joint: ``still`` counts the cycles the reading equals ``seen`` (the previous one), reset to
-    0 when it changes; where a reading changes, ``rate_at_change`` becomes its rate [rad/s, m/s]
-    against the oldest reading of the window (``qa_old`` at ``t_old``, when ``has_old`` and
-    ``t > t_old``). Returns the largest count.
+    Per joint: ``still_since`` [s] is the stamp of the first sample showing the current reading
+    (``t`` where it differs from ``seen``, the previous one); where a reading changes,
+    ``rate_at_change`` becomes its rate [rad/s, m/s] against the oldest reading of the window
+    (``qa_old`` at ``t_old``, when ``has_old`` and ``t > t_old``). Returns the longest time [s] a
+    reading has been unchanged.
     """
     changed = False
     for j in range(4):
@@ -622,10 +623,11 @@ def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: flo
         for j in range(4):
             if qa[j] != seen[j]:
                 rate_at_change[j] = abs(qa[j] - qa_old[j]) / (t - t_old)
-    top = 0
+    top = 0.0
     for j in range(4):
-        still[j] = still[j] + 1 if qa[j] == seen[j] else 0
-        top = max(top, still[j])
+        if qa[j] != seen[j]:
+            still_since[j] = t
+        top = max(top, t - still_since[j])
     return top
 
 
@@ -1080,7 +1082,7 @@ class CycleKernel:
         limit_wrench_into(z6, 1.0, 1.0, r3, 0.0, np.ones(4), np.zeros(6))
         render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
-        stillness_into(z4, z4, 1.0, True, 0.0, z4, np.zeros(4, dtype=np.int64), np.zeros(4))
+        stillness_into(z4, z4, 1.0, True, 0.0, z4, np.zeros(4), np.zeros(4))
         buf = np.zeros(_Q_SIZE)
         qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, buf)
         qp_finish(z4, buf, np.ones(4), np.zeros(4))

@@ -27,19 +27,20 @@ Statuses (:attr:`HapticLoop.status`): ``"unhomed"`` (no pose: zero torque, nothi
 watchdog's fallback), ``"recovering"`` (a fault clearing: gravity compensation only), or the
 renderer's status (``"exact"``, ``"qp"``, ``"fallback"``, ``"gravity_clipped"``: normal operation).
 
-Frozen encoders (:attr:`SafetySettings.frozen_cycles` = N, default 30). Two rules, per joint:
+Frozen encoders (:attr:`SafetySettings.frozen_time` = T, default 30 ms, measured on the samples'
+time stamps, so the same at any loop rate). Two rules, per joint:
 
-* an exact stop: a reading unchanged for N cycles right after it was moving faster than
-  ``frozen_joint_rate`` (revolute) or ``frozen_speed`` (translation), averaged over the 20
-  readings before it stopped (a physical stop decelerates; a dead encoder stops at once). The
+* an exact stop: a reading unchanged for T right after it was moving faster than
+  ``frozen_joint_rate`` (revolute) or ``frozen_speed`` (translation), averaged over the
+  ``frozen_rate_window`` (20 ms) before it stopped (a physical stop decelerates; a dead encoder stops at once). The
   encoders no longer tell the pose: it is lost (zero torque, unhomed; the IMU re-establishes it
   only once the readings change);
 * pushed but still: the translation reading (6.8 um per count with the default encoders), or all
-  four readings, unchanged for N cycles while the environment pushes more than
+  four readings, unchanged for T while the environment pushes more than
   ``frozen_force`` along that joint's motion (``|J_h[:, k] . F| / |J_h[:3, k]|``). Unless a hand
   holds it perfectly still, the handle must then move. The pose is kept (gravity compensation at
   it) and no wrench is rendered until the readings move. A hand that holds the translation still to
-  one count for N ms while pushing is the false alarm this accepts (a hand's tremor moves it by
+  one count for T while pushing is the false alarm this accepts (a hand's tremor moves it by
   several counts); the revolute readings alone (0.37 mrad per count, 40-110 um at the handle) are
   not used, a firm grip can hold them.
 
@@ -97,8 +98,17 @@ NORMAL_STATUSES = frozenset({"exact", "qp", "fallback", "gravity_clipped"})
 _TWO_PI = 2.0 * math.pi
 #: Twist updates after which the velocity estimate has settled (95 % of a step at 1 kHz, 100 Hz cutoff).
 _SETTLED_UPDATES = 5
-#: Readings the frozen-encoder rule averages the rate over before a joint stops [cycles].
-_RATE_WINDOW = 20
+#: Readings kept for the frozen-encoder rule's rate (a memory bound: the window is trimmed by time).
+_WINDOW_MAX = 8192
+#: Slack [s] when a duration between time stamps is compared with a threshold (stamps are sums of
+#: float periods: 33 ms - 3 ms is not exactly 30 ms).
+_CLOCK_SLACK = 1e-9
+
+
+def _trim_window(window: deque[tuple[float, Vector]], t_old: float) -> None:
+    """Drop readings older than needed: ``window[0]`` becomes the newest one at or before ``t_old``."""
+    while len(window) >= 2 and window[1][0] <= t_old + _CLOCK_SLACK:
+        window.popleft()
 
 
 def _positive_vector(value: object, name: str) -> Vector:
@@ -198,7 +208,7 @@ class HapticLoop:
         self.profile = profile
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
         self._command = np.zeros(4)
-        self._window: deque[tuple[float, Vector]] = deque(maxlen=_RATE_WINDOW + 1)
+        self._window: deque[tuple[float, Vector]] = deque(maxlen=_WINDOW_MAX)
         self._freeze_rates = np.array([self.safety.frozen_joint_rate] * 3 + [self.safety.frozen_speed])
         self._resolution = np.array(self.safety.encoder_resolution)
         self._tau_filter = 1.0 / (2.0 * math.pi * self.safety.velocity_cutoff)
@@ -242,7 +252,7 @@ class HapticLoop:
 
     def _reset_stillness(self) -> None:
         """Forget the frozen-encoder bookkeeping."""
-        self._still = np.zeros(4, dtype=np.int64)
+        self._still_since = np.zeros(4)  # [s] stamp of the first sample showing each current reading
         self._rate_at_change = np.zeros(4)
         self._qa_seen: Vector | None = None
         self._window.clear()
@@ -362,16 +372,19 @@ class HapticLoop:
         return self._output(self._gravity_fallback)
 
     def _observe_stillness(self, qa: Vector, t: float) -> None:
-        """Count, per joint, the cycles its reading has not changed; the rate before it stopped."""
+        """Per joint, since when its reading has not changed; the rate before it stopped."""
         seen = self._qa_seen
-        if seen is not None:
+        _trim_window(self._window, t - self.safety.frozen_rate_window)
+        if seen is None:
+            self._still_since[:] = t
+        else:
             same = qa == seen
             if not same.all() and self._window:
                 t_old, qa_old = self._window[0]
                 if t > t_old:
                     changed = ~same
                     self._rate_at_change[changed] = np.abs(qa - qa_old)[changed] / (t - t_old)
-            self._still = np.where(same, self._still + 1, 0)
+            self._still_since[~same] = t
         seen = qa.copy()
         self._qa_seen = seen
         self._window.append((t, seen))
@@ -379,21 +392,22 @@ class HapticLoop:
     def _frozen(self, t: float, qa: Vector, terms: HandleTerms, F_env: Vector) -> Vector | None:
         """The frozen-encoder rules (module docstring): a fault command, or None."""
         s = self.safety
-        still = self._still >= s.frozen_cycles
+        still_for = t - self._still_since
+        still = still_for >= s.frozen_time - _CLOCK_SLACK
         if not still.any():
             return None
         stopped = still & (self._rate_at_change > self._freeze_rates)
         if stopped.any():
             k = int(np.flatnonzero(stopped)[0])
             rate = float(self._rate_at_change[k])
-            n = int(self._still[k])
+            n = 1e3 * float(still_for[k])
             unit = "m/s" if k == 3 else "rad/s"
             self._frozen_reading = qa.copy()
             self.tracker.lose()
             self._gravity_fallback = np.zeros(4)
             self._reset_rates()
             self._reset_stillness()
-            return self._fault(t, "frozen_encoder", f"joint {k + 1} reading unchanged for {n} cycles right after "
+            return self._fault(t, "frozen_encoder", f"joint {k + 1} reading unchanged for {n:.1f} ms right after "
                                                     f"moving at {rate:.3g} {unit}: pose lost")
         # pushed but still: the translation (a fine reading), or all four readings
         J = terms.J_h
@@ -402,7 +416,7 @@ class HapticLoop:
         if pushed[3] or (still.all() and pushed.any()):
             k = 3 if pushed[3] else int(np.flatnonzero(pushed)[0])
             which = "the translation reading" if k == 3 else "all four readings"
-            return self._fault(t, "frozen_encoder", f"{which} unchanged for {int(self._still[k])} cycles while the "
+            return self._fault(t, "frozen_encoder", f"{which} unchanged for {1e3 * still_for[k]:.1f} ms while the "
                                                     f"environment pushes {push[k]:.2f} N along joint {k + 1}'s motion: "
                                                     "no wrench until it moves (the pose is kept)")
         return None
@@ -700,12 +714,15 @@ class HapticLoop:
         if measured is not None:
             self._t_imu = t
         seen = self._qa_seen  # _observe_stillness, compiled
+        window = self._window
+        _trim_window(window, t - s.frozen_rate_window)
         if seen is not None:
-            window = self._window
             t_old, qa_old = window[0] if window else (0.0, qa)
-            most_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, self._still, self._rate_at_change)
+            longest_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, self._still_since,
+                                           self._rate_at_change)
         else:
-            most_still = int(self._still.max())
+            self._still_since[:] = t
+            longest_still = 0.0
         seen = qa.copy()
         self._qa_seen = seen
         self._window.append((t, seen))
@@ -777,7 +794,7 @@ class HapticLoop:
             return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
         self.fade = fade
         self._t_ramp = t_ramp
-        if most_still >= s.frozen_cycles:  # _frozen returns None below that
+        if longest_still >= s.frozen_time - _CLOCK_SLACK:  # _frozen returns None below that
             frozen = self._frozen(t, qa, terms, F_faded)
             if frozen is not None:
                 return frozen

@@ -91,17 +91,20 @@ class SafetySettings:
         Largest change of a motor command from one cycle to the next [N m].
     recovery_cycles : int
         Consecutive good cycles after which a fault clears.
-    frozen_cycles : int
-        A joint's reading bit-identical for this many cycles, while the handle must be moving,
-        is a "frozen_encoder" fault (see :class:`~nhh_pin.HapticLoop`).
+    frozen_time : float
+        A joint's reading bit-identical for this long [s] (measured on the samples' time stamps,
+        so independent of the loop rate), while the handle must be moving, is a "frozen_encoder"
+        fault (see :class:`~nhh_pin.HapticLoop`).
     frozen_force : float
         Force [N] the environment asks along a joint's motion above which a still reading of that
         joint means the handle must be moving (unless a hand holds it still).
     frozen_speed : float
-        Rate of the translation reading [m/s], averaged over the 20 cycles before it stopped,
-        above which an exact stop is not physical.
+        Rate of the translation reading [m/s], averaged over the ``frozen_rate_window`` before it
+        stopped, above which an exact stop is not physical.
     frozen_joint_rate : float
         The same for the revolute readings [rad/s].
+    frozen_rate_window : float
+        Time [s] over which the rate of a reading before it stopped is averaged.
     jump_speed : float
         Largest handle speed [m/s] a reading may imply from the last accepted pose (default
         3 m/s, 1.5 x ``max_speed``; must not be below it).
@@ -140,10 +143,11 @@ class SafetySettings:
     singularity_damping: float = 2e-3
     max_torque_step: float = 0.08
     recovery_cycles: int = 10
-    frozen_cycles: int = 30
+    frozen_time: float = 0.03
     frozen_force: float = 0.5
     frozen_speed: float = 0.05
     frozen_joint_rate: float = 0.5
+    frozen_rate_window: float = 0.02
     jump_speed: float = 3.0
     max_acceleration: float = 200.0
     encoder_resolution: tuple[float, float, float, float] = (3.741e-4, 3.741e-4, 3.741e-4, 6.768e-6)
@@ -155,11 +159,12 @@ class SafetySettings:
     def __post_init__(self) -> None:
         for name in ("ramp_time", "max_force", "max_torque", "speed_limit", "max_speed", "stale_timeout", "min_dt",
                      "velocity_cutoff", "singularity_full", "singularity_damping", "max_torque_step", "frozen_force",
-                     "frozen_speed", "frozen_joint_rate", "jump_speed", "max_acceleration"):
+                     "frozen_speed", "frozen_joint_rate", "frozen_time", "frozen_rate_window", "jump_speed",
+                     "max_acceleration"):
             _positive(name, getattr(self, name))
         for name in ("overspeed_damping", "singularity_zero", "range_margin"):
             _non_negative(name, getattr(self, name))
-        for name in ("recovery_cycles", "frozen_cycles", "event_log_size"):
+        for name in ("recovery_cycles", "event_log_size"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise InputError(f"SafetySettings.{name}: expected an integer >= 1, got {v!r}")

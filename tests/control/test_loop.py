@@ -95,7 +95,7 @@ def test_watchdog_trips_on_every_fault_kind(device, mode):
     loop, qa, q = _running_loop(device, Spring(target_position=target, stiffness=200.0, damping=0.0),
                                 fault_mode=mode, ramp_time=1e-3)
     loop.step(qa + 1e-6, 3 * DT)  # the last reading that moves
-    n = loop.safety.frozen_cycles
+    n = round(loop.safety.frozen_time / DT)  # cycles at 1 kHz
     for k in range(4, 4 + n - 1):
         loop.step(qa + 1e-6, k * DT)
         assert loop.fault is None  # still readings, not yet a fault

@@ -227,7 +227,7 @@ def test_a_frozen_translation_encoder_alone_is_caught(device):
         deployed.cycle(sim)
         if caught is None and loop.watchdog.counts["frozen_encoder"]:
             caught = k - 100
-    assert caught is not None and caught <= loop.safety.frozen_cycles + 1
+    assert caught is not None and caught <= round(loop.safety.frozen_time / 1e-3) + 1  # at 1 kHz
     assert np.linalg.norm(loop.wanted) == 0.0  # no wrench while the reading is frozen
 
 
@@ -246,3 +246,28 @@ def test_a_smooth_stop_is_not_a_frozen_encoder(device, rng):
                           T0 + 0.002 * d[3] * frac)
             loop.step(enc.to_joint(enc.to_counts(device.actuated(q))), k * DT, _R(device, q))
         assert loop.watchdog.counts["frozen_encoder"] == 0
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("rate_hz", [1000.0, 4000.0])
+def test_the_frozen_rule_counts_time_not_cycles(device, compiled, rate_hz):
+    """A spring pulls while the readings stop changing: the fault comes 30 ms after the last change, at any rate."""
+    dt = 1.0 / rate_hz
+    q = device.ik(0.3, 0.2, 0.1, 0.30)
+    qa = device.actuated(q)
+    target = device.pose(q).placement.translation + np.array([0.03, 0.0, 0.0])
+    loop = HapticLoop(device, Spring(target_position=target, stiffness=200.0, damping=0.0),
+                      SafetySettings(ramp_time=1e-3, max_torque_step=100.0), compiled=compiled)
+    loop.start(q)
+    t_last_change = 3 * dt
+    for k in range(4):
+        loop.step(qa + 1e-6 * (k == 3), k * dt)  # the last reading that moves is at 3 dt
+    assert loop.fault is None
+    k = 4
+    while loop.watchdog.counts["frozen_encoder"] == 0 and k < 10 * rate_hz:
+        loop.step(qa + 1e-6, k * dt)
+        k += 1
+    t_fault = (k - 1) * dt
+    frozen = loop.safety.frozen_time
+    assert t_fault - t_last_change == pytest.approx(frozen, abs=1e-9), (t_fault - t_last_change, k)
+    assert "ms" in loop.fault.message and np.linalg.norm(loop.wanted) == 0.0

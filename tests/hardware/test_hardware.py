@@ -219,7 +219,7 @@ def test_the_wall_push_as_deployed(device):
 
 
 def test_a_frozen_encoder_runaway_is_caught_within_the_documented_cycles(device):
-    frozen_cycles = SafetySettings().frozen_cycles
+    frozen_cycles = round(SafetySettings().frozen_time / 1e-3)  # the runaway runs at 1 kHz
     caught = frozen_runaway(device)
     assert caught.kind == "frozen_encoder"
     assert 0 <= caught.detected_after <= frozen_cycles + 1
