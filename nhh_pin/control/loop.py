@@ -463,6 +463,7 @@ class HapticLoop:
             self._t_imu = t
         if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
             self._reset_rates()  # the velocity estimates restart from rest
+            self._reset_stillness()  # and a reading is still only over an unbroken stream of samples
             return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
                                            f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
         self._observe_stillness(qa, t)

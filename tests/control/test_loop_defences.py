@@ -271,3 +271,25 @@ def test_the_frozen_rule_counts_time_not_cycles(device, compiled, rate_hz):
     frozen = loop.safety.frozen_time
     assert t_fault - t_last_change == pytest.approx(frozen, abs=1e-9), (t_fault - t_last_change, k)
     assert "ms" in loop.fault.message and np.linalg.norm(loop.wanted) == 0.0
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_gap_in_the_samples_is_not_a_frozen_encoder(device, compiled):
+    """Two equal readings 33 ms apart (the loop stalled) were not seen still for 30 ms: a clock fault only."""
+    q = device.ik(0.3, 0.2, 0.1, 0.30)
+    qa = device.actuated(q)
+    loop = HapticLoop(device, Spring(target_position=device.pose(q).placement.translation + [0.03, 0.0, 0.0],
+                                     stiffness=200.0, damping=0.0),
+                      SafetySettings(ramp_time=1e-3, max_torque_step=100.0), compiled=compiled)
+    loop.start(q)
+    for k in range(40):  # joint 1 moving at 1 rad/s
+        loop.step(qa + [1e-3 * k, 0.0, 0.0, 0.0], k * 1e-3)
+    assert loop.fault is None and loop.status == "exact"
+    same = qa + [1e-3 * 39, 0.0, 0.0, 0.0]
+    loop.step(same, 0.039 + 0.033)  # the stall: the same reading, 33 ms later
+    assert loop.fault is not None and loop.fault.kind == "clock"
+    for k in range(1, 4):  # still the same for three cycles after the stall (a reversal), then moving
+        loop.step(same, 0.072 + k * 1e-3)
+    for k in range(4, 10):
+        loop.step(same - [1e-3 * (k - 3), 0.0, 0.0, 0.0], 0.072 + k * 1e-3)
+    assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status != "unhomed"
