@@ -148,3 +148,27 @@ def test_imu_based_fk_over_10000_poses_never_picks_a_wrong_mode(device):
         assert np.abs(got - q).max() < 1e-7, pose  # never a wrong mode
         right += 1
     assert right + ambiguous == 10_000 and ambiguous < 1500
+
+
+def test_the_warm_step_never_accepts_a_solution_across_the_singular_surface(device):
+    """Near a fold, Newton from a guess can converge to the other assembly mode: refused as "mode_change".
+
+    Guesses around a near-fold pose (the reduced coordinates perturbed by up to 0.3 rad): every
+    accepted result has the sign of the kernel determinant at its guess; some guesses do land across
+    (so the refusal is exercised, not vacuous).
+    """
+    kin = device.kinematics
+    q = device.ik(*NEAR_FOLD[1])
+    qa = device.actuated(q)
+    beta1, phi = kin.reduced(q)
+    rng = np.random.default_rng(0)
+    statuses = []
+    for _ in range(400):
+        db, dp = rng.uniform(-0.3, 0.3, 2) * rng.choice([1.0, 0.1, 0.01])
+        guess = kin.tree(qa, beta1 + db, phi + dp)
+        res = kin.warm_checked(qa, guess)
+        statuses.append(res.status)
+        if res.status == "ok":
+            assert res.q is not None
+            assert kin.determinant(res.q) * kin.determinant(guess) > 0.0
+    assert statuses.count("mode_change") >= 5 and statuses.count("ok") >= 100, {s: statuses.count(s) for s in set(statuses)}
