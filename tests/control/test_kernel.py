@@ -274,6 +274,14 @@ def test_the_compiled_box_qp_solves_what_osqp_solves(rng):
         lb, ub = -rng.uniform(0.1, 1.0, 4), rng.uniform(0.1, 1.0, 4)
         r1, r2 = osqp_qp.solve(A, b, lb, ub, 1e-12), exact.solve(A, b, lb, ub, 1e-12)
         assert r2.solved and np.all(r2.x >= lb) and np.all(r2.x <= ub)
+        # KKT of min |A x - b|^2 + 1e-12 |x|^2 in the box: the gradient vanishes on free variables,
+        # points out of the box on active ones
+        g = 2.0 * (A.T @ (A @ r2.x - b) + 1e-12 * r2.x)
+        scale = 1.0 + float(np.abs(A.T @ b).max())
+        at_lb, at_ub = r2.x <= lb + 1e-12, r2.x >= ub - 1e-12
+        free = ~(at_lb | at_ub)
+        assert np.all(np.abs(g[free]) <= 1e-9 * scale)
+        assert np.all(g[at_lb] >= -1e-9 * scale) and np.all(g[at_ub] <= 1e-9 * scale)
         if r1.solved:
             worst = max(worst, float(np.abs(r1.x - r2.x).max()))
     assert worst < 1e-5

@@ -75,10 +75,14 @@ def start(device):
     return q, device.actuated(q)
 
 
-def _loop(device, env, q0, **safety):
-    """A loop started at ``q0``; the per-cycle slew limit is lifted unless given (its own test is elsewhere)."""
+def _loop(device, env, q0, compiled=True, **safety):
+    """A loop started at ``q0``; the per-cycle slew limit is lifted unless given (its own test is elsewhere).
+
+    ``compiled``: the normal cycles through the compiled kernel (the default) or the Python path; the
+    backstops exist on both.
+    """
     safety.setdefault("max_torque_step", 100.0)
-    loop = HapticLoop(device, env, SafetySettings(**safety))
+    loop = HapticLoop(device, env, SafetySettings(**safety), compiled=compiled)
     loop.start(q0)
     return loop
 
@@ -216,9 +220,10 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
 
 
 # ------------------------------------------------------------------ final clip, garbage from components
-def test_torques_from_a_misbehaving_solver_are_clipped_to_the_limits(device, start):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_torques_from_a_misbehaving_solver_are_clipped_to_the_limits(device, start, compiled):
     q0, qa0 = start
-    loop = _loop(device, Zero(), q0)
+    loop = _loop(device, Zero(), q0, compiled=compiled)
     _hold(loop, qa0)
     lim = loop.limits
     garbage = np.array([1e3, -1e3, 0.5 * lim[2], -1e9])
@@ -246,10 +251,11 @@ GARBAGE = {"5-vector": [1.0, 2.0, 3.0, 4.0, 5.0], "str": "not a wrench", "None":
            "ragged": [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 7.0]]}
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 @pytest.mark.parametrize("value", list(GARBAGE.values()), ids=list(GARBAGE))
-def test_garbage_from_the_environment_is_a_fault_with_safe_torques(device, start, value):
+def test_garbage_from_the_environment_is_a_fault_with_safe_torques(device, start, value, compiled):
     q0, qa0 = start
-    loop = _loop(device, Garbage(value), q0)
+    loop = _loop(device, Garbage(value), q0, compiled=compiled)
     tau = _hold(loop, qa0, n=1)
     assert loop.fault is not None and loop.fault.kind == "environment"
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= loop.limits)
