@@ -61,14 +61,15 @@ __all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "jump_bound
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
 _WARM_STATUS = ("ok", "no_convergence", "mode_change", "limits")
-#: Codes of :meth:`CycleKernel.pre`: 0 a normal cycle, otherwise why the general path must run it.
+#: Codes of :meth:`CycleKernel.pre_pose` and :meth:`CycleKernel.pre_terms`: 0 a normal cycle, otherwise why the
+#: general path must run it.
 PRE_CODES = ("ok", "non_finite_encoder", "encoder_out_of_range", "clock", "no_convergence", "mode_change", "limits",
              "singular", "non_finite_terms", "near_singular")
 _JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
                 "JointModelPZ": 5}
 _TWO_PI = 2.0 * math.pi
 _HUGE = 1e150  # as in wrench.py: larger requests take the renderer's scaled path
-#: Layout of the packed outputs of :meth:`CycleKernel.pre` / :meth:`CycleKernel.terms`.
+#: Layout of the packed outputs of :meth:`CycleKernel.pre_terms`.
 _O_JH, _O_JT, _O_TG, _O_R, _O_P, _O_INDEX, _O_FADE, _O_GFB, _O_SIZE = 0, 24, 40, 44, 53, 56, 57, 58, 62
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -606,14 +607,14 @@ def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dtq: float, cut
 
 @_jit
 def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector,
-                   still_since: Vector, rate_at_change: Vector) -> float:
+                   window_time: float, still_since: Vector, rate_at_change: Vector) -> float:
     """The frozen-encoder bookkeeping of a reading (``HapticLoop._observe_stillness``), in place.
 
     Per joint: ``still_since`` [s] is the stamp of the first sample showing the current reading
     (``t`` where it differs from ``seen``, the previous one); where a reading changes,
     ``rate_at_change`` becomes its rate [rad/s, m/s] against the oldest reading of the window
-    (``qa_old`` at ``t_old``, when ``has_old`` and ``t > t_old``). Returns the longest time [s] a
-    reading has been unchanged.
+    (``qa_old`` at ``t_old``, when ``has_old`` and ``t > t_old``), over at least ``window_time``
+    [s]. Returns the longest time [s] a reading has been unchanged.
     """
     changed = False
     for j in range(4):
@@ -622,7 +623,7 @@ def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: flo
     if changed and has_old and t > t_old:
         for j in range(4):
             if qa[j] != seen[j]:
-                rate_at_change[j] = abs(qa[j] - qa_old[j]) / (t - t_old)
+                rate_at_change[j] = abs(qa[j] - qa_old[j]) / max(t - t_old, window_time)
     top = 0.0
     for j in range(4):
         if qa[j] != seen[j]:
@@ -1082,7 +1083,7 @@ class CycleKernel:
         limit_wrench_into(z6, 1.0, 1.0, r3, 0.0, np.ones(4), np.zeros(6))
         render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
-        stillness_into(z4, z4, 1.0, True, 0.0, z4, np.zeros(4), np.zeros(4))
+        stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
         buf = np.zeros(_Q_SIZE)
         qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, buf)
         qp_finish(z4, buf, np.ones(4), np.zeros(4))
@@ -1117,7 +1118,7 @@ class CycleKernel:
     def configure(self, centers: Vector, lower: Vector, upper: Vector, range_margin: float, min_dt: float,
                   stale_timeout: float, max_step: float, uncertain_below: float, ratios: Vector, limits: Vector
                   ) -> None:
-        """The loop's constants for :meth:`pre` (see :class:`~nhh_pin.HapticLoop`; SI units)."""
+        """The loop's constants for :meth:`pre_pose` (see :class:`~nhh_pin.HapticLoop`; SI units)."""
         self._ca = np.concatenate([centers, lower, upper, [range_margin, min_dt, stale_timeout, max_step,
                                                            uncertain_below], ratios, limits]).astype(float)
         q_home = self.device.home()

@@ -257,6 +257,14 @@ class HapticLoop:
         self._qa_seen: Vector | None = None
         self._window.clear()
 
+    def _restart_still_time(self) -> None:
+        """A break in the stream of readings (a gap, unusable samples): stillness counts again from the next one.
+
+        The rates at which the readings last changed are kept: a reading that never changes after
+        the break is still an exact stop after moving.
+        """
+        self._qa_seen = None
+
     def start(self, q0: ArrayLike | None = None) -> None:
         """Seed the pose with the known configuration ``q0`` (default: the design's mechanical home).
 
@@ -304,6 +312,15 @@ class HapticLoop:
     def command(self) -> Vector:
         """The last motor command (4,) [N m] (a copy)."""
         return self._command.copy()
+
+    def motors_stopped(self) -> None:
+        """The motors were commanded to zero outside the loop (a runner stopping on an error, an e-stop).
+
+        The loop's last command becomes zero, so that the next commands start from what the motors
+        really have, at the slew limit; nothing is rendered until the next :meth:`step`.
+        """
+        self._command = np.zeros(4)
+        self.wanted = np.zeros(6)
 
     def ramp_down(self) -> Vector:
         """The next command (4,) [N m] towards zero at the slew limit (to stop, or before homing)."""
@@ -381,9 +398,10 @@ class HapticLoop:
             same = qa == seen
             if not same.all() and self._window:
                 t_old, qa_old = self._window[0]
-                if t > t_old:
+                if t > t_old:  # over the whole window even when fewer readings are known (start, break)
                     changed = ~same
-                    self._rate_at_change[changed] = np.abs(qa - qa_old)[changed] / (t - t_old)
+                    span = max(t - t_old, self.safety.frozen_rate_window)
+                    self._rate_at_change[changed] = np.abs(qa - qa_old)[changed] / span
             self._still_since[~same] = t
         seen = qa.copy()
         self._qa_seen = seen
@@ -396,7 +414,9 @@ class HapticLoop:
         still = still_for >= s.frozen_time - _CLOCK_SLACK
         if not still.any():
             return None
-        stopped = still & (self._rate_at_change > self._freeze_rates)
+        # a reading clamped at a mechanical stop is constant because of the stop, not of the encoder
+        at_stop = (qa <= self._lo) | (qa >= self._hi)
+        stopped = still & (self._rate_at_change > self._freeze_rates) & ~at_stop
         if stopped.any():
             k = int(np.flatnonzero(stopped)[0])
             rate = float(self._rate_at_change[k])
@@ -439,19 +459,23 @@ class HapticLoop:
             qa = np.array(encoders, dtype=float).reshape(4)  # a copy: drivers may refill one buffer
             t = float(t)
         except Exception as exc:  # noqa: BLE001 - a driver's buffer may fail in any way: a fault, never a raise
+            self._restart_still_time()
             return self._fault(self._t_prev or 0.0, "non_finite_encoder",
                                f"unreadable sample ({type(exc).__name__}: {exc})")
         if not math.isfinite(t):
+            self._restart_still_time()
             return self._fault(self._t_prev or 0.0, "clock", f"non-finite time stamp {t}")
         # the clock: the stamp is taken on every readable sample, so one late sample is one fault
         t_prev, self._t_prev = self._t_prev, t
         dt = None if t_prev is None else t - t_prev
         if not np.isfinite(qa).all():
+            self._restart_still_time()
             return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()} at t = {t}")
         c = self._centers
         qa[:3] = c - ((c - qa[:3] + math.pi) % _TWO_PI - math.pi)  # unwrap into the limit branch, home +- pi
         lo, hi = self._lo, self._hi
         if not ((qa >= lo - s.range_margin).all() and (qa <= hi + s.range_margin).all()):
+            self._restart_still_time()
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
         np.minimum(np.maximum(qa, lo), hi, out=qa)  # a count or two past a mechanical stop reads at the stop
         measured: ShaftOrientation | None = None
@@ -459,11 +483,12 @@ class HapticLoop:
             try:
                 measured = parse_shaft_orientation(imu, tolerance=1e-3)
             except Exception as exc:  # noqa: BLE001 - any unusable IMU sample is a fault, never a raise
+                self._restart_still_time()
                 return self._fault(t, "imu", f"{type(exc).__name__}: {exc}")
             self._t_imu = t
         if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
             self._reset_rates()  # the velocity estimates restart from rest
-            self._reset_stillness()  # and a reading is still only over an unbroken stream of samples
+            self._restart_still_time()  # a reading is still only over an unbroken stream of samples
             return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
                                            f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
         self._observe_stillness(qa, t)
@@ -719,8 +744,8 @@ class HapticLoop:
         _trim_window(window, t - s.frozen_rate_window)
         if seen is not None:
             t_old, qa_old = window[0] if window else (0.0, qa)
-            longest_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, self._still_since,
-                                           self._rate_at_change)
+            longest_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, s.frozen_rate_window,
+                                           self._still_since, self._rate_at_change)
         else:
             self._still_since[:] = t
             longest_still = 0.0

@@ -77,7 +77,7 @@ class SafetySettings:
     max_speed : float
         Handle speed that is a fault [m/s].
     stale_timeout : float
-        Largest time between two readings [s]; longer is a "clock" fault.
+        Largest time between two readings [s]; longer is a "clock" fault (must be below ``frozen_time``).
     min_dt : float
         Smallest time between two readings [s]; shorter (or going backwards) is a "clock" fault.
     velocity_cutoff : float
@@ -104,7 +104,9 @@ class SafetySettings:
     frozen_joint_rate : float
         The same for the revolute readings [rad/s].
     frozen_rate_window : float
-        Time [s] over which the rate of a reading before it stopped is averaged.
+        Time [s] over which the rate of a reading before it stopped is averaged (at least: right
+        after a start or a break in the samples the change is divided by this time, not by the
+        shorter span known; at most 8192 readings are kept, 410 kHz at 20 ms).
     jump_speed : float
         Largest handle speed [m/s] a reading may imply from the last accepted pose (default
         3 m/s, 1.5 x ``max_speed``; must not be below it).
@@ -179,6 +181,10 @@ class SafetySettings:
             raise InputError(f"SafetySettings: jump_speed {self.jump_speed} must not be below max_speed {self.max_speed}")
         if self.min_dt >= self.stale_timeout:
             raise InputError(f"SafetySettings: min_dt {self.min_dt} must be below stale_timeout {self.stale_timeout}")
+        if self.stale_timeout >= self.frozen_time:
+            # a gap shorter than frozen_time must be a clock fault, or two readings across it count as still
+            raise InputError(f"SafetySettings: stale_timeout {self.stale_timeout} must be below frozen_time "
+                             f"{self.frozen_time} [s]")
         if self.singularity_zero >= self.singularity_full:
             raise InputError(f"SafetySettings: singularity_zero {self.singularity_zero} must be below "
                              f"singularity_full {self.singularity_full}")

@@ -62,6 +62,10 @@ class DeployedLoop:
         loop.start(loop.device.home())
         return self.encoders
 
+    def motors_stopped(self) -> None:
+        """The motors were commanded to zero current outside :meth:`cycle`: the loop's command restarts from zero."""
+        self.loop.motors_stopped()
+
     def cycle(self, driver: Driver) -> NDArray[np.float64]:
         """Read, step the loop, write the currents; returns the motor torques [N m].
 

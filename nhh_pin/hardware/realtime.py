@@ -53,7 +53,11 @@ PHASES = ("wake", "read", "step", "write")
 
 
 class Cycler(Protocol):
-    """What the runner drives: one cycle through a driver (:meth:`~nhh_pin.hardware.DeployedLoop.cycle`)."""
+    """What the runner drives: one cycle through a driver (:meth:`~nhh_pin.hardware.DeployedLoop.cycle`).
+
+    A cycler may also have ``motors_stopped()`` (as :class:`~nhh_pin.hardware.DeployedLoop` has): the
+    runner calls it after commanding the motors to zero on an error, so that a later run slews from zero.
+    """
 
     def cycle(self, driver: Driver) -> NDArray[np.float64]:
         """Read the driver, compute the command, write it; returns the motor torques [N m]."""
@@ -304,7 +308,10 @@ class RealtimeRunner:
         self._stop = False
 
     def stop(self) -> None:
-        """Ask a running :meth:`run` to end after the current cycle (from another thread or a signal handler)."""
+        """Ask :meth:`run` to end after the current cycle (from another thread or a signal handler).
+
+        Asked before a run, the next run ends at once (0 cycles); each run spends the request.
+        """
         self._stop = True
 
     # ------------------------------------------------------------------ the run
@@ -340,22 +347,21 @@ class RealtimeRunner:
         proxy = _StampingDriver(self.driver, clock, read_end, write_start)
         loop = self.loop
         gc_was_enabled, frozen_before = gc.isenabled(), gc.get_freeze_count()
-        gc.collect()
-        gc.freeze()
-        gc.disable()
-        notes.append("GC frozen and disabled")
         if fifo and spin > 0.5 * period:
             # a SCHED_FIFO thread that never sleeps is throttled by the kernel's real-time budget
             # (sched_rt_runtime_us, 950 ms of every second by default): a 50 ms stall every second
             spin = 0.5 * period
             notes.append(f"spin window capped at half the period ({spin * 1e6:.0f} us) under SCHED_FIFO")
-        self._stop = False
         k = 0
         skipped = 0
         error: BaseException | None = None
-        t0 = clock() + period  # the first cycle is due one period from now
         slot = 0
         try:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+            notes.append("GC frozen and disabled")
+            t0 = clock() + period  # the first cycle is due one period from now
             while k < n and not self._stop:
                 target = t0 + slot * period
                 now = clock()
@@ -384,7 +390,14 @@ class RealtimeRunner:
                 self.driver.write(np.zeros(4))
             except BaseException as exc2:  # noqa: BLE001 - keep the first error, report both
                 notes.append(f"the zero command failed too: {type(exc2).__name__}: {exc2}")
+            stopped = getattr(loop, "motors_stopped", None)
+            if callable(stopped):  # the loop's command restarts from the zero the motors have
+                try:
+                    stopped()
+                except Exception as exc3:  # noqa: BLE001 - keep the first error
+                    notes.append(f"motors_stopped() failed: {type(exc3).__name__}: {exc3}")
         finally:
+            self._stop = False  # a stop asked for before the run starts ends it at once, and is then spent
             if frozen_before == 0:
                 gc.unfreeze()
             if gc_was_enabled:

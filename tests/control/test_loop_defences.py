@@ -293,3 +293,105 @@ def test_a_gap_in_the_samples_is_not_a_frozen_encoder(device, compiled):
     for k in range(4, 10):
         loop.step(same - [1e-3 * (k - 3), 0.0, 0.0, 0.0], 0.072 + k * 1e-3)
     assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status != "unhomed"
+
+
+
+class _Null:
+    def wrench(self, state):
+        return np.zeros(6)
+
+
+RES = np.array(SafetySettings().encoder_resolution)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("break_kind", ["none", "late sample", "NaN samples", "out-of-range samples"])
+def test_a_dead_encoder_is_caught_after_a_break_in_the_samples(device, compiled, break_kind):
+    """Joints 1 and 4 moving, then the feed dies, with or without a break first: an exact stop ~30 ms later."""
+    q = device.ik(0.3, 0.2, 0.1, 0.30)
+    qa = device.actuated(q)
+    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)  # no IMU, no push: rule A alone
+    loop.start(q)
+    t = 0.0
+    for k in range(40):  # 1 rad/s and 0.1 m/s
+        loop.step(qa + [1e-3 * k, 0.0, 0.0, 1e-4 * k], t)
+        t += 1e-3
+    dead = qa + [1e-3 * 39, 0.0, 0.0, 1e-4 * 39]
+    if break_kind == "late sample":
+        t += 0.009
+    elif break_kind != "none":
+        bad = np.full(4, np.nan) if break_kind == "NaN samples" else dead + [0.0, 0.0, 0.0, 1.0]
+        for _ in range(10):
+            loop.step(bad, t)
+            t += 1e-3
+    first = None
+    for k in range(200):
+        loop.step(dead, t)
+        if first is None and loop.watchdog.counts["frozen_encoder"]:
+            first = k
+        t += 1e-3
+    assert first is not None and first <= 32, first
+    assert loop.tracker.status == "unhomed"  # the pose is lost, not rendered on
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("break_kind", ["NaN samples", "out-of-range samples"])
+def test_unusable_samples_are_a_break_too(device, compiled, break_kind):
+    """32 unusable samples between two equal readings: not seen still for 30 ms (as a late sample)."""
+    q = device.ik(0.3, 0.2, 0.1, 0.30)
+    qa = device.actuated(q)
+    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)
+    loop.start(q)
+    t = 0.0
+    for k in range(40):
+        loop.step(qa + [1e-3 * k, 0.0, 0.0, 0.0], t)
+        t += 1e-3
+    same = qa + [1e-3 * 39, 0.0, 0.0, 0.0]
+    bad = np.full(4, np.nan) if break_kind == "NaN samples" else same + [0.0, 0.0, 0.0, 1.0]
+    for _ in range(32):
+        loop.step(bad, t)
+        t += 1e-3
+    for _ in range(3):  # the reversal: the same reading for three samples, then moving back
+        loop.step(same, t)
+        t += 1e-3
+    for k in range(1, 6):
+        loop.step(same - [1e-3 * k, 0.0, 0.0, 0.0], t)
+        t += 1e-3
+    assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status == "tracking"
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("rate_hz", [1000.0, 4000.0])
+def test_one_count_after_start_is_not_a_fast_motion(device, compiled, rate_hz):
+    """The hand settles by one count at the second sample, then holds still: no pose loss at any rate.
+
+    (One count over one 0.25 ms period is 1.5 rad/s: the rate is taken over the whole 20 ms window.)
+    """
+    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)
+    loop.start()
+    qa0 = device.actuated(device.home())
+    for k in range(int(0.06 * rate_hz)):
+        loop.step(qa0 + [RES[0] * (k >= 1), 0.0, 0.0, 0.0], k / rate_hz)
+    assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status == "tracking"
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_the_shaft_resting_on_its_end_stop_is_not_a_dead_encoder(device, compiled):
+    """0.1 m/s into the end of the stroke, then resting there (the count past the stop toggling): pose kept."""
+    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)
+    T_end = float(device.upper[device.actuated_idx][3])
+    q = device.ik(0.3, math.radians(8), 0.0, T_end - 0.004)
+    loop.start(q)
+    qa = device.actuated(q)
+    for k in range(100):
+        t = k * 1e-3
+        T = min(T_end - 0.004 + 0.1 * t, T_end + 1e-5)
+        reading = qa.copy()
+        reading[3] = np.round(T / RES[3]) * RES[3] + RES[3] * (k % 2)
+        loop.step(reading, t)
+    assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status == "tracking"
+
+
+def test_a_stale_timeout_as_long_as_the_frozen_time_is_refused():
+    with pytest.raises(nhh_pin.InputError, match="stale_timeout"):
+        SafetySettings(stale_timeout=0.05)

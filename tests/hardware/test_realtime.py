@@ -162,6 +162,18 @@ def test_a_cycle_that_raises_stops_the_runner_with_the_motors_at_zero(device):
     assert isinstance(info.value.__cause__, NhhError)
     assert len(driver.written) == 31 and np.any(driver.written[-2] != 0)  # the spring pulled until then
     np.testing.assert_array_equal(driver.written[-1], np.zeros(4))
+    # the loop knows: its next command slews from the zero the motors have, not from the last one
+    np.testing.assert_array_equal(loop.command, np.zeros(4))
+    tau = loop.step(device.actuated(q0), 0.031)
+    assert np.abs(tau).max() <= loop.safety.max_torque_step + 1e-15
+
+
+def test_a_stop_asked_for_before_the_run_ends_it_at_once():
+    clock = FakeClock()
+    runner = RealtimeRunner(Scripted(clock, [1e-4] * 10), _replay(), rate_hz=1000.0, clock=clock, sleep=clock.sleep)
+    runner.stop()
+    assert runner.run(cycles=10).cycles == 0
+    assert runner.run(cycles=10).cycles == 10  # the stop was spent
 
 
 def test_a_step_raising_inside_the_loop_also_commands_zero():
