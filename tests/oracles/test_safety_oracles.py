@@ -75,6 +75,12 @@ def start(device):
     return q, device.actuated(q)
 
 
+@pytest.fixture(params=[True, False], ids=["compiled", "python"])
+def compiled(request):
+    """Both paths of the loop: the normal cycles through the compiled kernel, or the Python path."""
+    return request.param
+
+
 def _loop(device, env, q0, compiled=True, **safety):
     """A loop started at ``q0``; the per-cycle slew limit is lifted unless given (its own test is elsewhere).
 
@@ -96,9 +102,9 @@ def _hold(loop, qa, t0=0.0, n=3):
 
 # ------------------------------------------------------------------ velocity filter
 @pytest.mark.parametrize("cutoff", [20.0, 100.0])
-def test_velocity_estimate_follows_the_first_order_step_response(device, start, rng, cutoff):
+def test_velocity_estimate_follows_the_first_order_step_response(device, start, rng, cutoff, compiled):
     q0, qa0 = start
-    loop = _loop(device, Zero(), q0, velocity_cutoff=cutoff)
+    loop = _loop(device, Zero(), q0, compiled=compiled, velocity_cutoff=cutoff)
     u = np.array([0.03, -0.02, 0.025, 0.02])  # [rad/s, rad/s, rad/s, m/s]: a velocity step at t0
     t0 = 0.1
     t = t0 + np.r_[0.0, np.cumsum(rng.uniform(0.4, 1.6, 80) * DT)]  # jittered stamps, below the stale timeout
@@ -133,11 +139,11 @@ def test_velocity_estimate_follows_the_first_order_step_response(device, start, 
 
 
 # ------------------------------------------------------------------ overspeed damping, ramp, caps
-def test_overspeed_damping_law(device, start):
+def test_overspeed_damping_law(device, start, compiled):
     q0, qa0 = start
     s = SafetySettings(speed_limit=0.05, max_speed=2.0, overspeed_damping=7.0, max_force=100.0, velocity_cutoff=20.0,
                        max_torque_step=100.0)
-    loop = HapticLoop(device, Zero(), s)
+    loop = HapticLoop(device, Zero(), s, compiled=compiled)
     loop.start(q0)
     u = np.array([0.2, -0.3, 0.25, 0.12])  # the filtered handle speed rises through the limit
     below = above = 0
@@ -157,12 +163,12 @@ def test_overspeed_damping_law(device, start):
     assert below > 3 and above > 10
 
 
-def test_caps_apply_to_the_total_after_the_damping(device, start):
+def test_caps_apply_to_the_total_after_the_damping(device, start, compiled):
     q0, qa0 = start
     s = SafetySettings(speed_limit=0.05, max_speed=2.0, overspeed_damping=40.0, max_force=0.5, ramp_time=1e-3,
                        velocity_cutoff=200.0, max_torque_step=100.0)
     F = np.array([0.2, -0.1, 0.3, 0.0, 0.0, 0.0])
-    loop = HapticLoop(device, Constant(F), s)
+    loop = HapticLoop(device, Constant(F), s, compiled=compiled)
     loop.start(q0)
     u = np.array([0.3, -0.3, 0.3, 0.15])
     capped = 0
@@ -185,10 +191,10 @@ def test_caps_apply_to_the_total_after_the_damping(device, start):
     ([3.0, -4.0, 1.0, 0.05, 0.02, -0.01], 10.0, 0.2),  # both under: unchanged
     ([1e200, -1e200, 1e200, 1e150, 0.0, 0.0], 10.0, 0.2),  # absurd but finite requests
 ])
-def test_force_and_torque_caps(device, start, F, max_force, max_torque):
+def test_force_and_torque_caps(device, start, F, max_force, max_torque, compiled):
     q0, qa0 = start
     F = np.array(F)
-    loop = _loop(device, Constant(F), q0, ramp_time=DT, max_force=max_force, max_torque=max_torque)
+    loop = _loop(device, Constant(F), q0, compiled=compiled, ramp_time=DT, max_force=max_force, max_torque=max_torque)
     tau = _hold(loop, qa0, n=3)  # t = 2 ms: past the ramp
     f, m = F[:3], F[3:]
     nf, nm = math.hypot(*f), math.hypot(*m)
@@ -197,11 +203,11 @@ def test_force_and_torque_caps(device, start, F, max_force, max_torque):
     assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= loop.limits)
 
 
-def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
+def test_ramp_from_the_first_cycle_and_after_a_fault(device, start, compiled):
     q0, qa0 = start
     F = np.array([1.0, -2.0, 0.5, 0.01, 0.02, -0.03])
     ramp_time = 0.02
-    loop = _loop(device, Constant(F), q0, ramp_time=ramp_time, recovery_cycles=1)
+    loop = _loop(device, Constant(F), q0, compiled=compiled, ramp_time=ramp_time, recovery_cycles=1)
     t_start = 0.25  # not 0: the ramp runs from the first cycle's stamp
     # a hand's tremor along the shaft (one count), else the still readings under a push are a frozen encoder
     tremor = [np.r_[0.0, 0.0, 0.0, 1e-6 * (k % 2)] for k in range(30)]
@@ -220,7 +226,6 @@ def test_ramp_from_the_first_cycle_and_after_a_fault(device, start):
 
 
 # ------------------------------------------------------------------ final clip, garbage from components
-@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_torques_from_a_misbehaving_solver_are_clipped_to_the_limits(device, start, compiled):
     q0, qa0 = start
     loop = _loop(device, Zero(), q0, compiled=compiled)
@@ -238,9 +243,9 @@ def test_torques_from_a_misbehaving_solver_are_clipped_to_the_limits(device, sta
     np.testing.assert_allclose(tau, np.clip(device.gravity_motor_torques(loop.q), -lim, lim), atol=1e-15)
 
 
-def test_a_solver_returning_the_wrong_shape_is_a_fault(device, start):
+def test_a_solver_returning_the_wrong_shape_is_a_fault(device, start, compiled):
     q0, qa0 = start
-    loop = _loop(device, Zero(), q0)
+    loop = _loop(device, Zero(), q0, compiled=compiled)
     _hold(loop, qa0)
     loop.renderer = MisbehavingRenderer(loop.renderer, np.zeros(3))
     tau = loop.step(qa0, 3 * DT)
@@ -251,7 +256,6 @@ GARBAGE = {"5-vector": [1.0, 2.0, 3.0, 4.0, 5.0], "str": "not a wrench", "None":
            "ragged": [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 7.0]]}
 
 
-@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 @pytest.mark.parametrize("value", list(GARBAGE.values()), ids=list(GARBAGE))
 def test_garbage_from_the_environment_is_a_fault_with_safe_torques(device, start, value, compiled):
     q0, qa0 = start
