@@ -75,7 +75,11 @@ def _number(x: object, name: str, unit: str, positive: bool = False) -> float:
 
 
 def _vec3(x: object, name: str) -> Vector:
-    arr = np.asarray(x, dtype=float)
+    """``x`` as 3 finite floats [m], or :class:`InputError` naming the field."""
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.full(0, np.nan)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise InputError(f"{name}: expected 3 finite numbers [m], got {x!r}")
     return arr
@@ -98,10 +102,13 @@ class VirtualWall:
         self.stiffness = _number(self.stiffness, "VirtualWall.stiffness", "N/m")
         self.damping = _number(self.damping, "VirtualWall.damping", "N s/m")
         self.point = _vec3(self.point, "VirtualWall.point")
-        n = np.asarray(self.normal, dtype=float)
-        norm = float(np.linalg.norm(n))
+        try:
+            n = np.asarray(self.normal, dtype=float)
+        except (TypeError, ValueError):
+            n = np.full(0, np.nan)
+        norm = float(np.linalg.norm(n)) if n.size else 0.0
         if n.shape != (3,) or not (np.isfinite(n).all() and norm > 0):
-            raise InputError(f"VirtualWall.normal: expected a finite non-zero vector, got {n.tolist()}")
+            raise InputError(f"VirtualWall.normal: expected a finite non-zero vector of 3, got {self.normal!r}")
         self.normal = n / norm
 
     def penetration(self, position: Vector) -> float:

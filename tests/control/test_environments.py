@@ -1,0 +1,144 @@
+"""Environments against independent physics: finite differences, virtual work, their laws; every field validated."""
+
+import math
+import re
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from nhh_pin.control import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
+from nhh_pin.errors import InputError
+
+
+def _state(rng, p=None, R=None, v=None, w=None):
+    """A handle state with a random pose and twist (only what the environments read)."""
+    p = rng.normal(size=3) * 0.1 if p is None else np.asarray(p, float)
+    R = pin.exp3(rng.normal(size=3)) if R is None else np.asarray(R, float)
+    v = rng.normal(size=3) * 0.2 if v is None else np.asarray(v, float)
+    w = rng.normal(size=3) if w is None else np.asarray(w, float)
+    return HandleState(0.0, np.zeros(14), np.zeros(4), np.zeros(4), p, R, v, w)
+
+
+# ---------------------------------------------------------------------------- validation
+FIELDS = [
+    (VirtualWall, {"point": [0, 0, 0.3], "normal": [0, 0, 1]}, "stiffness", "N/m"),
+    (VirtualWall, {"point": [0, 0, 0.3], "normal": [0, 0, 1]}, "damping", "N s/m"),
+    (Spring, {"target_position": [0, 0, 0.3]}, "stiffness", "N/m"),
+    (Spring, {"target_position": [0, 0, 0.3]}, "damping", "N s/m"),
+    (Spring, {"target_position": [0, 0, 0.3]}, "rotational_stiffness", "N m/rad"),
+    (Spring, {"target_position": [0, 0, 0.3]}, "rotational_damping", "N m s/rad"),
+    (ViscousField, {}, "damping", "N s/m"),
+    (ViscousField, {}, "rotational_damping", "N m s/rad"),
+    (VirtualTrocar, {"point": [0, 0, 0.1]}, "stiffness", "N/m"),
+    (VirtualTrocar, {"point": [0, 0, 0.1]}, "damping", "N s/m"),
+]
+
+
+@pytest.mark.parametrize("cls, base, field, unit", FIELDS, ids=[f"{c.__name__}.{f}" for c, _, f, _ in FIELDS])
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, True, "5", None])
+def test_every_parameter_is_validated_with_its_name_and_unit(cls, base, field, unit, bad):
+    expected = re.escape(f"{cls.__name__}.{field}: expected a finite non-negative value [{unit}], got {bad!r}")
+    with pytest.raises(InputError, match=f"^{expected}$"):
+        cls(**base, **{field: bad})
+
+
+@pytest.mark.parametrize("cls, base, field, unit", FIELDS, ids=[f"{c.__name__}.{f}" for c, _, f, _ in FIELDS])
+def test_accepted_parameters_become_floats(cls, base, field, unit):
+    for good in (0, 0.0, 3):  # zero is allowed (no stiffness, no damping)
+        env = cls(**base, **{field: good})
+        assert type(getattr(env, field)) is float and getattr(env, field) == float(good)
+
+
+@pytest.mark.parametrize("cls, name, kwargs", [
+    (VirtualWall, "VirtualWall.point", {"point": [0, 0], "normal": [0, 0, 1]}),
+    (Spring, "Spring.target_position", {"target_position": [0, np.nan, 0]}),
+    (VirtualTrocar, "VirtualTrocar.point", {"point": "here"}),
+])
+def test_points_are_validated(cls, name, kwargs):
+    with pytest.raises(InputError, match=re.escape(f"{name}: expected 3 finite numbers [m], got")):
+        cls(**kwargs)
+
+
+def test_wall_normal_and_spring_rotation_are_validated():
+    for n in ([0, 0, 0], [1, np.nan, 0], [1, 0], "up", None):
+        with pytest.raises(InputError, match=r"^VirtualWall\.normal: expected a finite non-zero vector"):
+            VirtualWall(point=[0, 0, 0.3], normal=n)
+    assert np.allclose(VirtualWall(point=[0, 0, 0.3], normal=[0, 0, 5]).normal, [0, 0, 1])
+    for R in (np.eye(3) * 2, np.ones((3, 3)), np.eye(2), np.full((3, 3), np.nan)):
+        with pytest.raises(InputError, match=r"^Spring\.target_rotation: expected a rotation matrix \(3, 3\)"):
+            Spring(target_position=[0, 0, 0.3], target_rotation=R)
+
+
+# ---------------------------------------------------------------------------- laws
+def test_wall_pushes_by_depth_and_damps_only_inside(rng):
+    wall = VirtualWall(point=[0.1, 0.0, 0.3], normal=[-1.0, 0.0, 0.0], stiffness=2000.0, damping=5.0)
+    outside = _state(rng, p=[0.09, 0.0, 0.3], v=[0.5, 0, 0])
+    assert wall.penetration(outside.position) == 0.0 and not wall.wrench(outside).any()
+    inside = _state(rng, p=[0.103, 0.01, 0.29], v=[0.2, 0.1, 0.0])  # 3 mm in, moving further in at 0.2 m/s
+    F = wall.wrench(inside)
+    assert wall.penetration(inside.position) == pytest.approx(0.003, abs=1e-15)
+    np.testing.assert_allclose(F, [-(2000.0 * 0.003 + 5.0 * 0.2), 0, 0, 0, 0, 0], atol=1e-12)
+    leaving_fast = _state(rng, p=[0.1001, 0, 0.3], v=[-1.0, 0, 0])  # damping would pull: the wall never pulls
+    assert not wall.wrench(leaving_fast).any()
+
+
+def test_spring_and_viscous_field_laws(rng):
+    R_target = pin.exp3(np.array([0.1, -0.2, 0.3]))
+    spring = Spring(target_position=[0.0, 0.1, 0.3], stiffness=200.0, damping=2.0, target_rotation=R_target,
+                    rotational_stiffness=0.5, rotational_damping=0.005)
+    st = _state(rng)
+    F = spring.wrench(st)
+    np.testing.assert_allclose(F[:3], 200.0 * (np.array([0.0, 0.1, 0.3]) - st.position) - 2.0 * st.linear_velocity)
+    # the torque turns the handle towards the target: rotating by a small step along it reduces the angle
+    step = pin.exp3(1e-4 * (F[3:] + 0.005 * st.angular_velocity))
+    angle = np.linalg.norm(pin.log3(R_target @ st.rotation.T))
+    assert np.linalg.norm(pin.log3(R_target @ (step @ st.rotation).T)) < angle
+    np.testing.assert_allclose(pin.exp3((F[3:] + 0.005 * st.angular_velocity) / 0.5) @ st.rotation, R_target, atol=1e-12)
+    assert not Spring(target_position=[0, 0, 0.3]).wrench(st)[3:].any()  # no target orientation: no torque
+    vf = ViscousField(damping=5.0, rotational_damping=0.01)
+    np.testing.assert_allclose(vf.wrench(st), np.r_[-5.0 * st.linear_velocity, -0.01 * st.angular_velocity])
+
+
+def test_trocar_spring_pulls_the_shaft_line_through_the_point(rng):
+    trocar = VirtualTrocar(point=[0.02, -0.01, 0.12], stiffness=500.0, damping=0.0)
+    for _ in range(20):
+        st = _state(rng, v=np.zeros(3), w=np.zeros(3))
+        F = trocar.wrench(st)
+        s, p = st.shaft_axis, st.position
+        # the closest point of the line, by minimising the distance numerically over the line parameter
+        lam = np.linspace(-1.0, 1.0, 200001)
+        pts = p + np.outer(lam, s)
+        r = pts[np.argmin(np.linalg.norm(pts - trocar.point, axis=1))]
+        np.testing.assert_allclose(F[:3], 500.0 * (trocar.point - r), atol=500.0 * 2e-5)
+        assert abs(F[:3] @ s) < 1e-10  # perpendicular to the shaft
+
+
+def test_trocar_damping_acts_on_the_velocity_of_the_shaft_point_at_the_trocar(rng):
+    """The shaft is a rigid body: the point at the trocar moves at v + w x (r - p); finite differences of a rigid motion."""
+    k, c = 500.0, 2.0
+    trocar = VirtualTrocar(point=[0.02, -0.01, 0.12], stiffness=k, damping=c)
+    dt = 1e-7
+    for _ in range(20):
+        st = _state(rng)
+        s, p, R = st.shaft_axis, st.position, st.rotation
+        r = p + s * float((trocar.point - p) @ s)
+        body = R.T @ (r - p)  # that material point of the shaft, in the handle frame
+        p1, R1 = p + st.linear_velocity * dt, pin.exp3(st.angular_velocity * dt) @ R
+        p0, R0 = p - st.linear_velocity * dt, pin.exp3(-st.angular_velocity * dt) @ R
+        v_r = ((p1 + R1 @ body) - (p0 + R0 @ body)) / (2 * dt)
+        v_perp = v_r - s * (v_r @ s)
+        F = trocar.wrench(st)
+        np.testing.assert_allclose(F[:3], k * (trocar.point - r) - c * v_perp, rtol=1e-6, atol=1e-8)
+
+
+def test_trocar_wrench_is_the_force_at_the_trocar_point_transported_to_the_handle(rng):
+    """Virtual work: the wrench at the handle does the power of the force at the shaft point, for any twist."""
+    trocar = VirtualTrocar(point=[0.02, -0.01, 0.12], stiffness=500.0, damping=2.0)
+    for _ in range(20):
+        st = _state(rng)
+        F = trocar.wrench(st)
+        s, p = st.shaft_axis, st.position
+        r = p + s * float((trocar.point - p) @ s)
+        v, w = rng.normal(size=3), rng.normal(size=3)  # any virtual twist of the handle
+        assert F[:3] @ v + F[3:] @ w == pytest.approx(F[:3] @ (v + np.cross(w, r - p)), rel=1e-12, abs=1e-12)
