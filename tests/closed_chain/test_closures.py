@@ -182,3 +182,33 @@ def test_state_counts_one_kinematics_pass_per_update(device):
     state.update(device.q_home)
     assert chain.counters.kinematics == 2
     assert state.q.flags.writeable is False
+
+
+@pytest.mark.parametrize("pose", [(-0.307631751031062, 0.4233448032288796, 0.726642138986628, 0.30965461104684305),
+                                  (-2.212171091737661, 0.36965442045651803, 0.29325904960521143, 0.3087096941554801)])
+def test_continuation_from_home_keeps_the_working_mode_of_the_nhh(device, pose):
+    """From the home configuration to a far pose: the continuation follows the branch; one jump does not.
+
+    (Found by search: a direct Newton from home lands on another assembly mode 0.79 rad away, or fails.)
+    """
+    q = device.ik(*pose)
+    qa = device.actuated(q)
+    home = device.home()
+    np.testing.assert_allclose(device.kinematics.generic(qa, home), q, atol=1e-9)
+    assembler = Assembler(device.chain)
+    np.testing.assert_allclose(assembler.assemble(qa, home), q, atol=1e-9)
+    try:
+        jumped = assembler.assemble(qa, home, max_actuated_step=100.0)
+    except AssemblyError:
+        return
+    assert np.abs(jumped - q).max() > 0.1
+
+
+def test_the_failed_assembly_names_the_target_and_its_residual():
+    model = pin.buildModelFromXML(FOUR_BAR.replace(f'origin xyz="{D} 0 0"', 'origin xyz="0.5 0 0"'))
+    chain = ClosedChain(model, [Closure("loop", "point", "coupler_tip", "rocker_tip")], ["crank_joint"])
+    for depth in (0, 3):
+        with pytest.raises(AssemblyError, match=r"^closed chain does not assemble at qa = \[0\.123457\]: closure "
+                                                r"residual \d\.\d{3}e[+-]\d\d after continuation") as err:
+            Assembler(chain).assemble(np.array([0.1234567]), np.zeros(model.nq), max_depth=depth)
+        assert err.value.residual > 0.1
