@@ -212,3 +212,15 @@ def test_the_failed_assembly_names_the_target_and_its_residual():
                                                 r"residual \d\.\d{3}e[+-]\d\d after continuation") as err:
             Assembler(chain).assemble(np.array([0.1234567]), np.zeros(model.nq), max_depth=depth)
         assert err.value.residual > 0.1
+
+
+def test_the_full_closure_jacobian_keeps_the_structural_rows(device, rng):
+    """Every closure row (3 + 3 + 6 = 12 for the nHH), the structurally zero ones included, vs the reduced 10."""
+    q = device.ik(0.3, 0.2, 0.1, 0.3)
+    state = ChainState(device.chain, q)
+    full, reduced = state.full_closure_jacobian(), state.closure_jacobian
+    assert full.shape == (device.chain.n_rows_full, device.model.nv) and reduced.shape[0] == device.chain.rows.size
+    assert device.chain.rows.size < device.chain.n_rows_full
+    np.testing.assert_array_equal(full[device.chain.rows], reduced)
+    dropped = np.setdiff1d(np.arange(device.chain.n_rows_full), device.chain.rows)
+    assert np.abs(full[dropped]).max() < 1e-12  # structurally zero

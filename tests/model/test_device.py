@@ -257,3 +257,18 @@ def test_q_by_joint_name_round_trips(device):
 def test_repr_says_what_the_device_is(device):
     text = repr(device)
     assert "80.0, 80.0, 70.0, 215.0, 125.0" in text and "0x" not in text
+
+
+def test_the_transmission_maps_motor_torques_both_ways_and_names_bad_input():
+    from nhh_pin.model.transmission import Transmission
+
+    tr = Transmission.from_design(nhh_pin.Design())
+    tau = np.array([0.1, -0.2, 0.3, 0.05])
+    efforts = tr.joint_efforts(tau)
+    np.testing.assert_allclose(efforts, tau * tr.ratios)
+    np.testing.assert_allclose(tr.motor_torques(efforts), tau, rtol=1e-15)
+    np.testing.assert_allclose(tr.peak_joint_efforts, tr.ratios * tr.peak)
+    with pytest.raises(nhh_pin.InputError, match=r"^motor_torques: expected shape \(4,\)"):
+        tr.joint_efforts([1.0, 2.0])
+    with pytest.raises(nhh_pin.InputError, match=r"^joint_efforts: expected finite values"):
+        tr.motor_torques([1.0, np.nan, 0.0, 0.0])
