@@ -104,7 +104,11 @@ def count_mutants(workdir: Path, files: list[Path]) -> dict[str, int]:
 def mutmut(workdir: Path, *args: str, log: Path | None = None) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("mutmut")
     cmd = [str(exe) if exe.exists() else "mutmut", *args]
-    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    # mutmut forks a worker per mutant from a process that has run the tests: a thread pool left in it
+    # (OpenBLAS, OpenMP, numba's) deadlocks the forked children on a lock its threads held (measured: workers
+    # asleep on a futex until mutmut's timeout). One thread each, and no pool is ever started.
+    threads = {k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", **threads}
     if log is None:
         return subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, env=env)
     with open(log, "w") as f:

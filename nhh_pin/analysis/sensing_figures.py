@@ -39,12 +39,12 @@ def plot_mode_census(census: ModeCensus, cone_half_angle: float, path: str | Pat
     amb = np.array(census.ambiguous).reshape(-1, 4)
     ax.scatter(multi[:, 0], np.degrees(multi[:, 1]), s=3, c="tab:blue", alpha=0.4,
                label=f"2-3 modes ({len(multi)} poses)")
-    ax.scatter(amb[:, 0], np.degrees(amb[:, 1]), s=8, c="tab:red", marker="x",
+    ax.scatter(amb[:, 0], np.degrees(amb[:, 1]), s=8, c="tab:purple", marker="x",
                label=f"IMU cannot tell ({len(amb)} poses)")
     ax.set_rmax(math.degrees(cone_half_angle) * 1.02)
     ax.set_rlabel_position(135)
-    ax.set_title(f"{census.poses:,} random task poses (all phi, T): angle psi, radius theta [deg]".replace(",", " "),
-                 fontsize=9)
+    count = f"{census.poses:,}".replace(",", " ")
+    ax.set_title(f"{count} random task poses (all phi, T): angle psi, radius theta [deg]", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(-0.15, -0.05), fontsize=8, ncol=2)
     ax2 = fig.add_subplot(1, 2, 2)
     labels = ["without IMU", "with IMU"]
