@@ -1,6 +1,7 @@
 """Assembly modes: fk never picks one silently; the IMU singles one out; warm steps refuse a mode change."""
 
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -172,3 +173,45 @@ def test_the_warm_step_never_accepts_a_solution_across_the_singular_surface(devi
             assert res.q is not None
             assert kin.determinant(res.q) * kin.determinant(guess) > 0.0
     assert statuses.count("mode_change") >= 5 and statuses.count("ok") >= 100, {s: statuses.count(s) for s in set(statuses)}
+
+
+def test_a_refused_warm_step_falls_back_to_the_mode_nearest_the_guess_only_when_clear(device):
+    """``solve(qa, guess)`` after a refused warm step: the mode nearest the guess in the passive joints if the
+    next one is at least twice as far, else AmbiguousAssembly naming the modes (the docstring's rule)."""
+    kin = device.kinematics
+    q = device.ik(*NEAR_FOLD[1])
+    qa = device.actuated(q)
+    beta1, phi = kin.reduced(q)
+    modes = kin.assembly_modes(qa)
+    assert len(modes) >= 2
+    pas = device.chain.passive_q
+    rng = np.random.default_rng(0)
+    picked = refused = 0
+    for _ in range(400):
+        db, dp = rng.uniform(-0.3, 0.3, 2) * rng.choice([1.0, 0.1, 0.01])
+        guess = kin.tree(qa, beta1 + db, phi + dp)
+        if kin.warm_checked(qa, guess).status != "mode_change":
+            continue
+        d = sorted((float(np.linalg.norm(m[pas] - guess[pas])), k) for k, m in enumerate(modes))
+        if d[1][0] >= 2.0 * d[0][0]:
+            np.testing.assert_allclose(kin.solve(qa, guess), modes[d[0][1]], atol=1e-12)
+            picked += 1
+        else:
+            with pytest.raises(nhh_pin.AmbiguousAssembly) as err:
+                kin.solve(qa, guess)
+            assert len(err.value.candidates) == len(modes)
+            refused += 1
+    assert refused >= 100, (picked, refused)  # near a fold the modes are close: mostly refused
+
+
+def test_fk_errors_name_the_readings_and_what_would_help(device):
+    q = device.ik(*NEAR_FOLD[1])
+    qa = device.actuated(q)
+    shown = re.escape(str(np.round(qa, 6).tolist()))
+    with pytest.raises(nhh_pin.AmbiguousAssembly, match=rf"^\d assembly modes fit qa = {shown} in the working mode "
+                                                         r".*: give a guess on the wanted mode or a shaft orientation "
+                                                         r"measurement \(fk\(qa, shaft_orientation=\.\.\.\)\)$"):
+        device.kinematics.solve(qa)
+    far = qa + np.array([0.0, 0.0, 0.0, 5.0])  # 5 m of stroke: no assembly
+    with pytest.raises(nhh_pin.AssemblyError, match=r"^no assembly of the closed chain at qa = \["):
+        device.kinematics.solve(far)
