@@ -33,11 +33,12 @@ def test_a_garbage_quaternion_from_the_imu_is_a_fault_never_a_pose(device, quate
     assert loop.q is None and loop.watchdog.counts["imu"] == 60
 
 
-def test_an_encoder_that_slips_a_motor_turn_is_never_followed(device):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_an_encoder_that_slips_a_motor_turn_is_never_followed(device, compiled):
     """One motor turn lost (1.53 rad of joint) near the rim: the IMU is within its tolerance of the slipped pose."""
     pose0 = np.array([0.67, 0.4515, 0.4005, 0.2809])
     imu = SimulatedIMU(seed=3)
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, _still(), compiled=compiled)
     loop.start(device.ik(*pose0))
     wrong = 0
     for k in range(300):
@@ -56,8 +57,9 @@ def test_an_encoder_that_slips_a_motor_turn_is_never_followed(device):
     assert loop.q is not None
 
 
-def test_a_one_cycle_translation_glitch_is_not_followed(device):
-    loop = HapticLoop(device, _still())
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_one_cycle_translation_glitch_is_not_followed(device, compiled):
+    loop = HapticLoop(device, _still(), compiled=compiled)
     loop.start()
     q = device.home()
     qa = device.actuated(q)
