@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import numpy as np
 
 import nhh_pin
+
+#: Scope of the fixtures built on the device: per test under mutation testing (mutmut sets
+#: MUTANT_UNDER_TEST), so that it maps the construction code to every test using it.
+DEVICE_SCOPE = "function" if os.environ.get("MUTANT_UNDER_TEST") else "session"
+MODULE_SCOPE = "function" if os.environ.get("MUTANT_UNDER_TEST") else "module"
 
 
 def regular_poses(device: nhh_pin.Device, rng: np.random.Generator, n: int, min_index: float = 1e-3

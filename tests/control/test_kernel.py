@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import MODULE_SCOPE
 
 import nhh_pin
 from nhh_pin.analysis.comparison import load_trajectory
@@ -25,7 +26,7 @@ def _close(a, b, tol=TOL):
     return float(np.abs(a - b).max()) <= tol * scale
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope=MODULE_SCOPE)
 def kernel(device):
     return CycleKernel(device, SafetySettings().blend)
 

@@ -5,7 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
-from helpers import regular_configurations
+from helpers import MODULE_SCOPE, regular_configurations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -19,7 +19,7 @@ from nhh_pin.control.wrench import WrenchRenderer, solve_wrench, torques_for_wre
 _regular = regular_configurations
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope=MODULE_SCOPE)
 def renderer(device):
     return WrenchRenderer(device)
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from helpers import MODULE_SCOPE
 
 import nhh_pin
 from nhh_pin.control import WrenchRenderer
@@ -34,7 +35,7 @@ def test_uniform_scaling_is_the_largest_feasible_scale(rng):
     np.testing.assert_allclose(uniform_scaling(np.array([2.0, 0.5, 0, 0]), -np.ones(4), np.ones(4)), [1.0, 0.25, 0, 0])
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope=MODULE_SCOPE)
 def renderer(device):
     return WrenchRenderer(device)
 

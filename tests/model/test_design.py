@@ -64,3 +64,41 @@ def test_bad_toml_raises(tmp_path):
         Design.from_toml("L1 = = 0.08")
     with pytest.raises(InvalidDesignError, match="not found"):
         Design.load(tmp_path / "missing.toml")
+
+
+def test_the_task_grid_spans_the_cone_and_the_self_rotations():
+    from nhh_pin.kinematics import task_grid
+
+    w = Design().workspace
+    psi, theta, phi = task_grid(w, 8, 4, 3)
+    assert psi.shape == theta.shape == phi.shape == (3, 4, 8)  # (phi, theta, psi)
+    np.testing.assert_allclose(psi[0, 0], np.arange(8) * 2 * np.pi / 8)  # [0, 2 pi), the end excluded
+    np.testing.assert_allclose(theta[0, :, 0], np.linspace(0.0, w.cone_half_angle, 4))  # both ends
+    np.testing.assert_allclose(phi[:, 0, 0], [-w.self_rotation_max, 0.0, w.self_rotation_max])
+    assert np.all(psi[1] == psi[0]) and np.all(theta[2] == theta[0]) and np.all(phi[:, 3] == phi[:, 0])
+    assert task_grid(w)[0].shape == (5, 6, 36)  # the defaults
+
+
+def test_the_reach_report_says_where_which_legs_cannot_close():
+    import dataclasses
+
+    from nhh_pin.kinematics import task_grid, tree_solution, workspace_reach_report
+
+    assert workspace_reach_report(Design().geometry, Design().workspace) == ""
+    # Design refuses it on construction: the geometry of a too-short design, built directly
+    geometry = dataclasses.replace(Design().geometry, L1=0.060, L2=0.060)
+    workspace = Design().workspace
+    report = workspace_reach_report(geometry, workspace)
+    psi, theta, phi = task_grid(workspace, 36, 6, 9)
+    sol = tree_solution(geometry, psi, theta, phi)
+    bad_poses = ~sol.valid
+    assert 0 < bad_poses.sum() < bad_poses.size
+    first = tuple(np.argwhere(bad_poses)[0])
+    d = sol.legs.distance[first]
+    lo, hi = abs(geometry.L1 - geometry.L2), geometry.L1 + geometry.L2
+    legs = [k + 1 for k in range(3) if not lo <= d[k] <= hi]
+    expected = (f"at psi={np.degrees(psi[first]):.1f} deg, theta={np.degrees(theta[first]):.1f} deg, "
+                f"phi={np.degrees(phi[first]):.1f} deg leg(s) {legs} cannot close (|C-A| = "
+                f"{np.round(d * 1000, 1).tolist()} mm, reach [{lo * 1000:.1f}, {hi * 1000:.1f}] mm); "
+                f"{int(bad_poses.sum())} of {bad_poses.size} sampled poses fail")
+    assert report == expected

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import MODULE_SCOPE
 
 import nhh_pin
 from nhh_pin import HapticLoop, SafetySettings
@@ -69,7 +70,7 @@ class MisbehavingRenderer:
         return np.asarray(self.value, dtype=float), "exact"
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope=MODULE_SCOPE)
 def start(device):
     q = device.ik(0.3, math.radians(10), 0.0, 0.28)
     return q, device.actuated(q)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import MODULE_SCOPE
 from oracles.helpers import cone_map_of, find_api
 
 import nhh_pin
@@ -47,7 +48,7 @@ def test_cone_map_summary_mu_s_over_all_poses():
         (mu_s.min(), mu_s.mean(), mu_s.max()), rel=1e-12)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope=MODULE_SCOPE)
 def sweep(device):
     return gravity_sweep(device, n_psi=8, n_theta=3, n_T=2, n_phi=2)
 
