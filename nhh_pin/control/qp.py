@@ -99,6 +99,13 @@ class BoxLeastSquares:
         ``P = A^T A + ridge I`` and ``q = -A^T b``; callers that form those in compiled code call it
         directly.
         """
+        n = self.n
+        if (Px.shape != (n * (n + 1) // 2,) or q.shape != (n,) or lb.shape != (n,) or ub.shape != (n,)
+                or not (np.isfinite(Px).all() and np.isfinite(q).all() and np.isfinite(lb).all()
+                        and np.isfinite(ub).all())):
+            # OSQP takes a wrong-sized upper triangle silently, and runs max_iter iterations on NaN data
+            self.reset()
+            return QPResult(np.full(n, np.nan), "failed", 0)
         try:
             self._solver.update(Px=Px, q=q, l=lb, u=ub)
             res = self._solver.solve(raise_error=False)
