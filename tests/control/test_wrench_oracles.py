@@ -5,7 +5,9 @@ import pytest
 from helpers import MODULE_SCOPE
 
 import nhh_pin
-from nhh_pin.control import WrenchRenderer
+from nhh_pin.control import BoxLeastSquares, WrenchRenderer
+from nhh_pin.control.kernel import ExactBoxQP
+from nhh_pin.control.qp import QPResult
 from nhh_pin.control.wrench import solve_wrench, torques_for_wrench, uniform_scaling
 from nhh_pin.errors import ClosureViolation, InputError
 
@@ -93,3 +95,40 @@ def test_a_bad_wrench_is_named_in_the_error(device, renderer, call):
     args = {"torques": (q,), "solve": (q,), "result": (renderer.terms(q),)}[call]
     with pytest.raises(InputError, match=r"^F: expected shape \(6,\), got shape \(2,\)$"):
         getattr(renderer, call)(*args, [1.0, 2.0])
+
+
+class _Stopped(BoxLeastSquares):
+    """A QP that stops early and returns a given iterate (in the solver's units: the renderer's exact solution)."""
+
+    def __init__(self, iterate):
+        super().__init__(4)
+        self.inner, self.iterate = ExactBoxQP(), iterate
+
+    def solve(self, A, b, lb, ub, ridge=0.0):
+        exact = self.inner.solve(A, b, lb, ub, ridge).x
+        x = {"good": exact, "zero": np.zeros(4), "nan": np.full(4, np.nan)}[self.iterate]
+        return QPResult(np.array(x, dtype=float), "max_iter", 4000)
+
+
+def test_a_qp_that_stops_early_falls_back_to_the_better_of_its_iterate_and_the_scaling(device):
+    """Saturated request; the QP reports max_iter: its iterate is kept if it does better than the uniform scaling."""
+    q = device.ik(0.3, np.radians(12.0), 0.2, 0.28)
+    F = np.array([40.0, -60.0, 25.0, 0.0, 0.0, 0.4])
+    exact = WrenchRenderer(device, qp=ExactBoxQP()).solve(q, F)
+    assert exact.status == "qp"
+    out = {}
+    for kind in ("good", "zero", "nan"):
+        r = WrenchRenderer(device, qp=_Stopped(kind))
+        res = r.solve(q, F)
+        assert res.status == "fallback" and np.all(np.abs(res.motor_torques) <= r.limits * (1 + 1e-12))
+        out[kind] = res
+    np.testing.assert_allclose(out["good"].motor_torques, exact.motor_torques, atol=1e-9)  # the iterate was better
+    np.testing.assert_allclose(out["zero"].motor_torques, out["nan"].motor_torques, atol=1e-12)  # the scaling was
+    assert out["good"].residual < out["zero"].residual
+    # the scaling fallback is the unconstrained solution scaled into the box: along the gravity-free direction
+    grav = out["nan"].gravity_motor
+    d, d_exact = out["nan"].motor_torques - grav, WrenchRenderer(device, qp=ExactBoxQP()).solve(q, F * 1e-3)
+    assert np.linalg.norm(d) > 0
+    unc = (d_exact.motor_torques - grav) * 1e3  # the unconstrained solution (a small request is not saturated)
+    cos = d @ unc / (np.linalg.norm(d) * np.linalg.norm(unc))
+    assert cos == pytest.approx(1.0, abs=1e-9)
