@@ -209,6 +209,8 @@ class HapticLoop:
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
         self._command = np.zeros(4)
         self._window: deque[tuple[float, Vector]] = deque(maxlen=_WINDOW_MAX)
+        self._samples = 0  # samples given to step(); the last one observed by the stillness bookkeeping
+        self._observed_sample = -1
         self._freeze_rates = np.array([self.safety.frozen_joint_rate] * 3 + [self.safety.frozen_speed])
         self._resolution = np.array(self.safety.encoder_resolution)
         self._tau_filter = 1.0 / (2.0 * math.pi * self.safety.velocity_cutoff)
@@ -257,13 +259,15 @@ class HapticLoop:
         self._qa_seen: Vector | None = None
         self._window.clear()
 
-    def _restart_still_time(self) -> None:
-        """A break in the stream of readings (a gap, unusable samples): stillness counts again from the next one.
+    def _previous_reading(self) -> Vector | None:
+        """The reading observed on the previous sample, or None after a break in the stream.
 
-        The rates at which the readings last changed are kept: a reading that never changes after
-        the break is still an exact stop after moving.
+        A sample the loop could not use (unreadable, non-finite, out of range, a bad IMU sample, a
+        late or early stamp) is never observed: stillness then counts again from the next one, while
+        the rates at which the readings last changed are kept (a reading that never changes after the
+        break is still an exact stop after moving).
         """
-        self._qa_seen = None
+        return self._qa_seen if self._observed_sample == self._samples - 1 else None
 
     def start(self, q0: ArrayLike | None = None) -> None:
         """Seed the pose with the known configuration ``q0`` (default: the design's mechanical home).
@@ -390,7 +394,7 @@ class HapticLoop:
 
     def _observe_stillness(self, qa: Vector, t: float) -> None:
         """Per joint, since when its reading has not changed; the rate before it stopped."""
-        seen = self._qa_seen
+        seen = self._previous_reading()
         _trim_window(self._window, t - self.safety.frozen_rate_window)
         if seen is None:
             self._still_since[:] = t
@@ -405,6 +409,7 @@ class HapticLoop:
             self._still_since[~same] = t
         seen = qa.copy()
         self._qa_seen = seen
+        self._observed_sample = self._samples
         self._window.append((t, seen))
 
     def _frozen(self, t: float, qa: Vector, terms: HandleTerms, F_env: Vector) -> Vector | None:
@@ -448,6 +453,7 @@ class HapticLoop:
         ``imu`` is an optional shaft-orientation measurement (module docstring), None on a cycle
         without a fresh sample. Never raises: every failure is a watchdog fault.
         """
+        self._samples += 1
         if self.kernel is not None:  # a normal cycle through the compiled kernel (issue 15), the same results
             fast = self._step_compiled(encoders, t, imu)
             if fast is not None:
@@ -459,23 +465,19 @@ class HapticLoop:
             qa = np.array(encoders, dtype=float).reshape(4)  # a copy: drivers may refill one buffer
             t = float(t)
         except Exception as exc:  # noqa: BLE001 - a driver's buffer may fail in any way: a fault, never a raise
-            self._restart_still_time()
             return self._fault(self._t_prev or 0.0, "non_finite_encoder",
                                f"unreadable sample ({type(exc).__name__}: {exc})")
         if not math.isfinite(t):
-            self._restart_still_time()
             return self._fault(self._t_prev or 0.0, "clock", f"non-finite time stamp {t}")
         # the clock: the stamp is taken on every readable sample, so one late sample is one fault
         t_prev, self._t_prev = self._t_prev, t
         dt = None if t_prev is None else t - t_prev
         if not np.isfinite(qa).all():
-            self._restart_still_time()
             return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()} at t = {t}")
         c = self._centers
         qa[:3] = c - ((c - qa[:3] + math.pi) % _TWO_PI - math.pi)  # unwrap into the limit branch, home +- pi
         lo, hi = self._lo, self._hi
         if not ((qa >= lo - s.range_margin).all() and (qa <= hi + s.range_margin).all()):
-            self._restart_still_time()
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
         np.minimum(np.maximum(qa, lo), hi, out=qa)  # a count or two past a mechanical stop reads at the stop
         measured: ShaftOrientation | None = None
@@ -483,12 +485,10 @@ class HapticLoop:
             try:
                 measured = parse_shaft_orientation(imu, tolerance=1e-3)
             except Exception as exc:  # noqa: BLE001 - any unusable IMU sample is a fault, never a raise
-                self._restart_still_time()
                 return self._fault(t, "imu", f"{type(exc).__name__}: {exc}")
             self._t_imu = t
         if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
             self._reset_rates()  # the velocity estimates restart from rest
-            self._restart_still_time()  # a reading is still only over an unbroken stream of samples
             return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
                                            f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
         self._observe_stillness(qa, t)
@@ -739,7 +739,7 @@ class HapticLoop:
         self._t_prev = t
         if measured is not None:
             self._t_imu = t
-        seen = self._qa_seen  # _observe_stillness, compiled
+        seen = self._previous_reading()  # _observe_stillness, compiled
         window = self._window
         _trim_window(window, t - s.frozen_rate_window)
         if seen is not None:
@@ -751,6 +751,7 @@ class HapticLoop:
             longest_still = 0.0
         seen = qa.copy()
         self._qa_seen = seen
+        self._observed_sample = self._samples
         self._window.append((t, seen))
         if self._frozen_reading is not None and not np.array_equal(qa, self._frozen_reading):
             self._frozen_reading = None
