@@ -298,11 +298,6 @@ def test_a_gap_in_the_samples_is_not_a_frozen_encoder(device, compiled):
 
 
 
-class _Null:
-    def wrench(self, state):
-        return np.zeros(6)
-
-
 RES = np.array(SafetySettings().encoder_resolution)
 
 
@@ -312,7 +307,7 @@ def test_a_dead_encoder_is_caught_after_a_break_in_the_samples(device, compiled,
     """Joints 1 and 4 moving, then the feed dies, with or without a break first: an exact stop ~30 ms later."""
     q = device.ik(0.3, 0.2, 0.1, 0.30)
     qa = device.actuated(q)
-    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)  # no IMU, no push: rule A alone
+    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)  # no IMU, no push: rule A alone
     loop.start(q)
     t = 0.0
     for k in range(40):  # 1 rad/s and 0.1 m/s
@@ -342,7 +337,7 @@ def test_unusable_samples_are_a_break_too(device, compiled, break_kind):
     """32 unusable samples between two equal readings: not seen still for 30 ms (as a late sample)."""
     q = device.ik(0.3, 0.2, 0.1, 0.30)
     qa = device.actuated(q)
-    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)
+    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)
     loop.start(q)
     t = 0.0
     for k in range(40):
@@ -369,7 +364,7 @@ def test_one_count_after_start_is_not_a_fast_motion(device, compiled, rate_hz):
 
     (One count over one 0.25 ms period is 1.5 rad/s: the rate is taken over the whole 20 ms window.)
     """
-    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)
+    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)
     loop.start()
     qa0 = device.actuated(device.home())
     for k in range(int(0.06 * rate_hz)):
@@ -380,7 +375,7 @@ def test_one_count_after_start_is_not_a_fast_motion(device, compiled, rate_hz):
 @pytest.mark.parametrize("compiled", [False, True])
 def test_the_shaft_resting_on_its_end_stop_is_not_a_dead_encoder(device, compiled):
     """0.1 m/s into the end of the stroke, then resting there (the count past the stop toggling): pose kept."""
-    loop = HapticLoop(device, _Null(), SafetySettings(), compiled=compiled)
+    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)
     T_end = float(device.upper[device.actuated_idx][3])
     q = device.ik(0.3, math.radians(8), 0.0, T_end - 0.004)
     loop.start(q)
