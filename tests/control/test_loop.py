@@ -189,6 +189,32 @@ def test_start_defaults_to_the_mechanical_home(device):
     assert loop.status == "exact"
 
 
+@pytest.mark.parametrize("compiled", [False, True], ids=["python", "compiled"])
+def test_a_normal_cycle_runs_one_kinematics_pass_on_the_python_path_and_none_compiled(device, compiled):
+    """Issue 12's budget, counted: the Python path's cycle runs Pinocchio's kinematics once and inverts
+    the passive closure Jacobian once; the compiled path runs neither (its own kernel does); no Newton
+    iteration of the generic assembler on either (the warm fk is the reduced 3-RRR step)."""
+    p = device.pose(device.ik(*START)).placement.translation
+    wall = VirtualWall(point=p + [0.005, 0, 0], normal=[-1.0, 0, 0], stiffness=2e4)  # 5 mm inside: 100 N saturates
+    loop = HapticLoop(device, wall, SafetySettings(max_force=200.0, ramp_time=0.01), compiled=compiled)
+    q = device.ik(*START)
+    loop.start(q)
+    warm_up, cycles = 100, 50
+    readings = [device.actuated(device.ik(START[0] + 2e-3 * k, START[1], START[2], START[3] + 5e-5 * k))
+                for k in range(warm_up + cycles)]
+    for k in range(warm_up):  # the ramp and the slew limit reach the motors' limits
+        loop.step(readings[k], k * DT)
+    device.chain.counters.reset()
+    statuses = set()
+    for k in range(warm_up, warm_up + cycles):
+        loop.step(readings[k], k * DT)
+        statuses.add(loop.status)
+    assert statuses == {"qp"}, statuses  # normal cycles through the saturated box QP
+    per_cycle = 0 if compiled else cycles
+    counters = device.chain.counters
+    assert (counters.kinematics, counters.factorizations, counters.newton_iterations) == (per_cycle, per_cycle, 0)
+
+
 def test_encoder_angles_in_any_2pi_branch_are_accepted(device, rng):
     """Drivers may deliver revolute readings wrapped into [-pi, pi) (or any branch): the loop unwraps them."""
     for _ in range(40):
