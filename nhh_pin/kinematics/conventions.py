@@ -79,8 +79,9 @@ def tilt_torsion_from_rotation(R: Any, tilt_eps: float = 1e-12) -> tuple[Any, An
     """
     R = np.asarray(R, dtype=float)
     s = R[..., :, 2]
-    theta = np.arccos(np.clip(s[..., 2], -1.0, 1.0))
-    tilted = np.hypot(s[..., 0], s[..., 1]) > tilt_eps
+    lateral = np.hypot(s[..., 0], s[..., 1])
+    theta = np.arctan2(lateral, s[..., 2])  # not arccos(s_z): that loses half the digits near the vertical
+    tilted = lateral > tilt_eps
     psi = np.where(tilted, np.arctan2(s[..., 0], -s[..., 1]), 0.0)
     cp, sp = np.cos(psi), np.sin(psi)
     ct, st = np.cos(theta), np.sin(theta)

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..closed_chain import Assembler, ClosedChain
-from ..errors import AmbiguousAssembly, AssemblyError
+from ..errors import AmbiguousAssembly, AssemblyError, InputError
 from .conventions import ACTUATED_JOINTS, TREE_JOINTS, wrap_angle, wrap_scalar
 from .geometry import Geometry
 from .ik import TreeSolution, home_wrap_centers
@@ -129,7 +129,16 @@ class ForwardKinematics:
 
     # ------------------------------------------------------------------ layout
     def q_from_joints(self, joints: Mapping[str, float]) -> Vector:
-        """The configuration vector (nq,) of a mapping joint name -> value (every tree joint)."""
+        """The configuration vector (nq,) of a mapping joint name -> value [rad or m] (every tree joint).
+
+        Raises
+        ------
+        InputError
+            A tree joint missing from ``joints`` (all missing ones are named).
+        """
+        missing = [n for n in TREE_JOINTS if n not in joints]
+        if missing:
+            raise InputError(f"joint values: expected every tree joint, missing {missing}")
         q = np.empty(len(TREE_JOINTS))
         q[self._tree_order] = [float(joints[n]) for n in TREE_JOINTS]
         return q
