@@ -70,7 +70,10 @@ class TrackingSettings:
         the pose otherwise (no IMU).
     jump_timeout : float
         Readings that keep jumping away from the tracked pose (``encoder_jump``) for this long [s]
-        lose the pose.
+        lose the pose. Keep it short (default 50 ms): the impossible-motion bound grows with the
+        time since the last accepted reading, so with a timeout of seconds a slipped reading is
+        eventually within it and followed (measured: a motor turn slipped near the rim, no IMU,
+        accepted after ~0.8 s).
     """
 
     max_step: float = 0.1

@@ -1,0 +1,85 @@
+"""What the haptic loop leaves in its public state when it renders nothing (unhomed, stopped, ramping
+down) and how long it tolerates readings that jump away, measured late in a run (t far from 0)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nhh_pin.control import HapticLoop, SafetySettings, TrackingSettings
+from nhh_pin.control.environments import Spring
+
+DT = 1e-3
+POSE = (0.3, math.radians(10), 0.0, 0.28)
+
+
+def _still():
+    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
+
+
+def _assert_renders_nothing(loop):
+    assert loop.wanted.shape == (6,) and not loop.wanted.any()
+
+
+def test_unhomed_the_velocity_estimate_still_follows_the_encoders(device):
+    """Before a pose is known the rates are filtered all the same (ready for the first pose), and
+    nothing is rendered: zero wrench, fade 0, zero torque."""
+    loop = HapticLoop(device, _still())
+    qa0 = device.actuated(device.ik(*POSE))
+    rate = np.array([0.2, -0.1, 0.05, 0.01])  # [rad/s, m/s]
+    t0 = 50.0
+    for k in range(400):
+        tau = loop.step(qa0 + rate * k * DT, t0 + k * DT)
+        assert loop.status == "unhomed" and not tau.any()
+    np.testing.assert_allclose(loop.qa_dot, rate, rtol=1e-6)
+    _assert_renders_nothing(loop)
+    assert loop.fade == 0.0
+
+
+def test_stopping_and_ramping_down_clear_the_wanted_wrench(device):
+    loop = HapticLoop(device, Spring(target_position=[0.1, 0.0, 0.3], stiffness=2000.0),
+                      SafetySettings(ramp_time=1e-3))
+    q = device.ik(*POSE)
+    loop.start(q)
+    qa = device.actuated(q)
+    for k in range(30):
+        loop.step(qa + [0, 0, 0, 1e-6 * k], k * DT)
+    assert np.abs(loop.wanted).max() > 1.0 and np.abs(loop.command).max() > 0.1
+    previous = loop.command
+    tau = loop.ramp_down()
+    _assert_renders_nothing(loop)
+    assert np.abs(tau - previous).max() == pytest.approx(loop.safety.max_torque_step)  # towards zero, at the limit
+    assert np.all(np.abs(tau) <= np.abs(previous))
+    loop.step(qa, 30 * DT)
+    assert np.abs(loop.wanted).max() > 1.0
+    loop.motors_stopped()
+    _assert_renders_nothing(loop)
+    np.testing.assert_array_equal(loop.command, 0.0)
+
+
+@pytest.mark.parametrize("lasting, lost", [(0.19, False), (0.21, True)])
+def test_readings_that_keep_jumping_lose_the_pose_after_the_timeout_late_in_a_run(device, lasting, lost):
+    """A motor that slipped a turn on its capstan near the rim (as in test_loop_defences.py), no IMU:
+    every reading is refused (the pose is kept) until the jump timeout (0.2 s here), then the pose is
+    lost and only a homing re-establishes it; the clock starts far from 0."""
+    pose0 = np.array([0.67, 0.4515, 0.4005, 0.2809])
+    t0, settle = 1000.0, 20
+    loop = HapticLoop(device, _still(), tracking=TrackingSettings(jump_timeout=0.2))
+    loop.start(device.ik(*pose0))
+    for k in range(settle + int(round(lasting / DT)) + 1):
+        w = 2 * math.pi * k * DT
+        q = device.ik(*(pose0 + [0.003 * math.sin(2 * w), 0.0, 0.01 * math.sin(1.3 * w), 0.0]))
+        reading = device.actuated(q)
+        if k > settle:
+            reading[2] += 2 * math.pi / 4.1  # one motor turn through the 4.1 capstan
+        loop.step(reading, t0 + k * DT)
+        if k == settle:
+            assert loop.status == "exact"
+    kinds = [e.kind for e in loop.events]
+    assert kinds[0] == "encoder_jump" and loop.events[0].t == t0 + (settle + 1) * DT
+    if not lost:
+        assert loop.q is not None and "pose_lost" not in kinds
+        return
+    assert loop.q is None and kinds.count("pose_lost") == 1
+    message = next(e.message for e in loop.events if e.kind == "pose_lost")
+    assert "for 200 ms" in message and "home the device again" in message
