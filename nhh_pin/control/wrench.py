@@ -140,7 +140,7 @@ def uniform_scaling(x: Vector, lb: Vector, ub: Vector) -> Vector:
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s_hi = np.where(x > 0, ub / x, np.inf)
         s_lo = np.where(x < 0, lb / x, np.inf)
-    s = float(np.clip(min(s_hi.min(), s_lo.min(), 1.0), 0.0, 1.0))
+    s = max(0.0, min(float(s_hi.min()), float(s_lo.min()), 1.0))  # 0 if a caller's box excludes 0
     return s * x
 
 
@@ -288,8 +288,8 @@ class WrenchRenderer:
 
     def result(self, terms: HandleTerms | None, F: ArrayLike) -> WrenchResult:
         """The full :class:`WrenchResult` for ``F`` (6,) [N, N m] given the pose's terms."""
-        cmd = self.command(terms, F)
         F = as_vector(F, 6, "F")
+        cmd = self.command(terms, F)
         if terms is None:
             return self._singular_result()
         try:

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from nhh_pin import InputError
 from nhh_pin.control import WrenchRenderer
 from nhh_pin.model.handle import HandleTerms
 
@@ -49,3 +50,11 @@ def test_the_printed_report_shows_its_fields(renderer, device):
     assert f"residual={res.residual:.3g} N" in text
     assert f"saturated={res.saturated.tolist()})" in text
     assert "N m" in text and "[N, N, N, N m]" in text
+
+
+@pytest.mark.parametrize("F", [[1.0, 2.0], [np.nan] * 6, "six"])
+def test_a_bad_request_is_named_in_the_report_path_too(renderer, device, F):
+    t = renderer.terms(device.ik(*POSE))
+    for terms in (t, None):
+        with pytest.raises(InputError, match=r"^F: expected"):
+            renderer.result(terms, F)
