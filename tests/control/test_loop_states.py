@@ -83,3 +83,47 @@ def test_readings_that_keep_jumping_lose_the_pose_after_the_timeout_late_in_a_ru
     assert loop.q is None and kinds.count("pose_lost") == 1
     message = next(e.message for e in loop.events if e.kind == "pose_lost")
     assert "for 200 ms" in message and "home the device again" in message
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_after_a_lost_pose_a_fault_never_commands_the_old_pose_gravity(device, compiled):
+    """In fault mode "gravity" a fault holds the last pose's gravity compensation; once the pose is
+    lost that pose is gone: a fault right after the next start commands nothing."""
+    loop = HapticLoop(device, _still(), SafetySettings(fault_mode="gravity"), compiled=compiled)
+    q = device.ik(*POSE)
+    loop.start(q)
+    qa = device.actuated(q)
+    for k in range(20):
+        loop.step(qa + [0.3 * k * DT, 0, 0, 0], k * DT)
+    gravity = loop.command
+    assert np.abs(gravity).max() > 1e-3  # the compensation held at this pose
+    loop.step(np.r_[qa[:3], np.nan], 20 * DT)  # a fault in gravity mode holds it
+    assert loop.fault.kind == "non_finite_encoder"
+    np.testing.assert_allclose(loop.command, gravity, atol=1e-3)
+    assert loop.wanted.shape == (6,) and not loop.wanted.any()
+    loop.step(qa + [1.0, 0, 0, 0], 21 * DT)  # a jump no warm step follows (no IMU): the pose is lost
+    assert loop.q is None and loop.fault.kind == "pose_lost"
+    for k in range(22, 40):
+        tau = loop.step(qa, k * DT)
+    np.testing.assert_array_equal(tau, 0.0)
+    loop.start(q)
+    tau = loop.step(np.r_[qa[:3], np.nan], 40 * DT)  # the first reading after the start is garbage
+    assert loop.fault.kind == "non_finite_encoder"
+    np.testing.assert_array_equal(tau, 0.0)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_loop_established_from_the_imu_after_unhomed_cycles_renders_from_rest(device, compiled):
+    """Unhomed cycles keep no handle placement: once the IMU establishes the pose, the handle's
+    twist starts from the new pose, not from anything before."""
+    q = device.ik(*POSE)
+    qa = device.actuated(q)
+    R = device.kinematics.shaft_rotation(q)
+    loop = HapticLoop(device, _still(), compiled=compiled)
+    for k in range(5):
+        loop.step(qa, k * DT)  # no IMU yet
+    assert loop.status == "unhomed"
+    for k in range(5, 40):
+        loop.step(qa, k * DT, R)
+    assert loop.status == "exact" and np.abs(loop.q - q).max() < 1e-9
+    assert np.linalg.norm(loop.state.linear_velocity) < 1e-12 and np.linalg.norm(loop.state.angular_velocity) < 1e-12
