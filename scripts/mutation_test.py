@@ -7,10 +7,16 @@ files with ``--paths``, then prints killed / survived / untested mutants, the sc
 
   scripts/mutation_test.py --paths nhh_pin/transmission.py nhh_pin/reduced_fk.py --max-children 2
   scripts/mutation_test.py --count-only          # mutants per file of the configured modules, no tests run
+  scripts/mutation_test.py --sample 1200 --seed 1 # a uniform random sample of the mutants, with a 95 % interval
 
 Score = detected (killed, timeout, caught by the type check) / mutants that tests reach; mutants
 no test reaches are listed separately (mutmut's own badge counts them as survivors). Exit status 1
 if ``--fail-under`` is not met.
+
+``--sample N``: mutants that survive in functions every test reaches (the device's construction)
+each cost the whole selection (~3 min here), so the full core set takes hours on 2 cores. A uniform
+random sample of N mutants (``--seed``) estimates the score of the whole set; the script prints the
+Wilson 95 % interval. Results already in the workdir (``--keep``) are reused, not re-run.
 """
 
 from __future__ import annotations
@@ -18,7 +24,9 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import json
+import math
 import os
+import random
 import shutil
 import subprocess
 import sys
@@ -126,6 +134,14 @@ def results(workdir: Path) -> dict[str, str]:
     return out
 
 
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval [%] of a proportion ``k / n`` (95 % for ``z = 1.96``)."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return 100.0 * (centre - half), 100.0 * (centre + half)
+
+
 def module_of(mutant: str) -> str:
     return mutant.split(".x\u01c1")[0].split(".x_")[0]
 
@@ -143,6 +159,9 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", action="store_true",
                     help="reuse the workdir's results (only re-test new mutants) instead of starting afresh")
     ap.add_argument("--count-only", action="store_true", help="count the mutants per file and stop")
+    ap.add_argument("--sample", type=int, default=None, metavar="N",
+                    help="run a uniform random sample of N mutants only (the score with its 95 %% interval)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     ap.add_argument("--fail-under", type=float, default=None, metavar="PERCENT",
                     help="exit with status 1 if the score is below PERCENT")
     args = ap.parse_args(argv)
@@ -168,13 +187,28 @@ def main(argv=None) -> int:
 
     print(f"\nmutmut run --max-children {args.max_children} in {workdir} (log: mutmut.log) ...", flush=True)
     t0 = time.perf_counter()
-    r = mutmut(workdir, "run", "--max-children", str(args.max_children), log=workdir / "mutmut.log")
+    run = ["run", "--max-children", str(args.max_children)]
+    sample: list[str] | None = None
+    if args.sample is not None:
+        # generate the mutants and the test statistics, run none, then draw the sample from every name
+        r = mutmut(workdir, *run, "no_such_mutant_name", log=workdir / "mutmut-generate.log")
+        names = sorted(results(workdir))
+        if not names:
+            print((workdir / "mutmut-generate.log").read_text()[-3000:])
+            print("mutmut generated no mutants")
+            return 2
+        sample = random.Random(args.seed).sample(names, min(args.sample, len(names)))
+        print(f"sample: {len(sample)} of {len(names)} mutants (seed {args.seed})", flush=True)
+        run += sample
+    r = mutmut(workdir, *run, log=workdir / "mutmut.log")
     elapsed = time.perf_counter() - t0
     if r.returncode != 0:
         print((workdir / "mutmut.log").read_text()[-3000:])
         print(f"mutmut run failed (exit {r.returncode})")
         return 2
     status = results(workdir)
+    if sample is not None:
+        status = {n: status.get(n, "not checked") for n in sample}
     per_module: dict[str, Counter] = {}
     for name, st in status.items():
         per_module.setdefault(module_of(name), Counter())[st] += 1
@@ -196,6 +230,9 @@ def main(argv=None) -> int:
         print(f"survivors ({len(survivors)}; show one with: cd {workdir} && mutmut show NAME):")
         for n in survivors:
             print("  ", n)
+    if sample is not None and tested:
+        lo, hi = wilson_interval(killed, tested)
+        print(f"sample estimate of the score of all mutants with tests: {score:.1f}% (95 % interval {lo:.1f}-{hi:.1f}%)")
     if args.fail_under is not None and score < args.fail_under:
         print(f"score {score:.1f}% < --fail-under {args.fail_under}%")
         return 1
