@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import MODULE_SCOPE
 
 from nhh_pin import InputError
 from nhh_pin.control import WrenchRenderer
@@ -13,7 +14,7 @@ from nhh_pin.model.handle import HandleTerms
 POSE = (0.3, math.radians(10), 0.0, 0.28)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope=MODULE_SCOPE)
 def renderer(device):
     return WrenchRenderer(device)
 
