@@ -130,6 +130,16 @@ class ClosedChain:
         Configuration limits of the model (nq,).
     counters : ChainCounters
         How often the expensive steps ran.
+
+    Raises
+    ------
+    UnknownFrameError
+        A closure frame or an actuated joint not in the model.
+    InputError
+        An actuated joint that is not one-dimensional, or fewer structural closure rows than
+        passive velocities (the actuated joints cannot determine the passive ones).
+    AssemblyError
+        A closure row whose Jacobian is identically zero but whose residual is not.
     """
 
     def __init__(self, model: pin.Model, closures: Sequence[Closure], actuated: Sequence[str], seed: int = 0) -> None:
@@ -163,6 +173,10 @@ class ClosedChain:
         self.rows = np.arange(self.n_rows_full)
         self._row_sel: list[NDArray[np.int_] | None] = [None] * len(self.closures)
         self._set_rows(self._structural_rows(seed))
+        if self.rows.size < self.passive_v.size:
+            raise InputError(f"closed chain: {self.passive_v.size} passive velocities but {self.rows.size} closure rows "
+                             f"that are not identically zero: the actuated joints {list(self.actuated_names)} cannot "
+                             "determine the passive ones (a closure or an actuated joint is missing)")
 
     # ------------------------------------------------------------------ definition
     def new_constraint_models(self) -> pin.StdVec_RigidConstraintModel:

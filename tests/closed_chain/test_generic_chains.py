@@ -75,3 +75,24 @@ def test_velocity_map_integrates_along_the_closure(chain):
         assert ChainState(chain, q_next).residual_norm < 5 * h**2
     # and the crank's own rate is the identity
     assert S[chain.actuated_v[0], 0] == pytest.approx(1.0, abs=1e-15)
+
+
+def test_a_tree_without_closures_is_a_chain_when_every_joint_is_actuated():
+    """No closure, every joint actuated (a serial arm): no rows, no drift, the identity velocity map,
+    and assembly is setting the joints."""
+    model = pin.buildModelFromXML(four_bar_urdf())
+    chain = ClosedChain(model, [], ["crank_joint", "coupler_joint", "rocker_joint"])
+    assert chain.rows.size == 0 and chain.passive_v.size == 0
+    q, v = np.array([0.3, 0.2, 0.1]), np.array([1.0, 0.5, 0.2])
+    drift = chain.drift(model.createData(), q, v)
+    assert drift.shape == (0,)
+    state = ChainState(chain, q)
+    assert state.residual_norm == 0.0
+    np.testing.assert_array_equal(state.velocity_map, np.eye(3))  # qa_dot is the whole velocity
+    np.testing.assert_array_equal(Assembler(chain).assemble(np.array([0.5, -0.1, 0.2]), q), [0.5, -0.1, 0.2])
+
+
+def test_passive_joints_no_closure_determines_are_refused():
+    model = pin.buildModelFromXML(four_bar_urdf())
+    with pytest.raises(InputError, match=r"2 passive velocities but 0 closure rows .*\['crank_joint'\]"):
+        ClosedChain(model, [], ["crank_joint"])
