@@ -53,7 +53,7 @@ from ..kinematics.rrr import rrr_constants
 from ..model import Device, HandleTerms
 from ..model.handle import SingularityBlend
 from .qp import BoxLeastSquares, QPResult
-from .wrench import _TIE_BREAK, WrenchRenderer
+from .wrench import _TARGET_CAP, _TIE_BREAK, WrenchRenderer
 
 __all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "jump_bounds", "limit_wrench_into", "output_into",
            "qp_finish", "qp_prepare", "render_exact", "render_saturated", "stillness_into", "update_rates"]
@@ -736,20 +736,20 @@ def render_exact(terms: Vector, F: Vector, ratios: Vector, limits: Vector, tau: 
     return 0 if fits else 2
 
 
-#: Layout of :func:`qp_prepare`'s buffer: Px (10), q, l, u (4 each), unit, lower, upper, gravity share (4 each),
-#: A (16), target (4).
-_Q_PX, _Q_Q, _Q_L, _Q_U, _Q_UNIT, _Q_LO, _Q_HI, _Q_GM, _Q_A, _Q_T, _Q_SIZE = 0, 10, 14, 18, 22, 23, 27, 31, 35, 51, 55
+#: Layout of :func:`qp_prepare`'s buffer: Px (10), q, l, u, lower, upper, gravity share (4 each), A (16), target (4).
+_Q_PX, _Q_Q, _Q_L, _Q_U, _Q_LO, _Q_HI, _Q_GM, _Q_A, _Q_T, _Q_SIZE = 0, 10, 14, 18, 22, 26, 30, 34, 50, 54
 
 
 @_jit
 def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights: Vector, tie_break: float,
-               buf: Vector) -> int:
+               target_cap: float, buf: Vector) -> int:
     """The box QP of :meth:`~nhh_pin.control.wrench.WrenchRenderer._box_qp` for OSQP, formed in ``buf``.
 
     For a request that saturates (:func:`render_exact` code 2): the budget, ``A = W Jt^-T R``, the
-    target, its unit, the ridge, then ``P = A^T A + ridge I`` (upper triangle, column by column),
-    ``q = -A^T target / unit`` and the bounds in units of ``unit``. Returns 0, or 1 when ``Jt``
-    cannot be inverted or ``A`` / the target is not finite (the renderer's own path then runs).
+    target (shrunk to ``target_cap`` times the budget's reach when beyond it, as
+    :func:`~nhh_pin.control.wrench.capped_target`), the ridge, then ``P = A^T A + ridge I`` (upper
+    triangle, column by column), ``q = -A^T target`` and the bounds [N m]. Returns 0, or 1 when
+    ``Jt`` cannot be inverted or ``A`` / the target is not finite (the renderer's own path then runs).
     """
     inv = np.zeros((4, 4))
     Jt = np.empty((4, 4))
@@ -772,7 +772,7 @@ def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights
         tau_w[c] = acc
     A = buf[_Q_A:_Q_A + 16].reshape((4, 4))
     target = buf[_Q_T:_Q_T + 4]
-    unit = 1.0
+    big = 0.0
     for r in range(4):
         acc = 0.0
         for c in range(4):
@@ -783,13 +783,20 @@ def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights
         target[r] = weights[r] * acc
         if not math.isfinite(target[r]):
             return 1
-        unit = max(unit, abs(target[r]))
+        big = max(big, abs(target[r]))
     col = 0.0
+    reach = 0.0
     for c in range(4):
         acc = 0.0
         for r in range(4):
             acc += A[r, c] * A[r, c]
         col = max(col, acc)
+        reach += acc ** 0.5 * max(abs(buf[_Q_LO + c]), abs(buf[_Q_HI + c]))
+    cap = target_cap * reach
+    if big > cap:
+        shrink = cap / big
+        for r in range(4):
+            target[r] = target[r] * shrink
     ridge = (tie_break * col ** 0.5) ** 2
     k = 0
     for j in range(4):
@@ -801,20 +808,18 @@ def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights
             k += 1
         acc = 0.0
         for r in range(4):
-            acc += A[r, j] * (target[r] / unit)
+            acc += A[r, j] * target[r]
         buf[_Q_Q + j] = -acc
-        buf[_Q_L + j] = buf[_Q_LO + j] / unit
-        buf[_Q_U + j] = buf[_Q_HI + j] / unit
-    buf[_Q_UNIT] = unit
+        buf[_Q_L + j] = buf[_Q_LO + j]
+        buf[_Q_U + j] = buf[_Q_HI + j]
     return 0
 
 
 @_jit
 def qp_finish(x: Vector, buf: Vector, limits: Vector, tau: Vector) -> bool:
-    """The motor torques ``tau`` (4,) [N m] of OSQP's solution ``x`` (in units of ``unit``); False if not finite."""
-    unit = buf[_Q_UNIT]
+    """The motor torques ``tau`` (4,) [N m] of OSQP's solution ``x`` [N m]; False if not finite."""
     for c in range(4):
-        v = x[c] * unit
+        v = x[c]
         if not math.isfinite(v):
             return False
         v = min(max(v, buf[_Q_LO + c]), buf[_Q_HI + c])
@@ -956,15 +961,15 @@ def render_saturated(renderer: WrenchRenderer, packed: Vector, F: Vector, terms:
     """
     buf = np.empty(_Q_SIZE)
     lim = renderer.limits
-    if qp_prepare(packed, F, renderer.ratios, lim, renderer.weights, _TIE_BREAK, buf):
+    if qp_prepare(packed, F, renderer.ratios, lim, renderer.weights, _TIE_BREAK, _TARGET_CAP, buf):
         cmd = renderer.command(terms, F)
         return cmd.motor_torques, cmd.status
-    res = renderer.qp.solve_normal(buf[_Q_PX:_Q_Q], buf[_Q_Q:_Q_L], buf[_Q_L:_Q_U], buf[_Q_U:_Q_UNIT])
+    res = renderer.qp.solve_normal(buf[_Q_PX:_Q_Q], buf[_Q_Q:_Q_L], buf[_Q_L:_Q_U], buf[_Q_U:_Q_LO])
     tau = np.empty(4)
     if res.solved and qp_finish(res.x, buf, lim, tau):
         return tau, "qp"
     b = renderer.budget(terms, F)
-    x, status = renderer.qp_outcome(res, buf[_Q_A:_Q_T].reshape(4, 4), buf[_Q_T:_Q_SIZE].copy(), float(buf[_Q_UNIT]), b)
+    x, status = renderer.qp_outcome(res, buf[_Q_A:_Q_T].reshape(4, 4), buf[_Q_T:_Q_SIZE].copy(), b)
     return np.minimum(np.maximum(b.gravity_motor + x, -lim), lim), status
 
 
@@ -1085,7 +1090,7 @@ class CycleKernel:
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
         stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
         buf = np.zeros(_Q_SIZE)
-        qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, buf)
+        qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, _TARGET_CAP, buf)
         qp_finish(z4, buf, np.ones(4), np.zeros(4))
 
     def warm(self, qa: Vector, q_guess: Vector, max_step: float = 0.3) -> WarmResult:

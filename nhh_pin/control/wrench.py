@@ -19,7 +19,10 @@ unsaturated torques fit, they are returned exactly (``"exact"``); otherwise the 
 least-squares QP ``min |W (F_task(x) - F_task)|^2`` subject to the remaining budget is solved by a
 persistent, warm-started OSQP (:class:`~nhh_pin.control.qp.BoxLeastSquares`; ``"qp"``). If OSQP
 does not report success, the better of uniform scaling and OSQP's last iterate is returned
-(``"fallback"``). At a singular pose nothing is rendered (``"singular"``, zero torques).
+(``"fallback"``). A request far beyond the motors is aimed at along its own direction, shrunk to
+``1e6`` times the largest task wrench the budget can produce (:func:`capped_target`): the box QP is
+then solved in newtons with its box resolved, and the answer, the budget's vertex most aligned with
+the request, no longer depends on how far beyond the request is. At a singular pose nothing is rendered (``"singular"``, zero torques).
 Whatever happens the returned torques are finite and within the limits.
 """
 
@@ -39,10 +42,11 @@ from .qp import BoxLeastSquares, QPResult
 
 _HUGE = 1e150  # requests above this [N, N m] are handled in units of their size (J_h^T F must not overflow)
 _TIE_BREAK = 1e-7  # relative ridge of the box QP
+_TARGET_CAP = 1e6  # a box-QP target beyond this many times the budget's reach is shrunk to it (capped_target)
 
 __all__ = [
     "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "solve_wrench",
-    "torques_for_wrench", "uniform_scaling",
+    "capped_target", "torques_for_wrench", "uniform_scaling",
 ]
 
 Vector = NDArray[np.float64]
@@ -133,6 +137,24 @@ class WrenchResult:
         task = np.array2string(self.rendered_task, precision=3, suppress_small=True)
         return (f"WrenchResult(status={self.status!r}, motor_torques={tau} N m, rendered_task={task} [N, N, N, N m], "
                 f"residual={self.residual:.3g} N, saturated={self.saturated.tolist()})")
+
+
+def capped_target(A: NDArray[Any], target: Vector, scale: float, lower: Vector, upper: Vector) -> Vector:
+    """The box-QP target ``target scale`` in natural units, shrunk along itself when beyond reach.
+
+    ``A`` (4, 4) maps motor torques [N m] to the weighted task wrench; ``lower <= x <= upper`` the
+    budget [N m]; ``target`` the weighted task wrench in units of ``scale`` (1 unless the request is
+    huge). When ``|target scale|`` (max norm) exceeds ``_TARGET_CAP`` times the budget's reach (a
+    bound on ``|A x|`` over the box: the sum of ``A``'s column norms times the largest bound of each
+    motor), the target is shrunk to that size in its own direction: OSQP's tolerance stays far
+    below the box, and for such a target the solution is the box's vertex most aligned with it.
+    """
+    reach = float(np.sum(np.sqrt(np.sum(A * A, axis=0)) * np.maximum(np.abs(lower), np.abs(upper))))
+    cap = _TARGET_CAP * reach
+    big = float(np.abs(target).max())
+    if big > cap / scale:
+        return target * (cap / big)
+    return target * scale
 
 
 def uniform_scaling(x: Vector, lb: Vector, ub: Vector) -> Vector:
@@ -251,39 +273,34 @@ class WrenchRenderer:
     def _box_qp(self, Jt_inv: NDArray[Any], b: WrenchBudget) -> tuple[Vector, RenderStatus]:
         """``min |W Jt^-T R x - W wanted|^2`` s.t. ``lower <= x <= upper`` (OSQP), else the better fallback.
 
-        Solved in units of ``scale = b.scale max(1, |target|)`` so that OSQP's numbers stay O(1)
-        for any finite request; a ridge of ``(1e-7 max column norm)^2`` breaks ties towards the
+        In newtons and newton-metres, the target shrunk to the budget's reach when far beyond it
+        (:func:`capped_target`); a ridge of ``(1e-7 max column norm)^2`` breaks ties towards the
         gravity share (``x = 0``) for a motor the objective barely sees.
         """
         A = (self.weights[:, None] * Jt_inv.T) * self.ratios
         target = self.weights * (Jt_inv.T @ b.tau_w)  # in units of b.scale
-        unit = max(1.0, float(np.abs(target).max()))
         if not (np.isfinite(A).all() and np.isfinite(target).all()):
             return self._scaled_fallback(b), "fallback"
+        target = capped_target(A, target, b.scale, b.lower, b.upper)
         ridge = (_TIE_BREAK * float(np.max(np.sum(A * A, axis=0)) ** 0.5)) ** 2
-        lower, upper = b.lower / b.scale / unit, b.upper / b.scale / unit  # the problem in units of scale x unit
-        res = self.qp.solve(A, target / unit, lower, upper, ridge)
-        return self.qp_outcome(res, A, target, unit, b)
+        res = self.qp.solve(A, target, b.lower, b.upper, ridge)
+        return self.qp_outcome(res, A, target, b)
 
-    def qp_outcome(self, res: QPResult, A: NDArray[Any], target: Vector, unit: float, b: WrenchBudget
+    def qp_outcome(self, res: QPResult, A: NDArray[Any], target: Vector, b: WrenchBudget
                    ) -> tuple[Vector, RenderStatus]:
         """The wrench torques from the box QP's result: OSQP's solution, else the better fallback.
 
-        ``A``, ``target`` and ``unit`` as in :meth:`_box_qp` (the problem solved was ``A x = target /
-        unit`` within the budget in units of ``b.scale unit``); the compiled cycle
-        (:mod:`nhh_pin.control.kernel`) forms them itself and calls this for the outcome.
+        The problem solved was ``A x = target`` within ``b.lower <= x <= b.upper`` [N m] (as in
+        :meth:`_box_qp`); the compiled cycle (:mod:`nhh_pin.control.kernel`) forms it itself and
+        calls this for the outcome.
         """
-        lower, upper = b.lower / b.scale / unit, b.upper / b.scale / unit
-        with np.errstate(over="ignore", invalid="ignore"):
-            x = (res.x * unit) * b.scale
-        if res.solved and np.isfinite(x).all():
-            return np.minimum(np.maximum(x, b.lower), b.upper), "qp"
+        if res.solved and np.isfinite(res.x).all():
+            return np.minimum(np.maximum(res.x, b.lower), b.upper), "qp"
         fallback = self._scaled_fallback(b)
         if np.isfinite(res.x).all():  # OSQP stopped early: keep its iterate if it does better
-            xs = np.minimum(np.maximum(res.x, lower), upper)
-            fs = fallback / b.scale / unit
-            if np.linalg.norm(A @ xs - target / unit) < np.linalg.norm(A @ fs - target / unit):
-                return np.minimum(np.maximum((xs * unit) * b.scale, b.lower), b.upper), "fallback"
+            xs = np.minimum(np.maximum(res.x, b.lower), b.upper)
+            if np.linalg.norm(A @ xs - target) < np.linalg.norm(A @ fallback - target):
+                return xs, "fallback"
         return fallback, "fallback"
 
     def result(self, terms: HandleTerms | None, F: ArrayLike) -> WrenchResult:
