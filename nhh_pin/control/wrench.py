@@ -22,7 +22,8 @@ does not report success, the better of uniform scaling and OSQP's last iterate i
 (``"fallback"``). A request far beyond the motors is aimed at along its own direction, shrunk to
 ``1e6`` times the largest task wrench the budget can produce (:func:`capped_target`): the box QP is
 then solved in newtons with its box resolved, and the answer, the budget's vertex most aligned with
-the request, no longer depends on how far beyond the request is. At a singular pose nothing is rendered (``"singular"``, zero torques).
+the request, no longer depends on how far beyond the request is. At a singular pose nothing is
+rendered (``"singular"``, zero torques).
 Whatever happens the returned torques are finite and within the limits.
 """
 
