@@ -197,7 +197,9 @@ def main(argv=None) -> int:
             print((workdir / "mutmut-generate.log").read_text()[-3000:])
             print("mutmut generated no mutants")
             return 2
-        sample = random.Random(args.seed).sample(names, min(args.sample, len(names)))
+        order = list(names)
+        random.Random(args.seed).shuffle(order)  # a prefix of a random order: a larger N extends a smaller one
+        sample = order[:min(args.sample, len(names))]
         print(f"sample: {len(sample)} of {len(names)} mutants (seed {args.seed})", flush=True)
         run += sample
     r = mutmut(workdir, *run, log=workdir / "mutmut.log")
