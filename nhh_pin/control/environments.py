@@ -66,11 +66,10 @@ class Environment(Protocol):
         ...
 
 
-def _number(x: object, name: str, unit: str, positive: bool = False) -> float:
-    """``x`` as a finite float >= 0 (> 0 with ``positive``), or :class:`InputError` naming the field."""
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0 or (positive and x == 0):
-        raise InputError(f"{name}: expected a finite {'positive' if positive else 'non-negative'} value [{unit}], "
-                         f"got {x!r}")
+def _number(x: object, name: str, unit: str) -> float:
+    """``x`` as a finite float >= 0, or :class:`InputError` naming the field."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
+        raise InputError(f"{name}: expected a finite non-negative value [{unit}], got {x!r}")
     return float(x)
 
 
