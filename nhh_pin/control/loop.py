@@ -165,6 +165,9 @@ class HapticLoop:
         See the module docstring.
     watchdog : Watchdog
         Active fault, counts per kind, ring buffer of events.
+    compiled_cycles : int
+        Cycles run through the compiled kernel (the others took the Python path: every cycle when
+        ``compiled=False``; the unusual ones, faults, start-up, singular zones, otherwise).
     """
 
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
@@ -210,6 +213,7 @@ class HapticLoop:
         self._command = np.zeros(4)
         self._window: deque[tuple[float, Vector]] = deque(maxlen=_WINDOW_MAX)
         self._samples = 0  # samples given to step(); the last one observed by the stillness bookkeeping
+        self.compiled_cycles = 0
         self._observed_sample = -1
         self._freeze_rates = np.array([self.safety.frozen_joint_rate] * 3 + [self.safety.frozen_speed])
         self._resolution = np.array(self.safety.encoder_resolution)
@@ -457,6 +461,7 @@ class HapticLoop:
         if self.kernel is not None:  # a normal cycle through the compiled kernel (issue 15), the same results
             fast = self._step_compiled(encoders, t, imu)
             if fast is not None:
+                self.compiled_cycles += 1
                 return fast
         prof = self.profile
         s = self.safety

@@ -1,0 +1,62 @@
+"""Which path a cycle takes, and the messages of the faults each path reports: the compiled kernel
+runs the normal cycles (counted), the Python path everything else and every cycle when asked."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nhh_pin.control import HapticLoop, SafetySettings, WrenchRenderer
+from nhh_pin.control.environments import Spring
+
+DT = 1e-3
+POSE = (0.3, math.radians(10), 0.0, 0.28)
+
+
+class CrashingRenderer(WrenchRenderer):
+    def command(self, terms, F):
+        raise RuntimeError("solver crashed")
+
+
+def _loop(device, compiled, **kw):
+    loop = HapticLoop(device, Spring(target_position=[0.1, 0.0, 0.3], stiffness=300.0), compiled=compiled, **kw)
+    q = device.ik(*POSE)
+    loop.start(q)
+    return loop, device.actuated(q)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_normal_cycles_go_through_the_kernel_only_when_compiled(device, compiled):
+    loop, qa = _loop(device, compiled)
+    for k in range(50):  # every joint moving: no frozen-encoder rule applies
+        loop.step(qa + np.array([1e-4, -1e-4, 1e-4, 1e-5]) * k, k * DT)
+    assert loop.status == "exact"
+    assert loop.compiled_cycles == (49 if compiled else 0)  # the first cycle after a start: the Python path
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_fault_messages_name_what_arrived(device, compiled):
+    loop, qa = _loop(device, compiled)
+    for k in range(5):
+        loop.step(qa, k * DT)
+    loop.step("four numbers", 5 * DT)
+    assert loop.fault.kind == "non_finite_encoder"
+    assert loop.fault.message.startswith("unreadable sample (ValueError: ")
+    assert loop.fault.t == 4 * DT  # stamped at the last good time: the sample had none
+    loop.step(qa, math.nan)
+    assert loop.fault.kind == "clock" and loop.fault.message == "non-finite time stamp nan"
+    assert loop.fault.t == 4 * DT
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_crashing_solver_is_a_named_fault(device, compiled):
+    loop, qa = _loop(device, compiled, renderer=CrashingRenderer(device), safety=SafetySettings(max_force=500.0))
+    # a stiff spring far away: the request saturates, so the renderer's solver is called
+    loop.environment = Spring(target_position=[0.3, 0.0, 0.3], stiffness=5e4)
+    for k in range(20):
+        loop.step(qa, k * DT)
+        if loop.fault is not None:
+            break
+    assert loop.fault is not None and loop.fault.kind == "solver"
+    assert loop.fault.message == "RuntimeError: solver crashed"
+    assert np.all(np.abs(loop.command) <= loop.limits)
