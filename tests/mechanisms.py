@@ -46,3 +46,14 @@ def four_bar_joint_point(theta: float, branch: float = 1.0) -> np.ndarray:
     h = math.sqrt(B**2 - x**2)
     u = v / dist
     return Bp + x * u + branch * h * np.array([-u[1], u[0]])
+
+
+def four_bar_configuration(model, theta: float, branch: float = 1.0) -> np.ndarray:
+    """The assembled configuration of the four-bar ``model`` (revolute joints) at crank angle ``theta``."""
+    p = four_bar_joint_point(theta, branch)
+    b = np.array([A * math.cos(theta), A * math.sin(theta)])
+    q = np.zeros(model.nq)
+    q[model.joints[model.getJointId("crank_joint")].idx_q] = theta
+    q[model.joints[model.getJointId("coupler_joint")].idx_q] = math.atan2(*(p - b)[::-1]) - theta
+    q[model.joints[model.getJointId("rocker_joint")].idx_q] = math.atan2(p[1], p[0] - D)
+    return q

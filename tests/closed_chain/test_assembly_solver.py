@@ -1,12 +1,11 @@
 """The assembler's Newton as a solver: its predictor and Jacobian reuse (counted in Newton
 iterations), its iteration budget, and the joint-limit verdict with the joints it names."""
 
-import math
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from mechanisms import four_bar_joint_point, four_bar_urdf
+from mechanisms import four_bar_configuration, four_bar_urdf
 
 from nhh_pin import AssemblyError, ClosedChain, Closure
 from nhh_pin.closed_chain import Assembler, ChainState
@@ -18,14 +17,7 @@ def _chain(urdf=None):
 
 
 def _assembled(chain, theta):
-    """An assembled configuration at crank angle theta from the closed-form joint point."""
-    m = chain.model
-    p = four_bar_joint_point(theta)
-    q = np.zeros(m.nq)
-    q[m.joints[m.getJointId("crank_joint")].idx_q] = theta
-    b = np.array([0.05 * math.cos(theta), 0.05 * math.sin(theta)])
-    q[m.joints[m.getJointId("coupler_joint")].idx_q] = math.atan2(*(p - b)[::-1]) - theta
-    q[m.joints[m.getJointId("rocker_joint")].idx_q] = math.atan2(p[1], p[0] - 0.11)
+    q = four_bar_configuration(chain.model, theta)
     assert ChainState(chain, q).residual_norm < 1e-12
     return q
 

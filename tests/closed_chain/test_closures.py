@@ -6,37 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from helpers import central_differences
+from mechanisms import A, D, four_bar_joint_point, four_bar_urdf
 
 from nhh_pin import AssemblyError, ClosedChain, Closure, InputError, UnknownFrameError
 from nhh_pin.closed_chain import Assembler, ChainState
 
-A, B, C, D = 0.05, 0.12, 0.10, 0.11  # crank, coupler, rocker, ground [m] (Grashof crank-rocker)
-
-
-def _link(name, length):
-    if length is None:
-        return f'<link name="{name}"/>'
-    return (f'<link name="{name}"><inertial><origin xyz="{length / 2} 0 0"/><mass value="0.1"/>'
-            f'<inertia ixx="1e-5" ixy="0" ixz="0" iyy="{1e-5 + 0.1 * length**2 / 12}" iyz="0" '
-            f'izz="{1e-5 + 0.1 * length**2 / 12}"/></inertial></link>')
-
-
-def _joint(name, kind, parent, child, x):
-    lim = '<axis xyz="0 0 1"/><limit lower="-6.3" upper="6.3" effort="1" velocity="1"/>' if kind != "fixed" else ""
-    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="{x} 0 0" rpy="0 0 0"/>{lim}</joint>')
-
-
-FOUR_BAR = "".join([
-    '<robot name="fourbar">', _link("ground", None), _link("crank", A), _link("coupler", B), _link("rocker", C),
-    _link("coupler_tip", None), _link("rocker_tip", None),
-    _joint("crank_joint", "revolute", "ground", "crank", 0),
-    _joint("coupler_joint", "revolute", "crank", "coupler", A),
-    _joint("coupler_tip_frame", "fixed", "coupler", "coupler_tip", B),
-    _joint("rocker_joint", "revolute", "ground", "rocker", D),
-    _joint("rocker_tip_frame", "fixed", "rocker", "rocker_tip", C),
-    "</robot>",
-])
+FOUR_BAR = four_bar_urdf()
 
 
 @pytest.fixture(scope="module")
@@ -45,21 +20,9 @@ def fourbar():
     return ClosedChain(model, [Closure("loop", "point", "coupler_tip", "rocker_tip")], ["crank_joint"])
 
 
-def _analytic_joint_point(theta, branch=1.0):
-    """Coupler-rocker joint by circle intersection (independent of Pinocchio)."""
-    Bp = np.array([A * math.cos(theta), A * math.sin(theta)])
-    Dp = np.array([D, 0.0])
-    v = Dp - Bp
-    dist = np.linalg.norm(v)
-    x = (dist**2 + B**2 - C**2) / (2 * dist)
-    h = math.sqrt(B**2 - x**2)
-    u = v / dist
-    return Bp + x * u + branch * h * np.array([-u[1], u[0]])
-
-
 def _guess(chain, theta):
     q = np.zeros(chain.model.nq)
-    Cp = _analytic_joint_point(theta)
+    Cp = four_bar_joint_point(theta)
     ic = chain.model.joints[chain.model.getJointId("coupler_joint")].idx_q
     ir = chain.model.joints[chain.model.getJointId("rocker_joint")].idx_q
     ia = chain.model.joints[chain.model.getJointId("crank_joint")].idx_q
@@ -84,7 +47,7 @@ def test_assembly_matches_circle_intersection(fourbar):
         assert ChainState(fourbar, q).residual_norm < 1e-11
         pin.forwardKinematics(model, data, q)
         p = pin.updateFramePlacement(model, data, fid).translation
-        np.testing.assert_allclose(p[:2], _analytic_joint_point(theta), atol=1e-10)
+        np.testing.assert_allclose(p[:2], four_bar_joint_point(theta), atol=1e-10)
 
 
 def test_mobility_and_velocity_map(fourbar):
@@ -97,7 +60,7 @@ def test_mobility_and_velocity_map(fourbar):
     np.testing.assert_allclose(J @ S, 0, atol=1e-12)
     # finite differences of the analytic rocker angle
     h = 1e-6
-    rocker = [math.atan2(*(_analytic_joint_point(t) - [D, 0])[::-1]) for t in (theta - h, theta + h)]
+    rocker = [math.atan2(*(four_bar_joint_point(t) - [D, 0])[::-1]) for t in (theta - h, theta + h)]
     ir = fourbar.model.joints[fourbar.model.getJointId("rocker_joint")].idx_v
     assert S[ir, 0] == pytest.approx((rocker[1] - rocker[0]) / (2 * h), rel=1e-6)
 
@@ -114,7 +77,7 @@ def test_continuation_stays_on_the_branch(fourbar):
     data = fourbar.model.createData()
     pin.forwardKinematics(fourbar.model, data, q1)
     p = pin.updateFramePlacement(fourbar.model, data, fourbar.model.getFrameId("coupler_tip")).translation
-    np.testing.assert_allclose(p[:2], _analytic_joint_point(2.5), atol=1e-10)
+    np.testing.assert_allclose(p[:2], four_bar_joint_point(2.5), atol=1e-10)
 
 
 def test_unassemblable_raises_with_residual():
