@@ -14,8 +14,14 @@ POSE = (0.3, math.radians(10), 0.0, 0.28)
 
 
 class CrashingRenderer(WrenchRenderer):
+    """Renders normally until armed, then its solver crashes."""
+
+    armed = False
+
     def command(self, terms, F):
-        raise RuntimeError("solver crashed")
+        if self.armed:
+            raise RuntimeError("solver crashed")
+        return super().command(terms, F)
 
 
 def _loop(device, compiled, **kw):
@@ -50,13 +56,13 @@ def test_fault_messages_name_what_arrived(device, compiled):
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_a_crashing_solver_is_a_named_fault(device, compiled):
-    loop, qa = _loop(device, compiled, renderer=CrashingRenderer(device), safety=SafetySettings(max_force=500.0))
-    # a stiff spring far away: the request saturates, so the renderer's solver is called
-    loop.environment = Spring(target_position=[0.3, 0.0, 0.3], stiffness=5e4)
-    for k in range(20):
+    renderer = CrashingRenderer(device)
+    loop, qa = _loop(device, compiled, renderer=renderer, safety=SafetySettings(max_force=500.0))
+    for k in range(5):  # normal cycles first (the compiled path, when asked for, from the second one)
         loop.step(qa, k * DT)
-        if loop.fault is not None:
-            break
+    assert loop.fault is None and loop.compiled_cycles == (4 if compiled else 0)
+    renderer.armed = True
+    loop.step(qa, 5 * DT)
     assert loop.fault is not None and loop.fault.kind == "solver"
     assert loop.fault.message == "RuntimeError: solver crashed"
     assert np.all(np.abs(loop.command) <= loop.limits)
