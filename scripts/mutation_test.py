@@ -162,6 +162,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sample", type=int, default=None, metavar="N",
                     help="run a uniform random sample of N mutants only (the score with its 95 %% interval)")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
+    ap.add_argument("--names", type=Path, default=None, metavar="FILE",
+                    help="run only the mutants named in FILE (one per line; e.g. the survivors of a sample, again)")
     ap.add_argument("--fail-under", type=float, default=None, metavar="PERCENT",
                     help="exit with status 1 if the score is below PERCENT")
     args = ap.parse_args(argv)
@@ -201,6 +203,10 @@ def main(argv=None) -> int:
         random.Random(args.seed).shuffle(order)  # a prefix of a random order: a larger N extends a smaller one
         sample = order[:min(args.sample, len(names))]
         print(f"sample: {len(sample)} of {len(names)} mutants (seed {args.seed})", flush=True)
+        run += sample
+    if args.names is not None:
+        sample = [n.strip() for n in args.names.read_text().splitlines() if n.strip()]
+        print(f"named: {len(sample)} mutants from {args.names}", flush=True)
         run += sample
     r = mutmut(workdir, *run, log=workdir / "mutmut.log")
     elapsed = time.perf_counter() - t0
