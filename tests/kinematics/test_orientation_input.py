@@ -18,7 +18,8 @@ def test_a_parsed_sample_passes_through_and_an_inconsistent_one_is_refused():
     np.testing.assert_array_equal(parsed.axis, R[:, 2])
     axis_only = ShaftOrientation(np.array([0.0, math.sin(0.3), math.cos(0.3)]), None)
     assert parse_shaft_orientation(axis_only) is axis_only
-    with pytest.raises(InputError, match="the axis is not the rotation's z column"):
-        parse_shaft_orientation(ShaftOrientation(R[:, 0].copy(), R))
+    for wrong in (R[:, 0].copy(), R @ rotate("x", 1e-3)[:, 2]):  # another column; the z column 1 mrad off
+        with pytest.raises(InputError, match="the axis is not the rotation's z column"):
+            parse_shaft_orientation(ShaftOrientation(wrong, R))
     with pytest.raises(InputError):
         parse_shaft_orientation(ShaftOrientation(np.array([0.0, 0.0, 2.0]), None))
