@@ -159,11 +159,12 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", action="store_true",
                     help="reuse the workdir's results (only re-test new mutants) instead of starting afresh")
     ap.add_argument("--count-only", action="store_true", help="count the mutants per file and stop")
-    ap.add_argument("--sample", type=int, default=None, metavar="N",
-                    help="run a uniform random sample of N mutants only (the score with its 95 %% interval)")
+    only = ap.add_mutually_exclusive_group()
+    only.add_argument("--sample", type=int, default=None, metavar="N",
+                      help="run a uniform random sample of N mutants only (the score with its 95 %% interval)")
+    only.add_argument("--names", type=Path, default=None, metavar="FILE",
+                      help="run only the mutants named in FILE (one per line; e.g. the survivors of a sample, again)")
     ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
-    ap.add_argument("--names", type=Path, default=None, metavar="FILE",
-                    help="run only the mutants named in FILE (one per line; e.g. the survivors of a sample, again)")
     ap.add_argument("--fail-under", type=float, default=None, metavar="PERCENT",
                     help="exit with status 1 if the score is below PERCENT")
     args = ap.parse_args(argv)
@@ -204,7 +205,7 @@ def main(argv=None) -> int:
         sample = order[:min(args.sample, len(names))]
         print(f"sample: {len(sample)} of {len(names)} mutants (seed {args.seed})", flush=True)
         run += sample
-    if args.names is not None:
+    elif args.names is not None:
         sample = [n.strip() for n in args.names.read_text().splitlines() if n.strip()]
         print(f"named: {len(sample)} mutants from {args.names}", flush=True)
         run += sample

@@ -15,6 +15,11 @@ DEVICE_SCOPE = "function" if os.environ.get("MUTANT_UNDER_TEST") else "session"
 MODULE_SCOPE = "function" if os.environ.get("MUTANT_UNDER_TEST") else "module"
 
 
+def still_environment() -> nhh_pin.Spring:
+    """An environment that renders nothing (a spring of zero stiffness and damping)."""
+    return nhh_pin.Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
+
+
 def regular_poses(device: nhh_pin.Device, rng: np.random.Generator, n: int, min_index: float = 1e-3
                   ) -> list[tuple[float, float, float, float]]:
     """``n`` random task poses whose parallel-singularity index exceeds ``min_index``."""

@@ -3,7 +3,6 @@ whose passive joints are continuous (Pinocchio's unbounded revolute, nq = 2 per 
 that sampling, assembly and integration must go through Pinocchio's Lie-group operations; and the
 index maps of the chain against Pinocchio's joint models."""
 
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -19,11 +18,6 @@ def chain():
     model = pin.buildModelFromXML(four_bar_urdf(passive="continuous"))
     assert (model.nq, model.nv) == (5, 3)  # two unbounded revolutes (cos, sin) and the crank
     return ClosedChain(model, [Closure("loop", "point", "coupler_tip", "rocker_tip")], ["crank_joint"])
-
-
-def _angle(chain, q, name):
-    j = chain.model.joints[chain.model.getJointId(name)]
-    return math.atan2(q[j.idx_q + 1], q[j.idx_q]) if j.nq == 2 else q[j.idx_q]
 
 
 def test_structural_rows_and_index_maps_on_a_lie_group_configuration(chain):

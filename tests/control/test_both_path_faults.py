@@ -5,23 +5,19 @@ otherwise)."""
 import math
 import re
 
-import numpy as np
 import pytest
+from helpers import still_environment
 
 from nhh_pin.control import HapticLoop, SafetySettings
-from nhh_pin.control.environments import Spring
 
 DT = 1e-3
 POSE = (0.3, math.radians(10), 0.0, 0.28)
 
 
-def _still():
-    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
-
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_overspeed_is_named_with_the_speed_and_the_limit(device, compiled):
-    loop = HapticLoop(device, _still(), SafetySettings(max_speed=0.05, speed_limit=0.01), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), SafetySettings(max_speed=0.05, speed_limit=0.01), compiled=compiled)
     q = device.ik(*POSE)
     loop.start(q)
     qa = device.actuated(q)
@@ -36,7 +32,7 @@ def test_overspeed_is_named_with_the_speed_and_the_limit(device, compiled):
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_an_impossible_step_is_named_with_the_distance_and_its_bound(device, compiled):
-    loop = HapticLoop(device, _still(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), compiled=compiled)
     loop.start()
     qa = device.actuated(device.home())
     for k in range(20):

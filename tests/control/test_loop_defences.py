@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import still_environment
 
 import nhh_pin
 from nhh_pin.analysis.pose_sensing import workspace_path
@@ -13,9 +14,6 @@ from nhh_pin.hardware import DeployedLoop, Encoders, Hand, SimulatedDevice, Simu
 
 DT = 1e-3
 
-
-def _still():
-    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
 
 
 def _R(device, q):
@@ -27,7 +25,7 @@ def _R(device, q):
 def test_a_garbage_quaternion_from_the_imu_is_a_fault_never_a_pose(device, quaternion):
     with pytest.raises(nhh_pin.InputError):
         nhh_pin.kinematics.parse_shaft_orientation(quaternion)
-    loop = HapticLoop(device, _still())  # unhomed: the garbage must not establish a pose
+    loop = HapticLoop(device, still_environment())  # unhomed: the garbage must not establish a pose
     for k in range(60):
         loop.step(device.actuated(device.home()), k * DT, quaternion)
     assert loop.q is None and loop.watchdog.counts["imu"] == 60
@@ -38,7 +36,7 @@ def test_an_encoder_that_slips_a_motor_turn_is_never_followed(device, compiled):
     """One motor turn lost (1.53 rad of joint) near the rim: the IMU is within its tolerance of the slipped pose."""
     pose0 = np.array([0.67, 0.4515, 0.4005, 0.2809])
     imu = SimulatedIMU(seed=3)
-    loop = HapticLoop(device, _still(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), compiled=compiled)
     loop.start(device.ik(*pose0))
     wrong = 0
     for k in range(300):
@@ -59,7 +57,7 @@ def test_an_encoder_that_slips_a_motor_turn_is_never_followed(device, compiled):
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_a_one_cycle_translation_glitch_is_not_followed(device, compiled):
-    loop = HapticLoop(device, _still(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), compiled=compiled)
     loop.start()
     q = device.home()
     qa = device.actuated(q)
@@ -77,7 +75,7 @@ def test_a_one_cycle_translation_glitch_is_not_followed(device, compiled):
 def test_no_wrench_while_uncertain_not_even_the_overspeed_damping(device):
     t, poses = workspace_path(device, duration=3.0)  # fast: the damping acts above 0.5 m/s
     imu = SimulatedIMU(seed=2)
-    loop = HapticLoop(device, _still(), SafetySettings(speed_limit=0.05))
+    loop = HapticLoop(device, still_environment(), SafetySettings(speed_limit=0.05))
     loop.start(device.ik(*poses[0]))
     uncertain = 0
     for k, pose in enumerate(poses):
@@ -91,7 +89,7 @@ def test_no_wrench_while_uncertain_not_even_the_overspeed_damping(device):
 
 def test_a_reading_a_count_past_the_stroke_end_is_read_at_the_stop(device):
     for imu in (False, True):
-        loop = HapticLoop(device, _still())
+        loop = HapticLoop(device, still_environment())
         T_end = device.upper[device.actuated_idx][3]
         q = device.ik(0.3, math.radians(8), 0.0, T_end)
         loop.start(q)
@@ -115,7 +113,7 @@ class _Raises:
                                               (_Raises(), 0.0, None), (np.zeros(4), _Raises(), None),
                                               (np.zeros(4), 0.0, [10**400, 0, 0]), (np.zeros(4), 0.0, _Raises())])
 def test_step_never_raises_whatever_the_driver_hands_it(device, encoders, t, imu):
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     loop.start()
     tau = loop.step(encoders, t, imu)
     assert loop.status == "fault" and np.all(np.isfinite(tau))
@@ -132,16 +130,16 @@ def test_renderer_limits_and_settings_are_checked_at_construction(device):
             pass
 
     with pytest.raises(nhh_pin.InputError, match="limits"):
-        HapticLoop(device, _still(), renderer=BadLimits(device))
+        HapticLoop(device, still_environment(), renderer=BadLimits(device))
     for kwargs in ({"safety": "fast"}, {"tracking": "strict"}):
         with pytest.raises(nhh_pin.InputError):
-            HapticLoop(device, _still(), **kwargs)
+            HapticLoop(device, still_environment(), **kwargs)
     with pytest.raises(nhh_pin.InputError, match="Device"):
-        HapticLoop(None, _still())
+        HapticLoop(None, still_environment())
 
 
 def test_start_after_a_lost_pose_restarts_the_velocity_and_frozen_bookkeeping(device):
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     loop.start()
     qa = device.actuated(device.home())
     for k in range(30):  # moving
@@ -158,7 +156,7 @@ def test_start_after_a_lost_pose_restarts_the_velocity_and_frozen_bookkeeping(de
 
 
 def test_the_velocity_estimate_survives_a_streak_of_imu_faults(device):
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     q0 = device.ik(0.3, math.radians(10), 0.0, 0.25)
     loop.start(q0)
     qa0 = device.actuated(q0)
@@ -172,7 +170,7 @@ def test_the_velocity_estimate_survives_a_streak_of_imu_faults(device):
 
 
 def test_mode_enumeration_is_never_run_every_cycle(device):
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     loop.start()
     q = device.home()
     qa, R = device.actuated(q), _R(device, q)
@@ -204,7 +202,7 @@ def test_the_environment_cannot_write_into_the_loop(device):
 def test_an_imu_slower_than_the_loop_keeps_the_pose_through_singular_zones(device, every):
     t, poses = workspace_path(device, duration=6.0)
     imu = SimulatedIMU(seed=0)
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     loop.start(device.ik(*poses[0]))
     for k, pose in enumerate(poses):
         q = device.ik(*pose)
@@ -239,7 +237,7 @@ def test_a_smooth_stop_is_not_a_frozen_encoder(device, rng):
         psi0, th0, phi0, T0 = rng.uniform(-3, 3), rng.uniform(0.05, 0.4), rng.uniform(-0.5, 0.5), rng.uniform(0.23, 0.32)
         d = rng.normal(size=4)
         d /= np.linalg.norm(d)
-        loop = HapticLoop(device, _still())
+        loop = HapticLoop(device, still_environment())
         loop.start(device.ik(psi0, th0, phi0, T0))
         for k in range(400):  # a raised-cosine move of 0.3 s, then rest
             u = min(k / 300, 1.0)
@@ -307,7 +305,7 @@ def test_a_dead_encoder_is_caught_after_a_break_in_the_samples(device, compiled,
     """Joints 1 and 4 moving, then the feed dies, with or without a break first: an exact stop ~30 ms later."""
     q = device.ik(0.3, 0.2, 0.1, 0.30)
     qa = device.actuated(q)
-    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)  # no IMU, no push: rule A alone
+    loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)  # no IMU, no push: rule A alone
     loop.start(q)
     t = 0.0
     for k in range(40):  # 1 rad/s and 0.1 m/s
@@ -337,7 +335,7 @@ def test_unusable_samples_are_a_break_too(device, compiled, break_kind):
     """32 unusable samples between two equal readings: not seen still for 30 ms (as a late sample)."""
     q = device.ik(0.3, 0.2, 0.1, 0.30)
     qa = device.actuated(q)
-    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)
     loop.start(q)
     t = 0.0
     for k in range(40):
@@ -364,7 +362,7 @@ def test_one_count_after_start_is_not_a_fast_motion(device, compiled, rate_hz):
 
     (One count over one 0.25 ms period is 1.5 rad/s: the rate is taken over the whole 20 ms window.)
     """
-    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)
     loop.start()
     qa0 = device.actuated(device.home())
     for k in range(int(0.06 * rate_hz)):
@@ -375,7 +373,7 @@ def test_one_count_after_start_is_not_a_fast_motion(device, compiled, rate_hz):
 @pytest.mark.parametrize("compiled", [False, True])
 def test_the_shaft_resting_on_its_end_stop_is_not_a_dead_encoder(device, compiled):
     """0.1 m/s into the end of the stroke, then resting there (the count past the stop toggling): pose kept."""
-    loop = HapticLoop(device, _still(), SafetySettings(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)
     T_end = float(device.upper[device.actuated_idx][3])
     q = device.ik(0.3, math.radians(8), 0.0, T_end - 0.004)
     loop.start(q)

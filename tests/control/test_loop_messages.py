@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from helpers import still_environment
 
 from nhh_pin import NhhError
 from nhh_pin.control import HapticLoop
@@ -15,9 +16,6 @@ DT = 1e-3
 POSE = (0.3, math.radians(10), 0.0, 0.28)
 
 
-def _still():
-    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
-
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 @pytest.mark.parametrize("joint, rate, text", [(0, 0.8, "joint 1 reading unchanged for 30.0 ms right after moving at "
@@ -25,7 +23,7 @@ def _still():
                                                (3, 0.1, "joint 4 reading unchanged for 30.0 ms right after moving at "
                                                         "0.1 m/s: pose lost")])
 def test_a_reading_that_stops_dead_is_named_with_its_rate_and_unit(device, compiled, joint, rate, text):
-    loop = HapticLoop(device, _still(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), compiled=compiled)
     q = device.ik(*POSE)
     loop.start(q)
     qa = device.actuated(q)
@@ -64,6 +62,6 @@ def test_still_readings_under_a_push_name_the_translation_or_all_four(device, co
 
 
 def test_the_applied_force_needs_a_pose(device):
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     with pytest.raises(NhhError, match="^no pose yet: the loop has not run a cycle with a pose$"):
         loop.applied_force(np.zeros(4))

@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 import pytest
+from helpers import still_environment
 
 from nhh_pin.control import HapticLoop
-from nhh_pin.control.environments import Spring
 from nhh_pin.control.loop import STAGES
 
 DT = 1e-3
@@ -16,7 +16,7 @@ POSE = (0.3, math.radians(10), 0.0, 0.28)
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
 def test_the_handle_state_carries_this_cycles_readings_and_pose(device, compiled):
-    loop = HapticLoop(device, Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0), compiled=compiled,
+    loop = HapticLoop(device, still_environment(), compiled=compiled,
                       profile=True)
     q0 = device.ik(*POSE)
     loop.start(q0)

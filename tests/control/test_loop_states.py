@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import still_environment
 
 from nhh_pin.control import HapticLoop, SafetySettings, TrackingSettings
 from nhh_pin.control.environments import Spring
@@ -12,9 +13,6 @@ from nhh_pin.control.environments import Spring
 DT = 1e-3
 POSE = (0.3, math.radians(10), 0.0, 0.28)
 
-
-def _still():
-    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
 
 
 def _assert_renders_nothing(loop):
@@ -24,7 +22,7 @@ def _assert_renders_nothing(loop):
 def test_unhomed_the_velocity_estimate_still_follows_the_encoders(device):
     """Before a pose is known the rates are filtered all the same (ready for the first pose), and
     nothing is rendered: zero wrench, fade 0, zero torque."""
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     qa0 = device.actuated(device.ik(*POSE))
     rate = np.array([0.2, -0.1, 0.05, 0.01])  # [rad/s, m/s]
     t0 = 50.0
@@ -64,7 +62,7 @@ def test_readings_that_keep_jumping_lose_the_pose_after_the_timeout_late_in_a_ru
     lost and only a homing re-establishes it; the clock starts far from 0."""
     pose0 = np.array([0.67, 0.4515, 0.4005, 0.2809])
     t0, settle = 1000.0, 20
-    loop = HapticLoop(device, _still(), tracking=TrackingSettings(jump_timeout=0.2))
+    loop = HapticLoop(device, still_environment(), tracking=TrackingSettings(jump_timeout=0.2))
     loop.start(device.ik(*pose0))
     for k in range(settle + int(round(lasting / DT)) + 1):
         w = 2 * math.pi * k * DT
@@ -89,7 +87,7 @@ def test_readings_that_keep_jumping_lose_the_pose_after_the_timeout_late_in_a_ru
 def test_after_a_lost_pose_a_fault_never_commands_the_old_pose_gravity(device, compiled):
     """In fault mode "gravity" a fault holds the last pose's gravity compensation; once the pose is
     lost that pose is gone: a fault right after the next start commands nothing."""
-    loop = HapticLoop(device, _still(), SafetySettings(fault_mode="gravity"), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), SafetySettings(fault_mode="gravity"), compiled=compiled)
     q = device.ik(*POSE)
     loop.start(q)
     qa = device.actuated(q)
@@ -119,7 +117,7 @@ def test_a_loop_established_from_the_imu_after_unhomed_cycles_renders_from_rest(
     q = device.ik(*POSE)
     qa = device.actuated(q)
     R = device.kinematics.shaft_rotation(q)
-    loop = HapticLoop(device, _still(), compiled=compiled)
+    loop = HapticLoop(device, still_environment(), compiled=compiled)
     for k in range(5):
         loop.step(qa, k * DT)  # no IMU yet
     assert loop.status == "unhomed"

@@ -5,16 +5,14 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import still_environment
 
 from nhh_pin.analysis.pose_sensing import replay, rim_path, workspace_path
-from nhh_pin.control import NORMAL_STATUSES, HapticLoop, Spring
+from nhh_pin.control import NORMAL_STATUSES, HapticLoop
 from nhh_pin.hardware import SimulatedIMU
 
 DT = 1e-3
 
-
-def _still():
-    return Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0)
 
 
 def test_replay_through_every_rim_lobe_with_the_imu_is_never_wrong_in_normal_status(device):
@@ -54,7 +52,7 @@ def test_a_one_cycle_encoder_glitch_never_leaves_the_loop_on_a_wrong_mode(device
             if (len(device.assembly_modes(device.actuated(q))) >= 2
                     and device.parallel_singularity_index(q, check_closure=False) > 1e-3):
                 break
-        loop = HapticLoop(device, _still())
+        loop = HapticLoop(device, still_environment())
         loop.start(q)
         qa = device.actuated(q)
         R = device.kinematics.shaft_rotation(q)
@@ -74,7 +72,7 @@ def test_a_one_cycle_encoder_glitch_never_leaves_the_loop_on_a_wrong_mode(device
 
 def test_an_imu_disagreement_loses_the_pose(device):
     q = device.ik(0.3, math.radians(10), 0.0, 0.28)
-    loop = HapticLoop(device, _still())
+    loop = HapticLoop(device, still_environment())
     loop.start(q)
     qa = device.actuated(q)
     R = device.kinematics.shaft_rotation(q)
@@ -96,7 +94,7 @@ def test_an_unhomed_loop_is_established_from_the_imu_where_it_can_tell(device, r
         q = device.ik(*device.random_pose(rng))
         qa = device.actuated(q)
         R = device.kinematics.shaft_rotation(q)
-        loop = HapticLoop(device, _still())
+        loop = HapticLoop(device, still_environment())
         tau = loop.step(qa, 0.0)  # no IMU yet: unhomed, nothing rendered
         assert loop.status == "unhomed" and np.all(tau == 0.0)
         for k in range(1, 30):

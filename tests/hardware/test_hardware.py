@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import still_environment
 
 import nhh_pin
 from nhh_pin.analysis.pose_sensing import frozen_runaway
@@ -180,7 +181,7 @@ def test_hardware_constructors_refuse_bad_values(device):
 def test_deployed_loop_homes_then_holds_the_handle_against_gravity(device):
     """Counts and IMU in, currents out: after homing the released device stays where it is (gravity compensated)."""
     sim = _powered_up(device, held=0.05)
-    loop = HapticLoop(device, Spring(target_position=np.zeros(3), stiffness=0.0, damping=0.0))
+    loop = HapticLoop(device, still_environment())
     deployed = DeployedLoop(loop, Encoders.for_device(device), sim.drive)
     assert loop.status == "unhomed"
     deployed.home(sim, samples=50)
