@@ -746,10 +746,10 @@ def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights
     """The box QP of :meth:`~nhh_pin.control.wrench.WrenchRenderer._box_qp` for OSQP, formed in ``buf``.
 
     For a request that saturates (:func:`render_exact` code 2): the budget, ``A = W Jt^-T R``, the
-    target (shrunk to ``target_cap`` times the budget's reach when beyond it, as
-    :func:`~nhh_pin.control.wrench.capped_target`), the ridge, then ``P = A^T A + ridge I`` (upper
-    triangle, column by column), ``q = -A^T target`` and the bounds [N m]. Returns 0, or 1 when
-    ``Jt`` cannot be inverted or ``A`` / the target is not finite (the renderer's own path then runs).
+    target, the ridge, then ``P = A^T A + ridge I`` (upper triangle, column by column),
+    ``q = -A^T target`` and the bounds [N m]. Returns 0, or 1 when ``Jt`` cannot be inverted, ``A`` /
+    the target is not finite or the target is beyond ``target_cap`` times the budget's reach
+    (:func:`~nhh_pin.control.wrench.capped_target`): the renderer's own path then runs.
     """
     inv = np.zeros((4, 4))
     Jt = np.empty((4, 4))
@@ -792,11 +792,8 @@ def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights
             acc += A[r, c] * A[r, c]
         col = max(col, acc)
         reach += acc ** 0.5 * max(abs(buf[_Q_LO + c]), abs(buf[_Q_HI + c]))
-    cap = target_cap * reach
-    if big > cap:
-        shrink = cap / big
-        for r in range(4):
-            target[r] = target[r] * shrink
+    if big > target_cap * reach:
+        return 1  # a request far beyond the motors: the renderer's own path caps it (and resets the warm start)
     ridge = (tie_break * col ** 0.5) ** 2
     k = 0
     for j in range(4):

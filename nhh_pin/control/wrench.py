@@ -150,12 +150,18 @@ def capped_target(A: NDArray[Any], target: Vector, scale: float, lower: Vector, 
     motor), the target is shrunk to that size in its own direction: OSQP's tolerance stays far
     below the box, and for such a target the solution is the box's vertex most aligned with it.
     """
+    return _capped_target(A, target, scale, lower, upper)[0]
+
+
+def _capped_target(A: NDArray[Any], target: Vector, scale: float, lower: Vector, upper: Vector
+                   ) -> tuple[Vector, bool]:
+    """:func:`capped_target` and whether it shrank the target."""
     reach = float(np.sum(np.sqrt(np.sum(A * A, axis=0)) * np.maximum(np.abs(lower), np.abs(upper))))
     cap = _TARGET_CAP * reach
     big = float(np.abs(target).max())
     if big > cap / scale:
-        return target * (cap / big)
-    return target * scale
+        return target * (cap / big), True
+    return target * scale, False
 
 
 def uniform_scaling(x: Vector, lb: Vector, ub: Vector) -> Vector:
@@ -282,9 +288,11 @@ class WrenchRenderer:
         target = self.weights * (Jt_inv.T @ b.tau_w)  # in units of b.scale
         if not (np.isfinite(A).all() and np.isfinite(target).all()):
             return self._scaled_fallback(b), "fallback"
-        target = capped_target(A, target, b.scale, b.lower, b.upper)
+        target, capped = _capped_target(A, target, b.scale, b.lower, b.upper)
         ridge = (_TIE_BREAK * float(np.max(np.sum(A * A, axis=0)) ** 0.5)) ** 2
         res = self.qp.solve(A, target, b.lower, b.upper, ridge)
+        if capped:  # its duals are of the capped target's size: they must not warm-start the next request
+            self.qp.reset()
         return self.qp_outcome(res, A, target, b)
 
     def qp_outcome(self, res: QPResult, A: NDArray[Any], target: Vector, b: WrenchBudget

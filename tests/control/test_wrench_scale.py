@@ -56,3 +56,18 @@ def test_a_request_beyond_reach_gets_the_vertex_most_aligned_with_it(device, dir
         assert res.status == "qp" and res.saturated.all(), size
         np.testing.assert_allclose(res.motor_torques, vertex, atol=1e-9, err_msg=f"{size:.0e} N")
         assert np.isfinite(res.rendered_task).all() and np.isfinite(res.wanted_task).all()
+
+
+def test_a_capped_request_does_not_warm_start_the_next(device):
+    """The capped target's duals are of its own size: the solver's warm start is reset after it, so a
+    modest request that follows starts from zero (the fuzz found a 40 N request left unsolved after a
+    1e308 N one)."""
+    renderer = WrenchRenderer(device)
+    q = device.ik(*POSE)
+    d = np.asarray(DIRECTIONS[0])
+    renderer.solve(q, d * 1e3)
+    resets = renderer.qp.resets
+    renderer.solve(q, d * 1e200)
+    assert renderer.qp.resets == resets + 1
+    res = renderer.solve(q, d * 40.0)
+    assert res.status == "qp" and renderer.qp.resets == resets + 1
