@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ("min mu_P", ev.mu_p_min, paper.mu_p_min), ("unreachable share", ev.unreachable, paper.unreachable),
             ("W_E [mm^2]", ev.W_E * 1e6, paper.W_E * 1e6), ("feasible", ev.feasible, paper.feasible)]
     for name, a, b in rows:
-        if isinstance(a, list):
+        if isinstance(a, list) and isinstance(b, list):
             print(f"{name:>22} | {str([round(x) for x in a]):>12} | {str([round(x) for x in b]):>12}")
         elif isinstance(a, bool):
             print(f"{name:>22} | {str(a):>12} | {str(b):>12}")
