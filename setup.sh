@@ -21,7 +21,7 @@ if [ "$(uname -s)" != Linux ]; then
     echo "setup.sh: uv.lock was made for Linux ([tool.uv] environments in pyproject.toml), this is $(uname -s)" >&2
     exit 2
 fi
-"$PYTHON" -m venv .venv || { echo "setup.sh: '$PYTHON' could not create .venv with pip (on Debian: apt-get install python3-venv)" >&2; exit 2; }
+"$PYTHON" -m venv --clear .venv || { echo "setup.sh: '$PYTHON' could not create .venv with pip (on Debian: apt-get install python3-venv)" >&2; exit 2; }
 # bootstrap: the locked uv, checked against the hashes uv.lock records for it (the venv's own pip does only this)
 .venv/bin/python tools/locked_requirement.py uv > .venv/uv-requirement.txt
 .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --require-hashes \

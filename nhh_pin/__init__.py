@@ -25,6 +25,7 @@ from .control import (
     ViscousField,
     WrenchRenderer,
     WrenchResult,
+    clear_caches,
     solve_wrench,
     torques_for_wrench,
 )
@@ -33,6 +34,7 @@ from .errors import (
     AssemblyError,
     ClosureViolation,
     ConvergenceError,
+    DeviceChangedError,
     HomingError,
     InputError,
     InvalidDesignError,
@@ -49,11 +51,12 @@ __version__ = "0.2.0"
 
 __all__ = [
     "ACTUATED_JOINTS", "AmbiguousAssembly", "AssemblyError", "ChainState", "ClosedChain", "ClosedChainDynamics",
-    "Closure", "ClosureViolation", "ConvergenceError", "Design", "Device", "DynamicsSettings", "Environment",
+    "Closure", "ClosureViolation", "ConvergenceError", "Design", "Device", "DeviceChangedError", "DynamicsSettings",
+    "Environment",
     "Geometry", "HandleState", "HandleTerms", "HapticLoop", "HomingError", "InputError", "InvalidDesignError",
     "JointLimitError",
     "NHH_CLOSURES", "NhhError", "Pose", "SafetySettings", "SimulationResult", "SingularConfigurationError",
     "Spring", "TREE_JOINTS", "TaskWorkspace", "TrackingSettings", "Transmission", "UnknownFrameError",
     "UnreachablePose", "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchRenderer", "WrenchResult",
-    "__version__", "generate_urdf", "joint_limits", "load", "solve_wrench", "torques_for_wrench",
+    "__version__", "clear_caches", "generate_urdf", "joint_limits", "load", "solve_wrench", "torques_for_wrench",
 ]

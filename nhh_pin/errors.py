@@ -12,6 +12,7 @@ __all__ = [
     "AssemblyError",
     "ClosureViolation",
     "ConvergenceError",
+    "DeviceChangedError",
     "HomingError",
     "InputError",
     "InvalidDesignError",
@@ -105,3 +106,11 @@ class HomingError(NhhError):
 
 class ConvergenceError(NhhError):
     """An iterative solver (constrained dynamics, an optimiser) did not reach its tolerance."""
+
+
+class DeviceChangedError(NhhError):
+    """An object built for a device (a :class:`~nhh_pin.WrenchRenderer`) no longer matches it.
+
+    It copied what it needs (the motor limits, the transmission, the model's constants) when it was
+    built; the device's transmission or model has been replaced since. Build a new one.
+    """

@@ -1,5 +1,6 @@
 """The real-time control path: wrench rendering, the safety layer, the haptic loop, environments."""
 
+from .cache import clear_caches
 from .environments import Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 from .filters import LowPassFilter
 from .loop import NORMAL_STATUSES, STAGES, HapticLoop
@@ -19,7 +20,7 @@ from .wrench import (
 
 __all__ = [
     "FAULT_KINDS", "NORMAL_STATUSES", "PoseTracker", "STAGES", "TrackingSettings", "TrackingStatus", "Watchdog",
-    "slew_limit", "BoxLeastSquares", "Environment", "Event", "FaultKind", "FaultMode", "HandleState",
+    "slew_limit", "BoxLeastSquares", "clear_caches", "Environment", "Event", "FaultKind", "FaultMode", "HandleState",
     "HapticLoop", "LowPassFilter", "QPResult", "QPStatus", "RenderCommand", "RenderStatus", "SafetySettings", "Spring",
     "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchBudget", "WrenchRenderer", "WrenchResult", "limit_wrench",
     "solve_wrench", "torques_for_wrench", "uniform_scaling",

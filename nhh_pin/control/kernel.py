@@ -8,22 +8,15 @@ Python and numpy it is almost all call overhead. :class:`CycleKernel` compiles i
   same Newton on the reduced closures ``(beta1, phi_p)``, the same mode and limit checks, the
   same analytic completion of the tree (the same operations, in the same order);
 * :meth:`CycleKernel.terms` is :func:`nhh_pin.model.handle_terms` of a
-  :class:`~nhh_pin.closed_chain.ChainState` update. It runs the kinematics of the Pinocchio tree
-  itself from the model's constants, read once from the ``pinocchio.Model`` (joint placements,
-  axes, inertias, the handle frame, the closures' ``RigidConstraintModel`` placements): joint
-  placements and world Jacobians as ``computeJointJacobians``, the closure Jacobian as
-  ``getConstraintsJacobian`` (``LOCAL`` reference, 3-D and 6-D contacts, the chain's structural
-  rows), the handle Jacobian as ``getFrameJacobian(LOCAL_WORLD_ALIGNED)``, the generalised
-  gravity as ``computeGeneralizedGravity`` (each subtree's weight through the joint's motion
-  subspace); then the velocity map through the inverse of the passive closure Jacobian
-  (Gauss-Jordan with partial pivoting), the singularity estimate, the
-  :class:`~nhh_pin.model.handle.SingularityBlend` of the gravity compensation and its fade;
+  :class:`~nhh_pin.closed_chain.ChainState` update, compiled once for every consumer in
+  :class:`~nhh_pin.model.compiled_terms.CompiledTerms` (the tree's kinematics, the closures, the
+  velocity map, gravity and its blend near singularities);
 * :meth:`CycleKernel.pre_pose` and :meth:`CycleKernel.pre_terms` are the first half of a normal
   cycle of :meth:`~nhh_pin.HapticLoop.step` in two calls (readings checked and unwrapped, the
   clock, the warm step; the terms and the gravity fallback), and the module functions :func:`update_rates`,
-  :func:`limit_wrench_into`, :func:`render_exact` and :func:`output_into` are the rest of it
-  (the rate filters, :func:`~nhh_pin.control.safety.limit_wrench`, the exact path of
-  :meth:`~nhh_pin.control.wrench.WrenchRenderer.command`, the clip and the slew limit).
+  :func:`limit_wrench_into` and :func:`output_into` with the renderer's compiled laws
+  (:mod:`nhh_pin.control.wrench_laws`) are the rest of it (the rate filters,
+  :func:`~nhh_pin.control.safety.limit_wrench`, the rendering, the clip and the slew limit).
 
 The tests compare all of it with the Python path to 1e-12 over a recorded gesture and at random
 configurations. Units: the model's (m, rad, kg, N, N m); frames: Pinocchio's (placements and the
@@ -45,18 +38,19 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..errors import InputError, SingularConfigurationError
+from ..errors import InputError
 from ..kinematics import WarmResult
 from ..kinematics.conventions import TREE_JOINTS
 from ..kinematics.ik import home_wrap_centers
 from ..kinematics.rrr import rrr_constants
 from ..model import Device, HandleTerms
+from ..model.compiled_terms import O_FADE, O_INDEX, O_JH, O_JT, O_P, O_R, O_SIZE, O_TG, CompiledTerms, chain_terms, read_only
 from ..model.handle import SingularityBlend
-from .qp import BoxLeastSquares, QPResult
-from .wrench import _TARGET_CAP, _TIE_BREAK, WrenchRenderer
+from .exact_qp import ExactBoxQP, box_qp_exact
+from .wrench_laws import qp_finish, qp_prepare, render_exact
 
 __all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "jump_bounds", "limit_wrench_into", "output_into",
-           "qp_finish", "qp_prepare", "render_exact", "render_saturated", "stillness_into", "update_rates"]
+           "qp_finish", "qp_prepare", "render_exact", "stillness_into", "update_rates"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
@@ -65,76 +59,8 @@ _WARM_STATUS = ("ok", "no_convergence", "mode_change", "limits")
 #: general path must run it.
 PRE_CODES = ("ok", "non_finite_encoder", "encoder_out_of_range", "clock", "no_convergence", "mode_change", "limits",
              "singular", "non_finite_terms", "near_singular")
-_JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
-                "JointModelPZ": 5}
 _TWO_PI = 2.0 * math.pi
-_HUGE = 1e150  # as in wrench.py: larger requests take the renderer's scaled path
-#: Layout of the packed outputs of :meth:`CycleKernel.pre_terms`.
-_O_JH, _O_JT, _O_TG, _O_R, _O_P, _O_INDEX, _O_FADE, _O_GFB, _O_SIZE = 0, 24, 40, 44, 53, 56, 57, 58, 62
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-
-
-# ---------------------------------------------------------------------------- packed constants
-@_jit
-def _int_views(ci: IntVector) -> tuple[IntVector, IntVector, IntVector, IntVector, IntVector, IntVector, IntVector,
-                                       IntVector]:
-    """``jtype, parent, support (nj, nv), cint (nc, 3), rows, act, pas, ki`` from the packed ints."""
-    nj, nc, m, na, npas = ci[0], ci[1], ci[2], ci[3], ci[4]
-    nv = nj - 1
-    o = 8
-    jtype = ci[o:o + nj]
-    o += nj
-    parent = ci[o:o + nj]
-    o += nj
-    support = ci[o:o + nj * nv].reshape((nj, nv))
-    o += nj * nv
-    cint = ci[o:o + nc * 3].reshape((nc, 3))
-    o += nc * 3
-    rows = ci[o:o + m]
-    o += m
-    act = ci[o:o + na]
-    o += na
-    pas = ci[o:o + npas]
-    o += npas
-    ki = ci[o:o + 16]
-    return jtype, parent, support, cint, rows, act, pas, ki
-
-
-@_jit
-def _float_views(ci: IntVector, cf: Vector) -> tuple[Vector, Vector, Vector, Vector, Vector, Vector, Vector, Vector,
-                                                     Vector, Vector, Vector, Vector, Vector, Vector]:
-    """``jR, jp, mass, lever, gravity, cR, cp, hR, hp, blend, kf, home, lo_q, hi_q`` from the packed floats."""
-    nj, nc = ci[0], ci[1]
-    nq = nj - 1
-    o = 0
-    jR = cf[o:o + nj * 9].reshape((nj, 3, 3))
-    o += nj * 9
-    jp = cf[o:o + nj * 3].reshape((nj, 3))
-    o += nj * 3
-    mass = cf[o:o + nj]
-    o += nj
-    lever = cf[o:o + nj * 3].reshape((nj, 3))
-    o += nj * 3
-    gravity = cf[o:o + 3]
-    o += 3
-    cR = cf[o:o + nc * 18].reshape((nc, 2, 3, 3))
-    o += nc * 18
-    cp = cf[o:o + nc * 6].reshape((nc, 2, 3))
-    o += nc * 6
-    hR = cf[o:o + 9].reshape((3, 3))
-    o += 9
-    hp = cf[o:o + 3]
-    o += 3
-    blend = cf[o:o + 5]
-    o += 5
-    kf = cf[o:o + 17]
-    o += 17
-    home = cf[o:o + 4]
-    o += 4
-    lo_q = cf[o:o + nq]
-    o += nq
-    hi_q = cf[o:o + nq]
-    return jR, jp, mass, lever, gravity, cR, cp, hR, hp, blend, kf, home, lo_q, hi_q
 
 
 # ---------------------------------------------------------------------------- warm forward kinematics
@@ -243,286 +169,22 @@ def _warm(kf: Vector, ki: IntVector, home: Vector, lo: Vector, hi: Vector, qa: V
     return 0, det
 
 
-# ---------------------------------------------------------------------------- the tree and its closures
 @_jit
-def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-
-@_jit
-def _solve_inplace(A: Vector, B: Vector) -> bool:
-    """Gauss-Jordan with partial pivoting: ``B <- A^-1 B`` (``A`` destroyed); False if a pivot is 0."""
-    n = A.shape[0]
-    m = B.shape[1]
-    for c in range(n):
-        p = c
-        best = abs(A[c, c])
-        for r in range(c + 1, n):
-            v = abs(A[r, c])
-            if v > best:
-                best, p = v, r
-        if best == 0.0 or not math.isfinite(best):
-            return False
-        if p != c:
-            for k in range(n):
-                A[c, k], A[p, k] = A[p, k], A[c, k]
-            for k in range(m):
-                B[c, k], B[p, k] = B[p, k], B[c, k]
-        inv = 1.0 / A[c, c]
-        for k in range(n):
-            A[c, k] *= inv
-        for k in range(m):
-            B[c, k] *= inv
-        for r in range(n):
-            if r != c:
-                fac = A[r, c]
-                if fac != 0.0:
-                    for k in range(n):
-                        A[r, k] -= fac * A[c, k]
-                    for k in range(m):
-                        B[r, k] -= fac * B[c, k]
-    return True
+def _warm_views(wf: Vector) -> tuple[Vector, Vector, Vector, Vector]:
+    """``kf (17), home (4), lo_q (nq), hi_q (nq)`` from the packed floats of the warm step."""
+    nq = (wf.size - 21) // 2
+    return wf[:17], wf[17:21], wf[21:21 + nq], wf[21 + nq:21 + 2 * nq]
 
 
 @_jit
-def _terms(ci: IntVector, cf: Vector, q: Vector, gravity_on: bool, out: Vector) -> int:
-    """The handle terms at ``q`` packed into ``out`` (layout ``_O_*``): 0, or 1 at a singular ``J_p``."""
-    jtype, parent, support, cint, rows, act, pas, _ = _int_views(ci)
-    jR, jp, mass, lever, grav, cR, cpl, hR, hp, blend, _, _, _, _ = _float_views(ci, cf)
-    nj = parent.size  # joints including the universe (0)
-    nv = nj - 1
-    oR = np.empty((nj, 3, 3))
-    op = np.empty((nj, 3))
-    for r in range(3):
-        for c in range(3):
-            oR[0, r, c] = 1.0 if r == c else 0.0
-        op[0, r] = 0.0
-    J = np.zeros((6, nv))  # world-frame joint Jacobian columns [v; w] (computeJointJacobians)
-    R0 = np.empty((3, 3))
-    p0 = np.empty(3)
-    for i in range(1, nj):
-        par = parent[i]
-        x = q[i - 1]
-        for r in range(3):  # parent placement * joint placement
-            for c in range(3):
-                R0[r, c] = oR[par, r, 0] * jR[i, 0, c] + oR[par, r, 1] * jR[i, 1, c] + oR[par, r, 2] * jR[i, 2, c]
-            p0[r] = op[par, r] + oR[par, r, 0] * jp[i, 0] + oR[par, r, 1] * jp[i, 1] + oR[par, r, 2] * jp[i, 2]
-        t = jtype[i]
-        ax = t % 3
-        if t < 3:  # revolute about axis ax: R0 Rot_ax(x)
-            cx, sx = math.cos(x), math.sin(x)
-            a, b = (ax + 1) % 3, (ax + 2) % 3
-            for r in range(3):
-                ca, cb = R0[r, a], R0[r, b]
-                oR[i, r, a] = ca * cx + cb * sx
-                oR[i, r, b] = -ca * sx + cb * cx
-                oR[i, r, ax] = R0[r, ax]
-                op[i, r] = p0[r]
-            w0, w1, w2 = oR[i, 0, ax], oR[i, 1, ax], oR[i, 2, ax]
-            v0, v1, v2 = _cross(op[i, 0], op[i, 1], op[i, 2], w0, w1, w2)
-            J[0, i - 1], J[1, i - 1], J[2, i - 1] = v0, v1, v2
-            J[3, i - 1], J[4, i - 1], J[5, i - 1] = w0, w1, w2
-        else:  # prismatic along axis ax
-            for r in range(3):
-                for c in range(3):
-                    oR[i, r, c] = R0[r, c]
-                op[i, r] = p0[r] + R0[r, ax] * x
-            J[0, i - 1], J[1, i - 1], J[2, i - 1] = R0[0, ax], R0[1, ax], R0[2, ax]
-    # ---- the closure Jacobian, every row (RigidConstraintModel.jacobian, LOCAL), then the structural rows
-    nc = cint.shape[0]
-    nfull = 0
-    for k in range(nc):
-        nfull += 3 if cint[k, 0] == 3 else 6
-    Jc = np.zeros((nfull, nv))
-    oM = np.empty((2, 3, 3))
-    om = np.empty((2, 3))
-    c1R2 = np.empty((3, 3))
-    loc = np.empty((2, 3))
-    row = 0
-    for k in range(nc):
-        for s in range(2):
-            jid = cint[k, 1 + s]
-            for r in range(3):
-                for c in range(3):
-                    oM[s, r, c] = (oR[jid, r, 0] * cR[k, s, 0, c] + oR[jid, r, 1] * cR[k, s, 1, c]
-                                   + oR[jid, r, 2] * cR[k, s, 2, c])
-                om[s, r] = (op[jid, r] + oR[jid, r, 0] * cpl[k, s, 0] + oR[jid, r, 1] * cpl[k, s, 1]
-                            + oR[jid, r, 2] * cpl[k, s, 2])
-        for r in range(3):  # c1Mc2.rotation = R1^T R2
-            for c in range(3):
-                c1R2[r, c] = oM[0, 0, r] * oM[1, 0, c] + oM[0, 1, r] * oM[1, 1, c] + oM[0, 2, r] * oM[1, 2, c]
-        j1, j2 = cint[k, 1], cint[k, 2]
-        dim = 3 if cint[k, 0] == 3 else 6
-        for col in range(nv):
-            s1, s2 = support[j1, col] != 0, support[j2, col] != 0
-            if not (s1 or s2):
-                continue
-            sign = 0 if s1 == s2 else (1 if s1 else -1)
-            vx, vy, vz, wx, wy, wz = J[0, col], J[1, col], J[2, col], J[3, col], J[4, col], J[5, col]
-            if dim == 3:
-                for s in range(2):  # oMc.actInv(J col).linear = R^T (v - p x w)
-                    e0, e1, e2 = _cross(om[s, 0], om[s, 1], om[s, 2], wx, wy, wz)
-                    d0, d1, d2 = vx - e0, vy - e1, vz - e2
-                    for r in range(3):
-                        loc[s, r] = oM[s, 0, r] * d0 + oM[s, 1, r] * d1 + oM[s, 2, r] * d2
-                for r in range(3):
-                    rot2 = c1R2[r, 0] * loc[1, 0] + c1R2[r, 1] * loc[1, 1] + c1R2[r, 2] * loc[1, 2]
-                    if sign == 0:
-                        Jc[row + r, col] = loc[0, r] - rot2
-                    elif sign == 1:
-                        Jc[row + r, col] = loc[0, r]
-                    else:
-                        Jc[row + r, col] = -rot2
-            elif sign != 0:
-                e0, e1, e2 = _cross(om[0, 0], om[0, 1], om[0, 2], wx, wy, wz)
-                d0, d1, d2 = vx - e0, vy - e1, vz - e2
-                for r in range(3):
-                    Jc[row + r, col] = sign * (oM[0, 0, r] * d0 + oM[0, 1, r] * d1 + oM[0, 2, r] * d2)
-                    Jc[row + 3 + r, col] = sign * (oM[0, 0, r] * wx + oM[0, 1, r] * wy + oM[0, 2, r] * wz)
-        row += dim
-    m = rows.size
-    na, npas = act.size, pas.size
-    Jp = np.empty((m, npas))
-    Ja = np.empty((m, na))
-    for r in range(m):
-        for c in range(npas):
-            Jp[r, c] = Jc[rows[r], pas[c]]
-        for c in range(na):
-            Ja[r, c] = Jc[rows[r], act[c]]
-    # ---- the passive inverse and the velocity map G = Jp^-1 Ja
-    work = Jp.copy()
-    inv = np.zeros((npas, npas))
-    for r in range(npas):
-        inv[r, r] = 1.0
-    if not _solve_inplace(work, inv):
-        return 1
-    nJp, ninv = 0.0, 0.0
-    for r in range(npas):
-        for c in range(npas):
-            if not math.isfinite(inv[r, c]):
-                return 1
-            nJp += Jp[r, c] * Jp[r, c]
-            ninv += inv[r, c] * inv[r, c]
-    G = np.empty((npas, na))
-    for r in range(npas):
-        for c in range(na):
-            acc = 0.0
-            for k in range(m):
-                acc += inv[r, k] * Ja[k, c]
-            G[r, c] = acc
-    index = 1.0 / math.sqrt(nJp * ninv)
-    # ---- the handle: placement, LOCAL_WORLD_ALIGNED Jacobian through the closures, rendered directions
-    hj = ci[5]
-    R_out = out[_O_R:_O_R + 9].reshape((3, 3))
-    p_out = out[_O_P:_O_P + 3]
-    for r in range(3):
-        for c in range(3):
-            R_out[r, c] = oR[hj, r, 0] * hR[0, c] + oR[hj, r, 1] * hR[1, c] + oR[hj, r, 2] * hR[2, c]
-        p_out[r] = op[hj, r] + oR[hj, r, 0] * hp[0] + oR[hj, r, 1] * hp[1] + oR[hj, r, 2] * hp[2]
-    Jf = np.zeros((6, nv))
-    for col in range(nv):
-        if support[hj, col] != 0:
-            wx, wy, wz = J[3, col], J[4, col], J[5, col]
-            e0, e1, e2 = _cross(p_out[0], p_out[1], p_out[2], wx, wy, wz)
-            Jf[0, col], Jf[1, col], Jf[2, col] = J[0, col] - e0, J[1, col] - e1, J[2, col] - e2
-            Jf[3, col], Jf[4, col], Jf[5, col] = wx, wy, wz
-    J_h = out[_O_JH:_O_JH + 24].reshape((6, 4))
-    Jt = out[_O_JT:_O_JT + 16].reshape((4, 4))
-    for r in range(6):
-        for c in range(na):
-            acc = 0.0
-            for k in range(npas):
-                acc += Jf[r, pas[k]] * G[k, c]
-            J_h[r, c] = Jf[r, act[c]] - acc
-    for c in range(na):
-        for r in range(3):
-            Jt[r, c] = R_out[0, r] * J_h[0, c] + R_out[1, r] * J_h[1, c] + R_out[2, r] * J_h[2, c]
-        Jt[3, c] = R_out[0, 2] * J_h[3, c] + R_out[1, 2] * J_h[4, c] + R_out[2, 2] * J_h[5, c]
-    # ---- SingularityBlend (zero, full, damping, on, -): the fade by smoothstep
-    zero, full, damping = blend[0], blend[1], blend[2]
-    x = (index - zero) / (full - zero)
-    if blend[3] == 0.0:
-        fade = 1.0
-    elif x <= 0.0:
-        fade = 0.0
-    elif x >= 1.0:
-        fade = 1.0
-    else:
-        fade = x * x * (3.0 - 2.0 * x)
-    out[_O_INDEX] = index
-    out[_O_FADE] = fade
-    tau_g = out[_O_TG:_O_TG + 4]
-    if not gravity_on:
-        tau_g[:] = 0.0
-        return 0
-    # ---- the generalised gravity: each subtree's weight through the joint's motion subspace
-    mc = np.zeros((nj, 3))  # mass-weighted centres of mass [kg m] of the subtrees (base frame)
-    ms = np.zeros(nj)
-    for i in range(1, nj):
-        ms[i] = mass[i]
-        for r in range(3):
-            mc[i, r] = mass[i] * (op[i, r] + oR[i, r, 0] * lever[i, 0] + oR[i, r, 1] * lever[i, 1]
-                                  + oR[i, r, 2] * lever[i, 2])
-    for i in range(nj - 1, 0, -1):
-        par = parent[i]
-        if par > 0:
-            ms[par] += ms[i]
-            for r in range(3):
-                mc[par, r] += mc[i, r]
-    g = np.empty(nv)
-    gx, gy, gz = -grav[0], -grav[1], -grav[2]
-    for i in range(1, nj):
-        fx, fy, fz = ms[i] * gx, ms[i] * gy, ms[i] * gz
-        nx, ny, nz = _cross(mc[i, 0], mc[i, 1], mc[i, 2], gx, gy, gz)
-        col = i - 1
-        g[col] = J[0, col] * fx + J[1, col] * fy + J[2, col] * fz + J[3, col] * nx + J[4, col] * ny + J[5, col] * nz
-    exact = np.empty(na)
-    for c in range(na):
-        acc = 0.0
-        for k in range(npas):
-            acc += G[k, c] * g[pas[k]]
-        exact[c] = g[act[c]] - acc
-    if fade >= 1.0:
-        for c in range(na):
-            tau_g[c] = exact[c]
-        return 0
-    # the damped least squares (ChainState.damped_project): (Jp^T Jp + lambda^2 I)^-1 Jp^T Ja, lambda = d |Jp|_F
-    lam2 = (damping * damping) * nJp
-    JtJ = np.empty((npas, npas))
-    rhs = np.empty((npas, na))
-    for r in range(npas):
-        for c in range(npas):
-            acc = 0.0
-            for k in range(m):
-                acc += Jp[k, r] * Jp[k, c]
-            JtJ[r, c] = acc
-        JtJ[r, r] += lam2
-        for c in range(na):
-            acc = 0.0
-            for k in range(m):
-                acc += Jp[k, r] * Ja[k, c]
-            rhs[r, c] = acc
-    if not _solve_inplace(JtJ, rhs):
-        return 1
-    for c in range(na):
-        acc = 0.0
-        for k in range(npas):
-            acc += rhs[k, c] * g[pas[k]]
-        damped = g[act[c]] - acc
-        tau_g[c] = damped if fade <= 0.0 else fade * exact[c] + (1.0 - fade) * damped
-    return 0
-
-
-@_jit
-def _warm_entry(ci: IntVector, cf: Vector, qa: Vector, q_guess: Vector, max_step: float, q: Vector
+def _warm_entry(wi: IntVector, wf: Vector, qa: Vector, q_guess: Vector, max_step: float, q: Vector
                 ) -> tuple[int, float]:
-    _, _, _, _, _, _, _, ki = _int_views(ci)
-    _, _, _, _, _, _, _, _, _, _, kf, home, lo_q, hi_q = _float_views(ci, cf)
-    return _warm(kf, ki, home, lo_q, hi_q, qa, q_guess, max_step, q)
+    kf, home, lo_q, hi_q = _warm_views(wf)
+    return _warm(kf, wi, home, lo_q, hi_q, qa, q_guess, max_step, q)
 
 
 @_jit
-def _pre_pose(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_prev: float, q_guess: Vector,
+def _pre_pose(wi: IntVector, wf: Vector, ca: Vector, qa: Vector, t: float, t_prev: float, q_guess: Vector,
               q: Vector) -> int:
     """The pose of a normal cycle (:meth:`CycleKernel.pre_pose`): a :data:`PRE_CODES` index.
 
@@ -544,40 +206,39 @@ def _pre_pose(ci: IntVector, cf: Vector, ca: Vector, qa: Vector, t: float, t_pre
     dt = t - t_prev
     if not (ca[12] <= dt <= ca[13]):
         return 3
-    _, _, _, _, _, _, _, ki = _int_views(ci)
-    _, _, _, _, _, _, _, _, _, _, kf, home, lo_q, hi_q = _float_views(ci, cf)
-    code, _ = _warm(kf, ki, home, lo_q, hi_q, qa, q_guess, ca[14], q)
+    kf, home, lo_q, hi_q = _warm_views(wf)
+    code, _ = _warm(kf, wi, home, lo_q, hi_q, qa, q_guess, ca[14], q)
     return 3 + code if code else 0
 
 
 @_jit
-def _pre_terms(ci: IntVector, cf: Vector, ca: Vector, q: Vector, out: Vector, J_h: Vector, Jt: Vector, tau_g: Vector,
-               R: Vector, p: Vector, gfb: Vector) -> int:
+def _pre_terms(ci: IntVector, cf: Vector, grav: Vector, ca: Vector, q: Vector, out: Vector, J_h: Vector, Jt: Vector,
+               tau_g: Vector, R: Vector, p: Vector, gfb: Vector) -> int:
     """The terms of a normal cycle (:meth:`CycleKernel.pre_terms`): a :data:`PRE_CODES` index.
 
     Packed into ``out`` and copied into the arrays ``J_h`` (6, 4), ``Jt`` (4, 4), ``tau_g`` (4,),
     ``R`` (3, 3), ``p`` (3,) and ``gfb`` (4,) (the gravity fallback, clipped to the limits).
     """
-    if _terms(ci, cf, q, True, out):
+    if chain_terms(ci, cf, grav, q, True, out):
         return 7
-    for j in range(_O_INDEX):
+    for j in range(O_INDEX):
         if not math.isfinite(out[j]):
             return 8
-    if out[_O_INDEX] < ca[15]:
+    if out[O_INDEX] < ca[15]:
         return 9
     for j in range(4):
         lim = ca[20 + j]
-        gfb[j] = min(max(out[_O_TG + j] / ca[16 + j], -lim), lim)
-        tau_g[j] = out[_O_TG + j]
+        gfb[j] = min(max(out[O_TG + j] / ca[16 + j], -lim), lim)
+        tau_g[j] = out[O_TG + j]
         for c in range(4):
-            Jt[j, c] = out[_O_JT + 4 * j + c]
+            Jt[j, c] = out[O_JT + 4 * j + c]
     for r in range(6):
         for c in range(4):
-            J_h[r, c] = out[_O_JH + 4 * r + c]
+            J_h[r, c] = out[O_JH + 4 * r + c]
     for r in range(3):
-        p[r] = out[_O_P + r]
+        p[r] = out[O_P + r]
         for c in range(3):
-            R[r, c] = out[_O_R + 3 * r + c]
+            R[r, c] = out[O_R + 3 * r + c]
     return 0
 
 
@@ -699,278 +360,6 @@ def limit_wrench_into(F: Vector, fade: float, ramp: float, v: Vector, speed: flo
 
 
 @_jit
-def render_exact(terms: Vector, F: Vector, ratios: Vector, limits: Vector, tau: Vector) -> int:
-    """The exact path of :meth:`~nhh_pin.control.wrench.WrenchRenderer.command` on packed terms.
-
-    Returns 0 with ``tau`` (4,) [N m] the gravity share plus ``J_h^T F`` through the capstans when
-    that fits the limits, 1 with ``tau`` the clipped gravity share when gravity alone exceeds a
-    limit (``"gravity_clipped"``), 2 when the request saturates (the renderer's QP must run), 3
-    for a request the renderer handles in scaled units (above 1e150) or a non-finite one.
-    """
-    big = 0.0
-    for j in range(6):
-        a = abs(F[j])
-        if not a <= _HUGE:
-            return 3
-        big = max(big, a)
-    clipped = False
-    fits = True
-    for c in range(4):
-        lim = limits[c]
-        g_raw = terms[_O_TG + c] / ratios[c]
-        g_m = min(max(g_raw, -lim), lim)
-        if g_m != g_raw:
-            clipped = True
-        acc = 0.0
-        for r in range(6):
-            acc += terms[_O_JH + 4 * r + c] * F[r]
-        x = acc / ratios[c]
-        if not (x >= -lim - g_m and x <= lim - g_m):
-            fits = False
-        tau[c] = g_m + x
-    if clipped:
-        for c in range(4):
-            lim = limits[c]
-            tau[c] = min(max(terms[_O_TG + c] / ratios[c], -lim), lim)
-        return 1
-    return 0 if fits else 2
-
-
-#: Layout of :func:`qp_prepare`'s buffer: Px (10), q, l, u, lower, upper, gravity share (4 each), A (16), target (4).
-_Q_PX, _Q_Q, _Q_L, _Q_U, _Q_LO, _Q_HI, _Q_GM, _Q_A, _Q_T, _Q_SIZE = 0, 10, 14, 18, 22, 26, 30, 34, 50, 54
-
-
-@_jit
-def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights: Vector, tie_break: float,
-               target_cap: float, buf: Vector) -> int:
-    """The box QP of :meth:`~nhh_pin.control.wrench.WrenchRenderer._box_qp` for OSQP, formed in ``buf``.
-
-    For a request that saturates (:func:`render_exact` code 2): the budget, ``A = W Jt^-T R``, the
-    target, the ridge, then ``P = A^T A + ridge I`` (upper triangle, column by column),
-    ``q = -A^T target`` and the bounds [N m]. Returns 0, or 1 when ``Jt`` cannot be inverted, ``A`` /
-    the target is not finite or the target is beyond ``target_cap`` times the budget's reach
-    (:func:`~nhh_pin.control.wrench.capped_target`): the renderer's own path then runs.
-    """
-    inv = np.zeros((4, 4))
-    Jt = np.empty((4, 4))
-    for r in range(4):
-        inv[r, r] = 1.0
-        for c in range(4):
-            Jt[r, c] = terms[_O_JT + 4 * r + c]
-    if not _solve_inplace(Jt, inv):
-        return 1
-    tau_w = np.empty(4)
-    for c in range(4):
-        lim = limits[c]
-        g_m = min(max(terms[_O_TG + c] / ratios[c], -lim), lim)
-        buf[_Q_GM + c] = g_m
-        buf[_Q_LO + c] = -lim - g_m
-        buf[_Q_HI + c] = lim - g_m
-        acc = 0.0
-        for r in range(6):
-            acc += terms[_O_JH + 4 * r + c] * F[r]
-        tau_w[c] = acc
-    A = buf[_Q_A:_Q_A + 16].reshape((4, 4))
-    target = buf[_Q_T:_Q_T + 4]
-    big = 0.0
-    for r in range(4):
-        acc = 0.0
-        for c in range(4):
-            A[r, c] = (weights[r] * inv[c, r]) * ratios[c]
-            if not math.isfinite(A[r, c]):
-                return 1
-            acc += inv[c, r] * tau_w[c]
-        target[r] = weights[r] * acc
-        if not math.isfinite(target[r]):
-            return 1
-        big = max(big, abs(target[r]))
-    col = 0.0
-    reach = 0.0
-    for c in range(4):
-        acc = 0.0
-        for r in range(4):
-            acc += A[r, c] * A[r, c]
-        col = max(col, acc)
-        reach += acc ** 0.5 * max(abs(buf[_Q_LO + c]), abs(buf[_Q_HI + c]))
-    if big > target_cap * reach:
-        return 1  # a request far beyond the motors: the renderer's own path caps it (and resets the warm start)
-    ridge = (tie_break * col ** 0.5) ** 2
-    k = 0
-    for j in range(4):
-        for i in range(j + 1):
-            acc = 0.0
-            for r in range(4):
-                acc += A[r, i] * A[r, j]
-            buf[_Q_PX + k] = acc + ridge if i == j else acc
-            k += 1
-        acc = 0.0
-        for r in range(4):
-            acc += A[r, j] * target[r]
-        buf[_Q_Q + j] = -acc
-        buf[_Q_L + j] = buf[_Q_LO + j]
-        buf[_Q_U + j] = buf[_Q_HI + j]
-    return 0
-
-
-@_jit
-def qp_finish(x: Vector, buf: Vector, limits: Vector, tau: Vector) -> bool:
-    """The motor torques ``tau`` (4,) [N m] of OSQP's solution ``x`` [N m]; False if not finite."""
-    for c in range(4):
-        v = x[c]
-        if not math.isfinite(v):
-            return False
-        v = min(max(v, buf[_Q_LO + c]), buf[_Q_HI + c])
-        lim = limits[c]
-        tau[c] = min(max(buf[_Q_GM + c] + v, -lim), lim)
-    return True
-
-
-@_jit
-def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bool:
-    """The 4-variable box QP of :meth:`~nhh_pin.control.qp.BoxLeastSquares.solve_normal`, solved exactly.
-
-    ``min x^T P x / 2 + q^T x`` subject to ``lb <= x <= ub`` (``P`` positive definite, its upper
-    triangle ``Px`` column by column): every one of the 3^4 assignments of the variables to free,
-    at the lower bound or at the upper bound is solved for the free ones, and the one meeting the
-    KKT conditions (feasible, gradient signs of the bound ones) kept. For the benchmark's
-    comparison with OSQP only (``nhh-bench-loop`` reports both); the loop keeps OSQP. Returns
-    False when no assignment passes (then ``x`` is the feasible one of least objective).
-    """
-    n = 4
-    P = np.empty((n, n))
-    k = 0
-    for j in range(n):
-        for i in range(j + 1):
-            P[i, j] = Px[k]
-            P[j, i] = Px[k]
-            k += 1
-    scale = 0.0
-    for i in range(n):
-        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
-        for j in range(n):
-            scale = max(scale, abs(P[i, j]))
-    tol = 1e-10 * max(1.0, scale)
-    best = np.inf
-    cand = np.empty(n)
-    A = np.empty((n, n))
-    rhs = np.empty((n, 1))
-    free = np.empty(n, dtype=np.int64)
-    for code in range(81):
-        c = code
-        nf = 0
-        for i in range(n):
-            s = c % 3
-            c //= 3
-            if s == 0:
-                free[nf] = i
-                nf += 1
-                cand[i] = 0.0
-            else:
-                cand[i] = lb[i] if s == 1 else ub[i]
-        if nf:
-            Af = A[:nf, :nf]
-            bf = rhs[:nf]
-            for a in range(nf):
-                i = free[a]
-                acc = -q[i]
-                for j in range(n):
-                    is_free = False
-                    for b2 in range(nf):
-                        if free[b2] == j:
-                            is_free = True
-                    if not is_free:
-                        acc -= P[i, j] * cand[j]
-                bf[a, 0] = acc
-                for b2 in range(nf):
-                    Af[a, b2] = P[i, free[b2]]
-            if not _solve_inplace(Af, bf):
-                continue
-            for a in range(nf):
-                cand[free[a]] = bf[a, 0]
-        feasible = True
-        for i in range(n):
-            if cand[i] < lb[i] - tol or cand[i] > ub[i] + tol:
-                feasible = False
-        if not feasible:
-            continue
-        obj = 0.0
-        kkt = True
-        c = code
-        for i in range(n):
-            s = c % 3
-            c //= 3
-            g = q[i]
-            for j in range(n):
-                g += P[i, j] * cand[j]
-            obj += cand[i] * (0.5 * (g - q[i]) + q[i])
-            if (s == 1 and g < -tol) or (s == 2 and g > tol):
-                kkt = False
-        if kkt:
-            for i in range(n):
-                x[i] = min(max(cand[i], lb[i]), ub[i])
-            return True
-        if obj < best:
-            best = obj
-            for i in range(n):
-                x[i] = min(max(cand[i], lb[i]), ub[i])
-    return False
-
-
-class ExactBoxQP(BoxLeastSquares):
-    """The 4-variable box least squares of :class:`~nhh_pin.control.qp.BoxLeastSquares`, solved in compiled code.
-
-    :func:`box_qp_exact` (active-set enumeration, exact to round-off) behind the same interface,
-    for ``WrenchRenderer(qp=ExactBoxQP())``: an option the benchmark compares with the default
-    persistent OSQP (which the design card specifies and the loop keeps by default).
-    """
-
-    def __init__(self, n: int = 4) -> None:
-        if n != 4:
-            raise InputError(f"ExactBoxQP: 4 variables only, got {n}")
-        self.n = 4
-        self.resets = 0
-        order = np.array([[i, j] for j in range(4) for i in range(j + 1)])  # as BoxLeastSquares (no OSQP set up)
-        self._rows, self._cols = order[:, 0], order[:, 1]
-        self.solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.zeros(4), -np.ones(4), np.ones(4))  # compile
-
-    def solve_normal(self, Px: Vector, q: Vector, lb: Vector, ub: Vector) -> QPResult:
-        """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (see :meth:`BoxLeastSquares.solve_normal`)."""
-        x = np.empty(4)
-        ok = box_qp_exact(np.ascontiguousarray(Px, dtype=float), np.ascontiguousarray(q, dtype=float),
-                          np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float), x)
-        if not np.isfinite(x).all():
-            return QPResult(np.full(4, np.nan), "failed", 0)
-        return QPResult(x, "solved" if ok else "inaccurate", 1)
-
-    def reset(self) -> None:
-        """Nothing to forget (no warm start)."""
-        self.resets += 1
-
-
-def render_saturated(renderer: WrenchRenderer, packed: Vector, F: Vector, terms: HandleTerms) -> tuple[Vector, str]:
-    """:meth:`~nhh_pin.control.wrench.WrenchRenderer.command` for a saturating request, the QP formed compiled.
-
-    ``renderer`` a :class:`~nhh_pin.control.wrench.WrenchRenderer` with its persistent
-    :class:`~nhh_pin.control.qp.BoxLeastSquares` (OSQP, through its public API); ``packed`` the
-    kernel's outputs of ``terms``. The same problem, solved by the same OSQP workspace, as the
-    renderer's own path; its fallbacks (OSQP not successful) through the renderer's
-    :meth:`~nhh_pin.control.wrench.WrenchRenderer.qp_outcome`.
-    """
-    buf = np.empty(_Q_SIZE)
-    lim = renderer.limits
-    if qp_prepare(packed, F, renderer.ratios, lim, renderer.weights, _TIE_BREAK, _TARGET_CAP, buf):
-        cmd = renderer.command(terms, F)
-        return cmd.motor_torques, cmd.status
-    res = renderer.qp.solve_normal(buf[_Q_PX:_Q_Q], buf[_Q_Q:_Q_L], buf[_Q_L:_Q_U], buf[_Q_U:_Q_LO])
-    tau = np.empty(4)
-    if res.solved and qp_finish(res.x, buf, lim, tau):
-        return tau, "qp"
-    b = renderer.budget(terms, F)
-    x, status = renderer.qp_outcome(res, buf[_Q_A:_Q_T].reshape(4, 4), buf[_Q_T:_Q_SIZE].copy(), b)
-    return np.minimum(np.maximum(b.gravity_motor + x, -lim), lim), status
-
-
-@_jit
 def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> None:
     """The final command in place: ``tau``, non-finite entries zeroed, clipped, slew-limited from ``command``, clipped."""
     for j in range(4):
@@ -979,13 +368,6 @@ def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> No
         x = min(max(x, -lim), lim)
         x = min(max(x, command[j] - step), command[j] + step)
         command[j] = min(max(x, -lim), lim)
-
-
-def _read_only(a: Vector) -> Vector:
-    """A read-only copy of ``a`` (compiled functions are typed by writability too: warm both up)."""
-    b = np.array(a, dtype=float)
-    b.flags.writeable = False
-    return b
 
 
 # ---------------------------------------------------------------------------- the kernel object
@@ -1011,63 +393,24 @@ class CycleKernel:
         self.device = device
         self.blend = blend
         model, chain = device.model, device.chain
-        nj, nv = model.njoints, model.nv
-        if model.nq != nv or nv != nj - 1:
-            raise InputError("CycleKernel: expected one-dimensional joints only (nq = nv = njoints - 1)")
-        jtype = np.full(nj, -1, dtype=np.int64)
-        jR, jp, mass, lever = np.zeros((nj, 3, 3)), np.zeros((nj, 3)), np.zeros(nj), np.zeros((nj, 3))
-        for i in range(1, nj):
-            short = model.joints[i].shortname()
-            if short not in _JOINT_CODES or model.joints[i].idx_q != i - 1 or model.joints[i].idx_v != i - 1:
-                raise InputError(f"CycleKernel: joint {model.names[i]!r} ({short}) is not supported: expected a "
-                                 "revolute or prismatic joint about a frame axis, in tree order")
-            jtype[i] = _JOINT_CODES[short]
-            M = model.jointPlacements[i]
-            jR[i], jp[i] = M.rotation, M.translation
-            mass[i] = model.inertias[i].mass
-            lever[i] = model.inertias[i].lever
-        support = np.zeros((nj, nv), dtype=np.int64)
-        for i in range(1, nj):
-            j = i
-            while j > 0:
-                support[i, model.joints[j].idx_v] = 1
-                j = model.parents[j]
-        cms = list(chain.constraint_models)
-        cint = np.zeros((len(cms), 3), dtype=np.int64)
-        cR, cp = np.zeros((len(cms), 2, 3, 3)), np.zeros((len(cms), 2, 3))
-        for k, cm in enumerate(cms):
-            if cm.reference_frame != pin.LOCAL or cm.type not in (pin.ContactType.CONTACT_3D, pin.ContactType.CONTACT_6D):
-                raise InputError("CycleKernel: closures must be LOCAL 3-D or 6-D contacts")
-            cint[k] = (3 if cm.type == pin.ContactType.CONTACT_3D else 6, cm.joint1_id, cm.joint2_id)
-            cR[k, 0], cp[k, 0] = cm.joint1_placement.rotation, cm.joint1_placement.translation
-            cR[k, 1], cp[k, 1] = cm.joint2_placement.rotation, cm.joint2_placement.translation
-        rows = np.asarray(chain.rows, dtype=np.int64)
-        act = np.asarray(chain.actuated_v, dtype=np.int64)
-        pas = np.asarray(chain.passive_v, dtype=np.int64)
-        frame = model.frames[device.handle_frame]
+        #: the compiled handle terms (:class:`~nhh_pin.model.compiled_terms.CompiledTerms`) the cycle reads
+        self.compiled = CompiledTerms(chain, device.handle_frame, blend)
+        self._ci, self._cf = self.compiled.ci, self.compiled.cf
+        nv = model.nv
+        if len(TREE_JOINTS) != nv:
+            raise InputError(f"CycleKernel: expected the {len(TREE_JOINTS)} joints of the nHH tree, got {nv}")
         kin = device.kinematics
         index = kin.q_index
         order = ["leg1_theta", "leg1_elbow", "leg1_platform", "leg1_theta", "leg1_elbow", "leg2_theta", "leg2_elbow",
                  "leg3_theta", "leg3_elbow", "platform_ux", "platform_uy", "cor_x", "cor_y", "self_rotation", "slide",
                  "translation"]
-        ki = np.array([index[n] for n in order], dtype=np.int64)
-        if len(TREE_JOINTS) != nv:
-            raise InputError(f"CycleKernel: expected the {len(TREE_JOINTS)} joints of the nHH tree, got {nv}")
-        header = np.array([nj, len(cms), rows.size, act.size, pas.size, int(frame.parentJoint), 0, 0], dtype=np.int64)
-        self._ci = np.concatenate([header, jtype, model.parents, support.ravel(), cint.ravel(), rows, act, pas,
-                                   ki]).astype(np.int64)
-        blend_v = np.array([0.0, 1.0, 1.0, 0.0, 1.0])
-        if blend is not None:
-            blend_v[:4] = (blend.zero, blend.full, blend.damping, 1.0)
+        self._wi = np.array([index[n] for n in order], dtype=np.int64)
         rc = rrr_constants(kin.geometry)
         kf = np.array([*rc.A[0], *rc.A[1], *rc.A[2], *rc.v[0], *rc.v[1], *rc.alpha, rc.L1, rc.L2, rc.L3,
                        kin.geometry.H])
         home = home_wrap_centers(kin.geometry)
         home_v = np.array([home["leg1_elbow"], home["leg2_elbow"], home["leg3_elbow"], home["leg1_platform"]])
-        self._cf = np.concatenate([jR.ravel(), jp.ravel(), mass, lever.ravel(), np.asarray(model.gravity.linear),
-                                   cR.ravel(), cp.ravel(), frame.placement.rotation.ravel(),
-                                   frame.placement.translation, blend_v, kf, home_v, chain.lower - 1e-9,
-                                   chain.upper + 1e-9]).astype(float)
+        self._wf = np.concatenate([kf, home_v, chain.lower - 1e-9, chain.upper + 1e-9]).astype(float)
         self._nq = nv
         self._ca: Vector | None = None
         q_home = device.home()
@@ -1075,33 +418,27 @@ class CycleKernel:
         self.terms(q_home)
         self.terms(q_home, gravity=False)
         z4, z6 = np.zeros(4), np.zeros(6)
-        r4, r3 = _read_only(z4), _read_only(z4[:3])  # the loop hands the previous cycle's arrays read-only
+        r4, r3 = read_only(z4), read_only(z4[:3])  # the loop hands the previous cycle's arrays read-only
         for a4, a3 in ((z4, z4[:3]), (r4, r3)):
             update_rates(z4, a4, True, 1e-3, 100.0, np.zeros(4), z4[:3], a3, z4[:3], True, 1e-3, 100.0, np.zeros(6))
             jump_bounds(z4, a4, z4, 1e-3, z4[:3], a3, True, np.zeros(6), 1.0, 1.0, 1.0, np.zeros((6, 4)), z4,
                         np.zeros(4))
-        self.warm(device.actuated(q_home), _read_only(q_home))
+        self.warm(device.actuated(q_home), read_only(q_home))
         limit_wrench_into(z6, 1.0, 1.0, z4[:3], 0.0, np.ones(4), np.zeros(6))
         limit_wrench_into(z6, 1.0, 1.0, r3, 0.0, np.ones(4), np.zeros(6))
-        render_exact(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.zeros(4))
         output_into(z4, np.zeros(4), np.ones(4), 1.0)
         stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
-        buf = np.zeros(_Q_SIZE)
-        qp_prepare(np.zeros(_O_SIZE), z6, np.ones(4), np.ones(4), np.ones(4), _TIE_BREAK, _TARGET_CAP, buf)
-        qp_finish(z4, buf, np.ones(4), np.zeros(4))
 
     def warm(self, qa: Vector, q_guess: Vector, max_step: float = 0.3) -> WarmResult:
         """:meth:`~nhh_pin.kinematics.ForwardKinematics.warm_checked` (same arguments, same results)."""
         q = np.empty(self._nq)
-        code, det = _warm_entry(self._ci, self._cf, qa, q_guess, float(max_step), q)
+        code, det = _warm_entry(self._wi, self._wf, qa, q_guess, float(max_step), q)
         return WarmResult(q if code == 0 else None, _WARM_STATUS[code], det)  # type: ignore[arg-type]
 
     @staticmethod
     def unpack(out: Vector) -> HandleTerms:
         """The :class:`~nhh_pin.model.HandleTerms` of packed outputs (views of ``out``, the placement a copy)."""
-        return HandleTerms(out[_O_JH:_O_JT].reshape(6, 4), out[_O_JT:_O_TG].reshape(4, 4), out[_O_TG:_O_R],
-                           pin.SE3(out[_O_R:_O_P].reshape(3, 3), out[_O_P:_O_INDEX]), float(out[_O_INDEX]),
-                           float(out[_O_FADE]))
+        return CompiledTerms.unpack(out)
 
     def terms(self, q: Vector, gravity: bool = True) -> HandleTerms:
         """:func:`~nhh_pin.model.handle_terms` at the assembled configuration ``q`` (nq,) (not checked).
@@ -1111,11 +448,7 @@ class CycleKernel:
         SingularConfigurationError
             At a parallel singularity (the passive closure Jacobian cannot be inverted).
         """
-        out = np.empty(_O_SIZE)
-        if _terms(self._ci, self._cf, q, gravity, out):
-            raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
-                                             "actuated ones at this q (singular passive closure Jacobian)")
-        return self.unpack(out)
+        return self.compiled.terms(q, gravity)
 
     def configure(self, centers: Vector, lower: Vector, upper: Vector, range_margin: float, min_dt: float,
                   stale_timeout: float, max_step: float, uncertain_below: float, ratios: Vector, limits: Vector
@@ -1125,9 +458,9 @@ class CycleKernel:
                                                            uncertain_below], ratios, limits]).astype(float)
         q_home = self.device.home()
         self.pre_pose(self.device.actuated(q_home), 1e-3, 0.0, q_home)  # compile (or load the cache) now
-        self.pre_pose(self.device.actuated(q_home), 1e-3, 0.0, _read_only(q_home))
+        self.pre_pose(self.device.actuated(q_home), 1e-3, 0.0, read_only(q_home))
         self.pre_terms(q_home)
-        self.pre_terms(_read_only(q_home))
+        self.pre_terms(read_only(q_home))
 
     def pre_pose(self, qa: Vector, t: float, t_prev: float, q_guess: Vector) -> tuple[int, Vector]:
         """The pose of a normal cycle: ``(code, q)``.
@@ -1140,7 +473,7 @@ class CycleKernel:
         if self._ca is None:
             raise InputError("CycleKernel.pre_pose: call configure() first")
         q = np.empty(self._nq)
-        return _pre_pose(self._ci, self._cf, self._ca, qa, t, t_prev, q_guess, q), q
+        return _pre_pose(self._wi, self._wf, self._ca, qa, t, t_prev, q_guess, q), q
 
     def pre_terms(self, q: Vector) -> tuple[int, Vector, HandleTerms | None, Vector, Vector, Vector]:
         """The terms of a normal cycle at ``q``: ``(code, packed, terms, R, p, gravity fallback)``.
@@ -1154,10 +487,10 @@ class CycleKernel:
         """
         if self._ca is None:
             raise InputError("CycleKernel.pre_terms: call configure() first")
-        out = np.empty(_O_SIZE)
+        out = np.empty(O_SIZE)
         J_h, Jt, tau_g = np.empty((6, 4)), np.empty((4, 4)), np.empty(4)
         R, p, gfb = np.empty((3, 3)), np.empty(3), np.empty(4)
-        code = _pre_terms(self._ci, self._cf, self._ca, q, out, J_h, Jt, tau_g, R, p, gfb)
+        code = _pre_terms(self._ci, self._cf, self.compiled.gravity, self._ca, q, out, J_h, Jt, tau_g, R, p, gfb)
         if code:
             return code, out, None, R, p, gfb
-        return code, out, HandleTerms(J_h, Jt, tau_g, pin.SE3(R, p), float(out[_O_INDEX]), float(out[_O_FADE])), R, p, gfb
+        return code, out, HandleTerms(J_h, Jt, tau_g, pin.SE3(R, p), float(out[O_INDEX]), float(out[O_FADE])), R, p, gfb

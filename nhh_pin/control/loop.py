@@ -74,16 +74,13 @@ from .environments import Environment, HandleState
 from .filters import LowPassFilter
 from .kernel import (
     CycleKernel,
-    ExactBoxQP,
     jump_bounds,
     limit_wrench_into,
     output_into,
     render_exact,
-    render_saturated,
     stillness_into,
     update_rates,
 )
-from .qp import BoxLeastSquares
 from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -844,8 +841,8 @@ class HapticLoop:
             status: str = "exact" if rcode == 0 else "gravity_clipped"
         else:
             try:
-                if rcode == 2 and type(renderer.qp) in (BoxLeastSquares, ExactBoxQP):
-                    tau, status = render_saturated(renderer, packed, F, terms)
+                if rcode == 2:
+                    tau, status = renderer.render_saturated(packed, F, terms)
                 else:
                     tau, status = renderer.command(terms, F)
                 tau = np.asarray(tau, dtype=float)

@@ -23,7 +23,9 @@ does not report success, the better of uniform scaling and OSQP's last iterate i
 ``1e6`` times the largest task wrench the budget can produce (:func:`capped_target`): the box QP is
 then solved in newtons with its box resolved, and the answer, the budget's vertex most aligned with
 the request, no longer depends on how far beyond the request is. At a singular pose nothing is
-rendered (``"singular"``, zero torques).
+rendered (``"singular"``, zero torques): where the passive closure Jacobian cannot be inverted, or
+its singularity index is below :data:`SINGULAR_INDEX` (1e-12: the terms have fewer than four correct
+digits there).
 Whatever happens the returned torques are finite and within the limits.
 """
 
@@ -36,21 +38,42 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
-from ..errors import InputError, SingularConfigurationError
+from ..errors import DeviceChangedError, InputError, SingularConfigurationError
 from ..model import Device, HandleTerms, handle_terms
+from ..model.closure_check import input_dtype, verify_closure
+from ..model.compiled_terms import O_INDEX, O_RES, CompiledTerms
 from ..validation import as_vector
+from .cache import per_device
+from .exact_qp import ExactBoxQP
 from .qp import BoxLeastSquares, QPResult
-
-_HUGE = 1e150  # requests above this [N, N m] are handled in units of their size (J_h^T F must not overflow)
-_TIE_BREAK = 1e-7  # relative ridge of the box QP
-_TARGET_CAP = 1e6  # a box-QP target beyond this many times the budget's reach is shrunk to it (capped_target)
+from .wrench_laws import (
+    HUGE,
+    Q_A,
+    Q_L,
+    Q_LO,
+    Q_PX,
+    Q_Q,
+    Q_SIZE,
+    Q_T,
+    Q_U,
+    TARGET_CAP,
+    TIE_BREAK,
+    qp_finish,
+    qp_prepare,
+    render_exact,
+)
 
 __all__ = [
-    "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "solve_wrench",
-    "capped_target", "torques_for_wrench", "uniform_scaling",
+    "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "cached_renderer", "capped_target",
+    "solve_wrench", "torques_for_wrench", "uniform_scaling",
 ]
 
 Vector = NDArray[np.float64]
+#: Below this singularity index (the estimate of :class:`~nhh_pin.model.HandleTerms`) the pose is singular: the
+#: velocity map through the inverse of the passive closure Jacobian has fewer than 4 correct digits (round-off / index).
+SINGULAR_INDEX = 1e-12
+#: Solvers whose ``solve_normal`` takes the box QP formed in compiled code (exactly these types).
+_NORMAL_FORM_SOLVERS = (BoxLeastSquares, ExactBoxQP)
 RenderStatus = Literal["exact", "qp", "fallback", "gravity_clipped", "singular"]
 
 
@@ -145,7 +168,7 @@ def capped_target(A: NDArray[Any], target: Vector, scale: float, lower: Vector, 
 
     ``A`` (4, 4) maps motor torques [N m] to the weighted task wrench; ``lower <= x <= upper`` the
     budget [N m]; ``target`` the weighted task wrench in units of ``scale`` (1 unless the request is
-    huge). When ``|target scale|`` (max norm) exceeds ``_TARGET_CAP`` times the budget's reach (a
+    huge). When ``|target scale|`` (max norm) exceeds ``TARGET_CAP`` times the budget's reach (a
     bound on ``|A x|`` over the box: the sum of ``A``'s column norms times the largest bound of each
     motor), the target is shrunk to that size in its own direction: OSQP's tolerance stays far
     below the box, and for such a target the solution is the box's vertex most aligned with it.
@@ -157,7 +180,7 @@ def _capped_target(A: NDArray[Any], target: Vector, scale: float, lower: Vector,
                    ) -> tuple[Vector, bool]:
     """:func:`capped_target` and whether it shrank the target."""
     reach = float(np.sum(np.sqrt(np.sum(A * A, axis=0)) * np.maximum(np.abs(lower), np.abs(upper))))
-    cap = _TARGET_CAP * reach
+    cap = TARGET_CAP * reach
     big = float(np.abs(target).max())
     if big > cap / scale:
         return target * (cap / big), True
@@ -188,19 +211,37 @@ class WrenchRenderer:
         OSQP tolerance and iteration limit.
     qp : BoxLeastSquares, optional
         The box QP solver (default: a new persistent OSQP one); anything with its ``solve``.
+    compiled : bool
+        Compute the handle terms, the closure residual and the rendering laws in compiled code
+        (:class:`~nhh_pin.model.compiled_terms.CompiledTerms`, :mod:`~nhh_pin.control.wrench_laws`;
+        the default). ``False``, or a model the compiled code does not support, keeps the Python
+        path (one Pinocchio pass through :class:`~nhh_pin.closed_chain.ChainState`); the tests
+        compare the two.
 
     Attributes
     ----------
     limits : numpy.ndarray
-        (4,) motor torque limits [N m].
+        (4,) motor torque limits [N m] (read-only: copied when the renderer is built).
     ratios : numpy.ndarray
-        (4,) transmission ratios (joint effort per motor torque).
+        (4,) transmission ratios (joint effort per motor torque; read-only copy).
     weights : numpy.ndarray
         (4,) error weights of the rendered subspace.
+    compiled : CompiledTerms or None
+        The compiled terms, or None on the Python path.
+
+    Notes
+    -----
+    A renderer copies the motor limits and the transmission ratios when it is built, and reads
+    the model's kinematic and inertial constants then (the compiled path; gravity is read at each
+    call). If the device's transmission or Pinocchio model is replaced afterwards, every call
+    raises :class:`~nhh_pin.errors.DeviceChangedError` instead of rendering with stale limits. A
+    renderer is not for concurrent use: give each thread its own (the convenience calls
+    :func:`torques_for_wrench` and :func:`solve_wrench` do).
     """
 
     def __init__(self, device: Device, limit: str | ArrayLike = "nominal", torque_length: float = 0.02,
-                 eps: float = 1e-9, max_iter: int = 4000, qp: BoxLeastSquares | None = None) -> None:
+                 eps: float = 1e-9, max_iter: int = 4000, qp: BoxLeastSquares | None = None,
+                 compiled: bool = True) -> None:
         self.device = device
         tr = device.transmission
         if isinstance(limit, str):
@@ -215,18 +256,75 @@ class WrenchRenderer:
             raise InputError(f"torque_length: expected a positive length [m], got {torque_length!r}")
         self.ratios = tr.ratios.copy()
         self.weights = np.array([1.0, 1.0, 1.0, 1.0 / torque_length])
+        for a in (self.limits, self.ratios, self.weights):
+            a.flags.writeable = False
         self.qp = qp if qp is not None else BoxLeastSquares(4, eps=eps, max_iter=max_iter)
+        self._transmission = tr
+        self._model = device.model
+        self._nq = int(device.model.nq)
+        self._handle = device.handle_frame
         self._state = ChainState(device.chain)
+        self.compiled: CompiledTerms | None = None
+        if compiled:
+            try:
+                self.compiled = CompiledTerms(device.chain, device.handle_frame)
+            except InputError:
+                self.compiled = None
+
+    # ------------------------------------------------------------------ the device
+    def device_changed(self) -> str | None:
+        """What changed in the device since this renderer was built (``None`` if nothing it depends on)."""
+        dev = self.device
+        if dev.transmission is not self._transmission:
+            tr = dev.transmission
+            return (f"its transmission was replaced (this renderer's limits {self.limits.tolist()} N m and ratios "
+                    f"{self.ratios.tolist()}; the device's now: nominal {np.asarray(tr.nominal).tolist()}, peak "
+                    f"{np.asarray(tr.peak).tolist()} N m, ratios {np.asarray(tr.ratios).tolist()})")
+        if dev.model is not self._model:
+            return "its Pinocchio model was replaced"
+        return None
+
+    def check_device(self) -> None:
+        """Raise :class:`~nhh_pin.errors.DeviceChangedError` if the device changed (:meth:`device_changed`)."""
+        what = self.device_changed()
+        if what is not None:
+            raise DeviceChangedError(f"the device changed since this WrenchRenderer was built: {what}; build a new "
+                                     "WrenchRenderer for it (torques_for_wrench and solve_wrench rebuild theirs)")
 
     # ------------------------------------------------------------------ terms
     def terms(self, q: ArrayLike, gravity: bool = True, check_closure: bool = False) -> HandleTerms | None:
-        """The handle's terms at ``q`` (one kinematics pass), or ``None`` at a singular pose."""
-        q = self.device.check_q(q, check_closure)
+        """The handle's terms at ``q`` (one kinematics pass), or ``None`` at a singular pose.
+
+        Raises
+        ------
+        InputError
+            ``q`` of the wrong shape or type, or not finite.
+        ClosureViolation
+            ``check_closure`` and ``q`` does not close the loops within its own precision
+            (:mod:`nhh_pin.model.closure_check`).
+        DeviceChangedError
+            The device changed since the renderer was built.
+        """
+        self.check_device()
+        dtype = input_dtype(q) if check_closure else None
+        qv = as_vector(q, self._nq, "q")
+        ct = self.compiled
+        if ct is not None:
+            code, out = ct.evaluate(qv, gravity)
+            if dtype is not None:
+                verify_closure(self._state, qv, dtype, float(out[O_RES]))
+            if code or not out[O_INDEX] >= SINGULAR_INDEX or not np.isfinite(out[:O_RES]).all():
+                return None
+            return ct.unpack(out)
+        state = self._state.update(qv)
+        if dtype is not None:
+            verify_closure(state, qv, dtype, state.residual_norm)
         try:
-            terms = handle_terms(self._state.update(q), self.device.handle_frame, gravity)
+            terms = handle_terms(state, self._handle, gravity)
         except SingularConfigurationError:
             return None
-        if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
+        if not (terms.singularity_index >= SINGULAR_INDEX and np.isfinite(terms.J_h).all()
+                and np.isfinite(terms.tau_g).all()):
             return None
         return terms
 
@@ -236,7 +334,7 @@ class WrenchRenderer:
         g_raw = terms.tau_g / self.ratios
         g_m = np.minimum(np.maximum(g_raw, -lim), lim)
         big = float(np.abs(F).max())
-        scale = big if big > _HUGE else 1.0
+        scale = big if big > HUGE else 1.0
         tau_w = terms.J_h.T @ (F / scale if scale != 1.0 else F)
         return WrenchBudget(tau_w, tau_w / self.ratios, g_m, -lim - g_m, lim - g_m, bool(np.any(g_m != g_raw)),
                             scale)
@@ -257,8 +355,8 @@ class WrenchRenderer:
         b = self.budget(terms, F)
         if b.gravity_clipped:  # gravity alone exceeds a limit: nothing else can be rendered right
             return RenderCommand(b.gravity_motor, "gravity_clipped")
-        if b.fits():
-            return RenderCommand(b.gravity_motor + b.x_u * b.scale, "exact")
+        if b.fits():  # within the limits up to round-off: clipped so that not even an ulp exceeds them
+            return RenderCommand(np.minimum(np.maximum(b.gravity_motor + b.x_u * b.scale, -lim), lim), "exact")
         status: RenderStatus
         try:
             Jt_inv = np.linalg.inv(terms.Jt)
@@ -289,7 +387,7 @@ class WrenchRenderer:
         if not (np.isfinite(A).all() and np.isfinite(target).all()):
             return self._scaled_fallback(b), "fallback"
         target, capped = _capped_target(A, target, b.scale, b.lower, b.upper)
-        ridge = (_TIE_BREAK * float(np.max(np.sum(A * A, axis=0)) ** 0.5)) ** 2
+        ridge = (TIE_BREAK * float(np.max(np.sum(A * A, axis=0)) ** 0.5)) ** 2
         res = self.qp.solve(A, target, b.lower, b.upper, ridge)
         if capped:  # its duals are of the capped target's size: they must not warm-start the next request
             self.qp.reset()
@@ -312,10 +410,66 @@ class WrenchRenderer:
                 return xs, "fallback"
         return fallback, "fallback"
 
-    def result(self, terms: HandleTerms | None, F: ArrayLike) -> WrenchResult:
-        """The full :class:`WrenchResult` for ``F`` (6,) [N, N m] given the pose's terms."""
+    def render_saturated(self, packed: Vector, F: Vector, terms: HandleTerms) -> tuple[Vector, RenderStatus]:
+        """:meth:`command` for a request that saturates a motor, the box QP formed in compiled code.
+
+        ``packed`` the compiled outputs of ``terms`` (:class:`~nhh_pin.model.compiled_terms.CompiledTerms`),
+        ``F`` (6,) [N, N m] finite. The same problem as :meth:`command`'s, solved by the same
+        persistent OSQP workspace through its public API; when OSQP does not succeed, the same
+        fallbacks (:meth:`qp_outcome`). A request far beyond the motors (or a ``Jt`` that cannot be
+        inverted), or a ``qp`` other than :class:`~nhh_pin.control.qp.BoxLeastSquares` and
+        :class:`~nhh_pin.control.exact_qp.ExactBoxQP` (whose ``solve_normal`` takes the problem formed
+        here), takes :meth:`command` itself. Returns the motor torques (4,) [N m] within the limits
+        and the status.
+        """
+        if type(self.qp) not in _NORMAL_FORM_SOLVERS:  # another solver (a subclass may override solve): its own path
+            cmd = self.command(terms, F)
+            return cmd.motor_torques, cmd.status
+        buf = np.empty(Q_SIZE)
+        lim = self.limits
+        if qp_prepare(packed, F, self.ratios, lim, self.weights, TIE_BREAK, TARGET_CAP, buf):
+            cmd = self.command(terms, F)
+            return cmd.motor_torques, cmd.status
+        res = self.qp.solve_normal(buf[Q_PX:Q_Q], buf[Q_Q:Q_L], buf[Q_L:Q_U], buf[Q_U:Q_LO])
+        tau = np.empty(4)
+        if res.solved and qp_finish(res.x, buf, lim, tau):
+            return tau, "qp"
+        b = self.budget(terms, F)
+        x, status = self.qp_outcome(res, buf[Q_A:Q_T].reshape(4, 4), buf[Q_T:Q_SIZE].copy(), b)
+        return np.minimum(np.maximum(b.gravity_motor + x, -lim), lim), status
+
+    def _render_compiled(self, ct: CompiledTerms, q: ArrayLike, F: Vector, gravity: bool, check_closure: bool
+                         ) -> tuple[RenderCommand, Vector | None]:
+        """:meth:`command` of :meth:`terms` on the compiled path: the command and the packed terms (None if singular)."""
+        self.check_device()
+        dtype = input_dtype(q) if check_closure else None
+        qv = as_vector(q, self._nq, "q")
+        code, out = ct.evaluate(qv, gravity)
+        if dtype is not None:
+            verify_closure(self._state, qv, dtype, float(out[O_RES]))
+        if code or not out[O_INDEX] >= SINGULAR_INDEX:
+            return RenderCommand(np.zeros(4), "singular"), None
+        tau = np.empty(4)
+        rc = render_exact(out, F, self.ratios, self.limits, tau)
+        if rc == 0:
+            return RenderCommand(tau, "exact"), out
+        if rc == 1:
+            return RenderCommand(tau, "gravity_clipped"), out
+        if rc == 4:  # non-finite terms: nothing can be rendered
+            return RenderCommand(np.zeros(4), "singular"), None
+        terms = ct.unpack(out)
+        if rc == 2:
+            tau, status = self.render_saturated(out, F, terms)
+            return RenderCommand(tau, status), out
+        return self.command(terms, F), out  # a request above 1e150 N: the scaled path
+
+    def result(self, terms: HandleTerms | None, F: ArrayLike, command: RenderCommand | None = None) -> WrenchResult:
+        """The full :class:`WrenchResult` for ``F`` (6,) [N, N m] given the pose's terms.
+
+        ``command``, if given, is the rendering already computed for them (:meth:`command`'s result).
+        """
         F = as_vector(F, 6, "F")
-        cmd = self.command(terms, F)
+        cmd = self.command(terms, F) if command is None else command
         if terms is None:
             return self._singular_result()
         try:
@@ -354,19 +508,36 @@ class WrenchRenderer:
         InputError
             Bad ``q`` or ``F``.
         ClosureViolation
-            ``check_closure`` and ``q`` does not close the loops.
+            ``check_closure`` and ``q`` does not close the loops within its own precision.
+        DeviceChangedError
+            The device changed since the renderer was built.
         """
         F = as_vector(F, 6, "F")
-        return self.command(self.terms(q, gravity, check_closure), F).motor_torques
+        ct = self.compiled
+        if ct is None:
+            return self.command(self.terms(q, gravity, check_closure), F).motor_torques
+        return self._render_compiled(ct, q, F, gravity, check_closure)[0].motor_torques
 
     def solve(self, q: ArrayLike, F: ArrayLike, gravity: bool = True, check_closure: bool = False) -> WrenchResult:
-        """Motor torques and the rendering report (:class:`WrenchResult`) for ``F`` at ``q``."""
+        """Motor torques and the rendering report (:class:`WrenchResult`) for ``F`` at ``q``.
+
+        The same motor torques as :meth:`torques` (same arguments, same errors).
+        """
         F = as_vector(F, 6, "F")
-        return self.result(self.terms(q, gravity, check_closure), F)
+        ct = self.compiled
+        if ct is None:
+            return self.result(self.terms(q, gravity, check_closure), F)
+        cmd, out = self._render_compiled(ct, q, F, gravity, check_closure)
+        return self.result(None if out is None else ct.unpack(out), F, cmd)
 
 
-def _renderer(device: Device | None) -> WrenchRenderer:
-    return WrenchRenderer(device if device is not None else Device())
+def cached_renderer(device: Device | None = None) -> WrenchRenderer:
+    """The calling thread's renderer of ``device`` (default: the paper design) in the per-process cache.
+
+    Built on first use (``limit="nominal"``), rebuilt when the device changed
+    (:meth:`WrenchRenderer.device_changed`); see :mod:`nhh_pin.control.cache`.
+    """
+    return per_device(device, "wrench_renderer", WrenchRenderer, lambda r: r.device_changed() is not None)
 
 
 def torques_for_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None, gravity: bool = True,
@@ -381,21 +552,32 @@ def torques_for_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None,
         Wrench (6,) ``[fx, fy, fz, mx, my, mz]`` [N, N m] on the hand, at the handle centre in
         base-frame axes (``LOCAL_WORLD_ALIGNED``).
     device : Device, optional
-        The device; default a new paper-design :class:`~nhh_pin.Device`.
+        The device; default the paper-design :class:`~nhh_pin.Device`, built once per process.
     gravity : bool
         Add the gravity compensation.
     check_closure : bool
-        Check that ``q`` closes the loops of ``device`` (a ``q`` of another design fails).
+        Check that ``q`` closes the loops of ``device`` within its own precision (a ``q`` of
+        another design fails; one rounded to float32 and passed as float32 is accepted:
+        :mod:`nhh_pin.model.closure_check`).
+
+    Raises
+    ------
+    InputError
+        Bad ``q``, ``F`` or ``device``.
+    ClosureViolation
+        ``check_closure`` and ``q`` is misassembled.
 
     Notes
     -----
-    A convenience for one-off calls: it builds a renderer each time. In a loop keep a
-    :class:`WrenchRenderer`, which holds the persistent solver.
+    Fast enough for a haptic loop: the renderer (its persistent OSQP workspace and compiled
+    terms) is kept in a per-process cache, one per device and thread, holding the devices weakly
+    (:mod:`nhh_pin.control.cache`; :func:`nhh_pin.clear_caches` empties it). If the device's
+    transmission or model is replaced, the next call builds a new renderer with its new limits.
     """
-    return _renderer(device).torques(q, F, gravity, check_closure)
+    return cached_renderer(device).torques(q, F, gravity, check_closure)
 
 
 def solve_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None, gravity: bool = True,
                  check_closure: bool = True) -> WrenchResult:
-    """Like :func:`torques_for_wrench`, returning the full :class:`WrenchResult`."""
-    return _renderer(device).solve(q, F, gravity, check_closure)
+    """Like :func:`torques_for_wrench`, returning the full :class:`WrenchResult` (the same motor torques)."""
+    return cached_renderer(device).solve(q, F, gravity, check_closure)

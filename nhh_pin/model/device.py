@@ -20,10 +20,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState, ClosedChain, ClosedChainDynamics, SimulationResult, TorqueFunction, frame_id
 from ..closed_chain import simulate as simulate_chain
-from ..errors import ClosureViolation, InputError, JointLimitError, SingularConfigurationError, UnreachablePose
+from ..errors import InputError, JointLimitError, SingularConfigurationError, UnreachablePose
 from ..kinematics import ACTUATED_JOINTS, ForwardKinematics, tilt_torsion_from_rotation, tree_solution
 from ..kinematics.orientation import parse_shaft_orientation
 from ..validation import as_scalar, as_vector
+from .closure_check import CLOSURE_TOL, input_dtype, verify_closure
+from .compiled_terms import O_RES, O_TG, CompiledTerms
 from .design import Design
 from .handle import HandleTerms, handle_terms
 from .transmission import Transmission
@@ -32,9 +34,6 @@ from .urdf import NHH_CLOSURES, generate_urdf
 __all__ = ["CLOSURE_TOL", "Device", "Pose", "load"]
 
 Vector = NDArray[np.float64]
-
-#: Largest closure residual [m, rad] accepted for a user-supplied ``q``.
-CLOSURE_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -115,6 +114,8 @@ class Device:
         self._lower_a = self.lower[self.actuated_idx] - 1e-9
         self._upper_a = self.upper[self.actuated_idx] + 1e-9
         self._state = ChainState(self.chain)  # private work space of the convenience methods
+        self._compiled: CompiledTerms | None = None
+        self._compiled_tried = False
         self.q_home = self.ik(0.0, 0.0, 0.0, self.design.workspace.mid_stroke)
         self.dynamics = ClosedChainDynamics(self.chain)
 
@@ -144,23 +145,44 @@ class Device:
         q = as_vector(q, self.model.nq, "q")
         return {n: float(x) for n, x in zip(self.joint_names, q, strict=True)}
 
+    def compiled_terms(self) -> CompiledTerms | None:
+        """The compiled handle terms of this device (built on first use), or None if unsupported.
+
+        :class:`~nhh_pin.model.compiled_terms.CompiledTerms`: the closure residual, the handle
+        Jacobian and the gravity compensation in one compiled pass. It reads the model's constants
+        when built and its gravity at every call; after changing the model's inertias or
+        placements, build a new :class:`Device`.
+        """
+        if not self._compiled_tried:
+            self._compiled_tried = True
+            try:
+                self._compiled = CompiledTerms(self.chain, self.handle_frame)
+            except InputError:
+                self._compiled = None
+        return self._compiled
+
     def check_q(self, q: ArrayLike, check_closure: bool = True) -> Vector:
         """``q`` as a float vector after checking shape, finiteness and (optionally) the closures.
+
+        The closure tolerance fits the precision ``q`` arrived in (:mod:`nhh_pin.model.closure_check`):
+        :data:`~nhh_pin.model.closure_check.CLOSURE_TOL` for float64, what rounding explains for a
+        float32 array; a residual of 1e-5 and more is always refused.
 
         Raises
         ------
         InputError
-            Wrong shape or non-finite values.
+            Wrong shape, non-finite values, or a floating-point type coarser than float32.
         ClosureViolation
-            ``check_closure`` and ``q`` does not close the loops (residual above :data:`CLOSURE_TOL`).
+            ``check_closure`` and ``q`` does not close the loops; the message says by how much and
+            against which tolerance.
         """
-        q = as_vector(q, self.model.nq, "q")
-        if check_closure:
-            err = self._state.update(q).residual_norm
-            if err > CLOSURE_TOL:
-                raise ClosureViolation(f"q does not satisfy the loop closures of this design: residual {err:.3e} > "
-                                       f"{CLOSURE_TOL:.0e} (assemble it with fk or ik of this device)", residual=err)
-        return q
+        dtype = input_dtype(q) if check_closure else None
+        qv = as_vector(q, self.model.nq, "q")
+        if dtype is not None:
+            ct = self.compiled_terms()
+            residual = ct.residual_norm(qv) if ct is not None else self._state.update(qv).residual_norm
+            verify_closure(self._state, qv, dtype, residual)
+        return qv
 
     def _check_limits(self, values: Vector, idx: NDArray[np.int_], what: str, exc: type[Exception],
                       tol: float = 1e-9) -> None:
@@ -341,10 +363,30 @@ class Device:
     def gravity_torques(self, q: ArrayLike, check_closure: bool = True) -> Vector:
         """Actuated efforts ``(theta1, theta2, theta3 [N m], T [N])`` that hold the device static at ``q``.
 
-        By virtual work, ``S^T g(q)`` against ``design.gravity``.
+        By virtual work, ``S^T g(q)`` against the model's gravity (``design.gravity``), in one
+        compiled pass with the closure check (:meth:`compiled_terms`; Pinocchio's
+        ``computeGeneralizedGravity`` through the closures where the compiled code does not apply).
+
+        Raises
+        ------
+        InputError, ClosureViolation
+            As :meth:`check_q`.
+        SingularConfigurationError
+            At a parallel singularity.
         """
-        q = self.check_q(q, check_closure)
-        return self._state.update(q).actuated_gravity
+        ct = self.compiled_terms()
+        if ct is None:
+            q = self.check_q(q, check_closure)
+            return self._state.update(q).actuated_gravity
+        dtype = input_dtype(q) if check_closure else None
+        qv = as_vector(q, self.model.nq, "q")
+        code, out = ct.evaluate(qv, gravity=True)
+        if dtype is not None:
+            verify_closure(self._state, qv, dtype, float(out[O_RES]))
+        if code:
+            raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
+                                             "actuated ones at this q (singular passive closure Jacobian)")
+        return out[O_TG:O_TG + 4].copy()
 
     def gravity_motor_torques(self, q: ArrayLike, check_closure: bool = True) -> Vector:
         """Motor torques (4,) [N m] of the gravity compensation at ``q``, through the capstans."""

@@ -33,6 +33,10 @@ class Transmission:
         (4,) joint effort per motor torque [N m/(N m) x 3, N/(N m)].
     nominal, peak : numpy.ndarray
         (4,) motor torque limits [N m].
+
+    The arrays are read-only copies: to change a limit, replace the device's transmission
+    (``dataclasses.replace(dev.transmission, nominal=...)``); objects built for the old one
+    notice (:class:`~nhh_pin.errors.DeviceChangedError`).
     rotor_inertia : float
         Inertia of each motor's rotor [kg m^2].
     """
@@ -41,6 +45,12 @@ class Transmission:
     nominal: Vector
     peak: Vector
     rotor_inertia: float
+
+    def __post_init__(self) -> None:
+        for name in ("ratios", "nominal", "peak"):  # immutable: a renderer's copy can never silently go stale
+            a = np.array(as_vector(getattr(self, name), 4, name), dtype=float)
+            a.flags.writeable = False
+            object.__setattr__(self, name, a)
 
     @classmethod
     def from_design(cls, design: Design) -> Transmission:

@@ -33,7 +33,8 @@ from .design import Design
 from .inertia import Solid, combine
 from .transmission import Transmission
 
-__all__ = ["LIMIT_MARGIN_ANGLE", "LIMIT_MARGIN_LENGTH", "NAMED_FRAMES", "NHH_CLOSURES", "generate_urdf", "joint_limits",
+__all__ = ["LIMIT_MARGIN_ANGLE", "LIMIT_MARGIN_LENGTH", "NAMED_FRAMES", "NHH_CLOSURES", "clear_urdf_cache", "generate_urdf",
+           "joint_limits",
            "link_solids", "tree_joints", "write_urdf"]
 
 NHH_CLOSURES = (
@@ -64,6 +65,19 @@ def _vec(v: Any) -> str:
     return " ".join(_fmt(x) for x in v)
 
 
+def _round_out(x: float, direction: int) -> float:
+    """``x`` rounded outwards (``direction`` -1: down, +1: up) to an integer, snapping within 1e-9 of one.
+
+    A limit that is exactly a multiple of the rounding step (the cone's 26 deg plus the 5 deg margin
+    is 31.0 deg) must not move by a step when the trigonometry that computed it is off by an ulp,
+    as it is between numpy releases.
+    """
+    nearest = round(x)
+    if abs(x - nearest) <= 1e-9:
+        return float(nearest)
+    return float(math.floor(x) if direction < 0 else math.ceil(x))
+
+
 def joint_limits(design: Design) -> dict[str, tuple[float, float]]:
     """Joint limits [rad or m] covering the task workspace plus a margin.
 
@@ -84,11 +98,11 @@ def joint_limits(design: Design) -> dict[str, tuple[float, float]]:
             continue
         v = sol.joints[name][sol.valid]
         if name == "slide":
-            lo = math.floor((v.min() - LIMIT_MARGIN_LENGTH) * 1000) / 1000
-            hi = math.ceil((v.max() + LIMIT_MARGIN_LENGTH) * 1000) / 1000
+            lo = _round_out((v.min() - LIMIT_MARGIN_LENGTH) * 1000, -1) / 1000
+            hi = _round_out((v.max() + LIMIT_MARGIN_LENGTH) * 1000, 1) / 1000
         else:
-            lo = math.radians(math.floor(math.degrees(v.min() - LIMIT_MARGIN_ANGLE) * 10) / 10)
-            hi = math.radians(math.ceil(math.degrees(v.max() + LIMIT_MARGIN_ANGLE) * 10) / 10)
+            lo = math.radians(_round_out(math.degrees(v.min() - LIMIT_MARGIN_ANGLE) * 10, -1) / 10)
+            hi = math.radians(_round_out(math.degrees(v.max() + LIMIT_MARGIN_ANGLE) * 10, 1) / 10)
             if hi - lo > math.radians(270.0):
                 lo, hi = float(home[name]) - math.pi, float(home[name]) + math.pi
         limits[name] = (lo, hi)
@@ -247,6 +261,11 @@ def generate_urdf(design: Design | None = None) -> str:
     A pure function of the (frozen) design, memoised: generating it sweeps the task workspace.
     """
     return _generate_urdf(design or Design.paper())
+
+
+def clear_urdf_cache() -> None:
+    """Forget the memoised URDF texts of :func:`generate_urdf` (part of :func:`nhh_pin.clear_caches`)."""
+    _generate_urdf.cache_clear()
 
 
 @lru_cache(maxsize=16)

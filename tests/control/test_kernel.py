@@ -210,9 +210,10 @@ def test_replaced_renderer_or_solver_goes_through_their_own_command(device):
 
 
 def test_an_unsupported_model_keeps_the_python_path(device, monkeypatch):
-    with pytest.raises(InputError):
-        CycleKernel(type("D", (), {"model": type("M", (), {"nq": 3, "nv": 2, "njoints": 3})(),
-                                   "chain": device.chain})())  # type: ignore[arg-type]
+    lie_group = type("M", (), {"nq": 3, "nv": 2, "njoints": 3})()  # a joint whose nq differs from its nv
+    with pytest.raises(InputError, match="one-dimensional joints"):
+        CycleKernel(type("D", (), {"model": lie_group, "chain": type("C", (), {"model": lie_group})(),
+                                   "handle_frame": device.handle_frame})())  # type: ignore[arg-type]
     monkeypatch.setattr("nhh_pin.control.loop.CycleKernel", lambda *a, **k: (_ for _ in ()).throw(InputError("no")))
     loop = HapticLoop(device, VirtualWall(point=[0.1, 0, 0.3], normal=[-1, 0, 0]))
     assert loop.kernel is None

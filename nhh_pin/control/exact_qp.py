@@ -1,0 +1,143 @@
+"""The 4-variable box-constrained least squares solved exactly in compiled code (active-set enumeration).
+
+:class:`ExactBoxQP` has the interface of :class:`~nhh_pin.control.qp.BoxLeastSquares` (the persistent
+OSQP the design card specifies and the loop keeps by default): ``WrenchRenderer(qp=ExactBoxQP())``. The
+benchmarks compare the two, and the tests use it as an independent solver of the same problems.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InputError
+from ..model.compiled_terms import solve_inplace
+from .qp import BoxLeastSquares, QPResult
+
+__all__ = ["ExactBoxQP", "box_qp_exact"]
+
+Vector = NDArray[np.float64]
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bool:
+    """The 4-variable box QP of :meth:`~nhh_pin.control.qp.BoxLeastSquares.solve_normal`, solved exactly.
+
+    ``min x^T P x / 2 + q^T x`` subject to ``lb <= x <= ub`` (``P`` positive definite, its upper
+    triangle ``Px`` column by column): every one of the 3^4 assignments of the variables to free,
+    at the lower bound or at the upper bound is solved for the free ones, and the one meeting the
+    KKT conditions (feasible, gradient signs of the bound ones) kept. For the benchmark's
+    comparison with OSQP only (``nhh-bench-loop`` reports both); the loop keeps OSQP. Returns
+    False when no assignment passes (then ``x`` is the feasible one of least objective).
+    """
+    n = 4
+    P = np.empty((n, n))
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            P[i, j] = Px[k]
+            P[j, i] = Px[k]
+            k += 1
+    scale = 0.0
+    for i in range(n):
+        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
+        for j in range(n):
+            scale = max(scale, abs(P[i, j]))
+    tol = 1e-10 * max(1.0, scale)
+    best = np.inf
+    cand = np.empty(n)
+    A = np.empty((n, n))
+    rhs = np.empty((n, 1))
+    free = np.empty(n, dtype=np.int64)
+    for code in range(81):
+        c = code
+        nf = 0
+        for i in range(n):
+            s = c % 3
+            c //= 3
+            if s == 0:
+                free[nf] = i
+                nf += 1
+                cand[i] = 0.0
+            else:
+                cand[i] = lb[i] if s == 1 else ub[i]
+        if nf:
+            Af = A[:nf, :nf]
+            bf = rhs[:nf]
+            for a in range(nf):
+                i = free[a]
+                acc = -q[i]
+                for j in range(n):
+                    is_free = False
+                    for b2 in range(nf):
+                        if free[b2] == j:
+                            is_free = True
+                    if not is_free:
+                        acc -= P[i, j] * cand[j]
+                bf[a, 0] = acc
+                for b2 in range(nf):
+                    Af[a, b2] = P[i, free[b2]]
+            if not solve_inplace(Af, bf):
+                continue
+            for a in range(nf):
+                cand[free[a]] = bf[a, 0]
+        feasible = True
+        for i in range(n):
+            if cand[i] < lb[i] - tol or cand[i] > ub[i] + tol:
+                feasible = False
+        if not feasible:
+            continue
+        obj = 0.0
+        kkt = True
+        c = code
+        for i in range(n):
+            s = c % 3
+            c //= 3
+            g = q[i]
+            for j in range(n):
+                g += P[i, j] * cand[j]
+            obj += cand[i] * (0.5 * (g - q[i]) + q[i])
+            if (s == 1 and g < -tol) or (s == 2 and g > tol):
+                kkt = False
+        if kkt:
+            for i in range(n):
+                x[i] = min(max(cand[i], lb[i]), ub[i])
+            return True
+        if obj < best:
+            best = obj
+            for i in range(n):
+                x[i] = min(max(cand[i], lb[i]), ub[i])
+    return False
+
+
+class ExactBoxQP(BoxLeastSquares):
+    """The 4-variable box least squares of :class:`~nhh_pin.control.qp.BoxLeastSquares`, solved in compiled code.
+
+    :func:`box_qp_exact` (active-set enumeration, exact to round-off) behind the same interface,
+    for ``WrenchRenderer(qp=ExactBoxQP())``: an option the benchmark compares with the default
+    persistent OSQP (which the design card specifies and the loop keeps by default).
+    """
+
+    def __init__(self, n: int = 4) -> None:
+        if n != 4:
+            raise InputError(f"ExactBoxQP: 4 variables only, got {n}")
+        self.n = 4
+        self.resets = 0
+        order = np.array([[i, j] for j in range(4) for i in range(j + 1)])  # as BoxLeastSquares (no OSQP set up)
+        self._rows, self._cols = order[:, 0], order[:, 1]
+        self.solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.zeros(4), -np.ones(4), np.ones(4))  # compile
+
+    def solve_normal(self, Px: Vector, q: Vector, lb: Vector, ub: Vector) -> QPResult:
+        """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (see :meth:`BoxLeastSquares.solve_normal`)."""
+        x = np.empty(4)
+        ok = box_qp_exact(np.ascontiguousarray(Px, dtype=float), np.ascontiguousarray(q, dtype=float),
+                          np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float), x)
+        if not np.isfinite(x).all():
+            return QPResult(np.full(4, np.nan), "failed", 0)
+        return QPResult(x, "solved" if ok else "inaccurate", 1)
+
+    def reset(self) -> None:
+        """Nothing to forget (no warm start)."""
+        self.resets += 1
