@@ -40,9 +40,9 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..kinematics import WarmResult
+from ..kinematics.compiled_warm import STATUS as _WARM_STATUS
+from ..kinematics.compiled_warm import warm_entry, warm_step, warm_views
 from ..kinematics.conventions import TREE_JOINTS
-from ..kinematics.ik import home_wrap_centers
-from ..kinematics.rrr import rrr_constants
 from ..model import Device, HandleTerms
 from ..model.compiled_terms import O_FADE, O_INDEX, O_JH, O_JT, O_P, O_R, O_SIZE, O_TG, CompiledTerms, chain_terms, read_only
 from ..model.handle import SingularityBlend
@@ -54,133 +54,12 @@ __all__ = ["PRE_CODES", "CycleKernel", "ExactBoxQP", "box_qp_exact", "jump_bound
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
-_WARM_STATUS = ("ok", "no_convergence", "mode_change", "limits")
 #: Codes of :meth:`CycleKernel.pre_pose` and :meth:`CycleKernel.pre_terms`: 0 a normal cycle, otherwise why the
 #: general path must run it.
 PRE_CODES = ("ok", "non_finite_encoder", "encoder_out_of_range", "clock", "no_convergence", "mode_change", "limits",
              "singular", "non_finite_terms", "near_singular")
 _TWO_PI = 2.0 * math.pi
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-
-
-# ---------------------------------------------------------------------------- warm forward kinematics
-@_jit
-def _legs23(kf: Vector, b: Vector, beta1: float, phi: float, out: Vector) -> None:
-    """``legs23_closure`` of :mod:`nhh_pin.kinematics.rrr` into ``out`` (6,), the same operations.
-
-    ``kf = (A (6), v (4), alpha (3), L1, L2, L3, H)``; ``b`` the elbows (6,) [m].
-    """
-    L2 = kf[14]
-    cb, sb = math.cos(beta1), math.sin(beta1)
-    c1x, c1y = b[0] + L2 * cb, b[1] + L2 * sb
-    cp, sp = math.cos(phi), math.sin(phi)
-    for j in range(2):
-        vx0, vy0 = kf[6 + 2 * j], kf[7 + 2 * j]
-        bx, by = b[2 + 2 * j], b[3 + 2 * j]
-        vx, vy = cp * vx0 - sp * vy0, sp * vx0 + cp * vy0
-        wx, wy = c1x + vx - bx, c1y + vy - by
-        out[j] = wx * wx + wy * wy - L2 * L2
-        out[2 + 2 * j] = 2.0 * L2 * (wy * cb - wx * sb)
-        out[3 + 2 * j] = 2.0 * (wy * vx - wx * vy)
-
-
-@_jit
-def _determinant(kf: Vector, b: Vector, beta1: float, phi: float, f: Vector) -> float:
-    _legs23(kf, b, beta1, phi, f)
-    return f[2] * f[5] - f[3] * f[4]
-
-
-@_jit
-def _wrap(x: float, center: float) -> float:
-    return center - ((center - x + math.pi) % _TWO_PI - math.pi)
-
-
-@_jit
-def _warm(kf: Vector, ki: IntVector, home: Vector, lo: Vector, hi: Vector, qa: Vector, q_guess: Vector,
-          max_step: float, q: Vector) -> tuple[int, float]:
-    """``ForwardKinematics.warm_checked`` into ``q``: ``(status code, determinant)`` (codes: ``_WARM_STATUS``)."""
-    L1, L2, L3, H = kf[13], kf[14], kf[15], kf[16]
-    a1 = kf[10]
-    b = np.empty(6)
-    f = np.empty(6)
-    for leg in range(3):
-        b[2 * leg] = kf[2 * leg] + L1 * math.cos(qa[leg])
-        b[2 * leg + 1] = kf[2 * leg + 1] + L1 * math.sin(qa[leg])
-    beta1 = q_guess[ki[0]] + q_guess[ki[1]]  # reduced coordinates of the guess
-    phi = q_guess[ki[2]] + beta1 - a1 - math.pi
-    det0 = _determinant(kf, b, beta1, phi, f)
-    tol = 1e-14  # solve_reduced
-    b0, p0 = beta1, phi
-    f_tol = tol * L2 * L2
-    ok = False
-    for i in range(20):
-        _legs23(kf, b, beta1, phi, f)
-        f2, f3, j2b, j2p, j3b, j3p = f[0], f[1], f[2], f[3], f[4], f[5]
-        if i > 0 and abs(f2) < f_tol and abs(f3) < f_tol:
-            ok = True
-            break
-        det = j2b * j3p - j2p * j3b
-        if det == 0.0 or not math.isfinite(det):
-            break
-        db = (j3p * f2 - j2p * f3) / det
-        dp = (j2b * f3 - j3b * f2) / det
-        beta1, phi = beta1 - db, phi - dp
-        if abs(beta1 - b0) > max_step or abs(phi - p0) > max_step:
-            break
-        if abs(db) < tol and abs(dp) < tol:
-            ok = True
-            break
-    if not ok:
-        return 1, det0
-    det = _determinant(kf, b, beta1, phi, f)
-    if det * det0 < 0.0:
-        return 2, det
-    # ForwardKinematics.tree
-    c1x = kf[0] + L1 * math.cos(qa[0]) + L2 * math.cos(beta1)
-    c1y = kf[1] + L1 * math.sin(qa[0]) + L2 * math.sin(beta1)
-    px, py = c1x - L3 * math.cos(phi + a1), c1y - L3 * math.sin(phi + a1)
-    n = math.sqrt(px * px + py * py + H * H)
-    sx, sy, sz = px / n, py / n, H / n
-    cp, sp = math.cos(phi), math.sin(phi)
-    mx, my = cp * sx + sp * sy, -sp * sx + cp * sy
-    u2 = math.asin(max(-1.0, min(1.0, mx)))
-    u1 = math.atan2(-my, sz)
-    c1, s1, c2, s2 = math.cos(u1), math.sin(u1), math.cos(u2), math.sin(u2)
-    r00, r01 = cp * c2 - sp * s1 * s2, -sp * c1
-    for leg in range(3):
-        ax, ay = kf[2 * leg], kf[2 * leg + 1]
-        bx, by = ax + L1 * math.cos(qa[leg]), ay + L1 * math.sin(qa[leg])
-        ang = phi + kf[10 + leg]
-        cx, cy = px + L3 * math.cos(ang), py + L3 * math.sin(ang)
-        beta = math.atan2(cy - by, cx - bx)
-        q[ki[3 + 2 * leg]] = qa[leg]
-        q[ki[4 + 2 * leg]] = _wrap(beta - qa[leg], home[leg])
-        if leg == 0:
-            q[ki[2]] = _wrap(phi + a1 + math.pi - beta, home[3])
-    q[ki[9]], q[ki[10]] = u1, u2
-    q[ki[11]] = math.atan2(-sy, sz)
-    q[ki[12]] = math.asin(max(-1.0, min(1.0, sx)))
-    q[ki[13]] = math.atan2(-r01, r00)
-    q[ki[14]] = H / sz
-    q[ki[15]] = qa[3]
-    for j in range(q.size):
-        if not (q[j] >= lo[j] and q[j] <= hi[j]):
-            return 3, det
-    return 0, det
-
-
-@_jit
-def _warm_views(wf: Vector) -> tuple[Vector, Vector, Vector, Vector]:
-    """``kf (17), home (4), lo_q (nq), hi_q (nq)`` from the packed floats of the warm step."""
-    nq = (wf.size - 21) // 2
-    return wf[:17], wf[17:21], wf[21:21 + nq], wf[21 + nq:21 + 2 * nq]
-
-
-@_jit
-def _warm_entry(wi: IntVector, wf: Vector, qa: Vector, q_guess: Vector, max_step: float, q: Vector
-                ) -> tuple[int, float]:
-    kf, home, lo_q, hi_q = _warm_views(wf)
-    return _warm(kf, wi, home, lo_q, hi_q, qa, q_guess, max_step, q)
 
 
 @_jit
@@ -206,8 +85,8 @@ def _pre_pose(wi: IntVector, wf: Vector, ca: Vector, qa: Vector, t: float, t_pre
     dt = t - t_prev
     if not (ca[12] <= dt <= ca[13]):
         return 3
-    kf, home, lo_q, hi_q = _warm_views(wf)
-    code, _ = _warm(kf, wi, home, lo_q, hi_q, qa, q_guess, ca[14], q)
+    kf, home, lo_q, hi_q = warm_views(wf)
+    code, _ = warm_step(kf, wi, home, lo_q, hi_q, qa, q_guess, ca[14], q)
     return 3 + code if code else 0
 
 
@@ -400,17 +279,9 @@ class CycleKernel:
         if len(TREE_JOINTS) != nv:
             raise InputError(f"CycleKernel: expected the {len(TREE_JOINTS)} joints of the nHH tree, got {nv}")
         kin = device.kinematics
-        index = kin.q_index
-        order = ["leg1_theta", "leg1_elbow", "leg1_platform", "leg1_theta", "leg1_elbow", "leg2_theta", "leg2_elbow",
-                 "leg3_theta", "leg3_elbow", "platform_ux", "platform_uy", "cor_x", "cor_y", "self_rotation", "slide",
-                 "translation"]
-        self._wi = np.array([index[n] for n in order], dtype=np.int64)
-        rc = rrr_constants(kin.geometry)
-        kf = np.array([*rc.A[0], *rc.A[1], *rc.A[2], *rc.v[0], *rc.v[1], *rc.alpha, rc.L1, rc.L2, rc.L3,
-                       kin.geometry.H])
-        home = home_wrap_centers(kin.geometry)
-        home_v = np.array([home["leg1_elbow"], home["leg2_elbow"], home["leg3_elbow"], home["leg1_platform"]])
-        self._wf = np.concatenate([kf, home_v, chain.lower - 1e-9, chain.upper + 1e-9]).astype(float)
+        #: the compiled warm step (:class:`~nhh_pin.kinematics.compiled_warm.CompiledWarm`) of the cycle
+        self.warm_step = kin.compiled_warm()
+        self._wi, self._wf = self.warm_step.wi, self.warm_step.wf
         self._nq = nv
         self._ca: Vector | None = None
         q_home = device.home()
@@ -432,7 +303,7 @@ class CycleKernel:
     def warm(self, qa: Vector, q_guess: Vector, max_step: float = 0.3) -> WarmResult:
         """:meth:`~nhh_pin.kinematics.ForwardKinematics.warm_checked` (same arguments, same results)."""
         q = np.empty(self._nq)
-        code, det = _warm_entry(self._wi, self._wf, qa, q_guess, float(max_step), q)
+        code, det = warm_entry(self._wi, self._wf, qa, q_guess, float(max_step), q)
         return WarmResult(q if code == 0 else None, _WARM_STATUS[code], det)  # type: ignore[arg-type]
 
     @staticmethod

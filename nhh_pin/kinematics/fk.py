@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from ..closed_chain import Assembler, ClosedChain
 from ..errors import AmbiguousAssembly, AssemblyError, InputError
+from .compiled_warm import STATUS, CompiledWarm
 from .conventions import ACTUATED_JOINTS, TREE_JOINTS, wrap_angle, wrap_scalar
 from .geometry import Geometry
 from .ik import TreeSolution, home_wrap_centers
@@ -126,6 +127,7 @@ class ForwardKinematics:
         self._assembler = Assembler(chain)
         self._lower_tol = chain.lower - 1e-9
         self._upper_tol = chain.upper + 1e-9
+        self._compiled: CompiledWarm | None = None
 
     # ------------------------------------------------------------------ layout
     def q_from_joints(self, joints: Mapping[str, float]) -> Vector:
@@ -227,6 +229,20 @@ class ForwardKinematics:
         if not self.within_limits(q):
             return WarmResult(None, "limits", det)
         return WarmResult(q, "ok", det)
+
+    def compiled_warm(self) -> CompiledWarm:
+        """The compiled warm step (:class:`~nhh_pin.kinematics.compiled_warm.CompiledWarm`), built on first use."""
+        if self._compiled is None:
+            self._compiled = CompiledWarm(self.geometry, self.q_index, self.chain.lower, self.chain.upper)
+        return self._compiled
+
+    def warm_fast(self, qa: Vector, q_guess: Vector, max_step: float = MAX_WARM_STEP) -> WarmResult:
+        """:meth:`warm_checked` in compiled code (the same operations and verdicts; float64 arrays).
+
+        What :meth:`solve` takes; :meth:`warm_checked` is its oracle in the tests.
+        """
+        q, code, det = self.compiled_warm().warm(qa, q_guess, max_step)
+        return WarmResult(q, STATUS[code], det)  # type: ignore[arg-type]
 
     def warm(self, qa: Vector, q_guess: Vector, max_step: float = MAX_WARM_STEP) -> Vector | None:
         """The warm path's configuration, or ``None`` if refused (see :meth:`warm_checked`)."""
@@ -344,7 +360,7 @@ class ForwardKinematics:
         """The tree configuration for ``qa``, never on a silently chosen assembly mode.
 
         * With ``orientation`` (a shaft measurement): :meth:`select_by_orientation`.
-        * With ``q_guess``: the warm path (:meth:`warm_checked`); if Newton does not converge,
+        * With ``q_guess``: the warm path (:meth:`warm_checked`, compiled: :meth:`warm_fast`); if Newton does not converge,
           the generic Newton with continuation from the guess; if the warm step would change
           mode, the assembly mode nearest the guess, provided it is unambiguous (the next one is
           at least twice as far in the passive joints).
@@ -360,7 +376,7 @@ class ForwardKinematics:
         if orientation is not None:
             return self.select_by_orientation(qa, orientation, tolerance, separation).q
         if q_guess is not None:
-            res = self.warm_checked(qa, q_guess)
+            res = self.warm_fast(qa, q_guess)
             if res.q is not None:
                 return res.q
             if res.status != "mode_change":

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py"))
 #: tools of the repository, not jobs of the library (no entry point)
-DEV_SCRIPTS = {"mutation_test.py", "bug_injection.py"}
+DEV_SCRIPTS = {"mutation_test.py", "bug_injection.py", "bench_before_after.py"}
 
 
 def run(*args, timeout=300):

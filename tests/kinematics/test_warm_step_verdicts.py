@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+import nhh_pin
+
 POSE = (0.3, math.radians(10), 0.0, 0.28)
 
 
@@ -25,3 +27,28 @@ def test_a_translation_beyond_the_stroke_is_refused_as_limits(device):
             assert res.determinant == fk.determinant(res.q)
         else:
             assert res.q is None and np.isfinite(res.determinant)
+
+
+def test_the_compiled_warm_step_that_fk_takes_gives_the_python_verdicts(device, rng):
+    """ForwardKinematics.warm_fast (compiled, what solve takes) against warm_checked (its oracle)."""
+    fk, chain = device.kinematics, device.chain
+    iT = chain.actuated_q[3]
+    seen = set()
+    for _ in range(200):
+        pose = np.array(device.random_pose(rng))
+        q = device.ik(*pose)
+        try:
+            qa = device.actuated(device.ik(*(pose + rng.normal(0.0, [0.05, 0.03, 0.1, 0.003]))))
+        except nhh_pin.NhhError:
+            continue
+        if rng.random() < 0.1:
+            qa[3] = chain.upper[iT] + 1e-3  # beyond the stroke: "limits"
+        for max_step in (0.3, 0.05):
+            ref, got = fk.warm_checked(qa, q, max_step), fk.warm_fast(qa, q, max_step)
+            assert got.status == ref.status
+            seen.add(got.status)
+            assert abs(got.determinant - ref.determinant) <= 1e-12 * abs(ref.determinant)
+            if ref.q is not None:
+                np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=1e-12)
+                np.testing.assert_array_equal(device.fk(qa, q_guess=q), got.q)
+    assert {"ok", "no_convergence", "limits"} <= seen
