@@ -112,5 +112,5 @@ class DeviceChangedError(NhhError):
     """An object built for a device (a :class:`~nhh_pin.WrenchRenderer`) no longer matches it.
 
     It copied what it needs (the motor limits, the transmission, the model's constants) when it was
-    built; the device's transmission or model has been replaced since. Build a new one.
+    built; the device's transmission has been replaced since. Build a new one.
     """

@@ -21,14 +21,18 @@ def _lock():
 def test_setup_refuses_a_python_the_lock_was_not_made_for(tmp_path):
     want = (ROOT / ".python-version").read_text().strip()
     major, minor = (int(x) for x in want.split("."))
-    fake = tmp_path / "python"
-    fake.write_text(f"#!/bin/sh\necho {major}.{minor + 1}\n")
+    fake = tmp_path / "python"  # an interpreter that answers setup.sh's question as another one would
+    fake.write_text(f"#!/bin/sh\necho {major}.{minor + 1} CPython /usr/bin/python{major}.{minor + 1}\n")
     fake.chmod(0o755)
     res = subprocess.run(["bash", str(ROOT / "setup.sh")], env={**os.environ, "PYTHON": str(fake)},
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2
-    assert f"uv.lock was made and tested for CPython {want}" in res.stderr
-    assert f"is Python {major}.{minor + 1}" in res.stderr
+    assert f"uv.lock was made and tested for CPython {want} (.python-version), but '{fake}' is Python " \
+           f"{major}.{minor + 1}" in res.stderr
+    fake.write_text(f"#!/bin/sh\necho {want} PyPy /usr/bin/pypy3\n")
+    res = subprocess.run(["bash", str(ROOT / "setup.sh")], env={**os.environ, "PYTHON": str(fake)},
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and f"CPython {want}, but '{fake}' is PyPy" in res.stderr
     missing = subprocess.run(["bash", str(ROOT / "setup.sh")], env={**os.environ, "PYTHON": str(tmp_path / "none")},
                              capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2 and "cannot run" in missing.stderr

@@ -11,8 +11,9 @@ OSQP workspace and compiled terms on every call. This module keeps, per process:
 The devices are held **weakly**: an entry disappears with its device (the cached objects see the
 device through a ``weakref.proxy``, so they do not keep it alive). Each thread gets its own objects,
 so concurrent callers never share a solver's warm start or a work space, and a thread's results are
-exactly those of the same calls made serially (measured against one renderer behind a lock in
-``nhh-bench --threads``; see the README). An entry found stale (the device's transmission or model
+exactly those of the same calls made serially (against one renderer behind a lock: the same
+throughput under the GIL, ``nhh-bench --threads``, but results that depend on the interleaving).
+An entry found stale (the device's transmission
 replaced since it was built) is rebuilt, so a call never uses stale limits.
 
 :func:`clear_caches` empties it, together with the memoised pure functions of the library (the
@@ -45,6 +46,7 @@ class _Cache:
         self.lock = threading.Lock()
         self.default: Device | None = None
         self.entries: weakref.WeakKeyDictionary[Device, threading.local] = weakref.WeakKeyDictionary()
+        self.built = 0
 
 
 _CACHE = _Cache()
@@ -82,7 +84,7 @@ def per_device(device: Device | None, key: str, build: Callable[[Device], T], st
         ``device`` is neither a :class:`~nhh_pin.Device` nor None.
     """
     dev = default_device() if device is None else device
-    if not isinstance(dev, Device):
+    if not isinstance(dev, Device) or isinstance(dev, weakref.ProxyTypes):
         raise InputError(f"device: expected a nhh_pin.Device or None, got {type(dev).__name__}")
     local = _CACHE.entries.get(dev)
     if local is None:
@@ -97,22 +99,31 @@ def per_device(device: Device | None, key: str, build: Callable[[Device], T], st
     obj = slot.get(key)
     if obj is None or stale(obj):
         obj = slot[key] = build(cast(Device, weakref.proxy(dev)))
+        with _CACHE.lock:
+            _CACHE.built += 1
     return cast(T, obj)
 
 
 def cache_info() -> dict[str, int]:
-    """What the cache holds now: ``{"default_device": 0 or 1, "devices": n}`` (devices with entries)."""
-    return {"default_device": int(_CACHE.default is not None), "devices": len(_CACHE.entries)}
+    """What the cache holds: ``{"default_device": 0 or 1, "devices": n, "built": m}``.
+
+    ``devices``: devices with entries now; ``built``: objects built since the process started (or
+    since :func:`clear_caches`), in every thread.
+    """
+    return {"default_device": int(_CACHE.default is not None), "devices": len(_CACHE.entries), "built": _CACHE.built}
 
 
 def clear_caches() -> None:
     """Empty every cache of the library (this module's and the memoised pure functions).
 
-    Objects already handed out stay valid; the next convenience call rebuilds what it needs.
+    The next convenience call rebuilds what it needs. The cached objects are the library's own
+    (never handed out): they see their device through a weak proxy and are used only within a
+    call, while the caller holds the device.
     """
     with _CACHE.lock:
         _CACHE.default = None
         _CACHE.entries = weakref.WeakKeyDictionary()
+        _CACHE.built = 0
     clear_urdf_cache()
     rrr_constants.cache_clear()
     home_wrap_centers.cache_clear()

@@ -46,6 +46,8 @@ def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bo
         for j in range(n):
             scale = max(scale, abs(P[i, j]))
     tol = 1e-10 * max(1.0, scale)
+    for i in range(n):  # what is returned if no assignment has a finite objective: 0 projected on the box
+        x[i] = min(max(0.0, lb[i]), ub[i])
     best = np.inf
     cand = np.empty(n)
     A = np.empty((n, n))

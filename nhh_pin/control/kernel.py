@@ -98,8 +98,11 @@ def _pre_terms(ci: IntVector, cf: Vector, grav: Vector, ca: Vector, q: Vector, o
     Packed into ``out`` and copied into the arrays ``J_h`` (6, 4), ``Jt`` (4, 4), ``tau_g`` (4,),
     ``R`` (3, 3), ``p`` (3,) and ``gfb`` (4,) (the gravity fallback, clipped to the limits).
     """
-    if chain_terms(ci, cf, grav, q, True, out):
+    code = chain_terms(ci, cf, grav, q, True, out)
+    if code == 1:
         return 7
+    if code:  # the gravity vector is not finite
+        return 8
     for j in range(O_INDEX):
         if not math.isfinite(out[j]):
             return 8

@@ -350,6 +350,15 @@ class HapticLoop:
             return self._output(np.zeros(4))
         return self._output(self._gravity_fallback)
 
+    def _device_changed(self, t: float) -> Vector | None:
+        """A "solver" fault towards zero torque if the renderer's device changed (its limits are stale), else None."""
+        renderer = self.renderer
+        what = renderer.device_changed() if isinstance(renderer, WrenchRenderer) else None
+        if what is None:
+            return None
+        self._gravity_fallback = np.zeros(4)  # computed with the old limits: not served
+        return self._fault(t, "solver", f"the device changed since this loop was built: {what}; build a new HapticLoop")
+
     def _lose_pose(self, t: float, message: str) -> Vector:
         self.tracker.lose()
         self._gravity_fallback = np.zeros(4)
@@ -471,6 +480,9 @@ class HapticLoop:
                                f"unreadable sample ({type(exc).__name__}: {exc})")
         if not math.isfinite(t):
             return self._fault(self._t_prev or 0.0, "clock", f"non-finite time stamp {t}")
+        changed = self._device_changed(t)  # first: nothing is served with stale limits, not even the fallback
+        if changed is not None:
+            return changed
         # the clock: the stamp is taken on every readable sample, so one late sample is one fault
         t_prev, self._t_prev = self._t_prev, t
         dt = None if t_prev is None else t - t_prev
@@ -710,6 +722,9 @@ class HapticLoop:
         kernel, tracker, t_prev = self.kernel, self.tracker, self._t_prev
         if kernel is None or tracker.status != "tracking" or t_prev is None or tracker.q is None:
             return None
+        renderer = self.renderer
+        if isinstance(renderer, WrenchRenderer) and renderer.device_changed() is not None:
+            return None  # the general path faults
         prof = self.profile
         t0 = time.perf_counter() if prof else 0.0
         try:
@@ -834,7 +849,6 @@ class HapticLoop:
             return self._output(self._gravity_fallback)
         self.wanted = F
         t3 = time.perf_counter() if prof else 0.0
-        renderer = self.renderer
         tau = np.empty(4)
         rcode = render_exact(packed, F, renderer.ratios, renderer.limits, tau) if type(renderer) is WrenchRenderer else 3
         if rcode < 2:

@@ -41,9 +41,9 @@ from ..closed_chain import ChainState
 from ..errors import DeviceChangedError, InputError, SingularConfigurationError
 from ..model import Device, HandleTerms, handle_terms
 from ..model.closure_check import input_dtype, verify_closure
-from ..model.compiled_terms import O_INDEX, O_RES, CompiledTerms
+from ..model.compiled_terms import O_INDEX, O_RES, O_SIZE, CompiledTerms, kernel_array
 from ..validation import as_vector
-from .cache import per_device
+from .cache import default_device, per_device
 from .exact_qp import ExactBoxQP
 from .qp import BoxLeastSquares, QPResult
 from .wrench_laws import (
@@ -64,7 +64,7 @@ from .wrench_laws import (
 )
 
 __all__ = [
-    "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "cached_renderer", "capped_target",
+    "RenderCommand", "RenderStatus", "WrenchBudget", "WrenchRenderer", "WrenchResult", "SINGULAR_INDEX", "capped_target",
     "solve_wrench", "torques_for_wrench", "uniform_scaling",
 ]
 
@@ -233,9 +233,10 @@ class WrenchRenderer:
     -----
     A renderer copies the motor limits and the transmission ratios when it is built, and reads
     the model's kinematic and inertial constants then (the compiled path; gravity is read at each
-    call). If the device's transmission or Pinocchio model is replaced afterwards, every call
-    raises :class:`~nhh_pin.errors.DeviceChangedError` instead of rendering with stale limits. A
-    renderer is not for concurrent use: give each thread its own (the convenience calls
+    call). If the device's transmission is replaced afterwards (the way to change its limits),
+    :meth:`terms`, :meth:`torques`, :meth:`solve` and :meth:`command` raise
+    :class:`~nhh_pin.errors.DeviceChangedError` instead of rendering with stale limits. A renderer
+    is not for concurrent use: give each thread its own (the convenience calls
     :func:`torques_for_wrench` and :func:`solve_wrench` do).
     """
 
@@ -260,9 +261,9 @@ class WrenchRenderer:
             a.flags.writeable = False
         self.qp = qp if qp is not None else BoxLeastSquares(4, eps=eps, max_iter=max_iter)
         self._transmission = tr
-        self._model = device.model
         self._nq = int(device.model.nq)
         self._handle = device.handle_frame
+        self._chain = device.chain
         self._state = ChainState(device.chain)
         self.compiled: CompiledTerms | None = None
         if compiled:
@@ -270,6 +271,11 @@ class WrenchRenderer:
                 self.compiled = CompiledTerms(device.chain, device.handle_frame)
             except InputError:
                 self.compiled = None
+        if self.compiled is not None:  # compile (or load the cache) the laws now, not in a cycle
+            packed, F0, tau, buf = np.zeros(O_SIZE), np.zeros(6), np.zeros(4), np.zeros(Q_SIZE)
+            render_exact(packed, F0, self.ratios, self.limits, tau)
+            qp_prepare(packed, F0, self.ratios, self.limits, self.weights, TIE_BREAK, TARGET_CAP, buf)
+            qp_finish(tau, buf, self.limits, tau)
 
     # ------------------------------------------------------------------ the device
     def device_changed(self) -> str | None:
@@ -280,8 +286,6 @@ class WrenchRenderer:
             return (f"its transmission was replaced (this renderer's limits {self.limits.tolist()} N m and ratios "
                     f"{self.ratios.tolist()}; the device's now: nominal {np.asarray(tr.nominal).tolist()}, peak "
                     f"{np.asarray(tr.peak).tolist()} N m, ratios {np.asarray(tr.ratios).tolist()})")
-        if dev.model is not self._model:
-            return "its Pinocchio model was replaced"
         return None
 
     def check_device(self) -> None:
@@ -312,13 +316,13 @@ class WrenchRenderer:
         if ct is not None:
             code, out = ct.evaluate(qv, gravity)
             if dtype is not None:
-                verify_closure(self._state, qv, dtype, float(out[O_RES]))
+                verify_closure(self._chain, qv, dtype, float(out[O_RES]))
             if code or not out[O_INDEX] >= SINGULAR_INDEX or not np.isfinite(out[:O_RES]).all():
                 return None
             return ct.unpack(out)
         state = self._state.update(qv)
         if dtype is not None:
-            verify_closure(state, qv, dtype, state.residual_norm)
+            verify_closure(self._chain, qv, dtype, state.residual_norm)
         try:
             terms = handle_terms(state, self._handle, gravity)
         except SingularConfigurationError:
@@ -347,8 +351,11 @@ class WrenchRenderer:
         ------
         InputError
             ``F`` of the wrong shape, type, or not finite (checked first).
+        DeviceChangedError
+            The device's transmission was replaced since the renderer was built.
         """
         F = as_vector(F, 6, "F")
+        self.check_device()
         if terms is None:
             return RenderCommand(np.zeros(4), "singular")
         lim = self.limits
@@ -446,9 +453,10 @@ class WrenchRenderer:
         qv = as_vector(q, self._nq, "q")
         code, out = ct.evaluate(qv, gravity)
         if dtype is not None:
-            verify_closure(self._state, qv, dtype, float(out[O_RES]))
+            verify_closure(self._chain, qv, dtype, float(out[O_RES]))
         if code or not out[O_INDEX] >= SINGULAR_INDEX:
             return RenderCommand(np.zeros(4), "singular"), None
+        F = kernel_array(F)
         tau = np.empty(4)
         rc = render_exact(out, F, self.ratios, self.limits, tau)
         if rc == 0:
@@ -486,7 +494,11 @@ class WrenchRenderer:
             rendered_task = Jt_inv.T @ applied
             err = self.weights * (rendered_task - wanted_task)
             J_h = terms.J_h
-            rendered = F + J_h @ np.linalg.lstsq(J_h.T @ J_h, applied - tau_w, rcond=None)[0]
+            try:
+                rendered = F + J_h @ np.linalg.lstsq(J_h.T @ J_h, applied - tau_w, rcond=None)[0]
+            except np.linalg.LinAlgError as exc:  # only at a q far from any assembly (check_closure=False)
+                raise SingularConfigurationError(f"the rendering report cannot be formed at this q ({exc}): is q "
+                                                 "assembled? (check_closure=True checks it)") from exc
             residual = float(np.sqrt(np.sum(err * err)))
         return WrenchResult(motor_torques=tau_m, joint_efforts=efforts, wanted_task=wanted_task,
                             rendered_task=rendered_task, rendered=rendered, gravity_motor=b.gravity_motor,
@@ -531,11 +543,12 @@ class WrenchRenderer:
         return self.result(None if out is None else ct.unpack(out), F, cmd)
 
 
-def cached_renderer(device: Device | None = None) -> WrenchRenderer:
-    """The calling thread's renderer of ``device`` (default: the paper design) in the per-process cache.
+def _convenience_renderer(device: Device) -> WrenchRenderer:
+    """The calling thread's renderer of ``device`` in the per-process cache (:mod:`nhh_pin.control.cache`).
 
     Built on first use (``limit="nominal"``), rebuilt when the device changed
-    (:meth:`WrenchRenderer.device_changed`); see :mod:`nhh_pin.control.cache`.
+    (:meth:`WrenchRenderer.device_changed`). It sees the device through a weak proxy: the caller
+    must hold the device for as long as it uses the renderer (the convenience calls do).
     """
     return per_device(device, "wrench_renderer", WrenchRenderer, lambda r: r.device_changed() is not None)
 
@@ -572,12 +585,15 @@ def torques_for_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None,
     Fast enough for a haptic loop: the renderer (its persistent OSQP workspace and compiled
     terms) is kept in a per-process cache, one per device and thread, holding the devices weakly
     (:mod:`nhh_pin.control.cache`; :func:`nhh_pin.clear_caches` empties it). If the device's
-    transmission or model is replaced, the next call builds a new renderer with its new limits.
+    transmission is replaced, the next call builds a new renderer with its new limits. The model's
+    constants other than gravity are read when the renderer is built (:attr:`~nhh_pin.Device.model`).
     """
-    return cached_renderer(device).torques(q, F, gravity, check_closure)
+    dev = default_device() if device is None else device  # held for the call: the cache holds it weakly
+    return _convenience_renderer(dev).torques(q, F, gravity, check_closure)
 
 
 def solve_wrench(q: ArrayLike, F: ArrayLike, device: Device | None = None, gravity: bool = True,
                  check_closure: bool = True) -> WrenchResult:
     """Like :func:`torques_for_wrench`, returning the full :class:`WrenchResult` (the same motor torques)."""
-    return cached_renderer(device).solve(q, F, gravity, check_closure)
+    dev = default_device() if device is None else device
+    return _convenience_renderer(dev).solve(q, F, gravity, check_closure)

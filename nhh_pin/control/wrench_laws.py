@@ -41,17 +41,18 @@ def render_exact(terms: Vector, F: Vector, ratios: Vector, limits: Vector, tau: 
     that fits the limits, 1 with ``tau`` the clipped gravity share when gravity alone exceeds a
     limit (``"gravity_clipped"``), 2 when the request saturates (the renderer's QP must run), 3
     for a request the renderer handles in scaled units (above 1e150) or a non-finite one, 4 when
-    the terms (``J_h``, the gravity compensation) are not finite (nothing can be rendered).
+    the terms (``J_h``, the gravity compensation) are not finite (nothing can be rendered; checked
+    first, whatever the request).
     """
-    for j in range(6):
-        if not abs(F[j]) <= HUGE:
-            return 3
-    for j in range(24):
+    for j in range(24):  # first: no request may reach terms that are not finite
         if not math.isfinite(terms[O_JH + j]):
             return 4
     for c in range(4):
         if not math.isfinite(terms[O_TG + c]):
             return 4
+    for j in range(6):
+        if not abs(F[j]) <= HUGE:
+            return 3
     clipped = False
     fits = True
     for c in range(4):

@@ -6,11 +6,13 @@ assembled ``q`` has a closure residual of a few 1e-8 m. Such an input is still t
 its own precision, and is accepted; a residual that rounding cannot explain is a misassembly (a ``q``
 of another design, a joint value lost or mistyped) and is refused.
 
-The tolerance: :data:`CLOSURE_TOL` (1e-9 [m or rad]) plus the first-order effect of rounding every
-entry of ``q`` to the input's precision, ``eps * max_i sum_j |J_ij| |q_j|`` with ``J`` the closure
-Jacobian and ``eps`` the machine epsilon of the input's dtype (twice the unit round-off: a factor 2
-of margin). For float64 input that is 1e-9; for float32 input a few 1e-7 at the nHH's poses. Residuals
-of :data:`MISASSEMBLY` (1e-5) and more are refused whatever the input's dtype. Inputs of less than
+The tolerance: :data:`CLOSURE_TOL` (1e-9 [m or rad]) plus a worst-case bound of the first-order
+effect of rounding every entry of ``q`` to the input's precision, ``eps * max_i sum_j |J_ij| |q_j|``
+with ``J`` the closure Jacobian and ``eps`` the machine epsilon of the input's dtype (twice the unit
+round-off, and every rounding error taken with the same sign: typical rounding residuals are a tenth of
+it or less). For float64 input that is 1e-9; for float32 input a few 1e-7 at the nHH's poses, so a
+float32 ``q`` with a joint a few 1e-6 rad off is accepted too: that is its precision. Residuals of
+:data:`MISASSEMBLY` (1e-5) and more are refused whatever the input's dtype. Inputs of less than
 float32's precision (float16) are refused as an :class:`~nhh_pin.errors.InputError`.
 """
 
@@ -21,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..closed_chain import ChainState
+from ..closed_chain import ChainState, ClosedChain
 from ..errors import ClosureViolation, InputError
 
 __all__ = ["CLOSURE_TOL", "MISASSEMBLY", "closure_tolerance", "input_dtype", "verify_closure"]
@@ -71,11 +73,12 @@ def closure_tolerance(state: ChainState, dtype: np.dtype[Any]) -> float:
     return CLOSURE_TOL + eps * spread
 
 
-def verify_closure(state: ChainState, q: Vector, dtype: np.dtype[Any], residual: float) -> None:
+def verify_closure(chain: ClosedChain, q: Vector, dtype: np.dtype[Any], residual: float) -> None:
     """Accept ``q`` (nq,) whose largest closure residual is ``residual`` [m or rad], or raise.
 
-    Below :data:`CLOSURE_TOL` it is accepted at once; otherwise ``state`` is updated at ``q`` to
-    bound what rounding to ``dtype`` (the precision ``q`` arrived in, :func:`input_dtype`) can explain.
+    Below :data:`CLOSURE_TOL` it is accepted at once; otherwise a new state of ``chain`` at ``q``
+    (never a shared one: this runs in any thread) bounds what rounding to ``dtype`` (the precision
+    ``q`` arrived in, :func:`input_dtype`) can explain.
 
     Raises
     ------
@@ -86,7 +89,7 @@ def verify_closure(state: ChainState, q: Vector, dtype: np.dtype[Any], residual:
     """
     if residual <= CLOSURE_TOL:
         return
-    state.update(q)
+    state = ChainState(chain, q)
     tol = closure_tolerance(state, dtype)
     if residual <= tol and residual < MISASSEMBLY:
         return

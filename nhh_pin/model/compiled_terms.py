@@ -43,14 +43,13 @@ from ..errors import InputError, SingularConfigurationError
 from .handle import HandleTerms, SingularityBlend
 
 __all__ = ["O_FADE", "O_INDEX", "O_JH", "O_JT", "O_P", "O_R", "O_RES", "O_SIZE", "O_TG", "CompiledTerms",
-           "chain_residual", "chain_terms", "log6_into", "read_only", "solve_inplace"]
+           "chain_residual", "chain_terms", "kernel_array", "log6_into", "read_only", "solve_inplace"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
 #: Layout of the packed outputs of :func:`chain_terms`: ``J_h`` (24, row-major), ``Jt`` (16), ``tau_g`` (4),
-#: the handle rotation (9) and position (3), the singularity estimate, the fade, 4 spare values (the haptic
-#: loop's gravity fallback), the largest closure residual.
-O_JH, O_JT, O_TG, O_R, O_P, O_INDEX, O_FADE, O_RES, O_SIZE = 0, 24, 40, 44, 53, 56, 57, 62, 63
+#: the handle rotation (9) and position (3), the singularity estimate, the fade, the largest closure residual.
+O_JH, O_JT, O_TG, O_R, O_P, O_INDEX, O_FADE, O_RES, O_SIZE = 0, 24, 40, 44, 53, 56, 57, 58, 59
 _JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
                 "JointModelPZ": 5}
 _HEADER = 8
@@ -327,11 +326,14 @@ def chain_residual(ci: IntVector, cf: Vector, q: Vector) -> float:
 
 @_jit
 def chain_terms(ci: IntVector, cf: Vector, grav: Vector, q: Vector, gravity_on: bool, out: Vector) -> int:
-    """The handle terms at ``q`` packed into ``out`` (layout ``O_*``): 0, or 1 at a singular ``J_p``.
+    """The handle terms at ``q`` packed into ``out`` (layout ``O_*``): 0, 1 at a singular ``J_p``, 2 (bad gravity).
 
-    ``grav`` (3,) is the gravity vector [m/s^2] (base frame); ``out[O_RES]`` holds the largest
-    closure residual at ``q`` [m or rad] whatever the code.
+    ``grav`` (3,) is the gravity vector [m/s^2] (base frame), code 2 if not finite; ``out[O_RES]`` holds the largest
+    closure residual at ``q`` [m or rad] for codes 0 and 1. Every entry of ``out`` is written for code 0.
     """
+    for r in range(3):
+        if not math.isfinite(grav[r]):
+            return 2
     jtype, parent, support, cint, rows, act, pas = _int_views(ci)
     _, _, mass, lever, _, _, hR, hp, blend = _float_views(ci, cf)
     nj = parent.size  # joints including the universe (0)
@@ -519,6 +521,16 @@ def chain_terms(ci: IntVector, cf: Vector, grav: Vector, q: Vector, gravity_on: 
     return 0
 
 
+def kernel_array(a: Vector) -> Vector:
+    """``a`` itself when it is C-contiguous and writable, else a copy that is.
+
+    The compiled functions are compiled for those arrays (at construction); a strided or read-only
+    array would make numba compile a new variant, for seconds, in the middle of a call.
+    """
+    flags = a.flags
+    return a if flags.c_contiguous and flags.writeable else np.array(a, dtype=np.float64)
+
+
 def read_only(a: Vector) -> Vector:
     """A read-only copy of ``a`` (compiled functions are typed by writability too: warm both up)."""
     b = np.array(a, dtype=float)
@@ -611,16 +623,25 @@ class CompiledTerms:
             chain_residual(ci, cf, q)
 
     def evaluate(self, q: Vector, gravity: bool = True) -> tuple[int, Vector]:
-        """``(code, packed)`` at ``q`` (nq,) float64 (not checked): code 0, or 1 at a parallel singularity.
+        """``(code, packed)`` at ``q`` (nq,) float64 (its values not checked): code 0, or 1 at a parallel singularity.
 
         ``packed`` (layout ``O_*``) holds the terms (valid for code 0) and the closure residual.
+
+        Raises
+        ------
+        InputError
+            The model's gravity vector is not finite.
         """
         out = np.empty(O_SIZE)
-        return chain_terms(self.ci, self.cf, self.gravity, q, gravity, out), out
+        g = self.gravity
+        code = chain_terms(self.ci, self.cf, g, kernel_array(q), gravity, out)
+        if code == 2:
+            raise InputError(f"the model's gravity vector is not finite: {g.tolist()} [m/s^2]")
+        return code, out
 
     def residual_norm(self, q: Vector) -> float:
-        """Largest absolute closure residual [m or rad] at ``q`` (nq,) float64 (not checked)."""
-        return float(chain_residual(self.ci, self.cf, q))
+        """Largest absolute closure residual [m or rad] at ``q`` (nq,) float64 (its values not checked)."""
+        return float(chain_residual(self.ci, self.cf, kernel_array(q)))
 
     @property
     def gravity(self) -> Vector:

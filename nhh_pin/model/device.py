@@ -73,36 +73,35 @@ class Device:
 
     Attributes
     ----------
-    design : Design
-        The design it was generated from.
     urdf : str
         The URDF text of the tree.
-    model : pinocchio.Model
-        The tree model, with the design's gravity and the motors' reflected rotor inertia as
-        ``armature``.
-    chain : ClosedChain
-        The loop closures on the model.
     kinematics : ForwardKinematics
         The forward-kinematics engine.
     dynamics : ClosedChainDynamics
         The constrained dynamics.
-    transmission : Transmission
-        Capstans and motors.
     q_home : numpy.ndarray
         The assembled configuration at ``psi = theta = phi = 0``, mid-stroke.
     joint_names : tuple of str
         The joint of each entry of ``q``.
     handle_frame : int
         Id of the ``handle`` frame.
+
+    Notes
+    -----
+    :attr:`design`, :attr:`model` (the tree, with the design's gravity and the motors' reflected
+    rotor inertia as ``armature``), :attr:`chain` and :attr:`transmission` are properties; only the
+    transmission may be replaced (to change the motor limits). Not for concurrent use from several
+    threads (one work space); the convenience calls :func:`~nhh_pin.torques_for_wrench` and
+    :func:`~nhh_pin.solve_wrench` are.
     """
 
     def __init__(self, design: Design | None = None) -> None:
-        self.design = design or Design.paper()
+        self._design = design or Design.paper()
         self.urdf = generate_urdf(self.design)
-        self.model = pin.buildModelFromXML(self.urdf)
+        self._model = pin.buildModelFromXML(self.urdf)
         self.model.gravity = pin.Motion(np.array(self.design.gravity), np.zeros(3))
-        self.transmission = Transmission.from_design(self.design)
-        self.chain = ClosedChain(self.model, NHH_CLOSURES, ACTUATED_JOINTS)
+        self._transmission = Transmission.from_design(self.design)
+        self._chain = ClosedChain(self.model, NHH_CLOSURES, ACTUATED_JOINTS)
         for name, inertia in zip(ACTUATED_JOINTS, self.transmission.reflected_inertia, strict=True):
             self.model.armature[self.model.joints[self.model.getJointId(name)].idx_v] = inertia
         self.kinematics = ForwardKinematics(self.design.geometry, self.chain)
@@ -118,6 +117,50 @@ class Device:
         self._compiled_tried = False
         self.q_home = self.ik(0.0, 0.0, 0.0, self.design.workspace.mid_stroke)
         self.dynamics = ClosedChainDynamics(self.chain)
+
+    # ------------------------------------------------------------------ what the device is built from
+    @property
+    def design(self) -> Design:
+        """The design the device was generated from (read-only: build a new Device for another)."""
+        return self._design
+
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio tree model (a read-only attribute: the chain and every compiled object use it).
+
+        Its gravity may be changed in place (``model.gravity.linear = ...``: read at every call);
+        its other constants (inertias, placements) are read once by the compiled terms and the
+        renderers: to change them, build a new :class:`Device` from a :class:`Design`.
+        """
+        return self._model
+
+    @property
+    def chain(self) -> ClosedChain:
+        """The loop closures on :attr:`model` (read-only)."""
+        return self._chain
+
+    @property
+    def transmission(self) -> Transmission:
+        """Capstans and motors; replace it to change the motor limits.
+
+        The ratios and the rotor inertia are built into the model (its armature): a replacement
+        must keep them (else :class:`~nhh_pin.errors.InputError`). Objects that copied the old
+        limits notice: the convenience calls rebuild their renderers, a
+        :class:`~nhh_pin.WrenchRenderer` or :class:`~nhh_pin.HapticLoop` built before raises
+        :class:`~nhh_pin.errors.DeviceChangedError` or faults.
+        """
+        return self._transmission
+
+    @transmission.setter
+    def transmission(self, value: Transmission) -> None:
+        if not isinstance(value, Transmission):
+            raise InputError(f"transmission: expected a Transmission, got {type(value).__name__}")
+        old = self._transmission
+        if not (np.array_equal(value.ratios, old.ratios) and value.rotor_inertia == old.rotor_inertia):
+            raise InputError(f"transmission: the ratios {old.ratios.tolist()} and rotor inertia {old.rotor_inertia} kg m^2 "
+                             f"are built into the model (its armature); got {value.ratios.tolist()} and "
+                             f"{value.rotor_inertia}: build a new Device from a Design with those capstans and motors")
+        self._transmission = value
 
     def __repr__(self) -> str:
         L = np.round(self.design.design_vector * 1000, 1).tolist()
@@ -181,7 +224,7 @@ class Device:
         if dtype is not None:
             ct = self.compiled_terms()
             residual = ct.residual_norm(qv) if ct is not None else self._state.update(qv).residual_norm
-            verify_closure(self._state, qv, dtype, residual)
+            verify_closure(self.chain, qv, dtype, residual)
         return qv
 
     def _check_limits(self, values: Vector, idx: NDArray[np.int_], what: str, exc: type[Exception],
@@ -363,9 +406,10 @@ class Device:
     def gravity_torques(self, q: ArrayLike, check_closure: bool = True) -> Vector:
         """Actuated efforts ``(theta1, theta2, theta3 [N m], T [N])`` that hold the device static at ``q``.
 
-        By virtual work, ``S^T g(q)`` against the model's gravity (``design.gravity``), in one
-        compiled pass with the closure check (:meth:`compiled_terms`; Pinocchio's
-        ``computeGeneralizedGravity`` through the closures where the compiled code does not apply).
+        By virtual work, ``S^T g(q)`` against the model's gravity (``design.gravity``, read at every
+        call), in one compiled pass with the closure check (:meth:`compiled_terms`, which reads the
+        model's masses and placements once; Pinocchio's ``computeGeneralizedGravity`` through the
+        closures where the compiled code does not apply).
 
         Raises
         ------
@@ -382,7 +426,7 @@ class Device:
         qv = as_vector(q, self.model.nq, "q")
         code, out = ct.evaluate(qv, gravity=True)
         if dtype is not None:
-            verify_closure(self._state, qv, dtype, float(out[O_RES]))
+            verify_closure(self.chain, qv, dtype, float(out[O_RES]))
         if code:
             raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
                                              "actuated ones at this q (singular passive closure Jacobian)")

@@ -10,11 +10,13 @@ which the Pinocchio model carries as ``armature``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import InputError
 from ..validation import as_vector
 from .design import Design
 
@@ -33,12 +35,14 @@ class Transmission:
         (4,) joint effort per motor torque [N m/(N m) x 3, N/(N m)].
     nominal, peak : numpy.ndarray
         (4,) motor torque limits [N m].
-
-    The arrays are read-only copies: to change a limit, replace the device's transmission
-    (``dataclasses.replace(dev.transmission, nominal=...)``); objects built for the old one
-    notice (:class:`~nhh_pin.errors.DeviceChangedError`).
     rotor_inertia : float
         Inertia of each motor's rotor [kg m^2].
+
+    Notes
+    -----
+    The arrays are read-only (positive values, checked): to change a limit, replace the device's
+    transmission (``dev.transmission = dataclasses.replace(dev.transmission, nominal=...)``);
+    objects built for the old one notice (:class:`~nhh_pin.errors.DeviceChangedError`).
     """
 
     ratios: Vector
@@ -48,9 +52,17 @@ class Transmission:
 
     def __post_init__(self) -> None:
         for name in ("ratios", "nominal", "peak"):  # immutable: a renderer's copy can never silently go stale
-            a = np.array(as_vector(getattr(self, name), 4, name), dtype=float)
-            a.flags.writeable = False
-            object.__setattr__(self, name, a)
+            base = np.array(as_vector(getattr(self, name), 4, f"Transmission.{name}"), dtype=float)
+            if not (base > 0).all():
+                raise InputError(f"Transmission.{name}: expected 4 positive values, got {base.tolist()}")
+            base.flags.writeable = False
+            view = base.view()  # a view of a read-only array cannot be made writable again
+            view.flags.writeable = False
+            object.__setattr__(self, name, view)
+        if not (isinstance(self.rotor_inertia, (int, float)) and math.isfinite(self.rotor_inertia)
+                and self.rotor_inertia >= 0):
+            raise InputError(f"Transmission.rotor_inertia: expected a finite value >= 0 [kg m^2], got "
+                             f"{self.rotor_inertia!r}")
 
     @classmethod
     def from_design(cls, design: Design) -> Transmission:

@@ -9,6 +9,7 @@ import dataclasses
 import gc
 import math
 import threading
+import warnings
 import weakref
 
 import numpy as np
@@ -19,8 +20,8 @@ import nhh_pin
 from nhh_pin.closed_chain import ChainState
 from nhh_pin.control import WrenchRenderer, clear_caches
 from nhh_pin.control.cache import cache_info, default_device
-from nhh_pin.control.wrench import cached_renderer, solve_wrench, torques_for_wrench
-from nhh_pin.errors import ClosureViolation, DeviceChangedError, InputError
+from nhh_pin.control.wrench import solve_wrench, torques_for_wrench
+from nhh_pin.errors import ClosureViolation, DeviceChangedError, InputError, SingularConfigurationError
 from nhh_pin.model.closure_check import MISASSEMBLY, closure_tolerance
 
 
@@ -41,15 +42,21 @@ def fresh_cache():
 
 
 def test_one_renderer_per_device_is_reused_and_the_default_device_is_built_once(device, fresh_cache):
-    assert cache_info() == {"default_device": 0, "devices": 0}
-    r = cached_renderer(device)
-    assert cached_renderer(device) is r and r.qp is cached_renderer(device).qp  # the same OSQP workspace
+    q = device.ik(0.3, math.radians(12.0), 0.2, 0.28)
+    F = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert cache_info() == {"default_device": 0, "devices": 0, "built": 0}
+    for _ in range(5):
+        torques_for_wrench(q, F, device)
+        solve_wrench(q, F, device)
+    assert cache_info() == {"default_device": 0, "devices": 1, "built": 1}  # one renderer for every call
     assert default_device() is default_device()
-    assert cached_renderer() is cached_renderer(None) is not r
-    assert cache_info() == {"default_device": 1, "devices": 2}
+    torques_for_wrench(q, F)
+    torques_for_wrench(q, F)
+    assert cache_info() == {"default_device": 1, "devices": 2, "built": 2}
     clear_caches()
-    assert cache_info() == {"default_device": 0, "devices": 0}
-    assert cached_renderer(device) is not r  # rebuilt after clear_caches
+    assert cache_info() == {"default_device": 0, "devices": 0, "built": 0}
+    torques_for_wrench(q, F, device)
+    assert cache_info()["built"] == 1  # rebuilt after clear_caches
 
 
 def test_the_cached_calls_return_what_a_fresh_renderer_returns(device, rng, fresh_cache):
@@ -69,43 +76,73 @@ def test_devices_are_held_weakly_and_never_share_a_renderer(rng, fresh_cache):
     paper = nhh_pin.load()
     heavy = nhh_pin.load(nhh_pin.Design(handle_mass=0.5))
     q = paper.ik(0.3, math.radians(12.0), 0.2, 0.28)
-    F = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    r_paper, r_heavy = cached_renderer(paper), cached_renderer(heavy)
-    assert r_paper is not r_heavy and r_paper.qp is not r_heavy.qp and r_paper.compiled is not r_heavy.compiled
-    assert r_paper.device.transmission is paper.transmission and r_heavy.device.model is heavy.model
-    own = torques_for_wrench(q, F, heavy)
-    np.testing.assert_array_equal(own, WrenchRenderer(heavy).torques(q, F))
+    F = np.array([60.0, -40.0, 20.0, 0.0, 0.0, 0.3])  # saturating: each renderer's OSQP warm start is its own
+    for _ in range(3):  # (the warm-started repeats agree with a fresh renderer to OSQP's tolerance)
+        own = torques_for_wrench(q, F, heavy)
+        np.testing.assert_allclose(torques_for_wrench(q, F, paper), WrenchRenderer(paper).torques(q, F), atol=1e-9)
+    np.testing.assert_allclose(own, WrenchRenderer(heavy).torques(q, F), atol=1e-9)
     assert np.abs(own - torques_for_wrench(q, F, paper)).max() > 1e-4  # the heavier handle's gravity
+    assert cache_info()["built"] == 2
     alive = weakref.ref(heavy)
-    del heavy, r_heavy
+    del heavy
     gc.collect()
     assert alive() is None  # the cache did not keep the device alive
     assert cache_info()["devices"] == 1
+    with pytest.raises(InputError, match="device: expected a nhh_pin.Device or None, got ProxyType"):
+        torques_for_wrench(q, F, weakref.proxy(paper))
 
 
-def test_a_device_whose_limits_changed_is_obeyed_at_the_next_call(device, fresh_cache):
+def test_a_device_whose_limits_changed_is_obeyed_at_the_next_call(fresh_cache):
     dev = nhh_pin.load()
     q = dev.ik(0.3, math.radians(12.0), 0.2, 0.28)
     F = np.array([60.0, -40.0, 20.0, 0.0, 0.0, 0.3])
     explicit = WrenchRenderer(dev)
     before = torques_for_wrench(q, F, dev)
     assert np.abs(before).max() > 0.5  # the nominal 0.8 N m budget in use
+    nominal = dev.transmission.nominal
     with pytest.raises(ValueError, match="read-only"):
-        dev.transmission.nominal[:] = 0.05  # the limits cannot change in place behind a renderer's back
+        nominal[:] = 0.05  # the limits cannot change in place behind a renderer's back
+    with pytest.raises(ValueError, match="cannot set WRITEABLE"):
+        nominal.flags.writeable = True  # nor be made writable again
     dev.transmission = dataclasses.replace(dev.transmission, nominal=np.full(4, 0.05))
     after = torques_for_wrench(q, F, dev)
     assert np.abs(after).max() <= 0.05
     np.testing.assert_array_equal(after, WrenchRenderer(dev).torques(q, F))
     assert np.abs(solve_wrench(q, F, dev).motor_torques).max() <= 0.05
-    with pytest.raises(DeviceChangedError, match=r"transmission was replaced.*0\.8.*nominal \[0\.05"):
-        explicit.torques(q, F)
-    with pytest.raises(DeviceChangedError, match="transmission"):
-        explicit.solve(q, F)
-    current = WrenchRenderer(dev)
-    dev.model = dev.model.copy()
-    with pytest.raises(DeviceChangedError, match="Pinocchio model was replaced"):
-        current.torques(q, F)
-    assert cached_renderer(dev).device_changed() is None  # the cache rebuilt its own
+    assert cache_info()["built"] == 2  # rebuilt once for the new limits
+    terms = explicit.compiled.terms(q)
+    for call in (lambda: explicit.torques(q, F), lambda: explicit.solve(q, F), lambda: explicit.terms(q),
+                 lambda: explicit.command(terms, F)):
+        with pytest.raises(DeviceChangedError, match=r"transmission was replaced.*0\.8.*nominal \[0\.05"):
+            call()
+    with pytest.raises(InputError, match="ratios .* are built into the model"):
+        dev.transmission = dataclasses.replace(dev.transmission, ratios=np.full(4, 3.0))
+    with pytest.raises(AttributeError):
+        dev.model = dev.model.copy()  # the model is the device's own: not replaceable
+    with pytest.raises(InputError, match="Transmission.nominal: expected 4 positive values"):
+        dataclasses.replace(dev.transmission, nominal=np.array([-0.1, 0.8, 0.8, 0.8]))
+
+
+def test_a_loop_whose_device_changed_faults_towards_zero(fresh_cache):
+    dev = nhh_pin.load()
+    q = dev.ik(0.3, math.radians(12.0), 0.2, 0.28)
+    for compiled in (True, False):
+        loop = nhh_pin.HapticLoop(dev, nhh_pin.Spring(target_position=[0.1, 0.0, 0.3], stiffness=300.0),
+                                  compiled=compiled)
+        loop.start(q)
+        qa = dev.actuated(q)
+        moving = np.array([1e-5, -1e-5, 1e-5, 1e-6])  # every joint moving: no frozen-encoder rule applies
+        for k in range(600):
+            loop.step(qa + moving * k, k * 1e-3)
+        assert loop.status in ("exact", "qp")
+        old = dev.transmission
+        dev.transmission = dataclasses.replace(old, nominal=np.full(4, 0.01))
+        for k in range(600, 700):
+            tau = loop.step(qa + moving * k, k * 1e-3)
+        assert loop.status == "fault" and loop.fault.kind == "solver"
+        assert "the device changed since this loop was built" in loop.fault.message
+        np.testing.assert_array_equal(tau, np.zeros(4))  # slewed to zero, not to the old limits' gravity
+        dev.transmission = old
 
 
 def test_gravity_is_read_at_every_call_not_copied(fresh_cache):
@@ -125,11 +162,10 @@ def test_eight_threads_get_their_own_renderers_and_the_serial_results(device, rn
     calls = list(zip(qs * 20, _requests(rng, 250)))[:1000]
     serial_renderer = WrenchRenderer(device)
     serial = np.array([serial_renderer.torques(q, F, check_closure=True) for q, F in calls])
-    results, renderers, errors = {}, {}, []
+    results, errors = {}, []
 
     def work(k):
         try:
-            renderers[k] = cached_renderer(device)
             results[k] = np.array([torques_for_wrench(q, F, device) for q, F in calls])
         except Exception as exc:  # noqa: BLE001 - reported below
             errors.append(exc)
@@ -140,10 +176,68 @@ def test_eight_threads_get_their_own_renderers_and_the_serial_results(device, rn
     for t in threads:
         t.join()
     assert not errors
-    assert len({id(r) for r in renderers.values()}) == 8  # one renderer per thread
+    assert cache_info()["built"] == 8  # one renderer per thread
     for k in range(8):
         np.testing.assert_allclose(results[k], serial, rtol=0, atol=1e-9)
         assert np.abs(results[k]).max() <= 0.8
+
+
+def test_strided_and_read_only_inputs_take_the_compiled_path_as_they_are(device, fresh_cache):
+    q = device.ik(0.3, math.radians(12.0), 0.2, 0.28)
+    F = np.array([60.0, -40.0, 20.0, 0.0, 0.0, 0.3])
+    ref = WrenchRenderer(device).torques(q, F, check_closure=True)
+    strided = np.repeat(q, 2)[::2]
+    frozen_F = F.copy()
+    frozen_F.flags.writeable = False
+    frozen_q = q.copy()
+    frozen_q.flags.writeable = False
+    for qq, FF in ((strided, F), (q, frozen_F), (frozen_q, F), (strided, np.repeat(F, 3)[::3])):
+        np.testing.assert_array_equal(WrenchRenderer(device).torques(qq, FF, check_closure=True), ref)
+        np.testing.assert_array_equal(device.gravity_torques(qq), device.gravity_torques(q))
+
+
+def test_a_non_finite_gravity_is_a_named_error_not_nan_torques(fresh_cache):
+    import pinocchio as pin
+
+    dev = nhh_pin.load()
+    q = dev.ik(0.3, math.radians(12.0), 0.2, 0.28)
+    for g in (np.nan, np.inf):
+        dev.model.gravity = pin.Motion(np.array([0.0, 0.0, g]), np.zeros(3))
+        for call in (lambda: torques_for_wrench(q, np.full(6, 1e200), dev), lambda: dev.gravity_torques(q),
+                     lambda: WrenchRenderer(dev).solve(q, np.zeros(6))):
+            with pytest.raises(InputError, match="gravity vector is not finite"):
+                call()
+
+
+def test_the_closure_check_is_safe_from_another_thread_using_the_device(device):
+    """A float32 misassembly is refused even while another thread moves the device's own work space."""
+    q = device.home()
+    bad = q.copy()
+    bad[device.joint_names.index("leg2_elbow")] += 2e-5  # residual ~1.6e-6: more than float32 rounding explains
+    bad32 = bad.astype(np.float32)
+    wound = q.copy()
+    for leg in (1, 2, 3):
+        wound[device.joint_names.index(f"leg{leg}_theta")] += 2000 * np.pi  # the same pose, far-off joint values
+    stop = threading.Event()
+
+    def churn():
+        while not stop.is_set():
+            device.pose(wound, check_closure=False)
+
+    other = threading.Thread(target=churn)
+    other.start()
+    try:
+        accepted = 0
+        for _ in range(2000):
+            try:
+                device.check_q(bad32)
+                accepted += 1
+            except ClosureViolation:
+                pass
+    finally:
+        stop.set()
+        other.join()
+    assert accepted == 0
 
 
 def test_a_bad_device_is_named():
@@ -168,6 +262,26 @@ def test_a_q_rounded_to_float32_is_accepted_as_float32_and_explained_as_float64(
             with pytest.raises(ClosureViolation, match=r"float64 q .*pass it as a float32 array"):
                 torques_for_wrench(q32.astype(float), F, device)
     assert 0.0 < worst < 1.0
+
+
+def test_the_report_at_a_q_far_from_any_assembly_is_a_named_error(device):
+    """With check_closure=False the caller promises an assembled q; given joint values of 1e221 rad it still
+    gets a typed error (the report's least squares cannot be formed) or finite torques within the limits."""
+    far = device.q_home.copy()
+    far[4] = 1.9306065244846193e221
+    named = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # overflow inside the arithmetic of such a q
+        for r in (WrenchRenderer(device), WrenchRenderer(device, compiled=False)):
+            try:
+                res = r.solve(far, np.full(6, 100.0))
+            except SingularConfigurationError as err:
+                assert "is q assembled?" in str(err) or "singular" in str(err)
+                named += 1
+                continue
+            assert np.isfinite(res.motor_torques).all() and np.abs(res.motor_torques).max() <= 0.8
+            assert np.isfinite(r.torques(far, np.full(6, 100.0))).all()
+    assert named >= 1
 
 
 def test_a_misassembled_q_is_refused_whatever_its_precision(device, fresh_cache):
@@ -247,6 +361,10 @@ def test_the_compiled_renderer_is_the_python_one(device, rng):
     for r in (fast, slow):
         assert r.terms(singular) is None and r.solve(singular, np.ones(6)).status == "singular"
         np.testing.assert_array_equal(r.torques(singular, np.ones(6)), np.zeros(4))
+    for _ in range(5):  # whatever np.empty hands out, a regular pose is never reported singular
+        junk = np.full(64, np.nan)
+        del junk
+        assert fast.terms(device.q_home) is not None
 
 
 def _singular(device):

@@ -87,8 +87,11 @@ def test_a_warm_step_never_crosses_to_the_other_side_of_a_mode_boundary(device, 
             for s_ in np.linspace(0.05, 0.95, 19):  # guesses between the two modes
                 guess = kin.tree(qa, b0 + s_ * (b1 - b0), p0 + s_ * (p1 - p0))
                 res = kin.warm_checked(qa, guess, max_step=10.0)
+                fast = kin.warm_fast(qa, guess, max_step=10.0)  # the compiled step fk takes: the same verdict
+                assert fast.status == res.status
                 if res.q is None:
                     continue
+                np.testing.assert_allclose(fast.q, res.q, rtol=0, atol=1e-12)
                 assert np.sign(res.determinant) == np.sign(kin.determinant(guess))
                 hit = [k for k, m in enumerate(modes) if np.abs(res.q - m).max() < 1e-9]
                 assert hit  # lands on a genuine mode

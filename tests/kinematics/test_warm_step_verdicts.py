@@ -52,3 +52,17 @@ def test_the_compiled_warm_step_that_fk_takes_gives_the_python_verdicts(device, 
                 np.testing.assert_allclose(got.q, ref.q, rtol=0, atol=1e-12)
                 np.testing.assert_array_equal(device.fk(qa, q_guess=q), got.q)
     assert {"ok", "no_convergence", "limits"} <= seen
+    crossings = 0
+    while crossings < 3:  # steps across a parallel singularity (the kernel determinant changes sign)
+        pose = np.array(device.random_pose(rng))
+        try:
+            q, q2 = device.ik(*pose), device.ik(*(pose + rng.normal(0.0, [0.2, 0.05, 0.3, 0.0])))
+        except nhh_pin.NhhError:
+            continue
+        ref = fk.warm_checked(device.actuated(q2), q, max_step=10.0)
+        if ref.status != "mode_change":
+            continue
+        got = fk.warm_fast(device.actuated(q2), q, max_step=10.0)
+        assert got.status == "mode_change" and got.q is None
+        assert abs(got.determinant - ref.determinant) <= 1e-12 * abs(ref.determinant)
+        crossings += 1
