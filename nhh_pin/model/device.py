@@ -25,7 +25,7 @@ from ..kinematics import ACTUATED_JOINTS, ForwardKinematics, tilt_torsion_from_r
 from ..kinematics.orientation import parse_shaft_orientation
 from ..validation import as_scalar, as_vector
 from .closure_check import CLOSURE_TOL, input_dtype, verify_closure
-from .compiled_terms import O_RES, O_TG, CompiledTerms
+from .compiled_terms import O_JH, O_JT, O_RES, O_TG, CompiledTerms
 from .design import Design
 from .handle import HandleTerms, handle_terms
 from .transmission import Transmission
@@ -374,14 +374,33 @@ class Device:
     def handle_jacobian(self, q: ArrayLike, check_closure: bool = True) -> Vector:
         """Jacobian (6, 4) of the handle twist ``[v; w]`` [m/s, rad/s] with respect to ``qa_dot``.
 
-        In ``LOCAL_WORLD_ALIGNED``: origin at the handle centre, base-frame axes.
+        In ``LOCAL_WORLD_ALIGNED``: origin at the handle centre, base-frame axes. One compiled pass
+        with the closure check (:meth:`compiled_terms`; :meth:`terms` is the Pinocchio pass).
 
         Raises
         ------
+        InputError, ClosureViolation
+            As :meth:`check_q`.
         SingularConfigurationError
             At a parallel singularity.
         """
-        return self.terms(q, check_closure, gravity=False).J_h
+        ct = self.compiled_terms()
+        if ct is None:
+            return self.terms(q, check_closure, gravity=False).J_h
+        out = self._compiled_pass(ct, q, check_closure, gravity=False)
+        return out[O_JH:O_JT].reshape(6, 4).copy()
+
+    def _compiled_pass(self, ct: CompiledTerms, q: ArrayLike, check_closure: bool, gravity: bool) -> Vector:
+        """The packed compiled terms at ``q``, its closure checked (as :meth:`check_q`); singular: an error."""
+        dtype = input_dtype(q) if check_closure else None
+        qv = as_vector(q, self.model.nq, "q")
+        code, out = ct.evaluate(qv, gravity)
+        if dtype is not None:
+            verify_closure(self.chain, qv, dtype, float(out[O_RES]))
+        if code:
+            raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
+                                             "actuated ones at this q (singular passive closure Jacobian)")
+        return out
 
     def closure_residual(self, q: ArrayLike) -> float:
         """Largest loop-closure residual at ``q`` [m or rad]."""
@@ -422,15 +441,7 @@ class Device:
         if ct is None:
             q = self.check_q(q, check_closure)
             return self._state.update(q).actuated_gravity
-        dtype = input_dtype(q) if check_closure else None
-        qv = as_vector(q, self.model.nq, "q")
-        code, out = ct.evaluate(qv, gravity=True)
-        if dtype is not None:
-            verify_closure(self.chain, qv, dtype, float(out[O_RES]))
-        if code:
-            raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
-                                             "actuated ones at this q (singular passive closure Jacobian)")
-        return out[O_TG:O_TG + 4].copy()
+        return self._compiled_pass(ct, q, check_closure, gravity=True)[O_TG:O_TG + 4].copy()
 
     def gravity_motor_torques(self, q: ArrayLike, check_closure: bool = True) -> Vector:
         """Motor torques (4,) [N m] of the gravity compensation at ``q``, through the capstans."""

@@ -372,3 +372,13 @@ def _singular(device):
     q = np.zeros(device.model.nq)
     assert ChainState(device.chain, q).singularity_index < 1e-12
     return q
+
+
+def test_the_device_s_compiled_calls_are_its_pinocchio_pass(device, rng):
+    """Device.handle_jacobian and gravity_torques (compiled) against Device.terms (one Pinocchio pass)."""
+    for q in regular_configurations(device, rng, 50):
+        ref = device.terms(q)
+        np.testing.assert_allclose(device.handle_jacobian(q), ref.J_h, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(device.gravity_torques(q), ref.tau_g, rtol=1e-12, atol=1e-13)
+    with pytest.raises(SingularConfigurationError):
+        device.handle_jacobian(_singular(device), check_closure=False)
