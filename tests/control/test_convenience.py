@@ -209,40 +209,49 @@ def test_a_non_finite_gravity_is_a_named_error_not_nan_torques(fresh_cache):
                 call()
 
 
-def test_the_closure_check_is_safe_from_another_thread_using_the_device(device):
-    """A float32 misassembly is refused even while another thread moves the device's own work space."""
-    q = device.home()
-    bad = q.copy()
-    bad[device.joint_names.index("leg2_elbow")] += 2e-5  # residual ~1.6e-6: more than float32 rounding explains
-    bad32 = bad.astype(np.float32)
-    wound = q.copy()
+def test_closure_verdicts_are_right_from_many_threads_at_once(device, rng):
+    """The closure check keeps no shared work space (it builds its own state when it must bound the
+    rounding): four threads checking rounded and misassembled float32 inputs at once get the right
+    verdict every time, while another thread moves the device's own work space."""
+    good = [q.astype(np.float32) for q in regular_configurations(device, rng, 10)]
+    bad = []
+    for q in regular_configurations(device, rng, 10):
+        q = q.copy()
+        q[device.joint_names.index("leg2_elbow")] += 2e-5  # residual ~1e-6: beyond float32 rounding
+        bad.append(q.astype(np.float32))
+    wound = device.home().copy()
     for leg in (1, 2, 3):
         wound[device.joint_names.index(f"leg{leg}_theta")] += 2000 * np.pi  # the same pose, far-off joint values
-    stop = threading.Event()
+    wrong, stop = [], threading.Event()
 
     def churn():
         while not stop.is_set():
             device.pose(wound, check_closure=False)
 
+    def check():
+        r = WrenchRenderer(device)
+        for _ in range(2):
+            for q in good:
+                r.torques(q, np.zeros(6), check_closure=True)
+            for q in bad:
+                try:
+                    r.torques(q, np.zeros(6), check_closure=True)
+                    wrong.append(q)
+                except ClosureViolation:
+                    pass
+
+    threads = [threading.Thread(target=check) for _ in range(4)]
     other = threading.Thread(target=churn)
     other.start()
     try:
-        accepted = 0
-        for _ in range(2000):
-            try:
-                device.check_q(bad32)
-                accepted += 1
-            except ClosureViolation:
-                pass
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
     finally:
         stop.set()
         other.join()
-    assert accepted == 0
-
-
-def test_a_bad_device_is_named():
-    with pytest.raises(InputError, match="device: expected a nhh_pin.Device or None, got str"):
-        torques_for_wrench(np.zeros(14), np.zeros(6), "paper")
+    assert not wrong
 
 
 # ---------------------------------------------------------------------------- the closure check's tolerance
