@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from ..analysis.figures import plot_runner_histograms
 from ..control import STAGES, BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
-from ..control.kernel import ExactBoxQP, box_qp_exact
+from ..control.exact_qp import ExactBoxQP, box_qp_exact
 from ..hardware import (
     DeployedLoop,
     Encoders,

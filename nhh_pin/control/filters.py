@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from .laws import filter_gain, low_pass_into
 
 __all__ = ["LowPassFilter"]
 
@@ -36,12 +37,15 @@ class LowPassFilter:
         self.value: Vector = np.zeros(size)
 
     def gain(self, dt: float) -> float:
-        """The update gain ``a`` for a sample period ``dt`` [s]."""
-        return 1.0 - math.exp(-2.0 * math.pi * self.cutoff * dt)
+        """The update gain ``a`` for a sample period ``dt`` [s] (:func:`~nhh_pin.control.laws.filter_gain`)."""
+        return float(filter_gain(self.cutoff, float(dt)))
 
     def update(self, x: Vector, dt: float) -> Vector:
-        """Feed the sample ``x`` taken ``dt`` [s] after the previous one; returns the filtered value (a view)."""
-        self.value += self.gain(dt) * (x - self.value)
+        """Feed the sample ``x`` taken ``dt`` [s] after the previous one; returns the filtered value (a view).
+
+        :func:`~nhh_pin.control.laws.low_pass_into`, the law the haptic loop's rate filters run.
+        """
+        low_pass_into(self.value, np.ascontiguousarray(x, dtype=np.float64), self.gain(dt))
         return self.value
 
     def reset(self, value: Vector | None = None) -> None:

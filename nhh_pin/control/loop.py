@@ -60,39 +60,38 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
+from collections import Counter, deque
+from typing import cast
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
 from ..errors import InputError, NhhError
 from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
+from ..model.compiled_terms import O_INDEX, O_P, O_R, CompiledTerms, kernel_array, pack_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
-from .kernel import (
-    CycleKernel,
-    jump_bounds,
-    limit_wrench_into,
-    output_into,
-    render_exact,
-    stillness_into,
-    update_rates,
-)
-from .safety import Event, FaultKind, SafetySettings, Watchdog, limit_wrench, slew_limit
+from .laws import COMPILED, PYTHON, LawSet
+from .safety import Event, FaultKind, SafetySettings, Watchdog
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
 
-__all__ = ["NORMAL_STATUSES", "STAGES", "HapticLoop"]
+__all__ = ["CYCLE_REASONS", "NORMAL_STATUSES", "STAGES", "HapticLoop"]
 
 Vector = NDArray[np.float64]
 #: Stages timed with ``profile=True``.
 STAGES = ("fk", "terms", "environment", "render", "total")
 #: Statuses of normal operation (the renderer's): the loop renders the environment.
 NORMAL_STATUSES = frozenset({"exact", "qp", "fallback", "gravity_clipped"})
-_TWO_PI = 2.0 * math.pi
+#: Why a cycle was not a normal one (:attr:`HapticLoop.cycles` counts each): a watchdog fault kind, or
+#: "unhomed", "uncertain" (near a parallel singularity, nothing rendered), "held" (a provisional pose
+#: held until the IMU can tell), "singular" (exactly on a singular root), "recovering" (a fault clearing).
+#: A normal cycle is counted as "normal".
+CYCLE_REASONS = ("normal", "unhomed", "uncertain", "held", "singular", "recovering", "non_finite_encoder",
+                 "encoder_out_of_range", "encoder_jump", "frozen_encoder", "clock", "imu", "pose_lost", "environment",
+                 "overspeed", "solver")
 #: Twist updates after which the velocity estimate has settled (95 % of a step at 1 kHz, 100 Hz cutoff).
 _SETTLED_UPDATES = 5
 #: Readings kept for the frozen-encoder rule's rate (a memory bound: the window is trimmed by time).
@@ -125,6 +124,42 @@ def _frozen_view(a: Vector) -> Vector:
     return a
 
 
+class _Cycle:
+    """What one cycle of :meth:`HapticLoop.step` has found so far (passed from stage to stage)."""
+
+    __slots__ = ("F", "F_env", "R", "held", "imu", "jumped", "measured", "p", "packed", "q", "qa", "raw", "speed",
+                 "still", "t", "terms", "times", "twist", "v")
+
+    def __init__(self, encoders: ArrayLike, t: float, imu: object, profile: bool) -> None:
+        self.raw: ArrayLike = encoders
+        self.t: float = t
+        self.imu = imu
+        self.measured: ShaftOrientation | None = None
+        self.qa: Vector = _EMPTY
+        self.q: Vector = _EMPTY
+        self.jumped = self.held = False
+        self.terms: HandleTerms | None = None
+        self.packed: Vector = _EMPTY
+        self.p: Vector = _EMPTY
+        self.R: Vector = _EMPTY
+        self.v: Vector = _EMPTY
+        self.twist: Vector = _EMPTY
+        self.speed = 0.0
+        self.still = 0.0
+        self.F_env: Vector = _EMPTY
+        self.F: Vector = _EMPTY
+        self.times: list[float] | None = [time.perf_counter()] if profile else None
+
+    def mark(self) -> None:
+        """The end of a profiled stage."""
+        if self.times is not None:
+            self.times.append(time.perf_counter())
+
+
+_EMPTY = np.zeros(0)
+_EYE3 = np.eye(3)
+
+
 class HapticLoop:
     """The per-cycle controller: build once, :meth:`start` from a known pose, call :meth:`step` every cycle.
 
@@ -146,9 +181,12 @@ class HapticLoop:
     tracking : TrackingSettings, optional
         Thresholds of the pose tracking.
     compiled : bool
-        Run the normal cycles through the compiled kernel (:class:`~nhh_pin.control.kernel.CycleKernel`:
-        the same results, ~7 x faster); False, or a model the kernel does not support, keeps the
-        Python path (one Pinocchio pass per cycle).
+        Run the laws of the cycle compiled (:data:`nhh_pin.control.laws.COMPILED`), with the compiled
+        handle terms (:class:`~nhh_pin.model.compiled_terms.CompiledTerms`) and warm step
+        (:meth:`~nhh_pin.kinematics.ForwardKinematics.warm_fast`); False, or a model the compiled
+        code does not support, runs the same laws uncompiled with one Pinocchio pass per cycle and
+        :meth:`~nhh_pin.kinematics.ForwardKinematics.warm_checked`: the reference the tests compare
+        with.
 
     Attributes
     ----------
@@ -162,9 +200,11 @@ class HapticLoop:
         See the module docstring.
     watchdog : Watchdog
         Active fault, counts per kind, ring buffer of events.
-    compiled_cycles : int
-        Cycles run through the compiled kernel (the others took the Python path: every cycle when
-        ``compiled=False``; the unusual ones, faults, start-up, singular zones, otherwise).
+    laws : LawSet
+        The laws the cycle runs (compiled or not).
+    cycles : collections.Counter
+        Cycles per outcome since construction: "normal", or why a cycle was not one
+        (:data:`CYCLE_REASONS`: a fault kind, "unhomed", "uncertain", ...).
     """
 
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
@@ -180,42 +220,68 @@ class HapticLoop:
             raise InputError(f"tracking: expected TrackingSettings, got {type(tracking).__name__}")
         self.device = device
         self.environment = environment
-        self.safety = safety or SafetySettings()
-        self.renderer = renderer if renderer is not None else WrenchRenderer(device, limit=limit)
+        self.safety = s = safety or SafetySettings()
+        #: the compiled handle terms, or None on the Python path (one Pinocchio pass per cycle)
+        self.compiled_terms: CompiledTerms | None = None
+        if compiled:
+            try:
+                self.compiled_terms = CompiledTerms(device.chain, device.handle_frame, s.blend)
+            except InputError:  # a model the compiled code does not support: the Python path
+                self.compiled_terms = None
+        self.laws: LawSet = COMPILED if self.compiled_terms is not None else PYTHON
+        self.renderer = (renderer if renderer is not None
+                         else WrenchRenderer(device, limit=limit, compiled=self.laws.compiled))
         self.limits = _positive_vector(getattr(self.renderer, "limits", None), "renderer.limits [N m]")
         self._ratios = _positive_vector(getattr(self.renderer, "ratios", None), "renderer.ratios")
         act = device.actuated_idx
         self._lo, self._hi = device.lower[act].copy(), device.upper[act].copy()
         self._centers = device.q_home[act[:3]].copy()
         self._chain_state = ChainState(device.chain)
-        self._filter = LowPassFilter(self.safety.velocity_cutoff, 4)
-        self._twist_filter = LowPassFilter(self.safety.velocity_cutoff, 6)
-        # --- compiled kernel (issue 15): the same results as the Python path, see control/kernel.py
-        self.kernel: CycleKernel | None = None
-        if compiled:
-            try:
-                self.kernel = CycleKernel(device, self.safety.blend)
-            except InputError:  # a model the kernel does not support: the Python path
-                self.kernel = None
-        warm = self.kernel.warm if self.kernel is not None else None
-        self.tracker = PoseTracker(device.kinematics, tracking or TrackingSettings(), warm)
-        if self.kernel is not None:
-            s, ts = self.safety, self.tracker.settings
-            self.kernel.configure(self._centers, self._lo, self._hi, s.range_margin, s.min_dt, s.stale_timeout,
-                                  ts.max_step, ts.uncertain_below, self._ratios, self.limits)
-            self._wrench_limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
-        self.watchdog = Watchdog(self.safety.recovery_cycles, self.safety.event_log_size)
+        self._filter = LowPassFilter(s.velocity_cutoff, 4)
+        self._twist_filter = LowPassFilter(s.velocity_cutoff, 6)
+        kin = device.kinematics
+        warm = kin.warm_fast if self.laws.compiled else kin.warm_checked
+        self.tracker = PoseTracker(kin, tracking or TrackingSettings(), warm)
+        self._wrench_limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
+        self.watchdog = Watchdog(s.recovery_cycles, s.event_log_size)
         self.profile = profile
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
+        self.cycles: Counter[str] = Counter()
         self._command = np.zeros(4)
         self._window: deque[tuple[float, Vector]] = deque(maxlen=_WINDOW_MAX)
         self._samples = 0  # samples given to step(); the last one observed by the stillness bookkeeping
-        self.compiled_cycles = 0
         self._observed_sample = -1
-        self._freeze_rates = np.array([self.safety.frozen_joint_rate] * 3 + [self.safety.frozen_speed])
-        self._resolution = np.array(self.safety.encoder_resolution)
-        self._tau_filter = 1.0 / (2.0 * math.pi * self.safety.velocity_cutoff)
+        self._reason = "normal"
+        self._freeze_rates = np.array([s.frozen_joint_rate] * 3 + [s.frozen_speed])
+        self._resolution = np.array(s.encoder_resolution)
+        self._tau_filter = 1.0 / (2.0 * math.pi * s.velocity_cutoff)
         self.reset()
+        if self.laws.compiled:  # compile (or load the cache) the laws and the warm step now, not in a cycle
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """One call of every compiled law with the argument types of a cycle (writable and read-only arrays)."""
+        laws, z4, z6 = self.laws, np.zeros(4), np.zeros(6)
+        q = self.device.home()
+        r4, r3 = _frozen_view(z4.copy()), _frozen_view(np.zeros(3))  # the loop keeps the previous cycle's arrays read-only
+        r33 = _frozen_view(np.eye(3))
+        for a4, a3, a33 in ((z4, z4[:3], np.eye(3)), (r4, r3, r33)):
+            for R in (np.eye(3), np.zeros(9)[::1].reshape(3, 3)):  # a fresh array and a view of the packed terms
+                laws.update_rates(z4, a4, True, 1e-3, 100.0, np.zeros(4), z4[:3], a3, R, a33, True, 1e-3, 100.0,
+                                  np.zeros(6))
+            laws.jump_bounds(z4, a4, z4, 1e-3, z4[:3], a3, True, np.zeros(6), 1.0, 1.0, 1.0, np.zeros((6, 4)), z4,
+                             np.zeros(4))
+            laws.limit_wrench_into(z6, 1.0, 1.0, a3, 0.0, self._wrench_limits, np.zeros(6))
+        laws.check_reading(self.device.actuated(q), self._centers, self._lo, self._hi, 0.0)
+        laws.clock_ok(1e-3, 1e-5, 5e-3)
+        laws.stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
+        laws.frozen_rule(1.0, z4, np.zeros(4), np.zeros(4), self._freeze_rates, self._lo, self._hi, 0.03,
+                         np.zeros((6, 4)), z6, 1.0)
+        laws.gravity_fallback_into(z4, self._ratios, self.limits, np.zeros(4))
+        laws.output_into(z4, np.zeros(4), self.limits, 1.0)
+        kin = self.device.kinematics
+        kin.warm_fast(self.device.actuated(q), q)
+        kin.warm_fast(self.device.actuated(q), _frozen_view(q.copy()))
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self) -> None:
@@ -318,6 +384,11 @@ class HapticLoop:
         """The last motor command (4,) [N m] (a copy)."""
         return self._command.copy()
 
+    @property
+    def compiled_cycles(self) -> int:
+        """Normal cycles run with the compiled laws (0 on the Python path); the others in :attr:`cycles`."""
+        return self.cycles["normal"] if self.laws.compiled else 0
+
     def motors_stopped(self) -> None:
         """The motors were commanded to zero outside the loop (a runner stopping on an error, an e-stop).
 
@@ -334,15 +405,14 @@ class HapticLoop:
 
     # ------------------------------------------------------------------ outputs
     def _output(self, tau: Vector) -> Vector:
-        """The final command: non-finite entries zeroed, clipped to the limits, slew-limited from the previous one."""
-        tau = np.where(np.isfinite(tau), tau, 0.0)
-        tau = np.minimum(np.maximum(tau, -self.limits), self.limits)
-        # between two commands within the limits, so within the limits too
-        self._command = slew_limit(tau, self._command, self.safety.max_torque_step)
+        """The final command (:func:`~nhh_pin.control.laws.output_into`): a copy of it."""
+        self.laws.output_into(kernel_array(np.asarray(tau, dtype=np.float64)), self._command, self.limits,
+                              self.safety.max_torque_step)
         return self._command.copy()
 
     def _fault(self, t: float, kind: FaultKind, message: str) -> Vector:
         self.watchdog.trip(t, kind, message)
+        self._reason = kind
         self.status = "fault"
         self._t_ramp = None
         self.wanted = np.zeros(6)
@@ -376,24 +446,31 @@ class HapticLoop:
                                       f"{(t - self._jump_since) * 1000:.0f} ms ({why}): home the device again")
         return self._fault(t, "encoder_jump", f"reading {np.round(qa, 6).tolist()} not followed: {why}; the pose is kept")
 
-    def _terms_at(self, q: Vector) -> HandleTerms | None:
-        """The handle terms at ``q``, or None exactly at a singular root (or if not finite)."""
+    def _terms_at(self, q: Vector) -> tuple[HandleTerms | None, Vector]:
+        """The handle terms at ``q`` and their packed form, or ``(None, ...)`` exactly at a singular root (or if not finite).
+
+        From the compiled terms, or from one Pinocchio pass on the loop's chain state (the Python path).
+        """
+        ct = self.compiled_terms
         try:
-            if self.kernel is not None:  # the compiled kernel: the same terms
-                terms = self.kernel.terms(q)
-            else:
-                terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
+            if ct is not None:
+                code, packed = ct.evaluate(q)
+                if code:  # a singular root, or terms not finite
+                    return None, packed
+                return ct.unpack(packed), packed
+            terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
         except (NhhError, np.linalg.LinAlgError, FloatingPointError, ValueError):
-            return None
+            return None, _EMPTY
         if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
-            return None
-        return terms
+            return None, _EMPTY
+        return terms, pack_terms(terms)
 
     def _hold_singular(self, q: Vector) -> Vector:
         """Exactly on a singular root: stay on the pose, keep the last compensation, render nothing."""
         self.tracker.q = q
         self.tracker.status = "uncertain"
         self.status = "uncertain"
+        self._reason = "singular"
         self.wanted = np.zeros(6)
         self.fade = 0.0
         self._placement_prev = None
@@ -402,57 +479,46 @@ class HapticLoop:
         self._twist_updates = 0
         return self._output(self._gravity_fallback)
 
-    def _observe_stillness(self, qa: Vector, t: float) -> None:
-        """Per joint, since when its reading has not changed; the rate before it stopped."""
+    def _observe_stillness(self, qa: Vector, t: float) -> float:
+        """Per joint, since when its reading has not changed, the rate before it stopped; the longest still time [s].
+
+        :func:`~nhh_pin.control.laws.stillness_into` over the readings of the last ``frozen_rate_window``.
+        """
         seen = self._previous_reading()
-        _trim_window(self._window, t - self.safety.frozen_rate_window)
+        window = self._window
+        _trim_window(window, t - self.safety.frozen_rate_window)
         if seen is None:
             self._still_since[:] = t
+            longest = 0.0
         else:
-            same = qa == seen
-            if not same.all() and self._window:
-                t_old, qa_old = self._window[0]
-                if t > t_old:  # over the whole window even when fewer readings are known (start, break)
-                    changed = ~same
-                    span = max(t - t_old, self.safety.frozen_rate_window)
-                    self._rate_at_change[changed] = np.abs(qa - qa_old)[changed] / span
-            self._still_since[~same] = t
+            t_old, qa_old = window[0] if window else (0.0, qa)
+            longest = self.laws.stillness_into(qa, seen, t, bool(window), t_old, qa_old, self.safety.frozen_rate_window,
+                                               self._still_since, self._rate_at_change)
         seen = qa.copy()
         self._qa_seen = seen
         self._observed_sample = self._samples
-        self._window.append((t, seen))
+        window.append((t, seen))
+        return float(longest)
 
     def _frozen(self, t: float, qa: Vector, terms: HandleTerms, F_env: Vector) -> Vector | None:
-        """The frozen-encoder rules (module docstring): a fault command, or None."""
+        """The frozen-encoder rules (module docstring, :func:`~nhh_pin.control.laws.frozen_rule`): a fault, or None."""
         s = self.safety
-        still_for = t - self._still_since
-        still = still_for >= s.frozen_time - _CLOCK_SLACK
-        if not still.any():
-            return None
-        # a reading clamped at a mechanical stop is constant because of the stop, not of the encoder
-        at_stop = (qa <= self._lo) | (qa >= self._hi)
-        stopped = still & (self._rate_at_change > self._freeze_rates) & ~at_stop
-        if stopped.any():
-            k = int(np.flatnonzero(stopped)[0])
-            rate = float(self._rate_at_change[k])
-            n = 1e3 * float(still_for[k])
+        code, k, still_for, value = self.laws.frozen_rule(t, qa, self._still_since, self._rate_at_change,
+                                                          self._freeze_rates, self._lo, self._hi, s.frozen_time,
+                                                          terms.J_h, F_env, s.frozen_force)
+        if code == 1:  # an exact stop right after moving: the encoders no longer tell the pose
             unit = "m/s" if k == 3 else "rad/s"
             self._frozen_reading = qa.copy()
             self.tracker.lose()
             self._gravity_fallback = np.zeros(4)
             self._reset_rates()
             self._reset_stillness()
-            return self._fault(t, "frozen_encoder", f"joint {k + 1} reading unchanged for {n:.1f} ms right after "
-                                                    f"moving at {rate:.3g} {unit}: pose lost")
-        # pushed but still: the translation (a fine reading), or all four readings
-        J = terms.J_h
-        push = np.abs(J.T @ F_env) / np.maximum(np.sqrt((J[:3] * J[:3]).sum(axis=0)), 1e-3)
-        pushed = still & (push > s.frozen_force)
-        if pushed[3] or (still.all() and pushed.any()):
-            k = 3 if pushed[3] else int(np.flatnonzero(pushed)[0])
+            return self._fault(t, "frozen_encoder", f"joint {k + 1} reading unchanged for {1e3 * still_for:.1f} ms "
+                                                    f"right after moving at {value:.3g} {unit}: pose lost")
+        if code == 2:  # pushed but still: the translation (a fine reading), or all four readings
             which = "the translation reading" if k == 3 else "all four readings"
-            return self._fault(t, "frozen_encoder", f"{which} unchanged for {1e3 * still_for[k]:.1f} ms while the "
-                                                    f"environment pushes {push[k]:.2f} N along joint {k + 1}'s motion: "
+            return self._fault(t, "frozen_encoder", f"{which} unchanged for {1e3 * still_for:.1f} ms while the "
+                                                    f"environment pushes {value:.2f} N along joint {k + 1}'s motion: "
                                                     "no wrench until it moves (the pose is kept)")
         return None
 
@@ -461,20 +527,44 @@ class HapticLoop:
         """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` at time ``t`` [s].
 
         ``imu`` is an optional shaft-orientation measurement (module docstring), None on a cycle
-        without a fresh sample. Never raises: every failure is a watchdog fault.
+        without a fresh sample. Never raises: every failure is a watchdog fault. The stages, in
+        order: the sample (readings, clock, IMU sample), the pose (tracking), the terms at it (and
+        the near-singular zone, the IMU's agreement), the accepted step (impossible motion), the
+        motion (rates, handle state, overspeed), the wrench (environment, safety layer, frozen
+        encoders, a fault clearing), the rendering and the output.
         """
         self._samples += 1
-        if self.kernel is not None:  # a normal cycle through the compiled kernel (issue 15), the same results
-            fast = self._step_compiled(encoders, t, imu)
-            if fast is not None:
-                self.compiled_cycles += 1
-                return fast
-        prof = self.profile
-        s = self.safety
-        t0 = time.perf_counter() if prof else 0.0
+        self._reason = "normal"
+        c = _Cycle(encoders, t, imu, self.profile)
+        out = self._sample(c)
+        if out is None:
+            out = self._pose(c)
+        if out is None:
+            c.mark()
+            out = self._sense(c)
+        if out is None:
+            out = self._accept(c)
+        if out is None:
+            out = self._move(c)
+        if out is None:
+            c.mark()
+            out = self._wrench(c)
+        if out is None:
+            c.mark()
+            out = self._render(c)
+        self.cycles[self._reason] += 1
+        return out
+
+    def _sample(self, c: _Cycle) -> Vector | None:
+        """The readings (finite, unwrapped, in range, clamped), the clock, the IMU sample, the stillness bookkeeping."""
+        s, laws = self.safety, self.laws
         try:
-            qa = np.array(encoders, dtype=float).reshape(4)  # a copy: drivers may refill one buffer
-            t = float(t)
+            encoders = c.raw
+            if type(encoders) is np.ndarray and encoders.dtype == np.float64 and encoders.shape == (4,):
+                qa = encoders.copy()  # a copy: drivers may refill one buffer
+            else:
+                qa = np.array(encoders, dtype=float).reshape(4)
+            t = float(c.t)
         except Exception as exc:  # noqa: BLE001 - a driver's buffer may fail in any way: a fault, never a raise
             return self._fault(self._t_prev or 0.0, "non_finite_encoder",
                                f"unreadable sample ({type(exc).__name__}: {exc})")
@@ -485,33 +575,31 @@ class HapticLoop:
             return changed
         # the clock: the stamp is taken on every readable sample, so one late sample is one fault
         t_prev, self._t_prev = self._t_prev, t
-        dt = None if t_prev is None else t - t_prev
-        if not np.isfinite(qa).all():
+        code = laws.check_reading(qa, self._centers, self._lo, self._hi, s.range_margin)
+        if code == 1:
             return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()} at t = {t}")
-        c = self._centers
-        qa[:3] = c - ((c - qa[:3] + math.pi) % _TWO_PI - math.pi)  # unwrap into the limit branch, home +- pi
-        lo, hi = self._lo, self._hi
-        if not ((qa >= lo - s.range_margin).all() and (qa <= hi + s.range_margin).all()):
+        if code:
             return self._fault(t, "encoder_out_of_range", f"reading {qa.tolist()} outside the joint range")
-        np.minimum(np.maximum(qa, lo), hi, out=qa)  # a count or two past a mechanical stop reads at the stop
-        measured: ShaftOrientation | None = None
-        if imu is not None:
+        if c.imu is not None:
             try:
-                measured = parse_shaft_orientation(imu, tolerance=1e-3)
+                c.measured = parse_shaft_orientation(c.imu, tolerance=1e-3)
             except Exception as exc:  # noqa: BLE001 - any unusable IMU sample is a fault, never a raise
                 return self._fault(t, "imu", f"{type(exc).__name__}: {exc}")
             self._t_imu = t
-        if dt is not None and not (s.min_dt <= dt <= s.stale_timeout):
+        if t_prev is not None and not laws.clock_ok(t - t_prev, s.min_dt, s.stale_timeout):
             self._reset_rates()  # the velocity estimates restart from rest
-            return self._fault(t, "clock", f"time stamp {t:.6g} s, {dt:.3g} s after the previous one (expected "
+            return self._fault(t, "clock", f"time stamp {t:.6g} s, {t - t_prev:.3g} s after the previous one (expected "
                                            f"[{s.min_dt:.0e}, {s.stale_timeout:.0e}] s)")
-        self._observe_stillness(qa, t)
+        c.still = self._observe_stillness(qa, t)
         if self._frozen_reading is not None and not np.array_equal(qa, self._frozen_reading):
             self._frozen_reading = None  # the encoders move again: the pose may be re-established
-        # ------------------------------------------------------------ the pose
-        tracker = self.tracker
+        c.qa, c.t = qa, t
+        return None
+
+    def _pose(self, c: _Cycle) -> Vector | None:
+        """The configuration: the warm step from the tracked pose, else what the IMU can establish."""
+        tracker, qa, t, measured = self.tracker, c.qa, c.t, c.measured
         ts = tracker.settings
-        jumped = held = False
         if tracker.status == "unhomed":
             if (measured is None or self._frozen_reading is not None or self._needs_start
                     or not tracker.may_attempt(t)):
@@ -521,51 +609,54 @@ class HapticLoop:
                 return self._unhomed(qa, t)
             tracker.start(sel.q)
             self._t_ramp = None
-            q = sel.q
-            jumped = True
+            c.q, c.jumped = sel.q, True
+            return None
+        q_warm, why = tracker.warm(qa)
+        if q_warm is not None:
+            c.q = q_warm
+            return None
+        if measured is None:
+            return self._lose_pose(t, why)
+        due = tracker.may_attempt(t)
+        sees_tracked = (tracker.status == "tracking" and tracker.q is not None
+                        and tracker.imu_error(measured, self.device.kinematics.shaft_rotation(tracker.q))
+                        <= ts.imu_tolerance)
+        held_q = tracker.q
+        if tracker.status == "uncertain" and not due and held_q is not None:
+            c.q, c.held = held_q, True  # hold the provisional pose until the next attempt is due
+        elif not due:
+            if sees_tracked:  # the IMU still sees the tracked pose: the encoders jumped, not the handle
+                return self._encoder_jump(t, qa, why)
+            return self._lose_pose(t, f"{why}; the IMU does not see the tracked pose")
         else:
-            q_warm, why = tracker.warm(qa)
-            if q_warm is None:
-                if measured is None:
-                    return self._lose_pose(t, why)
-                due = tracker.may_attempt(t)
-                sees_tracked = (tracker.status == "tracking" and tracker.q is not None
-                                and tracker.imu_error(measured, self.device.kinematics.shaft_rotation(tracker.q))
-                                <= ts.imu_tolerance)
-                if tracker.status == "uncertain" and not due:
-                    q_warm, held = tracker.q, True  # hold the provisional pose until the next attempt is due
-                elif not due:
-                    if sees_tracked:  # the IMU still sees the tracked pose: the encoders jumped, not the handle
-                        return self._encoder_jump(t, qa, why)
-                    return self._lose_pose(t, f"{why}; the IMU does not see the tracked pose")
-                else:
-                    sel, why_imu = tracker.establish(qa, measured, t)
-                    if sel is not None:
-                        q_warm = sel.q
-                        tracker.start(q_warm)
-                        self._t_ramp = None
-                        jumped = True
-                    elif tracker.provisional is not None:  # the modes still meet: hold, render nothing
-                        q_warm = tracker.provisional
-                        tracker.status = "uncertain"
-                        jumped = True
-                    elif self._last_index < ts.certain_above:
-                        # at a double root the enumeration itself may miss the meeting modes:
-                        # hold the last pose, render nothing, try again
-                        q_warm, held = tracker.q, True
-                        tracker.status = "uncertain"
-                    elif sees_tracked:  # no mode of the reading fits the IMU, which sees the tracked pose
-                        return self._encoder_jump(t, qa, f"{why}; {why_imu}")
-                    else:
-                        return self._lose_pose(t, f"{why}; the IMU cannot re-establish it ({why_imu})")
-            if q_warm is None:  # every branch above sets it or returns; kept for safety
-                return self._lose_pose(t, why)
-            q = q_warm
-        t1 = time.perf_counter() if prof else 0.0
-        terms = self._terms_at(q)
+            sel, why_imu = tracker.establish(qa, measured, t)
+            if sel is not None:
+                tracker.start(sel.q)
+                self._t_ramp = None
+                c.q, c.jumped = sel.q, True
+            elif tracker.provisional is not None:  # the modes still meet: hold, render nothing
+                tracker.status = "uncertain"
+                c.q, c.jumped = tracker.provisional, True
+            elif self._last_index < ts.certain_above and held_q is not None:
+                # at a double root the enumeration itself may miss the meeting modes: hold the last pose,
+                # render nothing, try again
+                tracker.status = "uncertain"
+                c.q, c.held = held_q, True
+            elif sees_tracked:  # no mode of the reading fits the IMU, which sees the tracked pose
+                return self._encoder_jump(t, qa, f"{why}; {why_imu}")
+            else:
+                return self._lose_pose(t, f"{why}; the IMU cannot re-establish it ({why_imu})")
+        if not c.q.size:  # every branch above sets the pose or returns; kept for safety
+            return self._lose_pose(t, why)
+        return None
+
+    def _sense(self, c: _Cycle) -> Vector | None:
+        """The terms at the pose; the near-singular zone (uncertain, and the IMU after it); the IMU's agreement."""
+        tracker, qa, t, measured = self.tracker, c.qa, c.t, c.measured
+        ts = tracker.settings
+        terms, packed = self._terms_at(c.q)
         if terms is None:
-            return self._hold_singular(q)
-        # ------------------------------------------------------------ near singularities, the IMU
+            return self._hold_singular(c.q)
         index = self._last_index = terms.singularity_index
         if tracker.status == "tracking" and index < ts.uncertain_below:
             tracker.status = "uncertain"
@@ -574,7 +665,7 @@ class HapticLoop:
                 if t - self._t_imu > ts.imu_max_age:
                     return self._lose_pose(t, f"left a near-singular zone (index {index:.1e}) with no IMU to confirm "
                                               "the assembly mode")
-                held = True  # an IMU slower than the loop: stay uncertain until its next sample
+                c.held = True  # an IMU slower than the loop: stay uncertain until its next sample
             elif tracker.may_attempt(t):
                 sel, why = tracker.establish(qa, measured, t)
                 if sel is None and not why.startswith("ambiguous"):
@@ -582,12 +673,11 @@ class HapticLoop:
                 if sel is not None:
                     tracker.start(sel.q)
                     self._t_ramp = None
-                    if np.abs(sel.q - q).max() > 1e-9:
-                        q = sel.q
-                        jumped = True
-                        terms = self._terms_at(q)
+                    if np.abs(sel.q - c.q).max() > 1e-9:
+                        c.q, c.jumped = sel.q, True
+                        terms, packed = self._terms_at(c.q)
                         if terms is None:
-                            return self._hold_singular(q)
+                            return self._hold_singular(c.q)
         if tracker.status == "tracking" and measured is not None:
             err = tracker.imu_error(measured, terms.placement.rotation)
             if not err <= ts.imu_tolerance:
@@ -599,191 +689,28 @@ class HapticLoop:
                                               f"and cannot re-establish it ({why})")
                 tracker.start(sel.q)
                 self._t_ramp = None
-                q = sel.q
-                jumped = True
-                terms = self._terms_at(q)
+                c.q, c.jumped = sel.q, True
+                terms, packed = self._terms_at(c.q)
                 if terms is None:
-                    return self._hold_singular(q)
-        M = terms.placement
-        p, R = M.translation.copy(), M.rotation.copy()
-        # ------------------------------------------------------------ a physically impossible step
-        if not (jumped or held) and tracker.status == "tracking" and self._p_accepted is not None:
+                    return self._hold_singular(c.q)
+        c.terms, c.packed = terms, packed
+        c.p, c.R = packed[O_P:O_INDEX].copy(), packed[O_R:O_P].reshape(3, 3)  # the handle placement [m]
+        return None
+
+    def _accept(self, c: _Cycle) -> Vector | None:
+        """A physically impossible step is not followed (:func:`~nhh_pin.control.laws.jump_bounds`); else accepted."""
+        tracker, s, qa, t = self.tracker, self.safety, c.qa, c.t
+        terms = cast(HandleTerms, c.terms)  # set by _sense
+        if not (c.jumped or c.held) and tracker.status == "tracking" and self._p_accepted is not None:
             elapsed = t - self._t_accepted
-            offset = qa - (self._qa_accepted + self._filter.value * elapsed)  # from the readings' extrapolation
+            offset = np.empty(4)
+            d, bound = self.laws.jump_bounds(qa, self._qa_accepted, self._filter.value, elapsed, c.p, self._p_accepted,
+                                             self._twist_updates >= _SETTLED_UPDATES, self._twist_filter.value,
+                                             s.jump_speed, s.max_acceleration, self._tau_filter, terms.J_h,
+                                             self._resolution, offset)
             if self._jump_offset is not None:
                 o = self._jump_offset
                 if np.abs(offset - o).max() < 0.5 * np.abs(o).max():  # the offset of the jump is still there
-                    return self._encoder_jump(t, qa, f"the readings keep the offset {np.round(o, 6).tolist()} they "
-                                                     "jumped by (a slipped encoder?)")
-            d = float(np.linalg.norm(p - self._p_accepted))
-            reach = s.jump_speed * elapsed
-            if self._twist_updates >= _SETTLED_UPDATES:  # a settled velocity estimate bounds it closer
-                v_prev = self._twist_filter.value[:3]
-                reach = min(reach, math.sqrt(float(v_prev @ v_prev)) * elapsed
-                            + s.max_acceleration * (self._tau_filter + 0.5 * elapsed) * elapsed)
-            J3 = terms.J_h[:3]
-            quantum = float(np.sqrt((J3 * J3).sum(axis=0)) @ self._resolution)  # one count of each encoder
-            if d > reach + quantum:
-                if self._jump_offset is None:
-                    self._jump_offset = offset
-                return self._encoder_jump(t, qa, f"the handle would move {d * 1000:.2f} mm in {elapsed * 1000:.1f} ms "
-                                                 f"(at most {(reach + quantum) * 1000:.2f} mm)")
-        tracker.q = q
-        self.terms = terms
-        self._jump_since = None
-        self._jump_offset = None
-        self._gravity_fallback = np.minimum(np.maximum(terms.tau_g / self._ratios, -self.limits), self.limits)
-        # ------------------------------------------------------------ velocity and the handle state
-        if self._qa_prev is not None and t > self._t_qa_prev:
-            dtq = t - self._t_qa_prev
-            self._filter.update((qa - self._qa_prev) / dtq, dtq)
-        self._qa_prev, self._t_qa_prev = qa, t
-        if jumped or held:  # no rate across a re-established or held pose
-            self._twist_filter.reset()
-            self._twist_updates = 0
-            self._placement_prev = None
-        elif self._placement_prev is not None:
-            p0, R0, tp = self._placement_prev
-            if t > tp:
-                dtp = t - tp
-                self._twist_filter.update(np.concatenate([(p - p0) / dtp, pin.log3(R @ R0.T) / dtp]), dtp)
-                self._twist_updates += 1
-        if not held:
-            self._placement_prev = (p, R, t)
-        if tracker.status == "tracking" and not held:
-            self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
-        else:
-            self._p_accepted = None
-        qa_dot = self._filter.value.copy()
-        twist = self._twist_filter.value.copy()
-        v = twist[:3]
-        speed = math.sqrt(float(v @ v))
-        if not math.isfinite(speed):
-            self._reset_rates()
-            return self._fault(t, "clock", "non-finite velocity estimate")
-        self.state = HandleState(t, _frozen_view(q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
-                                 _frozen_view(R), _frozen_view(v), _frozen_view(twist[3:]))
-        t2 = time.perf_counter() if prof else 0.0
-        if speed > s.max_speed and tracker.status == "tracking":
-            # (while uncertain the tracked pose may follow the other branch of a fold: its rate is no speed)
-            return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
-        # ------------------------------------------------------------ the wrench
-        rendering = tracker.status == "tracking" and not held
-        if rendering:
-            try:
-                F_env = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
-            except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
-                return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-            if not np.isfinite(F_env).all():
-                return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
-            self.fade = terms.fade
-            F_env = F_env * self.fade
-            if self._t_ramp is None:
-                self._t_ramp = t
-            F = limit_wrench(F_env, (t - self._t_ramp) / s.ramp_time, v, speed, s, self.fade)
-        else:
-            self.fade = 0.0
-            F_env = F = np.zeros(6)
-        frozen = self._frozen(t, qa, terms, F_env)
-        if frozen is not None:
-            return frozen
-        if not self.watchdog.good():  # a fault is clearing: gravity compensation only, the ramp waits
-            self.status = "recovering"
-            self.wanted = np.zeros(6)
-            self._t_ramp = None
-            return self._output(self._gravity_fallback)
-        self.wanted = F
-        t3 = time.perf_counter() if prof else 0.0
-        try:
-            tau, status = self.renderer.command(terms, F)
-            tau = np.asarray(tau, dtype=float)
-        except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
-            return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
-        if tau.shape != (4,) or not np.isfinite(tau).all():
-            return self._fault(t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
-        self.status = status if rendering else tracker.status
-        out = self._output(tau)
-        if prof:
-            t4 = time.perf_counter()
-            for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
-                self.stage_times[k].append(dt_stage)
-        return out
-
-    # ------------------------------------------------------------------ compiled cycle (issue 15)
-    def _step_compiled(self, encoders: ArrayLike, t: float, imu: object) -> Vector | None:
-        """A normal cycle through the compiled kernel, or None, having changed nothing, for :meth:`step` to run.
-
-        The same operations, in the same order, as :meth:`step` for a cycle that is tracking, with
-        a valid sample and clock, a warm step taken, terms away from parallel singularities and the
-        IMU (if any) agreeing with the pose; every other cycle goes through :meth:`step`'s general
-        path. The tests compare both paths on recorded gestures, faults included: a change to the
-        normal path of :meth:`step` is a change here too.
-        """
-        kernel, tracker, t_prev = self.kernel, self.tracker, self._t_prev
-        if kernel is None or tracker.status != "tracking" or t_prev is None or tracker.q is None:
-            return None
-        renderer = self.renderer
-        if isinstance(renderer, WrenchRenderer) and renderer.device_changed() is not None:
-            return None  # the general path faults
-        prof = self.profile
-        t0 = time.perf_counter() if prof else 0.0
-        try:
-            if type(encoders) is np.ndarray and encoders.dtype == np.float64 and encoders.shape == (4,):
-                qa = encoders.copy()
-            else:
-                qa = np.array(encoders, dtype=float).reshape(4)
-            t = float(t)
-        except Exception:  # noqa: BLE001 - the general path reports it
-            return None
-        measured: ShaftOrientation | None = None
-        if imu is not None:
-            try:
-                measured = parse_shaft_orientation(imu, tolerance=1e-3)
-            except Exception:  # noqa: BLE001 - the general path reports it
-                return None
-        # readings (finite, unwrapped, in range, clamped to the stops), the clock, the warm step
-        code, q = kernel.pre_pose(qa, t, t_prev, tracker.q)
-        if code:
-            return None
-        code, packed, terms, R, p, gravity_fallback = kernel.pre_terms(q)
-        if terms is None:
-            return None
-        ts = tracker.settings
-        if measured is not None and not tracker.imu_error(measured, terms.placement.rotation) <= ts.imu_tolerance:
-            return None
-        # ---- from here on, the general path's normal cycle
-        s = self.safety
-        self._t_prev = t
-        if measured is not None:
-            self._t_imu = t
-        seen = self._previous_reading()  # _observe_stillness, compiled
-        window = self._window
-        _trim_window(window, t - s.frozen_rate_window)
-        if seen is not None:
-            t_old, qa_old = window[0] if window else (0.0, qa)
-            longest_still = stillness_into(qa, seen, t, bool(window), t_old, qa_old, s.frozen_rate_window,
-                                           self._still_since, self._rate_at_change)
-        else:
-            self._still_since[:] = t
-            longest_still = 0.0
-        seen = qa.copy()
-        self._qa_seen = seen
-        self._observed_sample = self._samples
-        self._window.append((t, seen))
-        if self._frozen_reading is not None and not np.array_equal(qa, self._frozen_reading):
-            self._frozen_reading = None
-        t1 = time.perf_counter() if prof else 0.0
-        self._last_index = terms.singularity_index
-        # a physically impossible step (as in step)
-        if self._p_accepted is not None:
-            elapsed = t - self._t_accepted
-            offset = np.empty(4)
-            d, bound = jump_bounds(qa, self._qa_accepted, self._filter.value, elapsed, p, self._p_accepted,
-                                   self._twist_updates >= _SETTLED_UPDATES, self._twist_filter.value, s.jump_speed,
-                                   s.max_acceleration, self._tau_filter, terms.J_h, self._resolution, offset)
-            if self._jump_offset is not None:
-                o = self._jump_offset
-                if np.abs(offset - o).max() < 0.5 * np.abs(o).max():
                     return self._encoder_jump(t, qa, f"the readings keep the offset {np.round(o, 6).tolist()} they "
                                                      "jumped by (a slipped encoder?)")
             if d > bound:
@@ -791,96 +718,132 @@ class HapticLoop:
                     self._jump_offset = offset
                 return self._encoder_jump(t, qa, f"the handle would move {d * 1000:.2f} mm in {elapsed * 1000:.1f} ms "
                                                  f"(at most {bound * 1000:.2f} mm)")
-        tracker.q = q
+        tracker.q = c.q
         self.terms = terms
         self._jump_since = None
         self._jump_offset = None
-        self._gravity_fallback = gravity_fallback
-        # velocity and the handle state
+        fallback = np.empty(4)
+        self.laws.gravity_fallback_into(terms.tau_g, self._ratios, self.limits, fallback)
+        self._gravity_fallback = fallback
+        return None
+
+    def _move(self, c: _Cycle) -> Vector | None:
+        """The rates (:func:`~nhh_pin.control.laws.update_rates`), the handle state, the overspeed fault."""
+        tracker, s, qa, t, p, R = self.tracker, self.safety, c.qa, c.t, c.p, c.R
         qa_prev, placement_prev = self._qa_prev, self._placement_prev
         has_q = qa_prev is not None and t > self._t_qa_prev
-        dtq = t - self._t_qa_prev
         has_p = False
-        p0, w, dtp = p, p, 1.0
-        if placement_prev is not None:
+        p0, R0, dtp = p, R, 1.0
+        if c.jumped or c.held:  # no rate across a re-established or held pose
+            self._twist_filter.reset()
+            self._twist_updates = 0
+            self._placement_prev = None
+        elif placement_prev is not None:
             p0, R0, tp = placement_prev
             if t > tp:
                 has_p, dtp = True, t - tp
-                w = pin.log3(R @ R0.T)
-        speed = update_rates(qa, qa if qa_prev is None else qa_prev, has_q, dtq, self._filter.cutoff, self._filter.value,
-                             p, p0, w, has_p, dtp, self._twist_filter.cutoff, self._twist_filter.value)
+        speed = self.laws.update_rates(qa, qa if qa_prev is None else qa_prev, has_q, t - self._t_qa_prev,
+                                       self._filter.cutoff, self._filter.value, p, p0, R, R0, has_p, dtp,
+                                       self._twist_filter.cutoff, self._twist_filter.value)
         if has_p:
             self._twist_updates += 1
         self._qa_prev, self._t_qa_prev = qa, t
-        self._placement_prev = (p, R, t)
-        self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
+        if not c.held:
+            self._placement_prev = (p, R, t)
+        if tracker.status == "tracking" and not c.held:
+            self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
+        else:
+            self._p_accepted = None
         qa_dot = self._filter.value.copy()
         twist = self._twist_filter.value.copy()
         v = twist[:3]
         if not math.isfinite(speed):
             self._reset_rates()
             return self._fault(t, "clock", "non-finite velocity estimate")
-        self.state = HandleState(t, _frozen_view(q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
+        self.state = HandleState(t, _frozen_view(c.q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
                                  _frozen_view(R), _frozen_view(v), _frozen_view(twist[3:]))
-        t2 = time.perf_counter() if prof else 0.0
-        if speed > s.max_speed:
+        if speed > s.max_speed and tracker.status == "tracking":
+            # (while uncertain the tracked pose may follow the other branch of a fold: its rate is no speed)
             return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
-        # the wrench
-        try:
-            F_env = np.asarray(self.environment.wrench(self.state), dtype=float).reshape(6)
-        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
-            return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-        fade = terms.fade
-        F_faded = F_env * fade
-        t_ramp = t if self._t_ramp is None else self._t_ramp
-        F = np.empty(6)
-        if not limit_wrench_into(F_faded, fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits, F):
-            return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
-        self.fade = fade
-        self._t_ramp = t_ramp
-        if longest_still >= s.frozen_time - _CLOCK_SLACK:  # _frozen returns None below that
-            frozen = self._frozen(t, qa, terms, F_faded)
+        c.v, c.speed, c.twist = v, speed, twist
+        return None
+
+    def _wrench(self, c: _Cycle) -> Vector | None:
+        """The environment's wrench through the safety layer; the frozen-encoder rules; a fault clearing.
+
+        The safety layer is :func:`~nhh_pin.control.laws.limit_wrench_into`; a fault clearing serves
+        the gravity compensation only.
+        """
+        tracker, s, t = self.tracker, self.safety, c.t
+        terms, state = cast(HandleTerms, c.terms), cast(HandleState, self.state)  # set by _sense and _move
+        rendering = tracker.status == "tracking" and not c.held
+        if rendering:
+            try:
+                F_env = np.asarray(self.environment.wrench(state), dtype=float).reshape(6)
+            except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
+                return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+            fade = terms.fade
+            F_faded = F_env * fade
+            t_ramp = t if self._t_ramp is None else self._t_ramp
+            F = np.empty(6)
+            if not self.laws.limit_wrench_into(F_faded, fade, (t - t_ramp) / s.ramp_time, c.v, c.speed,
+                                               self._wrench_limits, F):
+                return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+            self.fade = fade
+            self._t_ramp = t_ramp
+        else:
+            self.fade = 0.0
+            F_faded = F = np.zeros(6)
+        if c.still >= s.frozen_time - _CLOCK_SLACK:  # _frozen finds nothing below that
+            frozen = self._frozen(t, c.qa, terms, F_faded)
             if frozen is not None:
                 return frozen
-        if not self.watchdog.good():
+        if not self.watchdog.good():  # a fault is clearing: gravity compensation only, the ramp waits
             self.status = "recovering"
+            self._reason = "recovering"
             self.wanted = np.zeros(6)
             self._t_ramp = None
             return self._output(self._gravity_fallback)
         self.wanted = F
-        t3 = time.perf_counter() if prof else 0.0
-        tau = np.empty(4)
-        rcode = render_exact(packed, F, renderer.ratios, renderer.limits, tau) if type(renderer) is WrenchRenderer else 3
-        if rcode < 2:
-            status: str = "exact" if rcode == 0 else "gravity_clipped"
-        else:
-            try:
-                if rcode == 2:
-                    tau, status = renderer.render_saturated(packed, F, terms)
-                else:
-                    tau, status = renderer.command(terms, F)
-                tau = np.asarray(tau, dtype=float)
-            except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
-                return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
-            if tau.shape != (4,) or not np.isfinite(tau).all():
-                return self._fault(t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
-        self.status = status
-        output_into(tau, self._command, self.limits, s.max_torque_step)
-        result = self._command.copy()
-        if prof:
-            t4 = time.perf_counter()
-            for k, dt_stage in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t4 - t0), strict=True):
+        c.F_env, c.F = F_faded, F
+        if not rendering:
+            self._reason = "held" if c.held else "uncertain"
+        return None
+
+    def _render(self, c: _Cycle) -> Vector:
+        """The renderer's motor torques for the wrench (its laws from the packed terms), then the output."""
+        terms, F, renderer = cast(HandleTerms, c.terms), c.F, self.renderer
+        try:
+            if type(renderer) is WrenchRenderer:
+                tau, status = renderer.command_packed(c.packed, F, terms)
+            else:  # another renderer (fault injection, another solver): its own command
+                tau, status = renderer.command(terms, F)
+            tau = np.asarray(tau, dtype=float)
+        except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
+            return self._fault(c.t, "solver", f"{type(exc).__name__}: {exc}")
+        if tau.shape != (4,) or not np.isfinite(tau).all():
+            return self._fault(c.t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
+        tracking = self.tracker.status == "tracking" and not c.held
+        self.status = status if tracking else self.tracker.status
+        out = self._output(tau)
+        if c.times is not None:
+            c.mark()
+            tt = c.times
+            for k, dt_stage in zip(STAGES, (tt[1] - tt[0], tt[2] - tt[1], tt[3] - tt[2], tt[4] - tt[3], tt[4] - tt[0]),
+                                   strict=True):
                 self.stage_times[k].append(dt_stage)
-        return result
+        return out
 
     def _unhomed(self, qa: Vector, t: float) -> Vector:
         if self._qa_prev is not None and t > self._t_qa_prev:
             dtq = t - self._t_qa_prev
-            self._filter.update((qa - self._qa_prev) / dtq, dtq)
+            self.laws.update_rates(qa, self._qa_prev, True, dtq, self._filter.cutoff, self._filter.value, qa, qa,
+                                   _EYE3, _EYE3, False, 1.0, self._twist_filter.cutoff, self._twist_filter.value)
         self._qa_prev, self._t_qa_prev = qa, t
         self._placement_prev = None
         self._p_accepted = None
         self.status = "unhomed"
+        self._reason = "unhomed"
         self.wanted = np.zeros(6)
         self.fade = 0.0
         return self._output(np.zeros(4))

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..model.handle import SingularityBlend
+from .laws import limit_wrench_into, output_into
 
 __all__ = ["FAULT_KINDS", "Event", "FaultKind", "FaultMode", "SafetySettings", "Watchdog", "limit_wrench", "slew_limit"]
 
@@ -255,6 +256,8 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
                  fade: float = 1.0) -> Vector:
     """The environment's wrench ``F`` (6,) [N, N m] after the ramp, the overspeed damping and the caps.
 
+    :func:`~nhh_pin.control.laws.limit_wrench_into`, the law the haptic loop runs.
+
     Parameters
     ----------
     F : numpy.ndarray
@@ -274,20 +277,26 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
     -------
     numpy.ndarray
         A new wrench (6,).
+
+    Raises
+    ------
+    InputError
+        ``F`` not finite.
     """
     s = settings
-    out = F * ramp if ramp < 1.0 else F.copy()
-    f, m = out[:3], out[3:]  # views into out
-    if speed > s.speed_limit:  # safety braking first, then the caps apply to the total
-        f -= fade * s.overspeed_damping * (1.0 - s.speed_limit / speed) * v
-    nf, nm = math.hypot(*f), math.hypot(*m)  # hypot does not overflow for huge requests
-    if nf > s.max_force:
-        f *= s.max_force / nf
-    if nm > s.max_torque:
-        m *= s.max_torque / nm
+    out = np.empty(6)
+    limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
+    if not limit_wrench_into(np.ascontiguousarray(F, dtype=np.float64), float(fade), float(ramp),
+                             np.ascontiguousarray(v, dtype=np.float64), float(speed), limits, out):
+        raise InputError(f"F: expected finite values, got {np.asarray(F).tolist()}")
     return out
 
 
 def slew_limit(command: Vector, previous: Vector, step: float) -> Vector:
-    """``command`` moved at most ``step`` [N m] from ``previous`` in each component."""
-    return np.minimum(np.maximum(command, previous - step), previous + step)
+    """``command`` moved at most ``step`` [N m] from ``previous`` in each component (non-finite entries: 0).
+
+    :func:`~nhh_pin.control.laws.output_into` without limits, the law the haptic loop runs.
+    """
+    out = np.array(previous, dtype=np.float64)
+    output_into(np.ascontiguousarray(command, dtype=np.float64), out, np.full(out.size, np.inf), float(step))
+    return out

@@ -41,10 +41,11 @@ from ..closed_chain import ChainState
 from ..errors import DeviceChangedError, InputError, SingularConfigurationError
 from ..model import Device, HandleTerms, handle_terms
 from ..model.closure_check import input_dtype, verify_closure
-from ..model.compiled_terms import O_INDEX, O_RES, O_SIZE, CompiledTerms, kernel_array
+from ..model.compiled_terms import O_INDEX, O_RES, O_SIZE, CompiledTerms, kernel_array, pack_terms
 from ..validation import as_vector
 from .cache import default_device, per_device
 from .exact_qp import ExactBoxQP
+from .laws import COMPILED, PYTHON, LawSet
 from .qp import BoxLeastSquares, QPResult
 from .wrench_laws import (
     HUGE,
@@ -271,6 +272,8 @@ class WrenchRenderer:
                 self.compiled = CompiledTerms(device.chain, device.handle_frame)
             except InputError:
                 self.compiled = None
+        #: the rendering laws: compiled with the compiled terms, else the same functions uncompiled
+        self.laws: LawSet = COMPILED if self.compiled is not None else PYTHON
         if self.compiled is not None:  # compile (or load the cache) the laws now, not in a cycle
             packed, F0, tau, buf = np.zeros(O_SIZE), np.zeros(6), np.zeros(4), np.zeros(Q_SIZE)
             render_exact(packed, F0, self.ratios, self.limits, tau)
@@ -358,6 +361,34 @@ class WrenchRenderer:
         self.check_device()
         if terms is None:
             return RenderCommand(np.zeros(4), "singular")
+        return self.command_packed(pack_terms(terms), F, terms)
+
+    def command_packed(self, packed: Vector, F: Vector, terms: HandleTerms) -> RenderCommand:
+        """:meth:`command` for terms also given packed (``packed``, layout of :mod:`~nhh_pin.model.compiled_terms`).
+
+        ``F`` (6,) [N, N m] finite (not checked). The rendering laws (:attr:`laws`): the exact path,
+        or the box QP formed from the packed terms (:meth:`render_saturated`); a request above
+        1e150 N takes the general path in units of its size (:meth:`command_general`).
+        """
+        tau = np.empty(4)
+        rc = self.laws.render_exact(packed, F, self.ratios, self.limits, tau)
+        if rc == 0:
+            return RenderCommand(tau, "exact")
+        if rc == 1:
+            return RenderCommand(tau, "gravity_clipped")
+        if rc == 4:  # non-finite terms: nothing can be rendered
+            return RenderCommand(np.zeros(4), "singular")
+        if rc == 2:
+            return RenderCommand(*self.render_saturated(packed, F, terms))
+        return self.command_general(terms, F)
+
+    def command_general(self, terms: HandleTerms, F: Vector) -> RenderCommand:
+        """The rendering in numpy, in units of the request's size (:class:`WrenchBudget`): for what the laws leave.
+
+        A request above 1e150 N, a box QP the laws cannot form (a ``Jt`` that cannot be inverted, a
+        target beyond :func:`capped_target`'s cap) or a solver whose ``solve`` is not the normal form
+        (:meth:`render_saturated`). ``F`` (6,) finite [N, N m].
+        """
         lim = self.limits
         b = self.budget(terms, F)
         if b.gravity_clipped:  # gravity alone exceeds a limit: nothing else can be rendered right
@@ -405,8 +436,7 @@ class WrenchRenderer:
         """The wrench torques from the box QP's result: OSQP's solution, else the better fallback.
 
         The problem solved was ``A x = target`` within ``b.lower <= x <= b.upper`` [N m] (as in
-        :meth:`_box_qp`); the compiled cycle (:mod:`nhh_pin.control.kernel`) forms it itself and
-        calls this for the outcome.
+        :meth:`_box_qp`); :meth:`render_saturated` forms it with the laws and calls this for the outcome.
         """
         if res.solved and np.isfinite(res.x).all():
             return np.minimum(np.maximum(res.x, b.lower), b.upper), "qp"
@@ -418,28 +448,28 @@ class WrenchRenderer:
         return fallback, "fallback"
 
     def render_saturated(self, packed: Vector, F: Vector, terms: HandleTerms) -> tuple[Vector, RenderStatus]:
-        """:meth:`command` for a request that saturates a motor, the box QP formed in compiled code.
+        """:meth:`command` for a request that saturates a motor: the box QP formed by the laws from the packed terms.
 
-        ``packed`` the compiled outputs of ``terms`` (:class:`~nhh_pin.model.compiled_terms.CompiledTerms`),
-        ``F`` (6,) [N, N m] finite. The same problem as :meth:`command`'s, solved by the same
-        persistent OSQP workspace through its public API; when OSQP does not succeed, the same
-        fallbacks (:meth:`qp_outcome`). A request far beyond the motors (or a ``Jt`` that cannot be
-        inverted), or a ``qp`` other than :class:`~nhh_pin.control.qp.BoxLeastSquares` and
-        :class:`~nhh_pin.control.exact_qp.ExactBoxQP` (whose ``solve_normal`` takes the problem formed
-        here), takes :meth:`command` itself. Returns the motor torques (4,) [N m] within the limits
-        and the status.
+        ``packed`` the packed form of ``terms``, ``F`` (6,) [N, N m] finite. The problem of
+        :meth:`command_general`, solved by the same persistent OSQP workspace through its public API;
+        when OSQP does not succeed, the same fallbacks (:meth:`qp_outcome`). A request far beyond the
+        motors (or a ``Jt`` that cannot be inverted), or a ``qp`` other than
+        :class:`~nhh_pin.control.qp.BoxLeastSquares` and :class:`~nhh_pin.control.exact_qp.ExactBoxQP`
+        (whose ``solve_normal`` takes the problem formed here), takes :meth:`command_general`.
+        Returns the motor torques (4,) [N m] within the limits and the status.
         """
         if type(self.qp) not in _NORMAL_FORM_SOLVERS:  # another solver (a subclass may override solve): its own path
-            cmd = self.command(terms, F)
+            cmd = self.command_general(terms, F)
             return cmd.motor_torques, cmd.status
+        laws = self.laws
         buf = np.empty(Q_SIZE)
         lim = self.limits
-        if qp_prepare(packed, F, self.ratios, lim, self.weights, TIE_BREAK, TARGET_CAP, buf):
-            cmd = self.command(terms, F)
+        if laws.qp_prepare(packed, F, self.ratios, lim, self.weights, TIE_BREAK, TARGET_CAP, buf):
+            cmd = self.command_general(terms, F)
             return cmd.motor_torques, cmd.status
         res = self.qp.solve_normal(buf[Q_PX:Q_Q], buf[Q_Q:Q_L], buf[Q_L:Q_U], buf[Q_U:Q_LO])
         tau = np.empty(4)
-        if res.solved and qp_finish(res.x, buf, lim, tau):
+        if res.solved and laws.qp_finish(res.x, buf, lim, tau):
             return tau, "qp"
         b = self.budget(terms, F)
         x, status = self.qp_outcome(res, buf[Q_A:Q_T].reshape(4, 4), buf[Q_T:Q_SIZE].copy(), b)
@@ -456,20 +486,8 @@ class WrenchRenderer:
             verify_closure(self._chain, qv, dtype, float(out[O_RES]))
         if code or not out[O_INDEX] >= SINGULAR_INDEX:
             return RenderCommand(np.zeros(4), "singular"), None
-        F = kernel_array(F)
-        tau = np.empty(4)
-        rc = render_exact(out, F, self.ratios, self.limits, tau)
-        if rc == 0:
-            return RenderCommand(tau, "exact"), out
-        if rc == 1:
-            return RenderCommand(tau, "gravity_clipped"), out
-        if rc == 4:  # non-finite terms: nothing can be rendered
-            return RenderCommand(np.zeros(4), "singular"), None
-        terms = ct.unpack(out)
-        if rc == 2:
-            tau, status = self.render_saturated(out, F, terms)
-            return RenderCommand(tau, status), out
-        return self.command(terms, F), out  # a request above 1e150 N: the scaled path
+        cmd = self.command_packed(out, kernel_array(F), ct.unpack(out))
+        return cmd, (None if cmd.status == "singular" else out)
 
     def result(self, terms: HandleTerms | None, F: ArrayLike, command: RenderCommand | None = None) -> WrenchResult:
         """The full :class:`WrenchResult` for ``F`` (6,) [N, N m] given the pose's terms.

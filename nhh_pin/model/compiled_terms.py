@@ -43,7 +43,8 @@ from ..errors import InputError, SingularConfigurationError
 from .handle import HandleTerms, SingularityBlend
 
 __all__ = ["O_FADE", "O_INDEX", "O_JH", "O_JT", "O_P", "O_R", "O_RES", "O_SIZE", "O_TG", "CompiledTerms",
-           "chain_residual", "chain_terms", "kernel_array", "log6_into", "read_only", "solve_inplace"]
+           "chain_residual", "chain_terms", "kernel_array", "log3_into", "log6_into", "pack_terms", "read_only",
+           "solve_inplace"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
@@ -147,7 +148,7 @@ def solve_inplace(A: Vector, B: Vector) -> bool:
 
 
 @_jit
-def _log3(R: Vector, w: Vector) -> float:
+def log3_into(R: Vector, w: Vector) -> float:
     """``w = log3(R)`` (3,) [rad]; returns the angle [rad] in [0, pi].
 
     Away from pi, Pinocchio's formula (``w = theta / (2 sin theta) vee(R - R^T)``, its Taylor
@@ -195,7 +196,7 @@ def log6_into(R: Vector, p: Vector, w: Vector, v: Vector) -> None:
     ``w = log3(R)`` and ``v = alpha p - w x p / 2 + beta (w . p) w`` with Pinocchio's ``alpha``,
     ``beta`` and their Taylor expansions below 1e-4 rad.
     """
-    theta = _log3(R, w)
+    theta = log3_into(R, w)
     t2 = theta * theta
     if theta < 1e-4:
         alpha = 1.0 - t2 / 12.0 - t2 * t2 / 720.0
@@ -326,14 +327,27 @@ def chain_residual(ci: IntVector, cf: Vector, q: Vector) -> float:
 
 @_jit
 def chain_terms(ci: IntVector, cf: Vector, grav: Vector, q: Vector, gravity_on: bool, out: Vector) -> int:
-    """The handle terms at ``q`` packed into ``out`` (layout ``O_*``): 0, 1 at a singular ``J_p``, 2 (bad gravity).
+    """The handle terms at ``q`` packed into ``out`` (layout ``O_*``): a code.
 
-    ``grav`` (3,) is the gravity vector [m/s^2] (base frame), code 2 if not finite; ``out[O_RES]`` holds the largest
-    closure residual at ``q`` [m or rad] for codes 0 and 1. Every entry of ``out`` is written for code 0.
+    0: every entry of ``out`` written and finite; 1: a singular passive closure Jacobian; 2: the
+    gravity vector ``grav`` (3,) [m/s^2] (base frame) is not finite; 3: terms computed but not all
+    finite (an overflow near a singularity). ``out[O_RES]`` holds the largest closure residual at
+    ``q`` [m or rad] for codes 0, 1 and 3.
     """
     for r in range(3):
         if not math.isfinite(grav[r]):
             return 2
+    code = _chain_terms(ci, cf, grav, q, gravity_on, out)
+    if code == 0:
+        for j in range(O_RES):
+            if not math.isfinite(out[j]):
+                return 3
+    return code
+
+
+@_jit
+def _chain_terms(ci: IntVector, cf: Vector, grav: Vector, q: Vector, gravity_on: bool, out: Vector) -> int:
+    """:func:`chain_terms` without its checks: 0, or 1 at a singular ``J_p``."""
     jtype, parent, support, cint, rows, act, pas = _int_views(ci)
     _, _, mass, lever, _, _, hR, hp, blend = _float_views(ci, cf)
     nj = parent.size  # joints including the universe (0)
@@ -521,6 +535,21 @@ def chain_terms(ci: IntVector, cf: Vector, grav: Vector, q: Vector, gravity_on: 
     return 0
 
 
+def pack_terms(terms: HandleTerms) -> Vector:
+    """The packed form (layout ``O_*``, :func:`chain_terms`'s) of :class:`~nhh_pin.model.HandleTerms` (residual 0)."""
+    out = np.empty(O_SIZE)
+    out[O_JH:O_JT] = terms.J_h.ravel()
+    out[O_JT:O_TG] = terms.Jt.ravel()
+    out[O_TG:O_R] = terms.tau_g
+    M = terms.placement
+    out[O_R:O_P] = M.rotation.ravel()
+    out[O_P:O_INDEX] = M.translation
+    out[O_INDEX] = terms.singularity_index
+    out[O_FADE] = terms.fade
+    out[O_RES] = 0.0
+    return out
+
+
 def kernel_array(a: Vector) -> Vector:
     """``a`` itself when it is C-contiguous and writable, else a copy that is.
 
@@ -623,9 +652,10 @@ class CompiledTerms:
             chain_residual(ci, cf, q)
 
     def evaluate(self, q: Vector, gravity: bool = True) -> tuple[int, Vector]:
-        """``(code, packed)`` at ``q`` (nq,) float64 (its values not checked): code 0, or 1 at a parallel singularity.
+        """``(code, packed)`` at ``q`` (nq,) float64 (its values not checked): code 0, 1 at a parallel singularity.
 
-        ``packed`` (layout ``O_*``) holds the terms (valid for code 0) and the closure residual.
+        ``packed`` (layout ``O_*``) holds the terms (valid and finite for code 0) and the closure
+        residual; code 3: terms that are not all finite (an overflow next to a singularity).
 
         Raises
         ------

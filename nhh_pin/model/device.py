@@ -399,7 +399,8 @@ class Device:
             verify_closure(self.chain, qv, dtype, float(out[O_RES]))
         if code:
             raise SingularConfigurationError("parallel singularity: the passive joints are not determined by the "
-                                             "actuated ones at this q (singular passive closure Jacobian)")
+                                             "actuated ones at this q (singular passive closure Jacobian" +
+                                             (", terms not finite)" if code == 3 else ")"))
         return out
 
     def closure_residual(self, q: ArrayLike) -> float:

@@ -143,3 +143,15 @@ def test_entry_points_are_declared_for_every_job():
     for name in set(SCRIPTS) - DEV_SCRIPTS:
         job = name.removesuffix(".py")
         assert scripts.get("nhh-" + job.replace("_", "-")) == f"nhh_pin.cli.{job}:run", job
+
+
+def test_every_injected_bug_names_code_that_exists_once():
+    """scripts/bug_injection.py replaces exact texts: each must still be in its file, once."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bug_injection", ROOT / "scripts" / "bug_injection.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    for description, path, old, new in module.BUGS:
+        assert (ROOT / path).read_text().count(old) == 1, description
+        assert old != new, description

@@ -1,4 +1,5 @@
-"""The compiled cycle kernel gives the Python path's results: terms, warm fk, whole loops over recorded gestures."""
+"""The compiled path gives the Python path's results: the compiled terms and warm fk against Pinocchio and
+warm_checked, whole loops (the same laws, compiled or not) over recorded gestures with faults injected."""
 
 import math
 
@@ -11,10 +12,11 @@ from nhh_pin.analysis.comparison import load_trajectory
 from nhh_pin.closed_chain import ChainState
 from nhh_pin.control import HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
 from nhh_pin.control.environments import Spring, VirtualTrocar, ViscousField
-from nhh_pin.control.kernel import CycleKernel
+from nhh_pin.control.laws import COMPILED, PYTHON
 from nhh_pin.errors import InputError, SingularConfigurationError
 from nhh_pin.hardware import DeployedLoop, Encoders, MotorDrive, SimulatedDevice, SimulatedIMU
 from nhh_pin.model import handle_terms
+from nhh_pin.model.compiled_terms import CompiledTerms
 
 TOL = 1e-12
 
@@ -28,7 +30,7 @@ def _close(a, b, tol=TOL):
 
 @pytest.fixture(scope=MODULE_SCOPE)
 def kernel(device):
-    return CycleKernel(device, SafetySettings().blend)
+    return CompiledTerms(device.chain, device.handle_frame, SafetySettings().blend)
 
 
 def test_terms_equal_one_pinocchio_pass_at_random_poses(device, kernel, rng):
@@ -36,7 +38,7 @@ def test_terms_equal_one_pinocchio_pass_at_random_poses(device, kernel, rng):
     the passive closure Jacobian's conditioning allows (round-off / index)."""
     state = ChainState(device.chain)
     blend = SafetySettings().blend
-    plain = CycleKernel(device)
+    plain = CompiledTerms(device.chain, device.handle_frame)
     checked = 0
     for _ in range(400):
         q = device.ik(*device.random_pose(rng))
@@ -93,7 +95,7 @@ def test_warm_step_equals_warm_checked(device, kernel, rng):
         except nhh_pin.NhhError:
             continue
         for max_step in (0.3, 0.1, 0.01):
-            ref, got = fk.warm_checked(qa, q, max_step), kernel.warm(qa, q, max_step)
+            ref, got = fk.warm_checked(qa, q, max_step), fk.warm_fast(qa, q, max_step)
             assert got.status == ref.status
             statuses.add(got.status)
             assert abs(got.determinant - ref.determinant) <= TOL * abs(ref.determinant)
@@ -117,7 +119,8 @@ def _pair(device, env_factory, **safety):
     for compiled in (False, True):
         loop = HapticLoop(device, env_factory(), SafetySettings(**safety), compiled=compiled)
         loops.append(loop)
-    assert loops[0].kernel is None and loops[1].kernel is not None
+    assert loops[0].laws is PYTHON and loops[0].compiled_terms is None
+    assert loops[1].laws is COMPILED and loops[1].compiled_terms is not None
     return loops
 
 
@@ -212,16 +215,16 @@ def test_replaced_renderer_or_solver_goes_through_their_own_command(device):
 def test_an_unsupported_model_keeps_the_python_path(device, monkeypatch):
     lie_group = type("M", (), {"nq": 3, "nv": 2, "njoints": 3})()  # a joint whose nq differs from its nv
     with pytest.raises(InputError, match="one-dimensional joints"):
-        CycleKernel(type("D", (), {"model": lie_group, "chain": type("C", (), {"model": lie_group})(),
-                                   "handle_frame": device.handle_frame})())  # type: ignore[arg-type]
-    monkeypatch.setattr("nhh_pin.control.loop.CycleKernel", lambda *a, **k: (_ for _ in ()).throw(InputError("no")))
+        CompiledTerms(type("C", (), {"model": lie_group})(), device.handle_frame)  # type: ignore[arg-type]
+    monkeypatch.setattr("nhh_pin.control.loop.CompiledTerms", lambda *a, **k: (_ for _ in ()).throw(InputError("no")))
     loop = HapticLoop(device, VirtualWall(point=[0.1, 0, 0.3], normal=[-1, 0, 0]))
-    assert loop.kernel is None
+    assert loop.compiled_terms is None and loop.laws is PYTHON and loop.renderer.laws is PYTHON
     loop.start()
     qa = device.actuated(device.home())
     for k in range(3):
         tau = loop.step(qa, k * 1e-3)
     assert loop.status == "exact" and np.isfinite(tau).all()
+    assert loop.compiled_cycles == 0 and loop.cycles["normal"] == 3
 
 
 def test_motor_limits_hold_on_the_compiled_path(device):
@@ -242,14 +245,6 @@ def test_motor_limits_hold_on_the_compiled_path(device):
         prev = tau
 
 
-def test_the_kernel_needs_its_constants_for_the_cycle(device):
-    k = CycleKernel(device)
-    with pytest.raises(InputError):
-        k.pre_pose(np.zeros(4), 1e-3, 0.0, device.home())
-    with pytest.raises(InputError):
-        k.pre_terms(device.home())
-
-
 def test_encoders_and_drive_round_trip_through_the_compiled_loop(device):
     """The deployed loop on the compiled path commands finite currents within the drive's limit."""
     q0 = device.home()
@@ -266,7 +261,7 @@ def test_encoders_and_drive_round_trip_through_the_compiled_loop(device):
 
 def test_the_compiled_box_qp_solves_what_osqp_solves(rng):
     from nhh_pin.control import BoxLeastSquares
-    from nhh_pin.control.kernel import ExactBoxQP
+    from nhh_pin.control.exact_qp import ExactBoxQP
 
     osqp_qp, exact = BoxLeastSquares(4), ExactBoxQP()
     worst = 0.0
@@ -292,7 +287,7 @@ def test_the_compiled_box_qp_solves_what_osqp_solves(rng):
 
 
 def test_a_loop_with_the_compiled_box_qp_saturates_within_the_limits(device):
-    from nhh_pin.control.kernel import ExactBoxQP
+    from nhh_pin.control.exact_qp import ExactBoxQP
 
     q0 = device.ik(0.3, math.radians(10), 0.0, 0.28)
     p0 = device.pose(q0).placement.translation

@@ -1,5 +1,5 @@
-"""Which path a cycle takes, and the messages of the faults each path reports: the compiled kernel
-runs the normal cycles (counted), the Python path everything else and every cycle when asked."""
+"""Which laws a cycle runs (compiled or not, counted), why a cycle was not a normal one (counted), and the
+messages of the faults on both paths."""
 
 import math
 
@@ -32,12 +32,33 @@ def _loop(device, compiled, **kw):
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
-def test_normal_cycles_go_through_the_kernel_only_when_compiled(device, compiled):
+def test_normal_cycles_run_the_compiled_laws_only_when_compiled(device, compiled):
     loop, qa = _loop(device, compiled)
     for k in range(50):  # every joint moving: no frozen-encoder rule applies
         loop.step(qa + np.array([1e-4, -1e-4, 1e-4, 1e-5]) * k, k * DT)
     assert loop.status == "exact"
-    assert loop.compiled_cycles == (49 if compiled else 0)  # the first cycle after a start: the Python path
+    assert loop.laws.compiled is compiled and loop.renderer.laws.compiled is compiled
+    assert loop.cycles == {"normal": 50}
+    assert loop.compiled_cycles == (50 if compiled else 0)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_why_a_cycle_was_not_normal_is_counted(device, compiled):
+    loop, qa = _loop(device, compiled)
+    move = np.array([1e-4, -1e-4, 1e-4, 1e-5])
+    for k in range(20):
+        loop.step(qa + move * k, k * DT)
+    loop.step(np.full(4, np.nan), 20 * DT)  # a NaN reading
+    loop.step(qa + move * 21, 20 * DT)  # the same time stamp again: a clock fault
+    for k in range(22, 40):  # then the fault clears over recovery_cycles good cycles
+        loop.step(qa + move * k, k * DT)
+    loop.reset()
+    loop.step(qa, 41 * DT)  # unhomed
+    counts = dict(loop.cycles)
+    assert counts.pop("non_finite_encoder") == 1 and counts.pop("clock") == 1 and counts.pop("unhomed") == 1
+    assert counts.pop("recovering") == loop.safety.recovery_cycles - 1
+    assert counts == {"normal": 20 + 18 - (loop.safety.recovery_cycles - 1)}
+    assert loop.compiled_cycles == (counts["normal"] if compiled else 0)
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
@@ -58,9 +79,9 @@ def test_fault_messages_name_what_arrived(device, compiled):
 def test_a_crashing_solver_is_a_named_fault(device, compiled):
     renderer = CrashingRenderer(device)
     loop, qa = _loop(device, compiled, renderer=renderer, safety=SafetySettings(max_force=500.0))
-    for k in range(5):  # normal cycles first (the compiled path, when asked for, from the second one)
+    for k in range(5):  # normal cycles first
         loop.step(qa, k * DT)
-    assert loop.fault is None and loop.compiled_cycles == (4 if compiled else 0)
+    assert loop.fault is None and loop.compiled_cycles == (5 if compiled else 0)
     renderer.armed = True
     loop.step(qa, 5 * DT)
     assert loop.fault is not None and loop.fault.kind == "solver"

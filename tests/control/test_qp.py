@@ -3,7 +3,7 @@
 import numpy as np
 
 from nhh_pin.control import BoxLeastSquares
-from nhh_pin.control.kernel import ExactBoxQP
+from nhh_pin.control.exact_qp import ExactBoxQP
 
 
 def _box_kkt_ok(A, b, lb, ub, x, ridge, tol=1e-6):

@@ -6,7 +6,7 @@ from helpers import MODULE_SCOPE
 
 import nhh_pin
 from nhh_pin.control import BoxLeastSquares, WrenchRenderer
-from nhh_pin.control.kernel import ExactBoxQP
+from nhh_pin.control.exact_qp import ExactBoxQP
 from nhh_pin.control.qp import QPResult
 from nhh_pin.control.wrench import solve_wrench, torques_for_wrench, uniform_scaling
 from nhh_pin.errors import ClosureViolation, InputError

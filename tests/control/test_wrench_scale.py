@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from nhh_pin.control import WrenchRenderer
-from nhh_pin.control.kernel import ExactBoxQP
+from nhh_pin.control.exact_qp import ExactBoxQP
 
 POSE = (0.3, math.radians(10), 0.0, 0.28)
 DIRECTIONS = [[1.0, -0.5, 0.3, 0.0, 0.0, 0.2], [0.0, 0.0, -1.0, 0.0, 0.0, 0.0], [0.2, 0.9, 0.0, 0.0, 0.0, -0.05]]
