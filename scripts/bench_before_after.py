@@ -38,6 +38,47 @@ CALLS = ("torques_for_wrench(q, F), within limits", "torques_for_wrench(q, F), s
          "dev.gravity_torques(q)", "quick-start loop: dev.fk(qa, q_guess=q) + torques_for_wrench(q, F, dev)")
 
 
+LOOP_CALLS = ("HapticLoop.step, OSQP (the default): every cycle", "HapticLoop.step, OSQP: saturated cycles",
+              "HapticLoop.step, OSQP: cycles within the limits", "HapticLoop.step, ExactBoxQP: every cycle",
+              "HapticLoop.step, ExactBoxQP: saturated cycles", "HapticLoop.step, compiled=False: every cycle")
+
+
+def loop_child(tree: Path, n: int) -> None:
+    """Time ``HapticLoop.step`` on nhh-bench-loop's gesture and wall (both trees have them); one JSON line [s]."""
+    sys.path.insert(0, str(tree))
+    import numpy as np
+
+    import nhh_pin
+    from nhh_pin.cli.bench_loop import _wall_loop, gesture_stream
+
+    if Path(nhh_pin.__file__).resolve().parent != (tree / "nhh_pin").resolve():
+        raise SystemExit(f"imported {nhh_pin.__file__}, not the tree {tree}")
+    dev = nhh_pin.load()
+    t, poses, encoders = gesture_stream(dev, n)
+    q0 = dev.ik(*poses[0])
+    p_mid = dev.pose(q0).placement.translation
+    clock = time.perf_counter
+    out: dict[str, list[float]] = {}
+    for name, compiled, exact in (("OSQP", True, False), ("ExactBoxQP", True, True), ("python", False, False)):
+        loop = _wall_loop(dev, p_mid, compiled, profile=False, exact_qp=exact)
+        loop.start(q0)
+        times, saturated = [], []
+        for k in range(n if compiled else min(n, 1000)):
+            t0 = clock()
+            loop.step(encoders[k], t[k])
+            times.append(clock() - t0)
+            saturated.append(loop.status == "qp")
+        times_a, sat = np.asarray(times[50:]), np.asarray(saturated[50:])  # after the force ramp
+        if name == "OSQP":
+            out[LOOP_CALLS[0]], out[LOOP_CALLS[1]] = times_a.tolist(), times_a[sat].tolist()
+            out[LOOP_CALLS[2]] = times_a[~sat].tolist()
+        elif name == "ExactBoxQP":
+            out[LOOP_CALLS[3]], out[LOOP_CALLS[4]] = times_a.tolist(), times_a[sat].tolist()
+        else:
+            out[LOOP_CALLS[5]] = times_a.tolist()
+    print(json.dumps({"module": nhh_pin.__file__, "samples": out}))
+
+
 def child(tree: Path, n: int, seed: int) -> None:
     """Time the calls with ``nhh_pin`` imported from ``tree``; print one JSON line of samples [s]."""
     sys.path.insert(0, str(tree))
@@ -105,10 +146,12 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=3000, help="calls per block and call")
     parser.add_argument("--cpu", type=int, default=1, help="the CPU every harness process is pinned to")
     parser.add_argument("--seed", type=int, default=0, help="seed of the requests")
+    parser.add_argument("--loop", action="store_true",
+                        help="time HapticLoop.step on nhh-bench-loop's gesture and wall instead of the design card's calls")
     parser.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
-        child(args.child, args.n, args.seed)
+        (loop_child(args.child, args.n) if args.loop else child(args.child, args.n, args.seed))
         return 0
     if args.blocks < 1 or args.n < 10:
         parser.error("--blocks >= 1 and --n >= 10")
@@ -126,25 +169,26 @@ def main() -> int:
                        capture_output=True)
         try:
             trees = {f"before ({rev})": old, f"after ({head}{' + working tree' if dirty else ''})": ROOT}
+            calls = LOOP_CALLS if args.loop else CALLS
             cmd = ["taskset", "-c", str(args.cpu), sys.executable, __file__, "--n", str(args.n), "--seed",
-                   str(args.seed), "--child"]
+                   str(args.seed), *(["--loop"] if args.loop else []), "--child"]
             print(f"{_load()}; warming up both trees (numba caches) ...", flush=True)
             for tree in trees.values():
-                subprocess.run([*cmd, str(tree), "--n", "20"], check=True, capture_output=True)
-            samples: dict[str, dict[str, list[float]]] = {k: {c: [] for c in CALLS} for k in trees}
-            blocks: dict[str, dict[str, list[float]]] = {k: {c: [] for c in CALLS} for k in trees}
+                subprocess.run([*cmd, str(tree), "--n", "200"], check=True, capture_output=True)
+            samples: dict[str, dict[str, list[float]]] = {k: {c: [] for c in calls} for k in trees}
+            blocks: dict[str, dict[str, list[float]]] = {k: {c: [] for c in calls} for k in trees}
             for b in range(args.blocks):
                 for label, tree in trees.items():
                     print(f"block {b + 1}/{args.blocks} {label}: {_load()}", flush=True)
                     res = json.loads(subprocess.run([*cmd, str(tree)], check=True, capture_output=True,
                                                     text=True).stdout.strip().splitlines()[-1])
-                    for c in CALLS:
+                    for c in calls:
                         samples[label][c] += res["samples"][c]
                         blocks[label][c].append(float(np.median(res["samples"][c])))
             print(f"after the run: {_load()}; CPU {args.cpu}, {args.blocks} blocks of each tree, {args.n} calls per "
-                  f"block (300 for the default device's calls)\n")
+                  f"block ({'1000 for compiled=False' if args.loop else '300 for the default device'}'s calls)\n")
             print(f"{'call':<80} | {'tree':<28} | {'median':>9} | {'p99':>9} | block medians")
-            for c in CALLS:
+            for c in calls:
                 for label in trees:
                     us = np.asarray(samples[label][c]) * 1e6
                     bm = np.asarray(blocks[label][c]) * 1e6
@@ -155,7 +199,7 @@ def main() -> int:
                         print(f"{c:<80} | {label:<28} | {np.median(us):6.1f} us | {np.percentile(us, 99):6.0f} us | "
                               f"{bm.min():.1f}-{bm.max():.1f} us")
             after = list(trees)[1]
-            for kind, i, j in (("within limits", 2, 4), ("saturated", 3, 5)):
+            for kind, i, j in (() if args.loop else (("within limits", 2, 4), ("saturated", 3, 5))):
                 ratio = np.median(samples[after][CALLS[i]]) / np.median(samples[after][CALLS[j]])
                 print(f"after: torques_for_wrench(q, F, dev) / WrenchRenderer.torques(q, F, check_closure=True), {kind}: "
                       f"{ratio:.2f}")

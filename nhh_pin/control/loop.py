@@ -70,7 +70,7 @@ from ..closed_chain import ChainState
 from ..errors import InputError, NhhError
 from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
-from ..model.compiled_terms import O_INDEX, O_P, O_R, CompiledTerms, kernel_array, pack_terms
+from ..model.compiled_terms import O_FADE, O_INDEX, O_JH, O_JT, O_P, O_R, O_TG, CompiledTerms, kernel_array, pack_terms
 from .environments import Environment, HandleState
 from .filters import LowPassFilter
 from .laws import COMPILED, PYTHON, LawSet
@@ -127,8 +127,8 @@ def _frozen_view(a: Vector) -> Vector:
 class _Cycle:
     """What one cycle of :meth:`HapticLoop.step` has found so far (passed from stage to stage)."""
 
-    __slots__ = ("F", "F_env", "R", "held", "imu", "jumped", "measured", "p", "packed", "q", "qa", "raw", "speed",
-                 "still", "t", "terms", "times", "twist", "v")
+    __slots__ = ("F", "F_env", "J_h", "R", "held", "imu", "jumped", "measured", "p", "packed", "q", "qa", "raw",
+                 "speed", "still", "t", "times", "twist", "v")
 
     def __init__(self, encoders: ArrayLike, t: float, imu: object, profile: bool) -> None:
         self.raw: ArrayLike = encoders
@@ -138,8 +138,8 @@ class _Cycle:
         self.qa: Vector = _EMPTY
         self.q: Vector = _EMPTY
         self.jumped = self.held = False
-        self.terms: HandleTerms | None = None
-        self.packed: Vector = _EMPTY
+        self.packed: Vector = _EMPTY  # the handle terms, packed (layout of nhh_pin.model.compiled_terms)
+        self.J_h: Vector = _EMPTY
         self.p: Vector = _EMPTY
         self.R: Vector = _EMPTY
         self.v: Vector = _EMPTY
@@ -300,7 +300,8 @@ class HapticLoop:
         self._last_index = 1.0
         self._t_imu = -math.inf
         self.state: HandleState | None = None
-        self.terms: HandleTerms | None = None
+        self._packed: Vector | None = None  # the last accepted pose's terms, packed
+        self._terms: HandleTerms | None = None  # ... as HandleTerms (built when asked for)
         self.wanted = np.zeros(6)
         self.fade = 0.0
         self.status = "unhomed"
@@ -446,24 +447,30 @@ class HapticLoop:
                                       f"{(t - self._jump_since) * 1000:.0f} ms ({why}): home the device again")
         return self._fault(t, "encoder_jump", f"reading {np.round(qa, 6).tolist()} not followed: {why}; the pose is kept")
 
-    def _terms_at(self, q: Vector) -> tuple[HandleTerms | None, Vector]:
-        """The handle terms at ``q`` and their packed form, or ``(None, ...)`` exactly at a singular root (or if not finite).
+    def _terms_at(self, q: Vector) -> Vector | None:
+        """The handle terms at ``q``, packed, or None exactly at a singular root (or if not finite).
 
-        From the compiled terms, or from one Pinocchio pass on the loop's chain state (the Python path).
+        Layout of :mod:`nhh_pin.model.compiled_terms`. From the compiled terms, or from one Pinocchio pass
+        on the loop's chain state (the Python path).
         """
         ct = self.compiled_terms
         try:
             if ct is not None:
                 code, packed = ct.evaluate(q)
-                if code:  # a singular root, or terms not finite
-                    return None, packed
-                return ct.unpack(packed), packed
+                return None if code else packed  # code: a singular root, or terms not finite
             terms = handle_terms(self._chain_state.update(q), self.device.handle_frame, True, self.safety.blend)
         except (NhhError, np.linalg.LinAlgError, FloatingPointError, ValueError):
-            return None, _EMPTY
+            return None
         if not (np.isfinite(terms.J_h).all() and np.isfinite(terms.tau_g).all()):
-            return None, _EMPTY
-        return terms, pack_terms(terms)
+            return None
+        return pack_terms(terms)
+
+    @property
+    def terms(self) -> HandleTerms | None:
+        """The handle's :class:`~nhh_pin.model.HandleTerms` at the last accepted pose (None before one)."""
+        if self._terms is None and self._packed is not None:
+            self._terms = CompiledTerms.unpack(self._packed)
+        return self._terms
 
     def _hold_singular(self, q: Vector) -> Vector:
         """Exactly on a singular root: stay on the pose, keep the last compensation, render nothing."""
@@ -500,12 +507,12 @@ class HapticLoop:
         window.append((t, seen))
         return float(longest)
 
-    def _frozen(self, t: float, qa: Vector, terms: HandleTerms, F_env: Vector) -> Vector | None:
+    def _frozen(self, t: float, qa: Vector, J_h: Vector, F_env: Vector) -> Vector | None:
         """The frozen-encoder rules (module docstring, :func:`~nhh_pin.control.laws.frozen_rule`): a fault, or None."""
         s = self.safety
         code, k, still_for, value = self.laws.frozen_rule(t, qa, self._still_since, self._rate_at_change,
                                                           self._freeze_rates, self._lo, self._hi, s.frozen_time,
-                                                          terms.J_h, F_env, s.frozen_force)
+                                                          J_h, F_env, s.frozen_force)
         if code == 1:  # an exact stop right after moving: the encoders no longer tell the pose
             unit = "m/s" if k == 3 else "rad/s"
             self._frozen_reading = qa.copy()
@@ -654,10 +661,10 @@ class HapticLoop:
         """The terms at the pose; the near-singular zone (uncertain, and the IMU after it); the IMU's agreement."""
         tracker, qa, t, measured = self.tracker, c.qa, c.t, c.measured
         ts = tracker.settings
-        terms, packed = self._terms_at(c.q)
-        if terms is None:
+        packed = self._terms_at(c.q)
+        if packed is None:
             return self._hold_singular(c.q)
-        index = self._last_index = terms.singularity_index
+        index = self._last_index = float(packed[O_INDEX])
         if tracker.status == "tracking" and index < ts.uncertain_below:
             tracker.status = "uncertain"
         elif tracker.status == "uncertain" and index > ts.certain_above:
@@ -675,11 +682,11 @@ class HapticLoop:
                     self._t_ramp = None
                     if np.abs(sel.q - c.q).max() > 1e-9:
                         c.q, c.jumped = sel.q, True
-                        terms, packed = self._terms_at(c.q)
-                        if terms is None:
+                        packed = self._terms_at(c.q)
+                        if packed is None:
                             return self._hold_singular(c.q)
         if tracker.status == "tracking" and measured is not None:
-            err = tracker.imu_error(measured, terms.placement.rotation)
+            err = tracker.imu_error(measured, packed[O_R:O_P].reshape(3, 3))
             if not err <= ts.imu_tolerance:
                 if not tracker.may_attempt(t):
                     return self._lose_pose(t, f"the IMU disagrees with the tracked pose by {math.degrees(err):.2f} deg")
@@ -690,23 +697,22 @@ class HapticLoop:
                 tracker.start(sel.q)
                 self._t_ramp = None
                 c.q, c.jumped = sel.q, True
-                terms, packed = self._terms_at(c.q)
-                if terms is None:
+                packed = self._terms_at(c.q)
+                if packed is None:
                     return self._hold_singular(c.q)
-        c.terms, c.packed = terms, packed
+        c.packed, c.J_h = packed, packed[O_JH:O_JT].reshape(6, 4)
         c.p, c.R = packed[O_P:O_INDEX].copy(), packed[O_R:O_P].reshape(3, 3)  # the handle placement [m]
         return None
 
     def _accept(self, c: _Cycle) -> Vector | None:
         """A physically impossible step is not followed (:func:`~nhh_pin.control.laws.jump_bounds`); else accepted."""
         tracker, s, qa, t = self.tracker, self.safety, c.qa, c.t
-        terms = cast(HandleTerms, c.terms)  # set by _sense
         if not (c.jumped or c.held) and tracker.status == "tracking" and self._p_accepted is not None:
             elapsed = t - self._t_accepted
             offset = np.empty(4)
             d, bound = self.laws.jump_bounds(qa, self._qa_accepted, self._filter.value, elapsed, c.p, self._p_accepted,
                                              self._twist_updates >= _SETTLED_UPDATES, self._twist_filter.value,
-                                             s.jump_speed, s.max_acceleration, self._tau_filter, terms.J_h,
+                                             s.jump_speed, s.max_acceleration, self._tau_filter, c.J_h,
                                              self._resolution, offset)
             if self._jump_offset is not None:
                 o = self._jump_offset
@@ -719,11 +725,11 @@ class HapticLoop:
                 return self._encoder_jump(t, qa, f"the handle would move {d * 1000:.2f} mm in {elapsed * 1000:.1f} ms "
                                                  f"(at most {bound * 1000:.2f} mm)")
         tracker.q = c.q
-        self.terms = terms
+        self._packed, self._terms = c.packed, None
         self._jump_since = None
         self._jump_offset = None
         fallback = np.empty(4)
-        self.laws.gravity_fallback_into(terms.tau_g, self._ratios, self.limits, fallback)
+        self.laws.gravity_fallback_into(c.packed[O_TG:O_R], self._ratios, self.limits, fallback)
         self._gravity_fallback = fallback
         return None
 
@@ -760,8 +766,10 @@ class HapticLoop:
         if not math.isfinite(speed):
             self._reset_rates()
             return self._fault(t, "clock", "non-finite velocity estimate")
-        self.state = HandleState(t, _frozen_view(c.q), _frozen_view(qa), _frozen_view(qa_dot), _frozen_view(p),
-                                 _frozen_view(R), _frozen_view(v), _frozen_view(twist[3:]))
+        w = twist[3:]
+        for a in (c.q, qa, qa_dot, p, R, v, w):  # what the environment gets: read-only
+            a.flags.writeable = False
+        self.state = HandleState(t, c.q, qa, qa_dot, p, R, v, w)
         if speed > s.max_speed and tracker.status == "tracking":
             # (while uncertain the tracked pose may follow the other branch of a fold: its rate is no speed)
             return self._fault(t, "overspeed", f"handle speed {speed:.3f} m/s > {s.max_speed} m/s")
@@ -775,14 +783,14 @@ class HapticLoop:
         the gravity compensation only.
         """
         tracker, s, t = self.tracker, self.safety, c.t
-        terms, state = cast(HandleTerms, c.terms), cast(HandleState, self.state)  # set by _sense and _move
+        state = cast(HandleState, self.state)  # set by _move
         rendering = tracker.status == "tracking" and not c.held
         if rendering:
             try:
                 F_env = np.asarray(self.environment.wrench(state), dtype=float).reshape(6)
             except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
                 return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-            fade = terms.fade
+            fade = float(c.packed[O_FADE])
             F_faded = F_env * fade
             t_ramp = t if self._t_ramp is None else self._t_ramp
             F = np.empty(6)
@@ -795,7 +803,7 @@ class HapticLoop:
             self.fade = 0.0
             F_faded = F = np.zeros(6)
         if c.still >= s.frozen_time - _CLOCK_SLACK:  # _frozen finds nothing below that
-            frozen = self._frozen(t, c.qa, terms, F_faded)
+            frozen = self._frozen(t, c.qa, c.J_h, F_faded)
             if frozen is not None:
                 return frozen
         if not self.watchdog.good():  # a fault is clearing: gravity compensation only, the ramp waits
@@ -812,20 +820,21 @@ class HapticLoop:
 
     def _render(self, c: _Cycle) -> Vector:
         """The renderer's motor torques for the wrench (its laws from the packed terms), then the output."""
-        terms, F, renderer = cast(HandleTerms, c.terms), c.F, self.renderer
+        F, renderer = c.F, self.renderer
         try:
-            if type(renderer) is WrenchRenderer:
-                tau, status = renderer.command_packed(c.packed, F, terms)
-            else:  # another renderer (fault injection, another solver): its own command
-                tau, status = renderer.command(terms, F)
-            tau = np.asarray(tau, dtype=float)
+            if type(renderer) is WrenchRenderer:  # its laws on the packed terms: finite torques within the limits
+                tau, status = renderer.command_packed(c.packed, F)
+            else:  # another renderer (fault injection, another solver): its own command, checked
+                tau, status = renderer.command(self.terms, F)
+                tau = kernel_array(np.asarray(tau, dtype=float))
+                if tau.shape != (4,) or not np.isfinite(tau).all():
+                    return self._fault(c.t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
         except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
             return self._fault(c.t, "solver", f"{type(exc).__name__}: {exc}")
-        if tau.shape != (4,) or not np.isfinite(tau).all():
-            return self._fault(c.t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
         tracking = self.tracker.status == "tracking" and not c.held
         self.status = status if tracking else self.tracker.status
-        out = self._output(tau)
+        self.laws.output_into(tau, self._command, self.limits, self.safety.max_torque_step)
+        out = self._command.copy()
         if c.times is not None:
             c.mark()
             tt = c.times

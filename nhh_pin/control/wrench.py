@@ -363,12 +363,14 @@ class WrenchRenderer:
             return RenderCommand(np.zeros(4), "singular")
         return self.command_packed(pack_terms(terms), F, terms)
 
-    def command_packed(self, packed: Vector, F: Vector, terms: HandleTerms) -> RenderCommand:
-        """:meth:`command` for terms also given packed (``packed``, layout of :mod:`~nhh_pin.model.compiled_terms`).
+    def command_packed(self, packed: Vector, F: Vector, terms: HandleTerms | None = None) -> RenderCommand:
+        """:meth:`command` for packed terms (``packed``, layout of :mod:`~nhh_pin.model.compiled_terms`).
 
-        ``F`` (6,) [N, N m] finite (not checked). The rendering laws (:attr:`laws`): the exact path,
-        or the box QP formed from the packed terms (:meth:`render_saturated`); a request above
-        1e150 N takes the general path in units of its size (:meth:`command_general`).
+        ``F`` (6,) [N, N m] finite (not checked); ``terms`` the same terms as
+        :class:`~nhh_pin.model.HandleTerms`, if at hand (built from ``packed`` when a rare path needs
+        them). The rendering laws (:attr:`laws`): the exact path, or the box QP formed from the packed
+        terms (:meth:`render_saturated`); a request above 1e150 N takes the general path in units of
+        its size (:meth:`command_general`). The torques are finite and within the limits.
         """
         tau = np.empty(4)
         rc = self.laws.render_exact(packed, F, self.ratios, self.limits, tau)
@@ -378,6 +380,8 @@ class WrenchRenderer:
             return RenderCommand(tau, "gravity_clipped")
         if rc == 4:  # non-finite terms: nothing can be rendered
             return RenderCommand(np.zeros(4), "singular")
+        if terms is None:
+            terms = CompiledTerms.unpack(packed)
         if rc == 2:
             return RenderCommand(*self.render_saturated(packed, F, terms))
         return self.command_general(terms, F)

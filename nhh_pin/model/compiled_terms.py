@@ -640,6 +640,11 @@ class CompiledTerms:
         if blend is not None:
             blend_v[:4] = (blend.zero, blend.full, blend.damping, 1.0)
         self.model = model
+        # the binding returns a map of the model's memory: one view then follows every change of the gravity
+        a, b = model.gravity.linear, model.gravity.linear
+        live = (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable
+                and a.__array_interface__["data"][0] == b.__array_interface__["data"][0])
+        self._gravity_view: Vector | None = a if live else None
         cf = np.concatenate([jR.ravel(), jp.ravel(), mass, lever.ravel(), cR.ravel(), cp.ravel(),
                              frame.placement.rotation.ravel(), frame.placement.translation, blend_v]).astype(float)
         ci.flags.writeable = False
@@ -675,8 +680,13 @@ class CompiledTerms:
 
     @property
     def gravity(self) -> Vector:
-        """The model's gravity vector (3,) [m/s^2], read from the model at each call (never a stale copy)."""
-        return np.asarray(self.model.gravity.linear, dtype=np.float64)
+        """The model's gravity vector (3,) [m/s^2], as the model has it now (never a stale copy).
+
+        A view of the model's own memory where Pinocchio's binding gives one (checked when built:
+        the model is kept alive by this object), else read from the model at each call.
+        """
+        view = self._gravity_view
+        return view if view is not None else np.asarray(self.model.gravity.linear, dtype=np.float64)
 
     @staticmethod
     def unpack(out: Vector) -> HandleTerms:
