@@ -240,7 +240,7 @@ class HapticLoop:
         self._filter = LowPassFilter(s.velocity_cutoff, 4)
         self._twist_filter = LowPassFilter(s.velocity_cutoff, 6)
         kin = device.kinematics
-        warm = kin.warm_fast if self.laws.compiled else kin.warm_checked
+        warm = kin.compiled_warm().checked if self.laws.compiled else kin.warm_checked
         self.tracker = PoseTracker(kin, tracking or TrackingSettings(), warm)
         self._wrench_limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
         self.watchdog = Watchdog(s.recovery_cycles, s.event_log_size)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Literal, NamedTuple
 
 import numba
 import numpy as np
@@ -27,12 +28,33 @@ from .geometry import Geometry
 from .ik import home_wrap_centers
 from .rrr import rrr_constants
 
-__all__ = ["STATUS", "CompiledWarm", "warm_entry", "warm_step", "warm_views"]
+__all__ = ["STATUS", "CompiledWarm", "WarmResult", "WarmStatus", "warm_entry", "warm_step", "warm_views"]
 
 Vector = NDArray[np.float64]
 IntVector = NDArray[np.int64]
+WarmStatus = Literal["ok", "no_convergence", "mode_change", "limits"]
 #: Verdicts of :func:`warm_step`, by code.
-STATUS = ("ok", "no_convergence", "mode_change", "limits")
+STATUS: tuple[WarmStatus, ...] = ("ok", "no_convergence", "mode_change", "limits")
+
+
+class WarmResult(NamedTuple):
+    """Outcome of :meth:`ForwardKinematics.warm_checked` (and of its compiled :meth:`CompiledWarm.checked`).
+
+    Attributes
+    ----------
+    q : numpy.ndarray or None
+        The configuration (nq,), or None when the step is refused.
+    status : {"ok", "no_convergence", "mode_change", "limits"}
+        ``"no_convergence"``: Newton did not converge within its step bound; ``"mode_change"``:
+        the kernel determinant changed sign (another assembly mode, or a parallel singularity was
+        crossed); ``"limits"``: the result leaves the joint limits.
+    determinant : float
+        The kernel determinant at the solution (at the guess when refused) [m^4/rad^2].
+    """
+
+    q: Vector | None
+    status: WarmStatus
+    determinant: float
 _TWO_PI = 2.0 * math.pi
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 #: The tree joints :func:`warm_step` reads or writes, in the order of ``wi``.
@@ -202,6 +224,12 @@ class CompiledWarm:
         q = np.empty(self.nq)
         code, det = warm_entry(self.wi, self.wf, qa, q_guess, float(max_step), q)
         return (q if code == 0 else None), int(code), float(det)
+
+    def checked(self, qa: Vector, q_guess: Vector, max_step: float = 0.3) -> WarmResult:
+        """:meth:`~nhh_pin.kinematics.ForwardKinematics.warm_checked`, compiled (float64 arrays, not checked)."""
+        q = np.empty(self.nq)
+        code, det = warm_entry(self.wi, self.wf, qa, q_guess, max_step, q)
+        return WarmResult(q if code == 0 else None, STATUS[code], det)
 
 
 def _read_only(a: Vector) -> Vector:

@@ -29,14 +29,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..closed_chain import Assembler, ClosedChain
 from ..errors import AmbiguousAssembly, AssemblyError, InputError
-from .compiled_warm import STATUS, CompiledWarm
+from .compiled_warm import CompiledWarm, WarmResult, WarmStatus
 from .conventions import ACTUATED_JOINTS, TREE_JOINTS, wrap_angle, wrap_scalar
 from .geometry import Geometry
 from .ik import TreeSolution, home_wrap_centers
@@ -47,32 +46,10 @@ from .serial import platform_from_rotation
 __all__ = ["ForwardKinematics", "ModeSelection", "WarmResult", "WarmStatus"]
 
 Vector = NDArray[np.float64]
-WarmStatus = Literal["ok", "no_convergence", "mode_change", "limits"]
 
 #: A warm step may change the reduced coordinates (leg-1 distal and platform angles) by at most
 #: this much [rad] from the guess.
 MAX_WARM_STEP = 0.3
-
-
-@dataclass(frozen=True)
-class WarmResult:
-    """Outcome of :meth:`ForwardKinematics.warm_checked`.
-
-    Attributes
-    ----------
-    q : numpy.ndarray or None
-        The configuration (nq,), or None when the step is refused.
-    status : {"ok", "no_convergence", "mode_change", "limits"}
-        ``"no_convergence"``: Newton did not converge within its step bound; ``"mode_change"``:
-        the kernel determinant changed sign (another assembly mode, or a parallel singularity was
-        crossed); ``"limits"``: the result leaves the joint limits.
-    determinant : float
-        The kernel determinant at the solution (at the guess when refused) [m^4/rad^2].
-    """
-
-    q: Vector | None
-    status: WarmStatus
-    determinant: float
 
 
 @dataclass(frozen=True)
@@ -241,8 +218,7 @@ class ForwardKinematics:
 
         What :meth:`solve` takes; :meth:`warm_checked` is its oracle in the tests.
         """
-        q, code, det = self.compiled_warm().warm(qa, q_guess, max_step)
-        return WarmResult(q, STATUS[code], det)  # type: ignore[arg-type]
+        return self.compiled_warm().checked(qa, q_guess, max_step)
 
     def warm(self, qa: Vector, q_guess: Vector, max_step: float = MAX_WARM_STEP) -> Vector | None:
         """The warm path's configuration, or ``None`` if refused (see :meth:`warm_checked`)."""
