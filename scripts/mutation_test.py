@@ -116,7 +116,9 @@ def mutmut(workdir: Path, *args: str, log: Path | None = None) -> subprocess.Com
     # (OpenBLAS, OpenMP, numba's) deadlocks the forked children on a lock its threads held (measured: workers
     # asleep on a futex until mutmut's timeout). One thread each, and no pool is ever started.
     threads = {k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
-    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", **threads}
+    # the compiled laws run as Python (numba.njit returns each function as it is), where mutmut's
+    # trampolines can run: the laws are mutated like any other code
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NUMBA_DISABLE_JIT": "1", **threads}
     if log is None:
         return subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, env=env)
     with open(log, "w") as f:

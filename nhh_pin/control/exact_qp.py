@@ -21,7 +21,6 @@ Vector = NDArray[np.float64]
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
-@_jit
 def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bool:
     """The 4-variable box QP of :meth:`~nhh_pin.control.qp.BoxLeastSquares.solve_normal`, solved exactly.
 
@@ -112,6 +111,11 @@ def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bo
             for i in range(n):
                 x[i] = min(max(cand[i], lb[i]), ub[i])
     return False
+
+
+# Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
+# NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
+box_qp_exact = _jit(box_qp_exact)
 
 
 class ExactBoxQP(BoxLeastSquares):

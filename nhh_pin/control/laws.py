@@ -47,7 +47,6 @@ _TWO_PI = 2.0 * math.pi
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
-@_jit
 def check_reading(qa: Vector, centers: Vector, lo: Vector, hi: Vector, margin: float) -> int:
     """The readings ``qa`` (4,) [rad, rad, rad, m] checked and normalised in place: 0, 1 (not finite), 2 (out of range).
 
@@ -70,13 +69,11 @@ def check_reading(qa: Vector, centers: Vector, lo: Vector, hi: Vector, margin: f
     return 0
 
 
-@_jit
 def clock_ok(dt: float, min_dt: float, stale_timeout: float) -> bool:
     """Whether a time step ``dt`` [s] lies within ``[min_dt, stale_timeout]`` (False if not finite)."""
     return min_dt <= dt <= stale_timeout
 
 
-@_jit
 def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector,
                    window_time: float, still_since: Vector, rate_at_change: Vector) -> float:
     """The frozen-encoder bookkeeping of a reading, in place; returns the longest time [s] a reading is unchanged.
@@ -102,7 +99,6 @@ def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: flo
     return top
 
 
-@_jit
 def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vector, freeze_rates: Vector, lo: Vector,
                 hi: Vector, frozen_time: float, J_h: Vector, F: Vector, frozen_force: float) -> tuple[int, int, float,
                                                                                                     float]:
@@ -143,7 +139,6 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
     return 0, -1, 0.0, 0.0
 
 
-@_jit
 def jump_bounds(qa: Vector, qa_accepted: Vector, rates: Vector, elapsed: float, p: Vector, p_accepted: Vector,
                 settled: bool, twist: Vector, jump_speed: float, max_acceleration: float, tau_filter: float,
                 J_h: Vector, resolution: Vector, offset: Vector) -> tuple[float, float]:
@@ -168,27 +163,23 @@ def jump_bounds(qa: Vector, qa_accepted: Vector, rates: Vector, elapsed: float, 
     return d, reach + quantum
 
 
-@_jit
 def gravity_fallback_into(tau_g: Vector, ratios: Vector, limits: Vector, out: Vector) -> None:
     """The gravity compensation's motor torques ``tau_g / ratios`` (4,) [N m] clipped to ``limits``, into ``out``."""
     for j in range(4):
         out[j] = min(max(tau_g[j] / ratios[j], -limits[j]), limits[j])
 
 
-@_jit
 def filter_gain(cutoff: float, dt: float) -> float:
     """The gain ``1 - exp(-2 pi f_c dt)`` of a first-order low-pass of cutoff ``f_c`` [Hz] for a period ``dt`` [s]."""
     return 1.0 - math.exp(-2.0 * math.pi * cutoff * dt)
 
 
-@_jit
 def low_pass_into(value: Vector, x: Vector, gain: float) -> None:
     """One step ``value += gain (x - value)`` of a first-order low-pass, in place."""
     for j in range(value.size):
         value[j] += gain * (x[j] - value[j])
 
 
-@_jit
 def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dtq: float, cutoff_q: float, rates: Vector,
                  p: Vector, p_prev: Vector, R: Vector, R_prev: Vector, has_placement_prev: bool, dtp: float,
                  cutoff_t: float, twist: Vector) -> float:
@@ -220,7 +211,6 @@ def update_rates(qa: Vector, qa_prev: Vector, has_qa_prev: bool, dtq: float, cut
     return math.sqrt(twist[0] * twist[0] + twist[1] * twist[1] + twist[2] * twist[2])
 
 
-@_jit
 def _norm3(x0: float, x1: float, x2: float) -> float:
     """``|x|`` without overflow (as ``math.hypot``)."""
     m = max(abs(x0), abs(x1), abs(x2))
@@ -230,7 +220,6 @@ def _norm3(x0: float, x1: float, x2: float) -> float:
     return m * math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
 
 
-@_jit
 def limit_wrench_into(F: Vector, fade: float, ramp: float, v: Vector, speed: float, limits: Vector, out: Vector
                       ) -> bool:
     """The safety layer on the (faded) wrench ``F`` (6,) [N, N m], into ``out``; False (``out`` untouched) if not finite.
@@ -262,7 +251,6 @@ def limit_wrench_into(F: Vector, fade: float, ramp: float, v: Vector, speed: flo
     return True
 
 
-@_jit
 def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> None:
     """The final command into ``command`` (4,) [N m]: ``tau`` with non-finite entries zeroed, clipped, slewed, clipped.
 
@@ -275,6 +263,22 @@ def output_into(tau: Vector, command: Vector, limits: Vector, step: float) -> No
         x = min(max(x, -lim), lim)
         x = min(max(x, command[j] - step), command[j] + step)
         command[j] = min(max(x, -lim), lim)
+
+
+# Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
+# NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
+check_reading = _jit(check_reading)
+clock_ok = _jit(clock_ok)
+stillness_into = _jit(stillness_into)
+frozen_rule = _jit(frozen_rule)
+jump_bounds = _jit(jump_bounds)
+gravity_fallback_into = _jit(gravity_fallback_into)
+filter_gain = _jit(filter_gain)
+low_pass_into = _jit(low_pass_into)
+update_rates = _jit(update_rates)
+_norm3 = _jit(_norm3)
+limit_wrench_into = _jit(limit_wrench_into)
+output_into = _jit(output_into)
 
 
 class LawSet(NamedTuple):

@@ -33,7 +33,6 @@ TARGET_CAP = 1e6
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
-@_jit
 def render_exact(terms: Vector, F: Vector, ratios: Vector, limits: Vector, tau: Vector) -> int:
     """The exact path of :meth:`~nhh_pin.control.wrench.WrenchRenderer.command` on packed terms.
 
@@ -84,7 +83,6 @@ def render_exact(terms: Vector, F: Vector, ratios: Vector, limits: Vector, tau: 
 Q_PX, Q_Q, Q_L, Q_U, Q_LO, Q_HI, Q_GM, Q_A, Q_T, Q_SIZE = 0, 10, 14, 18, 22, 26, 30, 34, 50, 54
 
 
-@_jit
 def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights: Vector, tie_break: float,
                target_cap: float, buf: Vector) -> int:
     """The box QP of :meth:`~nhh_pin.control.wrench.WrenchRenderer._box_qp` for OSQP, formed in ``buf``.
@@ -156,7 +154,6 @@ def qp_prepare(terms: Vector, F: Vector, ratios: Vector, limits: Vector, weights
     return 0
 
 
-@_jit
 def qp_finish(x: Vector, buf: Vector, limits: Vector, tau: Vector) -> bool:
     """The motor torques ``tau`` (4,) [N m] of OSQP's solution ``x`` [N m]; False if not finite."""
     for c in range(4):
@@ -167,3 +164,10 @@ def qp_finish(x: Vector, buf: Vector, limits: Vector, tau: Vector) -> bool:
         lim = limits[c]
         tau[c] = min(max(buf[Q_GM + c] + v, -lim), lim)
     return True
+
+
+# Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
+# NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
+render_exact = _jit(render_exact)
+qp_prepare = _jit(qp_prepare)
+qp_finish = _jit(qp_finish)

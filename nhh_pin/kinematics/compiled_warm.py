@@ -63,7 +63,6 @@ _ORDER = ("leg1_theta", "leg1_elbow", "leg1_platform", "leg1_theta", "leg1_elbow
           "translation")
 
 
-@_jit
 def _legs23(kf: Vector, b: Vector, beta1: float, phi: float, out: Vector) -> None:
     """``legs23_closure`` of :mod:`nhh_pin.kinematics.rrr` into ``out`` (6,), the same operations.
 
@@ -83,18 +82,15 @@ def _legs23(kf: Vector, b: Vector, beta1: float, phi: float, out: Vector) -> Non
         out[3 + 2 * j] = 2.0 * (wy * vx - wx * vy)
 
 
-@_jit
 def _determinant(kf: Vector, b: Vector, beta1: float, phi: float, f: Vector) -> float:
     _legs23(kf, b, beta1, phi, f)
     return f[2] * f[5] - f[3] * f[4]
 
 
-@_jit
 def _wrap(x: float, center: float) -> float:
     return center - ((center - x + math.pi) % _TWO_PI - math.pi)
 
 
-@_jit
 def warm_step(kf: Vector, ki: IntVector, home: Vector, lo: Vector, hi: Vector, qa: Vector, q_guess: Vector,
           max_step: float, q: Vector) -> tuple[int, float]:
     """``ForwardKinematics.warm_checked`` into ``q``: ``(status code, determinant)`` (codes: ``_WARM_STATUS``)."""
@@ -168,19 +164,27 @@ def warm_step(kf: Vector, ki: IntVector, home: Vector, lo: Vector, hi: Vector, q
     return 0, det
 
 
-@_jit
 def warm_views(wf: Vector) -> tuple[Vector, Vector, Vector, Vector]:
     """``kf (17), home (4), lo_q (nq), hi_q (nq)`` from the packed floats of the warm step."""
     nq = (wf.size - 21) // 2
     return wf[:17], wf[17:21], wf[21:21 + nq], wf[21 + nq:21 + 2 * nq]
 
 
-@_jit
 def warm_entry(wi: IntVector, wf: Vector, qa: Vector, q_guess: Vector, max_step: float, q: Vector
                 ) -> tuple[int, float]:
     """:func:`warm_step` from the packed constants: ``(status code, determinant)``, the configuration in ``q``."""
     kf, home, lo_q, hi_q = warm_views(wf)
     return warm_step(kf, wi, home, lo_q, hi_q, qa, q_guess, max_step, q)
+
+
+# Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
+# NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
+_legs23 = _jit(_legs23)
+_determinant = _jit(_determinant)
+_wrap = _jit(_wrap)
+warm_step = _jit(warm_step)
+warm_views = _jit(warm_views)
+warm_entry = _jit(warm_entry)
 
 
 class CompiledWarm:
