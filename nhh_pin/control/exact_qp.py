@@ -15,7 +15,7 @@ from ..errors import InputError
 from ..model.compiled_terms import solve_inplace
 from .qp import BoxLeastSquares, QPResult
 
-__all__ = ["ExactBoxQP", "box_qp_exact"]
+__all__ = ["ExactBoxQP", "box_qp_exact", "polish_box_qp"]
 
 Vector = NDArray[np.float64]
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -113,9 +113,75 @@ def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bo
     return False
 
 
+def polish_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bool:
+    """OSQP's solution ``x`` (n,) of the box QP polished in place: the exact optimum of its active set, if it is one.
+
+    The problem of :meth:`~nhh_pin.control.qp.BoxLeastSquares.solve_normal` (``P``'s upper triangle
+    ``Px`` column by column, any ``n``). The variables within ``1e-6 (ub - lb)`` of a bound are taken
+    at it, the others solved for exactly (``P_FF x_F = -(q_F + P_FA x_A)``); the result replaces
+    ``x`` only if it meets the KKT conditions (within the box, the bound variables' gradient pointing
+    out of it, to round-off). Returns whether it did (else ``x`` is OSQP's, untouched). What OSQP's
+    own polishing does, which its embedded code leaves out.
+    """
+    n = q.size
+    P = np.empty((n, n))
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            P[i, j] = Px[k]
+            P[j, i] = Px[k]
+            k += 1
+    state = np.zeros(n, dtype=np.int64)  # 0 free, 1 at lb, 2 at ub
+    cand = np.empty(n)
+    free = np.empty(n, dtype=np.int64)
+    nf = 0
+    scale = 0.0
+    for i in range(n):
+        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
+        for j in range(n):
+            scale = max(scale, abs(P[i, j]))
+        band = 1e-6 * (ub[i] - lb[i])
+        if x[i] <= lb[i] + band:
+            state[i], cand[i] = 1, lb[i]
+        elif x[i] >= ub[i] - band:
+            state[i], cand[i] = 2, ub[i]
+        else:
+            free[nf] = i
+            nf += 1
+    tol = 1e-10 * max(1.0, scale)
+    if nf:
+        A = np.empty((nf, nf))
+        b = np.empty((nf, 1))
+        for a in range(nf):
+            i = free[a]
+            acc = -q[i]
+            for j in range(n):
+                if state[j] != 0:
+                    acc -= P[i, j] * cand[j]
+            b[a, 0] = acc
+            for c in range(nf):
+                A[a, c] = P[i, free[c]]
+        if not solve_inplace(A, b):
+            return False
+        for a in range(nf):
+            cand[free[a]] = b[a, 0]
+    for i in range(n):
+        if not (lb[i] - tol <= cand[i] <= ub[i] + tol):
+            return False
+        g = q[i]
+        for j in range(n):
+            g += P[i, j] * cand[j]
+        if (state[i] == 1 and g < -tol) or (state[i] == 2 and g > tol):
+            return False
+    for i in range(n):
+        x[i] = min(max(cand[i], lb[i]), ub[i])
+    return True
+
+
 # Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
 # NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
 box_qp_exact = _jit(box_qp_exact)
+polish_box_qp = _jit(polish_box_qp)
 
 
 class ExactBoxQP(BoxLeastSquares):
@@ -136,10 +202,15 @@ class ExactBoxQP(BoxLeastSquares):
         self.solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.zeros(4), -np.ones(4), np.ones(4))  # compile
 
     def solve_normal(self, Px: Vector, q: Vector, lb: Vector, ub: Vector) -> QPResult:
-        """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (see :meth:`BoxLeastSquares.solve_normal`)."""
+        """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (see :meth:`BoxLeastSquares.solve_normal`).
+
+        Data of the wrong size or not finite: ``"failed"`` (as OSQP's), never read past an array.
+        """
         x = np.empty(4)
-        ok = box_qp_exact(np.ascontiguousarray(Px, dtype=float), np.ascontiguousarray(q, dtype=float),
-                          np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float), x)
+        data = [np.ascontiguousarray(a, dtype=float) for a in (Px, q, lb, ub)]
+        if [a.shape for a in data] != [(10,), (4,), (4,), (4,)] or not all(np.isfinite(a).all() for a in data):
+            return QPResult(np.full(4, np.nan), "failed", 0)
+        ok = box_qp_exact(data[0], data[1], data[2], data[3], x)
         if not np.isfinite(x).all():
             return QPResult(np.full(4, np.nan), "failed", 0)
         return QPResult(x, "solved" if ok else "inaccurate", 1)

@@ -46,6 +46,7 @@ from ..validation import as_vector
 from .cache import default_device, per_device
 from .exact_qp import ExactBoxQP
 from .laws import COMPILED, PYTHON, LawSet
+from .osqp_embedded import EmbeddedBoxQP, box_qp
 from .qp import BoxLeastSquares, QPResult
 from .wrench_laws import (
     HUGE,
@@ -74,7 +75,7 @@ Vector = NDArray[np.float64]
 #: velocity map through the inverse of the passive closure Jacobian has fewer than 4 correct digits (round-off / index).
 SINGULAR_INDEX = 1e-12
 #: Solvers whose ``solve_normal`` takes the box QP formed in compiled code (exactly these types).
-_NORMAL_FORM_SOLVERS = (BoxLeastSquares, ExactBoxQP)
+_NORMAL_FORM_SOLVERS = (BoxLeastSquares, EmbeddedBoxQP, ExactBoxQP)
 RenderStatus = Literal["exact", "qp", "fallback", "gravity_clipped", "singular"]
 
 
@@ -211,7 +212,8 @@ class WrenchRenderer:
     eps, max_iter : float, int
         OSQP tolerance and iteration limit.
     qp : BoxLeastSquares, optional
-        The box QP solver (default: a new persistent OSQP one); anything with its ``solve``.
+        The box QP solver (default: a new persistent OSQP one, OSQP's embedded code where it is built:
+        :func:`~nhh_pin.control.osqp_embedded.box_qp`); anything with its ``solve``.
     compiled : bool
         Compute the handle terms, the closure residual and the rendering laws in compiled code
         (:class:`~nhh_pin.model.compiled_terms.CompiledTerms`, :mod:`~nhh_pin.control.wrench_laws`;
@@ -260,7 +262,7 @@ class WrenchRenderer:
         self.weights = np.array([1.0, 1.0, 1.0, 1.0 / torque_length])
         for a in (self.limits, self.ratios, self.weights):
             a.flags.writeable = False
-        self.qp = qp if qp is not None else BoxLeastSquares(4, eps=eps, max_iter=max_iter)
+        self.qp = qp if qp is not None else box_qp(4, eps=eps, max_iter=max_iter)
         self._transmission = tr
         self._nq = int(device.model.nq)
         self._handle = device.handle_frame

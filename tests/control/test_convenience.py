@@ -113,7 +113,8 @@ def test_a_device_whose_limits_changed_is_obeyed_at_the_next_call(fresh_cache):
     terms = explicit.compiled.terms(q)
     for call in (lambda: explicit.torques(q, F), lambda: explicit.solve(q, F), lambda: explicit.terms(q),
                  lambda: explicit.command(terms, F)):
-        with pytest.raises(DeviceChangedError, match=r"transmission was replaced.*0\.8.*nominal \[0\.05"):
+        with pytest.raises(DeviceChangedError, match=r"transmission was replaced.*0\.8.*nominal \[0\.05.*; build a "
+                                                     r"new WrenchRenderer for it \(torques_for_wrench and solve_wrench"):
             call()
     with pytest.raises(InputError, match="ratios .* are built into the model"):
         dev.transmission = dataclasses.replace(dev.transmission, ratios=np.full(4, 3.0))

@@ -53,3 +53,29 @@ def test_a_failed_solve_says_so_and_resets_the_warm_start():
     r = short.solve(A, np.array([3.0, -2.0, 1.0, 5.0]), -np.ones(4), np.ones(4))
     assert r.status in ("max_iter", "inaccurate") and r.status != "solved" and np.isfinite(r.x).all()
     assert short.resets == 1
+
+
+def test_the_exact_solver_solves_rank_deficient_problems_without_a_ridge(rng):
+    """Two equal columns and no ridge: sub-problems with both columns free are singular, and are skipped;
+    the enumeration goes on to the optimum (the KKT conditions hold, the objective is OSQP's)."""
+    exact, qp = ExactBoxQP(), BoxLeastSquares(4)
+    for _ in range(40):
+        A = rng.normal(size=(4, 4))
+        A[:, 3] = A[:, 2]
+        b = rng.normal(size=4) * 3
+        lb, ub = -rng.uniform(0.1, 1.0, 4), rng.uniform(0.1, 1.0, 4)
+        r = exact.solve(A, b, lb, ub, 0.0)
+        assert r.solved and np.all(r.x >= lb) and np.all(r.x <= ub)
+        assert _box_kkt_ok(A, b, lb, ub, r.x, 0.0, tol=1e-9)
+        ref = qp.solve(A, b, lb, ub, 0.0)
+        best = np.sum((A @ ref.x - b) ** 2)
+        assert np.sum((A @ r.x - b) ** 2) <= best + 1e-8 * (1.0 + best)
+
+
+def test_the_exact_solver_refuses_bad_data_like_osqp():
+    """Wrong-sized or non-finite data is a "failed" solve (the compiled code never reads past an array)."""
+    exact = ExactBoxQP()
+    for Px, q in [(np.full(10, np.nan), np.zeros(4)), (np.ones(9), np.zeros(4)),
+                  (np.ones(10), np.array([0.0, np.inf, 0.0, 0.0])), (np.eye(4)[np.triu_indices(4)], np.zeros(3))]:
+        bad = exact.solve_normal(Px, q, -np.ones(4), np.ones(4))
+        assert bad.status == "failed" and bad.iterations == 0 and bad.x.shape == (4,) and np.isnan(bad.x).all()

@@ -13,7 +13,7 @@ import nhh_pin
 from nhh_pin import InputError
 from nhh_pin.analysis.clamp import clamp_wrench
 from nhh_pin.analysis.rendering import alternatives, reference_qp
-from nhh_pin.control.qp import QPResult
+from nhh_pin.control.qp import BoxLeastSquares, QPResult
 from nhh_pin.control.wrench import WrenchRenderer, solve_wrench, torques_for_wrench, uniform_scaling
 
 _regular = regular_configurations
@@ -45,12 +45,17 @@ def test_unsaturated_requests_are_rendered_exactly_on_a_clamped_handle(device, r
     assert worst < 1e-6
 
 
-def test_without_gravity_compensation(device, renderer, rng):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_without_gravity_compensation(device, rng, compiled):
+    renderer = WrenchRenderer(device, compiled=compiled)
+    assert (renderer.compiled is not None) == compiled
     q = _regular(device, rng, 1)[0]
     F = np.array([1.0, 0.5, -0.2, 0.0, 0.0, 0.01])
     with_g = renderer.torques(q, F)
     without = renderer.torques(q, F, gravity=False)
     np.testing.assert_allclose(with_g - without, device.gravity_motor_torques(q), atol=1e-12)
+    np.testing.assert_array_equal(renderer.solve(q, F).motor_torques, with_g)
+    np.testing.assert_array_equal(renderer.solve(q, F, gravity=False).motor_torques, without)
 
 
 def test_unrendered_directions_do_not_move_the_motors(device, renderer, rng):
@@ -138,6 +143,31 @@ def test_fallback_is_uniform_scaling_within_limits(device, rng):
     assert np.all(np.abs(res.motor_torques) <= r.limits + 1e-12)
     x = uniform_scaling(np.array([2.0, -1.0, 0.5, 0.0]), -np.ones(4), np.ones(4))
     np.testing.assert_allclose(x, [1.0, -0.5, 0.25, 0.0])
+
+
+def _task_residual(device, renderer, q, F, tau_motor):
+    """|W (Jt^-T (efforts - tau_g) - Jt^-T J_h^T F)|: the weighted task-space error of motor torques [N]."""
+    t = device.terms(q)
+    Jinv_T = np.linalg.inv(t.Jt).T
+    return float(np.linalg.norm(renderer.weights * (Jinv_T @ (tau_motor * renderer.ratios - t.tau_g)
+                                                     - Jinv_T @ (t.J_h.T @ F))))
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_solver_stopped_early_gives_the_better_of_its_iterate_and_the_scaling(device, rng, compiled):
+    """OSQP with one iteration does not converge: the torques are its clipped iterate or the uniform
+    scaling of the wanted torques, whichever renders better, within the limits."""
+    r = WrenchRenderer(device, qp=BoxLeastSquares(4, max_iter=1), compiled=compiled)
+    for q in _regular(device, rng, 4):
+        F = np.array([300.0, -200.0, 100.0, 0.0, 0.0, 2.0])
+        res = r.solve(q, F)
+        assert res.status == "fallback"
+        assert np.all(np.abs(res.motor_torques) <= r.limits)
+        t = device.terms(q)
+        g = np.clip(t.tau_g / r.ratios, -r.limits, r.limits)
+        x = (t.J_h.T @ F) / r.ratios
+        scaled = g + uniform_scaling(x, -r.limits - g, r.limits - g)  # the scaling, computed here
+        assert _task_residual(device, r, q, F, res.motor_torques) <= _task_residual(device, r, q, F, scaled) + 1e-9
 
 
 def test_near_singular_pose_serves_clipped_gravity_only(device, renderer):

@@ -1,6 +1,7 @@
 """The rendering report (WrenchResult) at the edges: a pose with no terms, a map that cannot be
 inverted, and its printed form against the fields it prints."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -32,7 +33,9 @@ def _assert_renders_nothing(res):
 
 def test_a_pose_without_terms_renders_nothing_and_says_singular(renderer):
     _assert_renders_nothing(renderer.result(None, np.ones(6)))
-    np.testing.assert_array_equal(renderer.command(None, np.ones(6)).motor_torques, 0.0)
+    cmd = renderer.command(None, np.ones(6))
+    np.testing.assert_array_equal(cmd.motor_torques, 0.0)
+    assert cmd.status == "singular"
 
 
 def test_a_rate_map_that_cannot_be_inverted_is_reported_singular(renderer, device):
@@ -51,6 +54,17 @@ def test_the_printed_report_shows_its_fields(renderer, device):
     assert f"residual={res.residual:.3g} N" in text
     assert f"saturated={res.saturated.tolist()})" in text
     assert "N m" in text and "[N, N, N, N m]" in text
+
+
+def test_the_printed_report_rounds_its_arrays(renderer, device):
+    """Torques to 4 decimals and the rendered task to 3, entries below them printed as 0."""
+    res = renderer.solve(device.ik(*POSE), [1.0, -2.0, 0.5, 0.0, 0.0, 0.01])
+    small = dataclasses.replace(res, motor_torques=np.array([1e-9, 0.123456789, -0.5, 0.25]),
+                         rendered_task=np.array([1e-9, 1.23456789, -2.0, 0.5]))
+    text = repr(small)
+    assert "motor_torques=[ 0.      0.1235 -0.5     0.25  ]" in text, text
+    assert "rendered_task=[ 0.     1.235 -2.     0.5  ]" in text, text
+    assert "e-09" not in text
 
 
 @pytest.mark.parametrize("F", [[1.0, 2.0], [np.nan] * 6, "six"])

@@ -1,0 +1,349 @@
+"""The box QP solved by OSQP's own embedded C code (``OSQP.codegen``), built once, called through ctypes.
+
+:class:`~nhh_pin.control.qp.BoxLeastSquares` calls OSQP through its Python API, whose call overhead
+(~30 us) dominates a haptic cycle that saturates. OSQP can instead generate its solver as C code
+for one problem structure (``OSQP.codegen(parameters="matrices")``: ``P``, ``q`` and the bounds
+change at every call, the sparsity patterns and the settings are fixed). This module
+
+* generates that code for the box problem of ``BoxLeastSquares`` with ``n`` variables (a dense upper
+  triangular ``P``, ``A = I``) with the same OSQP settings, and compiles it with a small C wrapper
+  (:data:`WRAPPER_C`: one call that updates the data, solves and copies the solution out) into a
+  shared library, in a cache directory keyed by OSQP's version, ``n``, the settings and the wrapper
+  (:func:`build_library`; ``python -m nhh_pin.control.osqp_embedded --help`` builds it at set-up);
+* loads it for every :class:`EmbeddedBoxQP`, which is a ``BoxLeastSquares`` with the same
+  interface and results. The generated solver keeps its workspace in C globals: each instance
+  loads **its own copy** of the library, so no two solvers share a workspace or a warm start.
+
+The generated code has no polishing (OSQP's embedded mode leaves it out): its solutions are those of
+the Python OSQP with the same settings and ``polishing=False`` (the tests compare them to 1e-9). A
+solved problem is then polished by :func:`~nhh_pin.control.exact_qp.polish_box_qp` (compiled: the
+exact optimum of OSQP's active set, kept only if it meets the KKT conditions), as OSQP's own
+polishing would (``polish=False`` leaves OSQP's solution as it is).
+
+Without a C compiler (or when the build fails) :func:`box_qp` returns the Python
+``BoxLeastSquares`` and says so once (a :class:`SolverFallbackWarning`). The generated files are
+not part of the project: they are rebuilt from the installed OSQP, the same sources and settings
+giving the same library (timestamps aside).
+
+Units: whatever the caller's problem has (the renderer's is in N m).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from ..errors import InputError, NhhError
+from .exact_qp import polish_box_qp
+from .qp import _STATUS, BoxLeastSquares, QPResult
+
+__all__ = ["EmbeddedBoxQP", "SolverBuildError", "SolverFallbackWarning", "box_qp", "build_library", "cache_dir"]
+
+#: The C wrapper compiled with the generated code: update the data, solve, copy the solution out.
+WRAPPER_C = r"""
+#include "osqp.h"
+#define NHH_EXPORT __attribute__((visibility("default")))
+extern OSQPSolver PREFIXsolver;
+#define S (&PREFIXsolver)
+
+/* q, l, u (n each) then Px (n(n+1)/2, the upper triangle column by column) updated, solved; the
+   solution into x (n), the iterations into *iter. Returns OSQP's status value, or -1 (the vectors
+   refused: l > u), -2 (the matrix refused), -3 (the solve failed). */
+NHH_EXPORT int nhh_update_and_solve(const double* Px, const double* q, const double* l, const double* u,
+                                    double* x, int* iter) {
+    OSQPInt m, n, k;
+    if (osqp_update_data_vec(S, q, l, u)) return -1;
+    if (osqp_update_data_mat(S, Px, OSQP_NULL, 0, OSQP_NULL, OSQP_NULL, 0)) return -2;
+    if (osqp_solve(S)) return -3;
+    osqp_get_dimensions(S, &m, &n);
+    for (k = 0; k < n; k++) x[k] = S->solution->x[k];
+    *iter = (int)S->info->iter;
+    return (int)S->info->status_val;
+}
+
+/* the iterates at zero (the next solve starts cold) */
+NHH_EXPORT void nhh_cold_start(void) { osqp_cold_start(S); }
+
+/* n, m, sizeof(OSQPFloat), sizeof(OSQPInt), OSQP_EMBEDDED_MODE */
+NHH_EXPORT void nhh_dims(int* out) {
+    OSQPInt m, n;
+    osqp_get_dimensions(S, &m, &n);
+    out[0] = (int)n; out[1] = (int)m; out[2] = (int)sizeof(OSQPFloat); out[3] = (int)sizeof(OSQPInt);
+    out[4] = OSQP_EMBEDDED_MODE;
+}
+"""
+_PREFIX = "nhh_box_"
+_LIBRARY = "libnhh_box_qp.so"
+
+
+class SolverBuildError(NhhError):
+    """The embedded OSQP solver could not be generated, compiled or loaded (the message says which step)."""
+
+
+class SolverFallbackWarning(RuntimeWarning):
+    """The embedded OSQP solver is not available: the Python OSQP is used instead (same problem, slower)."""
+
+
+def cache_dir() -> Path:
+    """The build cache: ``$NHH_PIN_CACHE_DIR``, else ``$XDG_CACHE_HOME/nhh_pin``, else ``~/.cache/nhh_pin``."""
+    env = os.environ.get("NHH_PIN_CACHE_DIR")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nhh_pin"
+
+
+def _settings(eps: float, max_iter: int) -> dict:
+    """The OSQP settings of :class:`~nhh_pin.control.qp.BoxLeastSquares` (polishing: embedded has none)."""
+    return dict(verbose=False, warm_starting=True, polishing=False, eps_abs=float(eps), eps_rel=float(eps),
+                max_iter=int(max_iter), check_termination=5)
+
+
+def _python_solver(n: int, settings: dict) -> osqp.OSQP:
+    solver = osqp.OSQP(algebra="builtin")  # codegen needs the built-in linear algebra
+    solver.setup(P=sp.csc_matrix(np.triu(np.ones((n, n)))), q=np.zeros(n), A=sp.eye(n, format="csc"),
+                 l=-np.ones(n), u=np.ones(n), **settings)
+    return solver
+
+
+def _compiler() -> str:
+    """The C compiler: ``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        exe = shutil.which(name) if name else None
+        if exe:
+            return exe
+    raise SolverBuildError("no C compiler found ($CC, cc, gcc, clang on the PATH): the embedded OSQP solver "
+                           "cannot be built")
+
+
+def _key(n: int, settings: dict) -> str:
+    blob = json.dumps(dict(osqp=osqp.__version__, n=n, settings=settings, wrapper=WRAPPER_C, prefix=_PREFIX,
+                           platform=sys.platform, python=sys.implementation.cache_tag), sort_keys=True)
+    return f"osqp-{osqp.__version__}-n{n}-" + hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _check_n(n: object) -> int:
+    if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and 1 <= int(n) <= 64):
+        raise InputError(f"n: expected the number of variables, an integer in [1, 64], got {n!r}")
+    return int(n)
+
+
+def build_library(n: int = 4, eps: float = 1e-9, max_iter: int = 4000, directory: Path | None = None) -> Path:
+    """The shared library of the embedded solver for ``n`` variables, built if it is not in the cache yet.
+
+    Generates the code (``OSQP.codegen``, ``parameters="matrices"``, double precision, no printing,
+    profiling or interrupts) into a scratch folder of ``directory`` (default :func:`cache_dir`), compiles
+    it with the wrapper (``cc -O2 -fPIC -shared -fvisibility=hidden``) and publishes the folder
+    atomically under its key. Returns the library's path.
+
+    Raises
+    ------
+    InputError
+        ``n``, ``eps`` or ``max_iter`` out of range.
+    SolverBuildError
+        No C compiler, or the generation or the compilation failed (with the compiler's message).
+    """
+    n = _check_n(n)
+    if not (isinstance(eps, (int, float)) and 0.0 < float(eps) < 1.0):
+        raise InputError(f"eps: expected a tolerance in (0, 1), got {eps!r}")
+    if not (isinstance(max_iter, (int, np.integer)) and int(max_iter) >= 1):
+        raise InputError(f"max_iter: expected a positive iteration limit, got {max_iter!r}")
+    settings = _settings(eps, max_iter)
+    root = Path(directory) if directory is not None else cache_dir()
+    final = root / _key(n, settings)
+    if (final / _LIBRARY).exists():
+        return final / _LIBRARY
+    cc = _compiler()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=root))
+    except OSError as exc:
+        raise SolverBuildError(f"cannot write the solver cache {root}: {exc}") from exc
+    try:
+        gen = tmp / "gen"
+        try:
+            _python_solver(n, settings).codegen(str(gen), prefix=_PREFIX, parameters="matrices", use_float=False,
+                                                printing_enable=False, profiling_enable=False,
+                                                interrupt_enable=False, include_codegen_src=True,
+                                                extension_name=None, force_rewrite=True, compile=False)
+        except Exception as exc:  # OSQP's generator: any failure is a build failure
+            raise SolverBuildError(f"OSQP {osqp.__version__} could not generate the solver: {exc}") from exc
+        (gen / "nhh_wrapper.c").write_text(WRAPPER_C.replace("PREFIX", _PREFIX))
+        sources = sorted(f"src/{p.name}" for p in (gen / "src").glob("*.c"))
+        cmd = [cc, "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Iinc/public", "-Iinc/private",
+               "-I.", *sources, f"{_PREFIX}workspace.c", "nhh_wrapper.c", "-o", str(tmp / _LIBRARY), "-lm"]
+        try:
+            run = subprocess.run(cmd, cwd=gen, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise SolverBuildError(f"the C compiler {cc} could not run: {exc}") from exc
+        if run.returncode != 0:
+            raise SolverBuildError(f"compiling the embedded OSQP solver failed ({' '.join(cmd)}):\n{run.stderr[-2000:]}")
+        (tmp / "build.json").write_text(json.dumps(dict(osqp=osqp.__version__, n=n, settings=settings,
+                                                        command=cmd), indent=1))
+        os.chmod(tmp, 0o755)  # mkdtemp makes it private; the cache may be shared
+        try:
+            os.rename(tmp, final)
+        except OSError:  # another process published the same key first
+            if not (final / _LIBRARY).exists():
+                raise SolverBuildError(f"cannot publish the built solver to {final}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return final / _LIBRARY
+
+
+def _load_private_copy(library: Path) -> ctypes.CDLL:
+    """The library loaded from a copy of its own: its C globals (the solver's workspace) belong to the caller."""
+    fd, path = tempfile.mkstemp(prefix="nhh_box_qp-", suffix=".so", dir=library.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(library.read_bytes())
+        return ctypes.CDLL(path)  # the mapping outlives the file
+    finally:
+        os.unlink(path)
+
+
+class EmbeddedBoxQP(BoxLeastSquares):
+    """:class:`~nhh_pin.control.qp.BoxLeastSquares` solved by OSQP's generated C code (module docstring).
+
+    The same problem, settings and interface (:meth:`solve`, :meth:`solve_normal`, :meth:`reset`,
+    ``resets``); OSQP's polishing replaced by :func:`~nhh_pin.control.exact_qp.polish_box_qp`. Each
+    instance has its own workspace and warm start.
+
+    Parameters
+    ----------
+    n : int
+        Number of variables (1 ... 64).
+    eps, max_iter : float, int
+        OSQP's tolerances and iteration limit (fixed in the generated code).
+    directory : Path, optional
+        The build cache (default :func:`cache_dir`).
+    polish : bool
+        Polish solved problems (:func:`~nhh_pin.control.exact_qp.polish_box_qp`; ``polished`` counts them).
+
+    Raises
+    ------
+    SolverBuildError
+        The solver could not be built or loaded (:func:`box_qp` falls back instead).
+    """
+
+    def __init__(self, n: int = 4, eps: float = 1e-9, max_iter: int = 4000, directory: Path | None = None,
+                 polish: bool = True) -> None:
+        library = build_library(n, eps, max_iter, directory)
+        try:
+            lib = _load_private_copy(library)
+            solve = lib.nhh_update_and_solve
+            cold = lib.nhh_cold_start
+            dims_fn = lib.nhh_dims
+        except (OSError, AttributeError) as exc:
+            raise SolverBuildError(f"the embedded OSQP solver {library} could not be loaded: {exc}") from exc
+        solve.argtypes = [ctypes.c_void_p] * 6
+        solve.restype = ctypes.c_int
+        cold.argtypes, cold.restype = [], None
+        dims = np.zeros(5, dtype=np.int32)
+        dims_fn(ctypes.c_void_p(dims.ctypes.data))
+        self.n = _check_n(n)
+        if dims.tolist() != [self.n, self.n, 8, dims[3], 2] or dims[3] not in (4, 8):
+            raise SolverBuildError(f"the embedded OSQP solver {library} is not the problem asked for: dims "
+                                   f"{dims.tolist()} (n, m, float size, int size, embedded mode)")
+        self.library = library
+        self._lib, self._solve, self._cold = lib, solve, cold
+        n = self.n
+        nnz = n * (n + 1) // 2
+        #: the data (Px, q, lb, ub), the solution and the iteration count, where the C code reads and writes them
+        self._data = np.zeros(nnz + 3 * n)
+        self._x = np.zeros(n)
+        self._iter = np.zeros(1, dtype=np.int32)
+        d = self._data.ctypes.data
+        step = self._data.itemsize
+        self._args = (d, d + nnz * step, d + (nnz + n) * step, d + (nnz + 2 * n) * step, self._x.ctypes.data,
+                      self._iter.ctypes.data)
+        self._slices = (slice(0, nnz), slice(nnz, nnz + n), slice(nnz + n, nnz + 2 * n), slice(nnz + 2 * n, None))
+        self._shapes = ((nnz,), (n,), (n,), (n,))
+        self._views = tuple(self._data[s] for s in self._slices)
+        self.polish = bool(polish)
+        self.polished = 0
+        order = np.array([[i, j] for j in range(n) for i in range(j + 1)])
+        self._rows, self._cols = order[:, 0], order[:, 1]
+        self.resets = 0
+
+    def solve_normal(self, Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> QPResult:
+        """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (as :meth:`BoxLeastSquares.solve_normal`).
+
+        Data of the wrong size, not finite, or refused by OSQP (``lb > ub``): ``"failed"``, and the
+        warm start is forgotten, as after every solve that does not succeed.
+        """
+        data = self._data
+        for a, s, shape in zip((Px, q, lb, ub), self._slices, self._shapes, strict=True):
+            if np.shape(a) != shape:
+                return self._failed()
+            data[s] = a
+        if not np.isfinite(data).all():
+            return self._failed()
+        code = self._solve(*self._args)
+        if code < 0:
+            return self._failed()
+        status = _STATUS.get(code, "failed")
+        x = self._x.copy()
+        if status != "solved" or not np.isfinite(x).all():
+            self.reset()
+        elif self.polish:
+            Pv, qv, lv, uv = self._views
+            self.polished += bool(polish_box_qp(Pv, qv, lv, uv, x))
+        return QPResult(x, status, int(self._iter[0]))
+
+    def _failed(self) -> QPResult:
+        self.reset()
+        return QPResult(np.full(self.n, np.nan), "failed", 0)
+
+    def reset(self) -> None:
+        """Forget the warm start (the iterates at zero)."""
+        self.resets += 1
+        self._cold()
+
+
+def box_qp(n: int = 4, eps: float = 1e-9, max_iter: int = 4000) -> BoxLeastSquares:
+    """The fastest box QP available: :class:`EmbeddedBoxQP`, else the Python OSQP (and a warning, once).
+
+    ``NHH_PIN_EMBEDDED_OSQP=0`` in the environment chooses the Python OSQP without a warning.
+    """
+    if os.environ.get("NHH_PIN_EMBEDDED_OSQP", "1") != "0":
+        try:
+            return EmbeddedBoxQP(n, eps, max_iter)
+        except SolverBuildError as exc:
+            warnings.warn(f"the embedded OSQP solver is not available ({str(exc).splitlines()[0]}); the Python "
+                          "OSQP is used (same problem, ~30 us more per solve)", SolverFallbackWarning, stacklevel=2)
+    return BoxLeastSquares(n, eps=eps, max_iter=max_iter)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Build the embedded solver into the cache (the set-up runs this); exit 0 also when it cannot be built."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Build OSQP's embedded solver of the box QP (n variables) into the "
+                                 "cache (NHH_PIN_CACHE_DIR, else ~/.cache/nhh_pin). Without a C compiler it says so "
+                                 "and exits 0: the library then uses the Python OSQP.")
+    ap.add_argument("--n", type=int, nargs="+", default=[4], help="numbers of variables to build (default 4)")
+    args = ap.parse_args(argv)
+    for n in args.n:
+        try:
+            path = build_library(n)
+        except (SolverBuildError, InputError) as exc:
+            print(f"embedded OSQP solver (n={n}) not built: {exc}")
+            continue
+        print(f"embedded OSQP solver (n={n}): {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
