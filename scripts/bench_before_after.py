@@ -38,29 +38,43 @@ CALLS = ("torques_for_wrench(q, F), within limits", "torques_for_wrench(q, F), s
          "dev.gravity_torques(q)", "quick-start loop: dev.fk(qa, q_guess=q) + torques_for_wrench(q, F, dev)")
 
 
-LOOP_CALLS = ("HapticLoop.step, OSQP (the default): every cycle", "HapticLoop.step, OSQP: saturated cycles",
-              "HapticLoop.step, OSQP: cycles within the limits", "HapticLoop.step, ExactBoxQP: every cycle",
-              "HapticLoop.step, ExactBoxQP: saturated cycles", "HapticLoop.step, compiled=False: every cycle")
+LOOP_CALLS = ("HapticLoop.step, the default box QP: every cycle", "HapticLoop.step, the default box QP: saturated cycles",
+              "HapticLoop.step, the default box QP: cycles within the limits",
+              "HapticLoop.step, OSQP Python API: every cycle", "HapticLoop.step, OSQP Python API: saturated cycles",
+              "HapticLoop.step, ExactBoxQP: every cycle", "HapticLoop.step, ExactBoxQP: saturated cycles",
+              "HapticLoop.step, compiled=False: every cycle")
+#: nhh-bench-loop's wall: 5000 N/m, normal +x, through a point 15 mm along +x from the gesture's start
+WALL = dict(offset=0.015, stiffness=5000.0, damping=5.0)
 
 
 def loop_child(tree: Path, n: int) -> None:
-    """Time ``HapticLoop.step`` on nhh-bench-loop's gesture and wall (both trees have them); one JSON line [s]."""
+    """Time ``HapticLoop.step`` on nhh-bench-loop's gesture and wall (built here from the public API both trees
+    have); one JSON line [s]. The default box QP is each tree's own (OSQP's Python API before issue 25's part 2,
+    its embedded code after, where built)."""
     sys.path.insert(0, str(tree))
     import numpy as np
 
     import nhh_pin
-    from nhh_pin.cli.bench_loop import _wall_loop, gesture_stream
+    from nhh_pin.cli.bench_loop import gesture_stream
+    from nhh_pin.control import BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
+    from nhh_pin.control.exact_qp import ExactBoxQP
 
     if Path(nhh_pin.__file__).resolve().parent != (tree / "nhh_pin").resolve():
         raise SystemExit(f"imported {nhh_pin.__file__}, not the tree {tree}")
     dev = nhh_pin.load()
     t, poses, encoders = gesture_stream(dev, n)
     q0 = dev.ik(*poses[0])
-    p_mid = dev.pose(q0).placement.translation
+    point = dev.pose(q0).placement.translation + np.array([WALL["offset"], 0.0, 0.0])
     clock = time.perf_counter
     out: dict[str, list[float]] = {}
-    for name, compiled, exact in (("OSQP", True, False), ("ExactBoxQP", True, True), ("python", False, False)):
-        loop = _wall_loop(dev, p_mid, compiled, profile=False, exact_qp=exact)
+    solvers = (("default", True, None), ("OSQP Python API", True, BoxLeastSquares), ("ExactBoxQP", True, ExactBoxQP),
+               ("python", False, None))
+    for name, compiled, solver in solvers:
+        wall = VirtualWall(point=point, normal=np.array([1.0, 0.0, 0.0]), stiffness=WALL["stiffness"],
+                           damping=WALL["damping"])
+        renderer = WrenchRenderer(dev, qp=solver(4)) if solver is not None else None
+        loop = HapticLoop(dev, wall, SafetySettings(max_force=200.0, ramp_time=0.01), profile=False,
+                          compiled=compiled, renderer=renderer)
         loop.start(q0)
         times, saturated = [], []
         for k in range(n if compiled else min(n, 1000)):
@@ -69,13 +83,16 @@ def loop_child(tree: Path, n: int) -> None:
             times.append(clock() - t0)
             saturated.append(loop.status == "qp")
         times_a, sat = np.asarray(times[50:]), np.asarray(saturated[50:])  # after the force ramp
-        if name == "OSQP":
+        if name == "default":
             out[LOOP_CALLS[0]], out[LOOP_CALLS[1]] = times_a.tolist(), times_a[sat].tolist()
             out[LOOP_CALLS[2]] = times_a[~sat].tolist()
-        elif name == "ExactBoxQP":
+            out["saturated share"] = [float(sat.mean())]
+        elif name == "OSQP Python API":
             out[LOOP_CALLS[3]], out[LOOP_CALLS[4]] = times_a.tolist(), times_a[sat].tolist()
+        elif name == "ExactBoxQP":
+            out[LOOP_CALLS[5]], out[LOOP_CALLS[6]] = times_a.tolist(), times_a[sat].tolist()
         else:
-            out[LOOP_CALLS[5]] = times_a.tolist()
+            out[LOOP_CALLS[7]] = times_a.tolist()
     print(json.dumps({"module": nhh_pin.__file__, "samples": out}))
 
 
@@ -177,6 +194,7 @@ def main() -> int:
                 subprocess.run([*cmd, str(tree), "--n", "200"], check=True, capture_output=True)
             samples: dict[str, dict[str, list[float]]] = {k: {c: [] for c in calls} for k in trees}
             blocks: dict[str, dict[str, list[float]]] = {k: {c: [] for c in calls} for k in trees}
+            shares: dict[str, float] = {}
             for b in range(args.blocks):
                 for label, tree in trees.items():
                     print(f"block {b + 1}/{args.blocks} {label}: {_load()}", flush=True)
@@ -185,6 +203,7 @@ def main() -> int:
                     for c in calls:
                         samples[label][c] += res["samples"][c]
                         blocks[label][c].append(float(np.median(res["samples"][c])))
+                    shares.setdefault(label, res["samples"].get("saturated share", [float("nan")])[0])
             print(f"after the run: {_load()}; CPU {args.cpu}, {args.blocks} blocks of each tree, {args.n} calls per "
                   f"block ({'1000 for compiled=False' if args.loop else '300 for the default device'}'s calls)\n")
             print(f"{'call':<80} | {'tree':<28} | {'median':>9} | {'p99':>9} | block medians")
@@ -198,6 +217,9 @@ def main() -> int:
                     else:
                         print(f"{c:<80} | {label:<28} | {np.median(us):6.1f} us | {np.percentile(us, 99):6.0f} us | "
                               f"{bm.min():.1f}-{bm.max():.1f} us")
+            if args.loop:
+                print("saturated cycles (the default box QP's path): " + ", ".join(
+                    f"{label} {100 * share:.0f} %" for label, share in shares.items()))
             after = list(trees)[1]
             for kind, i, j in (() if args.loop else (("within limits", 2, 4), ("saturated", 3, 5))):
                 ratio = np.median(samples[after][CALLS[i]]) / np.median(samples[after][CALLS[j]])

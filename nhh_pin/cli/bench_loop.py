@@ -1,13 +1,17 @@
-"""Benchmark the haptic loop: today's Python path against the compiled kernel, and the real-time runner.
+"""Benchmark the haptic loop: the Python path, the compiled cycle with each box-QP solver, and the real-time runner.
 
-Default: three paths of HapticLoop (compiled=False; compiled=True; compiled=True with the box QP solved
-in compiled code, ExactBoxQP, an option) on the same gesture-like encoder stream at 1 kHz, with a
-5000 N/m wall that the handle crosses half of the time (about 46 % of the cycles saturate and go
-through the box QP), in alternating blocks of cycles so that all see the same machine load. Per stage
-and whole: median, p99, p99.9 and max; the saturated cycles alone; the compiled-kernel floor (the
-Pinocchio kernels one Python cycle calls, without Python around them) measured between the blocks of
-the same run, and each path's ratio to it; the saturated cycles' QPs through the persistent OSQP
-against the same QPs solved in compiled code.
+Default: four paths of HapticLoop on the same gesture-like encoder stream at 1 kHz (the bench gesture:
+:func:`gesture_stream`), with a 5000 N/m wall (normal +x) through a point 15 mm along +x from the gesture's start, which the
+handle is inside more than half of the time (55 % of 10 000 cycles saturate a motor and go through the
+box QP), in alternating blocks of cycles so that all see the same machine load: ``python``
+(``compiled=False``), ``compiled, OSQP Python API`` (the persistent OSQP through its Python API,
+:class:`~nhh_pin.control.qp.BoxLeastSquares`), ``compiled`` (the default: OSQP's embedded code,
+:class:`~nhh_pin.control.osqp_embedded.EmbeddedBoxQP`, where it is built) and ``compiled, ExactBoxQP``
+(the box QP solved exactly in compiled code, an option). Per stage and whole: median, p99, p99.9 and
+max; the saturated cycles alone; the compiled-kernel floor (the Pinocchio kernels one Python cycle
+calls, without Python around them) measured between the blocks of the same run, and each path's ratio
+to it; then the saturated cycles' box QPs (recorded in a separate, untimed pass) through each solver,
+timed call by call, and their accuracy against the exact solution.
 
 --runner: the real-time runner (RealtimeRunner) drives the deployed loop for --duration seconds at each
 --rate, on a replay of recorded encoder counts (or the simulated device), and reports the deadline
@@ -27,6 +31,7 @@ import pinocchio as pin
 from ..analysis.figures import plot_runner_histograms
 from ..control import STAGES, BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
 from ..control.exact_qp import ExactBoxQP, box_qp_exact
+from ..control.osqp_embedded import EmbeddedBoxQP, SolverBuildError
 from ..hardware import (
     DeployedLoop,
     Encoders,
@@ -99,10 +104,15 @@ def gesture_stream(device: Device, cycles: int, rate: float = 1000.0) -> tuple[n
     return t, poses, encoders
 
 
+#: The wall of the bench gesture: its point's offset from the gesture's start along its normal (+x) [m].
+WALL_OFFSET = 0.015
+
+
 def _wall_loop(device: Device, p_mid: np.ndarray, compiled: bool, profile: bool = True,
-               exact_qp: bool = False) -> HapticLoop:
+               qp: BoxLeastSquares | None = None) -> HapticLoop:
+    """The bench loop: the 5000 N/m wall through ``p_mid``, the renderer's box QP ``qp`` (None: the default)."""
     wall = VirtualWall(point=p_mid, normal=np.array([1.0, 0.0, 0.0]), stiffness=5000.0, damping=5.0)
-    renderer = WrenchRenderer(device, qp=ExactBoxQP()) if exact_qp else None
+    renderer = WrenchRenderer(device, qp=qp) if qp is not None else None
     return HapticLoop(device, wall, SafetySettings(max_force=200.0, ramp_time=0.01), profile=profile,
                       compiled=compiled, renderer=renderer)
 
@@ -130,19 +140,12 @@ def bench_paths(dev: Device, cycles: int, block: int) -> int:
     """Both paths on the same stream, alternating blocks; prints the table."""
     t, poses, encoders = gesture_stream(dev, cycles)
     q_start = dev.ik(*poses[0])
-    p_mid = dev.pose(q_start).placement.translation
-    loops = {"python": _wall_loop(dev, p_mid, False), "compiled": _wall_loop(dev, p_mid, True),
-             "compiled, compiled QP": _wall_loop(dev, p_mid, True, exact_qp=True)}
-    problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-    qp = loops["compiled"].renderer.qp
-    solve_normal = qp.solve_normal
-
-    def recording(Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray):  # type: ignore[no-untyped-def]
-        res = solve_normal(Px, q, lb, ub)
-        problems.append((Px.copy(), q.copy(), lb.copy(), ub.copy(), res.x.copy()))
-        return res
-
-    qp.solve_normal = recording  # type: ignore[method-assign]
+    p_mid = dev.pose(q_start).placement.translation + np.array([WALL_OFFSET, 0.0, 0.0])
+    loops = {"python": _wall_loop(dev, p_mid, False),
+             "compiled, OSQP Python API": _wall_loop(dev, p_mid, True, qp=BoxLeastSquares(4)),
+             "compiled": _wall_loop(dev, p_mid, True),
+             "compiled, ExactBoxQP": _wall_loop(dev, p_mid, True, qp=ExactBoxQP())}
+    print(f"box QP of the default path: {type(loops['compiled'].renderer.qp).__name__}")
     whole: dict[str, np.ndarray] = {k: np.zeros(cycles) for k in loops}
     status: dict[str, list[str]] = {k: [] for k in loops}
     floors: list[dict[str, float]] = []
@@ -182,31 +185,61 @@ def bench_paths(dev: Device, cycles: int, block: int) -> int:
               "median)")
     py, co = np.median(whole["python"]), np.median(whole["compiled"])
     print(f"speed-up of the median cycle: {py / co:.1f}x")
+    problems = record_problems(dev, p_mid, q_start, encoders, t)
     if problems:
         qp_comparison(problems)
     return 0
 
 
-def qp_comparison(problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> None:
-    """The recorded box QPs through a fresh persistent OSQP (the same warm-start sequence) and in compiled code."""
-    osqp_qp = BoxLeastSquares(4)
-    t_osqp, t_exact, diff = [], [], 0.0
+def record_problems(dev: Device, p_mid: np.ndarray, q_start: np.ndarray, encoders: np.ndarray, t: np.ndarray
+                    ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The box QPs of the saturated cycles, from an untimed pass of the compiled loop over the same stream."""
+    loop = _wall_loop(dev, p_mid, True, profile=False, qp=BoxLeastSquares(4))
+    problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    qp = loop.renderer.qp
+    solve_normal = qp.solve_normal
+
+    def recording(Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray):  # type: ignore[no-untyped-def]
+        problems.append((Px.copy(), q.copy(), lb.copy(), ub.copy()))
+        return solve_normal(Px, q, lb, ub)
+
+    qp.solve_normal = recording  # type: ignore[method-assign]
+    loop.start(q_start)
+    for k in range(len(t)):
+        loop.step(encoders[k], t[k])
+    return problems
+
+
+def qp_comparison(problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> None:
+    """The recorded box QPs through each solver (fresh, the same warm-start sequence), timed call by call.
+
+    The accuracy of each against the exact solution (:func:`~nhh_pin.control.exact_qp.box_qp_exact`), as the
+    largest difference relative to the box's width.
+    """
+    solvers: dict[str, Callable[..., object]] = {"OSQP Python API": BoxLeastSquares(4).solve_normal}
+    try:
+        solvers["OSQP embedded"] = EmbeddedBoxQP(4).solve_normal
+        solvers["OSQP embedded, no polish"] = EmbeddedBoxQP(4, polish=False).solve_normal
+    except SolverBuildError as exc:
+        print(f"(the embedded OSQP solver is not available: {exc})")
+    times: dict[str, list[float]] = {k: [] for k in [*solvers, "ExactBoxQP (compiled)"]}
+    worst: dict[str, float] = {k: 0.0 for k in solvers}
     x = np.empty(4)
-    box_qp_exact(*problems[0][:4], x)
-    for Px, q, lb, ub, _ in problems:
-        a = time.perf_counter()
-        res = osqp_qp.solve_normal(Px, q, lb, ub)
-        b = time.perf_counter()
+    box_qp_exact(*problems[0], x)
+    pc = time.perf_counter
+    for Px, q, lb, ub in problems:
+        a = pc()
         box_qp_exact(Px, q, lb, ub, x)
-        c = time.perf_counter()
-        t_osqp.append(b - a)
-        t_exact.append(c - b)
-        if res.solved:
-            diff = max(diff, float(np.abs(res.x - x).max()) / max(1.0, float(np.abs(x).max())))
-    print(f"box QP of the {len(problems)} saturated cycles (4 variables):")
-    print(row("OSQP (public API)", t_osqp))
-    print(row("compiled (exact)", t_exact))
-    print(f"largest difference of the solutions: {diff:.1e} (relative)")
+        times["ExactBoxQP (compiled)"].append(pc() - a)
+        width = float(np.max(ub - lb))
+        for name, solve in solvers.items():
+            a = pc()
+            res = solve(Px, q, lb, ub)
+            times[name].append(pc() - a)
+            worst[name] = max(worst[name], float(np.abs(res.x - x).max()) / width)  # type: ignore[attr-defined]
+    print(f"box QP of the {len(problems)} saturated cycles (4 variables), per call:")
+    for name, ts in times.items():
+        print(row(name, ts) + (f"   largest error {worst[name]:.1e} of the box" if name in worst else ""))
 
 
 # ---------------------------------------------------------------------------- the runner
