@@ -81,6 +81,7 @@ def test_an_imu_disagreement_loses_the_pose(device):
     far = pin.exp3(np.array([0.0, 1.0, 0.0]) * math.radians(20)) @ R  # the IMU says 20 deg elsewhere
     tau = loop.step(qa, DT, far)
     assert loop.status == "fault" and loop.fault.kind == "pose_lost"
+    assert "cannot re-establish it" in loop.fault.message  # an attempt was due, and the IMU matched no mode
     assert loop.q is None and loop.tracker.status == "unhomed" and np.abs(tau).max() <= 0.08 + 1e-12
     for k in range(2, 80):  # the IMU agrees again: re-established from it (an attempt every 50 ms), then rendering
         loop.step(qa, k * DT, R)
@@ -106,3 +107,27 @@ def test_an_unhomed_loop_is_established_from_the_imu_where_it_can_tell(device, r
             held += 1
             assert loop.status == "unhomed" and np.all(loop.step(qa, 30 * DT, imu.measure(R)) == 0.0)
     assert established >= 8  # most poses: the IMU tells the modes apart
+
+
+def test_an_imu_that_sees_the_twin_mode_moves_the_tracked_pose_to_it(device):
+    """While tracking, the IMU reports the orientation of the other assembly mode of the same readings:
+    the loop re-establishes the pose there (one attempt, allowed) and keeps rendering, on the twin; a second
+    disagreement within the attempt period loses the pose instead of guessing."""
+    q = device.ik(math.pi / 2, math.radians(25), 0.0, 0.28)
+    qa = device.actuated(q)
+    twins = [m for m in device.assembly_modes(qa) if np.abs(m - q).max() > 1e-6]
+    assert len(twins) == 1
+    twin = twins[0]
+    R, R_twin = device.kinematics.shaft_rotation(q), device.kinematics.shaft_rotation(twin)
+    loop = HapticLoop(device, still_environment())
+    loop.start(q)
+    loop.step(qa, 0.0, R)
+    assert loop.status == "exact" and np.abs(loop.q - q).max() < 1e-12
+    loop.step(qa, DT, R_twin)  # the IMU is right, the tracked mode was not
+    assert loop.status in NORMAL_STATUSES and loop.fault is None
+    assert np.abs(loop.q - twin).max() < 1e-9
+    np.testing.assert_allclose(loop.state.rotation @ np.array([0.0, 0.0, 1.0]),
+                               R_twin @ np.array([0.0, 0.0, 1.0]), atol=1e-9)
+    loop.step(qa, 2 * DT, R)  # and back at once: no attempt is due yet, the pose is lost, not guessed
+    assert loop.status == "fault" and loop.fault.kind == "pose_lost"
+    assert "disagrees with the tracked pose" in loop.fault.message and "cannot re-establish" not in loop.fault.message
