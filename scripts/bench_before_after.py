@@ -48,16 +48,22 @@ WALL = dict(offset=0.015, stiffness=5000.0, damping=5.0)
 
 
 def loop_child(tree: Path, n: int) -> None:
-    """Time ``HapticLoop.step`` on nhh-bench-loop's gesture and wall (built here from the public API both trees
-    have); one JSON line [s]. The default box QP is each tree's own (OSQP's Python API before issue 25's part 2,
-    its embedded code after, where built)."""
+    """Time ``HapticLoop.step`` on nhh-bench-loop's gesture and wall; one JSON line [s].
+
+    The loops are built here from the public API both trees have (``ExactBoxQP`` from wherever the tree has
+    it). The default box QP is each tree's own (OSQP's Python API before issue 25's part 2, its embedded
+    code after, where built).
+    """
     sys.path.insert(0, str(tree))
     import numpy as np
 
     import nhh_pin
     from nhh_pin.cli.bench_loop import gesture_stream
     from nhh_pin.control import BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
-    from nhh_pin.control.exact_qp import ExactBoxQP
+    try:
+        from nhh_pin.control.exact_qp import ExactBoxQP
+    except ImportError:  # before issue 25 it was in the compiled kernel's module
+        from nhh_pin.control.kernel import ExactBoxQP  # type: ignore[no-redef]
 
     if Path(nhh_pin.__file__).resolve().parent != (tree / "nhh_pin").resolve():
         raise SystemExit(f"imported {nhh_pin.__file__}, not the tree {tree}")

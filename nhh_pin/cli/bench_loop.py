@@ -211,35 +211,38 @@ def record_problems(dev: Device, p_mid: np.ndarray, q_start: np.ndarray, encoder
 
 
 def qp_comparison(problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> None:
-    """The recorded box QPs through each solver (fresh, the same warm-start sequence), timed call by call.
+    """The recorded box QPs through each solver's ``solve_normal`` (fresh, the same warm-start sequence), timed.
 
-    The accuracy of each against the exact solution (:func:`~nhh_pin.control.exact_qp.box_qp_exact`), as the
-    largest difference relative to the box's width.
+    The accuracy of each against the exact solution (:func:`~nhh_pin.control.exact_qp.box_qp_exact`, called
+    untimed), as the largest difference relative to the box's width, over the solves that succeeded; the
+    ones that did not are counted.
     """
-    solvers: dict[str, Callable[..., object]] = {"OSQP Python API": BoxLeastSquares(4).solve_normal}
+    solvers: dict[str, BoxLeastSquares] = {"OSQP Python API": BoxLeastSquares(4)}
     try:
-        solvers["OSQP embedded"] = EmbeddedBoxQP(4).solve_normal
-        solvers["OSQP embedded, no polish"] = EmbeddedBoxQP(4, polish=False).solve_normal
+        solvers["OSQP embedded"] = EmbeddedBoxQP(4)
+        solvers["OSQP embedded, no polish"] = EmbeddedBoxQP(4, polish=False)
     except SolverBuildError as exc:
         print(f"(the embedded OSQP solver is not available: {exc})")
-    times: dict[str, list[float]] = {k: [] for k in [*solvers, "ExactBoxQP (compiled)"]}
+    solvers["ExactBoxQP"] = ExactBoxQP()
+    times: dict[str, list[float]] = {k: [] for k in solvers}
     worst: dict[str, float] = {k: 0.0 for k in solvers}
+    failed: dict[str, int] = {k: 0 for k in solvers}
     x = np.empty(4)
-    box_qp_exact(*problems[0], x)
     pc = time.perf_counter
     for Px, q, lb, ub in problems:
-        a = pc()
         box_qp_exact(Px, q, lb, ub, x)
-        times["ExactBoxQP (compiled)"].append(pc() - a)
         width = float(np.max(ub - lb))
-        for name, solve in solvers.items():
+        for name, qp in solvers.items():
             a = pc()
-            res = solve(Px, q, lb, ub)
+            res = qp.solve_normal(Px, q, lb, ub)
             times[name].append(pc() - a)
-            worst[name] = max(worst[name], float(np.abs(res.x - x).max()) / width)  # type: ignore[attr-defined]
-    print(f"box QP of the {len(problems)} saturated cycles (4 variables), per call:")
+            if res.solved:
+                worst[name] = max(worst[name], float(np.abs(res.x - x).max()) / width)
+            else:
+                failed[name] += 1
+    print(f"box QP of the {len(problems)} saturated cycles (4 variables), solve_normal per call:")
     for name, ts in times.items():
-        print(row(name, ts) + (f"   largest error {worst[name]:.1e} of the box" if name in worst else ""))
+        print(f"{row(name, ts)}   largest error {worst[name]:.1e} of the box, {failed[name]} not solved")
 
 
 # ---------------------------------------------------------------------------- the runner

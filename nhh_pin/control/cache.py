@@ -33,6 +33,7 @@ from ..kinematics.ik import home_wrap_centers
 from ..kinematics.rrr import rrr_constants
 from ..model import Device
 from ..model.urdf import clear_urdf_cache
+from .osqp_embedded import clear_build_failures
 
 __all__ = ["cache_info", "clear_caches", "default_device", "per_device"]
 
@@ -114,7 +115,7 @@ def cache_info() -> dict[str, int]:
 
 
 def clear_caches() -> None:
-    """Empty every cache of the library (this module's and the memoised pure functions).
+    """Empty every cache of the library (this module's, the memoised pure functions, the failed solver builds).
 
     The next convenience call rebuilds what it needs. The cached objects are the library's own
     (never handed out): they see their device through a weak proxy and are used only within a
@@ -125,5 +126,6 @@ def clear_caches() -> None:
         _CACHE.entries = weakref.WeakKeyDictionary()
         _CACHE.built = 0
     clear_urdf_cache()
+    clear_build_failures()
     rrr_constants.cache_clear()
     home_wrap_centers.cache_clear()

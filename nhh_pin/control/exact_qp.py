@@ -15,7 +15,7 @@ from ..errors import InputError
 from ..model.compiled_terms import solve_inplace
 from .qp import BoxLeastSquares, QPResult
 
-__all__ = ["ExactBoxQP", "box_qp_exact", "polish_box_qp"]
+__all__ = ["ExactBoxQP", "box_qp_exact"]
 
 Vector = NDArray[np.float64]
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -121,7 +121,9 @@ def polish_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> b
     at it, the others solved for exactly (``P_FF x_F = -(q_F + P_FA x_A)``); the result replaces
     ``x`` only if it meets the KKT conditions (within the box, the bound variables' gradient pointing
     out of it, to round-off). Returns whether it did (else ``x`` is OSQP's, untouched). What OSQP's
-    own polishing does, which its embedded code leaves out.
+    own polishing does, which its embedded code leaves out. The shapes are not checked (compiled code
+    does not check bounds): :class:`~nhh_pin.control.osqp_embedded.EmbeddedBoxQP` calls it on data it has
+    checked.
     """
     n = q.size
     P = np.empty((n, n))
@@ -208,7 +210,8 @@ class ExactBoxQP(BoxLeastSquares):
         """
         x = np.empty(4)
         data = [np.ascontiguousarray(a, dtype=float) for a in (Px, q, lb, ub)]
-        if [a.shape for a in data] != [(10,), (4,), (4,), (4,)] or not all(np.isfinite(a).all() for a in data):
+        if ([a.shape for a in data] != [(10,), (4,), (4,), (4,)] or not all(np.isfinite(a).all() for a in data)
+                or not (data[2] <= data[3]).all()):
             return QPResult(np.full(4, np.nan), "failed", 0)
         ok = box_qp_exact(data[0], data[1], data[2], data[3], x)
         if not np.isfinite(x).all():

@@ -30,15 +30,20 @@ Units: whatever the caller's problem has (the renderer's is in N m).
 
 from __future__ import annotations
 
+import _ctypes
 import ctypes
 import hashlib
 import json
 import os
+import platform
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 import warnings
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +54,8 @@ from ..errors import InputError, NhhError
 from .exact_qp import polish_box_qp
 from .qp import _STATUS, BoxLeastSquares, QPResult
 
-__all__ = ["EmbeddedBoxQP", "SolverBuildError", "SolverFallbackWarning", "box_qp", "build_library", "cache_dir"]
+__all__ = ["EmbeddedBoxQP", "SolverBuildError", "SolverFallbackWarning", "box_qp", "build_library", "cache_dir",
+           "clear_build_failures"]
 
 #: The C wrapper compiled with the generated code: update the data, solve, copy the solution out.
 WRAPPER_C = r"""
@@ -92,8 +98,25 @@ class SolverBuildError(NhhError):
     """The embedded OSQP solver could not be generated, compiled or loaded (the message says which step)."""
 
 
-class SolverFallbackWarning(RuntimeWarning):
-    """The embedded OSQP solver is not available: the Python OSQP is used instead (same problem, slower)."""
+class SolverFallbackWarning(UserWarning):
+    """The embedded OSQP solver is not available: the Python OSQP is used instead (same problem, slower).
+
+    A ``UserWarning``, not a ``RuntimeWarning``: a program that turns runtime warnings into errors still
+    gets its renderer (on the Python OSQP).
+    """
+
+
+#: Builds that failed in this process, by cache key, with the reason: not retried, warned about once
+#: (the one per-process memo of this module; :func:`clear_build_failures`, or ``nhh_pin.clear_caches()``,
+#: forgets them, e.g. after installing a compiler).
+_FAILURES: dict[str, str] = {}
+_FAILURES_LOCK = threading.Lock()
+
+
+def clear_build_failures() -> None:
+    """Forget the builds that failed (the next :func:`box_qp` tries again, and warns again if it fails)."""
+    with _FAILURES_LOCK:
+        _FAILURES.clear()
 
 
 def cache_dir() -> Path:
@@ -127,9 +150,20 @@ def _compiler() -> str:
                            "cannot be built")
 
 
-def _key(n: int, settings: dict) -> str:
-    blob = json.dumps(dict(osqp=osqp.__version__, n=n, settings=settings, wrapper=WRAPPER_C, prefix=_PREFIX,
-                           platform=sys.platform, python=sys.implementation.cache_tag), sort_keys=True)
+_CODEGEN = dict(parameters="matrices", use_float=False, printing_enable=False, profiling_enable=False,
+                interrupt_enable=False, include_codegen_src=True)
+_CFLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99")
+
+
+def _key(n: int, settings: dict, cc: str) -> str:
+    """The cache key: what the library's bytes depend on.
+
+    OSQP's version, the problem, the settings, the code generation, the wrapper, the compiler and its
+    flags, the machine.
+    """
+    blob = json.dumps(dict(osqp=osqp.__version__, n=n, settings=settings, codegen=_CODEGEN, wrapper=WRAPPER_C,
+                           prefix=_PREFIX, cc=cc, cflags=_CFLAGS, platform=sys.platform,
+                           machine=platform.machine()), sort_keys=True)
     return f"osqp-{osqp.__version__}-n{n}-" + hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -144,73 +178,114 @@ def build_library(n: int = 4, eps: float = 1e-9, max_iter: int = 4000, directory
 
     Generates the code (``OSQP.codegen``, ``parameters="matrices"``, double precision, no printing,
     profiling or interrupts) into a scratch folder of ``directory`` (default :func:`cache_dir`), compiles
-    it with the wrapper (``cc -O2 -fPIC -shared -fvisibility=hidden``) and publishes the folder
-    atomically under its key. Returns the library's path.
+    it with the wrapper (``cc -O2 -fPIC -shared -fvisibility=hidden``), records the library's SHA-256
+    and publishes the folder atomically under its key (after an ``fsync``). Scratch folders left by a
+    build that was killed are removed after an hour. Returns the library's path.
 
     Raises
     ------
     InputError
         ``n``, ``eps`` or ``max_iter`` out of range.
     SolverBuildError
-        No C compiler, or the generation or the compilation failed (with the compiler's message).
+        No C compiler, the cache cannot be written, or the generation or the compilation failed (with
+        the compiler's message).
     """
     n = _check_n(n)
     if not (isinstance(eps, (int, float)) and 0.0 < float(eps) < 1.0):
         raise InputError(f"eps: expected a tolerance in (0, 1), got {eps!r}")
-    if not (isinstance(max_iter, (int, np.integer)) and int(max_iter) >= 1):
+    if not (isinstance(max_iter, (int, np.integer)) and not isinstance(max_iter, bool) and int(max_iter) >= 1):
         raise InputError(f"max_iter: expected a positive iteration limit, got {max_iter!r}")
     settings = _settings(eps, max_iter)
     root = Path(directory) if directory is not None else cache_dir()
-    final = root / _key(n, settings)
-    if (final / _LIBRARY).exists():
-        return final / _LIBRARY
     cc = _compiler()
+    final = root / _key(n, settings, cc)
     try:
+        if (final / _LIBRARY).is_file():
+            return final / _LIBRARY
         root.mkdir(parents=True, exist_ok=True)
+        for old in root.glob(".build-*"):  # left by a build that was killed
+            if time.time() - old.stat().st_mtime > 3600:
+                shutil.rmtree(old, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=root))
     except OSError as exc:
-        raise SolverBuildError(f"cannot write the solver cache {root}: {exc}") from exc
+        raise SolverBuildError(f"cannot use the solver cache {root}: {exc}") from exc
     try:
-        gen = tmp / "gen"
-        try:
-            _python_solver(n, settings).codegen(str(gen), prefix=_PREFIX, parameters="matrices", use_float=False,
-                                                printing_enable=False, profiling_enable=False,
-                                                interrupt_enable=False, include_codegen_src=True,
-                                                extension_name=None, force_rewrite=True, compile=False)
-        except Exception as exc:  # OSQP's generator: any failure is a build failure
-            raise SolverBuildError(f"OSQP {osqp.__version__} could not generate the solver: {exc}") from exc
-        (gen / "nhh_wrapper.c").write_text(WRAPPER_C.replace("PREFIX", _PREFIX))
-        sources = sorted(f"src/{p.name}" for p in (gen / "src").glob("*.c"))
-        cmd = [cc, "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Iinc/public", "-Iinc/private",
-               "-I.", *sources, f"{_PREFIX}workspace.c", "nhh_wrapper.c", "-o", str(tmp / _LIBRARY), "-lm"]
-        try:
-            run = subprocess.run(cmd, cwd=gen, capture_output=True, text=True, timeout=300)
-        except (OSError, subprocess.SubprocessError) as exc:
-            raise SolverBuildError(f"the C compiler {cc} could not run: {exc}") from exc
-        if run.returncode != 0:
-            raise SolverBuildError(f"compiling the embedded OSQP solver failed ({' '.join(cmd)}):\n{run.stderr[-2000:]}")
-        (tmp / "build.json").write_text(json.dumps(dict(osqp=osqp.__version__, n=n, settings=settings,
-                                                        command=cmd), indent=1))
-        os.chmod(tmp, 0o755)  # mkdtemp makes it private; the cache may be shared
+        _generate_and_compile(n, settings, cc, tmp)
         try:
             os.rename(tmp, final)
         except OSError:  # another process published the same key first
-            if not (final / _LIBRARY).exists():
+            if not (final / _LIBRARY).is_file():
                 raise SolverBuildError(f"cannot publish the built solver to {final}") from None
+    except OSError as exc:
+        raise SolverBuildError(f"building the embedded OSQP solver in {tmp} failed: {exc}") from exc
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return final / _LIBRARY
 
 
-def _load_private_copy(library: Path) -> ctypes.CDLL:
-    """The library loaded from a copy of its own: its C globals (the solver's workspace) belong to the caller."""
-    fd, path = tempfile.mkstemp(prefix="nhh_box_qp-", suffix=".so", dir=library.parent)
+def _generate_and_compile(n: int, settings: dict, cc: str, tmp: Path) -> None:
+    """OSQP's code and the wrapper, compiled into ``tmp`` with ``build.json`` (its SHA-256), synced to disk."""
+    gen = tmp / "gen"
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(library.read_bytes())
-        return ctypes.CDLL(path)  # the mapping outlives the file
+        _python_solver(n, settings).codegen(str(gen), prefix=_PREFIX, extension_name=None, force_rewrite=True,
+                                            compile=False, **_CODEGEN)
+    except Exception as exc:  # OSQP's generator: any failure is a build failure
+        raise SolverBuildError(f"OSQP {osqp.__version__} could not generate the solver: {exc}") from exc
+    (gen / "nhh_wrapper.c").write_text(WRAPPER_C.replace("PREFIX", _PREFIX))
+    sources = sorted(f"src/{p.name}" for p in (gen / "src").glob("*.c"))
+    cmd = [cc, *_CFLAGS, "-Iinc/public", "-Iinc/private", "-I.", *sources, f"{_PREFIX}workspace.c", "nhh_wrapper.c",
+           "-o", f"../{_LIBRARY}", "-lm"]
+    try:
+        run = subprocess.run(cmd, cwd=gen, capture_output=True, text=True, timeout=300)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise SolverBuildError(f"the C compiler {cc} could not run: {exc}") from exc
+    if run.returncode != 0:
+        raise SolverBuildError(f"compiling the embedded OSQP solver failed ({cc} exit {run.returncode}): "
+                               f"{run.stderr.strip()[-2000:] or 'no message'}")
+    data = (tmp / _LIBRARY).read_bytes()
+    (tmp / "build.json").write_text(json.dumps(dict(osqp=osqp.__version__, n=n, settings=settings, command=cmd,
+                                                    sha256=hashlib.sha256(data).hexdigest()), indent=1))
+    for f in (tmp / _LIBRARY, tmp / "build.json", tmp):
+        fd = os.open(f, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    os.chmod(tmp, 0o755)  # mkdtemp makes it private; the cache may be shared
+
+
+def _load_private_copy(library: Path) -> tuple[ctypes.CDLL, int]:
+    """The library, checked against its recorded SHA-256, loaded from an anonymous in-memory copy of its own.
+
+    Its C globals (the solver's workspace) belong to the caller; nothing is written to the cache (it may
+    be read-only or another user's). Returns the library and the descriptor of its copy, which must stay
+    open while it is loaded (:func:`_unload`): ``dlopen`` knows a library by its path, and
+    ``/proc/self/fd/N`` names another copy once ``N`` is reused. Raises :class:`SolverBuildError` if
+    the bytes are not the ones built.
+    """
+    data = library.read_bytes()
+    try:
+        want = json.loads((library.parent / "build.json").read_text())["sha256"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SolverBuildError(f"{library}: its build record is missing or unreadable ({exc})") from exc
+    if hashlib.sha256(data).hexdigest() != want:
+        raise SolverBuildError(f"{library} is not the library that was built (its SHA-256 differs): delete "
+                               f"{library.parent} to rebuild it")
+    fd = os.memfd_create("nhh_box_qp", 0)
+    try:
+        os.write(fd, data)
+        return ctypes.CDLL(f"/proc/self/fd/{fd}"), fd
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _unload(handle: int, fd: int) -> None:
+    """Unmap a library of :func:`_load_private_copy`, then close its copy."""
+    try:
+        _ctypes.dlclose(handle)
     finally:
-        os.unlink(path)
+        os.close(fd)
 
 
 class EmbeddedBoxQP(BoxLeastSquares):
@@ -241,11 +316,15 @@ class EmbeddedBoxQP(BoxLeastSquares):
                  polish: bool = True) -> None:
         library = build_library(n, eps, max_iter, directory)
         try:
-            lib = _load_private_copy(library)
+            lib, fd = _load_private_copy(library)
+        except OSError as exc:
+            raise SolverBuildError(f"the embedded OSQP solver {library} could not be loaded: {exc}") from exc
+        weakref.finalize(self, _unload, lib._handle, fd)  # unmapped with the solver
+        try:
             solve = lib.nhh_update_and_solve
             cold = lib.nhh_cold_start
             dims_fn = lib.nhh_dims
-        except (OSError, AttributeError) as exc:
+        except AttributeError as exc:
             raise SolverBuildError(f"the embedded OSQP solver {library} could not be loaded: {exc}") from exc
         solve.argtypes = [ctypes.c_void_p] * 6
         solve.restype = ctypes.c_int
@@ -276,6 +355,9 @@ class EmbeddedBoxQP(BoxLeastSquares):
         order = np.array([[i, j] for j in range(n) for i in range(j + 1)])
         self._rows, self._cols = order[:, 0], order[:, 1]
         self.resets = 0
+        # compile (or load the cache of) the polish now, not in the first saturated cycle (on its own data: the
+        # solver's workspace stays as generated, so that its first solve is a fresh Python OSQP's)
+        polish_box_qp(np.eye(n)[self._rows, self._cols], np.ones(n), -np.ones(n), np.ones(n), np.zeros(n))
 
     def solve_normal(self, Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> QPResult:
         """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (as :meth:`BoxLeastSquares.solve_normal`).
@@ -288,7 +370,7 @@ class EmbeddedBoxQP(BoxLeastSquares):
             if np.shape(a) != shape:
                 return self._failed()
             data[s] = a
-        if not np.isfinite(data).all():
+        if not np.isfinite(data).all() or not (self._views[2] <= self._views[3]).all():
             return self._failed()
         code = self._solve(*self._args)
         if code < 0:
@@ -315,14 +397,24 @@ class EmbeddedBoxQP(BoxLeastSquares):
 def box_qp(n: int = 4, eps: float = 1e-9, max_iter: int = 4000) -> BoxLeastSquares:
     """The fastest box QP available: :class:`EmbeddedBoxQP`, else the Python OSQP (and a warning, once).
 
+    A build that failed is remembered (:data:`_FAILURES`, :func:`clear_build_failures`): it is not retried
+    for the next renderer, and the :class:`SolverFallbackWarning` is issued the first time only.
     ``NHH_PIN_EMBEDDED_OSQP=0`` in the environment chooses the Python OSQP without a warning.
     """
     if os.environ.get("NHH_PIN_EMBEDDED_OSQP", "1") != "0":
-        try:
-            return EmbeddedBoxQP(n, eps, max_iter)
-        except SolverBuildError as exc:
-            warnings.warn(f"the embedded OSQP solver is not available ({str(exc).splitlines()[0]}); the Python "
-                          "OSQP is used (same problem, ~30 us more per solve)", SolverFallbackWarning, stacklevel=2)
+        key = f"{cache_dir()}|{n}|{eps!r}|{max_iter!r}"
+        with _FAILURES_LOCK:
+            failed = key in _FAILURES
+        if not failed:
+            try:
+                return EmbeddedBoxQP(n, eps, max_iter)
+            except SolverBuildError as exc:
+                with _FAILURES_LOCK:
+                    first = key not in _FAILURES
+                    _FAILURES[key] = str(exc)
+                if first:
+                    warnings.warn(f"the embedded OSQP solver is not available ({exc}); the Python OSQP is used "
+                                  "(same problem, ~30 us more per solve)", SolverFallbackWarning, stacklevel=2)
     return BoxLeastSquares(n, eps=eps, max_iter=max_iter)
 
 

@@ -102,8 +102,9 @@ class BoxLeastSquares:
         n = self.n
         if (Px.shape != (n * (n + 1) // 2,) or q.shape != (n,) or lb.shape != (n,) or ub.shape != (n,)
                 or not (np.isfinite(Px).all() and np.isfinite(q).all() and np.isfinite(lb).all()
-                        and np.isfinite(ub).all())):
-            # OSQP takes a wrong-sized upper triangle silently, and runs max_iter iterations on NaN data
+                        and np.isfinite(ub).all() and (lb <= ub).all())):
+            # OSQP takes a wrong-sized upper triangle silently, runs max_iter iterations on NaN data, and
+            # refuses lb > ub by a message only (then solves the previous problem again)
             self.reset()
             return QPResult(np.full(n, np.nan), "failed", 0)
         try:

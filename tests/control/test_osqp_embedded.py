@@ -1,6 +1,7 @@
 """OSQP's embedded code for the box QP: the Python OSQP's solutions, its own workspace per solver, any n,
 and the Python OSQP when no compiler is there."""
 
+import gc
 import math
 import os
 import subprocess
@@ -156,35 +157,82 @@ def test_the_default_renderer_uses_it(device):
     assert type(box_qp(4)) is EmbeddedBoxQP
 
 
-def test_without_a_compiler_the_python_osqp_is_used_and_it_says_so_once(tmp_path):
-    """A process with no compiler on its PATH and an empty cache: every renderer gets the Python OSQP, one warning."""
-    code = textwrap.dedent("""
-        import warnings
-        warnings.simplefilter("default")
-        import nhh_pin
-        from nhh_pin.control import BoxLeastSquares, WrenchRenderer
-        dev = nhh_pin.load()
-        rs = [WrenchRenderer(dev) for _ in range(3)]
-        assert all(type(r.qp) is BoxLeastSquares for r in rs), [type(r.qp) for r in rs]
-        q = dev.ik(0.3, 0.2, 0.1, 0.28)
-        tau = rs[0].torques(q, [300.0, 0, 0, 0, 0, 0])
-        assert abs(tau).max() <= rs[0].limits.max()
-        print("python osqp")
-    """)
+_FALLBACK = textwrap.dedent("""
+    import warnings
+    warnings.simplefilter("always", UserWarning)  # every warning issued is printed: "once" is the library's
+    import nhh_pin
+    from nhh_pin.control import BoxLeastSquares, HapticLoop, Spring, WrenchRenderer
+    dev = nhh_pin.load()
+    rs = [WrenchRenderer(dev) for _ in range(3)]
+    q = dev.ik(0.3, 0.2, 0.1, 0.28)
+    loop = HapticLoop(dev, Spring(target_position=dev.pose(q).placement.translation))  # another call site
+    assert all(type(r.qp) is BoxLeastSquares for r in [*rs, loop.renderer]), [type(r.qp) for r in rs]
+    tau = rs[0].torques(q, [300.0, 0, 0, 0, 0, 0])
+    assert abs(tau).max() <= rs[0].limits.max()
+    print("python osqp")
+""")
+
+
+@pytest.mark.parametrize("compiler", ["none", "failing"])
+def test_without_a_compiler_the_python_osqp_is_used_and_it_says_so_once(tmp_path, compiler):
+    """No compiler on the PATH (or one that fails) and an empty cache, runtime warnings as errors: every
+    renderer gets the Python OSQP, the build is tried once, one warning is printed."""
     env = {k: v for k, v in os.environ.items() if k != "CC"}
-    env.update(PATH=str(tmp_path / "no-bin"), NHH_PIN_CACHE_DIR=str(tmp_path / "cache"))
-    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    env["NHH_PIN_CACHE_DIR"] = str(tmp_path / "cache")
+    if compiler == "none":
+        env["PATH"] = str(tmp_path / "no-bin")
+    else:
+        (tmp_path / "bin").mkdir()
+        cc = tmp_path / "bin" / "cc"
+        cc.write_text("#!/bin/sh\necho cc: broken >&2\necho attempt >> " + str(tmp_path / "attempts") + "\nexit 1\n")
+        cc.chmod(0o755)
+        env["CC"] = str(cc)
+    run = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-c", _FALLBACK], env=env,
+                         capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     assert run.stdout.strip() == "python osqp"
     assert run.stderr.count("SolverFallbackWarning") == 1, run.stderr
-    assert "no C compiler found" in run.stderr
-    with pytest.raises(SolverBuildError, match="no C compiler"):
-        old = os.environ.get("PATH")
-        os.environ["PATH"] = str(tmp_path / "no-bin")
-        try:
+    if compiler == "none":
+        assert "no C compiler found" in run.stderr
+    else:
+        assert "cc: broken" in run.stderr  # the compiler's own message
+        assert (tmp_path / "attempts").read_text().count("attempt") == 1  # not retried for each renderer
+    assert not list((tmp_path / "cache").glob("*/libnhh_box_qp.so")) if (tmp_path / "cache").exists() else True
+    old = os.environ.get("PATH")
+    os.environ["PATH"] = str(tmp_path / "no-bin")
+    try:
+        with pytest.raises(SolverBuildError, match="no C compiler"):
             build_library(4, directory=tmp_path / "cache2")
-        finally:
-            os.environ["PATH"] = old
+    finally:
+        os.environ["PATH"] = old
+
+
+def test_a_corrupted_library_is_refused_never_loaded(tmp_path):
+    """A library whose bytes are not the ones built (a truncated file): a SolverBuildError, no crash."""
+    lib = build_library(4, directory=tmp_path)
+    assert EmbeddedBoxQP(directory=tmp_path).solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.ones(4),
+                                                           -np.ones(4), np.ones(4)).solved
+    lib.write_bytes(lib.read_bytes()[:20000])
+    with pytest.raises(SolverBuildError, match="SHA-256 differs"):
+        EmbeddedBoxQP(directory=tmp_path)
+    (lib.parent / "build.json").unlink()
+    with pytest.raises(SolverBuildError, match="build record"):
+        EmbeddedBoxQP(directory=tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [lib.parent.name]  # no copies or scratch left
+
+
+def test_solvers_that_are_dropped_are_unloaded():
+    def mapped():
+        return sum("nhh_box_qp" in line for line in open("/proc/self/maps"))
+
+    keep = EmbeddedBoxQP()
+    base = mapped()
+    assert base > 0
+    for _ in range(50):
+        EmbeddedBoxQP().solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.ones(4), -np.ones(4), np.ones(4))
+    gc.collect()
+    assert mapped() == base
+    assert keep.solve_normal(np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1]), np.ones(4), -np.ones(4), np.ones(4)).solved
 
 
 def test_the_cli_builds_into_the_cache(tmp_path):

@@ -79,3 +79,13 @@ def test_the_exact_solver_refuses_bad_data_like_osqp():
                   (np.ones(10), np.array([0.0, np.inf, 0.0, 0.0])), (np.eye(4)[np.triu_indices(4)], np.zeros(3))]:
         bad = exact.solve_normal(Px, q, -np.ones(4), np.ones(4))
         assert bad.status == "failed" and bad.iterations == 0 and bad.x.shape == (4,) and np.isnan(bad.x).all()
+
+
+def test_bounds_the_wrong_way_round_are_a_failed_solve_for_every_solver():
+    """lb > ub: OSQP's Python API only prints a message (and solves the previous problem again): refused first."""
+    Px = np.array([1.0, 0, 1, 0, 0, 1, 0, 0, 0, 1])
+    for qp in (BoxLeastSquares(4), ExactBoxQP()):
+        assert qp.solve_normal(Px, np.ones(4), -np.ones(4), np.ones(4)).solved
+        lb = np.array([-1.0, 0.5, -1.0, -1.0])
+        bad = qp.solve_normal(Px, np.ones(4), lb, np.array([1.0, 0.4, 1.0, 1.0]))
+        assert bad.status == "failed" and np.isnan(bad.x).all(), type(qp).__name__
