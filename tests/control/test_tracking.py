@@ -131,3 +131,33 @@ def test_an_imu_that_sees_the_twin_mode_moves_the_tracked_pose_to_it(device):
     loop.step(qa, 2 * DT, R)  # and back at once: no attempt is due yet, the pose is lost, not guessed
     assert loop.status == "fault" and loop.fault.kind == "pose_lost"
     assert "disagrees with the tracked pose" in loop.fault.message and "cannot re-establish" not in loop.fault.message
+
+
+def test_a_reading_the_warm_step_refuses_with_an_imu_that_sees_neither_pose_loses_it_at_that_cycle(device):
+    """Right after an IMU attempt (none due), a reading the warm step cannot follow and an IMU that does not see
+    the tracked pose: the pose is lost, and the event carries the cycle's time and both reasons."""
+    q = device.ik(math.pi / 2, math.radians(25), 0.0, 0.28)
+    qa = device.actuated(q)
+    twin = next(m for m in device.assembly_modes(qa) if np.abs(m - q).max() > 1e-6)
+    R, R_twin = device.kinematics.shaft_rotation(q), device.kinematics.shaft_rotation(twin)
+    loop = HapticLoop(device, still_environment())
+    loop.start(q)
+    loop.step(qa, 0.0, R)
+    loop.step(qa, DT, R_twin)  # an attempt: the pose moves to the twin
+    assert np.abs(loop.q - twin).max() < 1e-9
+    loop.step(qa + np.array([0.6, 0.0, 0.0, 0.0]), 2 * DT, R)  # 0.6 rad in 1 ms, and the IMU back on q
+    assert loop.status == "fault" and loop.fault.kind == "pose_lost"
+    assert loop.fault.t == 2 * DT
+    assert loop.fault.message.endswith("the IMU does not see the tracked pose")
+
+
+def test_an_unhomed_loop_whose_imu_matches_no_mode_stays_unhomed(device):
+    q = device.ik(0.3, math.radians(10), 0.0, 0.28)
+    qa = device.actuated(q)
+    far = pin.exp3(np.array([1.0, 0.0, 0.0]) * math.radians(40)) @ device.kinematics.shaft_rotation(q)
+    loop = HapticLoop(device, still_environment())
+    for k in range(5):
+        tau = loop.step(qa, k * DT, far)
+        assert loop.status == "unhomed" and loop.fault is None and loop.q is None
+        assert np.all(np.abs(tau) <= loop.limits)
+    assert loop.tracker.status == "unhomed"
