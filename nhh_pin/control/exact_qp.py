@@ -7,6 +7,9 @@ benchmarks compare the two, and the tests use it as an independent solver of the
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -180,10 +183,40 @@ def polish_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> b
     return True
 
 
+def box_data_ok(Px: Vector, q: Vector, lb: Vector, ub: Vector) -> bool:
+    """Whether the box QP's data (of the right sizes, not checked here) is finite with ``lb <= ub``."""
+    for k in range(Px.size):
+        if not math.isfinite(Px[k]):
+            return False
+    for i in range(q.size):
+        if not (math.isfinite(q[i]) and math.isfinite(lb[i]) and math.isfinite(ub[i]) and lb[i] <= ub[i]):
+            return False
+    return True
+
+
+def stage_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, data: Vector) -> bool:
+    """The box QP's data copied into ``data`` (``Px``, ``q``, ``lb``, ``ub`` one after the other); :func:`box_data_ok`."""
+    m, n = Px.size, q.size
+    for k in range(m):
+        data[k] = Px[k]
+    for i in range(n):
+        data[m + i] = q[i]
+        data[m + n + i] = lb[i]
+        data[m + 2 * n + i] = ub[i]
+    return box_data_ok(Px, q, lb, ub)
+
+
 # Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
 # NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
 box_qp_exact = _jit(box_qp_exact)
 polish_box_qp = _jit(polish_box_qp)
+box_data_ok = _jit(box_data_ok)
+stage_box_qp = _jit(stage_box_qp)
+
+
+def as_float_array(a: Any) -> Vector:
+    """``a`` as a float64 array for the compiled code: itself if it is one already (no copy), else converted."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.ascontiguousarray(a, dtype=np.float64)
 
 
 class ExactBoxQP(BoxLeastSquares):
@@ -209,11 +242,11 @@ class ExactBoxQP(BoxLeastSquares):
         Data of the wrong size or not finite: ``"failed"`` (as OSQP's), never read past an array.
         """
         x = np.empty(4)
-        data = [np.ascontiguousarray(a, dtype=float) for a in (Px, q, lb, ub)]
-        if ([a.shape for a in data] != [(10,), (4,), (4,), (4,)] or not all(np.isfinite(a).all() for a in data)
-                or not (data[2] <= data[3]).all()):
+        Px, q, lb, ub = (as_float_array(a) for a in (Px, q, lb, ub))
+        if (Px.shape != (10,) or q.shape != (4,) or lb.shape != (4,) or ub.shape != (4,)
+                or not box_data_ok(Px, q, lb, ub)):
             return QPResult(np.full(4, np.nan), "failed", 0)
-        ok = box_qp_exact(data[0], data[1], data[2], data[3], x)
+        ok = box_qp_exact(Px, q, lb, ub, x)
         if not np.isfinite(x).all():
             return QPResult(np.full(4, np.nan), "failed", 0)
         return QPResult(x, "solved" if ok else "inaccurate", 1)

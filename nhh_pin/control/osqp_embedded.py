@@ -51,7 +51,7 @@ import osqp
 import scipy.sparse as sp
 
 from ..errors import InputError, NhhError
-from .exact_qp import polish_box_qp
+from .exact_qp import as_float_array, polish_box_qp, stage_box_qp
 from .qp import _STATUS, BoxLeastSquares, QPResult
 
 __all__ = ["EmbeddedBoxQP", "SolverBuildError", "SolverFallbackWarning", "box_qp", "build_library", "cache_dir",
@@ -358,6 +358,7 @@ class EmbeddedBoxQP(BoxLeastSquares):
         # compile (or load the cache of) the polish now, not in the first saturated cycle (on its own data: the
         # solver's workspace stays as generated, so that its first solve is a fresh Python OSQP's)
         polish_box_qp(np.eye(n)[self._rows, self._cols], np.ones(n), -np.ones(n), np.ones(n), np.zeros(n))
+        stage_box_qp(np.zeros(nnz), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nnz + 3 * n))
 
     def solve_normal(self, Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> QPResult:
         """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (as :meth:`BoxLeastSquares.solve_normal`).
@@ -365,12 +366,10 @@ class EmbeddedBoxQP(BoxLeastSquares):
         Data of the wrong size, not finite, or refused by OSQP (``lb > ub``): ``"failed"``, and the
         warm start is forgotten, as after every solve that does not succeed.
         """
-        data = self._data
-        for a, s, shape in zip((Px, q, lb, ub), self._slices, self._shapes, strict=True):
-            if np.shape(a) != shape:
-                return self._failed()
-            data[s] = a
-        if not np.isfinite(data).all() or not (self._views[2] <= self._views[3]).all():
+        Px, q, lb, ub = (as_float_array(a) for a in (Px, q, lb, ub))
+        tri, vec = self._shapes[0], self._shapes[1]
+        if (Px.shape != tri or q.shape != vec or lb.shape != vec or ub.shape != vec
+                or not stage_box_qp(Px, q, lb, ub, self._data)):  # copied into the C code's buffer, checked
             return self._failed()
         code = self._solve(*self._args)
         if code < 0:
