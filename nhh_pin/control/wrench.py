@@ -492,7 +492,7 @@ class WrenchRenderer:
             verify_closure(self._chain, qv, dtype, float(out[O_RES]))
         if code or not out[O_INDEX] >= SINGULAR_INDEX:
             return RenderCommand(np.zeros(4), "singular"), None
-        cmd = self.command_packed(out, kernel_array(F), ct.unpack(out))
+        cmd = self.command_packed(out, kernel_array(F))  # HandleTerms built only on the rare paths that need them
         return cmd, (None if cmd.status == "singular" else out)
 
     def result(self, terms: HandleTerms | None, F: ArrayLike, command: RenderCommand | None = None) -> WrenchResult:
