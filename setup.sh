@@ -40,5 +40,5 @@ PIP_CONFIG_FILE=/dev/null .venv/bin/python -m pip install --isolated --quiet --d
 UV_PYTHON_DOWNLOADS=never .venv/bin/uv sync --quiet --locked --extra test --python .venv/bin/python
 # OSQP's embedded solver of the box QP, generated and compiled into the cache (~/.cache/nhh_pin) if a C
 # compiler is there; without one it says so and the library uses the Python OSQP
-.venv/bin/python -m nhh_pin.control.osqp_embedded --n 4
+.venv/bin/python scripts/build_solver.py --n 4
 .venv/bin/python scripts/gravity_comp.py

@@ -9,7 +9,7 @@ change at every call, the sparsity patterns and the settings are fixed). This mo
   triangular ``P``, ``A = I``) with the same OSQP settings, and compiles it with a small C wrapper
   (:data:`WRAPPER_C`: one call that updates the data, solves and copies the solution out) into a
   shared library, in a cache directory keyed by OSQP's version, ``n``, the settings and the wrapper
-  (:func:`build_library`; ``python -m nhh_pin.control.osqp_embedded --help`` builds it at set-up);
+  (:func:`build_library`; the set-up runs it through the job ``nhh-build-solver``, ``scripts/build_solver.py``);
 * loads it for every :class:`EmbeddedBoxQP`, which is a ``BoxLeastSquares`` with the same
   interface and results. The generated solver keeps its workspace in C globals: each instance
   loads **its own copy** of the library, so no two solvers share a workspace or a warm start.
@@ -415,26 +415,3 @@ def box_qp(n: int = 4, eps: float = 1e-9, max_iter: int = 4000) -> BoxLeastSquar
                     warnings.warn(f"the embedded OSQP solver is not available ({exc}); the Python OSQP is used "
                                   "(same problem, ~30 us more per solve)", SolverFallbackWarning, stacklevel=2)
     return BoxLeastSquares(n, eps=eps, max_iter=max_iter)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Build the embedded solver into the cache (the set-up runs this); exit 0 also when it cannot be built."""
-    import argparse
-
-    ap = argparse.ArgumentParser(description="Build OSQP's embedded solver of the box QP (n variables) into the "
-                                 "cache (NHH_PIN_CACHE_DIR, else ~/.cache/nhh_pin). Without a C compiler it says so "
-                                 "and exits 0: the library then uses the Python OSQP.")
-    ap.add_argument("--n", type=int, nargs="+", default=[4], help="numbers of variables to build (default 4)")
-    args = ap.parse_args(argv)
-    for n in args.n:
-        try:
-            path = build_library(n)
-        except (SolverBuildError, InputError) as exc:
-            print(f"embedded OSQP solver (n={n}) not built: {exc}")
-            continue
-        print(f"embedded OSQP solver (n={n}): {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

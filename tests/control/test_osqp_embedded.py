@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import osqp
@@ -21,6 +22,8 @@ from nhh_pin.control.exact_qp import ExactBoxQP, polish_box_qp
 from nhh_pin.control.osqp_embedded import EmbeddedBoxQP, SolverBuildError, box_qp, build_library
 from nhh_pin.control.wrench_laws import Q_L, Q_LO, Q_PX, Q_Q, Q_SIZE, Q_U, TARGET_CAP, TIE_BREAK
 from nhh_pin.model.compiled_terms import pack_terms
+
+BUILD_SOLVER = Path(__file__).resolve().parents[2] / "scripts" / "build_solver.py"
 
 
 def _python_osqp(n, polishing):
@@ -237,11 +240,11 @@ def test_solvers_that_are_dropped_are_unloaded():
 
 def test_the_cli_builds_into_the_cache(tmp_path):
     env = dict(os.environ, NHH_PIN_CACHE_DIR=str(tmp_path))
-    run = subprocess.run([sys.executable, "-m", "nhh_pin.control.osqp_embedded", "--n", "4", "6"], env=env,
+    run = subprocess.run([sys.executable, str(BUILD_SOLVER), "--n", "4", "6"], env=env,
                          capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr
+    assert run.returncode == 0 and not run.stderr, run.stderr
     assert run.stdout.count(str(tmp_path)) == 2
     assert len(list(tmp_path.glob("osqp-*-n6-*/libnhh_box_qp.so"))) == 1
-    help_ = subprocess.run([sys.executable, "-m", "nhh_pin.control.osqp_embedded", "--help"], capture_output=True,
+    help_ = subprocess.run([sys.executable, str(BUILD_SOLVER), "--help"], capture_output=True,
                            text=True, timeout=60)
     assert help_.returncode == 0 and "--n" in help_.stdout
