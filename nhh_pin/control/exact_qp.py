@@ -7,21 +7,39 @@ benchmarks compare the two, and the tests use it as an independent solver of the
 
 from __future__ import annotations
 
-import math
-from typing import Any
-
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..model.compiled_terms import solve_inplace
-from .qp import BoxLeastSquares, QPResult
+from .qp import BoxLeastSquares, QPResult, as_float_array, box_data_ok
 
 __all__ = ["ExactBoxQP", "box_qp_exact"]
 
 Vector = NDArray[np.float64]
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+def _dense_problem(Px: Vector, q: Vector, lb: Vector, ub: Vector) -> tuple[Vector, float]:
+    """The box QP's ``P`` (n, n) from its upper triangle ``Px`` (column by column), and the KKT tests' tolerance.
+
+    The tolerance is the round-off of the data: ``1e-10`` of its largest entry (at least 1).
+    """
+    n = q.size
+    P = np.empty((n, n))
+    k = 0
+    for j in range(n):
+        for i in range(j + 1):
+            P[i, j] = Px[k]
+            P[j, i] = Px[k]
+            k += 1
+    scale = 0.0
+    for i in range(n):
+        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
+        for j in range(n):
+            scale = max(scale, abs(P[i, j]))
+    return P, 1e-10 * max(1.0, scale)
 
 
 def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bool:
@@ -35,19 +53,7 @@ def box_qp_exact(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> bo
     False when no assignment passes (then ``x`` is the feasible one of least objective).
     """
     n = 4
-    P = np.empty((n, n))
-    k = 0
-    for j in range(n):
-        for i in range(j + 1):
-            P[i, j] = Px[k]
-            P[j, i] = Px[k]
-            k += 1
-    scale = 0.0
-    for i in range(n):
-        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
-        for j in range(n):
-            scale = max(scale, abs(P[i, j]))
-    tol = 1e-10 * max(1.0, scale)
+    P, tol = _dense_problem(Px, q, lb, ub)
     for i in range(n):  # what is returned if no assignment has a finite objective: 0 projected on the box
         x[i] = min(max(0.0, lb[i]), ub[i])
     best = np.inf
@@ -129,22 +135,12 @@ def polish_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> b
     checked.
     """
     n = q.size
-    P = np.empty((n, n))
-    k = 0
-    for j in range(n):
-        for i in range(j + 1):
-            P[i, j] = Px[k]
-            P[j, i] = Px[k]
-            k += 1
+    P, tol = _dense_problem(Px, q, lb, ub)
     state = np.zeros(n, dtype=np.int64)  # 0 free, 1 at lb, 2 at ub
     cand = np.empty(n)
     free = np.empty(n, dtype=np.int64)
     nf = 0
-    scale = 0.0
     for i in range(n):
-        scale = max(scale, abs(q[i]), abs(lb[i]), abs(ub[i]))
-        for j in range(n):
-            scale = max(scale, abs(P[i, j]))
         band = 1e-6 * (ub[i] - lb[i])
         if x[i] <= lb[i] + band:
             state[i], cand[i] = 1, lb[i]
@@ -153,7 +149,6 @@ def polish_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> b
         else:
             free[nf] = i
             nf += 1
-    tol = 1e-10 * max(1.0, scale)
     if nf:
         A = np.empty((nf, nf))
         b = np.empty((nf, 1))
@@ -183,17 +178,6 @@ def polish_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, x: Vector) -> b
     return True
 
 
-def box_data_ok(Px: Vector, q: Vector, lb: Vector, ub: Vector) -> bool:
-    """Whether the box QP's data (of the right sizes, not checked here) is finite with ``lb <= ub``."""
-    for k in range(Px.size):
-        if not math.isfinite(Px[k]):
-            return False
-    for i in range(q.size):
-        if not (math.isfinite(q[i]) and math.isfinite(lb[i]) and math.isfinite(ub[i]) and lb[i] <= ub[i]):
-            return False
-    return True
-
-
 def stage_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, data: Vector) -> bool:
     """The box QP's data copied into ``data`` (``Px``, ``q``, ``lb``, ``ub`` one after the other); :func:`box_data_ok`."""
     m, n = Px.size, q.size
@@ -208,15 +192,10 @@ def stage_box_qp(Px: Vector, q: Vector, lb: Vector, ub: Vector, data: Vector) ->
 
 # Compiled here, not by decorators: mutmut mutates undecorated functions only, and under
 # NUMBA_DISABLE_JIT=1 (how mutation testing runs them) _jit returns each function as it is.
+_dense_problem = _jit(_dense_problem)
 box_qp_exact = _jit(box_qp_exact)
 polish_box_qp = _jit(polish_box_qp)
-box_data_ok = _jit(box_data_ok)
 stage_box_qp = _jit(stage_box_qp)
-
-
-def as_float_array(a: Any) -> Vector:
-    """``a`` as a float64 array for the compiled code: itself if it is one already (no copy), else converted."""
-    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.ascontiguousarray(a, dtype=np.float64)
 
 
 class ExactBoxQP(BoxLeastSquares):

@@ -51,8 +51,8 @@ import osqp
 import scipy.sparse as sp
 
 from ..errors import InputError, NhhError
-from .exact_qp import as_float_array, polish_box_qp, stage_box_qp
-from .qp import _STATUS, BoxLeastSquares, QPResult
+from .exact_qp import polish_box_qp, stage_box_qp
+from .qp import _STATUS, BoxLeastSquares, QPResult, as_float_array
 
 __all__ = ["EmbeddedBoxQP", "SolverBuildError", "SolverFallbackWarning", "box_qp", "build_library", "cache_dir",
            "clear_build_failures"]
@@ -347,9 +347,10 @@ class EmbeddedBoxQP(BoxLeastSquares):
         step = self._data.itemsize
         self._args = (d, d + nnz * step, d + (nnz + n) * step, d + (nnz + 2 * n) * step, self._x.ctypes.data,
                       self._iter.ctypes.data)
-        self._slices = (slice(0, nnz), slice(nnz, nnz + n), slice(nnz + n, nnz + 2 * n), slice(nnz + 2 * n, None))
         self._shapes = ((nnz,), (n,), (n,), (n,))
-        self._views = tuple(self._data[s] for s in self._slices)
+        #: views of Px, q, lb, ub in ``_data`` (what the polish reads)
+        self._views = (self._data[:nnz], self._data[nnz:nnz + n], self._data[nnz + n:nnz + 2 * n],
+                       self._data[nnz + 2 * n:])
         self.polish = bool(polish)
         self.polished = 0
         order = np.array([[i, j] for j in range(n) for i in range(j + 1)])

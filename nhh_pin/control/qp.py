@@ -10,15 +10,17 @@ reset (``OSQP.warm_start`` at zero), so one bad request cannot affect the next.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
+import numba
 import numpy as np
 import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-__all__ = ["BoxLeastSquares", "QPResult", "QPStatus"]
+__all__ = ["BoxLeastSquares", "QPResult", "QPStatus", "as_float_array", "box_data_ok"]
 
 Vector = NDArray[np.float64]
 QPStatus = Literal["solved", "inaccurate", "max_iter", "failed"]
@@ -54,6 +56,26 @@ _STATUS: dict[int, QPStatus] = {
     int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE): "inaccurate",
     int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED): "max_iter",
 }
+
+
+def as_float_array(a: Any) -> Vector:
+    """``a`` as a float64 array for the compiled code: itself if it is one already (no copy), else converted."""
+    return a if type(a) is np.ndarray and a.dtype == np.float64 else np.ascontiguousarray(a, dtype=np.float64)
+
+
+def box_data_ok(Px: Vector, q: Vector, lb: Vector, ub: Vector) -> bool:
+    """Whether the box QP's data (of the right sizes, not checked here) is finite with ``lb <= ub``."""
+    for k in range(Px.size):
+        if not math.isfinite(Px[k]):
+            return False
+    for i in range(q.size):
+        if not (math.isfinite(q[i]) and math.isfinite(lb[i]) and math.isfinite(ub[i]) and lb[i] <= ub[i]):
+            return False
+    return True
+
+
+# compiled here, not by a decorator (mutmut mutates undecorated functions only)
+box_data_ok = numba.njit(cache=True, nogil=True, error_model="numpy")(box_data_ok)
 
 
 class BoxLeastSquares:
@@ -100,9 +122,9 @@ class BoxLeastSquares:
         directly.
         """
         n = self.n
+        Px, q, lb, ub = (as_float_array(a) for a in (Px, q, lb, ub))
         if (Px.shape != (n * (n + 1) // 2,) or q.shape != (n,) or lb.shape != (n,) or ub.shape != (n,)
-                or not (np.isfinite(Px).all() and np.isfinite(q).all() and np.isfinite(lb).all()
-                        and np.isfinite(ub).all() and (lb <= ub).all())):
+                or not box_data_ok(Px, q, lb, ub)):
             # OSQP takes a wrong-sized upper triangle silently, runs max_iter iterations on NaN data, and
             # refuses lb > ub by a message only (then solves the previous problem again)
             self.reset()
