@@ -70,13 +70,29 @@ from ..closed_chain import ChainState
 from ..errors import InputError, NhhError
 from ..kinematics import ShaftOrientation, parse_shaft_orientation
 from ..model import Device, HandleTerms, handle_terms
-from ..model.compiled_terms import O_FADE, O_INDEX, O_JH, O_JT, O_P, O_R, O_TG, CompiledTerms, kernel_array, pack_terms
+from ..model.compiled_terms import (
+    O_FADE,
+    O_INDEX,
+    O_JH,
+    O_JT,
+    O_P,
+    O_R,
+    O_SIZE,
+    O_TG,
+    CompiledTerms,
+    kernel_array,
+    pack_terms,
+)
 from .environments import Environment, HandleState
+from .exact_qp import ExactBoxQP
 from .filters import LowPassFilter
+from .fused import SENSE_CODES, render_normal, sense_constants, sense_normal
 from .laws import COMPILED, PYTHON, LawSet
+from .osqp_embedded import EmbeddedBoxQP
 from .safety import Event, FaultKind, SafetySettings, Watchdog
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
+from .wrench_laws import Q_SIZE, TARGET_CAP, TIE_BREAK
 
 __all__ = ["CYCLE_REASONS", "NORMAL_STATUSES", "STAGES", "HapticLoop"]
 
@@ -158,6 +174,11 @@ class _Cycle:
 
 _EMPTY = np.zeros(0)
 _EYE3 = np.eye(3)
+#: The fused call's buffer beyond the configuration: the packed terms, the gravity fallback (4), the handle
+#: position (3), the rates (4) and the twist (6).
+_FUSED_EXTRA = O_SIZE + 17
+#: The status of each code of :func:`~nhh_pin.control.fused.render_normal` that rendered.
+_RENDERED = ("exact", "gravity_clipped", "qp")
 
 
 class HapticLoop:
@@ -205,6 +226,11 @@ class HapticLoop:
     cycles : collections.Counter
         Cycles per outcome since construction: "normal", or why a cycle was not one
         (:data:`CYCLE_REASONS`: a fault kind, "unhomed", "uncertain", ...).
+    fused : collections.Counter
+        On the compiled path, cycles tried in one compiled call (:mod:`~nhh_pin.control.fused`): "run",
+        or the check that sent one through the stages (:data:`~nhh_pin.control.fused.SENSE_CODES`), or
+        "stages" for a cycle that could not be tried (unhomed, uncertain, an IMU sample, a fault
+        clearing an offset, ...); "render" counts the fused cycles rendered in compiled code too.
     """
 
     def __init__(self, device: Device, environment: Environment, safety: SafetySettings | None = None,
@@ -255,6 +281,19 @@ class HapticLoop:
         self._freeze_rates = np.array([s.frozen_joint_rate] * 3 + [s.frozen_speed])
         self._resolution = np.array(s.encoder_resolution)
         self._tau_filter = 1.0 / (2.0 * math.pi * s.velocity_cutoff)
+        self.fused: Counter[str] = Counter()
+        self._fused_consts: Vector | None = None
+        if self.laws.compiled and self.compiled_terms is not None:  # the fused cycle (nhh_pin.control.fused)
+            ts = self.tracker.settings
+            self._fused_consts = sense_constants(self._centers, self._lo, self._hi, s.range_margin, s.min_dt,
+                                                 s.stale_timeout, s.frozen_rate_window, ts.max_step,
+                                                 self._filter.cutoff, self._twist_filter.cutoff, ts.uncertain_below,
+                                                 s.jump_speed, s.max_acceleration, self._tau_filter, self._resolution,
+                                                 s.max_speed)
+            self._fused_warm = kin.compiled_warm()
+        self._qbuf = np.zeros(Q_SIZE)  # the fused cycle's box QP, and the buffers of a solver it does not call
+        self._qp_info = np.zeros(2, dtype=np.int64)
+        self._qp_scratch = (np.zeros(14), np.zeros(4), np.zeros(1, dtype=np.int32))
         self.reset()
         if self.laws.compiled:  # compile (or load the cache) the laws and the warm step now, not in a cycle
             self._warm_up()
@@ -542,6 +581,14 @@ class HapticLoop:
         """
         self._samples += 1
         self._reason = "normal"
+        if self._fused_consts is not None:
+            if imu is None:
+                out = self._fused_step(encoders, t)
+                if out is not None:
+                    self.cycles[self._reason] += 1
+                    return out
+            else:
+                self.fused["stages"] += 1
         c = _Cycle(encoders, t, imu, self.profile)
         out = self._sample(c)
         if out is None:
@@ -561,6 +608,116 @@ class HapticLoop:
             out = self._render(c)
         self.cycles[self._reason] += 1
         return out
+
+    def _fused_step(self, encoders: ArrayLike, t: float) -> Vector | None:
+        """A normal cycle in one compiled call (:func:`~nhh_pin.control.fused.sense_normal`), or None.
+
+        Tried when the loop tracks its pose with the rate estimates and the jump test running, and
+        the sample is four float64 readings with a float stamp. The call commits nothing unless every
+        check passes; None (the loop's state untouched, the reason counted in :attr:`fused`) sends the
+        cycle through the stages. Then the environment, and :meth:`_fused_render` or the stages' tail.
+        """
+        tracker, window, s = self.tracker, self._window, self.safety
+        q_guess, placement, p_acc, qa_prev, seen = (tracker.q, self._placement_prev, self._p_accepted, self._qa_prev,
+                                                    self._previous_reading())
+        renderer = self.renderer
+        if (tracker.status != "tracking" or q_guess is None or placement is None or p_acc is None or qa_prev is None
+                or seen is None or self._t_prev is None or self._jump_offset is not None
+                or self._frozen_reading is not None or type(encoders) is not np.ndarray
+                or encoders.dtype != np.float64 or encoders.shape != (4,) or not isinstance(t, float)
+                or (isinstance(renderer, WrenchRenderer) and renderer.device_changed() is not None)):
+            self.fused["stages"] += 1
+            return None
+        c = _Cycle(encoders, t, None, self.profile)
+        qa = encoders.copy()  # a copy: drivers may refill one buffer
+        _trim_window(window, t - s.frozen_rate_window)  # (what the stages do first as well)
+        t_old, qa_old = window[0] if window else (0.0, qa)
+        nq = q_guess.size
+        buf = np.empty(nq + _FUSED_EXTRA)
+        ct, warm = cast(CompiledTerms, self.compiled_terms), self._fused_warm
+        p0, R0, tp = placement
+        code, speed, still = sense_normal(qa, t, self._t_prev, cast(Vector, self._fused_consts), warm.wi, warm.wf,
+                                          q_guess, ct.ci, ct.cf, ct.gravity, seen, bool(window), t_old, qa_old,
+                                          qa_prev, self._t_qa_prev, p0, R0, tp, p_acc, self._t_accepted,
+                                          self._qa_accepted, self._twist_updates >= _SETTLED_UPDATES, self._ratios,
+                                          self.limits, self._still_since, self._rate_at_change, self._filter.value,
+                                          self._twist_filter.value, buf)
+        self.fused[SENSE_CODES[code]] += 1
+        if code:
+            return None
+        # what the stages commit on a normal cycle, in their order
+        self._t_prev = t
+        seen = qa.copy()
+        self._qa_seen, self._observed_sample = seen, self._samples
+        window.append((t, seen))
+        q, packed = buf[:nq], buf[nq:nq + O_SIZE]
+        self._last_index = float(packed[O_INDEX])
+        tracker.q = q
+        self._packed, self._terms = packed, None
+        self._jump_since = None
+        base = nq + O_SIZE
+        self._gravity_fallback = buf[base:base + 4]
+        p, R = buf[base + 4:base + 7], packed[O_R:O_P].reshape(3, 3)
+        qa_dot, twist = buf[base + 7:base + 11], buf[base + 11:base + 17]
+        v, w = twist[:3], twist[3:]
+        self._twist_updates += 1
+        self._qa_prev, self._t_qa_prev = qa, t
+        self._placement_prev = (p, R, t)
+        self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
+        for a in (q, qa, qa_dot, p, R, v, w):  # what the environment gets: read-only
+            a.flags.writeable = False
+        self.state = HandleState(t, q, qa, qa_dot, p, R, v, w)
+        c.qa, c.q, c.packed, c.J_h, c.p, c.R = qa, q, packed, packed[O_JH:O_JT].reshape(6, 4), p, R
+        c.v, c.speed, c.twist, c.still = v, speed, twist, still
+        c.mark()
+        c.mark()  # (the fused call does the pose and the terms: its time is under "fk")
+        if (still < s.frozen_time - _CLOCK_SLACK and self.watchdog.fault is None and type(renderer) is WrenchRenderer):
+            return self._fused_render(c, renderer)
+        out = self._wrench(c)
+        return self._render(c) if out is None else out
+
+    def _fused_render(self, c: _Cycle, renderer: WrenchRenderer) -> Vector:
+        """The tail of a fused cycle: the environment, then :func:`~nhh_pin.control.fused.render_normal`.
+
+        A request the renderer's own path must render (a box QP other than ``ExactBoxQP``'s, a
+        request above 1e150 N, terms that are not finite) goes to :meth:`_render`.
+        """
+        s, t = self.safety, c.t
+        try:
+            F_env = np.asarray(self.environment.wrench(cast(HandleState, self.state)), dtype=float).reshape(6)
+        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
+            return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+        c.mark()
+        fade = float(c.packed[O_FADE])
+        t_ramp = t if self._t_ramp is None else self._t_ramp
+        F = np.empty(6)
+        qp = renderer.qp
+        qp_type = type(qp)
+        if qp_type is EmbeddedBoxQP:
+            solver = cast(EmbeddedBoxQP, qp)
+            mode, fns, bufs, polish = 2, (solver.solve_address, solver.cold_address), solver.buffers, solver.polish
+        else:
+            mode, fns, bufs, polish = (1 if qp_type is ExactBoxQP else 0), (0, 0), self._qp_scratch, False
+        rc = render_normal(c.packed, kernel_array(F_env), fade, (t - t_ramp) / s.ramp_time, c.v, c.speed,
+                           self._wrench_limits, renderer.ratios, self.limits, renderer.weights, TIE_BREAK, TARGET_CAP,
+                           mode, fns[0], fns[1], bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf,
+                           s.max_torque_step, self._command, F)
+        if rc == -1:
+            return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+        self.fade, self._t_ramp, self.wanted = fade, t_ramp, F
+        c.F_env, c.F = F_env * fade, F
+        if rc == -3:  # the generated solver did not solve it: its outcome (and counters), the renderer's fallback
+            res = cast(EmbeddedBoxQP, qp).outcome(int(self._qp_info[0]), bool(self._qp_info[1]))
+            tau, status = renderer.saturated_outcome(res, self._qbuf, cast(HandleTerms, self.terms), F)
+            return self._finish(c, tau, status)
+        if rc == 2 and mode == 2:  # solved (and finite: qp_finish checked it)
+            cast(EmbeddedBoxQP, qp).polished += int(self._qp_info[1])
+        if rc < 0:
+            return self._render(c)
+        self.fused["render"] += 1
+        self.status = _RENDERED[rc]
+        self._record_times(c)
+        return self._command.copy()
 
     def _sample(self, c: _Cycle) -> Vector | None:
         """The readings (finite, unwrapped, in range, clamped), the clock, the IMU sample, the stillness bookkeeping."""
@@ -831,17 +988,25 @@ class HapticLoop:
                     return self._fault(c.t, "solver", f"the renderer returned {tau!r}: expected 4 finite torques")
         except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
             return self._fault(c.t, "solver", f"{type(exc).__name__}: {exc}")
+        return self._finish(c, tau, status)
+
+    def _finish(self, c: _Cycle, tau: Vector, status: str) -> Vector:
+        """The cycle's status and the output law on the renderer's torques ``tau`` (4,) [N m]: a copy of the command."""
         tracking = self.tracker.status == "tracking" and not c.held
         self.status = status if tracking else self.tracker.status
         self.laws.output_into(tau, self._command, self.limits, self.safety.max_torque_step)
         out = self._command.copy()
+        self._record_times(c)
+        return out
+
+    def _record_times(self, c: _Cycle) -> None:
+        """With ``profile``: the cycle's stage times (:data:`STAGES`) into :attr:`stage_times`."""
         if c.times is not None:
             c.mark()
             tt = c.times
             for k, dt_stage in zip(STAGES, (tt[1] - tt[0], tt[2] - tt[1], tt[3] - tt[2], tt[4] - tt[3], tt[4] - tt[0]),
                                    strict=True):
                 self.stage_times[k].append(dt_stage)
-        return out
 
     def _unhomed(self, qa: Vector, t: float) -> Vector:
         if self._qa_prev is not None and t > self._t_qa_prev:

@@ -46,16 +46,20 @@ import warnings
 import weakref
 from pathlib import Path
 
+import numba
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from ..errors import InputError, NhhError
 from .exact_qp import polish_box_qp, stage_box_qp
 from .qp import _STATUS, BoxLeastSquares, QPResult, as_float_array
 
 __all__ = ["EmbeddedBoxQP", "SolverBuildError", "SolverFallbackWarning", "box_qp", "build_library", "cache_dir",
-           "clear_build_failures"]
+           "clear_build_failures", "embedded_solve"]
 
 #: The C wrapper compiled with the generated code: update the data, solve, copy the solution out.
 WRAPPER_C = r"""
@@ -92,6 +96,81 @@ NHH_EXPORT void nhh_dims(int* out) {
 """
 _PREFIX = "nhh_box_"
 _LIBRARY = "libnhh_box_qp.so"
+
+
+#: OSQP's status value of a solved problem (what ``nhh_update_and_solve`` returns for it).
+SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+#: :func:`embedded_solve`'s code for data it refused before the C code saw it (wrong sizes are the caller's check).
+REFUSED = -10
+
+
+@intrinsic
+def _call_solve(typingctx, fn, px, q, lb, ub, x, it):  # type: ignore[no-untyped-def]  # noqa: ARG001
+    """``nhh_update_and_solve`` at the address ``fn`` on the six addresses: its int result (compiled code only)."""
+    sig = types.int32(types.intp, types.intp, types.intp, types.intp, types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]  # noqa: ARG001
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.IntType(32), [vp] * 6)
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(a, vp) for a in args[1:]])
+    return sig, codegen
+
+
+@intrinsic
+def _call_void(typingctx, fn):  # type: ignore[no-untyped-def]  # noqa: ARG001
+    """The C function ``void f(void)`` at the address ``fn`` (compiled code only)."""
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]  # noqa: ARG001
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), []).as_pointer())
+        builder.call(f, [])
+        return context.get_dummy_value()
+    return types.void(types.intp), codegen
+
+
+if numba.config.DISABLE_JIT:  # (mutation testing runs the compiled functions as Python: the same calls by ctypes)
+    def _call_solve(fn, px, q, lb, ub, x, it):  # type: ignore[no-redef]  # noqa: F811
+        return ctypes.CFUNCTYPE(ctypes.c_int, *[ctypes.c_void_p] * 6)(fn)(px, q, lb, ub, x, it)
+
+    def _call_void(fn):  # type: ignore[no-redef]  # noqa: F811
+        ctypes.CFUNCTYPE(None)(fn)()
+
+
+def embedded_solve(solve_fn: int, cold_fn: int, data: np.ndarray, x: np.ndarray, it: np.ndarray, Px: np.ndarray,
+                   q: np.ndarray, lb: np.ndarray, ub: np.ndarray, polish: bool) -> tuple[int, bool]:
+    """One solve of the generated solver at ``solve_fn`` (``cold_fn`` its cold start): ``(code, polished)``.
+
+    The data copied into the C code's buffer ``data`` and checked (:func:`~nhh_pin.control.exact_qp.stage_box_qp`:
+    :data:`REFUSED` if not finite or ``lb > ub``), solved into ``x`` (n,) and ``it`` (1,) int32;
+    ``code`` is OSQP's status value (:data:`SOLVED`), or negative when the C code refused the data or
+    failed. A solve that does not succeed (or whose solution is not finite) starts the next one
+    cold; a solved one is polished in place when ``polish``
+    (:func:`~nhh_pin.control.exact_qp.polish_box_qp`). The sizes are the caller's to check.
+    """
+    m, n = Px.size, q.size
+    if not stage_box_qp(Px, q, lb, ub, data):
+        _call_void(cold_fn)
+        return REFUSED, False
+    d, step = data.ctypes.data, data.itemsize
+    code = _call_solve(solve_fn, d, d + m * step, d + (m + n) * step, d + (m + 2 * n) * step, x.ctypes.data,
+                       it.ctypes.data)
+    finite = True
+    for i in range(n):
+        if not np.isfinite(x[i]):
+            finite = False
+    if code != SOLVED or not finite:
+        _call_void(cold_fn)
+        return code, False
+    if not polish:
+        return code, False
+    return code, polish_box_qp(data[:m], data[m:m + n], data[m + n:m + 2 * n], data[m + 2 * n:], x)
+
+
+_ra = types.Array(types.float64, 1, "A", readonly=True)
+_w = types.Array(types.float64, 1, "C")
+# Compiled with an explicit signature (a writable or strided array taken as well: no call compiles a new variant)
+embedded_solve = numba.njit(types.Tuple((types.intp, types.boolean))(
+    types.intp, types.intp, _w, _w, types.Array(types.int32, 1, "C"), _ra, _ra, _ra, _ra, types.boolean),
+    cache=True, nogil=True, error_model="numpy")(embedded_solve)
 
 
 class SolverBuildError(NhhError):
@@ -337,52 +416,56 @@ class EmbeddedBoxQP(BoxLeastSquares):
                                    f"{dims.tolist()} (n, m, float size, int size, embedded mode)")
         self.library = library
         self._lib, self._solve, self._cold = lib, solve, cold
+        #: the addresses of the C functions (what compiled code calls: :func:`embedded_solve`)
+        self.solve_address = int(ctypes.cast(solve, ctypes.c_void_p).value or 0)
+        self.cold_address = int(ctypes.cast(cold, ctypes.c_void_p).value or 0)
         n = self.n
         nnz = n * (n + 1) // 2
         #: the data (Px, q, lb, ub), the solution and the iteration count, where the C code reads and writes them
         self._data = np.zeros(nnz + 3 * n)
         self._x = np.zeros(n)
         self._iter = np.zeros(1, dtype=np.int32)
-        d = self._data.ctypes.data
-        step = self._data.itemsize
-        self._args = (d, d + nnz * step, d + (nnz + n) * step, d + (nnz + 2 * n) * step, self._x.ctypes.data,
-                      self._iter.ctypes.data)
-        self._shapes = ((nnz,), (n,), (n,), (n,))
-        #: views of Px, q, lb, ub in ``_data`` (what the polish reads)
-        self._views = (self._data[:nnz], self._data[nnz:nnz + n], self._data[nnz + n:nnz + 2 * n],
-                       self._data[nnz + 2 * n:])
+        self._shapes = ((nnz,), (n,))
+        #: what :func:`embedded_solve` takes after the addresses: the data buffer, the solution, the iterations
+        self.buffers = (self._data, self._x, self._iter)
         self.polish = bool(polish)
         self.polished = 0
         order = np.array([[i, j] for j in range(n) for i in range(j + 1)])
         self._rows, self._cols = order[:, 0], order[:, 1]
         self.resets = 0
-        # compile (or load the cache of) the polish now, not in the first saturated cycle (on its own data: the
-        # solver's workspace stays as generated, so that its first solve is a fresh Python OSQP's)
+        # compile (or load the cache of) the solve and the polish now, not in the first saturated cycle: on data
+        # the solve refuses (the C code's workspace stays as generated, the iterates at zero, so that its first
+        # solve is a fresh Python OSQP's) and on a problem of its own
+        embedded_solve(self.solve_address, self.cold_address, self._data, self._x, self._iter, np.zeros(nnz),
+                       np.zeros(n), np.ones(n), -np.ones(n), False)
         polish_box_qp(np.eye(n)[self._rows, self._cols], np.ones(n), -np.ones(n), np.ones(n), np.zeros(n))
-        stage_box_qp(np.zeros(nnz), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nnz + 3 * n))
 
     def solve_normal(self, Px: np.ndarray, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> QPResult:
         """``min x^T P x / 2 + q^T x`` within ``[lb, ub]`` (as :meth:`BoxLeastSquares.solve_normal`).
 
         Data of the wrong size, not finite, or refused by OSQP (``lb > ub``): ``"failed"``, and the
-        warm start is forgotten, as after every solve that does not succeed.
+        warm start is forgotten, as after every solve that does not succeed (:func:`embedded_solve`).
         """
         Px, q, lb, ub = (as_float_array(a) for a in (Px, q, lb, ub))
-        tri, vec = self._shapes[0], self._shapes[1]
-        if (Px.shape != tri or q.shape != vec or lb.shape != vec or ub.shape != vec
-                or not stage_box_qp(Px, q, lb, ub, self._data)):  # copied into the C code's buffer, checked
+        tri, vec = self._shapes
+        if Px.shape != tri or q.shape != vec or lb.shape != vec or ub.shape != vec:
             return self._failed()
-        code = self._solve(*self._args)
-        if code < 0:
-            return self._failed()
-        status = _STATUS.get(code, "failed")
+        code, polished = embedded_solve(self.solve_address, self.cold_address, self._data, self._x, self._iter,
+                                        Px, q, lb, ub, self.polish)
+        return self.outcome(code, polished)
+
+    def outcome(self, code: int, polished: bool) -> QPResult:
+        """The :class:`~nhh_pin.control.qp.QPResult` of :func:`embedded_solve`'s ``(code, polished)``, counted.
+
+        A solve that started the next one cold counts in ``resets``, a polished one in ``polished``.
+        """
         x = self._x.copy()
-        if status != "solved" or not np.isfinite(x).all():
-            self.reset()
-        elif self.polish:
-            Pv, qv, lv, uv = self._views
-            self.polished += bool(polish_box_qp(Pv, qv, lv, uv, x))
-        return QPResult(x, status, int(self._iter[0]))
+        if code != SOLVED or not np.isfinite(x).all():
+            self.resets += 1
+        self.polished += bool(polished)
+        if code < 0:
+            return QPResult(np.full(self.n, np.nan), "failed", 0)
+        return QPResult(x, _STATUS.get(code, "failed"), int(self._iter[0]))
 
     def _failed(self) -> QPResult:
         self.reset()

@@ -474,8 +474,18 @@ class WrenchRenderer:
             cmd = self.command_general(terms, F)
             return cmd.motor_torques, cmd.status
         res = self.qp.solve_normal(buf[Q_PX:Q_Q], buf[Q_Q:Q_L], buf[Q_L:Q_U], buf[Q_U:Q_LO])
+        return self.saturated_outcome(res, buf, terms, F)
+
+    def saturated_outcome(self, res: QPResult, buf: Vector, terms: HandleTerms, F: Vector
+                          ) -> tuple[Vector, RenderStatus]:
+        """The motor torques (4,) [N m] and status of :meth:`render_saturated` once its box QP (``buf``) was solved.
+
+        ``res`` the solver's result for the problem :func:`~nhh_pin.control.wrench_laws.qp_prepare`
+        formed in ``buf``; OSQP's solution if it solved, else the better fallback (:meth:`qp_outcome`).
+        """
         tau = np.empty(4)
-        if res.solved and laws.qp_finish(res.x, buf, lim, tau):
+        lim = self.limits
+        if res.solved and self.laws.qp_finish(res.x, buf, lim, tau):
             return tau, "qp"
         b = self.budget(terms, F)
         x, status = self.qp_outcome(res, buf[Q_A:Q_T].reshape(4, 4), buf[Q_T:Q_SIZE].copy(), b)
