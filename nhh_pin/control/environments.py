@@ -112,15 +112,22 @@ class VirtualWall:
 
     def penetration(self, position: Vector) -> float:
         """Depth [m] of ``position`` inside the wall (0 outside)."""
-        return max(0.0, float(-(np.asarray(position) - self.point) @ self.normal))
+        px, py, pz = np.asarray(position, dtype=float).tolist()
+        (cx, cy, cz), (nx, ny, nz) = self.point.tolist(), self.normal.tolist()
+        return max(0.0, -((px - cx) * nx + (py - cy) * ny + (pz - cz) * nz))
 
     def wrench(self, state: HandleState) -> Vector:
-        """Push along the normal while inside: ``max(k depth - b v_n, 0)`` [N]."""
+        """Push along the normal while inside: ``max(k depth - b v_n, 0)`` [N].
+
+        In plain floats (a haptic cycle calls it: numpy's per-call overhead would be most of its cost).
+        """
         depth = self.penetration(state.position)
         out = np.zeros(6)
         if depth > 0.0:
-            push = self.stiffness * depth - self.damping * float(state.linear_velocity @ self.normal)
-            out[:3] = max(push, 0.0) * self.normal
+            nx, ny, nz = self.normal.tolist()
+            vx, vy, vz = state.linear_velocity.tolist()
+            push = max(self.stiffness * depth - self.damping * (vx * nx + vy * ny + vz * nz), 0.0)
+            out[:3] = (push * nx, push * ny, push * nz)
         return out
 
 

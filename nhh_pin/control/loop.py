@@ -628,7 +628,7 @@ class HapticLoop:
                 or (isinstance(renderer, WrenchRenderer) and renderer.device_changed() is not None)):
             self.fused["stages"] += 1
             return None
-        c = _Cycle(encoders, t, None, self.profile)
+        times = [time.perf_counter()] if self.profile else None
         qa = encoders.copy()  # a copy: drivers may refill one buffer
         _trim_window(window, t - s.frozen_rate_window)  # (what the stages do first as well)
         t_old, qa_old = window[0] if window else (0.0, qa)
@@ -645,50 +645,41 @@ class HapticLoop:
         self.fused[SENSE_CODES[code]] += 1
         if code:
             return None
-        # what the stages commit on a normal cycle, in their order
+        # what the stages commit on a normal cycle, in their order (the arrays read-only: the environment gets them)
+        buf.flags.writeable = False
+        qa.flags.writeable = False
         self._t_prev = t
         seen = qa.copy()
         self._qa_seen, self._observed_sample = seen, self._samples
         window.append((t, seen))
-        q, packed = buf[:nq], buf[nq:nq + O_SIZE]
+        base = nq + O_SIZE
+        q, packed, twist = buf[:nq], buf[nq:base], buf[base + 11:base + 17]
         self._last_index = float(packed[O_INDEX])
         tracker.q = q
         self._packed, self._terms = packed, None
         self._jump_since = None
-        base = nq + O_SIZE
         self._gravity_fallback = buf[base:base + 4]
         p, R = buf[base + 4:base + 7], packed[O_R:O_P].reshape(3, 3)
-        qa_dot, twist = buf[base + 7:base + 11], buf[base + 11:base + 17]
-        v, w = twist[:3], twist[3:]
+        v = twist[:3]
         self._twist_updates += 1
         self._qa_prev, self._t_qa_prev = qa, t
         self._placement_prev = (p, R, t)
         self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
-        for a in (q, qa, qa_dot, p, R, v, w):  # what the environment gets: read-only
-            a.flags.writeable = False
-        self.state = HandleState(t, q, qa, qa_dot, p, R, v, w)
-        c.qa, c.q, c.packed, c.J_h, c.p, c.R = qa, q, packed, packed[O_JH:O_JT].reshape(6, 4), p, R
-        c.v, c.speed, c.twist, c.still = v, speed, twist, still
-        c.mark()
-        c.mark()  # (the fused call does the pose and the terms: its time is under "fk")
-        if (still < s.frozen_time - _CLOCK_SLACK and self.watchdog.fault is None and type(renderer) is WrenchRenderer):
-            return self._fused_render(c, renderer)
-        out = self._wrench(c)
-        return self._render(c) if out is None else out
-
-    def _fused_render(self, c: _Cycle, renderer: WrenchRenderer) -> Vector:
-        """The tail of a fused cycle: the environment, then :func:`~nhh_pin.control.fused.render_normal`.
-
-        A request the renderer's own path must render (a box QP other than ``ExactBoxQP``'s, a
-        request above 1e150 N, terms that are not finite) goes to :meth:`_render`.
-        """
-        s, t = self.safety, c.t
+        self.state = state = HandleState(t, q, qa, buf[base + 7:base + 11], p, R, v, twist[3:])
+        if times is not None:
+            times += [time.perf_counter()] * 2  # (the fused call does the pose and the terms: its time is under "fk")
+        if not (still < s.frozen_time - _CLOCK_SLACK and self.watchdog.fault is None
+                and type(renderer) is WrenchRenderer):  # the stages' tail (frozen readings, a fault clearing, ...)
+            c = self._fused_cycle(t, qa, q, packed, p, R, v, speed, twist, still, times)
+            out = self._wrench(c)
+            return self._render(c) if out is None else out
         try:
-            F_env = np.asarray(self.environment.wrench(cast(HandleState, self.state)), dtype=float).reshape(6)
+            F_env = np.ascontiguousarray(self.environment.wrench(state), dtype=np.float64).reshape(6)
         except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
             return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
-        c.mark()
-        fade = float(c.packed[O_FADE])
+        if times is not None:
+            times.append(time.perf_counter())
+        fade = float(packed[O_FADE])
         t_ramp = t if self._t_ramp is None else self._t_ramp
         F = np.empty(6)
         qp = renderer.qp
@@ -698,26 +689,37 @@ class HapticLoop:
             mode, fns, bufs, polish = 2, (solver.solve_address, solver.cold_address), solver.buffers, solver.polish
         else:
             mode, fns, bufs, polish = (1 if qp_type is ExactBoxQP else 0), (0, 0), self._qp_scratch, False
-        rc = render_normal(c.packed, kernel_array(F_env), fade, (t - t_ramp) / s.ramp_time, c.v, c.speed,
-                           self._wrench_limits, renderer.ratios, self.limits, renderer.weights, TIE_BREAK, TARGET_CAP,
-                           mode, fns[0], fns[1], bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf,
-                           s.max_torque_step, self._command, F)
+        rc = render_normal(packed, F_env, fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits,
+                           renderer.ratios, self.limits, renderer.weights, TIE_BREAK, TARGET_CAP, mode, fns[0], fns[1],
+                           bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf, s.max_torque_step,
+                           self._command, F)
         if rc == -1:
             return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
         self.fade, self._t_ramp, self.wanted = fade, t_ramp, F
-        c.F_env, c.F = F_env * fade, F
+        if rc >= 0:
+            if rc == 2 and mode == 2:  # solved (and finite: qp_finish checked it)
+                cast(EmbeddedBoxQP, qp).polished += int(self._qp_info[1])
+            self.fused["render"] += 1
+            self.status = _RENDERED[rc]
+            if times is not None:
+                self._record_times(times)
+            return self._command.copy()
+        c = self._fused_cycle(t, qa, q, packed, p, R, v, speed, twist, still, times)
+        c.F = F
         if rc == -3:  # the generated solver did not solve it: its outcome (and counters), the renderer's fallback
             res = cast(EmbeddedBoxQP, qp).outcome(int(self._qp_info[0]), bool(self._qp_info[1]))
             tau, status = renderer.saturated_outcome(res, self._qbuf, cast(HandleTerms, self.terms), F)
             return self._finish(c, tau, status)
-        if rc == 2 and mode == 2:  # solved (and finite: qp_finish checked it)
-            cast(EmbeddedBoxQP, qp).polished += int(self._qp_info[1])
-        if rc < 0:
-            return self._render(c)
-        self.fused["render"] += 1
-        self.status = _RENDERED[rc]
-        self._record_times(c)
-        return self._command.copy()
+        return self._render(c)  # the renderer's own path
+
+    @staticmethod
+    def _fused_cycle(t: float, qa: Vector, q: Vector, packed: Vector, p: Vector, R: Vector, v: Vector, speed: float,
+                     twist: Vector, still: float, times: list[float] | None) -> _Cycle:
+        """The :class:`_Cycle` of a fused cycle (for the stages' tail)."""
+        c = _Cycle(qa, t, None, False)
+        c.qa, c.q, c.packed, c.J_h, c.p, c.R = qa, q, packed, packed[O_JH:O_JT].reshape(6, 4), p, R
+        c.v, c.speed, c.twist, c.still, c.times = v, speed, twist, still, times
+        return c
 
     def _sample(self, c: _Cycle) -> Vector | None:
         """The readings (finite, unwrapped, in range, clamped), the clock, the IMU sample, the stillness bookkeeping."""
@@ -996,17 +998,16 @@ class HapticLoop:
         self.status = status if tracking else self.tracker.status
         self.laws.output_into(tau, self._command, self.limits, self.safety.max_torque_step)
         out = self._command.copy()
-        self._record_times(c)
+        if c.times is not None:
+            self._record_times(c.times)
         return out
 
-    def _record_times(self, c: _Cycle) -> None:
-        """With ``profile``: the cycle's stage times (:data:`STAGES`) into :attr:`stage_times`."""
-        if c.times is not None:
-            c.mark()
-            tt = c.times
-            for k, dt_stage in zip(STAGES, (tt[1] - tt[0], tt[2] - tt[1], tt[3] - tt[2], tt[4] - tt[3], tt[4] - tt[0]),
-                                   strict=True):
-                self.stage_times[k].append(dt_stage)
+    def _record_times(self, tt: list[float]) -> None:
+        """With ``profile``: a cycle's stage times (:data:`STAGES`, from its marks ``tt``) into :attr:`stage_times`."""
+        tt.append(time.perf_counter())
+        for k, dt_stage in zip(STAGES, (tt[1] - tt[0], tt[2] - tt[1], tt[3] - tt[2], tt[4] - tt[3], tt[4] - tt[0]),
+                               strict=True):
+            self.stage_times[k].append(dt_stage)
 
     def _unhomed(self, qa: Vector, t: float) -> Vector:
         if self._qa_prev is not None and t > self._t_qa_prev:

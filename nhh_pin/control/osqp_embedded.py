@@ -45,6 +45,7 @@ import time
 import warnings
 import weakref
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -105,34 +106,39 @@ REFUSED = -10
 
 
 @intrinsic
-def _call_solve(typingctx, fn, px, q, lb, ub, x, it):  # type: ignore[no-untyped-def]  # noqa: ARG001
+def _solve_intrinsic(typingctx: Any, fn: Any, px: Any, q: Any, lb: Any, ub: Any, x: Any, it: Any) -> Any:  # noqa: ARG001
     """``nhh_update_and_solve`` at the address ``fn`` on the six addresses: its int result (compiled code only)."""
     sig = types.int32(types.intp, types.intp, types.intp, types.intp, types.intp, types.intp, types.intp)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]  # noqa: ARG001
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:  # noqa: ARG001
         vp = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.IntType(32), [vp] * 6)
-        f = builder.inttoptr(args[0], fnty.as_pointer())
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), [vp] * 6).as_pointer())
         return builder.call(f, [builder.inttoptr(a, vp) for a in args[1:]])
     return sig, codegen
 
 
 @intrinsic
-def _call_void(typingctx, fn):  # type: ignore[no-untyped-def]  # noqa: ARG001
+def _cold_intrinsic(typingctx: Any, fn: Any) -> Any:  # noqa: ARG001
     """The C function ``void f(void)`` at the address ``fn`` (compiled code only)."""
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]  # noqa: ARG001
-        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), []).as_pointer())
-        builder.call(f, [])
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:  # noqa: ARG001
+        builder.call(builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), []).as_pointer()), [])
         return context.get_dummy_value()
     return types.void(types.intp), codegen
 
 
-if numba.config.DISABLE_JIT:  # (mutation testing runs the compiled functions as Python: the same calls by ctypes)
-    def _call_solve(fn, px, q, lb, ub, x, it):  # type: ignore[no-redef]  # noqa: F811
-        return ctypes.CFUNCTYPE(ctypes.c_int, *[ctypes.c_void_p] * 6)(fn)(px, q, lb, ub, x, it)
+def _solve_by_ctypes(fn: int, px: int, q: int, lb: int, ub: int, x: int, it: int) -> int:
+    """:func:`_solve_intrinsic` from Python (what runs under ``NUMBA_DISABLE_JIT=1``, as mutation testing does)."""
+    return int(ctypes.CFUNCTYPE(ctypes.c_int, *[ctypes.c_void_p] * 6)(fn)(px, q, lb, ub, x, it))
 
-    def _call_void(fn):  # type: ignore[no-redef]  # noqa: F811
-        ctypes.CFUNCTYPE(None)(fn)()
+
+def _cold_by_ctypes(fn: int) -> None:
+    """:func:`_cold_intrinsic` from Python."""
+    ctypes.CFUNCTYPE(None)(fn)()
+
+
+_JIT_DISABLED = bool(getattr(numba.config, "DISABLE_JIT", 0))
+_call_solve: Any = _solve_by_ctypes if _JIT_DISABLED else _solve_intrinsic
+_call_void: Any = _cold_by_ctypes if _JIT_DISABLED else _cold_intrinsic
 
 
 def embedded_solve(solve_fn: int, cold_fn: int, data: np.ndarray, x: np.ndarray, it: np.ndarray, Px: np.ndarray,

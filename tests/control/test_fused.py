@@ -1,0 +1,175 @@
+"""The fused normal cycle (nhh_pin.control.fused): all or nothing, the Python path's results, each box QP.
+
+The compiled loop tries every tracked cycle in one compiled call; the Python path (``compiled=False``) never
+does. Every test compares the two, cycle by cycle, and checks that the fused path was the one that ran.
+"""
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from helpers import still_environment
+
+import nhh_pin.control.loop as loop_module
+from nhh_pin.control import BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
+from nhh_pin.control.exact_qp import ExactBoxQP
+from nhh_pin.control.fused import SENSE_CODES
+from nhh_pin.control.osqp_embedded import EmbeddedBoxQP
+
+DT = 1e-3
+POSE = (0.3, math.radians(10), 0.0, 0.28)
+
+
+def _stream(device, n=1500):
+    """A gesture around POSE at 1 kHz: time stamps and readings."""
+    t = np.arange(n) * DT
+    poses = np.stack([POSE[0] + 0.6 * np.sin(2 * np.pi * 0.4 * t), POSE[1] + 0.1 * np.sin(2 * np.pi * 0.3 * t),
+                      0.3 * np.sin(2 * np.pi * 0.5 * t), POSE[3] + 0.02 * np.sin(2 * np.pi * 0.6 * t)], axis=1)
+    return t, np.array([device.actuated(device.ik(*p)) for p in poses])
+
+
+def _wall(device):
+    p0 = device.pose(device.ik(*POSE)).placement.translation
+    return lambda: VirtualWall(point=p0 + [0.004, 0.0, 0.0], normal=[1.0, 0.0, 0.0], stiffness=5000.0, damping=5.0)
+
+
+def _pair(device, env, qp_factory=None, **safety):
+    loops = []
+    for compiled in (False, True):
+        renderer = None if qp_factory is None else WrenchRenderer(device, qp=qp_factory())
+        loop = HapticLoop(device, env(), SafetySettings(max_force=200.0, ramp_time=0.01, **safety), compiled=compiled,
+                          renderer=renderer)
+        loop.start(device.ik(*POSE))
+        loops.append(loop)
+    return loops
+
+
+def _run(loops, t, qa):
+    statuses = []
+    for tk, qk in zip(t, qa, strict=True):
+        a, b = (loop.step(qk, tk) for loop in loops)
+        assert loops[0].status == loops[1].status, (tk, loops[0].status, loops[1].status)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+        statuses.append(loops[1].status)
+    assert [(e.kind, e.message) for e in loops[0].events] == [(e.kind, e.message) for e in loops[1].events]
+    assert loops[0].cycles == loops[1].cycles
+    return statuses
+
+
+@pytest.mark.parametrize("qp", ["embedded", "exact", "python_api"])
+def test_each_box_qp_renders_on_the_fused_path_as_on_the_python_path(device, qp):
+    """Saturated cycles solved in compiled code (embedded OSQP called from it, or the exact solver), or by the
+    renderer's own path (OSQP's Python API): the Python path's torques, statuses and solver counters."""
+    factory = {"embedded": EmbeddedBoxQP, "exact": ExactBoxQP, "python_api": lambda: BoxLeastSquares(4)}[qp]
+    loops = _pair(device, _wall(device), factory)
+    t, qa = _stream(device)
+    statuses = _run(loops, t, qa)
+    fused = loops[1].fused
+    assert "qp" in statuses and "exact" in statuses
+    assert fused["run"] == len(t) - 1 and loops[0].fused == {}  # every cycle after the first (no rate before it)
+    rendered_here = fused["render"]
+    if qp == "python_api":  # the saturated ones through the renderer's own path
+        assert rendered_here == statuses[1:].count("exact")
+    else:
+        assert rendered_here == len(t) - 1
+    a, b = (loop.renderer.qp for loop in loops)
+    assert a.resets == b.resets
+    if qp == "embedded":
+        assert a.polished == b.polished > 0
+
+
+def test_a_generated_solver_that_does_not_solve_falls_back_as_on_the_python_path(device):
+    """One OSQP iteration: not solved; the renderer's fallback from the fused path's result, and the counters."""
+    loops = _pair(device, _wall(device), lambda: EmbeddedBoxQP(max_iter=1))
+    t, qa = _stream(device)
+    statuses = _run(loops, t, qa)
+    assert "fallback" in statuses
+    a, b = (loop.renderer.qp for loop in loops)
+    assert a.resets == b.resets > 0 and a.polished == b.polished == 0
+
+
+def _faulty_stream(device):
+    t, qa = _stream(device, 1400)
+    stream = [(tk, qk.copy()) for tk, qk in zip(t, qa, strict=True)]
+    stream[200] = (stream[200][0], np.full(4, np.nan))  # a reading
+    stream[400] = (stream[400][0] + 0.02, stream[400][1])  # the clock (late)
+    stream[600] = (stream[599][0], stream[600][1])  # the clock (a repeated stamp)
+    stream[800] = (stream[800][0], stream[800][1] + [0.0, 0.0, 0.0, 0.004])  # an impossible step
+    for k in range(1000, 1300):  # too fast: 20 m/s^2 along the shaft for 40 ms, then the offset it reached
+        j = min(k - 999, 40)
+        stream[k] = (stream[k][0], stream[k][1] + [0.0, 0.0, 0.0, 1e-5 * j * j])
+    stream[1300] = (stream[1300][0], stream[1300][1] + [0.8, 0.0, 0.0, 0.0])  # no warm step (the pose is lost)
+    return stream
+
+
+def test_a_cycle_it_leaves_is_untouched_and_run_by_the_stages(device, monkeypatch):
+    """Every exit of sense_normal leaves the loop's state arrays as they were, and the stages then give the
+    Python path's outcome; the exits are counted by name."""
+    real = loop_module.sense_normal
+    exits = []
+
+    def checked(*args):
+        state = [np.array(a, copy=True) for a in args[25:29]]  # still_since, rate_at_change, rates, twist
+        out = real(*args)
+        if out[0]:
+            exits.append(SENSE_CODES[out[0]])
+            for before, after in zip(state, args[25:29], strict=True):
+                np.testing.assert_array_equal(after, before)
+        return out
+
+    monkeypatch.setattr(loop_module, "sense_normal", checked)
+    loops = _pair(device, _wall(device), max_speed=0.25, speed_limit=0.1)
+    stream = _faulty_stream(device)
+    _run(loops, [s[0] for s in stream], [s[1] for s in stream])
+    assert {"reading", "clock", "jump", "speed", "warm_step"} <= set(exits), exits
+    fused = loops[1].fused
+    for name in ("reading", "clock", "jump", "speed", "warm_step"):
+        assert fused[name] == exits.count(name)
+    assert fused["stages"] > 0  # after the pose was lost (and the faults' recoveries)
+    kinds = {e.kind for e in loops[1].events}
+    assert {"non_finite_encoder", "clock", "encoder_jump", "overspeed", "pose_lost"} <= kinds, kinds
+
+
+def test_frozen_readings_and_a_fault_clearing_take_the_stages_tail(device):
+    """A reading still for the frozen time, and the cycles of a fault clearing: the stages render them."""
+    loops = _pair(device, still_environment)
+    qa = device.actuated(device.ik(*POSE))
+    t = np.arange(120) * DT
+    readings = [qa + [1e-4 * min(k, 60), 0.0, 0.0, 0.0] for k in range(120)]  # theta1 moves, then holds still
+    _run(loops, t, readings)
+    assert loops[1].fused["run"] > 100 and loops[1].fused["render"] < loops[1].fused["run"]
+
+
+def test_the_fused_functions_run_uncompiled_as_compiled(device):
+    """Under NUMBA_DISABLE_JIT=1 (how mutation testing runs them): the same torques (the C solver by ctypes)."""
+    code = textwrap.dedent("""
+        import math, numpy as np, nhh_pin
+        from nhh_pin.control import HapticLoop, SafetySettings, VirtualWall
+        dev = nhh_pin.load()
+        pose = (0.3, math.radians(10), 0.0, 0.28)
+        p0 = dev.pose(dev.ik(*pose)).placement.translation
+        loop = HapticLoop(dev, VirtualWall(point=p0 + [0.004, 0, 0], normal=[1.0, 0, 0], stiffness=5000.0),
+                          SafetySettings(max_force=200.0, ramp_time=0.01))
+        loop.start(dev.ik(*pose))
+        out = []
+        for k in range(60):
+            p = (pose[0] + 0.3 * k / 60, pose[1], 0.0, pose[3] - 0.01 * k / 60)
+            out.append(loop.step(dev.actuated(dev.ik(*p)), k * 1e-3))
+        print(repr(np.array(out).tolist()), loop.fused["render"], type(loop.renderer.qp).__name__)
+    """)
+    runs = []
+    for disable in ("1", "0"):
+        env = {**os.environ, "NUMBA_DISABLE_JIT": disable}
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600,
+                             check=False)
+        assert res.returncode == 0, res.stderr[-3000:]
+        torques, rendered, solver = res.stdout.strip().rsplit(" ", 2)
+        runs.append((np.array(eval(torques)), int(rendered), solver))  # noqa: S307 - our own repr of floats
+    (a, ra, sa), (b, rb, sb) = runs
+    assert sa == sb == "EmbeddedBoxQP" and ra == rb == 59
+    assert np.abs(a).max() > 0.1
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
