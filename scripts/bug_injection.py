@@ -65,6 +65,16 @@ BUGS: list[tuple[str, str, str, str]] = [
      "if found and any(abs(reduced_determinant(k, theta, o[0], o[1])) < _TWIN_DET for o in found):", "if False:"),
     ("the IMU separation test removed (the nearest mode always chosen)", "nhh_pin/kinematics/fk.py",
      "if not second >= separation:", "if False:"),
+    ("the fused cycle: the impossible-motion test removed", "nhh_pin/control/fused.py",
+     "if d > bound:", "if d > 1e9:"),
+    ("the fused cycle: the overspeed limit removed", "nhh_pin/control/fused.py",
+     "if not (speed <= consts[C_MAX_SPEED]):", "if False:"),
+    ("the fused cycle: the near-singular zone not left to the stages", "nhh_pin/control/fused.py",
+     "if packed[O_INDEX] < consts[C_UNCERTAIN]:", "if False:"),
+    ("the fused cycle: the rate filters updated in place (not all or nothing)", "nhh_pin/control/fused.py",
+     "r = rates.copy()", "r = rates"),
+    ("the fused cycle: the output law skipped (no clip, no slew limit)", "nhh_pin/control/fused.py",
+     "output_into(tau, command, limits, max_torque_step)", "command[:] = tau"),
 ]
 
 

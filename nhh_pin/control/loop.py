@@ -97,7 +97,8 @@ from .wrench_laws import Q_SIZE, TARGET_CAP, TIE_BREAK
 __all__ = ["CYCLE_REASONS", "NORMAL_STATUSES", "STAGES", "HapticLoop"]
 
 Vector = NDArray[np.float64]
-#: Stages timed with ``profile=True``.
+#: Stages timed with ``profile=True``. On a fused cycle (:mod:`~nhh_pin.control.fused`) the pose, the terms and
+#: the rates are one compiled call: its time (with the state's bookkeeping) is under "fk", and "terms" is 0.
 STAGES = ("fk", "terms", "environment", "render", "total")
 #: Statuses of normal operation (the renderer's): the loop renders the environment.
 NORMAL_STATUSES = frozenset({"exact", "qp", "fallback", "gravity_clipped"})
@@ -117,9 +118,20 @@ _WINDOW_MAX = 8192
 _CLOCK_SLACK = 1e-9
 
 
-def _trim_window(window: deque[tuple[float, Vector]], t_old: float) -> None:
-    """Drop readings older than needed: ``window[0]`` becomes the newest one at or before ``t_old``."""
-    while len(window) >= 2 and window[1][0] <= t_old + _CLOCK_SLACK:
+def _window_start(window: deque[tuple[float, Vector]], t_old: float) -> int:
+    """How many of the oldest readings are not needed (``window[k]`` is the newest one at or before ``t_old``).
+
+    The window is trimmed (:func:`_trim_window`) only once the sample is accepted.
+    """
+    k, n, cut = 0, len(window), t_old + _CLOCK_SLACK
+    while k + 1 < n and window[k + 1][0] <= cut:
+        k += 1
+    return k
+
+
+def _trim_window(window: deque[tuple[float, Vector]], k: int) -> None:
+    """Drop the ``k`` oldest readings (:func:`_window_start`)."""
+    for _ in range(k):
         window.popleft()
 
 
@@ -207,7 +219,8 @@ class HapticLoop:
         (:meth:`~nhh_pin.kinematics.ForwardKinematics.warm_fast`); False, or a model the compiled
         code does not support, runs the same laws uncompiled with one Pinocchio pass per cycle and
         :meth:`~nhh_pin.kinematics.ForwardKinematics.warm_checked`: the reference the tests compare
-        with.
+        with. On the compiled path a normal cycle runs fused (:mod:`~nhh_pin.control.fused`: the same
+        laws in two compiled calls, the rest of the cycles through the stages; :attr:`fused` counts them).
 
     Attributes
     ----------
@@ -282,14 +295,10 @@ class HapticLoop:
         self._resolution = np.array(s.encoder_resolution)
         self._tau_filter = 1.0 / (2.0 * math.pi * s.velocity_cutoff)
         self.fused: Counter[str] = Counter()
-        self._fused_consts: Vector | None = None
-        if self.laws.compiled and self.compiled_terms is not None:  # the fused cycle (nhh_pin.control.fused)
-            ts = self.tracker.settings
-            self._fused_consts = sense_constants(self._centers, self._lo, self._hi, s.range_margin, s.min_dt,
-                                                 s.stale_timeout, s.frozen_rate_window, ts.max_step,
-                                                 self._filter.cutoff, self._twist_filter.cutoff, ts.uncertain_below,
-                                                 s.jump_speed, s.max_acceleration, self._tau_filter, self._resolution,
-                                                 s.max_speed)
+        self._fused = self.laws.compiled and self.compiled_terms is not None  # the fused cycle (nhh_pin.control.fused)
+        self._fused_key: tuple[object, ...] = ()
+        self._fused_consts = np.zeros(0)
+        if self._fused:
             self._fused_warm = kin.compiled_warm()
         self._qbuf = np.zeros(Q_SIZE)  # the fused cycle's box QP, and the buffers of a solver it does not call
         self._qp_info = np.zeros(2, dtype=np.int64)
@@ -314,8 +323,9 @@ class HapticLoop:
         laws.check_reading(self.device.actuated(q), self._centers, self._lo, self._hi, 0.0)
         laws.clock_ok(1e-3, 1e-5, 5e-3)
         laws.stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
-        laws.frozen_rule(1.0, z4, np.zeros(4), np.zeros(4), self._freeze_rates, self._lo, self._hi, 0.03,
-                         np.zeros((6, 4)), z6, 1.0)
+        for qa in (z4, _frozen_view(np.zeros(4))):  # the stages pass the cycle's (read-only) readings
+            laws.frozen_rule(1.0, qa, np.zeros(4), np.zeros(4), self._freeze_rates, self._lo, self._hi, 0.03,
+                             np.zeros((6, 4)), z6, 1.0)
         laws.gravity_fallback_into(z4, self._ratios, self.limits, np.zeros(4))
         laws.output_into(z4, np.zeros(4), self.limits, 1.0)
         kin = self.device.kinematics
@@ -532,7 +542,7 @@ class HapticLoop:
         """
         seen = self._previous_reading()
         window = self._window
-        _trim_window(window, t - self.safety.frozen_rate_window)
+        _trim_window(window, _window_start(window, t - self.safety.frozen_rate_window))
         if seen is None:
             self._still_since[:] = t
             longest = 0.0
@@ -581,7 +591,7 @@ class HapticLoop:
         """
         self._samples += 1
         self._reason = "normal"
-        if self._fused_consts is not None:
+        if self._fused:
             if imu is None:
                 out = self._fused_step(encoders, t)
                 if out is not None:
@@ -629,14 +639,16 @@ class HapticLoop:
             self.fused["stages"] += 1
             return None
         times = [time.perf_counter()] if self.profile else None
+        t = float(t)
         qa = encoders.copy()  # a copy: drivers may refill one buffer
-        _trim_window(window, t - s.frozen_rate_window)  # (what the stages do first as well)
-        t_old, qa_old = window[0] if window else (0.0, qa)
+        old = _window_start(window, t - s.frozen_rate_window)  # trimmed below if the sample is accepted
+        t_old, qa_old = window[old] if window else (0.0, qa)
+        consts = self._fused_constants()
         nq = q_guess.size
         buf = np.empty(nq + _FUSED_EXTRA)
         ct, warm = cast(CompiledTerms, self.compiled_terms), self._fused_warm
         p0, R0, tp = placement
-        code, speed, still = sense_normal(qa, t, self._t_prev, cast(Vector, self._fused_consts), warm.wi, warm.wf,
+        code, speed, still = sense_normal(qa, t, self._t_prev, consts, warm.wi, warm.wf,
                                           q_guess, ct.ci, ct.cf, ct.gravity, seen, bool(window), t_old, qa_old,
                                           qa_prev, self._t_qa_prev, p0, R0, tp, p_acc, self._t_accepted,
                                           self._qa_accepted, self._twist_updates >= _SETTLED_UPDATES, self._ratios,
@@ -645,12 +657,11 @@ class HapticLoop:
         self.fused[SENSE_CODES[code]] += 1
         if code:
             return None
-        # what the stages commit on a normal cycle, in their order (the arrays read-only: the environment gets them)
-        buf.flags.writeable = False
-        qa.flags.writeable = False
+        # what the stages commit on a normal cycle, in their order
         self._t_prev = t
         seen = qa.copy()
         self._qa_seen, self._observed_sample = seen, self._samples
+        _trim_window(window, old)
         window.append((t, seen))
         base = nq + O_SIZE
         q, packed, twist = buf[:nq], buf[nq:base], buf[base + 11:base + 17]
@@ -660,19 +671,24 @@ class HapticLoop:
         self._jump_since = None
         self._gravity_fallback = buf[base:base + 4]
         p, R = buf[base + 4:base + 7], packed[O_R:O_P].reshape(3, 3)
-        v = twist[:3]
+        qa_dot, v, w = buf[base + 7:base + 11], twist[:3], twist[3:]
         self._twist_updates += 1
         self._qa_prev, self._t_qa_prev = qa, t
         self._placement_prev = (p, R, t)
         self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
-        self.state = state = HandleState(t, q, qa, buf[base + 7:base + 11], p, R, v, twist[3:])
+        for a in (q, qa, qa_dot, p, R, v, w):  # what the environment gets: read-only (the stages' arrays exactly)
+            a.flags.writeable = False
+        self.state = state = HandleState(t, q, qa, qa_dot, p, R, v, w)
         if times is not None:
             times += [time.perf_counter()] * 2  # (the fused call does the pose and the terms: its time is under "fk")
         if not (still < s.frozen_time - _CLOCK_SLACK and self.watchdog.fault is None
                 and type(renderer) is WrenchRenderer):  # the stages' tail (frozen readings, a fault clearing, ...)
             c = self._fused_cycle(t, qa, q, packed, p, R, v, speed, twist, still, times)
             out = self._wrench(c)
-            return self._render(c) if out is None else out
+            if out is not None:
+                return out
+            c.mark()
+            return self._render(c)
         try:
             F_env = np.ascontiguousarray(self.environment.wrench(state), dtype=np.float64).reshape(6)
         except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
@@ -684,15 +700,24 @@ class HapticLoop:
         F = np.empty(6)
         qp = renderer.qp
         qp_type = type(qp)
-        if qp_type is EmbeddedBoxQP:
+        if qp_type is EmbeddedBoxQP and cast(EmbeddedBoxQP, qp).n == 4:  # (the laws form 4-variable problems)
             solver = cast(EmbeddedBoxQP, qp)
             mode, fns, bufs, polish = 2, (solver.solve_address, solver.cold_address), solver.buffers, solver.polish
         else:
             mode, fns, bufs, polish = (1 if qp_type is ExactBoxQP else 0), (0, 0), self._qp_scratch, False
-        rc = render_normal(packed, F_env, fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits,
-                           renderer.ratios, self.limits, renderer.weights, TIE_BREAK, TARGET_CAP, mode, fns[0], fns[1],
-                           bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf, s.max_torque_step,
-                           self._command, F)
+        try:
+            rc = render_normal(packed, F_env, fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits,
+                               renderer.ratios, self.limits, renderer.weights, TIE_BREAK, TARGET_CAP, mode, fns[0],
+                               fns[1], bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf, s.max_torque_step,
+                               self._command, F)
+        except Exception:  # noqa: BLE001 - arrays of the renderer it cannot take (replaced by a user): its own path
+            rc = -4
+        if rc == -4:  # the safety layer as the stages run it, then the renderer's own path
+            if not self.laws.limit_wrench_into(F_env * fade, fade, (t - t_ramp) / s.ramp_time, v, speed,
+                                               self._wrench_limits, F):
+                rc = -1
+            else:
+                rc = -2
         if rc == -1:
             return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
         self.fade, self._t_ramp, self.wanted = fade, t_ramp, F
@@ -707,10 +732,26 @@ class HapticLoop:
         c = self._fused_cycle(t, qa, q, packed, p, R, v, speed, twist, still, times)
         c.F = F
         if rc == -3:  # the generated solver did not solve it: its outcome (and counters), the renderer's fallback
-            res = cast(EmbeddedBoxQP, qp).outcome(int(self._qp_info[0]), bool(self._qp_info[1]))
-            tau, status = renderer.saturated_outcome(res, self._qbuf, cast(HandleTerms, self.terms), F)
+            try:
+                res = cast(EmbeddedBoxQP, qp).outcome(int(self._qp_info[0]), bool(self._qp_info[1]))
+                tau, status = renderer.saturated_outcome(res, self._qbuf, cast(HandleTerms, self.terms), F)
+            except Exception as exc:  # noqa: BLE001 - the command must stay safe whatever fails
+                return self._fault(t, "solver", f"{type(exc).__name__}: {exc}")
             return self._finish(c, tau, status)
         return self._render(c)  # the renderer's own path
+
+    def _fused_constants(self) -> Vector:
+        """The settings of :func:`~nhh_pin.control.fused.sense_normal`, packed (again when a setting was replaced)."""
+        s, ts = self.safety, self.tracker.settings
+        key = (s, ts, self._filter.cutoff, self._twist_filter.cutoff)
+        old = self._fused_key
+        if not old or old[0] is not s or old[1] is not ts or old[2] != key[2] or old[3] != key[3]:
+            self._fused_consts = sense_constants(self._centers, self._lo, self._hi, s.range_margin, s.min_dt,
+                                                 s.stale_timeout, s.frozen_rate_window, ts.max_step, key[2], key[3],
+                                                 ts.uncertain_below, s.jump_speed, s.max_acceleration, self._tau_filter,
+                                                 self._resolution, s.max_speed)
+            self._fused_key = key
+        return self._fused_consts
 
     @staticmethod
     def _fused_cycle(t: float, qa: Vector, q: Vector, packed: Vector, p: Vector, R: Vector, v: Vector, speed: float,

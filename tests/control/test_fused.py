@@ -173,3 +173,67 @@ def test_the_fused_functions_run_uncompiled_as_compiled(device):
     assert sa == sb == "EmbeddedBoxQP" and ra == rb == 59
     assert np.abs(a).max() > 0.1
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("stamp", [math.inf, 0.02], ids=["infinite", "late"])
+def test_a_refused_stamp_keeps_the_frozen_encoder_window(device, stamp):
+    """A sample refused for its stamp must not trim the readings' window (found by review: the fused path
+    trimmed it with the bad stamp, and a dead encoder after it went unnoticed)."""
+    loops = _pair(device, still_environment)
+    qa0 = device.actuated(device.ik(*POSE))
+    t, readings = [], []
+    for k in range(200):
+        tk = k * DT
+        if k == 100:
+            tk = stamp if math.isinf(stamp) else tk + stamp
+        t.append(tk)
+        readings.append(qa0 + [1e-3 * min(k, 104), 0.0, 0.0, 0.0])  # 1 rad/s, then the reading stops dead
+    _run(loops, t, readings)
+    assert any(e.kind == "frozen_encoder" and "right after moving at 1 rad/s" in e.message for e in loops[1].events)
+
+
+def test_profiling_every_kind_of_fused_cycle(device):
+    """profile=True through the fused path, its stages' tail (frozen readings, another renderer, a fault clearing)
+    and the renderer's own path: no exception (found by review), the same outcome, a time for every stage."""
+
+    class Halving(WrenchRenderer):
+        def command(self, terms, F):
+            return super().command(terms, 0.5 * np.asarray(F))
+
+    for renderer in (None, "halving"):
+        loops = []
+        for compiled in (False, True):
+            r = Halving(device) if renderer else None
+            loop = HapticLoop(device, _wall(device)(), SafetySettings(max_force=200.0, ramp_time=0.01), profile=True,
+                              compiled=compiled, renderer=r)
+            loop.start(device.ik(*POSE))
+            loops.append(loop)
+        stream = _faulty_stream(device)[:1290]
+        stream += [(stream[-1][0] + DT * (k + 1), stream[-1][1]) for k in range(60)]  # held still
+        _run(loops, [s[0] for s in stream], [s[1] for s in stream])
+        times = loops[1].stage_times
+        assert len(times["total"]) > 1000 and all(len(times[k]) == len(times["total"]) for k in times)
+
+
+def test_a_solver_of_another_size_takes_the_renderers_own_path(device):
+    """An EmbeddedBoxQP of 3 variables behind the 4-motor renderer: never called with the 4-variable problem
+    from compiled code (found by review: it wrote past its buffers); the renderer's own path, as on the Python path."""
+    loops = _pair(device, _wall(device), lambda: EmbeddedBoxQP(3))
+    t, qa = _stream(device)
+    statuses = _run(loops, t, qa)
+    assert "fallback" in statuses and loops[1].fused["run"] == len(t) - 1
+
+
+def test_replaced_settings_and_numpy_stamps_as_on_the_python_path(device):
+    """Tracking settings replaced after construction are the fused path's too; a numpy stamp is a float in the
+    handle state (both found by review)."""
+    from nhh_pin.control import TrackingSettings
+
+    loops = _pair(device, _wall(device))
+    t, qa = _stream(device, 300)
+    _run(loops, t[:100], qa[:100])
+    for loop in loops:
+        loop.tracker.settings = TrackingSettings(max_step=1e-4)  # a much tighter warm-step bound
+    _run(loops, t[100:], qa[100:])
+    assert loops[1].fault is not None and loops[1].fault.kind == "pose_lost"
+    assert all(type(loop.state.t) is float for loop in loops)

@@ -37,7 +37,12 @@ def test_the_handle_state_carries_this_cycles_readings_and_pose(device, compiled
         times = loop.stage_times[name]
         assert len(times) == cycles and all(0.0 <= x < 1.0 for x in times), name
     assert all(loop.stage_times["total"][k] >= loop.stage_times["fk"][k] for k in range(cycles))
+    fused = loop.fused["run"]
+    assert fused == (cycles - 1 if compiled else 0)  # (no rate estimate on the first cycle: the stages run it)
     for k in range(cycles):  # each stage took some time, and the stages make up the total
         parts = [loop.stage_times[name][k] for name in STAGES[:-1]]
+        if compiled and k > 0:  # a fused cycle: the pose and the terms in one call, its time under "fk"
+            assert parts[1] == 0.0
+            parts = parts[:1] + parts[2:]
         assert all(x > 0.0 for x in parts), parts
         assert sum(parts) == pytest.approx(loop.stage_times["total"][k], rel=1e-9, abs=1e-12)
