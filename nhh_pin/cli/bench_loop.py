@@ -7,10 +7,11 @@ box QP), in alternating blocks of cycles so that all see the same machine load: 
 (``compiled=False``), ``compiled, OSQP Python API`` (the persistent OSQP through its Python API,
 :class:`~nhh_pin.control.qp.BoxLeastSquares`), ``compiled`` (the default: OSQP's embedded code,
 :class:`~nhh_pin.control.osqp_embedded.EmbeddedBoxQP`, where it is built) and ``compiled, ExactBoxQP``
-(the box QP solved exactly in compiled code, an option). Per stage and whole: median, p99, p99.9 and
-max; the saturated cycles alone; the compiled-kernel floor (the Pinocchio kernels one Python cycle
-calls, without Python around them) measured between the blocks of the same run, and each path's ratio
-to it; then the saturated cycles' box QPs (recorded in a separate, untimed pass) through each solver,
+(the box QP solved exactly in compiled code, an option). Per stage (a loop with ``profile=True``) and whole
+(``HapticLoop.step`` timed call by call on a second loop with ``profile=False``, as a user runs it, on the same
+cycles): median, p99, p99.9 and max; the saturated cycles alone; the compiled-kernel floor (the Pinocchio
+kernels one Python cycle calls, without Python around them) measured between the blocks of the same run, and each path's
+ratio to it; then the saturated cycles' box QPs (recorded in a separate, untimed pass) through each solver,
 timed call by call, and their accuracy against the exact solution.
 
 --runner: the real-time runner (RealtimeRunner) drives the deployed loop for --duration seconds at each
@@ -141,21 +142,27 @@ def bench_paths(dev: Device, cycles: int, block: int) -> int:
     t, poses, encoders = gesture_stream(dev, cycles)
     q_start = dev.ik(*poses[0])
     p_mid = dev.pose(q_start).placement.translation + np.array([WALL_OFFSET, 0.0, 0.0])
-    loops = {"python": _wall_loop(dev, p_mid, False),
-             "compiled, OSQP Python API": _wall_loop(dev, p_mid, True, qp=BoxLeastSquares(4)),
-             "compiled": _wall_loop(dev, p_mid, True),
-             "compiled, ExactBoxQP": _wall_loop(dev, p_mid, True, qp=ExactBoxQP())}
+    paths: dict[str, tuple[bool, BoxLeastSquares | None]] = {
+        "python": (False, None), "compiled, OSQP Python API": (True, BoxLeastSquares(4)), "compiled": (True, None),
+        "compiled, ExactBoxQP": (True, ExactBoxQP())}
+    # per path, a loop with profile=True (the stage table) and one as a user runs it (the step call's times)
+    loops = {k: _wall_loop(dev, p_mid, c, qp=qp) for k, (c, qp) in paths.items()}
+    plain = {k: _wall_loop(dev, p_mid, c, profile=False, qp=None if qp is None else type(qp)(4))
+             for k, (c, qp) in paths.items()}
     print(f"box QP of the default path: {type(loops['compiled'].renderer.qp).__name__}")
     whole: dict[str, np.ndarray] = {k: np.zeros(cycles) for k in loops}
     status: dict[str, list[str]] = {k: [] for k in loops}
     floors: list[dict[str, float]] = []
     pc = time.perf_counter
-    for loop in loops.values():
+    for loop in (*loops.values(), *plain.values()):
         loop.start(q_start)
     for k0 in range(0, cycles, block):
-        for name, loop in loops.items():
-            w, st = whole[name], status[name]
-            for k in range(k0, min(k0 + block, cycles)):
+        for name in loops:
+            ks = range(k0, min(k0 + block, cycles))
+            for k in ks:
+                loops[name].step(encoders[k], t[k])
+            loop, w, st = plain[name], whole[name], status[name]
+            for k in ks:
                 a = pc()
                 loop.step(encoders[k], t[k])
                 w[k] = pc() - a
@@ -169,7 +176,7 @@ def bench_paths(dev: Device, cycles: int, block: int) -> int:
     print(f"{cycles} cycles per path in blocks of {block}, statuses {counts} (the same on the compiled path: {same}), "
           f"watchdog events {events}")
     for name, loop in loops.items():
-        print(f"--- {name} path")
+        print(f"--- {name} path (stages: profile=True; the step call: a loop with profile=False, as a user runs it)")
         for stage in STAGES:
             print(row(stage, loop.stage_times[stage]))
         sat = whole[name][np.array(status[name]) == "qp"]
