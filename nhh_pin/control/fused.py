@@ -10,8 +10,10 @@ find the same thing and handle it). The laws are not written again here; only th
 the tests compare every cycle with the Python path's stages.
 
 After the environment's wrench, :func:`render_normal` runs the safety layer on it and the exact
-rendering (or forms the box QP and solves it with :class:`~nhh_pin.control.exact_qp.ExactBoxQP`'s
-solver), then the output law; anything else goes back to the stages.
+rendering, or forms the box QP and solves it with OSQP's generated solver (called from the compiled
+code: :func:`~nhh_pin.control.osqp_embedded.embedded_solve`) or with
+:class:`~nhh_pin.control.exact_qp.ExactBoxQP`'s solver, then the output law; anything else (another
+solver, a request the laws cannot form) goes to the renderer's own path, as in the stages.
 
 Units: SI (rad, m, s, N, N m); frames as in :mod:`nhh_pin.control.loop`.
 """

@@ -1,4 +1,4 @@
-"""The box QP solved by OSQP's own embedded C code (``OSQP.codegen``), built once, called through ctypes.
+"""The box QP solved by OSQP's own embedded C code (``OSQP.codegen``), built once, called from compiled code.
 
 :class:`~nhh_pin.control.qp.BoxLeastSquares` calls OSQP through its Python API, whose call overhead
 (~30 us) dominates a haptic cycle that saturates. OSQP can instead generate its solver as C code
@@ -12,7 +12,10 @@ change at every call, the sparsity patterns and the settings are fixed). This mo
   (:func:`build_library`; the set-up runs it through the job ``nhh-build-solver``, ``scripts/build_solver.py``);
 * loads it for every :class:`EmbeddedBoxQP`, which is a ``BoxLeastSquares`` with the same
   interface and results. The generated solver keeps its workspace in C globals: each instance
-  loads **its own copy** of the library, so no two solvers share a workspace or a warm start.
+  loads **its own copy** of the library, so no two solvers share a workspace or a warm start;
+* calls it from compiled code (:func:`embedded_solve`: the C functions' addresses, called through an LLVM
+  intrinsic; by ctypes under ``NUMBA_DISABLE_JIT=1``), which the haptic loop's fused cycle calls too
+  (:mod:`~nhh_pin.control.fused`).
 
 The generated code has no polishing (OSQP's embedded mode leaves it out): its solutions are those of
 the Python OSQP with the same settings and ``polishing=False`` (the tests compare them to 1e-9). A
