@@ -26,7 +26,7 @@ from numba import types
 from numpy.typing import NDArray
 
 from ..kinematics.compiled_warm import warm_entry
-from ..model.compiled_terms import O_INDEX, O_JH, O_JT, O_P, O_R, O_SIZE, O_TG, chain_terms
+from ..model.compiled_terms import O_INDEX, O_JH, O_JT, O_P, O_R, O_TG, chain_terms
 from .exact_qp import box_qp_exact
 from .laws import (
     check_reading,
@@ -72,7 +72,7 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
                  t_old: float, qa_old: Vector, qa_prev: Vector, t_qa_prev: float, p_prev: Vector, R_prev: Vector,
                  t_p_prev: float, p_accepted: Vector, t_accepted: float, qa_accepted: Vector, settled: bool,
                  ratios: Vector, limits: Vector, still_since: Vector, rate_at_change: Vector, rates: Vector,
-                 twist: Vector, buf: Vector) -> tuple[int, float, float]:
+                 twist: Vector, buf: Vector, packed: Vector) -> tuple[int, float, float]:
     """A tracked cycle without an IMU sample, from the reading to the handle state: ``(code, speed, still)``.
 
     In the order of the loop's stages: :func:`~nhh_pin.control.laws.check_reading` (on ``qa``, the
@@ -86,9 +86,9 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
     overspeed limit. ``consts`` holds the settings (:func:`sense_constants`).
 
     Returns code 0 when every check passed: then ``still_since``, ``rate_at_change``, ``rates`` (4,)
-    and ``twist`` (6,) are updated and ``buf`` holds the configuration (nq), the packed terms
-    (``O_SIZE``), the gravity fallback (4) [N m], the handle position (3) [m], copies of the rates
-    and the twist; ``speed`` [m/s] and ``still`` [s] (the longest still reading) are returned with it.
+    and ``twist`` (6,) are updated, ``packed`` (``O_SIZE``) holds the packed terms and ``buf`` the
+    configuration (nq), the gravity fallback (4) [N m], the handle position (3) [m], copies of the
+    rates and the twist; ``speed`` [m/s] and ``still`` [s] (the longest still reading) are returned with it.
     Any other code (an index of :data:`SENSE_CODES`): the first check that did not pass, and the four
     state arrays untouched.
     """
@@ -104,13 +104,12 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
     code, _ = warm_entry(wi, wf, qa, q_guess, consts[C_MAX_STEP], q)
     if code != 0:
         return 3, 0.0, 0.0
-    packed = buf[nq:nq + O_SIZE]
     if chain_terms(ci, cf, grav, q, True, packed) != 0:
         return 4, 0.0, 0.0
     if packed[O_INDEX] < consts[C_UNCERTAIN]:
         return 5, 0.0, 0.0
     J_h = packed[O_JH:O_JT].reshape((6, 4))
-    p = buf[nq + O_SIZE + 4:nq + O_SIZE + 7]
+    p = buf[nq + 4:nq + 7]
     for j in range(3):
         p[j] = packed[O_P + j]
     offset = np.empty(4)
@@ -128,8 +127,8 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
                          t - t_p_prev, consts[C_CUT_T], w)
     if not (speed <= consts[C_MAX_SPEED]):  # not finite, or overspeed
         return 8, 0.0, 0.0
-    gravity_fallback_into(packed[O_TG:O_R], ratios, limits, buf[nq + O_SIZE:nq + O_SIZE + 4])
-    base = nq + O_SIZE + 7
+    gravity_fallback_into(packed[O_TG:O_R], ratios, limits, buf[nq:nq + 4])
+    base = nq + 7
     for j in range(4):
         still_since[j] = ss[j]
         rate_at_change[j] = rc[j]
@@ -200,7 +199,7 @@ _f, _b = types.float64, types.boolean
 # compiles a new variant in a cycle); under NUMBA_DISABLE_JIT=1 (mutation testing) the plain functions.
 sense_normal = numba.njit(types.Tuple((types.int64, _f, _f))(
     _w1, _f, _f, _ro1, _ri1, _ro1, _ro1, _ri1, _ro1, _ro1, _ro1, _b, _f, _ro1, _ro1, _f, _ro1, _ro2, _f, _ro1, _f, _ro1,
-    _b, _ro1, _ro1, _w1, _w1, _w1, _w1, _w1), cache=True, nogil=True, error_model="numpy")(sense_normal)
+    _b, _ro1, _ro1, _w1, _w1, _w1, _w1, _w1, _w1), cache=True, nogil=True, error_model="numpy")(sense_normal)
 render_normal = numba.njit(types.int64(
     _ro1, _ro1, _f, _f, _ro1, _f, _ro1, _ro1, _ro1, _ro1, _f, _f, types.int64, types.intp, types.intp, _w1, _w1,
     types.Array(types.int32, 1, "C"), _b, types.Array(types.int64, 1, "C"), _w1, _f, _w1, _w1),

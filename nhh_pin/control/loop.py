@@ -186,9 +186,9 @@ class _Cycle:
 
 _EMPTY = np.zeros(0)
 _EYE3 = np.eye(3)
-#: The fused call's buffer beyond the configuration: the packed terms, the gravity fallback (4), the handle
-#: position (3), the rates (4) and the twist (6).
-_FUSED_EXTRA = O_SIZE + 17
+#: The fused call's buffer beyond the configuration: the gravity fallback (4), the handle position (3), the
+#: rates (4) and the twist (6).
+_FUSED_EXTRA = 17
 #: The status of each code of :func:`~nhh_pin.control.fused.render_normal` that rendered.
 _RENDERED = ("exact", "gravity_clipped", "qp")
 
@@ -628,8 +628,8 @@ class HapticLoop:
         cycle through the stages. Then the environment, and :meth:`_fused_render` or the stages' tail.
         """
         tracker, window, s = self.tracker, self._window, self.safety
-        q_guess, placement, p_acc, qa_prev, seen = (tracker.q, self._placement_prev, self._p_accepted, self._qa_prev,
-                                                    self._previous_reading())
+        q_guess, placement, p_acc, qa_prev = tracker.q, self._placement_prev, self._p_accepted, self._qa_prev
+        seen = self._qa_seen if self._observed_sample == self._samples - 1 else None  # (_previous_reading)
         renderer = self.renderer
         if (tracker.status != "tracking" or q_guess is None or placement is None or p_acc is None or qa_prev is None
                 or seen is None or self._t_prev is None or self._jump_offset is not None
@@ -645,7 +645,7 @@ class HapticLoop:
         t_old, qa_old = window[old] if window else (0.0, qa)
         consts = self._fused_constants()
         nq = q_guess.size
-        buf = np.empty(nq + _FUSED_EXTRA)
+        buf, packed = np.empty(nq + _FUSED_EXTRA), np.empty(O_SIZE)
         ct, warm = cast(CompiledTerms, self.compiled_terms), self._fused_warm
         p0, R0, tp = placement
         code, speed, still = sense_normal(qa, t, self._t_prev, consts, warm.wi, warm.wf,
@@ -653,7 +653,7 @@ class HapticLoop:
                                           qa_prev, self._t_qa_prev, p0, R0, tp, p_acc, self._t_accepted,
                                           self._qa_accepted, self._twist_updates >= _SETTLED_UPDATES, self._ratios,
                                           self.limits, self._still_since, self._rate_at_change, self._filter.value,
-                                          self._twist_filter.value, buf)
+                                          self._twist_filter.value, buf, packed)
         self.fused[SENSE_CODES[code]] += 1
         if code:
             return None
@@ -663,21 +663,21 @@ class HapticLoop:
         self._qa_seen, self._observed_sample = seen, self._samples
         _trim_window(window, old)
         window.append((t, seen))
-        base = nq + O_SIZE
-        q, packed, twist = buf[:nq], buf[nq:base], buf[base + 11:base + 17]
+        buf.flags.writeable = False  # what the environment gets is read-only (as the stages' arrays)
+        qa.flags.writeable = False
+        q, twist = buf[:nq], buf[nq + 11:nq + 17]
         self._last_index = float(packed[O_INDEX])
         tracker.q = q
         self._packed, self._terms = packed, None
         self._jump_since = None
-        self._gravity_fallback = buf[base:base + 4]
-        p, R = buf[base + 4:base + 7], packed[O_R:O_P].reshape(3, 3)
-        qa_dot, v, w = buf[base + 7:base + 11], twist[:3], twist[3:]
+        self._gravity_fallback = buf[nq:nq + 4]
+        p, R = buf[nq + 4:nq + 7], packed[O_R:O_P].reshape(3, 3)
+        R.flags.writeable = False  # (a view: the packed terms stay writable, as the stages' are)
+        qa_dot, v, w = buf[nq + 7:nq + 11], twist[:3], twist[3:]
         self._twist_updates += 1
         self._qa_prev, self._t_qa_prev = qa, t
         self._placement_prev = (p, R, t)
         self._p_accepted, self._t_accepted, self._qa_accepted = p, t, qa
-        for a in (q, qa, qa_dot, p, R, v, w):  # what the environment gets: read-only (the stages' arrays exactly)
-            a.flags.writeable = False
         self.state = state = HandleState(t, q, qa, qa_dot, p, R, v, w)
         if times is not None:
             times += [time.perf_counter()] * 2  # (the fused call does the pose and the terms: its time is under "fk")

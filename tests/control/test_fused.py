@@ -237,3 +237,52 @@ def test_replaced_settings_and_numpy_stamps_as_on_the_python_path(device):
     _run(loops, t[100:], qa[100:])
     assert loops[1].fault is not None and loops[1].fault.kind == "pose_lost"
     assert all(type(loop.state.t) is float for loop in loops)
+
+
+def test_no_cycle_compiles_a_new_variant_of_a_compiled_function():
+    """Every numba function the loop calls is compiled (or loaded) when the loop is built, for the arrays a cycle
+    passes (writable or read-only): no cycle compiles one (seconds) or loads one (milliseconds) in the middle of
+    the haptic loop (found by review: read-only arrays made new variants). In a fresh process, so that no other
+    test has compiled the variants first."""
+    code = textwrap.dedent("""
+        import importlib, math, pkgutil, sys
+        import numpy as np
+        sys.path.insert(0, "tests")
+        import nhh_pin
+        from numba.core.registry import CPUDispatcher
+        from control.test_fused import _faulty_stream, _stream, POSE, DT
+        from helpers import still_environment
+        from nhh_pin.control import BoxLeastSquares, HapticLoop, SafetySettings, VirtualWall, WrenchRenderer
+        from nhh_pin.control.exact_qp import ExactBoxQP
+        from nhh_pin.control.osqp_embedded import EmbeddedBoxQP
+        dev = nhh_pin.load()
+        dispatchers = []
+        for m in pkgutil.walk_packages(nhh_pin.__path__, "nhh_pin."):
+            for v in vars(importlib.import_module(m.name)).values():
+                if isinstance(v, CPUDispatcher):
+                    dispatchers.append(v)
+        p0 = dev.pose(dev.ik(*POSE)).placement.translation
+        loops = []
+        for qp in (None, ExactBoxQP(), BoxLeastSquares(4), EmbeddedBoxQP(max_iter=1)):
+            for env in (VirtualWall(point=p0 + [0.004, 0, 0], normal=[1.0, 0, 0], stiffness=5000.0),
+                        still_environment()):
+                for profile in (False, True):
+                    loop = HapticLoop(dev, env, SafetySettings(max_force=200.0, ramp_time=0.01, max_speed=0.25,
+                                                               speed_limit=0.1), profile=profile,
+                                      renderer=None if qp is None else WrenchRenderer(dev, qp=qp))
+                    loop.start(dev.ik(*POSE))
+                    loops.append(loop)
+        stream = _faulty_stream(dev)[:1290]
+        stream += [(stream[-1][0] + DT * (k + 1), stream[-1][1]) for k in range(60)]  # held still: frozen readings
+        before = {id(d): len(d.signatures) for d in dispatchers}
+        for loop in loops:
+            for t, qa in stream:
+                loop.step(qa, t)
+        new = [d.__name__ for d in dispatchers if len(d.signatures) != before[id(d)]]
+        print("new:", new, sum(loop.fused["run"] for loop in loops))
+    """)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, check=False,
+                         cwd=os.path.dirname(os.path.dirname(os.path.dirname(__file__))))
+    assert res.returncode == 0, res.stderr[-3000:]
+    line = res.stdout.strip().splitlines()[-1]
+    assert line.startswith("new: [] ") and int(line.split()[-1]) > 10000, line
