@@ -143,8 +143,8 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
 def render_normal(packed: Vector, F_env: Vector, fade: float, ramp: float, v: Vector, speed: float,
                   wrench_limits: Vector, ratios: Vector, limits: Vector, weights: Vector, tie_break: float,
                   target_cap: float, qp_mode: int, solve_fn: int, cold_fn: int, data: Vector, x: Vector,
-                  it: NDArray[np.int32], polish: bool, info: NDArray[np.int64], qbuf: Vector, max_torque_step: float,
-                  command: Vector, F: Vector) -> int:
+                  it: NDArray[np.int32], polish: bool, info: NDArray[np.int64], qbuf: Vector, out_limits: Vector,
+                  max_torque_step: float, command: Vector, F: Vector) -> int:
     """The wrench of a normal cycle rendered: the safety layer, the renderer's laws, the output law.
 
     ``F_env`` (6,) [N, N m] the environment's wrench, faded by ``fade`` and limited
@@ -154,8 +154,9 @@ def render_normal(packed: Vector, F_env: Vector, fade: float, ramp: float, v: Ve
     :func:`~nhh_pin.control.exact_qp.box_qp_exact` (``qp_mode`` 1) or by OSQP's generated solver
     (``qp_mode`` 2: :func:`~nhh_pin.control.osqp_embedded.embedded_solve` at ``solve_fn``, ``cold_fn``
     on its buffers ``data``, ``x``, ``it``; its code and whether it polished into ``info``), then
-    :func:`~nhh_pin.control.wrench_laws.qp_finish`; then :func:`~nhh_pin.control.laws.output_into`
-    into ``command`` (4,) [N m].
+    :func:`~nhh_pin.control.wrench_laws.qp_finish`, with the renderer's ``ratios``, ``limits`` [N m] and
+    ``weights``; then :func:`~nhh_pin.control.laws.output_into` into ``command`` (4,) [N m] with the loop's
+    ``out_limits`` [N m].
 
     Returns 0 ("exact"), 1 ("gravity_clipped") or 2 ("qp") when the command was updated; -1 for a
     wrench that is not finite (``F`` untouched); -2 for a rendering the renderer's own path must do
@@ -186,7 +187,7 @@ def render_normal(packed: Vector, F_env: Vector, fade: float, ramp: float, v: Ve
             return -3 if qp_mode == 2 else -2
     elif rc > 1:
         return -2
-    output_into(tau, command, limits, max_torque_step)
+    output_into(tau, command, out_limits, max_torque_step)
     return rc
 
 
@@ -202,5 +203,5 @@ sense_normal = numba.njit(types.Tuple((types.int64, _f, _f))(
     _b, _ro1, _ro1, _w1, _w1, _w1, _w1, _w1, _w1), cache=True, nogil=True, error_model="numpy")(sense_normal)
 render_normal = numba.njit(types.int64(
     _ro1, _ro1, _f, _f, _ro1, _f, _ro1, _ro1, _ro1, _ro1, _f, _f, types.int64, types.intp, types.intp, _w1, _w1,
-    types.Array(types.int32, 1, "C"), _b, types.Array(types.int64, 1, "C"), _w1, _f, _w1, _w1),
+    types.Array(types.int32, 1, "C"), _b, types.Array(types.int64, 1, "C"), _w1, _ro1, _f, _w1, _w1),
     cache=True, nogil=True, error_model="numpy")(render_normal)

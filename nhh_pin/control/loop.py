@@ -707,9 +707,9 @@ class HapticLoop:
             mode, fns, bufs, polish = (1 if qp_type is ExactBoxQP else 0), (0, 0), self._qp_scratch, False
         try:
             rc = render_normal(packed, F_env, fade, (t - t_ramp) / s.ramp_time, v, speed, self._wrench_limits,
-                               renderer.ratios, self.limits, renderer.weights, TIE_BREAK, TARGET_CAP, mode, fns[0],
-                               fns[1], bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf, s.max_torque_step,
-                               self._command, F)
+                               renderer.ratios, renderer.limits, renderer.weights, TIE_BREAK, TARGET_CAP, mode, fns[0],
+                               fns[1], bufs[0], bufs[1], bufs[2], polish, self._qp_info, self._qbuf, self.limits,
+                               s.max_torque_step, self._command, F)
         except Exception:  # noqa: BLE001 - arrays of the renderer it cannot take (replaced by a user): its own path
             rc = -4
         if rc == -4:  # the safety layer as the stages run it, then the renderer's own path
