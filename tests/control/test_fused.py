@@ -286,3 +286,74 @@ def test_no_cycle_compiles_a_new_variant_of_a_compiled_function():
     assert res.returncode == 0, res.stderr[-3000:]
     line = res.stdout.strip().splitlines()[-1]
     assert line.startswith("new: [] ") and int(line.split()[-1]) > 10000, line
+
+
+class _FlakyWall:
+    """The bench wall, except on some stamps (fixed by the stamp and the seed): NaN, an exception, a huge or a
+    strong wrench."""
+
+    def __init__(self, device, seed):
+        self.wall, self.seed = _wall(device)(), seed
+
+    def wrench(self, state):
+        F = np.asarray(self.wall.wrench(state), dtype=float)
+        h = (round(state.t * 1e6) * 2654435761 + self.seed) % 1000
+        if h < 3:
+            return np.full(6, np.nan)
+        if h < 5:
+            raise RuntimeError("a flaky environment")
+        if h < 8:
+            return F * 1e160
+        return F * 1e7 if h < 12 else F
+
+
+def _glitchy_stream(device, seed, n=1200):
+    """The gesture with 3 to 11 glitches drawn by ``seed``: bad readings, stamps (late, repeated, early, far,
+    infinite), impossible steps, frozen readings, an IMU sample, a burst of acceleration."""
+    rng = np.random.default_rng(seed)
+    t, qa = _stream(device, n)
+    s = [[qa[k].copy(), float(t[k]), None] for k in range(n)]
+    for _ in range(int(rng.integers(3, 12))):
+        k, kind = int(rng.integers(20, n - 5)), int(rng.integers(0, 11))
+        if kind == 0:
+            s[k][0] = np.full(4, np.nan)
+        elif kind in (1, 2, 3, 4):
+            s[k][1] = (s[k][1] + 0.02, s[k - 1][1], s[k][1] - 5e-4, math.inf)[kind - 1]
+        elif kind == 5:
+            s[k][0] = s[k][0] + [0.0, 0.0, 0.0, 0.004]
+        elif kind == 6:
+            for j in range(k, min(n, k + 60)):
+                s[j][0] = s[k][0].copy()
+        elif kind == 7:
+            for j in range(k, min(n, k + 60)):
+                s[j][0][3] = s[k][0][3]
+        elif kind == 8:
+            s[k][2] = device.kinematics.shaft_rotation(device.ik(*POSE))
+        elif kind == 9:
+            for j in range(k, min(n, k + 30)):
+                s[j][0] = s[j][0] + [0.0, 0.0, 0.0, 1e-5 * (j - k) ** 2]
+        else:
+            s[k][1] += 5.0
+    return s
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_glitchy_streams_and_a_flaky_environment_as_on_the_python_path(device, seed):
+    """Differential fuzzing (after the review's fuzzer): every cycle's torques and status, then the events, the
+    counters and the solver's, equal on both paths; never an exception out of step."""
+    loops = []
+    for compiled in (False, True):
+        loop = HapticLoop(device, _FlakyWall(device, seed), SafetySettings(max_force=200.0, ramp_time=0.01,
+                                                                          max_speed=0.6, speed_limit=0.3),
+                          compiled=compiled, renderer=WrenchRenderer(device, qp=EmbeddedBoxQP(max_iter=(3, 4000)[seed % 2])))
+        loop.start(device.ik(*POSE))
+        loops.append(loop)
+    for qa, t, imu in _glitchy_stream(device, seed):
+        a, b = (loop.step(qa.copy(), t, imu) for loop in loops)
+        assert loops[0].status == loops[1].status, (t, loops[0].status, loops[1].status)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+    assert [(e.kind, e.message) for e in loops[0].events] == [(e.kind, e.message) for e in loops[1].events]
+    assert loops[0].cycles == loops[1].cycles
+    a, b = (loop.renderer.qp for loop in loops)
+    assert (a.resets, a.polished) == (b.resets, b.polished)
+    assert loops[1].fused["run"] > 100  # (until a glitch loses the pose: no IMU here to re-establish it)
