@@ -74,7 +74,7 @@ BUGS: list[tuple[str, str, str, str]] = [
     ("the fused cycle: the rate filters updated in place (not all or nothing)", "nhh_pin/control/fused.py",
      "r = rates.copy()", "r = rates"),
     ("the fused cycle: the output law skipped (no clip, no slew limit)", "nhh_pin/control/fused.py",
-     "output_into(tau, command, limits, max_torque_step)", "command[:] = tau"),
+     "output_into(tau, command, out_limits, max_torque_step)", "command[:] = tau"),
 ]
 
 

@@ -313,10 +313,14 @@ class HapticLoop:
         q = self.device.home()
         r4, r3 = _frozen_view(z4.copy()), _frozen_view(np.zeros(3))  # the loop keeps the previous cycle's arrays read-only
         r33 = _frozen_view(np.eye(3))
-        for a4, a3, a33 in ((z4, z4[:3], np.eye(3)), (r4, r3, r33)):
-            for R in (np.eye(3), np.zeros(9)[::1].reshape(3, 3)):  # a fresh array and a view of the packed terms
-                laws.update_rates(z4, a4, True, 1e-3, 100.0, np.zeros(4), z4[:3], a3, R, a33, True, 1e-3, 100.0,
-                                  np.zeros(6))
+        # the previous reading and placement read-only (a tracked cycle after a tracked one) or writable (after a
+        # reset, or a held or re-established pose, whose placement is differenced with itself), in every mix
+        for a4 in (z4, r4):
+            for a3, a33 in ((z4[:3], np.eye(3)), (r3, r33)):
+                for R in (np.eye(3), np.zeros(9)[::1].reshape(3, 3)):  # a fresh array and a view of the packed terms
+                    laws.update_rates(z4, a4, True, 1e-3, 100.0, np.zeros(4), z4[:3], a3, R, a33, True, 1e-3, 100.0,
+                                      np.zeros(6))
+        for a4, a3 in ((z4, z4[:3]), (r4, r3)):
             laws.jump_bounds(z4, a4, z4, 1e-3, z4[:3], a3, True, np.zeros(6), 1.0, 1.0, 1.0, np.zeros((6, 4)), z4,
                              np.zeros(4))
             laws.limit_wrench_into(z6, 1.0, 1.0, a3, 0.0, self._wrench_limits, np.zeros(6))

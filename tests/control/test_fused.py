@@ -242,8 +242,9 @@ def test_replaced_settings_and_numpy_stamps_as_on_the_python_path(device):
 def test_no_cycle_compiles_a_new_variant_of_a_compiled_function():
     """Every numba function the loop calls is compiled (or loaded) when the loop is built, for the arrays a cycle
     passes (writable or read-only): no cycle compiles one (seconds) or loads one (milliseconds) in the middle of
-    the haptic loop (found by review: read-only arrays made new variants). In a fresh process, so that no other
-    test has compiled the variants first."""
+    the haptic loop (found by review: read-only arrays made new variants; a held pose's rates another). Every box
+    QP, faults, frozen readings, profiling, and an IMU through a near-singular zone (held and re-established
+    poses). In a fresh process, so that no other test has compiled the variants first."""
     code = textwrap.dedent("""
         import importlib, math, pkgutil, sys
         import numpy as np
@@ -274,10 +275,23 @@ def test_no_cycle_compiles_a_new_variant_of_a_compiled_function():
                     loops.append(loop)
         stream = _faulty_stream(dev)[:1290]
         stream += [(stream[-1][0] + DT * (k + 1), stream[-1][1]) for k in range(60)]  # held still: frozen readings
+        from nhh_pin.analysis.pose_sensing import workspace_path
+        from nhh_pin.hardware import SimulatedIMU
+        from nhh_pin.control import Spring
+        tw, poses = workspace_path(dev, duration=1.5)  # through a near-singular zone, an IMU sample every 5 cycles
+        qs = [dev.ik(*p) for p in poses]
+        imu = SimulatedIMU(seed=3)
+        imus = [imu.measure(dev.kinematics.shaft_rotation(q)) if k % 5 == 0 else None for k, q in enumerate(qs)]
+        held = HapticLoop(dev, Spring(target_position=dev.pose(qs[0]).placement.translation + [0.01, 0, 0],
+                                      stiffness=3000.0, damping=2.0), SafetySettings(max_force=200.0))
+        held.start(qs[0])
         before = {id(d): len(d.signatures) for d in dispatchers}
         for loop in loops:
             for t, qa in stream:
                 loop.step(qa, t)
+        for k, q in enumerate(qs):
+            held.step(dev.actuated(q), float(tw[k]), imus[k])
+        assert held.cycles["held"] > 0 and held.cycles["uncertain"] > 0, held.cycles
         new = [d.__name__ for d in dispatchers if len(d.signatures) != before[id(d)]]
         print("new:", new, sum(loop.fused["run"] for loop in loops))
     """)
@@ -289,15 +303,16 @@ def test_no_cycle_compiles_a_new_variant_of_a_compiled_function():
 
 
 class _FlakyWall:
-    """The bench wall, except on some stamps (fixed by the stamp and the seed): NaN, an exception, a huge or a
-    strong wrench."""
+    """The bench wall, except on some cycles (fixed by the cycle's index and the seed, about 1 % of them): NaN,
+    an exception, a huge or a strong wrench."""
 
     def __init__(self, device, seed):
-        self.wall, self.seed = _wall(device)(), seed
+        p0 = device.pose(device.ik(*POSE)).placement.translation  # 10 mm inside at the start: saturating at once
+        self.wall, self.seed = VirtualWall(point=p0 + [0.01, 0.0, 0.0], normal=[1.0, 0.0, 0.0], stiffness=5000.0), seed
 
     def wrench(self, state):
         F = np.asarray(self.wall.wrench(state), dtype=float)
-        h = (round(state.t * 1e6) * 2654435761 + self.seed) % 1000
+        h = (round(state.t * 1e3) * 761 + self.seed * 7919) % 1000  # (761 is prime to 1000: every residue comes)
         if h < 3:
             return np.full(6, np.nan)
         if h < 5:
@@ -356,4 +371,22 @@ def test_glitchy_streams_and_a_flaky_environment_as_on_the_python_path(device, s
     assert loops[0].cycles == loops[1].cycles
     a, b = (loop.renderer.qp for loop in loops)
     assert (a.resets, a.polished) == (b.resets, b.polished)
-    assert loops[1].fused["run"] > 100  # (until a glitch loses the pose: no IMU here to re-establish it)
+    fused = loops[1].fused
+    assert fused["run"] > 100 and fused["render"] > 50  # (until a glitch loses the pose: no IMU to re-establish it)
+    assert b.resets > 0 if seed % 2 == 0 else b.polished > 0  # the solver that does not solve ran (and the other)
+    kinds = {e.kind for e in loops[1].events}
+    assert "environment" in kinds  # the flaky wall's NaN or exception was met
+
+
+def test_the_output_law_uses_the_loops_limits_whatever_the_renderers(device):
+    """A renderer whose limits were raised after the loop was built: it renders with its own, the loop's output
+    law clips to the loop's (as on the Python path); never a command above them."""
+    loops = _pair(device, _wall(device))
+    for loop in loops:
+        loop.renderer.limits = loop.renderer.limits * 2.5
+    t, qa = _stream(device)
+    for tk, qk in zip(t, qa, strict=True):
+        a, b = (loop.step(qk, tk) for loop in loops)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+        assert np.all(np.abs(b) <= loops[1].limits)
+    assert loops[1].fused["render"] > 1000 and np.abs(loops[1].command).max() == pytest.approx(loops[1].limits.max())
