@@ -296,7 +296,7 @@ class HapticLoop:
         self._tau_filter = 1.0 / (2.0 * math.pi * s.velocity_cutoff)
         self.fused: Counter[str] = Counter()
         self._fused = self.laws.compiled and self.compiled_terms is not None  # the fused cycle (nhh_pin.control.fused)
-        self._fused_key: tuple[object, ...] = ()
+        self._fused_key: tuple[int, int, float, float] = (0, 0, 0.0, 0.0)
         self._fused_consts = np.zeros(0)
         if self._fused:
             self._fused_warm = kin.compiled_warm()
@@ -629,7 +629,8 @@ class HapticLoop:
         Tried when the loop tracks its pose with the rate estimates and the jump test running, and
         the sample is four float64 readings with a float stamp. The call commits nothing unless every
         check passes; None (the loop's state untouched, the reason counted in :attr:`fused`) sends the
-        cycle through the stages. Then the environment, and :meth:`_fused_render` or the stages' tail.
+        cycle through the stages. Then the environment and :func:`~nhh_pin.control.fused.render_normal`,
+        or the stages' tail (frozen readings, a fault clearing, another renderer) or the renderer's own path.
         """
         tracker, window, s = self.tracker, self._window, self.safety
         q_guess, placement, p_acc, qa_prev = tracker.q, self._placement_prev, self._p_accepted, self._qa_prev
@@ -693,10 +694,9 @@ class HapticLoop:
                 return out
             c.mark()
             return self._render(c)
-        try:
-            F_env = np.ascontiguousarray(self.environment.wrench(state), dtype=np.float64).reshape(6)
-        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
-            return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+        F_env, failed = self._ask_environment(state, t)
+        if F_env is None:
+            return failed
         if times is not None:
             times.append(time.perf_counter())
         fade = float(packed[O_FADE])
@@ -723,7 +723,7 @@ class HapticLoop:
             else:
                 rc = -2
         if rc == -1:
-            return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+            return self._non_finite_wrench(t, F_env)
         self.fade, self._t_ramp, self.wanted = fade, t_ramp, F
         if rc >= 0:
             if rc == 2 and mode == 2:  # solved (and finite: qp_finish checked it)
@@ -746,16 +746,25 @@ class HapticLoop:
 
     def _fused_constants(self) -> Vector:
         """The settings of :func:`~nhh_pin.control.fused.sense_normal`, packed (again when a setting was replaced)."""
-        s, ts = self.safety, self.tracker.settings
-        key = (s, ts, self._filter.cutoff, self._twist_filter.cutoff)
-        old = self._fused_key
-        if not old or old[0] is not s or old[1] is not ts or old[2] != key[2] or old[3] != key[3]:
+        s, ts, fq, ft = self.safety, self.tracker.settings, self._filter.cutoff, self._twist_filter.cutoff
+        if self._fused_key != (id(s), id(ts), fq, ft):  # (the settings are frozen: replaced, never changed)
             self._fused_consts = sense_constants(self._centers, self._lo, self._hi, s.range_margin, s.min_dt,
-                                                 s.stale_timeout, s.frozen_rate_window, ts.max_step, key[2], key[3],
+                                                 s.stale_timeout, s.frozen_rate_window, ts.max_step, fq, ft,
                                                  ts.uncertain_below, s.jump_speed, s.max_acceleration, self._tau_filter,
                                                  self._resolution, s.max_speed)
-            self._fused_key = key
+            self._fused_key = (id(s), id(ts), fq, ft)
         return self._fused_consts
+
+    def _ask_environment(self, state: HandleState, t: float) -> tuple[Vector | None, Vector]:
+        """The environment's wrench (6,) [N, N m] at ``state``, or None and the command of its "environment" fault."""
+        try:
+            return np.ascontiguousarray(self.environment.wrench(state), dtype=np.float64).reshape(6), _EMPTY
+        except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
+            return None, self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+
+    def _non_finite_wrench(self, t: float, F_env: Vector) -> Vector:
+        """The "environment" fault of a wrench that is not finite: its command."""
+        return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
 
     @staticmethod
     def _fused_cycle(t: float, qa: Vector, q: Vector, packed: Vector, p: Vector, R: Vector, v: Vector, speed: float,
@@ -990,17 +999,16 @@ class HapticLoop:
         state = cast(HandleState, self.state)  # set by _move
         rendering = tracker.status == "tracking" and not c.held
         if rendering:
-            try:
-                F_env = np.asarray(self.environment.wrench(state), dtype=float).reshape(6)
-            except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
-                return self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+            F_env, failed = self._ask_environment(state, t)
+            if F_env is None:
+                return failed
             fade = float(c.packed[O_FADE])
             F_faded = F_env * fade
             t_ramp = t if self._t_ramp is None else self._t_ramp
             F = np.empty(6)
             if not self.laws.limit_wrench_into(F_faded, fade, (t - t_ramp) / s.ramp_time, c.v, c.speed,
                                                self._wrench_limits, F):
-                return self._fault(t, "environment", f"non-finite wrench {F_env.tolist()}")
+                return self._non_finite_wrench(t, F_env)
             self.fade = fade
             self._t_ramp = t_ramp
         else:

@@ -414,8 +414,6 @@ class EmbeddedBoxQP(BoxLeastSquares):
             dims_fn = lib.nhh_dims
         except AttributeError as exc:
             raise SolverBuildError(f"the embedded OSQP solver {library} could not be loaded: {exc}") from exc
-        solve.argtypes = [ctypes.c_void_p] * 6
-        solve.restype = ctypes.c_int
         cold.argtypes, cold.restype = [], None
         dims = np.zeros(5, dtype=np.int32)
         dims_fn(ctypes.c_void_p(dims.ctypes.data))
@@ -424,7 +422,7 @@ class EmbeddedBoxQP(BoxLeastSquares):
             raise SolverBuildError(f"the embedded OSQP solver {library} is not the problem asked for: dims "
                                    f"{dims.tolist()} (n, m, float size, int size, embedded mode)")
         self.library = library
-        self._lib, self._solve, self._cold = lib, solve, cold
+        self._lib, self._cold = lib, cold  # (the library kept loaded while the addresses are in use)
         #: the addresses of the C functions (what compiled code calls: :func:`embedded_solve`)
         self.solve_address = int(ctypes.cast(solve, ctypes.c_void_p).value or 0)
         self.cold_address = int(ctypes.cast(cold, ctypes.c_void_p).value or 0)
