@@ -1,7 +1,7 @@
 """The real-time control path: wrench rendering, the safety layer, the haptic loop, environments."""
 
 from .cache import clear_caches
-from .environments import Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
+from .environments import ConstantWrench, Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 from .filters import LowPassFilter
 from .loop import NORMAL_STATUSES, STAGES, HapticLoop
 from .qp import BoxLeastSquares, QPResult, QPStatus
@@ -18,7 +18,7 @@ from .wrench import (
     uniform_scaling,
 )
 
-__all__ = [
+__all__ = ["ConstantWrench",
     "FAULT_KINDS", "NORMAL_STATUSES", "PoseTracker", "STAGES", "TrackingSettings", "TrackingStatus", "Watchdog",
     "slew_limit", "BoxLeastSquares", "clear_caches", "Environment", "Event", "FaultKind", "FaultMode", "HandleState",
     "HapticLoop", "LowPassFilter", "QPResult", "QPStatus", "RenderCommand", "RenderStatus", "SafetySettings", "Spring",

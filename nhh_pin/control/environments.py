@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 
-__all__ = ["Environment", "HandleState", "Spring", "VirtualTrocar", "VirtualWall", "ViscousField"]
+__all__ = ["ConstantWrench", "Environment", "HandleState", "Spring", "VirtualTrocar", "VirtualWall", "ViscousField"]
 
 Vector = NDArray[np.float64]
 
@@ -161,6 +161,26 @@ class Spring:
             err = pin.log3(np.asarray(self.target_rotation) @ state.rotation.T)  # world-frame rotation error
             out[3:] = self.rotational_stiffness * err - self.rotational_damping * state.angular_velocity
         return out
+
+
+@dataclass
+class ConstantWrench:
+    """The same wrench ``[f; m]`` (6,) [N, N m] everywhere (a force request; a fixture test)."""
+
+    wrench_value: Vector
+
+    def __post_init__(self) -> None:
+        try:
+            w = np.array(self.wrench_value, dtype=float)
+        except (TypeError, ValueError):
+            w = np.full(0, np.nan)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise InputError(f"ConstantWrench.wrench_value: expected 6 finite numbers [N, N m], got {self.wrench_value!r}")
+        self.wrench_value = w
+
+    def wrench(self, state: HandleState) -> Vector:
+        """A copy of the constant wrench."""
+        return self.wrench_value.copy()
 
 
 @dataclass

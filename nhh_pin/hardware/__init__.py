@@ -6,6 +6,9 @@
 * :class:`Driver` (protocol): ``read() -> Reading(counts, imu, t)``, ``write(currents)``;
   :class:`MockDriver` (scripted readings, recorded writes) and :class:`SimulatedDevice` (the
   constrained-dynamics simulator with a hand, encoder quantisation and a simulated IMU);
+* :class:`TwinErrors`: how the realistic twin's plant differs from the model (inertias, torque
+  constants, friction, encoder offsets, current noise, delay), drawn per seed into a :class:`TwinDraw`;
+  ``SimulatedDevice(..., errors=TwinErrors(), seed=...)`` simulates it;
 * :class:`SimulatedIMU`: the shaft orientation with white noise and a constant bias;
 * :func:`calibrate_at_home`: the homing procedure (encoder offsets at the mechanical home);
 * :class:`DeployedLoop`: one cycle of a :class:`~nhh_pin.HapticLoop` as deployed: counts and IMU in,
@@ -23,7 +26,8 @@ from .homing import calibrate_at_home
 from .imu import SimulatedIMU
 from .realtime import PHASES, RealtimeRunner, RunnerError, RunStats, realtime_settings
 from .simulated import Hand, SimulatedDevice
+from .twin_errors import TwinDraw, TwinErrors
 
 __all__ = ["PHASES", "CounterExtender", "DeployedLoop", "Driver", "Encoders", "Hand", "MockDriver", "MotorDrive",
            "Reading", "RealtimeRunner", "ReplayDriver", "RunStats", "RunnerError", "SimulatedDevice", "SimulatedIMU",
-           "calibrate_at_home", "realtime_settings"]
+           "TwinDraw", "TwinErrors", "calibrate_at_home", "realtime_settings"]

@@ -4,26 +4,42 @@
 :meth:`~SimulatedDevice.write` (the currents are held over the cycle, as a drive does), with the
 motor torques through the transmission and the hand's force on the handle. :meth:`read` returns
 what the hardware would: quantised encoder counts, an IMU measurement of the shaft and the clock.
-Faults can be injected: frozen encoders, a hand letting go. A homing fixture can hold the
-device still for the first cycles (``held_until``).
+Faults can be injected: frozen encoders, a hand letting go, jammed joints. A homing fixture can
+hold the device still for the first cycles (``held_until``).
+
+Two plants:
+
+* ``errors=None`` (the exact twin): the plant *is* the controller's model, one RK4 step per cycle
+  (:class:`~nhh_pin.closed_chain.Integrator`), the hand's force held over the cycle;
+* ``errors=TwinErrors(...)`` (the **realistic twin**): a plant drawn from the stated errors
+  (:mod:`nhh_pin.hardware.twin_errors`: inertias, torque constants, friction, encoder offsets,
+  current noise and quantum, actuation delay) from ``seed``, integrated in ``substeps`` sub-steps with
+  implicit friction (:mod:`nhh_pin.closed_chain.friction`), the hand's force re-evaluated at each.
+  Per cycle, :meth:`write` quantises the command to the DAC's quantum, delays it by
+  ``delay_cycles``, adds the current loop's error, and applies it through the plant's torque constants.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..closed_chain import Integrator, check_initial_state
+from ..closed_chain import ClosedChain, ClosedChainDynamics, Integrator, check_initial_state
+from ..closed_chain.friction import FrictionIntegrator, JointFriction
 from ..errors import InputError
-from ..model import Device
+from ..model import NHH_CLOSURES, Device
+from ..model.urdf import ACTUATED_JOINTS
+from ..validation import as_vector
 from .driver import Reading
 from .drives import MotorDrive
 from .encoders import Encoders
 from .imu import SimulatedIMU
+from .twin_errors import TwinDraw, TwinErrors
 
 __all__ = ["Hand", "SimulatedDevice"]
 
@@ -66,12 +82,12 @@ class Hand:
 
 
 class SimulatedDevice:
-    """The nHH in simulation, as a :class:`~nhh_pin.hardware.Driver`.
+    """The nHH in simulation, as a :class:`~nhh_pin.hardware.Driver` (module docstring).
 
     Parameters
     ----------
     device : Device
-        The model.
+        The controller's model (and, with ``errors=None``, the plant).
     q0 : numpy.ndarray
         Initial configuration (assembled), at rest.
     dt : float
@@ -79,33 +95,87 @@ class SimulatedDevice:
     encoders : Encoders, optional
         Default: 4096 counts per motor revolution, calibrated at ``q0``.
     drive : MotorDrive, optional
-        Default :class:`MotorDrive`.
-    imu : SimulatedIMU, optional
-        The IMU (None: no IMU).
+        The drives as the controller knows them (default :class:`MotorDrive`); the twin's motors
+        have its torque constants scaled by the drawn errors.
+    imu : SimulatedIMU or bool, optional
+        The IMU; True: one with the twin's stated bias and noise (the defaults of :class:`SimulatedIMU`
+        without ``errors``), seeded from ``seed``; None or False: no IMU.
     hand : Hand, optional
         The hand (None: nobody holds the handle).
     held_until : float
         Until this time [s] a fixture holds the device at ``q0`` (homing): :meth:`write` advances
         the clock but not the motion.
+    errors : TwinErrors, optional
+        The realistic twin's stated errors (None: the exact twin).
+    seed : int, optional
+        Seed of the twin's draw and noises.
+    substeps : int
+        Sub-steps per cycle of the realistic twin's integration (default 4: 0.25 ms at 1 kHz).
+
+    Attributes
+    ----------
+    twin : TwinDraw or None
+        The drawn errors (None for the exact twin).
+    plant : ClosedChainDynamics
+        The plant's dynamics (the model's own for the exact twin).
+    plant_drive : MotorDrive
+        The motors as they are.
+    hand_force : numpy.ndarray
+        The hand's (or fixture's) force (3,) [N] on the handle, base frame, at the last sub-step.
     """
 
     def __init__(self, device: Device, q0: ArrayLike, dt: float = 1e-3, encoders: Encoders | None = None,
-                 drive: MotorDrive | None = None, imu: SimulatedIMU | None = None, hand: Hand | None = None,
-                 held_until: float = 0.0) -> None:
+                 drive: MotorDrive | None = None, imu: SimulatedIMU | bool | None = None, hand: Hand | None = None,
+                 held_until: float = 0.0, errors: TwinErrors | None = None, seed: int | None = None,
+                 substeps: int = 4) -> None:
+        if not isinstance(device, Device):
+            raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
+        if errors is not None and not isinstance(errors, TwinErrors):
+            raise InputError(f"errors: expected TwinErrors or None, got {type(errors).__name__}")
+        if not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0):
+            raise InputError(f"dt: expected a positive cycle [s], got {dt!r}")
         self.device = device
         self.q, self.v = check_initial_state(device.chain, np.asarray(q0, dtype=float), np.zeros(device.model.nv))
         self.dt = float(dt)
         self.t = 0.0
         self.encoders = encoders or Encoders.for_device(device).calibrated(np.zeros(4), device.actuated(self.q))
         self.drive = drive or MotorDrive()
-        self.imu = imu
         self.hand = hand
-        self._integrator = Integrator(device.dynamics)
+        self.hand_force = np.zeros(3)
+        self.twin: TwinDraw | None = None if errors is None else errors.draw(device, seed)
+        self._offset = np.zeros(4)  # what the encoders read above the true joint values [rad, m]
+        if self.twin is None:
+            self.plant = device.dynamics
+            self.plant_drive = self.drive
+            self._integrator: Integrator | FrictionIntegrator = Integrator(device.dynamics)
+            noise_seed = seed
+        else:
+            tw = self.twin
+            self.plant = ClosedChainDynamics(ClosedChain(tw.plant_model(device), NHH_CLOSURES, ACTUATED_JOINTS))
+            self._integrator = FrictionIntegrator(self.plant, JointFriction(tw.coulomb, tw.viscous,
+                                                                            tw.stiction_velocity), substeps)
+            k = np.asarray(self.drive.torque_constant) * tw.torque_constant_factor
+            self.plant_drive = MotorDrive(tuple(float(x) for x in k), self.drive.current_limit,  # type: ignore[arg-type]
+                                          self.drive.direction)
+            self._offset = tw.encoder_offset * self.encoders.resolution
+            noise_seed = tw.seed
+        self._rng = np.random.default_rng(noise_seed)
+        delay = 0 if errors is None else errors.delay_cycles
+        self._pending: deque[Array] = deque([np.zeros(4)] * delay)
+        if imu is True:
+            e = errors or TwinErrors()
+            imu = SimulatedIMU(noise_rms=e.imu_noise, bias=e.imu_bias, seed=int(self._rng.integers(2**31)))
+        elif imu is not None and imu is not False and not isinstance(imu, SimulatedIMU):
+            raise InputError(f"imu: expected a SimulatedIMU, True, False or None, got {imu!r}")
+        self.imu: SimulatedIMU | None = imu or None
         self._frozen: NDArray[np.int64] | None = None
         self.freeze_time = float("inf")
         self._frozen_joints = np.arange(4)
+        self.jam_time = float("inf")
+        self._jammed: tuple[int, ...] = ()
+        self._jam_integrator: FrictionIntegrator | None = None
         self.held_until = float(held_until)
-        self.log: list[tuple[float, Array, Array]] = []  # (t, q, motor torques) per cycle
+        self.log: list[tuple[float, Array, Array]] = []  # (t, q, applied motor torques) per cycle
 
     def freeze_encoders(self, at: float, joints: tuple[int, ...] = (0, 1, 2, 3)) -> None:
         """From time ``at`` [s] on, the encoders of ``joints`` (0-3) report the counts they read then (a fault)."""
@@ -114,9 +184,18 @@ class SimulatedDevice:
         self.freeze_time = float(at)
         self._frozen_joints = np.array(sorted(set(joints)))
 
+    def jam(self, at: float, joints: tuple[int, ...]) -> None:
+        """From time ``at`` [s] on, the actuated joints ``joints`` (0-3) are blocked (the plant jammed; a fault)."""
+        if not joints or any(isinstance(j, bool) or j not in (0, 1, 2, 3) for j in joints):
+            raise InputError(f"joints: expected indices among 0, 1, 2, 3, got {joints!r}")
+        if not (isinstance(at, (int, float)) and not isinstance(at, bool) and not math.isnan(at)):
+            raise InputError(f"at: expected a time [s], got {at!r}")
+        self.jam_time = float(at)
+        self._jammed = tuple(sorted(set(joints)))
+
     def read(self) -> Reading:
         """Quantised counts, the IMU's measurement of the shaft (or None) and the time stamp."""
-        counts = self.encoders.to_counts(self.device.actuated(self.q))
+        counts = self.encoders.to_counts(self.device.actuated(self.q) + self._offset)
         if self.t >= self.freeze_time:
             if self._frozen is None:
                 self._frozen = counts.copy()
@@ -129,19 +208,42 @@ class SimulatedDevice:
     def write(self, currents: ArrayLike) -> None:
         """Apply ``currents`` [A] over one cycle and advance the simulation by ``dt``."""
         dev = self.device
-        tau_m = self.drive.torques(currents)
+        lim = np.asarray(self.drive.current_limit)
+        i = np.minimum(np.maximum(as_vector(currents, 4, "currents"), -lim), lim)
+        if self.twin is not None:  # the DAC's quantum, the delay, the current loop's error
+            e = self.twin.errors
+            if e.dac_resolution > 0:
+                i = np.round(i / e.dac_resolution) * e.dac_resolution
+            self._pending.append(i)
+            i = self._pending.popleft() + self._rng.normal(0.0, e.current_noise, 4)
+        tau_m = self.plant_drive.torques(i)
         efforts = dev.transmission.ratios * tau_m
-        if self.hand is not None:
-            terms = dev.terms(self.q, check_closure=False, gravity=False)
-            twist = terms.J_h @ self.v[dev.actuated_idx]
-            f = self.hand.force(self.t, terms.placement.translation, twist[:3])
-            efforts = efforts + terms.J_h[:3].T @ f
         self.log.append((self.t, self.q.copy(), tau_m))
+        jammed = self._jammed if self.t >= self.jam_time else ()
         if self.t < self.held_until:  # in the fixture: at rest whatever the efforts
             self.v = np.zeros_like(self.v)
+        elif isinstance(self._integrator, FrictionIntegrator):
+            external = None if self.hand is None else self._hand_efforts
+            self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt, external, jammed)
         else:
-            self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt)
+            if self.hand is not None:
+                efforts = efforts + self._hand_efforts(self.q, self.v)
+            if jammed:  # the exact twin's plant, sub-stepped with the lock and no friction
+                if self._jam_integrator is None:
+                    self._jam_integrator = FrictionIntegrator(self.plant, JointFriction.none(dev.model.nv))
+                self.q, self.v = self._jam_integrator.step(self.q, self.v, efforts, self.dt, None, jammed)
+            else:
+                self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt)
         self.t += self.dt
+
+    def _hand_efforts(self, q: Array, v: Array) -> Array:
+        """The actuated efforts (4,) of the hand's force on the handle at ``(q, v)`` (the force: :attr:`hand_force`)."""
+        assert self.hand is not None
+        dev = self.device
+        terms = dev.terms(q, check_closure=False, gravity=False)
+        twist = terms.J_h @ v[dev.actuated_idx]
+        self.hand_force = f = self.hand.force(self.t, terms.placement.translation, twist[:3])
+        return terms.J_h[:3].T @ f
 
     def handle_position(self) -> Array:
         """The true handle position (3,) [m]."""

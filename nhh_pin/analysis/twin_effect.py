@@ -1,0 +1,131 @@
+"""What the realistic twin changes: the CAD model's errors on a plant that differs from it.
+
+Three measurements, each on a :class:`~nhh_pin.hardware.SimulatedDevice` with ``errors`` (the realistic
+twin) and, as the control experiment, on the exact twin (``errors=None``: the plant is the model):
+
+* :func:`released_drift`: the haptic loop with the CAD gravity compensation and no environment, the
+  handle released at a pose; how far [m] the true handle moves in ``duration``. Run with the twin's
+  Coulomb friction set to zero (:meth:`~nhh_pin.hardware.TwinErrors.without_coulomb`): stiction would
+  hold the handle and hide the model's errors;
+* :func:`holding_torque_error`: per motor, the torque [N m] the plant's motor delivers for the CAD
+  gravity compensation at the pose its encoders report, minus the torque that holds the plant there
+  (its own gravity through its own capstans): a static figure, no simulation;
+* :func:`fixture_force`: the loop renders a constant force request on the handle held by a stiff
+  fixture (a spring-damper to a fixed point, re-evaluated at every sub-step); the force read from
+  the plant is the fixture's reaction, averaged once settled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..control import HapticLoop, SafetySettings
+from ..control.environments import ConstantWrench, ViscousField
+from ..errors import InputError
+from ..hardware import DeployedLoop, Hand, SimulatedDevice
+from ..hardware.twin_errors import TwinErrors
+from ..model import Device
+from ..validation import as_vector
+
+__all__ = ["FixtureResult", "fixture_force", "holding_torque_error", "released_drift"]
+
+Array = NDArray[np.float64]
+
+
+def _deployed(device: Device, sim: SimulatedDevice, environment: object, safety: SafetySettings | None) -> DeployedLoop:
+    """The haptic loop on ``sim``, started at the pose its encoders report (the device at rest there)."""
+    loop = HapticLoop(device, environment, safety)  # type: ignore[arg-type]
+    deployed = DeployedLoop(loop, sim.encoders, sim.drive)
+    qa = sim.encoders.to_joint(sim.read().counts)
+    loop.start(device.fk(qa, q_guess=sim.q))
+    return deployed
+
+
+def released_drift(device: Device, q0: ArrayLike, errors: TwinErrors | None, seed: int | None = None,
+                   duration: float = 0.5, dt: float = 1e-3) -> Array:
+    """The true handle's displacement (n, 3) [m] from its start, per cycle, with the handle released at ``q0``.
+
+    The haptic loop renders nothing (a zero viscous field): the motors carry the CAD gravity
+    compensation only. ``errors=None``: the exact twin.
+    """
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration: expected a positive time [s], got {duration!r}")
+    sim = SimulatedDevice(device, q0, dt=dt, errors=errors, seed=seed)
+    deployed = _deployed(device, sim, ViscousField(0.0, 0.0), None)
+    p0 = sim.handle_position()
+    out = np.empty((int(round(duration / dt)), 3))
+    for k in range(out.shape[0]):
+        deployed.cycle(sim)
+        out[k] = sim.handle_position() - p0
+    return out
+
+
+def holding_torque_error(device: Device, sim: SimulatedDevice) -> Array:
+    """Per motor (4,) [N m]: what the plant's motors deliver for the CAD compensation, minus what holds the plant.
+
+    At the plant's configuration ``sim.q`` (at rest): the CAD model's gravity compensation is
+    evaluated at the pose the encoders report (offsets and quantisation included), converted into
+    currents with the nominal torque constants (:attr:`~SimulatedDevice.drive`) and back into torques
+    with the plant's (:attr:`~SimulatedDevice.plant_drive`); the holding torque is the plant's
+    gravity in actuated coordinates through the capstans.
+    """
+    qa = sim.encoders.to_joint(sim.read().counts)
+    q_seen = device.fk(qa, q_guess=sim.q)
+    delivered = sim.plant_drive.torques(sim.drive.currents(device.gravity_motor_torques(q_seen)))
+    return delivered - sim.plant.gravity(sim.q) / device.transmission.ratios
+
+
+@dataclass(frozen=True)
+class FixtureResult:
+    """The force a request renders on a handle held by a fixture.
+
+    Attributes
+    ----------
+    requested : numpy.ndarray
+        The requested force (3,) [N], base frame.
+    read : numpy.ndarray
+        The force (3,) [N] the handle exerts on the fixture, averaged over the last ``window`` [s].
+    spread : float
+        Largest deviation [N] of the read force from its average over that window.
+    """
+
+    requested: Array
+    read: Array
+    spread: float
+
+    @property
+    def error(self) -> float:
+        """``|read - requested|`` [N]."""
+        return float(np.linalg.norm(self.read - self.requested))
+
+
+def fixture_force(device: Device, q0: ArrayLike, force: ArrayLike, errors: TwinErrors | None, seed: int | None = None,
+                  stiffness: float = 2e4, damping: float = 100.0, settle: float = 0.8, window: float = 0.1,
+                  dt: float = 1e-3) -> FixtureResult:
+    """Render the constant ``force`` (3,) [N] at ``q0`` with the handle in a fixture; the force read from the plant.
+
+    The fixture is a spring of ``stiffness`` [N/m] and ``damping`` [N s/m] to the handle's start
+    position (the orientation is free). The loop's force ramp and the transient are left to settle
+    for ``settle`` [s]; the reading is averaged over the last ``window`` [s]. The loop's frozen-encoder
+    check is lifted (``frozen_force``): a handle in a fixture is still by design, and a still reading
+    under a push is what that check takes for a dead encoder.
+    """
+    F = as_vector(force, 3, "force [N]")
+    if not (0 < window < settle):
+        raise InputError(f"window, settle: expected 0 < window < settle [s], got {window!r}, {settle!r}")
+    p_fix = device.pose(q0).placement.translation.copy()
+    sim = SimulatedDevice(device, q0, dt=dt, errors=errors, seed=seed,
+                          hand=Hand(lambda t: p_fix, stiffness=stiffness, damping=damping, tremor=0.0))
+    deployed = _deployed(device, sim, ConstantWrench(np.r_[F, 0.0, 0.0, 0.0]), SafetySettings(frozen_force=1e9))
+    n, m = int(round(settle / dt)), max(1, int(round(window / dt)))
+    reads = np.empty((m, 3))
+    for k in range(n):
+        deployed.cycle(sim)
+        if k >= n - m:
+            reads[k - (n - m)] = -sim.hand_force  # the handle's force on the fixture
+    mean = reads.mean(axis=0)
+    return FixtureResult(requested=F, read=mean, spread=float(np.abs(reads - mean).max()))

@@ -1,0 +1,255 @@
+"""Sub-stepped simulation of a closed chain with joint friction and locked joints.
+
+**Friction model.** Each tree joint ``j`` (velocity ``w_j`` [rad/s or m/s]) carries viscous friction
+``-b_j w_j`` and a *regularised* Coulomb friction ``-c_j tanh(w_j / v_j)`` [N m or N]. There is no
+separate break-away level (static = kinetic = ``c_j``): below ``c_j`` a joint does not stand exactly
+still but creeps at ``v_j atanh(load / c_j)``, at most ~ ``2 v_j`` up to 96 % of ``c_j`` (the default
+``v_j`` of the twin, 1e-4 rad/s, is a quarter of an encoder count per second at a revolute motor).
+
+**Integration.** In actuated coordinates ``u = qa_dot`` (``v = S u``), each sub-step ``h`` is a
+semi-implicit Euler step whose friction is implicit (backward Euler), so that the sign change of the
+friction does not chatter whatever its slope ``c / v``:
+
+1. the smooth part: the tree acceleration ``a`` under the held efforts, gravity and inertia, without
+   friction (``constraintDynamics``), gives ``u_free = u + h a_act``;
+2. the friction: ``u+`` minimises the strictly convex, smooth function
+   ``1/2 (u - u_free)^T M_a (u - u_free) + h sum_j [c_j v_j log cosh(w_j / v_j) + b_j w_j^2 / 2]``
+   with ``w = S u`` and ``M_a = S^T M S``: its stationarity is exactly
+   ``M_a (u+ - u_free) = h S^T f_friction(S u+)``. Newton's method with a backtracking line search
+   (quadratic convergence, checked);
+3. locked joints (a jammed joint) keep ``u_k = 0``: the minimisation runs on the other coordinates
+   (the impulse the lock needs is what the inertia metric gives: an inelastic stop);
+4. the configuration advances by ``h S u+`` (``pinocchio.integrate``), the passive joints are
+   re-assembled and the velocity projected (``v = S(q) u+``), as in :mod:`~nhh_pin.closed_chain.simulation`.
+
+First order in ``h``: the tests halve ``h`` and check that a released trajectory changes by < 1 %.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConvergenceError, InputError
+from ..validation import as_vector
+from .assembly import Assembler
+from .dynamics import ClosedChainDynamics
+from .state import ChainState
+
+__all__ = ["FrictionIntegrator", "JointFriction", "implicit_friction"]
+
+Vector = NDArray[np.float64]
+#: ``external(q, v) -> actuated efforts (na,)``: efforts re-evaluated at every sub-step (a hand, a fixture)
+ExternalEfforts = Callable[[Vector, Vector], Vector]
+_LOG2 = float(np.log(2.0))
+#: compiled (cached) like the loop's laws; NUMBA_DISABLE_JIT=1 leaves the functions as they are
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@dataclass(frozen=True, eq=False)
+class JointFriction:
+    """Friction of every tree joint, per velocity index (nv,).
+
+    Attributes
+    ----------
+    coulomb : numpy.ndarray
+        Coulomb level ``c`` [N m or N] (>= 0).
+    viscous : numpy.ndarray
+        Viscous coefficient ``b`` [N m s/rad or N s/m] (>= 0).
+    stiction_velocity : numpy.ndarray
+        Regularisation velocity ``v`` [rad/s or m/s] (> 0).
+    """
+
+    coulomb: Vector
+    viscous: Vector
+    stiction_velocity: Vector
+
+    @classmethod
+    def none(cls, nv: int) -> JointFriction:
+        """No friction on ``nv`` velocities."""
+        return cls(np.zeros(nv), np.zeros(nv), np.ones(nv))
+
+    def check(self, nv: int) -> None:
+        """Raise :class:`~nhh_pin.errors.InputError` unless the arrays are (nv,), finite, levels >= 0, velocities > 0."""
+        for name in ("coulomb", "viscous", "stiction_velocity"):
+            a = as_vector(getattr(self, name), nv, f"JointFriction.{name}")
+            if np.any(a < 0) or (name == "stiction_velocity" and np.any(a <= 0)):
+                bound = "> 0" if name == "stiction_velocity" else ">= 0"
+                raise InputError(f"JointFriction.{name}: expected values {bound}, got {a.tolist()}")
+
+    def efforts(self, w: Vector) -> Vector:
+        """Friction efforts (nv,) [N m or N] on the joints at joint velocities ``w`` (nv,)."""
+        return -(self.coulomb * np.tanh(w / self.stiction_velocity) + self.viscous * w)
+
+
+class FrictionIntegrator:
+    """One cycle at a time in ``substeps`` sub-steps, with friction and locks (module docstring).
+
+    Parameters
+    ----------
+    dyn : ClosedChainDynamics
+        The (plant's) dynamics.
+    friction : JointFriction
+        Per tree velocity index.
+    substeps : int
+        Sub-steps per :meth:`step`.
+    """
+
+    def __init__(self, dyn: ClosedChainDynamics, friction: JointFriction, substeps: int = 4) -> None:
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
+        friction.check(dyn.model.nv)
+        self.dyn = dyn
+        self.friction = friction
+        self.substeps = int(substeps)
+        self._assembler = Assembler(dyn.chain)
+        self._state = ChainState(dyn.chain)
+        self._act = dyn.chain.actuated_v
+        #: Newton iterations of the last friction solve
+        self.iterations = 0
+        self._last: tuple[Vector | None, Vector] = (None, np.zeros((0, 0)))  # the velocity map at the last step's end
+
+    def step(self, q: Vector, v: Vector, tau_a: ArrayLike, dt: float, external: ExternalEfforts | None = None,
+             locked: ArrayLike = ()) -> tuple[Vector, Vector]:
+        """``(q, v)`` after ``dt`` [s] under the actuated efforts ``tau_a`` (na,) [N m, N] held, plus ``external``.
+
+        ``locked``: actuated coordinates (indices into ``qa``) held still (a jammed joint).
+
+        Raises
+        ------
+        ConvergenceError
+            The constrained dynamics or the friction's Newton iterations did not converge.
+        """
+        tau_a = as_vector(tau_a, self._act.size, "tau_a")
+        free = np.ones(self._act.size, dtype=bool)
+        free[np.asarray(locked, dtype=int)] = False
+        h = float(dt) / self.substeps
+        for _ in range(self.substeps):
+            q, v = self._substep(q, v, tau_a if external is None else tau_a + external(q, v), h, free)
+        return q, v
+
+    def _substep(self, q: Vector, v: Vector, tau_a: Vector, h: float, free: NDArray[np.bool_]) -> tuple[Vector, Vector]:
+        dyn, act = self.dyn, self._act
+        a = dyn.forward(q, v, tau_a)
+        last_q, last_S = self._last
+        S = last_S if last_q is not None and np.array_equal(last_q, q) else self._state.update(q).velocity_map.copy()
+        M_a = S.T @ dyn.mass_matrix(q) @ S
+        u = v[act] * free
+        u_new = self._implicit_friction(M_a, S, v[act] + h * a[act], u, h, free)
+        q = pin.integrate(dyn.model, q, h * (S @ u_new))
+        if dyn.chain.rows.size:
+            q = self._assembler.assemble(q[dyn.chain.actuated_q], q, limit_tol=np.inf)
+        S = self._state.update(q).velocity_map.copy()
+        self._last = (q.copy(), S)  # the next sub-step starts here
+        return q, S @ u_new
+
+    def _implicit_friction(self, M_a: Vector, S: Vector, u_free: Vector, u0: Vector, h: float,
+                           free: NDArray[np.bool_]) -> Vector:
+        """The minimiser of the sub-step's function (module docstring) over the free coordinates (compiled Newton)."""
+        fr = self.friction
+        u, it = implicit_friction(M_a, S, u_free, u0, free, h * fr.coulomb, h * fr.viscous, fr.stiction_velocity)
+        if it < 0 or not np.all(np.isfinite(u)):
+            raise ConvergenceError(f"the implicit friction step did not converge (Newton, {-it} iterations, "
+                                   f"u_free = {u_free.tolist()})")
+        self.iterations = it
+        return u
+
+
+def _log_cosh_sum(w: Vector, c: Vector, b: Vector, vs: Vector) -> float:
+    """``sum_j c_j v_j log cosh(w_j / v_j) + b_j w_j^2 / 2`` (overflow-free)."""
+    total = 0.0
+    for j in range(w.size):
+        a = abs(w[j] / vs[j])
+        total += c[j] * vs[j] * (a + math.log1p(math.exp(-2.0 * a)) - _LOG2) + 0.5 * b[j] * w[j] * w[j]
+    return total
+
+
+def _cholesky_solve(H: Vector, g: Vector) -> Vector:
+    """``H^-1 g`` for a small symmetric positive definite ``H`` (in place of LAPACK, for the compiled code)."""
+    n = g.size
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
+    y = np.zeros(n)
+    for i in range(n):
+        acc = g[i]
+        for k in range(i):
+            acc -= L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    x = np.zeros(n)
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * x[k]
+        x[i] = acc / L[i, i]
+    return x
+
+
+def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: NDArray[np.bool_], c: Vector,
+                      b: Vector, vs: Vector) -> tuple[Vector, int]:
+    """``(u+, iterations)``: the minimiser over the free coordinates of the sub-step's function (module docstring).
+
+    ``c = h coulomb``, ``b = h viscous`` (nv,) [N m s, N m s^2/rad], ``vs`` (nv,), ``S`` (nv, na), ``M_a``
+    (na, na); the locked coordinates (``free`` False) stay 0. Newton's method with a backtracking line
+    search from ``u0``; the iterations negated if it did not converge in 60.
+    """
+    idx = np.nonzero(free)[0]
+    k = idx.size
+    u = np.zeros(u_free.size)
+    if k == 0:
+        return u, 1
+    A = np.empty((k, k))
+    for i in range(k):
+        for j in range(k):
+            A[i, j] = M_a[idx[i], idx[j]]
+    G = np.empty((S.shape[0], k))
+    for j in range(k):
+        G[:, j] = S[:, idx[j]]
+    r = M_a @ u_free  # the gradient of the quadratic part is A x - P^T M_a u_free
+    rhs = np.empty(k)
+    for i in range(k):
+        rhs[i] = r[idx[i]]
+    const = 0.5 * (u_free @ r)
+    x = np.empty(k)
+    for i in range(k):
+        x[i] = u0[idx[i]]
+    w = G @ x
+    phi = 0.5 * (x @ (A @ x)) - x @ rhs + const + _log_cosh_sum(w, c, b, vs)
+    scale = 1e-12 + 1e-9 * np.max(np.abs(u_free)) if u_free.size else 1e-12
+    for it in range(1, 61):
+        t = np.tanh(w / vs)
+        grad = A @ x - rhs + G.T @ (c * t + b * w)
+        H = A + (G.T * (c / vs * (1.0 - t * t) + b)) @ G
+        dx = -_cholesky_solve(H, grad)
+        slope = grad @ dx
+        step = 1.0
+        for _ in range(40):  # backtracking (Armijo): the function is strictly convex
+            xn = x + step * dx
+            wn = G @ xn
+            phin = 0.5 * (xn @ (A @ xn)) - xn @ rhs + const + _log_cosh_sum(wn, c, b, vs)
+            if phin <= phi + 1e-4 * step * slope + 1e-15 * abs(phi):
+                break
+            step *= 0.5
+        x, w, phi = xn, wn, phin
+        if step * np.max(np.abs(dx)) <= scale:
+            for i in range(k):
+                u[idx[i]] = x[i]
+            return u, it
+    for i in range(k):
+        u[idx[i]] = x[i]
+    return u, -60
+
+
+_log_cosh_sum = _jit(_log_cosh_sum)
+_cholesky_solve = _jit(_cholesky_solve)
+implicit_friction = _jit(implicit_friction)
