@@ -77,6 +77,7 @@ nav:
       - The paper's errata: paper-errata.md
       - Assumptions: assumptions.md
       - Pinocchio notes: pinocchio-notes.md
+      - The realistic twin: realistic_twin.md
   - Tutorials:
       - Gravity compensation: tutorials/gravity-compensation.md
       - Rendering a wrench (torques_for_wrench): tutorials/torques-for-wrench.md

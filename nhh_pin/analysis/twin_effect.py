@@ -89,12 +89,15 @@ class FixtureResult:
         The requested force (3,) [N], base frame.
     read : numpy.ndarray
         The force (3,) [N] the handle exerts on the fixture, averaged over the last ``window`` [s].
+    torque_read : numpy.ndarray
+        The torque (3,) [N m] it exerts (the request has none), averaged likewise.
     spread : float
         Largest deviation [N] of the read force from its average over that window.
     """
 
     requested: Array
     read: Array
+    torque_read: Array
     spread: float
 
     @property
@@ -104,28 +107,36 @@ class FixtureResult:
 
 
 def fixture_force(device: Device, q0: ArrayLike, force: ArrayLike, errors: TwinErrors | None, seed: int | None = None,
-                  stiffness: float = 2e4, damping: float = 100.0, settle: float = 0.8, window: float = 0.1,
+                  stiffness: float = 2e4, damping: float = 100.0, rotational_stiffness: float = 50.0,
+                  rotational_damping: float = 0.2, settle: float = 0.8, window: float = 0.1,
                   dt: float = 1e-3) -> FixtureResult:
     """Render the constant ``force`` (3,) [N] at ``q0`` with the handle in a fixture; the force read from the plant.
 
-    The fixture is a spring of ``stiffness`` [N/m] and ``damping`` [N s/m] to the handle's start
-    position (the orientation is free). The loop's force ramp and the transient are left to settle
-    for ``settle`` [s]; the reading is averaged over the last ``window`` [s]. The loop's frozen-encoder
-    check is lifted (``frozen_force``): a handle in a fixture is still by design, and a still reading
-    under a push is what that check takes for a dead encoder.
+    The fixture holds the handle at its start pose: a spring of ``stiffness`` [N/m] and ``damping``
+    [N s/m] to the start position, and of ``rotational_stiffness`` [N m/rad] and ``rotational_damping``
+    [N m s/rad] about the shaft to the start self-rotation: the device's four degrees of freedom (held in
+    position only, the self-rotation drifts with the model's errors to a joint limit; held in full
+    orientation, the structure would share the load with the motors). The loop's force ramp and the
+    transient are left to settle for ``settle`` [s]; the reading is averaged over the last ``window``
+    [s]. The loop's frozen-encoder check is lifted (``frozen_force``): a handle in a fixture is still
+    by design, and a still reading under a push is what that check takes for a dead encoder.
     """
     F = as_vector(force, 3, "force [N]")
     if not (0 < window < settle):
         raise InputError(f"window, settle: expected 0 < window < settle [s], got {window!r}, {settle!r}")
-    p_fix = device.pose(q0).placement.translation.copy()
+    pose = device.pose(q0).placement
+    p_fix = pose.translation.copy()
     sim = SimulatedDevice(device, q0, dt=dt, errors=errors, seed=seed,
-                          hand=Hand(lambda t: p_fix, stiffness=stiffness, damping=damping, tremor=0.0))
+                          hand=Hand(lambda t: p_fix, stiffness=stiffness, damping=damping, tremor=0.0,
+                                    target_rotation=pose.rotation.copy(), rotational_stiffness=rotational_stiffness,
+                                    rotational_damping=rotational_damping))
     deployed = _deployed(device, sim, ConstantWrench(np.r_[F, 0.0, 0.0, 0.0]), SafetySettings(frozen_force=1e9))
     n, m = int(round(settle / dt)), max(1, int(round(window / dt)))
-    reads = np.empty((m, 3))
+    reads = np.empty((m, 6))
     for k in range(n):
         deployed.cycle(sim)
         if k >= n - m:
-            reads[k - (n - m)] = -sim.hand_force  # the handle's force on the fixture
+            reads[k - (n - m)] = np.r_[-sim.hand_force, -sim.hand_torque]  # the handle's wrench on the fixture
     mean = reads.mean(axis=0)
-    return FixtureResult(requested=F, read=mean, spread=float(np.abs(reads - mean).max()))
+    spread = float(np.abs(reads[:, :3] - mean[:3]).max())
+    return FixtureResult(requested=F, read=mean[:3], torque_read=mean[3:], spread=spread)

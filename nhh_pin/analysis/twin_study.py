@@ -56,6 +56,9 @@ class TwinStudy:
     fixture_exact, fixture_viscous, fixture_friction : numpy.ndarray
         (S, F, 3, 3) the force read on the fixture for each request (F poses, 3 requests) on the exact twin
         (the same for every seed), the twin with its Coulomb friction zero, and the full twin.
+    torque_viscous : numpy.ndarray
+        (S, F, 3, 3) the torque [N m] read on the fixture by the twin with its Coulomb friction zero (the
+        requests have none).
     duration : float
         Released-handle time [s].
     failures : list of str
@@ -72,6 +75,7 @@ class TwinStudy:
     fixture_exact: Array
     fixture_viscous: Array
     fixture_friction: Array
+    torque_viscous: Array
     duration: float
     failures: list[str] = field(default_factory=list)
 
@@ -96,6 +100,7 @@ class TwinStudy:
             "fixture_exact_error_N_max": float(np.nanmax(err_exact)),
             "fixture_viscous_error_N_mean": float(np.nanmean(err_visc)),
             "fixture_viscous_error_N_max": float(np.nanmax(err_visc)),
+            "fixture_viscous_torque_mNm_max": float(np.nanmax(np.linalg.norm(self.torque_viscous, axis=-1)) * 1e3),
             "fixture_friction_along_N_mean": float(np.nanmean(along)),
             "fixture_friction_along_N_min": float(np.nanmin(along)),
             "fixture_friction_along_N_max": float(np.nanmax(along)),
@@ -128,6 +133,7 @@ class _SeedResult:
     holding: Array
     viscous: Array
     friction: Array
+    torque: Array
     failures: list[str]
 
 
@@ -137,7 +143,7 @@ def _seed_task(args: tuple[Design, int, Array, int, float, TwinErrors]) -> _Seed
     device = Device(design)
     P = poses.shape[0]
     out = _SeedResult(np.full(P, np.nan), np.full((P, 4), np.nan), np.full((n_fixture, 3, 3), np.nan),
-                      np.full((n_fixture, 3, 3), np.nan), [])
+                      np.full((n_fixture, 3, 3), np.nan), np.full((n_fixture, 3, 3), np.nan), [])
     for k, pose in enumerate(poses):
         try:
             q0 = device.ik(*pose)
@@ -150,7 +156,10 @@ def _seed_task(args: tuple[Design, int, Array, int, float, TwinErrors]) -> _Seed
         for r, F in enumerate(REQUESTS):
             for read, e, what in ((out.viscous, errors.without_coulomb(), "Coulomb zero"), (out.friction, errors, "full")):
                 try:
-                    read[k, r] = fixture_force(device, q0, F, e, seed).read
+                    res = fixture_force(device, q0, F, e, seed)
+                    read[k, r] = res.read
+                    if read is out.viscous:
+                        out.torque[k, r] = res.torque_read
                 except NhhError as exc:
                     out.failures.append(f"seed {seed}, fixture pose {k}, request {r} ({what}): {type(exc).__name__}: {exc}")
     return out
@@ -197,7 +206,8 @@ def twin_study(design: Design, name: str, seeds: Sequence[int] = range(5), n_pos
                      holding_torque=holding_torque,
                      fixture_exact=np.broadcast_to(fixture_exact, (len(seeds), n_fixture, 3, 3)).copy(),
                      fixture_viscous=np.array([r.viscous for r in results]),
-                     fixture_friction=np.array([r.friction for r in results]), duration=duration,
+                     fixture_friction=np.array([r.friction for r in results]),
+                     torque_viscous=np.array([r.torque for r in results]), duration=duration,
                      failures=[f for r in results for f in r.failures])
 
 
@@ -207,6 +217,7 @@ def plot_twin_study(studies: Sequence[TwinStudy], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
+    from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
 
     fig, axes = plt.subplots(len(studies), 3, figsize=(15, 4.2 * len(studies)), squeeze=False)
     for row, st in zip(axes, studies, strict=True):
@@ -214,8 +225,10 @@ def plot_twin_study(studies: Sequence[TwinStudy], path: Path) -> None:
         P = st.poses.shape[0]
         for s, d in zip(st.seeds, st.drift, strict=True):
             ax.plot(np.arange(P), d * 1e3, "o", ms=4, alpha=0.7, label=f"twin, seed {s}")
-        ax.plot(np.arange(P), st.drift_exact * 1e3, "k_", ms=12, mew=2, label="exact twin")
-        ax.set_yscale("log")
+        ax.plot(np.arange(P), st.drift_exact * 1e3, "k_", ms=12, mew=2,
+                label=f"exact twin (max {np.nanmax(st.drift_exact) * 1e3:.0e} mm)")
+        ax.set_ylim(-1.0, 1.45 * max(float(np.nanmax(st.drift, initial=0.0)) * 1e3, 1e-3))  # room for the legend
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("pose (random, the same for every seed)")
         ax.set_ylabel(f"handle drift after {st.duration:g} s [mm]")
         ax.set_title(f"{st.name}: released handle, CAD gravity comp.\n(twin's Coulomb friction zero)", fontsize=10)
@@ -243,7 +256,7 @@ def plot_twin_study(studies: Sequence[TwinStudy], path: Path) -> None:
         ax.set_ylim(-0.2, 2.4)
         ax.set_title(f"{st.name}: handle in a stiff fixture (2e4 N/m)\n({len(st.seeds)} seeds x "
                      f"{st.fixture_viscous.shape[1]} poses)", fontsize=10)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=7, loc="center right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -8,8 +8,9 @@ For each design (the paper's optimum, and the synthesis knee unless --no-knee) a
 1. the released-handle drift after --duration under the CAD gravity compensation, the twin's Coulomb
    friction zero (stiction would hide the model's errors);
 2. per motor, the holding-torque error of the CAD model (delivered minus needed, at the sensed pose);
-3. the force read on a stiff fixture for a 2 N request along x, y and z at the first --fixture-poses poses,
-   with the twin's Coulomb friction zero and with its full friction.
+3. the force read on a stiff fixture (holding the handle's position and self-rotation) for a 2 N request
+   along x, y and z at the first --fixture-poses poses, with the twin's Coulomb friction zero and with its
+   full friction.
 
 Writes twin_report.json and twin_report.png; prints the figures the README quotes.
 """
@@ -64,7 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"  holding-torque error per motor: RMS [{rms}] mN m, max [{mx}] mN m, RMS relative to the holding "
               f"torque [{rel}] %")
         print(f"  2 N into a fixture: exact twin error max {s['fixture_exact_error_N_max']:.4f} N; twin with Coulomb "
-              f"zero error mean {s['fixture_viscous_error_N_mean']:.3f} N, max {s['fixture_viscous_error_N_max']:.3f} N; "
+              f"zero error mean {s['fixture_viscous_error_N_mean']:.3f} N, max {s['fixture_viscous_error_N_max']:.3f} N "
+              f"(torque up to {s['fixture_viscous_torque_mNm_max']:.1f} mN m); "
               f"full friction: {s['fixture_friction_along_N_mean']:.2f} N reaches the fixture on average "
               f"({s['fixture_friction_along_N_min']:.2f} to {s['fixture_friction_along_N_max']:.2f} N)")
     failures = [f for s in studies for f in s.failures]

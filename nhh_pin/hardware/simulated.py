@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ClosedChain, ClosedChainDynamics, Integrator, check_initial_state
@@ -65,6 +66,13 @@ class Hand:
         From this time on [s] the hand has let go (no force).
     tremor : float
         Amplitude [m] of the tremor.
+    target_rotation : numpy.ndarray, optional
+        An orientation (3, 3) whose self-rotation the hand (or a fixture) holds the handle at (None: it
+        lets the handle turn about its shaft).
+    rotational_stiffness, rotational_damping : float
+        [N m/rad], [N m s/rad] about the shaft axis, towards ``target_rotation``: a torque about the
+        shaft only (the shaft's direction follows from the handle's position through the remote centre,
+        so holding the position and the self-rotation holds the device's four degrees of freedom).
     """
 
     target: Callable[[float], Array]
@@ -72,6 +80,22 @@ class Hand:
     damping: float = 10.0
     release_time: float = float("inf")
     tremor: float = 1e-4
+    target_rotation: Array | None = None
+    rotational_stiffness: float = 0.0
+    rotational_damping: float = 0.0
+
+    def torque(self, t: float, rotation: Array, angular_velocity: Array) -> Array:
+        """The torque (3,) [N m] of the hand on the handle (base frame), about the shaft (the rotation's z axis).
+
+        Zero without a ``target_rotation``.
+        """
+        if t >= self.release_time or self.target_rotation is None:
+            return np.zeros(3)
+        R = np.asarray(rotation)
+        s = R[:, 2]
+        err = pin.log3(np.asarray(self.target_rotation) @ R.T)  # base-frame rotation error
+        w = float(np.asarray(angular_velocity) @ s)
+        return s * float(self.rotational_stiffness * (err @ s) - self.rotational_damping * w)
 
     def force(self, t: float, position: Array, velocity: Array) -> Array:
         """The force (3,) [N] of the hand on the handle."""
@@ -120,8 +144,9 @@ class SimulatedDevice:
         The plant's dynamics (the model's own for the exact twin).
     plant_drive : MotorDrive
         The motors as they are.
-    hand_force : numpy.ndarray
-        The hand's (or fixture's) force (3,) [N] on the handle, base frame, at the last sub-step.
+    hand_force, hand_torque : numpy.ndarray
+        The hand's (or fixture's) force (3,) [N] and torque (3,) [N m] on the handle, base frame, at the
+        last sub-step.
     """
 
     def __init__(self, device: Device, q0: ArrayLike, dt: float = 1e-3, encoders: Encoders | None = None,
@@ -142,6 +167,7 @@ class SimulatedDevice:
         self.drive = drive or MotorDrive()
         self.hand = hand
         self.hand_force = np.zeros(3)
+        self.hand_torque = np.zeros(3)
         self.twin: TwinDraw | None = None if errors is None else errors.draw(device, seed)
         self._offset = np.zeros(4)  # what the encoders read above the true joint values [rad, m]
         if self.twin is None:
@@ -243,7 +269,10 @@ class SimulatedDevice:
         terms = dev.terms(q, check_closure=False, gravity=False)
         twist = terms.J_h @ v[dev.actuated_idx]
         self.hand_force = f = self.hand.force(self.t, terms.placement.translation, twist[:3])
-        return terms.J_h[:3].T @ f
+        if self.hand.target_rotation is None:
+            return terms.J_h[:3].T @ f
+        self.hand_torque = m = self.hand.torque(self.t, terms.placement.rotation, twist[3:])
+        return terms.J_h.T @ np.r_[f, m]
 
     def handle_position(self) -> Array:
         """The true handle position (3,) [m]."""

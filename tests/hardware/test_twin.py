@@ -222,10 +222,19 @@ def test_the_true_holding_torque_holds_the_twin_still(device):
 
 
 def test_the_fixture_reads_the_request_on_the_exact_twin(device):
+    """Statics: on a plant that is the model, the fixture holding the four DOF reads the request, and no torque.
+
+    A second integrator: the exact twin (one RK4 step per cycle, the fixture held over it) and the twin
+    with no error (sub-steps, the fixture re-evaluated at each) read the same.
+    """
     q0 = device.ik(0.5, 0.3, -0.2, 0.24)
     res = fixture_force(device, q0, [0.0, 2.0, 0.0], None)
     np.testing.assert_allclose(res.read, [0.0, 2.0, 0.0], atol=0.01)
-    assert res.error < 0.01
+    assert res.error < 0.01 and np.linalg.norm(res.torque_read) < 1e-3
+    none = fixture_force(device, q0, [0.0, 2.0, 0.0], TwinErrors.none(), seed=1)
+    np.testing.assert_allclose(none.read, res.read, atol=1e-6)
+    twin = fixture_force(device, q0, [0.0, 2.0, 0.0], TwinErrors().without_coulomb(), seed=1)
+    assert twin.error > 10 * res.error  # the twin's errors show
     with pytest.raises(InputError, match="force"):
         fixture_force(device, q0, [0.0, math.nan, 0.0], None)
     with pytest.raises(InputError, match="window"):
