@@ -75,6 +75,25 @@ BUGS: list[tuple[str, str, str, str]] = [
      "r = rates.copy()", "r = rates"),
     ("the fused cycle: the output law skipped (no clip, no slew limit)", "nhh_pin/control/fused.py",
      "output_into(tau, command, out_limits, max_torque_step)", "command[:] = tau"),
+    ("the twin: a motor's viscous friction reflected with r, not r squared", "nhh_pin/hardware/twin_errors.py",
+     "viscous[iv] = r * r * rng.uniform(*self.motor_viscous)", "viscous[iv] = r * rng.uniform(*self.motor_viscous)"),
+    ("the twin: principal moments of inertia scaled, not second moments", "nhh_pin/hardware/twin_errors.py",
+     "I_new = np.trace(sigma) * np.eye(3) - sigma",
+     "I_new = mass_factor * (V * (np.linalg.eigvalsh(I_c) * f)) @ V.T"),
+    ("the twin: the torque-constant errors not applied", "nhh_pin/hardware/simulated.py",
+     "k = np.asarray(self.drive.torque_constant) * tw.torque_constant_factor",
+     "k = np.asarray(self.drive.torque_constant) * 1.0"),
+    ("the twin: no actuation delay", "nhh_pin/hardware/simulated.py",
+     "self._pending.append(i)", "self._pending.appendleft(i)"),
+    ("the twin: the encoder offsets dropped", "nhh_pin/hardware/simulated.py",
+     "self._offset = tw.encoder_offset * self.encoders.resolution",
+     "self._offset = 0.0 * tw.encoder_offset * self.encoders.resolution"),
+    ("the implicit friction: Coulomb's sign flipped in the gradient", "nhh_pin/closed_chain/friction.py",
+     "grad = A @ x - rhs + G.T @ (c * t + b * w)", "grad = A @ x - rhs + G.T @ (-c * t + b * w)"),
+    ("the implicit friction: passive joints' friction dropped (actuated rows only)", "nhh_pin/closed_chain/friction.py",
+     "        G[:, j] = S[:, idx[j]]\n", "        G[:, j] = S[:, idx[j]] * (np.abs(S[:, idx[j]]) == 1.0)\n"),
+    ("a jammed joint not locked", "nhh_pin/closed_chain/friction.py",
+     "free[np.asarray(locked, dtype=int)] = False", "free[np.asarray(locked, dtype=int)] = True"),
 ]
 
 
@@ -94,7 +113,7 @@ def main() -> int:
     for i, (what, path, old, new) in chosen:
         with tempfile.TemporaryDirectory() as tmp:
             work = Path(tmp)
-            for name in ("nhh_pin", "tests", "robots", "docs"):
+            for name in ("nhh_pin", "tests", "robots", "docs", "scripts", "tools"):
                 shutil.copytree(ROOT / name, work / name, symlinks=True)
             for name in ("pyproject.toml", "README.md"):
                 shutil.copy(ROOT / name, work / name)

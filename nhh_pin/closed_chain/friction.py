@@ -45,8 +45,9 @@ from .state import ChainState
 __all__ = ["FrictionIntegrator", "JointFriction", "implicit_friction"]
 
 Vector = NDArray[np.float64]
-#: ``external(q, v) -> actuated efforts (na,)``: efforts re-evaluated at every sub-step (a hand, a fixture)
-ExternalEfforts = Callable[[Vector, Vector], Vector]
+#: ``external(s, q, v) -> actuated efforts (na,)``, ``s`` [s] the sub-step's start after the step's: efforts
+#: re-evaluated at every sub-step (a hand, a fixture)
+ExternalEfforts = Callable[[float, Vector, Vector], Vector]
 _LOG2 = float(np.log(2.0))
 #: compiled (cached) like the loop's laws; NUMBA_DISABLE_JIT=1 leaves the functions as they are
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -111,27 +112,36 @@ class FrictionIntegrator:
         self._assembler = Assembler(dyn.chain)
         self._state = ChainState(dyn.chain)
         self._act = dyn.chain.actuated_v
-        #: Newton iterations of the last friction solve
+        #: the most Newton iterations a friction solve of the last :meth:`step` took
         self.iterations = 0
         self._last: tuple[Vector | None, Vector] = (None, np.zeros((0, 0)))  # the velocity map at the last step's end
 
     def step(self, q: Vector, v: Vector, tau_a: ArrayLike, dt: float, external: ExternalEfforts | None = None,
-             locked: ArrayLike = ()) -> tuple[Vector, Vector]:
+             locked: tuple[int, ...] = ()) -> tuple[Vector, Vector]:
         """``(q, v)`` after ``dt`` [s] under the actuated efforts ``tau_a`` (na,) [N m, N] held, plus ``external``.
 
-        ``locked``: actuated coordinates (indices into ``qa``) held still (a jammed joint).
+        ``locked``: actuated coordinates (indices into ``qa``, 0 to na - 1) held still (a jammed joint).
+        ``external(s, q, v)`` is called at the start of every sub-step, ``s`` [s] after the step's start.
 
         Raises
         ------
         ConvergenceError
             The constrained dynamics or the friction's Newton iterations did not converge.
+        InputError
+            A bad ``tau_a``, ``dt`` or ``locked``.
         """
         tau_a = as_vector(tau_a, self._act.size, "tau_a")
-        free = np.ones(self._act.size, dtype=bool)
+        if not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0):
+            raise InputError(f"dt: expected a positive step [s], got {dt!r}")
+        na = self._act.size
+        if not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) and 0 <= k < na for k in locked):
+            raise InputError(f"locked: expected actuated indices in [0, {na - 1}], got {locked!r}")
+        free = np.ones(na, dtype=bool)
         free[np.asarray(locked, dtype=int)] = False
         h = float(dt) / self.substeps
-        for _ in range(self.substeps):
-            q, v = self._substep(q, v, tau_a if external is None else tau_a + external(q, v), h, free)
+        self.iterations = 0
+        for k in range(self.substeps):
+            q, v = self._substep(q, v, tau_a if external is None else tau_a + external(k * h, q, v), h, free)
         return q, v
 
     def _substep(self, q: Vector, v: Vector, tau_a: Vector, h: float, free: NDArray[np.bool_]) -> tuple[Vector, Vector]:
@@ -157,7 +167,7 @@ class FrictionIntegrator:
         if it < 0 or not np.all(np.isfinite(u)):
             raise ConvergenceError(f"the implicit friction step did not converge (Newton, {-it} iterations, "
                                    f"u_free = {u_free.tolist()})")
-        self.iterations = it
+        self.iterations = max(self.iterations, it)
         return u
 
 
@@ -201,7 +211,8 @@ def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: 
 
     ``c = h coulomb``, ``b = h viscous`` (nv,) [N m s, N m s^2/rad], ``vs`` (nv,), ``S`` (nv, na), ``M_a``
     (na, na); the locked coordinates (``free`` False) stay 0. Newton's method with a backtracking line
-    search from ``u0``; the iterations negated if it did not converge in 60.
+    search from ``u0``, converged when the full Newton step is below the tolerance (a step the line search
+    shortened is never taken for convergence); the iterations negated if it did not converge in 60.
     """
     idx = np.nonzero(free)[0]
     k = idx.size
@@ -231,20 +242,22 @@ def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: 
         grad = A @ x - rhs + G.T @ (c * t + b * w)
         H = A + (G.T * (c / vs * (1.0 - t * t) + b)) @ G
         dx = -_cholesky_solve(H, grad)
+        if np.max(np.abs(dx)) <= scale:  # the full Newton step is below the tolerance: converged
+            x = x + dx
+            for i in range(k):
+                u[idx[i]] = x[i]
+            return u, it
         slope = grad @ dx
+        slack = 1e-13 * (abs(phi) + abs(const))  # the round-off of the function's value
         step = 1.0
         for _ in range(40):  # backtracking (Armijo): the function is strictly convex
             xn = x + step * dx
             wn = G @ xn
             phin = 0.5 * (xn @ (A @ xn)) - xn @ rhs + const + _log_cosh_sum(wn, c, b, vs)
-            if phin <= phi + 1e-4 * step * slope + 1e-15 * abs(phi):
+            if phin <= phi + 1e-4 * step * slope + slack:
                 break
             step *= 0.5
         x, w, phi = xn, wn, phin
-        if step * np.max(np.abs(dx)) <= scale:
-            for i in range(k):
-                u[idx[i]] = x[i]
-            return u, it
     for i in range(k):
         u[idx[i]] = x[i]
     return u, -60

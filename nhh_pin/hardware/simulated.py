@@ -84,6 +84,23 @@ class Hand:
     rotational_stiffness: float = 0.0
     rotational_damping: float = 0.0
 
+    def __post_init__(self) -> None:
+        if not callable(self.target):
+            raise InputError(f"Hand.target: expected a function of time returning (3,) [m], got {self.target!r}")
+        for name in ("stiffness", "damping", "tremor", "rotational_stiffness", "rotational_damping"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+                raise InputError(f"Hand.{name}: expected a finite value >= 0, got {v!r}")
+        rt = self.release_time
+        if not (isinstance(rt, (int, float)) and not isinstance(rt, bool) and not math.isnan(rt)):
+            raise InputError(f"Hand.release_time: expected a time [s], got {rt!r}")
+        if self.target_rotation is not None:
+            R = np.asarray(self.target_rotation, dtype=float)
+            if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-9 \
+                    or np.linalg.det(R) < 0:
+                raise InputError(f"Hand.target_rotation: expected a rotation matrix (3, 3), got {self.target_rotation!r}")
+            self.target_rotation = R
+
     def torque(self, t: float, rotation: Array, angular_velocity: Array) -> Array:
         """The torque (3,) [N m] of the hand on the handle (base frame), about the shaft (the rotation's z axis).
 
@@ -105,6 +122,13 @@ class Hand:
         return self.stiffness * (aim - position) - self.damping * velocity
 
 
+def _check_joints(joints: object) -> None:
+    """Raise :class:`InputError` unless ``joints`` is a non-empty tuple or list of actuated indices 0-3."""
+    if not (isinstance(joints, (tuple, list)) and joints
+            and all(isinstance(j, (int, np.integer)) and not isinstance(j, bool) and 0 <= j <= 3 for j in joints)):
+        raise InputError(f"joints: expected a tuple of indices among 0, 1, 2, 3, got {joints!r}")
+
+
 class SimulatedDevice:
     """The nHH in simulation, as a :class:`~nhh_pin.hardware.Driver` (module docstring).
 
@@ -123,7 +147,8 @@ class SimulatedDevice:
         have its torque constants scaled by the drawn errors.
     imu : SimulatedIMU or bool, optional
         The IMU; True: one with the twin's stated bias and noise (the defaults of :class:`SimulatedIMU`
-        without ``errors``), seeded from ``seed``; None or False: no IMU.
+        without ``errors``), seeded from ``seed`` (its own stream: the current noise does not change with it);
+        a SimulatedIMU is used as given (its own bias and noise); None or False: no IMU.
     hand : Hand, optional
         The hand (None: nobody holds the handle).
     held_until : float
@@ -159,6 +184,14 @@ class SimulatedDevice:
             raise InputError(f"errors: expected TwinErrors or None, got {type(errors).__name__}")
         if not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0):
             raise InputError(f"dt: expected a positive cycle [s], got {dt!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise InputError(f"seed: expected an integer >= 0 or None, got {seed!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
+        if not (isinstance(held_until, (int, float)) and not isinstance(held_until, bool) and not math.isnan(held_until)):
+            raise InputError(f"held_until: expected a time [s], got {held_until!r}")
+        if hand is not None and not isinstance(hand, Hand):
+            raise InputError(f"hand: expected a Hand or None, got {type(hand).__name__}")
         self.device = device
         self.q, self.v = check_initial_state(device.chain, np.asarray(q0, dtype=float), np.zeros(device.model.nv))
         self.dt = float(dt)
@@ -174,7 +207,7 @@ class SimulatedDevice:
             self.plant = device.dynamics
             self.plant_drive = self.drive
             self._integrator: Integrator | FrictionIntegrator = Integrator(device.dynamics)
-            noise_seed = seed
+            noise_seed: int | None = seed
         else:
             tw = self.twin
             self.plant = ClosedChainDynamics(ClosedChain(tw.plant_model(device), NHH_CLOSURES, ACTUATED_JOINTS))
@@ -185,12 +218,14 @@ class SimulatedDevice:
                                           self.drive.direction)
             self._offset = tw.encoder_offset * self.encoders.resolution
             noise_seed = tw.seed
-        self._rng = np.random.default_rng(noise_seed)
+        current_stream, imu_stream = np.random.SeedSequence(noise_seed).spawn(2)  # independent of each other
+        self._rng = np.random.default_rng(current_stream)
         delay = 0 if errors is None else errors.delay_cycles
         self._pending: deque[Array] = deque([np.zeros(4)] * delay)
         if imu is True:
             e = errors or TwinErrors()
-            imu = SimulatedIMU(noise_rms=e.imu_noise, bias=e.imu_bias, seed=int(self._rng.integers(2**31)))
+            imu = SimulatedIMU(noise_rms=e.imu_noise, bias=e.imu_bias,
+                               seed=int(np.random.default_rng(imu_stream).integers(2**31)))
         elif imu is not None and imu is not False and not isinstance(imu, SimulatedIMU):
             raise InputError(f"imu: expected a SimulatedIMU, True, False or None, got {imu!r}")
         self.imu: SimulatedIMU | None = imu or None
@@ -205,15 +240,13 @@ class SimulatedDevice:
 
     def freeze_encoders(self, at: float, joints: tuple[int, ...] = (0, 1, 2, 3)) -> None:
         """From time ``at`` [s] on, the encoders of ``joints`` (0-3) report the counts they read then (a fault)."""
-        if not joints or any(isinstance(j, bool) or j not in (0, 1, 2, 3) for j in joints):
-            raise InputError(f"joints: expected indices among 0, 1, 2, 3, got {joints!r}")
+        _check_joints(joints)
         self.freeze_time = float(at)
         self._frozen_joints = np.array(sorted(set(joints)))
 
     def jam(self, at: float, joints: tuple[int, ...]) -> None:
         """From time ``at`` [s] on, the actuated joints ``joints`` (0-3) are blocked (the plant jammed; a fault)."""
-        if not joints or any(isinstance(j, bool) or j not in (0, 1, 2, 3) for j in joints):
-            raise InputError(f"joints: expected indices among 0, 1, 2, 3, got {joints!r}")
+        _check_joints(joints)
         if not (isinstance(at, (int, float)) and not isinstance(at, bool) and not math.isnan(at)):
             raise InputError(f"at: expected a time [s], got {at!r}")
         self.jam_time = float(at)
@@ -253,7 +286,7 @@ class SimulatedDevice:
             self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt, external, jammed)
         else:
             if self.hand is not None:
-                efforts = efforts + self._hand_efforts(self.q, self.v)
+                efforts = efforts + self._hand_efforts(0.0, self.q, self.v)
             if jammed:  # the exact twin's plant, sub-stepped with the lock and no friction
                 if self._jam_integrator is None:
                     self._jam_integrator = FrictionIntegrator(self.plant, JointFriction.none(dev.model.nv))
@@ -262,16 +295,16 @@ class SimulatedDevice:
                 self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt)
         self.t += self.dt
 
-    def _hand_efforts(self, q: Array, v: Array) -> Array:
-        """The actuated efforts (4,) of the hand's force on the handle at ``(q, v)`` (the force: :attr:`hand_force`)."""
+    def _hand_efforts(self, s: float, q: Array, v: Array) -> Array:
+        """The actuated efforts (4,) of the hand on the handle at ``(q, v)``, ``s`` [s] into the cycle."""
         assert self.hand is not None
-        dev = self.device
+        dev, t = self.device, self.t + s
         terms = dev.terms(q, check_closure=False, gravity=False)
         twist = terms.J_h @ v[dev.actuated_idx]
-        self.hand_force = f = self.hand.force(self.t, terms.placement.translation, twist[:3])
+        self.hand_force = f = self.hand.force(t, terms.placement.translation, twist[:3])
         if self.hand.target_rotation is None:
             return terms.J_h[:3].T @ f
-        self.hand_torque = m = self.hand.torque(self.t, terms.placement.rotation, twist[3:])
+        self.hand_torque = m = self.hand.torque(t, terms.placement.rotation, twist[3:])
         return terms.J_h.T @ np.r_[f, m]
 
     def handle_position(self) -> Array:

@@ -7,8 +7,8 @@ turns it into one device (:class:`TwinDraw`) from a seed, every value drawn unif
 * **inertia**: each link of non-zero mass has its mass scaled by ``1 + e``, ``|e| <= mass``; its centre
   of mass moved by a random vector of length ``<= com`` [m]; the principal values of its second moment
   of mass about the centre of mass (``Sigma = tr(I)/2 1 - I``, the link's mass distribution along its
-  principal axes) scaled each by ``1 + e``, ``|e| <= inertia``, so the rotational inertia
-  ``I = tr(Sigma) 1 - Sigma`` changes by at most ``inertia`` along each principal axis. Scaling the
+  principal axes) scaled each by ``1 + e``, ``|e| <= inertia`` (the mass's scale included), so the
+  rotational inertia ``I = tr(Sigma) 1 - Sigma`` changes by at most ``inertia`` along each principal axis. Scaling the
   positive second moments by positive factors keeps every link **physically consistent**: its
   pseudo-inertia ``[[Sigma_O, m c], [m c^T, m]]`` stays positive definite (:func:`pseudo_inertia`);
 * **motors**: each torque constant off by ``|e| <= torque_constant`` (relative);
@@ -17,8 +17,9 @@ turns it into one device (:class:`TwinDraw`) from a seed, every value drawn unif
   [N m], prismatic [N]), drawn per joint in the stated ranges; the friction model and its integration
   are :mod:`nhh_pin.closed_chain.friction`'s;
 * **sensing and actuation**: encoder offsets left after homing [counts of the motor encoder]; the
-  current loop's error (white, per cycle) [A RMS] and the DAC's quantum [A]; cycles of actuation
-  delay; the IMU's bias and noise [rad].
+  current loop's error (the current the drive delivers minus its command, white, per cycle: what a
+  current measurement's noise becomes inside the drive's loop) [A RMS] and the DAC's quantum [A]; cycles
+  of actuation delay; the IMU's bias and noise [rad].
 
 ``TwinErrors()`` holds the defaults; ``TwinErrors.none()`` has every error zero (the plant then equals
 the model but for the sub-stepped integration).
@@ -44,7 +45,8 @@ Range = tuple[float, float]
 
 
 def _number(name: str, v: object, upper: float = math.inf) -> float:
-    if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and 0 <= v < upper):
+    if not (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+            and math.isfinite(v) and 0 <= v < upper):
         bound = f" and < {upper}" if math.isfinite(upper) else ""
         raise InputError(f"TwinErrors.{name}: expected a finite value >= 0{bound}, got {v!r}")
     return float(v)
@@ -146,8 +148,8 @@ class TwinErrors:
         """One twin of ``device`` with these errors, from ``seed`` (module docstring)."""
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
-            raise InputError(f"seed: expected an integer or None, got {seed!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise InputError(f"seed: expected an integer >= 0 or None, got {seed!r}")
         rng = np.random.default_rng(seed)
         model = device.model
         inertias = []
@@ -158,8 +160,10 @@ class TwinErrors:
                 continue
             direction = rng.normal(size=3)
             shift = direction / np.linalg.norm(direction) * rng.uniform(0.0, self.com)
-            inertias.append(perturbed_inertia(inertia, 1.0 + rng.uniform(-self.mass, self.mass), shift,
-                                              1.0 + rng.uniform(-self.inertia, self.inertia, 3)))
+            mass_factor = 1.0 + rng.uniform(-self.mass, self.mass)
+            # the second moments' own factors net of the mass's: the inertia changes by <= `inertia` in all
+            moments = (1.0 + rng.uniform(-self.inertia, self.inertia, 3)) / mass_factor
+            inertias.append(perturbed_inertia(inertia, mass_factor, shift, moments))
         act_v = device.chain.actuated_v
         ratios = device.transmission.ratios
         coulomb, viscous, scale = np.zeros(model.nv), np.zeros(model.nv), np.zeros(model.nv)
@@ -197,7 +201,8 @@ class TwinDraw:
         Per tree velocity index (nv,): Coulomb friction [N m or N], viscous [N m s/rad or N s/m] and
         regularisation velocity [rad/s or m/s], at the joint (motor friction reflected).
     encoder_offset : numpy.ndarray
-        Offset (4,) [counts] each encoder reports above the true value.
+        Offset (4,) [counts]: the joint value the encoders report is the true one plus this many counts'
+        resolution (``Encoders.resolution``) [rad x 3, m].
     seed : int
         Seed of the twin's noises (current loop, IMU).
     """

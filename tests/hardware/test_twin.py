@@ -63,8 +63,8 @@ def test_every_drawn_link_stays_within_its_bounds_and_physically_consistent(devi
             mass_factor = plant.mass / cad.mass
             worst["mass"] = max(worst["mass"], abs(mass_factor - 1))
             worst["com"] = max(worst["com"], float(np.linalg.norm(plant.lever - cad.lever)))
-            w, V = _principal(cad)  # along the CAD's principal axes, per unit of mass
-            ratio = np.diag(V.T @ np.asarray(plant.inertia) @ V) / (w * mass_factor)
+            w, V = _principal(cad)  # along the CAD's principal axes, the mass's change included
+            ratio = np.diag(V.T @ np.asarray(plant.inertia) @ V) / w
             worst["inertia"] = max(worst["inertia"], float(np.abs(ratio - 1).max()))
         assert np.all(np.abs(draw.torque_constant_factor - 1) <= e.torque_constant)
         assert np.all(np.abs(draw.encoder_offset) <= e.encoder_offset)
@@ -151,6 +151,8 @@ def test_the_dac_quantises_and_the_current_loop_adds_its_noise(device):
         sim.write(rng.uniform(-5, 5, 4))
     i = np.array([tau for _, _, tau in sim.log]) / np.asarray(sim.drive.torque_constant)
     np.testing.assert_allclose(i / quantum, np.round(i / quantum), atol=1e-9)
+    commands = np.random.default_rng(0).uniform(-5, 5, (200, 4))
+    assert np.abs(i - commands).max() <= quantum / 2 * (1 + 1e-9)  # rounded, not truncated
     noisy = SimulatedDevice(device, q0, errors=_quiet(current_noise=0.01), seed=6, held_until=10.0)
     for _ in range(4000):
         noisy.write(np.full(4, 2.0))
@@ -173,6 +175,47 @@ def test_the_twins_imu_carries_the_stated_bias(device):
         SimulatedDevice(device, q0, errors={"mass": 0.1})
     with pytest.raises(InputError, match="dt"):
         SimulatedDevice(device, q0, dt=math.nan)
+
+
+def test_the_imu_has_its_own_stream(device):
+    """imu=True does not change the current loop's noise of the same seed."""
+    q0 = device.ik(0.3, 0.2, 0.1, 0.26)
+    runs = []
+    for imu in (False, True):
+        sim = SimulatedDevice(device, q0, errors=_quiet(current_noise=0.01), seed=5, imu=imu, held_until=1.0)
+        for _ in range(20):
+            sim.write(np.ones(4))
+        runs.append(np.array([tau for _, _, tau in sim.log]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"seed": -1}, "seed"), ({"seed": 1.5}, "seed"), ({"seed": "a"}, "seed"), ({"substeps": 0}, "substeps"),
+    ({"held_until": math.nan}, "held_until"), ({"hand": "hand"}, "hand"),
+])
+def test_bad_arguments_of_the_simulated_device_are_typed_errors(device, kwargs, match):
+    q0 = device.ik(0.3, 0.2, 0.1, 0.26)
+    with pytest.raises(InputError, match=match):
+        SimulatedDevice(device, q0, errors=TwinErrors(), **kwargs)
+    with pytest.raises(InputError, match=match):
+        SimulatedDevice(device, q0, **kwargs)
+
+
+def test_bad_hands_and_joint_lists_are_typed_errors(device):
+    q0 = device.ik(0.3, 0.2, 0.1, 0.26)
+    for kwargs, match in (({"target_rotation": 2 * np.eye(3)}, "target_rotation"),
+                          ({"target_rotation": np.diag([1.0, 1.0, -1.0])}, "target_rotation"),
+                          ({"stiffness": -1.0}, "stiffness"), ({"rotational_damping": math.inf}, "rotational_damping"),
+                          ({"release_time": math.nan}, "release_time"), ({"target": (0, 0, 0)}, "target")):
+        with pytest.raises(InputError, match=f"Hand.{match}"):
+            Hand(**{"target": lambda t: np.zeros(3), **kwargs})
+    sim = SimulatedDevice(device, q0)
+    for joints in ((1.0,), 1, (), (0, 4), (True,)):
+        with pytest.raises(InputError, match="joints"):
+            sim.jam(0.0, joints)
+        with pytest.raises(InputError, match="joints"):
+            sim.freeze_encoders(0.0, joints)
+    assert TwinErrors(mass=np.float32(0.1)).mass == pytest.approx(0.1)
 
 
 @pytest.mark.parametrize("errors", [None, TwinErrors()], ids=["exact", "twin"])
@@ -251,7 +294,29 @@ def test_a_constant_wrench_is_validated_and_copied():
             ConstantWrench(bad)
 
 
-def test_a_hand_on_the_twin_is_evaluated_at_every_substep(device):
+class _CountingHand(Hand):
+    def __post_init__(self):
+        super().__post_init__()
+        self.times = []
+
+    def force(self, t, position, velocity):
+        self.times.append(t)
+        return super().force(t, position, velocity)
+
+
+@pytest.mark.parametrize("errors, substeps", [(None, 1), (TwinErrors(), 4), (TwinErrors(), 3)])
+def test_the_hand_is_asked_at_every_substep_at_its_time(device, errors, substeps):
+    q0 = device.ik(0.5, 0.3, -0.2, 0.24)
+    p = device.pose(q0).placement.translation.copy()
+    hand = _CountingHand(lambda t: p, tremor=0.0)
+    sim = SimulatedDevice(device, q0, errors=errors, seed=1, hand=hand, substeps=substeps)
+    for _ in range(5):
+        sim.write(np.zeros(4))
+    expected = np.arange(5 * substeps) * (1e-3 / substeps)  # the exact twin: once per cycle, at its start
+    np.testing.assert_allclose(hand.times, expected, atol=1e-15)
+
+
+def test_a_stiff_fixture_is_stable_on_the_twin(device):
     """A stiff fixture (2e4 N/m) is stable on the twin's sub-steps and pulls the handle back to its point."""
     q0 = device.ik(0.5, 0.3, -0.2, 0.24)
     p = device.pose(q0).placement.translation.copy()
