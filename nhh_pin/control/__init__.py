@@ -1,12 +1,14 @@
-"""The real-time control path: wrench rendering, the safety layer, the haptic loop, environments."""
+"""The real-time control path: wrench rendering, the safety layer, the haptic loop, environments, position control."""
 
 from .cache import clear_caches
 from .environments import Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 from .filters import LowPassFilter
 from .loop import NORMAL_STATUSES, STAGES, HapticLoop
+from .position import POSITION_FAULT_KINDS, POSITION_STATUSES, PositionLoop, PositionSettings
 from .qp import BoxLeastSquares, QPResult, QPStatus
 from .safety import FAULT_KINDS, Event, FaultKind, FaultMode, SafetySettings, Watchdog, limit_wrench, slew_limit
 from .tracking import PoseTracker, TrackingSettings, TrackingStatus
+from .trajectory import JointTrajectory, handle_move, handle_trajectory, joint_move, task_poses, time_scaled_path
 from .wrench import (
     RenderCommand,
     RenderStatus,
@@ -24,4 +26,6 @@ __all__ = [
     "HapticLoop", "LowPassFilter", "QPResult", "QPStatus", "RenderCommand", "RenderStatus", "SafetySettings", "Spring",
     "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchBudget", "WrenchRenderer", "WrenchResult", "limit_wrench",
     "solve_wrench", "torques_for_wrench", "uniform_scaling",
+    "POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings", "JointTrajectory", "handle_move",
+    "handle_trajectory", "joint_move", "task_poses", "time_scaled_path",
 ]

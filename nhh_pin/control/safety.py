@@ -197,10 +197,14 @@ class SafetySettings:
 
 @dataclass(frozen=True)
 class Event:
-    """A watchdog event: time stamp ``t`` [s], ``kind`` (one of :data:`FAULT_KINDS`) and a message."""
+    """A watchdog event: time stamp ``t`` [s], ``kind`` (one of the watchdog's kinds) and a message.
+
+    The kinds are :data:`FAULT_KINDS` for the haptic loop, :data:`~nhh_pin.control.position.POSITION_FAULT_KINDS`
+    for position control.
+    """
 
     t: float
-    kind: FaultKind
+    kind: str
     message: str
 
 
@@ -213,21 +217,24 @@ class Watchdog:
         Consecutive good cycles after which an active fault clears.
     log_size : int
         Length of the ring buffer :attr:`events`.
+    kinds : tuple of str
+        The kinds of fault counted (default :data:`FAULT_KINDS`, the haptic loop's;
+        :data:`~nhh_pin.control.position.POSITION_FAULT_KINDS` for position control).
     """
 
-    def __init__(self, recovery_cycles: int, log_size: int) -> None:
+    def __init__(self, recovery_cycles: int, log_size: int, kinds: tuple[str, ...] = FAULT_KINDS) -> None:
         self.recovery_cycles = recovery_cycles
         #: the active fault (None when clear)
         self.fault: Event | None = None
         #: the last fault, kept after it cleared
         self.last_fault: Event | None = None
         #: faulted cycles per kind since construction
-        self.counts: dict[str, int] = dict.fromkeys(FAULT_KINDS, 0)
+        self.counts: dict[str, int] = dict.fromkeys(kinds, 0)
         #: the last ``log_size`` events (fault onsets and changes of kind)
         self.events: deque[Event] = deque(maxlen=log_size)
         self.good_cycles = 0
 
-    def trip(self, t: float, kind: FaultKind, message: str) -> None:
+    def trip(self, t: float, kind: str, message: str) -> None:
         """Record a faulted cycle (an event only at onset or when the kind changes)."""
         self.counts[kind] += 1
         self.good_cycles = 0

@@ -1,29 +1,62 @@
-"""One cycle of the haptic loop as deployed: counts and IMU in through the driver, currents out."""
+"""One cycle of the haptic loop (or of position control) as deployed: counts and IMU in through the driver, currents out."""
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
+from typing import Protocol
 
-from ..control import HapticLoop
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from ..errors import HomingError, InputError
+from ..model import Device
 from .driver import Driver
 from .drives import MotorDrive
 from .encoders import Encoders
 from .homing import calibrate_at_home
 
-__all__ = ["DeployedLoop"]
+__all__ = ["CycleLoop", "DeployedLoop"]
 
 #: Cycles allowed to ramp the motors down before homing (the largest command / the slew limit is ~10).
 _RAMP_DOWN_CYCLES = 1000
 
 
+class CycleLoop(Protocol):
+    """What :class:`DeployedLoop` runs: :class:`~nhh_pin.HapticLoop` or :class:`~nhh_pin.control.PositionLoop`."""
+
+    device: Device
+
+    @property
+    def command(self) -> NDArray[np.float64]:
+        """The last motor command (4,) [N m]."""
+        ...
+
+    def step(self, encoders: ArrayLike, t: float, imu: object = None) -> NDArray[np.float64]:
+        """Motor torques (4,) [N m] for the readings (4,) [rad x 3, m] at ``t`` [s]; never raises."""
+        ...
+
+    def ramp_down(self) -> NDArray[np.float64]:
+        """The next command (4,) [N m] towards zero at the slew limit."""
+        ...
+
+    def reset(self) -> None:
+        """Forget the pose (or the reference)."""
+        ...
+
+    def start(self, q0: ArrayLike | None = None) -> None:
+        """Start at the assembled configuration ``q0`` (default: the mechanical home)."""
+        ...
+
+    def motors_stopped(self) -> None:
+        """The motors were commanded to zero outside the loop."""
+        ...
+
+
 class DeployedLoop:
-    """A :class:`~nhh_pin.HapticLoop` between a :class:`Driver`, its encoders and its drives.
+    """A loop between a :class:`Driver`, its encoders and its drives (:class:`~nhh_pin.HapticLoop`, or position control).
 
     Parameters
     ----------
-    loop : HapticLoop
+    loop : CycleLoop
         The controller (started, or homed through the IMU).
     encoders : Encoders
         Counts -> joint values (calibrated).
@@ -31,7 +64,7 @@ class DeployedLoop:
         Torques -> currents.
     """
 
-    def __init__(self, loop: HapticLoop, encoders: Encoders, drive: MotorDrive) -> None:
+    def __init__(self, loop: CycleLoop, encoders: Encoders, drive: MotorDrive) -> None:
         self.loop = loop
         self.encoders = encoders
         self.drive = drive

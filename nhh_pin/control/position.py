@@ -1,0 +1,490 @@
+"""Position control ("robotic mode"): the device holds a pose, moves to one, follows a trajectory.
+
+:class:`PositionLoop` is the per-cycle controller of the device used as a robot, with the per-cycle contract
+of :meth:`~nhh_pin.HapticLoop.step`: the four actuated readings ``(theta1, theta2, theta3, T)`` [rad, rad,
+rad, m] and a time stamp [s] in, the motor torques [N m] out, never raising on bad readings (they are
+watchdog faults). Its reference is a :class:`~nhh_pin.control.trajectory.JointTrajectory` started at the
+first cycle after it is given: :meth:`PositionLoop.hold` (a pose), :meth:`PositionLoop.move_to` (a planned,
+jerk-limited move in handle or joint space), :meth:`PositionLoop.follow` (a given trajectory, checked).
+
+Each cycle (the laws of :mod:`nhh_pin.control.position_laws` and :mod:`nhh_pin.control.laws`, compiled or not):
+
+1. the readings checked (finite, unwrapped into the joint-limit branch, within the range, clamped:
+   :func:`~nhh_pin.control.laws.check_reading`) and the clock (:func:`~nhh_pin.control.laws.clock_ok`);
+   a failure is a watchdog fault ("non_finite_encoder", "encoder_out_of_range", "clock");
+2. the joint rates by a first-order low-pass of the readings' differences (``velocity_cutoff``);
+3. the reference at the time stamp (:func:`~nhh_pin.control.position_laws.reference_into`);
+4. the **tracking stop**: a joint whose error ``|q_des - q|`` exceeds ``tracking_bound`` latches the stop
+   (:attr:`PositionLoop.stop`, an :class:`~nhh_pin.control.safety.Event` of kind "tracking_error", also in
+   the watchdog's ring buffer): the motors go to zero torque at the slew limit and stay there until
+   :meth:`PositionLoop.reset`;
+5. joint-space PD, its effort capped per joint (``max_effort``), + gravity compensation at the reference
+   + friction feed-forward at the reference rates (Coulomb, smoothed near zero speed, + viscous, per motor);
+6. the output law of the safety layer (:func:`~nhh_pin.control.laws.output_into`): clip to the motor limits,
+   slew limit (``SafetySettings.max_torque_step``), clip.
+
+While a watchdog fault is active (and for ``recovery_cycles`` good cycles after it) the command is the
+gravity compensation at the reference (``SafetySettings.fault_mode="zero"``: zero torque); the reference
+keeps its time, so a long fault ends in a tracking stop rather than a jump.
+
+Statuses (:attr:`PositionLoop.status`): "idle" (no reference: zero torque), "moving" (along a trajectory),
+"holding" (at a trajectory's last sample), "fault", "recovering", "stopped" (the tracking stop).
+Units: SI throughout; joints in the order ``(theta1, theta2, theta3, T)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError, NhhError
+from ..model import Device
+from ..validation import as_scalar
+from .position_laws import COMPILED, PYTHON, PositionLawSet
+from .safety import Event, SafetySettings, Watchdog
+from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
+
+__all__ = ["POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings"]
+
+Vector = NDArray[np.float64]
+#: The watchdog's kinds of fault of position control ("tracking_error": the tracking stop, latched).
+POSITION_FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "clock", "tracking_error")
+#: Every value of :attr:`PositionLoop.status`.
+POSITION_STATUSES = ("idle", "moving", "holding", "fault", "recovering", "stopped")
+_Four = tuple[float, float, float, float]
+
+
+def _four(name: str, value: object, positive: bool) -> _Four:
+    try:
+        arr = np.array(value, dtype=float).reshape(4)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"PositionSettings.{name}: expected 4 values (theta1, theta2, theta3, T), got {value!r}") \
+            from exc
+    ok = np.isfinite(arr) & ((arr > 0) if positive else (arr >= 0))
+    if not ok.all():
+        j = int(np.flatnonzero(~ok)[0])
+        raise InputError(f"PositionSettings.{name}: expected {'positive' if positive else 'non-negative'} finite "
+                         f"values, got {arr[j]!r} for joint {JOINT_UNITS[j][0]} (all: {arr.tolist()})")
+    return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
+
+
+def _scalar(name: str, value: object) -> float:
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+        raise InputError(f"PositionSettings.{name}: expected a positive finite value, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class PositionSettings:
+    """Gains and limits of position control (SI units; joints ``(theta1, theta2, theta3, T)``).
+
+    Parameters
+    ----------
+    kp : 4 floats
+        Joint-space stiffness [N m/rad x 3, N/m].
+    kd : 4 floats
+        Joint-space damping [N m s/rad x 3, N s/m] (on the filtered rates).
+    max_effort : 4 floats
+        Cap on each joint's feedback effort [N m x 3, N] (the feed-forward is added after it; the motor
+        limits and the slew limit apply to the sum).
+    tracking_bound : 4 floats
+        Largest tracking error ``|q_des - q|`` [rad x 3, m]; beyond it, the tracking stop.
+    max_velocity, max_acceleration, max_jerk : 4 floats
+        Joint limits of planned moves and followed trajectories [rad/s x 3, m/s; rad/s^2, m/s^2; rad/s^3, m/s^3]
+        (the jerk only for planned moves).
+    handle_speed, handle_acceleration, handle_jerk : float
+        Limits of the handle along a planned handle-space move [m/s, m/s^2, m/s^3].
+    torsion_speed, torsion_acceleration, torsion_jerk : float
+        Limits of the self-rotation along a planned handle-space move [rad/s, rad/s^2, rad/s^3].
+    coulomb : 4 floats
+        Coulomb friction of each motor [N m] in the feed-forward (default 0: unknown until identified).
+    viscous : 4 floats
+        Viscous friction of each motor [N m s/rad] (motor speed) in the feed-forward.
+    friction_smoothing : float
+        Motor speed [rad/s] over which the Coulomb term changes sign (``tanh(w / friction_smoothing)``).
+    velocity_cutoff : float
+        Cutoff of the rate filter of the readings [Hz].
+    dt : float
+        Sample period of planned trajectories [s].
+    safety : SafetySettings
+        The safety layer's settings used here: ``max_torque_step`` (the slew limit), ``min_dt`` and
+        ``stale_timeout`` (the clock), ``range_margin``, ``recovery_cycles``, ``event_log_size``, ``fault_mode``.
+    """
+
+    kp: _Four = (20.0, 20.0, 20.0, 4000.0)
+    kd: _Four = (0.2, 0.2, 0.2, 40.0)
+    max_effort: _Four = (2.0, 2.0, 2.0, 20.0)
+    tracking_bound: _Four = (0.01, 0.01, 0.01, 0.003)
+    max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
+    max_acceleration: _Four = (30.0, 30.0, 30.0, 3.0)
+    max_jerk: _Four = (600.0, 600.0, 600.0, 60.0)
+    handle_speed: float = 0.15
+    handle_acceleration: float = 1.0
+    handle_jerk: float = 20.0
+    torsion_speed: float = 1.0
+    torsion_acceleration: float = 5.0
+    torsion_jerk: float = 100.0
+    coulomb: _Four = (0.0, 0.0, 0.0, 0.0)
+    viscous: _Four = (0.0, 0.0, 0.0, 0.0)
+    friction_smoothing: float = 2.0
+    velocity_cutoff: float = 100.0
+    dt: float = 1e-3
+    safety: SafetySettings = field(default_factory=SafetySettings)
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "max_effort", "tracking_bound", "max_velocity", "max_acceleration", "max_jerk"):
+            object.__setattr__(self, name, _four(name, getattr(self, name), positive=True))
+        for name in ("kd", "coulomb", "viscous"):
+            object.__setattr__(self, name, _four(name, getattr(self, name), positive=False))
+        for name in ("handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed", "torsion_acceleration",
+                     "torsion_jerk", "friction_smoothing", "velocity_cutoff", "dt"):
+            _scalar(name, getattr(self, name))
+        if not isinstance(self.safety, SafetySettings):
+            raise InputError(f"PositionSettings.safety: expected SafetySettings, got {type(self.safety).__name__}")
+        if self.velocity_cutoff >= 0.5 / self.safety.min_dt:
+            raise InputError(f"PositionSettings.velocity_cutoff: {self.velocity_cutoff} Hz is not below the Nyquist "
+                             f"frequency of the fastest cycle allowed ({0.5 / self.safety.min_dt:.0f} Hz)")
+
+
+class PositionLoop:
+    """Position control of the device: build once, give it a reference, call :meth:`step` every cycle.
+
+    Parameters
+    ----------
+    device : Device
+        The device model (the reference's configurations and gravity compensation are computed with it).
+    settings : PositionSettings, optional
+        Gains and limits.
+    limit : {"nominal", "peak"} or array_like
+        Motor torque limits (4,) [N m] of the output law (the transmission's nominal or peak torques, or values).
+    compiled : bool
+        Run the laws compiled (:data:`nhh_pin.control.position_laws.COMPILED`); False runs the same functions
+        uncompiled (the reference path of the tests).
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`POSITION_STATUSES` (module docstring).
+    stop : Event or None
+        The tracking stop (kind "tracking_error"), latched until :meth:`reset`.
+    watchdog : Watchdog
+        Faults per kind (:data:`POSITION_FAULT_KINDS`), the active one, the ring buffer of events.
+    error : numpy.ndarray
+        The last tracking error ``q_des - q`` (4,) [rad x 3, m].
+    reference : numpy.ndarray
+        The last reference ``q_des`` (4,) [rad x 3, m].
+    trajectory : JointTrajectory or None
+        What the loop follows (None while idle).
+    limits : numpy.ndarray
+        Motor torque limits (4,) [N m].
+    """
+
+    def __init__(self, device: Device, settings: PositionSettings | None = None, limit: str | ArrayLike = "nominal",
+                 compiled: bool = True) -> None:
+        if not isinstance(device, Device):
+            raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
+        if settings is not None and not isinstance(settings, PositionSettings):
+            raise InputError(f"settings: expected PositionSettings, got {type(settings).__name__}")
+        self.device = device
+        self.settings = s = settings or PositionSettings()
+        tr = device.transmission
+        if isinstance(limit, str):
+            if limit not in ("nominal", "peak"):
+                raise InputError(f"limit: expected 'nominal', 'peak' or 4 motor torques [N m], got {limit!r}")
+            limits = (tr.nominal if limit == "nominal" else tr.peak).copy()
+        else:
+            limits = np.array(_four("limit", limit, positive=True))
+        self.limits = limits
+        self.laws: PositionLawSet = COMPILED if compiled else PYTHON
+        self._ratios = tr.ratios.copy()
+        act = device.actuated_idx
+        self._lo, self._hi = device.lower[act].copy(), device.upper[act].copy()
+        self._centers = device.q_home[act[:3]].copy()
+        self._kp, self._kd = np.array(s.kp), np.array(s.kd)
+        self._max_effort, self._bound = np.array(s.max_effort), np.array(s.tracking_bound)
+        self._coulomb, self._viscous = np.array(s.coulomb), np.array(s.viscous)
+        self.watchdog = Watchdog(s.safety.recovery_cycles, s.safety.event_log_size, POSITION_FAULT_KINDS)
+        self._command = np.zeros(4)
+        self._rates = np.zeros(4)
+        self._twist = np.zeros(6)  # (the rate law's handle twist: unused here)
+        self._eye3 = np.eye(3)
+        self.reference, self._rate_ref, self._g_ref = np.zeros(4), np.zeros(4), np.zeros(4)
+        self._friction, self._tau = np.zeros(4), np.zeros(4)
+        self.error = np.zeros(4)
+        self.reset()
+        if self.laws.compiled:
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """One call of every compiled law with a cycle's argument types (compiled or loaded now, not in a cycle)."""
+        laws, z4 = self.laws, np.zeros(4)
+        laws.check_reading(self.device.actuated(self.device.home()), self._centers, self._lo, self._hi, 0.0)
+        laws.clock_ok(1e-3, 1e-5, 5e-3)
+        for prev in (z4, _readonly(np.zeros(4))):
+            laws.update_rates(z4, prev, True, 1e-3, 50.0, np.zeros(4), z4[:3], z4[:3], self._eye3, self._eye3, False,
+                              1.0, 50.0, np.zeros(6))
+        Q = _readonly(np.zeros((2, 4)))
+        laws.reference_into(0.0, 0.0, 1e-3, Q, Q, Q, np.zeros(4), np.zeros(4), np.zeros(4))
+        laws.tracking_check(z4, z4, self._bound, np.zeros(4))
+        laws.friction_into(z4, self._ratios, z4, z4, 1.0, np.zeros(4))
+        laws.position_command_into(z4, z4, z4, z4, z4, z4, z4, z4, self._max_effort, self._ratios, np.zeros(4))
+        laws.output_into(z4, np.zeros(4), self.limits, 1.0)
+
+    # ------------------------------------------------------------------ lifecycle
+    def reset(self) -> None:
+        """Idle: forget the reference, the tracking stop and the rate estimate (the watchdog's record is kept).
+
+        The motor command is not reset: the next commands move from it at the slew limit.
+        """
+        self.trajectory: JointTrajectory | None = None
+        self._t0: float | None = None
+        self.stop: Event | None = None
+        self._t_prev: float | None = None
+        self._qa_prev: Vector | None = None
+        self._rates[:] = 0.0
+        self._done = False
+        self.qa: Vector | None = None  # the last accepted reading
+        self.status = "idle"
+
+    def start(self, q0: ArrayLike | None = None) -> None:
+        """Hold the assembled configuration ``q0`` (default: the design's mechanical home), as after homing."""
+        q = self.device.home() if q0 is None else self.device.check_q(q0)
+        self._begin(JointTrajectory.from_configurations(self.device, q[None], self.settings.dt))
+
+    @property
+    def command(self) -> Vector:
+        """The last motor command (4,) [N m] (a copy)."""
+        return self._command.copy()
+
+    @property
+    def qa_dot(self) -> Vector:
+        """The filtered joint rates (4,) [rad/s x 3, m/s] (a copy)."""
+        return self._rates.copy()
+
+    @property
+    def rate_reference(self) -> Vector:
+        """The last reference rates ``qd_des`` (4,) [rad/s x 3, m/s] (a copy)."""
+        return self._rate_ref.copy()
+
+    @property
+    def fault(self) -> Event | None:
+        """The active watchdog event (None when clear)."""
+        return self.watchdog.fault
+
+    @property
+    def events(self) -> deque[Event]:
+        """The ring buffer of events (faults and the tracking stop)."""
+        return self.watchdog.events
+
+    def motors_stopped(self) -> None:
+        """The motors were commanded to zero outside the loop: the next commands start from zero at the slew limit."""
+        self._command = np.zeros(4)
+
+    def ramp_down(self) -> Vector:
+        """The next command (4,) [N m] towards zero at the slew limit."""
+        return self._output_zero()
+
+    # ------------------------------------------------------------------ references
+    def _begin(self, traj: JointTrajectory) -> None:
+        if self.stop is not None:
+            raise NhhError(f"the tracking stop is latched ({self.stop.message}): reset() first")
+        self.trajectory, self._t0, self._done = traj, None, False
+
+    def _configuration(self) -> tuple[Vector, Vector]:
+        """The configuration (nq,) and rates (4,) the next reference starts from: the reference's, else the reading's."""
+        dev = self.device
+        traj = self.trajectory
+        if traj is not None:
+            k = 0 if self._t0 is None or self._t_prev is None else \
+                min(traj.samples - 1, max(0, round((self._t_prev - self._t0) / traj.dt)))
+            if self._t0 is None or self._done or k == traj.samples - 1:
+                return traj.configurations[-1 if self._done else k].copy(), np.zeros(4)
+            return dev.fk(self.reference, q_guess=traj.configurations[k]), self._rate_ref.copy()
+        if self.qa is None:
+            raise NhhError("no reference and no reading yet: start(q0), or run a cycle first")
+        return dev.fk(self.qa, q_guess=dev.home()), np.zeros(4)
+
+    def hold(self, pose: tuple[float, float, float, float] | None = None) -> None:
+        """Hold the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] (default: where the reference, or the handle, is).
+
+        The pose must lie within the tracking bound of the current reference (far poses: :meth:`move_to`).
+
+        Raises
+        ------
+        InputError, UnreachablePose
+            A pose that is not finite, outside the task workspace or the reach, or too far from the reference.
+        NhhError
+            The tracking stop is latched, or there is no reading yet.
+        """
+        q_now, _ = self._configuration()
+        if pose is None:
+            q = q_now
+        else:
+            q = self._pose_configuration(pose)
+            far = np.abs(self.device.actuated(q) - self.device.actuated(q_now)) > self._bound
+            if far.any():
+                j = int(np.flatnonzero(far)[0])
+                raise InputError(f"hold: the pose is {abs(self.device.actuated(q)[j] - self.device.actuated(q_now)[j]):.4g}"
+                                 f" {JOINT_UNITS[j][1]} from the reference on joint {JOINT_UNITS[j][0]}, beyond the "
+                                 f"tracking bound {self._bound[j]:.4g}: move_to() it")
+        self._begin(JointTrajectory.from_configurations(self.device, q[None], self.settings.dt))
+
+    def _pose_configuration(self, pose: object) -> Vector:
+        if not (isinstance(pose, (tuple, list, np.ndarray)) and len(pose) == 4):
+            raise InputError(f"pose: expected (psi, theta, phi, T) [rad, rad, rad, m], got {pose!r}")
+        psi, theta, phi, T = (as_scalar(x, n) for x, n in zip(pose, ("psi", "theta", "phi", "T"), strict=True))
+        axis = np.array([math.sin(psi) * math.sin(theta), -math.cos(psi) * math.sin(theta), math.cos(theta)])
+        task_poses(self.device, (T * axis)[None], [phi])  # in the task workspace (the message says what is out)
+        return self.device.ik(psi, theta, phi, T)
+
+    @staticmethod
+    def _goal(pose: object) -> tuple[float, float, float, float]:
+        p = [float(x) for x in pose]  # type: ignore[attr-defined]  # (checked by _pose_configuration)
+        return (p[0], p[1], p[2], p[3])
+
+    def move_to(self, pose: tuple[float, float, float, float], space: str = "handle") -> JointTrajectory:
+        """Plan and start a move to the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m]; returns the plan.
+
+        ``space="handle"``: along the handle's natural path (:func:`~nhh_pin.control.trajectory.handle_move`)
+        under the handle and torsion limits, from a reference at rest; ``"joint"``: jerk-limited in joint
+        space (:func:`~nhh_pin.control.trajectory.joint_move`) under the joint limits, from the reference's
+        current rates. Both are checked against the joint rate and acceleration limits.
+
+        Raises
+        ------
+        InputError, UnreachablePose
+            A bad pose or ``space``, a pose outside the task workspace or the reach, a plan beyond the limits.
+        NhhError
+            The tracking stop is latched, or there is no reading yet.
+        """
+        s = self.settings
+        if space not in ("handle", "joint"):
+            raise InputError(f"space: expected 'handle' or 'joint', got {space!r}")
+        q_goal = self._pose_configuration(pose)
+        q0, rate = self._configuration()
+        if space == "handle":
+            if np.abs(rate).max() > 0:
+                raise InputError(f"move_to(space='handle') starts from rest; the reference moves at {rate.tolist()}: "
+                                 "wait for the end of the move, or move in joint space")
+            traj = handle_move(self.device, q0, self._goal(pose),
+                               s.handle_speed, s.handle_acceleration, s.handle_jerk, s.torsion_speed,
+                               s.torsion_acceleration, s.torsion_jerk, s.dt)
+        else:
+            traj = joint_move(self.device, q0, q_goal, s.max_velocity, s.max_acceleration, s.max_jerk, s.dt, rate)
+        traj.check(s.max_velocity, s.max_acceleration)
+        self._begin(traj)
+        return traj
+
+    def follow(self, trajectory: JointTrajectory) -> None:
+        """Follow ``trajectory`` from the next cycle on (its time 0 at that cycle's stamp).
+
+        It must start within the tracking bound of the current reference (or of the handle, while idle)
+        and respect the joint rate and acceleration limits.
+
+        Raises
+        ------
+        InputError
+            Not a :class:`~nhh_pin.control.trajectory.JointTrajectory`, beyond the limits, starting too far.
+        NhhError
+            The tracking stop is latched, or there is no reading yet.
+        """
+        if not isinstance(trajectory, JointTrajectory):
+            raise InputError(f"trajectory: expected a JointTrajectory, got {type(trajectory).__name__}")
+        s = self.settings
+        trajectory.check(s.max_velocity, s.max_acceleration)
+        q_now, _ = self._configuration()
+        gap = np.abs(trajectory.q[0] - self.device.actuated(q_now))
+        if (gap > self._bound).any():
+            j = int(np.argmax(gap / self._bound))
+            raise InputError(f"follow: the trajectory starts {gap[j]:.4g} {JOINT_UNITS[j][1]} from the reference on "
+                             f"joint {JOINT_UNITS[j][0]}, beyond the tracking bound {self._bound[j]:.4g}: move_to() "
+                             "its start first")
+        self._begin(trajectory)
+
+    # ------------------------------------------------------------------ cycle
+    def _output_zero(self) -> Vector:
+        self.laws.output_into(np.zeros(4), self._command, self.limits, self.settings.safety.max_torque_step)
+        return self._command.copy()
+
+    def _fault(self, t: float, kind: str, message: str) -> Vector:
+        self.watchdog.trip(t, kind, message)
+        self.status = "fault"
+        if self.stop is not None or self.trajectory is None or self.settings.safety.fault_mode == "zero":
+            return self._output_zero()
+        self.laws.output_into(self._g_ref, self._command, self.limits, self.settings.safety.max_torque_step)
+        return self._command.copy()
+
+    def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
+        """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m] at ``t`` [s].
+
+        ``imu`` is accepted for the driver loop's contract and not used. Never raises: a bad reading or
+        clock is a watchdog fault (module docstring).
+        """
+        laws, s = self.laws, self.settings
+        try:
+            qa = np.array(encoders, dtype=np.float64).reshape(4)
+            t = float(t)
+        except (TypeError, ValueError):
+            return self._fault(self._t_prev or 0.0, "non_finite_encoder", f"unreadable sample {encoders!r} at {t!r}")
+        if not math.isfinite(t):
+            return self._fault(self._t_prev or 0.0, "clock", f"time stamp {t!r} is not finite")
+        code = laws.check_reading(qa, self._centers, self._lo, self._hi, s.safety.range_margin)
+        if code == 1:
+            return self._fault(t, "non_finite_encoder", f"non-finite reading {qa.tolist()}")
+        if code == 2:
+            return self._fault(t, "encoder_out_of_range", f"reading {np.round(qa, 6).tolist()} outside the joint "
+                                                          f"range [{self._lo.tolist()}, {self._hi.tolist()}]")
+        t_prev = self._t_prev
+        self._t_prev = t
+        if t_prev is not None and not laws.clock_ok(t - t_prev, s.safety.min_dt, s.safety.stale_timeout):
+            self._qa_prev = None  # no rate across a bad step
+            return self._fault(t, "clock", f"time step {(t - t_prev) * 1000:.3f} ms outside "
+                                           f"[{s.safety.min_dt * 1000:.3f}, {s.safety.stale_timeout * 1000:.3f}] ms")
+        prev = self._qa_prev
+        laws.update_rates(qa, qa if prev is None else prev, prev is not None, 1.0 if t_prev is None else t - t_prev,
+                          s.velocity_cutoff, self._rates, qa[:3], qa[:3], self._eye3, self._eye3, False, 1.0,
+                          s.velocity_cutoff, self._twist)
+        self._qa_prev = self.qa = qa
+        traj = self.trajectory
+        if self.stop is not None:
+            self.status = "stopped"
+            return self._output_zero()
+        if traj is None:
+            self.status = "idle"
+            return self._output_zero()
+        if self._t0 is None:
+            self._t0 = t
+        self._done = laws.reference_into(t, self._t0, traj.dt, traj.q, traj.qd, traj.gravity, self.reference,
+                                         self._rate_ref, self._g_ref)
+        j = laws.tracking_check(self.reference, qa, self._bound, self.error)
+        if j >= 0:
+            name, unit = JOINT_UNITS[j]
+            msg = (f"tracking error of {name} {self.error[j]:.4g} {unit} beyond the bound {self._bound[j]:.4g} {unit} "
+                   f"(reference {self.reference[j]:.6g}, reading {qa[j]:.6g}): motors off until reset()")
+            self.watchdog.trip(t, "tracking_error", msg)
+            self.stop = self.watchdog.fault
+            self.status = "stopped"
+            return self._output_zero()
+        if not self.watchdog.good():  # a fault clearing: the gravity compensation at the reference only
+            self.status = "recovering"
+            if s.safety.fault_mode == "zero":
+                return self._output_zero()
+            laws.output_into(self._g_ref, self._command, self.limits, s.safety.max_torque_step)
+            return self._command.copy()
+        laws.friction_into(self._rate_ref, self._ratios, self._coulomb, self._viscous, s.friction_smoothing,
+                           self._friction)
+        laws.position_command_into(qa, self._rates, self.reference, self._rate_ref, self._g_ref, self._friction,
+                                   self._kp, self._kd, self._max_effort, self._ratios, self._tau)
+        laws.output_into(self._tau, self._command, self.limits, s.safety.max_torque_step)
+        self.status = "holding" if self._done else "moving"
+        return self._command.copy()
+
+
+def _readonly(a: Vector) -> Vector:
+    a.flags.writeable = False
+    return a
+
