@@ -1,0 +1,206 @@
+"""PositionLoop: the per-cycle contract, the PD law on a cycle, the tracking stop, typed errors for bad input."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nhh_pin.control import POSITION_FAULT_KINDS, JointTrajectory, PositionLoop, PositionSettings, SafetySettings
+from nhh_pin.errors import InputError, NhhError, UnreachablePose
+
+PATHS = [pytest.param(True, id="compiled"), pytest.param(False, id="python")]
+DT = 1e-3
+
+
+def _held(device, compiled, q=None, **settings):
+    loop = PositionLoop(device, PositionSettings(**settings), compiled=compiled)
+    loop.start(q)
+    return loop
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_the_first_command_is_the_pd_plus_gravity_at_the_reference(device, compiled):
+    q0 = device.ik(0.3, 0.15, 0.1, 0.29)
+    loop = _held(device, compiled, q0)
+    s = loop.settings
+    qa0 = device.actuated(q0)
+    e = np.array([1e-3, -2e-3, 1.5e-3, -2e-5])
+    tau = loop.step(qa0 + e, 0.0)
+    # independent: the gains times the error through the transmission, plus the device's gravity compensation
+    expected = -np.array(s.kp) * e / device.transmission.ratios + device.gravity_motor_torques(q0)
+    assert (np.abs(expected) < s.safety.max_torque_step).all()  # (the slew limit does not bind from zero)
+    np.testing.assert_allclose(tau, expected, rtol=1e-12)
+    np.testing.assert_allclose(loop.error, -e, rtol=1e-9)  # (round-off of qa0 + e)
+    assert loop.status == "holding"
+    # the second cycle: the rate estimate is the filtered difference, the damping acts on it
+    e2 = e * 0.5
+    tau2 = loop.step(qa0 + e2, DT)
+    gain = 1 - math.exp(-2 * math.pi * s.velocity_cutoff * DT)
+    rate = gain * (e2 - e) / DT
+    expected2 = (-np.array(s.kp) * e2 - np.array(s.kd) * rate) / device.transmission.ratios \
+        + device.gravity_motor_torques(q0)
+    np.testing.assert_allclose(tau2, np.clip(expected2, tau - 0.08, tau + 0.08), rtol=1e-10)
+    np.testing.assert_allclose(loop.qa_dot, rate, rtol=1e-10)
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_the_feedback_effort_is_capped_and_the_output_clipped_and_slewed(device, compiled):
+    q0 = device.home()
+    loop = _held(device, compiled, q0, max_effort=(0.1, 0.1, 0.1, 1.0), tracking_bound=(1.0, 1.0, 1.0, 0.1))
+    qa0 = device.actuated(q0)
+    taus = [loop.step(qa0 + np.array([0.5, -0.5, 0.5, -0.05]), k * DT) for k in range(20)]
+    g = device.gravity_motor_torques(q0)
+    cap = np.array([-0.1, 0.1, -0.1, 1.0]) / device.transmission.ratios + g
+    np.testing.assert_allclose(taus[-1], cap, rtol=1e-12)  # kp e is 10 N m: the cap, not the gains
+    steps = np.abs(np.diff([np.zeros(4), *taus], axis=0))
+    assert steps.max() <= loop.settings.safety.max_torque_step + 1e-15
+    loop2 = _held(device, compiled, q0, max_effort=(50.0, 50.0, 50.0, 500.0), tracking_bound=(1.0, 1.0, 1.0, 0.1))
+    for k in range(40):
+        tau = loop2.step(qa0 + np.array([0.5, -0.5, 0.5, -0.05]), k * DT)
+    np.testing.assert_allclose(np.abs(tau), loop2.limits)  # beyond the motors: clipped to their limits
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_the_tracking_stop_latches_and_releases_the_motors_at_the_slew_limit(device, compiled):
+    q0 = device.ik(0.3, 0.15, 0.1, 0.29)
+    loop = _held(device, compiled, q0)
+    qa0 = device.actuated(q0)
+    bound = np.array(loop.settings.tracking_bound)
+    t = 0.0
+    for _ in range(30):  # pushed off by 0.9 of the bound on joint 2: a large command, no stop
+        tau = loop.step(qa0 + np.array([0.0, 0.9, 0.0, 0.0]) * bound, t)
+        t += DT
+    assert loop.stop is None and abs(tau[1]) > 0.03
+    tau = loop.step(qa0 + np.array([0.0, 1.01, 0.0, 0.0]) * bound, t)
+    assert loop.status == "stopped" and loop.stop is not None and loop.stop.kind == "tracking_error"
+    assert "theta2" in loop.stop.message and f"{bound[1]:.4g} rad" in loop.stop.message
+    assert loop.events[-1] is loop.stop and loop.watchdog.counts["tracking_error"] == 1
+    # zero torque through the slew limit: each command moves by the step towards 0 (arithmetic oracle)
+    step = loop.settings.safety.max_torque_step
+    previous = loop.command
+    cycles = 1
+    while np.any(previous):
+        t += DT
+        out = loop.step(qa0, t)  # back at the reference: still stopped (latched)
+        np.testing.assert_allclose(out, np.sign(previous) * np.maximum(np.abs(previous) - step, 0.0), atol=1e-15)
+        previous = out
+        cycles += 1
+        assert loop.status == "stopped"
+    assert cycles <= math.ceil(np.abs(tau).max() / step) + 1
+    with pytest.raises(NhhError, match="reset"):
+        loop.hold()
+    loop.reset()
+    assert loop.stop is None
+    np.testing.assert_array_equal(loop.step(qa0, t + DT), np.zeros(4))
+    assert loop.status == "idle"
+    loop.hold()  # the handle where the reading is
+    np.testing.assert_allclose(loop.step(qa0, t + 2 * DT), device.gravity_motor_torques(q0), atol=1e-9)
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+@pytest.mark.parametrize("reading, kind", [
+    ([math.nan, 0.0, 0.0, 0.276], "non_finite_encoder"),
+    ("garbage", "non_finite_encoder"),
+    ([0.0, 0.0, 0.0], "non_finite_encoder"),
+    ([0.0, 0.0, 0.0, 0.5], "encoder_out_of_range"),
+])
+def test_bad_readings_are_faults_never_exceptions(device, compiled, reading, kind):
+    loop = _held(device, compiled)
+    qa0 = device.actuated(device.home())
+    loop.step(qa0, 0.0)
+    out = loop.step(reading, DT)
+    assert loop.status == "fault" and loop.fault is not None and loop.fault.kind == kind
+    assert np.isfinite(out).all() and (np.abs(out) <= loop.limits).all()
+    np.testing.assert_allclose(out, device.gravity_motor_torques(device.home()), atol=1e-12)  # gravity at the reference
+    for k in range(loop.settings.safety.recovery_cycles):
+        loop.step(qa0, (2 + k) * DT)
+        assert loop.status == ("recovering" if k < loop.settings.safety.recovery_cycles - 1 else "holding")
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_a_bad_clock_is_a_fault(device, compiled):
+    loop = _held(device, compiled)
+    qa0 = device.actuated(device.home())
+    loop.step(qa0, 1.0)
+    for t in (1.0, 0.5, 1.2, math.nan, "x"):
+        loop.step(qa0, t)
+        assert loop.fault is not None and loop.fault.kind in ("clock", "non_finite_encoder")
+    assert set(loop.watchdog.counts) == set(POSITION_FAULT_KINDS)
+
+
+def test_the_compiled_and_python_paths_agree_cycle_by_cycle(device, rng):
+    q0 = device.ik(0.3, 0.15, 0.1, 0.29)
+    loops = [_held(device, c, q0) for c in (True, False)]
+    qa0 = device.actuated(q0)
+    outs = [[], []]
+    for k in range(300):
+        reading = qa0 + rng.normal(scale=2e-3, size=4) * np.array([1, 1, 1, 0.1])
+        if k == 100:
+            reading = np.full(4, math.nan)
+        if k == 250:
+            reading = qa0 + np.array([0.0, 0.0, 0.02, 0.0])  # the tracking stop
+        for loop, out in zip(loops, outs, strict=True):
+            out.append(loop.step(reading.copy(), k * DT))
+    np.testing.assert_allclose(outs[0], outs[1], rtol=0, atol=1e-14)
+    assert [e.kind for e in loops[0].events] == [e.kind for e in loops[1].events] == ["non_finite_encoder",
+                                                                                     "tracking_error"]
+
+
+@pytest.mark.parametrize("field, value", [
+    ("kp", (20.0, -1.0, 20.0, 4000.0)), ("kp", (20.0, 20.0, 20.0)), ("kd", (0.2, math.nan, 0.2, 40.0)),
+    ("kd", (0.2, -0.1, 0.2, 40.0)), ("max_effort", (0.0, 1.0, 1.0, 1.0)), ("tracking_bound", "x"),
+    ("max_velocity", (1.0, 1.0, 1.0, math.inf)), ("handle_speed", -0.1), ("velocity_cutoff", True),
+    ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6),
+])
+def test_bad_settings_are_input_errors_naming_the_field(field, value):
+    with pytest.raises(InputError, match=field):
+        PositionSettings(**{field: value})
+
+
+def test_bad_references_are_typed_errors(device):
+    loop = PositionLoop(device)
+    with pytest.raises(NhhError, match="no reading"):
+        loop.hold()
+    loop.start()
+    with pytest.raises(UnreachablePose, match="tilt"):
+        loop.move_to((0.0, math.radians(40), 0.0, 0.3))
+    with pytest.raises(UnreachablePose, match="stroke"):
+        loop.move_to((0.0, 0.1, 0.0, 0.4))
+    with pytest.raises(InputError, match="theta"):
+        loop.move_to((0.0, math.nan, 0.0, 0.3))
+    with pytest.raises(InputError, match="pose"):
+        loop.move_to((0.0, 0.1, 0.3))
+    with pytest.raises(InputError, match="space"):
+        loop.move_to((0.0, 0.1, 0.0, 0.3), space="cartesian")
+    with pytest.raises(InputError, match="move_to"):
+        loop.hold((0.5, 0.2, 0.0, 0.3))  # far from the reference
+    with pytest.raises(InputError, match="JointTrajectory"):
+        loop.follow(np.zeros((10, 4)))
+    far = JointTrajectory.from_configurations(device, device.ik(0.5, 0.2, 0.0, 0.3)[None], DT)
+    with pytest.raises(InputError, match="starts .* from the reference"):
+        loop.follow(far)
+    fast = PositionLoop(device, PositionSettings(max_velocity=(0.1, 0.1, 0.1, 0.01)))
+    fast.start()
+    with pytest.raises(InputError, match="exceeds the limit"):
+        fast.move_to((0.5, 0.2, 0.0, 0.3))
+    with pytest.raises(InputError, match="settings"):
+        PositionLoop(device, SafetySettings())
+    with pytest.raises(InputError, match="limit"):
+        PositionLoop(device, limit="huge")
+
+
+def test_a_joint_move_from_a_moving_reference_starts_from_its_rates(device):
+    loop = PositionLoop(device)
+    loop.start()
+    traj = loop.move_to((0.5, 0.2, 0.0, 0.3))
+    qa = device.actuated(device.home())
+    for k in range(200):
+        loop.step(traj.q[k], k * DT)
+    assert loop.status == "moving" and np.abs(loop.rate_reference).max() > 0.1
+    with pytest.raises(InputError, match="from rest"):
+        loop.move_to((0.0, 0.0, 0.0, 0.28))
+    rate = loop.rate_reference
+    again = loop.move_to((0.0, 0.0, 0.0, 0.28), space="joint")
+    np.testing.assert_allclose(again.qd[0], rate, atol=1e-12)
+    np.testing.assert_allclose(again.q[0], loop.reference, atol=1e-12)
+    assert qa.shape == (4,)

@@ -1,0 +1,95 @@
+"""The laws of position control against second formulations (numpy), on both law sets."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nhh_pin.control import position_laws
+
+SETS = [pytest.param(position_laws.COMPILED, id="compiled"), pytest.param(position_laws.PYTHON, id="python")]
+
+
+@pytest.mark.parametrize("laws", SETS)
+def test_reference_interpolates_as_numpy_interp_and_holds_after_the_end(laws, rng):
+    n, dt, t0 = 37, 2e-3, 5.0
+    Q, QD, G = (rng.normal(size=(n, 4)) for _ in range(3))
+    times = t0 + dt * np.arange(n)
+    q, qd, g = np.zeros(4), np.zeros(4), np.zeros(4)
+    for t in rng.uniform(t0, times[-1], 50):
+        done = laws.reference_into(float(t), t0, dt, Q, QD, G, q, qd, g)
+        assert not done
+        for j in range(4):
+            assert q[j] == pytest.approx(np.interp(t, times, Q[:, j]), abs=1e-12)
+            assert qd[j] == pytest.approx(np.interp(t, times, QD[:, j]), abs=1e-12)
+            assert g[j] == pytest.approx(np.interp(t, times, G[:, j]), abs=1e-12)
+    assert laws.reference_into(t0 - 1.0, t0, dt, Q, QD, G, q, qd, g) is False  # before the start: the first sample
+    np.testing.assert_array_equal(q, Q[0])
+    np.testing.assert_array_equal(qd, QD[0])
+    for t in (times[-1], times[-1] + 3.0):  # at and after the end: the last sample, at rest
+        assert laws.reference_into(float(t), t0, dt, Q, QD, G, q, qd, g) is True
+        np.testing.assert_array_equal(q, Q[-1])
+        np.testing.assert_array_equal(qd, np.zeros(4))
+        np.testing.assert_array_equal(g, G[-1])
+
+
+@pytest.mark.parametrize("laws", SETS)
+def test_a_single_sample_is_held_with_its_rate(laws):
+    Q, QD, G = np.ones((1, 4)), np.zeros((1, 4)), np.full((1, 4), 0.5)
+    q, qd, g = np.zeros(4), np.full(4, 9.0), np.zeros(4)
+    assert laws.reference_into(1.0, 0.0, 1e-3, Q, QD, G, q, qd, g) is True
+    np.testing.assert_array_equal(q, np.ones(4))
+    np.testing.assert_array_equal(qd, np.zeros(4))
+    np.testing.assert_array_equal(g, np.full(4, 0.5))
+
+
+@pytest.mark.parametrize("laws", SETS)
+def test_friction_is_coulomb_tanh_plus_viscous_at_the_motor_speed(laws, rng):
+    ratios = np.array([4.1, 4.1, 4.1, 226.7])
+    coulomb, viscous, smoothing = np.array([0.01, 0.02, 0.03, 0.04]), np.array([1e-4, 2e-4, 3e-4, 4e-4]), 2.0
+    out = np.zeros(4)
+    for _ in range(20):
+        qd = rng.normal(scale=0.5, size=4)
+        laws.friction_into(qd, ratios, coulomb, viscous, smoothing, out)
+        w = ratios * qd
+        np.testing.assert_allclose(out, coulomb * np.tanh(w / smoothing) + viscous * w, rtol=1e-13, atol=1e-16)
+    # continuous and odd through zero speed, its slope there by central differences
+    h = 1e-7
+    up, down = np.zeros(4), np.zeros(4)
+    laws.friction_into(np.full(4, h), ratios, coulomb, viscous, smoothing, up)
+    laws.friction_into(np.full(4, -h), ratios, coulomb, viscous, smoothing, down)
+    np.testing.assert_allclose(up, -down, rtol=1e-12)
+    np.testing.assert_allclose((up - down) / (2 * h), ratios * (coulomb / smoothing + viscous), rtol=1e-6)
+    # far above the smoothing speed the Coulomb term is its full value
+    laws.friction_into(np.full(4, 1e3), ratios, coulomb, np.zeros(4), smoothing, out)
+    np.testing.assert_allclose(out, coulomb, rtol=1e-12)
+
+
+@pytest.mark.parametrize("laws", SETS)
+def test_tracking_check_names_the_first_joint_beyond_its_bound(laws):
+    bound = np.array([0.01, 0.01, 0.01, 0.003])
+    err = np.zeros(4)
+    q_des = np.array([0.1, 0.2, 0.3, 0.25])
+    assert laws.tracking_check(q_des, q_des - bound * 0.999, bound, err) == -1
+    np.testing.assert_allclose(err, bound * 0.999, rtol=1e-9)
+    assert laws.tracking_check(q_des, q_des + np.array([0.0, 0.0, 0.0, 0.0031]), bound, err) == 3
+    assert laws.tracking_check(q_des, q_des + np.array([0.0, -0.02, 0.0, 0.01]), bound, err) == 1
+    assert err[1] == pytest.approx(0.02)
+    assert laws.tracking_check(q_des, np.array([0.1, 0.2, math.nan, 0.25]), bound, err) == 2  # not finite: beyond
+
+
+@pytest.mark.parametrize("laws", SETS)
+def test_command_is_the_capped_pd_through_the_ratios_plus_the_feed_forward(laws, rng):
+    ratios = np.array([4.1, 4.1, 4.1, 226.7])
+    kp, kd = np.array([20.0, 25.0, 30.0, 4000.0]), np.array([0.2, 0.3, 0.4, 40.0])
+    cap = np.array([0.05, 0.05, 0.05, 2.0])
+    out = np.zeros(4)
+    capped = 0
+    for _ in range(200):
+        qa, qd, q_des, qd_des = (rng.normal(scale=s, size=4) for s in (1e-3, 0.1, 1e-3, 0.1))
+        g, fr = rng.normal(scale=0.05, size=4), rng.normal(scale=0.01, size=4)
+        laws.position_command_into(qa, qd, q_des, qd_des, g, fr, kp, kd, cap, ratios, out)
+        effort = kp * (q_des - qa) + kd * (qd_des - qd)
+        capped += int((np.abs(effort) > cap).sum())
+        np.testing.assert_allclose(out, np.clip(effort, -cap, cap) / ratios + g + fr, rtol=1e-12, atol=1e-15)
+    assert capped > 50  # the cap was exercised (and so was the uncapped branch: 800 entries)
