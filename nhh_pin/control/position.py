@@ -18,7 +18,9 @@ Each cycle (the laws of :mod:`nhh_pin.control.position_laws` and :mod:`nhh_pin.c
    (:attr:`PositionLoop.stop`, an :class:`~nhh_pin.control.safety.Event` of kind "tracking_error", also in
    the watchdog's ring buffer): the motors go to zero torque at the slew limit and stay there until
    :meth:`PositionLoop.reset`;
-5. joint-space PD, its effort capped per joint (``max_effort``), + gravity compensation at the reference
+5. joint-space PID: stiffness ``kp``, a damping matrix that damps every mode of the device's inertia at the
+   reference alike (``damping_ratio``), the integral clamped (``max_integral``; ``ki = 0`` makes it a PD), the
+   effort capped per joint (``max_effort``); + gravity compensation (and ``M qdd``) at the reference
    + friction feed-forward at the reference rates (Coulomb, smoothed near zero speed, + viscous, per motor);
 6. the output law of the safety layer (:func:`~nhh_pin.control.laws.output_into`): clip to the motor limits,
    slew limit (``SafetySettings.max_torque_step``), clip.
@@ -44,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError, NhhError
 from ..model import Device
 from ..validation import as_scalar
-from .position_laws import COMPILED, PYTHON, PositionLawSet
+from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_Q, R_QD, R_SIZE, PositionLawSet
 from .safety import Event, SafetySettings, Watchdog
 from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
 
@@ -86,8 +88,20 @@ class PositionSettings:
     ----------
     kp : 4 floats
         Joint-space stiffness [N m/rad x 3, N/m].
-    kd : 4 floats
-        Joint-space damping [N m s/rad x 3, N s/m] (on the filtered rates).
+    damping_ratio : float
+        Damping ratio of every mode of the joints' PD on the device's inertia: the damping matrix
+        ``D = 2 zeta K^1/2 sqrtm(K^-1/2 M K^-1/2) K^1/2`` (``K = diag(kp)``, ``M`` the actuated inertia at the
+        reference, :attr:`~nhh_pin.control.trajectory.JointTrajectory.inertia`) [N m s/rad x 3, N s/m]. The
+        inertia of the three revolute joints spreads over more than a decade (the platform's torsion is light,
+        the tilts heavy): one diagonal damping over-damps the light mode into instability, with the loop's
+        delays, before it damps the heavy ones.
+    inertia_feedforward : bool
+        Add ``M qdd_des`` (the reference's inertia times its acceleration) to the feed-forward.
+    ki : 4 floats
+        Joint-space integral gain [N m/(rad s) x 3, N/(m s)] (0: PD only): it learns what the model does not
+        know (friction, mass errors) while the error lasts.
+    max_integral : 4 floats
+        Clamp of each joint's integral effort [N m x 3, N] (the anti-windup).
     max_effort : 4 floats
         Cap on each joint's feedback effort [N m x 3, N] (the feed-forward is added after it; the motor
         limits and the slew limit apply to the sum).
@@ -115,8 +129,11 @@ class PositionSettings:
         ``stale_timeout`` (the clock), ``range_margin``, ``recovery_cycles``, ``event_log_size``, ``fault_mode``.
     """
 
-    kp: _Four = (20.0, 20.0, 20.0, 4000.0)
-    kd: _Four = (0.2, 0.2, 0.2, 40.0)
+    kp: _Four = (60.0, 60.0, 60.0, 40000.0)
+    damping_ratio: float = 0.4
+    inertia_feedforward: bool = True
+    ki: _Four = (1000.0, 1000.0, 1000.0, 400000.0)
+    max_integral: _Four = (0.5, 0.5, 0.5, 10.0)
     max_effort: _Four = (2.0, 2.0, 2.0, 20.0)
     tracking_bound: _Four = (0.01, 0.01, 0.01, 0.003)
     max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
@@ -131,17 +148,20 @@ class PositionSettings:
     coulomb: _Four = (0.0, 0.0, 0.0, 0.0)
     viscous: _Four = (0.0, 0.0, 0.0, 0.0)
     friction_smoothing: float = 2.0
-    velocity_cutoff: float = 100.0
+    velocity_cutoff: float = 300.0
     dt: float = 1e-3
     safety: SafetySettings = field(default_factory=SafetySettings)
 
     def __post_init__(self) -> None:
-        for name in ("kp", "max_effort", "tracking_bound", "max_velocity", "max_acceleration", "max_jerk"):
+        for name in ("kp", "max_effort", "max_integral", "tracking_bound", "max_velocity", "max_acceleration", "max_jerk"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=True))
-        for name in ("kd", "coulomb", "viscous"):
+        for name in ("ki", "coulomb", "viscous"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=False))
-        for name in ("handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed", "torsion_acceleration",
-                     "torsion_jerk", "friction_smoothing", "velocity_cutoff", "dt"):
+        if not isinstance(self.inertia_feedforward, bool):
+            raise InputError(f"PositionSettings.inertia_feedforward: expected True or False, got "
+                             f"{self.inertia_feedforward!r}")
+        for name in ("damping_ratio", "handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed",
+                     "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "dt"):
             _scalar(name, getattr(self, name))
         if not isinstance(self.safety, SafetySettings):
             raise InputError(f"PositionSettings.safety: expected SafetySettings, got {type(self.safety).__name__}")
@@ -175,8 +195,6 @@ class PositionLoop:
         Faults per kind (:data:`POSITION_FAULT_KINDS`), the active one, the ring buffer of events.
     error : numpy.ndarray
         The last tracking error ``q_des - q`` (4,) [rad x 3, m].
-    reference : numpy.ndarray
-        The last reference ``q_des`` (4,) [rad x 3, m].
     trajectory : JointTrajectory or None
         What the loop follows (None while idle).
     limits : numpy.ndarray
@@ -204,7 +222,9 @@ class PositionLoop:
         act = device.actuated_idx
         self._lo, self._hi = device.lower[act].copy(), device.upper[act].copy()
         self._centers = device.q_home[act[:3]].copy()
-        self._kp, self._kd = np.array(s.kp), np.array(s.kd)
+        self._kp, self._ki = np.array(s.kp), np.array(s.ki)
+        self._max_integral = np.array(s.max_integral)
+        self._integral = np.zeros(4)
         self._max_effort, self._bound = np.array(s.max_effort), np.array(s.tracking_bound)
         self._coulomb, self._viscous = np.array(s.coulomb), np.array(s.viscous)
         self.watchdog = Watchdog(s.safety.recovery_cycles, s.safety.event_log_size, POSITION_FAULT_KINDS)
@@ -212,7 +232,8 @@ class PositionLoop:
         self._rates = np.zeros(4)
         self._twist = np.zeros(6)  # (the rate law's handle twist: unused here)
         self._eye3 = np.eye(3)
-        self.reference, self._rate_ref, self._g_ref = np.zeros(4), np.zeros(4), np.zeros(4)
+        self._ref = np.zeros(R_SIZE)  # the reference row (position_laws.R_Q ...)
+        self._table = np.zeros((1, R_SIZE))
         self._friction, self._tau = np.zeros(4), np.zeros(4)
         self.error = np.zeros(4)
         self.reset()
@@ -227,11 +248,12 @@ class PositionLoop:
         for prev in (z4, _readonly(np.zeros(4))):
             laws.update_rates(z4, prev, True, 1e-3, 50.0, np.zeros(4), z4[:3], z4[:3], self._eye3, self._eye3, False,
                               1.0, 50.0, np.zeros(6))
-        Q = _readonly(np.zeros((2, 4)))
-        laws.reference_into(0.0, 0.0, 1e-3, Q, Q, Q, np.zeros(4), np.zeros(4), np.zeros(4))
-        laws.tracking_check(z4, z4, self._bound, np.zeros(4))
-        laws.friction_into(z4, self._ratios, z4, z4, 1.0, np.zeros(4))
-        laws.position_command_into(z4, z4, z4, z4, z4, z4, z4, z4, self._max_effort, self._ratios, np.zeros(4))
+        ref = np.zeros(R_SIZE)
+        laws.reference_into(0.0, 0.0, 1e-3, _readonly(np.zeros((2, R_SIZE))), ref)
+        laws.tracking_check(ref[R_Q:R_QD], z4, self._bound, np.zeros(4))
+        laws.friction_into(ref[R_QD:R_FF], self._ratios, z4, z4, 1.0, np.zeros(4))
+        laws.position_command_into(_readonly(np.zeros(4)), z4, ref, z4, self._kp, self._ki, self._max_effort,
+                                   self._max_integral, self._ratios, 1e-3, np.zeros(4), np.zeros(4))
         laws.output_into(z4, np.zeros(4), self.limits, 1.0)
 
     # ------------------------------------------------------------------ lifecycle
@@ -246,6 +268,7 @@ class PositionLoop:
         self._t_prev: float | None = None
         self._qa_prev: Vector | None = None
         self._rates[:] = 0.0
+        self._integral[:] = 0.0
         self._done = False
         self.qa: Vector | None = None  # the last accepted reading
         self.status = "idle"
@@ -266,9 +289,24 @@ class PositionLoop:
         return self._rates.copy()
 
     @property
+    def reference(self) -> Vector:
+        """The last reference ``q_des`` (4,) [rad x 3, m] (a copy)."""
+        return self._ref[R_Q:R_QD].copy()
+
+    @property
     def rate_reference(self) -> Vector:
         """The last reference rates ``qd_des`` (4,) [rad/s x 3, m/s] (a copy)."""
-        return self._rate_ref.copy()
+        return self._ref[R_QD:R_FF].copy()
+
+    @property
+    def feedforward(self) -> Vector:
+        """The last reference's feed-forward motor torques (4,) [N m]: gravity (and inertia), without the friction."""
+        return self._ref[R_FF:R_D].copy()
+
+    @property
+    def damping(self) -> Vector:
+        """The last reference's damping matrix (4, 4) [N m s/rad x 3, N s/m] (:class:`PositionSettings`)."""
+        return self._ref[R_D:R_SIZE].reshape(4, 4).copy()
 
     @property
     def fault(self) -> Event | None:
@@ -292,7 +330,27 @@ class PositionLoop:
     def _begin(self, traj: JointTrajectory) -> None:
         if self.stop is not None:
             raise NhhError(f"the tracking stop is latched ({self.stop.message}): reset() first")
+        self._table = self.reference_table(traj)
         self.trajectory, self._t0, self._done = traj, None, False
+
+    def reference_table(self, traj: JointTrajectory) -> Vector:
+        """The rows (n, 28) the cycle interpolates for ``traj`` (layout :data:`~nhh_pin.control.position_laws.R_Q`).
+
+        The joints and rates; the feed-forward motor torques: gravity, plus ``M qdd / ratios`` with
+        ``inertia_feedforward``; the damping matrix ``D = 2 zeta K^1/2 sqrtm(K^-1/2 M K^-1/2) K^1/2`` of each
+        sample's inertia ``M`` (:class:`PositionSettings`).
+        """
+        s, n = self.settings, traj.samples
+        ff = np.array(traj.gravity)
+        if s.inertia_feedforward:
+            ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
+        k_half = np.sqrt(self._kp)
+        scaled = traj.inertia / k_half[None, :, None] / k_half[None, None, :]
+        w, V = np.linalg.eigh(0.5 * (scaled + scaled.transpose(0, 2, 1)))
+        root = np.einsum("nij,nj,nkj->nik", V, np.sqrt(np.maximum(w, 0.0)), V)
+        D = 2.0 * s.damping_ratio * root * k_half[None, :, None] * k_half[None, None, :]
+        table = np.hstack([traj.q, traj.qd, ff, D.reshape(n, 16)])
+        return _readonly(np.ascontiguousarray(table))
 
     def _configuration(self) -> tuple[Vector, Vector]:
         """The configuration (nq,) and rates (4,) the next reference starts from: the reference's, else the reading's."""
@@ -303,7 +361,7 @@ class PositionLoop:
                 min(traj.samples - 1, max(0, round((self._t_prev - self._t0) / traj.dt)))
             if self._t0 is None or self._done or k == traj.samples - 1:
                 return traj.configurations[-1 if self._done else k].copy(), np.zeros(4)
-            return dev.fk(self.reference, q_guess=traj.configurations[k]), self._rate_ref.copy()
+            return dev.fk(self.reference, q_guess=traj.configurations[k]), self.rate_reference
         if self.qa is None:
             raise NhhError("no reference and no reading yet: start(q0), or run a cycle first")
         return dev.fk(self.qa, q_guess=dev.home()), np.zeros(4)
@@ -415,7 +473,7 @@ class PositionLoop:
         self.status = "fault"
         if self.stop is not None or self.trajectory is None or self.settings.safety.fault_mode == "zero":
             return self._output_zero()
-        self.laws.output_into(self._g_ref, self._command, self.limits, self.settings.safety.max_torque_step)
+        self.laws.output_into(self._ref[R_FF:R_D], self._command, self.limits, self.settings.safety.max_torque_step)
         return self._command.copy()
 
     def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
@@ -458,13 +516,13 @@ class PositionLoop:
             return self._output_zero()
         if self._t0 is None:
             self._t0 = t
-        self._done = laws.reference_into(t, self._t0, traj.dt, traj.q, traj.qd, traj.gravity, self.reference,
-                                         self._rate_ref, self._g_ref)
-        j = laws.tracking_check(self.reference, qa, self._bound, self.error)
+        ref = self._ref
+        self._done = laws.reference_into(t, self._t0, traj.dt, self._table, ref)
+        j = laws.tracking_check(ref[R_Q:R_QD], qa, self._bound, self.error)
         if j >= 0:
             name, unit = JOINT_UNITS[j]
             msg = (f"tracking error of {name} {self.error[j]:.4g} {unit} beyond the bound {self._bound[j]:.4g} {unit} "
-                   f"(reference {self.reference[j]:.6g}, reading {qa[j]:.6g}): motors off until reset()")
+                   f"(reference {ref[R_Q + j]:.6g}, reading {qa[j]:.6g}): motors off until reset()")
             self.watchdog.trip(t, "tracking_error", msg)
             self.stop = self.watchdog.fault
             self.status = "stopped"
@@ -473,12 +531,13 @@ class PositionLoop:
             self.status = "recovering"
             if s.safety.fault_mode == "zero":
                 return self._output_zero()
-            laws.output_into(self._g_ref, self._command, self.limits, s.safety.max_torque_step)
+            laws.output_into(ref[R_FF:R_D], self._command, self.limits, s.safety.max_torque_step)
             return self._command.copy()
-        laws.friction_into(self._rate_ref, self._ratios, self._coulomb, self._viscous, s.friction_smoothing,
+        laws.friction_into(ref[R_QD:R_FF], self._ratios, self._coulomb, self._viscous, s.friction_smoothing,
                            self._friction)
-        laws.position_command_into(qa, self._rates, self.reference, self._rate_ref, self._g_ref, self._friction,
-                                   self._kp, self._kd, self._max_effort, self._ratios, self._tau)
+        laws.position_command_into(qa, self._rates, ref, self._friction, self._kp, self._ki, self._max_effort,
+                                   self._max_integral, self._ratios, 0.0 if t_prev is None else t - t_prev,
+                                   self._integral, self._tau)
         laws.output_into(self._tau, self._command, self.limits, s.safety.max_torque_step)
         self.status = "holding" if self._done else "moving"
         return self._command.copy()

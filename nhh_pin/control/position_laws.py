@@ -7,10 +7,11 @@ uncompiled (their ``py_func``; under ``NUMBA_DISABLE_JIT=1`` both are the plain 
 :class:`~nhh_pin.control.position.PositionLoop` takes one of the two sets.
 
 * :func:`reference_into`: the reference at a time stamp, interpolated in a uniformly sampled
-  trajectory (positions, rates, gravity compensation), held at its last sample after its end;
+  trajectory (positions, rates, feed-forward, damping matrix), held at its last sample after its end;
 * :func:`friction_into`: the friction feed-forward, Coulomb (smoothed near zero speed) + viscous per motor;
 * :func:`tracking_check`: the first joint whose tracking error exceeds its bound;
-* :func:`position_command_into`: joint-space PD (its effort capped) + gravity + friction feed-forward,
+* :func:`position_command_into`: joint-space PID (its integral clamped, its effort capped; the damping a matrix
+  of the reference: :class:`~nhh_pin.control.position.PositionSettings`) + the reference's feed-forward + friction,
   as motor torques.
 
 Units: SI. Joints in the order ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m]; joint efforts
@@ -30,38 +31,40 @@ from numpy.typing import NDArray
 
 from .laws import check_reading, clock_ok, output_into, update_rates
 
-__all__ = ["COMPILED", "PYTHON", "PositionLawSet", "friction_into", "position_command_into", "reference_into",
-           "tracking_check"]
+__all__ = ["COMPILED", "PYTHON", "R_D", "R_FF", "R_Q", "R_QD", "R_SIZE", "PositionLawSet", "friction_into",
+           "position_command_into", "reference_into", "tracking_check"]
 
 Vector = NDArray[np.float64]
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
-def reference_into(t: float, t0: float, dt: float, Q: Vector, QD: Vector, G: Vector, q: Vector, qd: Vector,
-                   g: Vector) -> bool:
-    """The reference at time ``t`` [s] of a trajectory started at ``t0`` [s], into ``q``, ``qd``, ``g`` (4,).
+#: Layout of a reference row (:func:`reference_into`): the joints, their rates, the feed-forward motor torques
+#: [N m] and the damping matrix (4, 4) row-major [N m s/rad x 3, N s/m].
+R_Q, R_QD, R_FF, R_D, R_SIZE = 0, 4, 8, 12, 28
 
-    ``Q``, ``QD`` (n, 4) are the joint positions [rad x 3, m] and rates [rad/s x 3, m/s] sampled every
-    ``dt`` [s], ``G`` (n, 4) the gravity compensation's motor torques [N m] at the samples; each is
-    interpolated linearly between the two samples around ``t - t0``. Before ``t0`` the first sample; at
-    and after the last one, the last sample at rest (``qd = 0``). Returns True once the trajectory has ended.
+
+def reference_into(t: float, t0: float, dt: float, table: Vector, out: Vector) -> bool:
+    """The reference row at time ``t`` [s] of a trajectory started at ``t0`` [s], into ``out`` (28,).
+
+    ``table`` (n, 28) holds one row per sample, every ``dt`` [s] (layout :data:`R_Q` ...: the joints [rad x 3,
+    m], their rates [rad/s x 3, m/s], the feed-forward motor torques [N m], the damping matrix), interpolated
+    linearly between the two samples around ``t - t0``. Before ``t0`` the first row; at and after the last
+    sample, the last row at rest (its rates zero). Returns True once the trajectory has ended.
     """
-    n = Q.shape[0]
+    n, m = table.shape[0], table.shape[1]
     s = (t - t0) / dt
     if not s > 0.0:  # before the start (or a non-finite stamp): the first sample
         s = 0.0
     if s >= n - 1:
-        for j in range(4):
-            q[j] = Q[n - 1, j]
-            qd[j] = 0.0 if n > 1 else QD[n - 1, j]
-            g[j] = G[n - 1, j]
+        for c in range(m):
+            out[c] = table[n - 1, c]
+        for c in range(R_QD, R_FF):
+            out[c] = 0.0
         return True
     k = int(s)
     a = s - k
-    for j in range(4):
-        q[j] = Q[k, j] + a * (Q[k + 1, j] - Q[k, j])
-        qd[j] = QD[k, j] + a * (QD[k + 1, j] - QD[k, j])
-        g[j] = G[k, j] + a * (G[k + 1, j] - G[k, j])
+    for c in range(m):
+        out[c] = table[k, c] + a * (table[k + 1, c] - table[k, c])
     return False
 
 
@@ -91,20 +94,28 @@ def tracking_check(q_des: Vector, qa: Vector, bound: Vector, error: Vector) -> i
     return first
 
 
-def position_command_into(qa: Vector, qd: Vector, q_des: Vector, qd_des: Vector, g_des: Vector, friction: Vector,
-                          kp: Vector, kd: Vector, max_effort: Vector, ratios: Vector, out: Vector) -> None:
-    """The motor torques (4,) [N m] of joint-space PD + gravity + friction feed-forward, into ``out``.
+def position_command_into(qa: Vector, qd: Vector, ref: Vector, friction: Vector, kp: Vector, ki: Vector,
+                          max_effort: Vector, max_integral: Vector, ratios: Vector, dt: float, integral: Vector,
+                          out: Vector) -> None:
+    """The motor torques (4,) [N m] of joint-space PID + feed-forward at the reference row ``ref`` (28,), into ``out``.
 
-    Per joint the feedback effort ``kp (q_des - qa) + kd (qd_des - qd)`` [N m x 3, N] (``kp`` [N m/rad x 3,
-    N/m], ``kd`` [N m s/rad x 3, N s/m]) is capped to ``+- max_effort`` and brought to the motor through
-    ``ratios``; the gravity compensation ``g_des`` [N m] at the reference and the friction feed-forward
-    ``friction`` [N m] (:func:`friction_into` at the reference rates) are added. The output law
-    (:func:`~nhh_pin.control.laws.output_into`) clips and slew-limits the result.
+    With ``e = q_des - qa`` and ``ed = qd_des - qd`` (``ref``'s joints and rates, layout :data:`R_Q`), per joint
+    the integral effort ``integral`` [N m x 3, N] grows by ``ki e dt`` (``ki`` [N m/(rad s) x 3, N/(m s)],
+    ``dt`` [s] the time step) and is clamped to ``+- max_integral`` (in place: the anti-windup); the feedback
+    effort ``kp e + D ed + integral`` (``kp`` [N m/rad x 3, N/m], ``D`` (4, 4) the reference's damping matrix)
+    is capped to ``+- max_effort`` and brought to the motor through ``ratios``; the reference's feed-forward
+    (gravity, inertia) [N m] and the friction feed-forward ``friction`` [N m] (:func:`friction_into` at the
+    reference rates) are added. The output law (:func:`~nhh_pin.control.laws.output_into`) clips and
+    slew-limits the result.
     """
     for j in range(4):
-        e = kp[j] * (q_des[j] - qa[j]) + kd[j] * (qd_des[j] - qd[j])
-        e = min(max(e, -max_effort[j]), max_effort[j])
-        out[j] = e / ratios[j] + g_des[j] + friction[j]
+        e = ref[R_Q + j] - qa[j]
+        integral[j] = min(max(integral[j] + ki[j] * e * dt, -max_integral[j]), max_integral[j])
+        u = kp[j] * e + integral[j]
+        for k in range(4):
+            u += ref[R_D + 4 * j + k] * (ref[R_QD + k] - qd[k])
+        u = min(max(u, -max_effort[j]), max_effort[j])
+        out[j] = u / ratios[j] + ref[R_FF + j] + friction[j]
 
 
 # Compiled here, not by decorators (see nhh_pin.control.laws): mutmut mutates undecorated functions only.

@@ -94,6 +94,9 @@ class JointTrajectory:
     gravity : numpy.ndarray
         (n, 4) the gravity compensation's motor torques [N m] at each sample
         (:meth:`~nhh_pin.Device.gravity_motor_torques`).
+    inertia : numpy.ndarray
+        (n, 4, 4) the actuated joints' inertia ``S^T M S`` at each sample [kg m^2, kg m, kg] (rotor inertia
+        included; ``S`` the velocity map, ``M`` the tree's mass matrix).
     """
 
     dt: float
@@ -102,6 +105,7 @@ class JointTrajectory:
     qdd: Vector
     configurations: Vector
     gravity: Vector
+    inertia: Vector
 
     @property
     def samples(self) -> int:
@@ -124,8 +128,9 @@ class JointTrajectory:
         """The trajectory through assembled configurations (n, nq) sampled every ``dt`` [s].
 
         Each configuration is checked (shape, finite, closed loops: :meth:`~nhh_pin.Device.check_q`) and must
-        lie within the joint limits. The rates and accelerations are ``qd``, ``qdd`` (n, 4) when given (a
-        planner's exact values), else second-order finite differences of the actuated joints (``numpy.gradient``).
+        lie within the joint limits and away from parallel singularities. The rates and accelerations are
+        ``qd``, ``qdd`` (n, 4) when given (a planner's exact values), else second-order finite differences of the
+        actuated joints (``numpy.gradient``).
 
         Raises
         ------
@@ -135,6 +140,8 @@ class JointTrajectory:
             A configuration that does not close the loops.
         JointLimitError
             A joint outside its limits (the message names the sample, its time and the joint).
+        SingularConfigurationError
+            A configuration at a parallel singularity.
         """
         dt = _positive("dt", dt)
         try:
@@ -156,13 +163,17 @@ class JointTrajectory:
             k, j = (int(x) for x in np.argwhere(out)[0])
             raise JointLimitError(f"configurations: sample {k} (t = {k * dt:.4f} s): joint {device.joint_names[j]} = "
                                   f"{Q[k, j]:.6g} not in [{device.lower[j]:.6g}, {device.upper[j]:.6g}]")
-        gravity = np.empty((Q.shape[0], 4))
+        gravity, inertia = np.empty((Q.shape[0], 4)), np.empty((Q.shape[0], 4, 4))
         for k in range(Q.shape[0]):
-            gravity[k] = device.gravity_motor_torques(device.check_q(Q[k]))
+            q = device.check_q(Q[k])
+            gravity[k] = device.gravity_motor_torques(q)
+            S = device.velocity_map(q, check_closure=False)
+            inertia[k] = S.T @ device.dynamics.mass_matrix(q) @ S
         qa = Q[:, device.actuated_idx]
         rates = _derivative(qa, dt) if qd is None else _given(qd, qa.shape, "qd")
         acc = _derivative(rates, dt) if qdd is None else _given(qdd, qa.shape, "qdd")
-        return cls(dt, _readonly(qa), _readonly(rates), _readonly(acc), _readonly(Q), _readonly(gravity))
+        return cls(dt, _readonly(qa), _readonly(rates), _readonly(acc), _readonly(Q), _readonly(gravity),
+                   _readonly(inertia))
 
     def check(self, max_velocity: ArrayLike, max_acceleration: ArrayLike) -> None:
         """Refuse a trajectory faster than ``max_velocity`` or ``max_acceleration`` (4,) [rad/s x 3, m/s(^2)].

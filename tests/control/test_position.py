@@ -4,8 +4,16 @@ import math
 
 import numpy as np
 import pytest
+from scipy.linalg import eigh
 
-from nhh_pin.control import POSITION_FAULT_KINDS, JointTrajectory, PositionLoop, PositionSettings, SafetySettings
+from nhh_pin.control import (
+    POSITION_FAULT_KINDS,
+    JointTrajectory,
+    PositionLoop,
+    PositionSettings,
+    SafetySettings,
+    joint_move,
+)
 from nhh_pin.errors import InputError, NhhError, UnreachablePose
 
 PATHS = [pytest.param(True, id="compiled"), pytest.param(False, id="python")]
@@ -16,6 +24,42 @@ def _held(device, compiled, q=None, **settings):
     loop = PositionLoop(device, PositionSettings(**settings), compiled=compiled)
     loop.start(q)
     return loop
+
+
+def _actuated_inertia(device, q):
+    S = device.velocity_map(q)
+    return S.T @ device.dynamics.mass_matrix(q) @ S
+
+
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0, 0.276), (0.3, 0.15, 0.1, 0.29), (2.0, 0.4, -0.5, 0.23)])
+def test_the_damping_matrix_damps_every_mode_by_the_damping_ratio(device, pose):
+    q = device.ik(*pose)
+    loop = PositionLoop(device, PositionSettings(kp=(60.0, 50.0, 70.0, 40000.0), damping_ratio=0.4))
+    traj = JointTrajectory.from_configurations(device, q[None], DT)
+    D = loop.reference_table(traj)[0, 12:].reshape(4, 4)
+    M, K = _actuated_inertia(device, q), np.diag(loop.settings.kp)
+    # modes of the undamped joints on the device's inertia: K v = w^2 M v; each gets v^T D v = 2 zeta w v^T M v
+    w2, modes = eigh(K, M)
+    for k in range(4):
+        v = modes[:, k]
+        assert v @ D @ v == pytest.approx(2 * 0.4 * math.sqrt(w2[k]) * (v @ M @ v), rel=1e-9)
+    np.testing.assert_allclose(modes.T @ D @ modes, np.diag(np.diag(modes.T @ D @ modes)), atol=1e-9 * np.abs(D).max())
+    np.testing.assert_allclose(D, D.T, atol=1e-15)
+    assert np.linalg.eigvalsh(D).min() > 0
+
+
+def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
+    loop = PositionLoop(device)
+
+    traj = joint_move(device, device.home(), device.ik(0.4, 0.2, 0.1, 0.3), [1.0] * 3 + [0.1], [10.0] * 3 + [1.0],
+                      [200.0] * 3 + [20.0])
+    table = loop.reference_table(traj)
+    for k in (10, traj.samples // 3, traj.samples // 2):
+        q = traj.configurations[k]
+        efforts = table[k, 8:12] * device.transmission.ratios
+        # the constrained forward dynamics at rest (the Coriolis terms are not fed forward) gives the acceleration
+        a = device.dynamics.forward(q, np.zeros(device.model.nv), efforts)
+        np.testing.assert_allclose(a[device.actuated_idx], traj.qdd[k], rtol=1e-6, atol=1e-6 * np.abs(traj.qdd).max())
 
 
 @pytest.mark.parametrize("compiled", PATHS)
@@ -32,12 +76,13 @@ def test_the_first_command_is_the_pd_plus_gravity_at_the_reference(device, compi
     np.testing.assert_allclose(tau, expected, rtol=1e-12)
     np.testing.assert_allclose(loop.error, -e, rtol=1e-9)  # (round-off of qa0 + e)
     assert loop.status == "holding"
-    # the second cycle: the rate estimate is the filtered difference, the damping acts on it
+    # the second cycle: the rate estimate is the filtered difference, the damping matrix acts on it
     e2 = e * 0.5
     tau2 = loop.step(qa0 + e2, DT)
     gain = 1 - math.exp(-2 * math.pi * s.velocity_cutoff * DT)
     rate = gain * (e2 - e) / DT
-    expected2 = (-np.array(s.kp) * e2 - np.array(s.kd) * rate) / device.transmission.ratios \
+    integral = -np.array(s.ki) * e2 * DT  # (the first cycle has no time step: nothing integrated)
+    expected2 = (-np.array(s.kp) * e2 - loop.damping @ rate + integral) / device.transmission.ratios \
         + device.gravity_motor_torques(q0)
     np.testing.assert_allclose(tau2, np.clip(expected2, tau - 0.08, tau + 0.08), rtol=1e-10)
     np.testing.assert_allclose(loop.qa_dot, rate, rtol=1e-10)
@@ -147,8 +192,9 @@ def test_the_compiled_and_python_paths_agree_cycle_by_cycle(device, rng):
 
 
 @pytest.mark.parametrize("field, value", [
-    ("kp", (20.0, -1.0, 20.0, 4000.0)), ("kp", (20.0, 20.0, 20.0)), ("kd", (0.2, math.nan, 0.2, 40.0)),
-    ("kd", (0.2, -0.1, 0.2, 40.0)), ("max_effort", (0.0, 1.0, 1.0, 1.0)), ("tracking_bound", "x"),
+    ("kp", (20.0, -1.0, 20.0, 4000.0)), ("kp", (20.0, 20.0, 20.0)), ("ki", (0.2, math.nan, 0.2, 40.0)),
+    ("ki", (0.2, -0.1, 0.2, 40.0)), ("damping_ratio", -0.4), ("damping_ratio", math.inf), ("max_integral", (1, 1, 1, 0)),
+    ("inertia_feedforward", 1), ("max_effort", (0.0, 1.0, 1.0, 1.0)), ("tracking_bound", "x"),
     ("max_velocity", (1.0, 1.0, 1.0, math.inf)), ("handle_speed", -0.1), ("velocity_cutoff", True),
     ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6),
 ])

@@ -11,36 +11,28 @@ SETS = [pytest.param(position_laws.COMPILED, id="compiled"), pytest.param(positi
 
 
 @pytest.mark.parametrize("laws", SETS)
-def test_reference_interpolates_as_numpy_interp_and_holds_after_the_end(laws, rng):
+def test_reference_interpolates_as_numpy_interp_and_rests_after_the_end(laws, rng):
     n, dt, t0 = 37, 2e-3, 5.0
-    Q, QD, G = (rng.normal(size=(n, 4)) for _ in range(3))
+    table = rng.normal(size=(n, position_laws.R_SIZE))
     times = t0 + dt * np.arange(n)
-    q, qd, g = np.zeros(4), np.zeros(4), np.zeros(4)
+    out = np.zeros(position_laws.R_SIZE)
     for t in rng.uniform(t0, times[-1], 50):
-        done = laws.reference_into(float(t), t0, dt, Q, QD, G, q, qd, g)
-        assert not done
-        for j in range(4):
-            assert q[j] == pytest.approx(np.interp(t, times, Q[:, j]), abs=1e-12)
-            assert qd[j] == pytest.approx(np.interp(t, times, QD[:, j]), abs=1e-12)
-            assert g[j] == pytest.approx(np.interp(t, times, G[:, j]), abs=1e-12)
-    assert laws.reference_into(t0 - 1.0, t0, dt, Q, QD, G, q, qd, g) is False  # before the start: the first sample
-    np.testing.assert_array_equal(q, Q[0])
-    np.testing.assert_array_equal(qd, QD[0])
+        assert not laws.reference_into(float(t), t0, dt, table, out)
+        expected = [np.interp(t, times, table[:, c]) for c in range(table.shape[1])]
+        np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+    assert laws.reference_into(t0 - 1.0, t0, dt, table, out) is False  # before the start: the first sample
+    np.testing.assert_array_equal(out, table[0])
+    rates = slice(position_laws.R_QD, position_laws.R_FF)
     for t in (times[-1], times[-1] + 3.0):  # at and after the end: the last sample, at rest
-        assert laws.reference_into(float(t), t0, dt, Q, QD, G, q, qd, g) is True
-        np.testing.assert_array_equal(q, Q[-1])
-        np.testing.assert_array_equal(qd, np.zeros(4))
-        np.testing.assert_array_equal(g, G[-1])
-
-
-@pytest.mark.parametrize("laws", SETS)
-def test_a_single_sample_is_held_with_its_rate(laws):
-    Q, QD, G = np.ones((1, 4)), np.zeros((1, 4)), np.full((1, 4), 0.5)
-    q, qd, g = np.zeros(4), np.full(4, 9.0), np.zeros(4)
-    assert laws.reference_into(1.0, 0.0, 1e-3, Q, QD, G, q, qd, g) is True
-    np.testing.assert_array_equal(q, np.ones(4))
-    np.testing.assert_array_equal(qd, np.zeros(4))
-    np.testing.assert_array_equal(g, np.full(4, 0.5))
+        assert laws.reference_into(float(t), t0, dt, table, out) is True
+        np.testing.assert_array_equal(out[rates], np.zeros(4))
+        last = table[-1].copy()
+        last[rates] = 0.0
+        np.testing.assert_array_equal(out, last)
+    single = rng.normal(size=(1, position_laws.R_SIZE))
+    assert laws.reference_into(0.0, 0.0, dt, single, out) is True  # one sample: held, at rest
+    np.testing.assert_array_equal(out[:4], single[0, :4])
+    np.testing.assert_array_equal(out[rates], np.zeros(4))
 
 
 @pytest.mark.parametrize("laws", SETS)
@@ -79,17 +71,27 @@ def test_tracking_check_names_the_first_joint_beyond_its_bound(laws):
 
 
 @pytest.mark.parametrize("laws", SETS)
-def test_command_is_the_capped_pd_through_the_ratios_plus_the_feed_forward(laws, rng):
+def test_command_is_the_capped_pid_through_the_ratios_plus_the_feed_forward(laws, rng):
+    L = position_laws
     ratios = np.array([4.1, 4.1, 4.1, 226.7])
-    kp, kd = np.array([20.0, 25.0, 30.0, 4000.0]), np.array([0.2, 0.3, 0.4, 40.0])
-    cap = np.array([0.05, 0.05, 0.05, 2.0])
-    out = np.zeros(4)
-    capped = 0
-    for _ in range(200):
+    kp, ki = np.array([20.0, 25.0, 30.0, 4000.0]), np.array([500.0, 0, 900, 4e4])
+    cap, icap = np.array([0.05, 0.05, 0.05, 2.0]), np.array([0.02, 0.02, 0.02, 0.5])
+    out, integral, dt = np.zeros(4), np.zeros(4), 1e-3
+    mine = np.zeros(4)  # the integral by a second formulation: a running sum, clamped
+    capped = clamped = 0
+    for _ in range(400):
         qa, qd, q_des, qd_des = (rng.normal(scale=s, size=4) for s in (1e-3, 0.1, 1e-3, 0.1))
-        g, fr = rng.normal(scale=0.05, size=4), rng.normal(scale=0.01, size=4)
-        laws.position_command_into(qa, qd, q_des, qd_des, g, fr, kp, kd, cap, ratios, out)
-        effort = kp * (q_des - qa) + kd * (qd_des - qd)
+        q_des += 5e-4  # a bias: the integral grows to its clamp
+        ff, fr = rng.normal(scale=0.05, size=4), rng.normal(scale=0.01, size=4)
+        D = rng.normal(scale=0.1, size=(4, 4))
+        ref = np.concatenate([q_des, qd_des, ff, D.ravel()])
+        assert ref.size == L.R_SIZE
+        laws.position_command_into(qa, qd, ref, fr, kp, ki, cap, icap, ratios, dt, integral, out)
+        mine = np.clip(mine + ki * (q_des - qa) * dt, -icap, icap)
+        clamped += int((np.abs(mine) == icap).sum())
+        effort = kp * (q_des - qa) + D @ (qd_des - qd) + mine
         capped += int((np.abs(effort) > cap).sum())
-        np.testing.assert_allclose(out, np.clip(effort, -cap, cap) / ratios + g + fr, rtol=1e-12, atol=1e-15)
-    assert capped > 50  # the cap was exercised (and so was the uncapped branch: 800 entries)
+        np.testing.assert_allclose(integral, mine, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(out, np.clip(effort, -cap, cap) / ratios + ff + fr, rtol=1e-12, atol=1e-15)
+    assert capped > 50 and clamped > 50  # the cap and the clamp were exercised (and the free branches: 1600 entries)
+    assert integral[1] == 0.0  # ki = 0: no integral
