@@ -116,15 +116,15 @@ def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTraje
         The trajectory's start cannot be reached.
     """
     deployed = DeployedLoop(loop, encoders or Encoders.for_device(device), twin.drive)
-    deployed.home(twin)  # type: ignore[arg-type]  # (a Driver: read and write)
+    deployed.home(twin)
     first = device.pose(trajectory.configurations[0])
     loop.move_to((first.psi, first.theta, first.phi, first.T))
     while loop.status in ("moving", "idle") or loop.trajectory is None:
-        deployed.cycle(twin)  # type: ignore[arg-type]
+        deployed.cycle(twin)
         if loop.stop is not None:
             break
     for _ in range(int(round(settle / trajectory.dt))):
-        deployed.cycle(twin)  # type: ignore[arg-type]
+        deployed.cycle(twin)
     if loop.stop is None:
         loop.follow(trajectory)
     n = trajectory.samples + int(round(tail / trajectory.dt))
@@ -138,7 +138,7 @@ def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTraje
         k = min(trajectory.samples - 1, int(round(t / trajectory.dt)))
         position = device.pose(twin.q, check_closure=False).placement.translation.copy()
         joint_error = trajectory.q[k] - twin.q[act]
-        tau = deployed.cycle(twin)  # type: ignore[arg-type]
+        tau = deployed.cycle(twin)
         rows.append((t, position, reference_positions[k], joint_error, tau, loop.status))
         if loop.stop is not None and stop_time is None:
             stop_time = loop.stop.t - t0

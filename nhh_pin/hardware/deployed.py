@@ -7,6 +7,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..control import Watchdog
 from ..errors import HomingError, InputError
 from ..model import Device
 from .driver import Driver
@@ -24,6 +25,8 @@ class CycleLoop(Protocol):
     """What :class:`DeployedLoop` runs: :class:`~nhh_pin.HapticLoop` or :class:`~nhh_pin.control.PositionLoop`."""
 
     device: Device
+    status: str
+    watchdog: Watchdog
 
     @property
     def command(self) -> NDArray[np.float64]:
