@@ -85,6 +85,7 @@ nav:
       - Designing for guarantees: synthesis_guarantees.md
       - Comparison with an SPM: tutorials/spm-comparison.md
       - Teleoperation: teleoperation.md
+      - Position control (robotic mode): position_control.md
   - API reference:
       - api/index.md
       - nhh_pin: api/nhh_pin.md
