@@ -101,8 +101,11 @@ def circle_path(device: Device, speed: float = 0.1, duration: float = 2.0, radiu
 
 
 def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTrajectory, loop: PositionLoop,
-                      settle: float = 0.3, tail: float = 0.1, encoders: Encoders | None = None) -> TrackingResult:
+                      settle: float = 0.3, tail: float = 0.1, encoders: Encoders | None = None,
+                      after_stop: float = 0.05) -> TrackingResult:
     """Home ``twin``, move to ``trajectory``'s start, settle for ``settle`` [s], follow it (and ``tail`` [s] more).
+
+    A tracking stop ends the run ``after_stop`` [s] later (the motors are off: the device falls under gravity).
 
     ``twin`` starts held in its homing fixture at the mechanical home (``held_until``). The encoders
     (default :meth:`~nhh_pin.hardware.Encoders.for_device`) are calibrated by the homing. Every cycle of the
@@ -118,13 +121,11 @@ def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTraje
     deployed = DeployedLoop(loop, encoders or Encoders.for_device(device), twin.drive)
     deployed.home(twin)
     first = device.pose(trajectory.configurations[0])
-    loop.move_to((first.psi, first.theta, first.phi, first.T))
-    while loop.status in ("moving", "idle") or loop.trajectory is None:
+    plan = loop.move_to((first.psi, first.theta, first.phi, first.T))
+    for _ in range(plan.samples + int(round(settle / trajectory.dt))):  # the move, then settle
         deployed.cycle(twin)
         if loop.stop is not None:
             break
-    for _ in range(int(round(settle / trajectory.dt))):
-        deployed.cycle(twin)
     if loop.stop is None:
         loop.follow(trajectory)
     n = trajectory.samples + int(round(tail / trajectory.dt))
@@ -142,11 +143,15 @@ def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTraje
         rows.append((t, position, reference_positions[k], joint_error, tau, loop.status))
         if loop.stop is not None and stop_time is None:
             stop_time = loop.stop.t - t0
+        if stop_time is not None and t > stop_time + after_stop:
+            break
     t_arr = np.array([r[0] for r in rows])
     pos = np.array([r[1] for r in rows])
     ref = np.array([r[2] for r in rows])
     err = np.linalg.norm(pos - ref, axis=1)
-    inside = t_arr <= trajectory.duration + 1e-9
+    inside = (t_arr >= 0.0) & (t_arr <= (trajectory.duration if stop_time is None else stop_time) + 1e-9)
+    if not inside.any():  # stopped before the trajectory started
+        inside = np.ones(t_arr.size, dtype=bool)
     return TrackingResult(t_arr, pos, ref, err, np.array([r[3] for r in rows]), np.array([r[4] for r in rows]),
                           [r[5] for r in rows], list(loop.events), float(np.sqrt(np.mean(err[inside] ** 2))),
                           float(err[inside].max()), stop_time)

@@ -14,13 +14,15 @@ Each cycle (the laws of :mod:`nhh_pin.control.position_laws` and :mod:`nhh_pin.c
    a failure is a watchdog fault ("non_finite_encoder", "encoder_out_of_range", "clock");
 2. the joint rates by a first-order low-pass of the readings' differences (``velocity_cutoff``);
 3. the reference at the time stamp (:func:`~nhh_pin.control.position_laws.reference_into`);
-4. the **tracking stop**: a joint whose error ``|q_des - q|`` exceeds ``tracking_bound`` latches the stop
-   (:attr:`PositionLoop.stop`, an :class:`~nhh_pin.control.safety.Event` of kind "tracking_error", also in
+4. the **tracking stop**: a joint whose error ``|q_des - q|`` exceeds ``tracking_bound``, or whose rate
+   error (``qd_des`` minus the readings' difference, low-passed at ``rate_cutoff``) exceeds ``rate_bound``,
+   latches the stop (:attr:`PositionLoop.stop`, an :class:`~nhh_pin.control.safety.Event` of kind "tracking_error", also in
    the watchdog's ring buffer): the motors go to zero torque at the slew limit and stay there until
    :meth:`PositionLoop.reset`;
-5. joint-space PID: stiffness ``kp``, a damping matrix that damps every mode of the device's inertia at the
-   reference alike (``damping_ratio``), the integral clamped (``max_integral``; ``ki = 0`` makes it a PD), the
-   effort capped per joint (``max_effort``); + gravity compensation (and ``M qdd``) at the reference
+5. joint-space PID: stiffness ``kp`` (its modes on the device's inertia at the reference capped at
+   ``max_frequency``), a damping matrix that damps every mode alike (``damping_ratio``), the integral clamped
+   (``max_integral``; ``ki = 0`` makes it a PD), the effort capped per joint (``max_effort``); + gravity
+   compensation (and ``M qdd``) at the reference
    + friction feed-forward at the reference rates (Coulomb, smoothed near zero speed, + viscous, per motor);
 6. the output law of the safety layer (:func:`~nhh_pin.control.laws.output_into`): clip to the motor limits,
    slew limit (``SafetySettings.max_torque_step``), clip.
@@ -46,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError, NhhError
 from ..model import Device
 from ..validation import as_scalar
-from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_Q, R_QD, R_SIZE, PositionLawSet
+from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
 from .safety import Event, SafetySettings, Watchdog
 from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
 
@@ -87,11 +89,17 @@ class PositionSettings:
     Parameters
     ----------
     kp : 4 floats
-        Joint-space stiffness [N m/rad x 3, N/m].
+        Joint-space stiffness [N m/rad x 3, N/m], as long as no mode of it on the device's inertia is faster
+        than ``max_frequency``.
+    max_frequency : float
+        The fastest mode of the stiffness on the device's inertia [Hz]: ``K = M^1/2 min(M^-1/2 diag(kp) M^-1/2,
+        (2 pi f)^2) M^1/2`` (the eigenvalues capped), ``M`` the actuated inertia at the reference. The loop's
+        delays (the rate filter, the zero-order hold, a drive's cycle) bound it; the light torsion mode of the
+        platform (4.9e-4 kg m^2 on the paper design) would be at 56 Hz with ``kp = 60`` and oscillates.
     damping_ratio : float
-        Damping ratio of every mode of the joints' PD on the device's inertia: the damping matrix
-        ``D = 2 zeta K^1/2 sqrtm(K^-1/2 M K^-1/2) K^1/2`` (``K = diag(kp)``, ``M`` the actuated inertia at the
-        reference, :attr:`~nhh_pin.control.trajectory.JointTrajectory.inertia`) [N m s/rad x 3, N s/m]. The
+        Damping ratio of every mode of the stiffness on the device's inertia: the damping matrix
+        ``D = 2 zeta M^1/2 sqrtm(M^-1/2 K M^-1/2) M^1/2`` (``K`` the stiffness above, ``M`` the actuated inertia
+        at the reference, :attr:`~nhh_pin.control.trajectory.JointTrajectory.inertia`) [N m s/rad x 3, N s/m]. The
         inertia of the three revolute joints spreads over more than a decade (the platform's torsion is light,
         the tilts heavy): one diagonal damping over-damps the light mode into instability, with the loop's
         delays, before it damps the heavy ones.
@@ -107,6 +115,12 @@ class PositionSettings:
         limits and the slew limit apply to the sum).
     tracking_bound : 4 floats
         Largest tracking error ``|q_des - q|`` [rad x 3, m]; beyond it, the tracking stop.
+    rate_bound : 4 floats
+        Largest rate tracking error [rad/s x 3, m/s], low-passed at ``rate_cutoff``; beyond it, the tracking stop
+        (a jammed joint trips it within a few ms once its reference moves faster than the bound).
+    rate_cutoff : float
+        Cutoff of the low-pass of the rate tracking error [Hz] (the readings' differences are noisy: one
+        encoder count per cycle is 0.37 rad/s at 1 kHz).
     max_velocity, max_acceleration, max_jerk : 4 floats
         Joint limits of planned moves and followed trajectories [rad/s x 3, m/s; rad/s^2, m/s^2; rad/s^3, m/s^3]
         (the jerk only for planned moves).
@@ -130,12 +144,15 @@ class PositionSettings:
     """
 
     kp: _Four = (60.0, 60.0, 60.0, 40000.0)
+    max_frequency: float = 35.0
     damping_ratio: float = 0.4
     inertia_feedforward: bool = True
     ki: _Four = (1000.0, 1000.0, 1000.0, 400000.0)
     max_integral: _Four = (0.5, 0.5, 0.5, 10.0)
     max_effort: _Four = (2.0, 2.0, 2.0, 20.0)
-    tracking_bound: _Four = (0.01, 0.01, 0.01, 0.003)
+    tracking_bound: _Four = (0.01, 0.01, 0.01, 0.001)
+    rate_bound: _Four = (0.3, 0.3, 0.3, 0.03)
+    rate_cutoff: float = 20.0
     max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
     max_acceleration: _Four = (30.0, 30.0, 30.0, 3.0)
     max_jerk: _Four = (600.0, 600.0, 600.0, 60.0)
@@ -153,15 +170,16 @@ class PositionSettings:
     safety: SafetySettings = field(default_factory=SafetySettings)
 
     def __post_init__(self) -> None:
-        for name in ("kp", "max_effort", "max_integral", "tracking_bound", "max_velocity", "max_acceleration", "max_jerk"):
+        for name in ("kp", "max_effort", "max_integral", "tracking_bound", "rate_bound", "max_velocity",
+                     "max_acceleration", "max_jerk"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=True))
         for name in ("ki", "coulomb", "viscous"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=False))
         if not isinstance(self.inertia_feedforward, bool):
             raise InputError(f"PositionSettings.inertia_feedforward: expected True or False, got "
                              f"{self.inertia_feedforward!r}")
-        for name in ("damping_ratio", "handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed",
-                     "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "dt"):
+        for name in ("max_frequency", "damping_ratio", "handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed",
+                     "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "rate_cutoff", "dt"):
             _scalar(name, getattr(self, name))
         if not isinstance(self.safety, SafetySettings):
             raise InputError(f"PositionSettings.safety: expected SafetySettings, got {type(self.safety).__name__}")
@@ -195,6 +213,8 @@ class PositionLoop:
         Faults per kind (:data:`POSITION_FAULT_KINDS`), the active one, the ring buffer of events.
     error : numpy.ndarray
         The last tracking error ``q_des - q`` (4,) [rad x 3, m].
+    rate_error : numpy.ndarray
+        The low-passed rate tracking error (4,) [rad/s x 3, m/s].
     trajectory : JointTrajectory or None
         What the loop follows (None while idle).
     limits : numpy.ndarray
@@ -226,6 +246,8 @@ class PositionLoop:
         self._max_integral = np.array(s.max_integral)
         self._integral = np.zeros(4)
         self._max_effort, self._bound = np.array(s.max_effort), np.array(s.tracking_bound)
+        self._rate_bound = np.array(s.rate_bound)
+        self.rate_error = np.zeros(4)
         self._coulomb, self._viscous = np.array(s.coulomb), np.array(s.viscous)
         self.watchdog = Watchdog(s.safety.recovery_cycles, s.safety.event_log_size, POSITION_FAULT_KINDS)
         self._command = np.zeros(4)
@@ -251,9 +273,11 @@ class PositionLoop:
         ref = np.zeros(R_SIZE)
         laws.reference_into(0.0, 0.0, 1e-3, _readonly(np.zeros((2, R_SIZE))), ref)
         laws.tracking_check(ref[R_Q:R_QD], z4, self._bound, np.zeros(4))
+        laws.rate_check(ref[R_QD:R_FF], z4, _readonly(np.zeros(4)), 1e-3, 0.5, np.zeros(4), self._rate_bound)
+        laws.filter_gain(50.0, 1e-3)
         laws.friction_into(ref[R_QD:R_FF], self._ratios, z4, z4, 1.0, np.zeros(4))
-        laws.position_command_into(_readonly(np.zeros(4)), z4, ref, z4, self._kp, self._ki, self._max_effort,
-                                   self._max_integral, self._ratios, 1e-3, np.zeros(4), np.zeros(4))
+        laws.position_command_into(_readonly(np.zeros(4)), z4, ref, z4, self._ki, self._max_effort, self._max_integral,
+                                   self._ratios, 1e-3, np.zeros(4), np.zeros(4))
         laws.output_into(z4, np.zeros(4), self.limits, 1.0)
 
     # ------------------------------------------------------------------ lifecycle
@@ -269,6 +293,7 @@ class PositionLoop:
         self._qa_prev: Vector | None = None
         self._rates[:] = 0.0
         self._integral[:] = 0.0
+        self.rate_error[:] = 0.0
         self._done = False
         self.qa: Vector | None = None  # the last accepted reading
         self.status = "idle"
@@ -306,7 +331,7 @@ class PositionLoop:
     @property
     def damping(self) -> Vector:
         """The last reference's damping matrix (4, 4) [N m s/rad x 3, N s/m] (:class:`PositionSettings`)."""
-        return self._ref[R_D:R_SIZE].reshape(4, 4).copy()
+        return self._ref[R_D:R_K].reshape(4, 4).copy()
 
     @property
     def fault(self) -> Event | None:
@@ -334,23 +359,35 @@ class PositionLoop:
         self.trajectory, self._t0, self._done = traj, None, False
 
     def reference_table(self, traj: JointTrajectory) -> Vector:
-        """The rows (n, 28) the cycle interpolates for ``traj`` (layout :data:`~nhh_pin.control.position_laws.R_Q`).
+        """The rows (n, 44) the cycle interpolates for ``traj`` (layout :data:`~nhh_pin.control.position_laws.R_Q`).
 
         The joints and rates; the feed-forward motor torques: gravity, plus ``M qdd / ratios`` with
-        ``inertia_feedforward``; the damping matrix ``D = 2 zeta K^1/2 sqrtm(K^-1/2 M K^-1/2) K^1/2`` of each
-        sample's inertia ``M`` (:class:`PositionSettings`).
+        ``inertia_feedforward``; the damping and stiffness matrices of each sample's inertia ``M``
+        (:class:`PositionSettings`: ``kp`` with its modes capped at ``max_frequency``, every mode damped by
+        ``damping_ratio``).
         """
         s, n = self.settings, traj.samples
         ff = np.array(traj.gravity)
         if s.inertia_feedforward:
             ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
-        k_half = np.sqrt(self._kp)
-        scaled = traj.inertia / k_half[None, :, None] / k_half[None, None, :]
-        w, V = np.linalg.eigh(0.5 * (scaled + scaled.transpose(0, 2, 1)))
-        root = np.einsum("nij,nj,nkj->nik", V, np.sqrt(np.maximum(w, 0.0)), V)
-        D = 2.0 * s.damping_ratio * root * k_half[None, :, None] * k_half[None, None, :]
-        table = np.hstack([traj.q, traj.qd, ff, D.reshape(n, 16)])
+        M = 0.5 * (traj.inertia + traj.inertia.transpose(0, 2, 1))
+        lam, U = np.linalg.eigh(M)
+        if not (lam > 0).all():
+            raise InputError("trajectory: the actuated inertia is not positive definite at a sample")
+        root = np.einsum("nij,nj,nkj->nik", U, np.sqrt(lam), U)  # M^1/2
+        inv_root = np.einsum("nij,nj,nkj->nik", U, 1.0 / np.sqrt(lam), U)  # M^-1/2
+        A = inv_root * self._kp[None, None, :] @ inv_root  # M^-1/2 diag(kp) M^-1/2
+        w2, V = np.linalg.eigh(0.5 * (A + A.transpose(0, 2, 1)))
+        w2 = np.minimum(np.maximum(w2, 0.0), (2.0 * math.pi * s.max_frequency) ** 2)
+        K = root @ np.einsum("nij,nj,nkj->nik", V, w2, V) @ root
+        D = 2.0 * s.damping_ratio * root @ np.einsum("nij,nj,nkj->nik", V, np.sqrt(w2), V) @ root
+        table = np.hstack([traj.q, traj.qd, ff, D.reshape(n, 16), K.reshape(n, 16)])
         return _readonly(np.ascontiguousarray(table))
+
+    @property
+    def stiffness(self) -> Vector:
+        """The last reference's stiffness matrix (4, 4) [N m/rad x 3, N/m] (:class:`PositionSettings`)."""
+        return self._ref[R_K:R_SIZE].reshape(4, 4).copy()
 
     def _configuration(self) -> tuple[Vector, Vector]:
         """The configuration (nq,) and rates (4,) the next reference starts from: the reference's, else the reading's."""
@@ -519,10 +556,19 @@ class PositionLoop:
         ref = self._ref
         self._done = laws.reference_into(t, self._t0, traj.dt, self._table, ref)
         j = laws.tracking_check(ref[R_Q:R_QD], qa, self._bound, self.error)
-        if j >= 0:
-            name, unit = JOINT_UNITS[j]
-            msg = (f"tracking error of {name} {self.error[j]:.4g} {unit} beyond the bound {self._bound[j]:.4g} {unit} "
-                   f"(reference {ref[R_Q + j]:.6g}, reading {qa[j]:.6g}): motors off until reset()")
+        jr = -1 if prev is None or t_prev is None else laws.rate_check(
+            ref[R_QD:R_FF], qa, prev, t - t_prev, laws.filter_gain(s.rate_cutoff, t - t_prev), self.rate_error,
+            self._rate_bound)
+        if j >= 0 or jr >= 0:
+            if j >= 0:
+                name, unit = JOINT_UNITS[j]
+                msg = (f"tracking error of {name} {self.error[j]:.4g} {unit} beyond the bound {self._bound[j]:.4g} "
+                       f"{unit} (reference {ref[R_Q + j]:.6g}, reading {qa[j]:.6g}): motors off until reset()")
+            else:
+                name, unit = JOINT_UNITS[jr]
+                msg = (f"rate tracking error of {name} {self.rate_error[jr]:.4g} {unit}/s beyond the bound "
+                       f"{self._rate_bound[jr]:.4g} {unit}/s (reference rate {ref[R_QD + jr]:.4g} {unit}/s): motors off "
+                       "until reset()")
             self.watchdog.trip(t, "tracking_error", msg)
             self.stop = self.watchdog.fault
             self.status = "stopped"
@@ -535,7 +581,7 @@ class PositionLoop:
             return self._command.copy()
         laws.friction_into(ref[R_QD:R_FF], self._ratios, self._coulomb, self._viscous, s.friction_smoothing,
                            self._friction)
-        laws.position_command_into(qa, self._rates, ref, self._friction, self._kp, self._ki, self._max_effort,
+        laws.position_command_into(qa, self._rates, ref, self._friction, self._ki, self._max_effort,
                                    self._max_integral, self._ratios, 0.0 if t_prev is None else t - t_prev,
                                    self._integral, self._tau)
         laws.output_into(self._tau, self._command, self.limits, s.safety.max_torque_step)

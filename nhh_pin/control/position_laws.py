@@ -9,9 +9,11 @@ uncompiled (their ``py_func``; under ``NUMBA_DISABLE_JIT=1`` both are the plain 
 * :func:`reference_into`: the reference at a time stamp, interpolated in a uniformly sampled
   trajectory (positions, rates, feed-forward, damping matrix), held at its last sample after its end;
 * :func:`friction_into`: the friction feed-forward, Coulomb (smoothed near zero speed) + viscous per motor;
-* :func:`tracking_check`: the first joint whose tracking error exceeds its bound;
-* :func:`position_command_into`: joint-space PID (its integral clamped, its effort capped; the damping a matrix
-  of the reference: :class:`~nhh_pin.control.position.PositionSettings`) + the reference's feed-forward + friction,
+* :func:`tracking_check`: the first joint whose tracking error exceeds its bound; :func:`rate_check`, the same
+  for the rate tracking error (low-passed);
+* :func:`position_command_into`: joint-space PID (its integral clamped, its effort capped; the stiffness and the
+  damping matrices of the reference: :class:`~nhh_pin.control.position.PositionSettings`) + the reference's
+  feed-forward + friction,
   as motor torques.
 
 Units: SI. Joints in the order ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m]; joint efforts
@@ -29,25 +31,26 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from .laws import check_reading, clock_ok, output_into, update_rates
+from .laws import check_reading, clock_ok, filter_gain, output_into, update_rates
 
-__all__ = ["COMPILED", "PYTHON", "R_D", "R_FF", "R_Q", "R_QD", "R_SIZE", "PositionLawSet", "friction_into",
-           "position_command_into", "reference_into", "tracking_check"]
+__all__ = ["COMPILED", "PYTHON", "R_D", "R_FF", "R_K", "R_Q", "R_QD", "R_SIZE", "PositionLawSet", "friction_into",
+           "position_command_into", "rate_check", "reference_into", "tracking_check"]
 
 Vector = NDArray[np.float64]
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 #: Layout of a reference row (:func:`reference_into`): the joints, their rates, the feed-forward motor torques
-#: [N m] and the damping matrix (4, 4) row-major [N m s/rad x 3, N s/m].
-R_Q, R_QD, R_FF, R_D, R_SIZE = 0, 4, 8, 12, 28
+#: [N m], the damping matrix (4, 4) row-major [N m s/rad x 3, N s/m] and the stiffness matrix (4, 4) row-major
+#: [N m/rad x 3, N/m].
+R_Q, R_QD, R_FF, R_D, R_K, R_SIZE = 0, 4, 8, 12, 28, 44
 
 
 def reference_into(t: float, t0: float, dt: float, table: Vector, out: Vector) -> bool:
-    """The reference row at time ``t`` [s] of a trajectory started at ``t0`` [s], into ``out`` (28,).
+    """The reference row at time ``t`` [s] of a trajectory started at ``t0`` [s], into ``out`` (44,).
 
-    ``table`` (n, 28) holds one row per sample, every ``dt`` [s] (layout :data:`R_Q` ...: the joints [rad x 3,
-    m], their rates [rad/s x 3, m/s], the feed-forward motor torques [N m], the damping matrix), interpolated
+    ``table`` (n, 44) holds one row per sample, every ``dt`` [s] (layout :data:`R_Q` ...: the joints [rad x 3,
+    m], their rates [rad/s x 3, m/s], the feed-forward motor torques [N m], the damping and stiffness matrices), interpolated
     linearly between the two samples around ``t - t0``. Before ``t0`` the first row; at and after the last
     sample, the last row at rest (its rates zero). Returns True once the trajectory has ended.
     """
@@ -94,32 +97,50 @@ def tracking_check(q_des: Vector, qa: Vector, bound: Vector, error: Vector) -> i
     return first
 
 
-def position_command_into(qa: Vector, qd: Vector, ref: Vector, friction: Vector, kp: Vector, ki: Vector,
-                          max_effort: Vector, max_integral: Vector, ratios: Vector, dt: float, integral: Vector,
-                          out: Vector) -> None:
-    """The motor torques (4,) [N m] of joint-space PID + feed-forward at the reference row ``ref`` (28,), into ``out``.
+def rate_check(qd_des: Vector, qa: Vector, qa_prev: Vector, dt: float, gain: float, error: Vector,
+               bound: Vector) -> int:
+    """The rate tracking error, low-passed in place, and the first joint (0-3) beyond its ``bound``, or -1.
+
+    ``error`` (4,) [rad/s x 3, m/s] moves by ``gain`` (:func:`~nhh_pin.control.laws.filter_gain`) towards
+    ``qd_des - (qa - qa_prev) / dt`` (the reference rates minus the readings' difference over ``dt`` [s]).
+    A jammed joint stops at once while its reference moves on: its rate error is the reference's rate
+    within a few filter time constants, long before its position error grows to a position bound.
+    A non-finite error counts as beyond the bound.
+    """
+    first = -1
+    for j in range(4):
+        error[j] += gain * (qd_des[j] - (qa[j] - qa_prev[j]) / dt - error[j])
+        if first < 0 and not abs(error[j]) <= bound[j]:
+            first = j
+    return first
+
+
+def position_command_into(qa: Vector, qd: Vector, ref: Vector, friction: Vector, ki: Vector, max_effort: Vector,
+                          max_integral: Vector, ratios: Vector, dt: float, integral: Vector, out: Vector) -> None:
+    """The motor torques (4,) [N m] of joint-space PID + feed-forward at the reference row ``ref`` (44,), into ``out``.
 
     With ``e = q_des - qa`` and ``ed = qd_des - qd`` (``ref``'s joints and rates, layout :data:`R_Q`), per joint
     the integral effort ``integral`` [N m x 3, N] grows by ``ki e dt`` (``ki`` [N m/(rad s) x 3, N/(m s)],
     ``dt`` [s] the time step) and is clamped to ``+- max_integral`` (in place: the anti-windup); the feedback
-    effort ``kp e + D ed + integral`` (``kp`` [N m/rad x 3, N/m], ``D`` (4, 4) the reference's damping matrix)
-    is capped to ``+- max_effort`` and brought to the motor through ``ratios``; the reference's feed-forward
-    (gravity, inertia) [N m] and the friction feed-forward ``friction`` [N m] (:func:`friction_into` at the
-    reference rates) are added. The output law (:func:`~nhh_pin.control.laws.output_into`) clips and
-    slew-limits the result.
+    effort ``K e + D ed + integral`` (``K``, ``D`` (4, 4) the reference's stiffness [N m/rad x 3, N/m] and
+    damping [N m s/rad x 3, N s/m] matrices) is capped to ``+- max_effort`` and brought to the motor through
+    ``ratios``; the reference's feed-forward (gravity, inertia) [N m] and the friction feed-forward ``friction``
+    [N m] (:func:`friction_into` at the reference rates) are added. The output law
+    (:func:`~nhh_pin.control.laws.output_into`) clips and slew-limits the result.
     """
     for j in range(4):
         e = ref[R_Q + j] - qa[j]
         integral[j] = min(max(integral[j] + ki[j] * e * dt, -max_integral[j]), max_integral[j])
-        u = kp[j] * e + integral[j]
+        u = integral[j]
         for k in range(4):
-            u += ref[R_D + 4 * j + k] * (ref[R_QD + k] - qd[k])
+            u += ref[R_K + 4 * j + k] * (ref[R_Q + k] - qa[k]) + ref[R_D + 4 * j + k] * (ref[R_QD + k] - qd[k])
         u = min(max(u, -max_effort[j]), max_effort[j])
         out[j] = u / ratios[j] + ref[R_FF + j] + friction[j]
 
 
 # Compiled here, not by decorators (see nhh_pin.control.laws): mutmut mutates undecorated functions only.
 reference_into = _jit(reference_into)
+rate_check = _jit(rate_check)
 friction_into = _jit(friction_into)
 tracking_check = _jit(tracking_check)
 position_command_into = _jit(position_command_into)
@@ -133,6 +154,8 @@ class PositionLawSet(NamedTuple):
     update_rates: Callable[..., float]
     reference_into: Callable[..., bool]
     tracking_check: Callable[..., int]
+    rate_check: Callable[..., int]
+    filter_gain: Callable[..., float]
     friction_into: Callable[..., None]
     position_command_into: Callable[..., None]
     output_into: Callable[..., None]
@@ -144,8 +167,8 @@ def _python(f: Any) -> Any:
     return getattr(f, "py_func", f)
 
 
-_LAWS = (check_reading, clock_ok, update_rates, reference_into, tracking_check, friction_into, position_command_into,
-         output_into)
+_LAWS = (check_reading, clock_ok, update_rates, reference_into, tracking_check, rate_check, filter_gain, friction_into,
+         position_command_into, output_into)
 #: The laws compiled (the default of :class:`~nhh_pin.control.position.PositionLoop`).
 COMPILED = PositionLawSet._make([*_LAWS, True])
 #: The same laws uncompiled (``compiled=False``: the reference path of the tests).

@@ -14,6 +14,7 @@ from nhh_pin.control import (
     SafetySettings,
     joint_move,
 )
+from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
 from nhh_pin.errors import InputError, NhhError, UnreachablePose
 
 PATHS = [pytest.param(True, id="compiled"), pytest.param(False, id="python")]
@@ -31,21 +32,37 @@ def _actuated_inertia(device, q):
     return S.T @ device.dynamics.mass_matrix(q) @ S
 
 
+def _modal_gains(device, q, kp, max_frequency, zeta):
+    """K and D by a second formulation: mass-normalised modes of (diag(kp), M) from scipy, frequencies capped."""
+    M = _actuated_inertia(device, q)
+    w2, modes = eigh(np.diag(kp), M)  # modes.T @ M @ modes = I
+    w2c = np.minimum(w2, (2 * math.pi * max_frequency) ** 2)
+    K = M @ modes @ np.diag(w2c) @ modes.T @ M
+    D = M @ modes @ np.diag(2 * zeta * np.sqrt(w2c)) @ modes.T @ M
+    return K, D, w2, M
+
+
 @pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0, 0.276), (0.3, 0.15, 0.1, 0.29), (2.0, 0.4, -0.5, 0.23)])
-def test_the_damping_matrix_damps_every_mode_by_the_damping_ratio(device, pose):
+def test_stiffness_and_damping_are_the_capped_modes_of_the_inertia(device, pose):
     q = device.ik(*pose)
-    loop = PositionLoop(device, PositionSettings(kp=(60.0, 50.0, 70.0, 40000.0), damping_ratio=0.4))
-    traj = JointTrajectory.from_configurations(device, q[None], DT)
-    D = loop.reference_table(traj)[0, 12:].reshape(4, 4)
-    M, K = _actuated_inertia(device, q), np.diag(loop.settings.kp)
-    # modes of the undamped joints on the device's inertia: K v = w^2 M v; each gets v^T D v = 2 zeta w v^T M v
-    w2, modes = eigh(K, M)
+    kp = (60.0, 50.0, 70.0, 40000.0)
+    loop = PositionLoop(device, PositionSettings(kp=kp, damping_ratio=0.4, max_frequency=35.0))
+    row = loop.reference_table(JointTrajectory.from_configurations(device, q[None], DT))[0]
+    D, K = row[R_D:R_K].reshape(4, 4), row[R_K:R_SIZE].reshape(4, 4)
+    K2, D2, w2, M = _modal_gains(device, q, kp, 35.0, 0.4)
+    np.testing.assert_allclose(K, K2, rtol=1e-9, atol=1e-9 * np.abs(K2).max())
+    np.testing.assert_allclose(D, D2, rtol=1e-9, atol=1e-9 * np.abs(D2).max())
+    assert (w2 > (2 * math.pi * 35.0) ** 2).any()  # a mode was capped (the platform's light torsion) ...
+    assert (w2 < (2 * math.pi * 35.0) ** 2).any()  # ... and one kept kp
+    # physics: every mode of (K, M) now at most 35 Hz, each damped by zeta (v^T D v = 2 zeta w v^T M v)
+    w2k, modes = eigh(K, M)
+    assert np.sqrt(w2k).max() <= 2 * math.pi * 35.0 * (1 + 1e-9)
     for k in range(4):
         v = modes[:, k]
-        assert v @ D @ v == pytest.approx(2 * 0.4 * math.sqrt(w2[k]) * (v @ M @ v), rel=1e-9)
-    np.testing.assert_allclose(modes.T @ D @ modes, np.diag(np.diag(modes.T @ D @ modes)), atol=1e-9 * np.abs(D).max())
-    np.testing.assert_allclose(D, D.T, atol=1e-15)
-    assert np.linalg.eigvalsh(D).min() > 0
+        assert v @ D @ v == pytest.approx(2 * 0.4 * math.sqrt(w2k[k]) * (v @ M @ v), rel=1e-9)
+    uncapped = PositionLoop(device, PositionSettings(kp=kp, max_frequency=1e3)).reference_table(
+        JointTrajectory.from_configurations(device, q[None], DT))[0]
+    np.testing.assert_allclose(uncapped[R_K:R_SIZE].reshape(4, 4), np.diag(kp), atol=1e-9 * max(kp))
 
 
 def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
@@ -70,10 +87,11 @@ def test_the_first_command_is_the_pd_plus_gravity_at_the_reference(device, compi
     qa0 = device.actuated(q0)
     e = np.array([1e-3, -2e-3, 1.5e-3, -2e-5])
     tau = loop.step(qa0 + e, 0.0)
-    # independent: the gains times the error through the transmission, plus the device's gravity compensation
-    expected = -np.array(s.kp) * e / device.transmission.ratios + device.gravity_motor_torques(q0)
+    # independent: the modal stiffness times the error through the transmission, plus the gravity compensation
+    K, D, _, _ = _modal_gains(device, q0, s.kp, s.max_frequency, s.damping_ratio)
+    expected = -K @ e / device.transmission.ratios + device.gravity_motor_torques(q0)
     assert (np.abs(expected) < s.safety.max_torque_step).all()  # (the slew limit does not bind from zero)
-    np.testing.assert_allclose(tau, expected, rtol=1e-12)
+    np.testing.assert_allclose(tau, expected, rtol=1e-9)
     np.testing.assert_allclose(loop.error, -e, rtol=1e-9)  # (round-off of qa0 + e)
     assert loop.status == "holding"
     # the second cycle: the rate estimate is the filtered difference, the damping matrix acts on it
@@ -82,7 +100,7 @@ def test_the_first_command_is_the_pd_plus_gravity_at_the_reference(device, compi
     gain = 1 - math.exp(-2 * math.pi * s.velocity_cutoff * DT)
     rate = gain * (e2 - e) / DT
     integral = -np.array(s.ki) * e2 * DT  # (the first cycle has no time step: nothing integrated)
-    expected2 = (-np.array(s.kp) * e2 - loop.damping @ rate + integral) / device.transmission.ratios \
+    expected2 = (-K @ e2 - D @ rate + integral) / device.transmission.ratios \
         + device.gravity_motor_torques(q0)
     np.testing.assert_allclose(tau2, np.clip(expected2, tau - 0.08, tau + 0.08), rtol=1e-10)
     np.testing.assert_allclose(loop.qa_dot, rate, rtol=1e-10)
@@ -179,7 +197,7 @@ def test_the_compiled_and_python_paths_agree_cycle_by_cycle(device, rng):
     qa0 = device.actuated(q0)
     outs = [[], []]
     for k in range(300):
-        reading = qa0 + rng.normal(scale=2e-3, size=4) * np.array([1, 1, 1, 0.1])
+        reading = qa0 + rng.normal(scale=1e-4, size=4) * np.array([1, 1, 1, 0.1])
         if k == 100:
             reading = np.full(4, math.nan)
         if k == 250:

@@ -58,6 +58,24 @@ def test_friction_is_coulomb_tanh_plus_viscous_at_the_motor_speed(laws, rng):
 
 
 @pytest.mark.parametrize("laws", SETS)
+def test_rate_check_low_passes_the_rate_error_and_names_the_first_joint_beyond(laws):
+    bound, dt, gain = np.array([0.3, 0.3, 0.3, 0.03]), 1e-3, 0.1
+    qd_des = np.array([0.5, 0.0, 0.0, 0.0])
+    qa = np.array([0.1, 0.2, 0.3, 0.25])
+    err = np.zeros(4)
+    # a joint that stops while its reference moves at 0.5 rad/s: the filtered error 0.5 (1 - (1 - gain)^k)
+    for k in range(1, 40):
+        j = laws.rate_check(qd_des, qa, qa, dt, gain, err, bound)
+        assert err[0] == pytest.approx(0.5 * (1 - (1 - gain) ** k), rel=1e-12)
+        assert j == (0 if err[0] > 0.3 else -1)
+    moving = qa + np.array([0.0, 0.0, 0.0, -0.04]) * dt  # the translation moving at -0.04 m/s against 0
+    err = np.zeros(4)
+    assert laws.rate_check(np.zeros(4), moving, qa, dt, 1.0, err, bound) == 3
+    assert err[3] == pytest.approx(0.04)
+    assert laws.rate_check(np.zeros(4), np.full(4, math.nan), qa, dt, 1.0, err, bound) == 0
+
+
+@pytest.mark.parametrize("laws", SETS)
 def test_tracking_check_names_the_first_joint_beyond_its_bound(laws):
     bound = np.array([0.01, 0.01, 0.01, 0.003])
     err = np.zeros(4)
@@ -74,7 +92,7 @@ def test_tracking_check_names_the_first_joint_beyond_its_bound(laws):
 def test_command_is_the_capped_pid_through_the_ratios_plus_the_feed_forward(laws, rng):
     L = position_laws
     ratios = np.array([4.1, 4.1, 4.1, 226.7])
-    kp, ki = np.array([20.0, 25.0, 30.0, 4000.0]), np.array([500.0, 0, 900, 4e4])
+    ki = np.array([500.0, 0, 900, 4e4])
     cap, icap = np.array([0.05, 0.05, 0.05, 2.0]), np.array([0.02, 0.02, 0.02, 0.5])
     out, integral, dt = np.zeros(4), np.zeros(4), 1e-3
     mine = np.zeros(4)  # the integral by a second formulation: a running sum, clamped
@@ -83,13 +101,13 @@ def test_command_is_the_capped_pid_through_the_ratios_plus_the_feed_forward(laws
         qa, qd, q_des, qd_des = (rng.normal(scale=s, size=4) for s in (1e-3, 0.1, 1e-3, 0.1))
         q_des += 5e-4  # a bias: the integral grows to its clamp
         ff, fr = rng.normal(scale=0.05, size=4), rng.normal(scale=0.01, size=4)
-        D = rng.normal(scale=0.1, size=(4, 4))
-        ref = np.concatenate([q_des, qd_des, ff, D.ravel()])
+        D, K = rng.normal(scale=0.1, size=(4, 4)), rng.normal(scale=30.0, size=(4, 4))
+        ref = np.concatenate([q_des, qd_des, ff, D.ravel(), K.ravel()])
         assert ref.size == L.R_SIZE
-        laws.position_command_into(qa, qd, ref, fr, kp, ki, cap, icap, ratios, dt, integral, out)
+        laws.position_command_into(qa, qd, ref, fr, ki, cap, icap, ratios, dt, integral, out)
         mine = np.clip(mine + ki * (q_des - qa) * dt, -icap, icap)
         clamped += int((np.abs(mine) == icap).sum())
-        effort = kp * (q_des - qa) + D @ (qd_des - qd) + mine
+        effort = K @ (q_des - qa) + D @ (qd_des - qd) + mine
         capped += int((np.abs(effort) > cap).sum())
         np.testing.assert_allclose(integral, mine, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(out, np.clip(effort, -cap, cap) / ratios + ff + fr, rtol=1e-12, atol=1e-15)
