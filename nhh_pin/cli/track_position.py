@@ -1,6 +1,7 @@
 """Position control ("robotic mode") on the simulated device: tracking of a handle trajectory, RMS and max error.
 
-The device behind the driver protocol (counts in, currents out, 1 kHz) is homed, moved to the start of the
+The device (the realistic twin: TwinErrors' defaults drawn per seed; --exact: the controller's own model)
+behind the driver protocol (counts in, currents out, 1 kHz) is homed, moved to the start of the
 benchmark trajectory (a circle of the handle in a tilted plane, rest to rest at --speed for --duration), and
 follows it under :class:`~nhh_pin.control.PositionLoop`. The error is the true handle position's distance to
 the reference's. Prints one line per seed and writes a PNG (path, error, motor torques).
@@ -16,7 +17,7 @@ from pathlib import Path
 from ..analysis.position_figures import plot_tracking
 from ..analysis.position_tracking import circle_path, simulate_tracking
 from ..control import PositionLoop
-from ..hardware import SimulatedDevice
+from ..hardware import SimulatedDevice, TwinErrors
 from ..model import Device
 from ._common import load_design, make_parser, nonnegative_int, positive_float, run_main, wrote
 
@@ -32,14 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=positive_float, default=2.0, help="duration of the trajectory [s]")
     parser.add_argument("--radius", type=positive_float, default=30.0, help="radius of the circle [mm]")
     parser.add_argument("--seeds", type=nonnegative_int, nargs="+", default=[0, 1, 2],
-                        help="seeds of the simulated device's draws (one run each)")
+                        help="seeds of the realistic twin's draws (one run each)")
+    parser.add_argument("--exact", action="store_true",
+                        help="the exact twin (the plant is the controller's model) instead of the realistic one")
     return parser
 
 
-def _twin(device: Device, seed: int) -> SimulatedDevice:
-    """The simulated device of one run, held at the mechanical home for the homing."""
-    del seed  # the exact plant has no draw
-    return SimulatedDevice(device, device.home(), held_until=0.1)
+def _twin(device: Device, seed: int, exact: bool) -> SimulatedDevice:
+    """The simulated device of one run (the realistic twin drawn from ``seed``), held at the home for the homing."""
+    if exact:
+        return SimulatedDevice(device, device.home(), held_until=0.1)
+    return SimulatedDevice(device, device.home(), held_until=0.1, errors=TwinErrors(), seed=seed)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -49,17 +53,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     dev = Device(load_design(args.design))
     traj = circle_path(dev, speed=args.speed, duration=args.duration, radius=args.radius / 1000)
     design = "paper design" if args.design is None else args.design.stem
-    print(f"{design}: circle of {args.radius:.0f} mm, {traj.duration:.3f} s at {args.speed:.3f} m/s, "
+    plant = "exact twin" if args.exact else "realistic twin (TwinErrors() defaults)"
+    print(f"{design}, {plant}: circle of {args.radius:.0f} mm, {traj.duration:.3f} s at {args.speed:.3f} m/s, "
           f"{traj.samples} samples")
     runs = []
     for seed in args.seeds:
-        res = simulate_tracking(dev, _twin(dev, seed), traj, PositionLoop(dev))
+        res = simulate_tracking(dev, _twin(dev, seed, args.exact), traj, PositionLoop(dev))
         stop = "none" if res.stop_time is None else f"at {res.stop_time * 1000:.0f} ms"
         print(f"seed {seed}: RMS {res.rms * 1000:.4f} mm, max {res.max * 1000:.4f} mm, tracking stop {stop}")
         runs.append((f"seed {seed}", res))
     worst = max(r.rms for _, r in runs)
     print(f"worst RMS {worst * 1000:.4f} mm ({'within' if worst <= 5e-4 else 'beyond'} 0.5 mm)")
-    title = (f"position control, {design}: handle circle r = {args.radius:.0f} mm, {traj.duration:.2f} s at "
+    title = (f"position control, {design}, {plant}: handle circle r = {args.radius:.0f} mm, {traj.duration:.2f} s at "
              f"{args.speed:.2f} m/s; seeds {', '.join(str(s) for s in args.seeds)}")
     png = plot_tracking(runs, args.out / "tracking.png", title)
     print(wrote([png]))
