@@ -14,6 +14,7 @@ tilt both change), followed rest to rest under a speed limit.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -53,8 +54,8 @@ class TrackingResult:
     """Samples of the followed trajectory, one per cycle.
 
     ``t`` [s] from the trajectory's start, the true handle ``position`` and the ``reference`` one (N, 3) [m]
-    (base frame), ``error`` (N,) their distance [m], ``joint_error`` (N, 4) the reference minus the true
-    actuated joints [rad x 3, m], ``motor`` (N, 4) [N m], ``status`` of each cycle, the loop's ``events``;
+    (base frame), ``error`` (N,) their distance [m], ``joints`` (N, 4) the true actuated joints and
+    ``joint_error`` (N, 4) the reference minus them [rad x 3, m], ``motor`` (N, 4) [N m], ``status`` of each cycle, the loop's ``events``;
     ``rms`` and ``max`` of ``error`` over the trajectory [m], ``stop_time`` the time [s] (from the start) of
     the tracking stop, or None.
     """
@@ -63,6 +64,7 @@ class TrackingResult:
     position: Array
     reference: Array
     error: Array
+    joints: Array
     joint_error: Array
     motor: Array
     status: list[str]
@@ -102,10 +104,12 @@ def circle_path(device: Device, speed: float = 0.1, duration: float = 2.0, radiu
 
 def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTrajectory, loop: PositionLoop,
                       settle: float = 0.3, tail: float = 0.1, encoders: Encoders | None = None,
-                      after_stop: float = 0.05) -> TrackingResult:
+                      after_stop: float = 0.05, on_start: Callable[[float], None] | None = None) -> TrackingResult:
     """Home ``twin``, move to ``trajectory``'s start, settle for ``settle`` [s], follow it (and ``tail`` [s] more).
 
     A tracking stop ends the run ``after_stop`` [s] later (the motors are off: the device falls under gravity).
+    ``on_start(t)`` is called with the twin's clock [s] at the trajectory's start (to inject a fault relative
+    to it: ``lambda t: twin.jam(t + 0.5, (2,))``).
 
     ``twin`` starts held in its homing fixture at the mechanical home (``held_until``). The encoders
     (default :meth:`~nhh_pin.hardware.Encoders.for_device`) are calibrated by the homing. Every cycle of the
@@ -131,6 +135,8 @@ def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTraje
     n = trajectory.samples + int(round(tail / trajectory.dt))
     reference_positions = trajectory.handle_positions(device)
     t0 = twin.t
+    if on_start is not None:
+        on_start(t0)
     rows: list[tuple[float, Array, Array, Array, Array, str]] = []
     stop_time: float | None = None
     act = device.actuated_idx
@@ -152,6 +158,9 @@ def simulate_tracking(device: Device, twin: TrackingTwin, trajectory: JointTraje
     inside = (t_arr >= 0.0) & (t_arr <= (trajectory.duration if stop_time is None else stop_time) + 1e-9)
     if not inside.any():  # stopped before the trajectory started
         inside = np.ones(t_arr.size, dtype=bool)
-    return TrackingResult(t_arr, pos, ref, err, np.array([r[3] for r in rows]), np.array([r[4] for r in rows]),
+    joint_error = np.array([r[3] for r in rows])
+    k = np.minimum(np.rint(t_arr / trajectory.dt).astype(int), trajectory.samples - 1)
+    return TrackingResult(t_arr, pos, ref, err, trajectory.q[k] - joint_error, joint_error,
+                          np.array([r[4] for r in rows]),
                           [r[5] for r in rows], list(loop.events), float(np.sqrt(np.mean(err[inside] ** 2))),
                           float(err[inside].max()), stop_time)
