@@ -55,9 +55,9 @@ class TrackingResult:
 
     ``t`` [s] from the trajectory's start, the true handle ``position`` and the ``reference`` one (N, 3) [m]
     (base frame), ``error`` (N,) their distance [m], ``joints`` (N, 4) the true actuated joints and
-    ``joint_error`` (N, 4) the reference minus them [rad x 3, m], ``motor`` (N, 4) [N m], ``status`` of each cycle, the loop's ``events``;
-    ``rms`` and ``max`` of ``error`` over the trajectory [m], ``stop_time`` the time [s] (from the start) of
-    the tracking stop, or None.
+    ``joint_error`` (N, 4) the reference minus them [rad x 3, m], ``motor`` (N, 4) [N m], ``status`` of each
+    cycle, the loop's ``events``; ``rms`` and ``max`` of ``error`` over the trajectory (up to the tracking stop)
+    [m], ``stop_time`` the time [s] (from the start) of the tracking stop, or None.
     """
 
     t: Array
