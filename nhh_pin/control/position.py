@@ -252,6 +252,7 @@ class PositionLoop:
         self.watchdog = Watchdog(s.safety.recovery_cycles, s.safety.event_log_size, POSITION_FAULT_KINDS)
         self._command = np.zeros(4)
         self._rates = np.zeros(4)
+        self._q_guess: Vector | None = None
         self._twist = np.zeros(6)  # (the rate law's handle twist: unused here)
         self._eye3 = np.eye(3)
         self._ref = np.zeros(R_SIZE)  # the reference row (position_laws.R_Q ...)
@@ -357,6 +358,7 @@ class PositionLoop:
             raise NhhError(f"the tracking stop is latched ({self.stop.message}): reset() first")
         self._table = self.reference_table(traj)
         self.trajectory, self._t0, self._done = traj, None, False
+        self._q_guess = traj.configurations[-1]  # the assembly mode to find the handle in after a reset
 
     def reference_table(self, traj: JointTrajectory) -> Vector:
         """The rows (n, 44) the cycle interpolates for ``traj`` (layout :data:`~nhh_pin.control.position_laws.R_Q`).
@@ -401,7 +403,7 @@ class PositionLoop:
             return dev.fk(self.reference, q_guess=traj.configurations[k]), self.rate_reference
         if self.qa is None:
             raise NhhError("no reference and no reading yet: start(q0), or run a cycle first")
-        return dev.fk(self.qa, q_guess=dev.home()), np.zeros(4)
+        return dev.fk(self.qa, q_guess=dev.home() if self._q_guess is None else self._q_guess), np.zeros(4)
 
     def hold(self, pose: tuple[float, float, float, float] | None = None) -> None:
         """Hold the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] (default: where the reference, or the handle, is).
