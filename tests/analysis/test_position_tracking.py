@@ -10,7 +10,7 @@ from helpers import MODULE_SCOPE
 import nhh_pin
 from nhh_pin.analysis.position_tracking import circle_path, simulate_tracking
 from nhh_pin.control import PositionLoop, PositionSettings
-from nhh_pin.hardware import SimulatedDevice, TwinErrors
+from nhh_pin.hardware import DeployedLoop, Encoders, SimulatedDevice, TwinErrors
 
 KNEE = Path(__file__).resolve().parents[2] / "docs" / "synthesis_knee.toml"
 CENTRE, RADIUS = np.array([0.02, -0.01, 0.27]), 0.03
@@ -90,3 +90,25 @@ def test_a_jammed_joint_trips_the_tracking_stop_within_20_ms_motors_off(designs,
     # the jam is the twin's: its joint holds its value from the jam on, while its reference moved on
     jammed = res.joints[res.t >= at + traj.dt, joint]
     assert np.ptp(jammed) < 1e-9 and np.abs(traj.qd[k, joint]) * 0.004 > 1e-4
+
+
+def test_a_joint_space_move_ends_on_its_goal_to_the_encoders_offsets(designs):
+    dev, _ = designs["paper"]
+    goal = (0.8, 0.3, 0.2, 0.30)
+    twin = _twin(dev, 4)
+    loop = PositionLoop(dev)
+    deployed = DeployedLoop(loop, Encoders.for_device(dev), twin.drive)
+    deployed.home(twin)
+    plan = loop.move_to(goal, space="joint")
+    for _ in range(plan.samples + 1000):
+        deployed.cycle(twin)
+    assert loop.status == "holding" and loop.stop is None
+    # the integral removes the static error: what is left is the twin's encoder offsets (<= 2 counts per motor
+    # after homing), through the handle Jacobian at the goal
+    q_goal = dev.ik(*goal)
+    p_goal = dev.pose(q_goal).placement.translation
+    error = np.linalg.norm(dev.pose(twin.q, check_closure=False).placement.translation - p_goal)
+    resolution = Encoders.for_device(dev).resolution
+    reach = np.abs(dev.handle_jacobian(q_goal)[:3]) @ (2.0 * resolution)
+    assert error <= np.linalg.norm(reach) + 2e-5  # (+ a few um of friction's stick)
+    assert (np.abs(twin.q[dev.actuated_idx] - dev.actuated(q_goal)) <= 3 * resolution).all()
