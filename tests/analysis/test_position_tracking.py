@@ -64,11 +64,16 @@ def test_the_integral_term_is_what_beats_the_unknown_friction(designs):
     assert pd.rms > 2 * pid.rms
 
 
+@pytest.mark.parametrize("speed", ["fastest", "moderate"])
 @pytest.mark.parametrize("joint", [0, 1, 2, 3])
-def test_a_jammed_joint_trips_the_tracking_stop_within_20_ms_motors_off(designs, joint):
+def test_a_jammed_joint_trips_the_tracking_stop_within_20_ms_motors_off(designs, joint, speed):
     dev, traj = designs["paper"]
     middle = slice(300, traj.samples - 300)
-    k = middle.start + int(np.argmax(np.abs(traj.qd[middle, joint])))  # where that joint moves fastest
+    rates = np.abs(traj.qd[middle, joint])
+    if speed == "fastest":
+        k = middle.start + int(np.argmax(rates))
+    else:  # 0.4 rad/s or 0.04 m/s: the position bound alone (10 mrad, 1 mm) would take 25 ms
+        k = middle.start + int(np.argmin(np.abs(rates - (0.04 if joint == 3 else 0.4))))
     at = k * traj.dt
     twin = _twin(dev, joint)
     loop = PositionLoop(dev)

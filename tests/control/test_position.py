@@ -134,12 +134,15 @@ def test_the_tracking_stop_latches_and_releases_the_motors_at_the_slew_limit(dev
         tau = loop.step(qa0 + np.array([0.0, 0.9, 0.0, 0.0]) * bound, t)
         t += DT
     assert loop.stop is None and abs(tau[1]) > 0.03
+    before = tau
     tau = loop.step(qa0 + np.array([0.0, 1.01, 0.0, 0.0]) * bound, t)
+    step = loop.settings.safety.max_torque_step
+    np.testing.assert_allclose(tau, np.sign(before) * np.maximum(np.abs(before) - step, 0.0), atol=1e-15)
+    assert np.abs(before).max() > step  # (so the stop cycle itself is a slewed step, not zero at once)
     assert loop.status == "stopped" and loop.stop is not None and loop.stop.kind == "tracking_error"
     assert "theta2" in loop.stop.message and f"{bound[1]:.4g} rad" in loop.stop.message
     assert loop.events[-1] is loop.stop and loop.watchdog.counts["tracking_error"] == 1
     # zero torque through the slew limit: each command moves by the step towards 0 (arithmetic oracle)
-    step = loop.settings.safety.max_torque_step
     previous = loop.command
     cycles = 1
     while np.any(previous):
@@ -150,6 +153,10 @@ def test_the_tracking_stop_latches_and_releases_the_motors_at_the_slew_limit(dev
         cycles += 1
         assert loop.status == "stopped"
     assert cycles <= math.ceil(np.abs(tau).max() / step) + 1
+    for _ in range(100):  # at the reference for long (every check passes again): still stopped, the motors off
+        t += DT
+        np.testing.assert_array_equal(loop.step(qa0, t), np.zeros(4))
+        assert loop.status == "stopped" and loop.stop is not None
     with pytest.raises(NhhError, match="reset"):
         loop.hold()
     loop.reset()
