@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InputError, NhhError
+from ..errors import InputError, JointLimitError, NhhError, UnreachablePose
 from ..model import Device
 from ..validation import as_scalar
 from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
@@ -367,11 +367,23 @@ class PositionLoop:
         ``inertia_feedforward``; the damping and stiffness matrices of each sample's inertia ``M``
         (:class:`PositionSettings`: ``kp`` with its modes capped at ``max_frequency``, every mode damped by
         ``damping_ratio``).
+
+        Raises
+        ------
+        UnreachablePose
+            A sample whose feed-forward (gravity, inertia) exceeds a motor's limit: near a parallel
+            singularity both grow without bound, and a clipped feed-forward cannot follow the plan.
         """
         s, n = self.settings, traj.samples
         ff = np.array(traj.gravity)
         if s.inertia_feedforward:
             ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
+        over = ~(np.abs(ff) <= self.limits)
+        if over.any():  # beyond the motors (near a singularity the inertia and gravity grow without bound)
+            k, j = (int(x) for x in np.argwhere(over)[0])
+            raise UnreachablePose(f"trajectory: sample {k} (t = {k * traj.dt:.4f} s) needs a feed-forward of "
+                                  f"{ff[k, j]:.4g} N m on motor {j + 1}, beyond its limit {self.limits[j]:.4g} N m "
+                                  f"(gravity {traj.gravity[k, j]:.4g} N m): too close to a singularity, or too fast")
         M = 0.5 * (traj.inertia + traj.inertia.transpose(0, 2, 1))
         lam, U = np.linalg.eigh(M)
         if not (lam > 0).all():
@@ -486,6 +498,10 @@ class PositionLoop:
         ------
         InputError
             Not a :class:`~nhh_pin.control.trajectory.JointTrajectory`, beyond the limits, starting too far.
+        JointLimitError
+            A sample outside the joint limits.
+        UnreachablePose
+            A sample whose feed-forward is beyond the motors.
         NhhError
             The tracking stop is latched, or there is no reading yet.
         """
@@ -493,6 +509,13 @@ class PositionLoop:
             raise InputError(f"trajectory: expected a JointTrajectory, got {type(trajectory).__name__}")
         s = self.settings
         trajectory.check(s.max_velocity, s.max_acceleration)
+        act = self.device.actuated_idx
+        out = ~((trajectory.q >= self.device.lower[act] - 1e-9) & (trajectory.q <= self.device.upper[act] + 1e-9))
+        if out.any():
+            k, j = (int(x) for x in np.argwhere(out)[0])
+            raise JointLimitError(f"follow: sample {k} (t = {k * trajectory.dt:.4f} s): joint {JOINT_UNITS[j][0]} = "
+                                  f"{trajectory.q[k, j]:.6g} {JOINT_UNITS[j][1]} outside its limits "
+                                  f"[{self.device.lower[act][j]:.6g}, {self.device.upper[act][j]:.6g}]")
         q_now, _ = self._configuration()
         gap = np.abs(trajectory.q[0] - self.device.actuated(q_now))
         if (gap > self._bound).any():

@@ -107,6 +107,22 @@ class JointTrajectory:
     gravity: Vector
     inertia: Vector
 
+    def __post_init__(self) -> None:
+        """Shapes and finiteness (a trajectory built by hand, not through :meth:`from_configurations`)."""
+        dt = self.dt
+        if not (isinstance(dt, (int, float, np.floating)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0):
+            raise InputError(f"JointTrajectory.dt: expected a positive period [s], got {dt!r}")
+        n = np.shape(self.q)[0] if np.ndim(self.q) == 2 else -1
+        shapes = {"q": (n, 4), "qd": (n, 4), "qdd": (n, 4), "gravity": (n, 4), "inertia": (n, 4, 4)}
+        for name, shape in shapes.items():
+            a = np.asarray(getattr(self, name))
+            if n < 1 or a.shape != shape or not np.isfinite(a).all():
+                raise InputError(f"JointTrajectory.{name}: expected finite values of shape {shape}, got shape {a.shape}"
+                                 + ("" if a.shape != shape else " with non-finite values"))
+        c = np.asarray(self.configurations)
+        if c.ndim != 2 or c.shape[0] != n or not np.isfinite(c).all():
+            raise InputError(f"JointTrajectory.configurations: expected finite values of shape ({n}, nq), got {c.shape}")
+
     @property
     def samples(self) -> int:
         """Number of samples."""
@@ -186,7 +202,7 @@ class JointTrajectory:
         for order, (values, limit) in enumerate(((self.qd, _positive4("max_velocity", max_velocity)),
                                                  (self.qdd, _positive4("max_acceleration", max_acceleration))),
                                                 start=1):
-            over = np.abs(values) > limit * (1 + _LIMIT_SLACK) + _LIMIT_SLACK
+            over = ~(np.abs(values) <= limit * (1 + _LIMIT_SLACK) + _LIMIT_SLACK)  # NaN is over
             if over.any():
                 k, j = (int(x) for x in np.argwhere(over)[0])
                 what = "rate" if order == 1 else "acceleration"

@@ -1,5 +1,6 @@
 """PositionLoop: the per-cycle contract, the PD law on a cycle, the tracking stop, typed errors for bad input."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,7 +16,7 @@ from nhh_pin.control import (
     joint_move,
 )
 from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
-from nhh_pin.errors import InputError, NhhError, UnreachablePose
+from nhh_pin.errors import InputError, JointLimitError, NhhError, UnreachablePose
 
 PATHS = [pytest.param(True, id="compiled"), pytest.param(False, id="python")]
 DT = 1e-3
@@ -157,6 +158,13 @@ def test_the_tracking_stop_latches_and_releases_the_motors_at_the_slew_limit(dev
         t += DT
         np.testing.assert_array_equal(loop.step(qa0, t), np.zeros(4))
         assert loop.status == "stopped" and loop.stop is not None
+    for bad in ([math.nan, 0.0, 0.0, 0.276], qa0 + 5.0):  # a fault after the stop: the motors stay off
+        t += DT
+        np.testing.assert_array_equal(loop.step(bad, t), np.zeros(4))
+        assert loop.stop is not None
+    for _ in range(20):  # the fault clears: still latched
+        t += DT
+        np.testing.assert_array_equal(loop.step(qa0, t), np.zeros(4))
     with pytest.raises(NhhError, match="reset"):
         loop.hold()
     loop.reset()
@@ -275,3 +283,30 @@ def test_a_joint_move_from_a_moving_reference_starts_from_its_rates(device):
     np.testing.assert_allclose(again.qd[0], rate, atol=1e-12)
     np.testing.assert_allclose(again.q[0], loop.reference, atol=1e-12)
     assert qa.shape == (4,)
+
+
+def test_a_plan_the_motors_cannot_follow_is_refused(device):
+    """Near a parallel singularity the feed-forward grows without bound: refused, named, not clipped (review)."""
+    loop = PositionLoop(device)
+    loop.start()
+    with pytest.raises(UnreachablePose, match="feed-forward of .* N m on motor"):
+        loop.move_to((2.618, math.radians(26.0), math.radians(-50.0), 0.332))
+    assert loop.trajectory is not None and loop.trajectory.samples == 1  # still holding the home
+
+
+def test_a_hand_built_trajectory_is_checked(device):
+    loop = PositionLoop(device)
+    loop.start()
+    good = joint_move(device, device.home(), device.ik(0.3, 0.1, 0.0, 0.28), loop.settings.max_velocity,
+                      loop.settings.max_acceleration, loop.settings.max_jerk, DT)
+    q = np.array(good.q)
+    q[5, 1] = math.nan
+    for field, value, match in (("q", q, "JointTrajectory.q"), ("dt", 0.0, "JointTrajectory.dt"),
+                                ("dt", math.nan, "JointTrajectory.dt"), ("qd", np.zeros((3, 4)), "JointTrajectory.qd"),
+                                ("inertia", np.full_like(good.inertia, math.nan), "JointTrajectory.inertia")):
+        with pytest.raises(InputError, match=match):
+            dataclasses.replace(good, **{field: value})
+    T_out = np.array(good.q)
+    T_out[:, 3] = 0.5  # outside the stroke
+    with pytest.raises(JointLimitError, match="T = 0.5"):
+        loop.follow(dataclasses.replace(good, q=T_out))
