@@ -420,7 +420,10 @@ class PositionLoop:
     def hold(self, pose: tuple[float, float, float, float] | None = None) -> None:
         """Hold the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] (default: where the reference, or the handle, is).
 
-        The pose must lie within the tracking bound of the current reference (far poses: :meth:`move_to`).
+        The pose must lie within the tracking bound of the current reference (far poses: :meth:`move_to`). In
+        mid-move, the reference stops along a jerk-limited joint move from its current rates (ruckig) and
+        returns to where it was when called (or goes to ``pose``): a reference that stopped at once would
+        trip the rate tracking stop.
 
         Raises
         ------
@@ -429,7 +432,14 @@ class PositionLoop:
         NhhError
             The tracking stop is latched, or there is no reading yet.
         """
-        q_now, _ = self._configuration()
+        q_now, rate = self._configuration()
+        s = self.settings
+        if np.abs(rate).max() > 0:  # in mid-move: a jerk-limited stop from the reference's rates, back to where it was
+            q_goal = q_now if pose is None else self._pose_configuration(pose)
+            traj = joint_move(self.device, q_now, q_goal, s.max_velocity, s.max_acceleration, s.max_jerk, s.dt, rate)
+            traj.check(s.max_velocity, s.max_acceleration)
+            self._begin(traj)
+            return
         if pose is None:
             q = q_now
         else:
@@ -516,7 +526,13 @@ class PositionLoop:
             raise JointLimitError(f"follow: sample {k} (t = {k * trajectory.dt:.4f} s): joint {JOINT_UNITS[j][0]} = "
                                   f"{trajectory.q[k, j]:.6g} {JOINT_UNITS[j][1]} outside its limits "
                                   f"[{self.device.lower[act][j]:.6g}, {self.device.upper[act][j]:.6g}]")
-        q_now, _ = self._configuration()
+        q_now, rate = self._configuration()
+        rate_gap = np.abs(trajectory.qd[0] - rate)
+        if (rate_gap > self._rate_bound).any():
+            j = int(np.argmax(rate_gap / self._rate_bound))
+            raise InputError(f"follow: the trajectory starts at a rate {rate_gap[j]:.4g} {JOINT_UNITS[j][1]}/s from the "
+                             f"reference's on joint {JOINT_UNITS[j][0]}, beyond the rate bound {self._rate_bound[j]:.4g}: "
+                             "start it from the reference's rates")
         gap = np.abs(trajectory.q[0] - self.device.actuated(q_now))
         if (gap > self._bound).any():
             j = int(np.argmax(gap / self._bound))
@@ -535,8 +551,18 @@ class PositionLoop:
         self.status = "fault"
         if self.stop is not None or self.trajectory is None or self.settings.safety.fault_mode == "zero":
             return self._output_zero()
-        self.laws.output_into(self._ref[R_FF:R_D], self._command, self.limits, self.settings.safety.max_torque_step)
+        self.laws.output_into(self._gravity_at(t), self._command, self.limits, self.settings.safety.max_torque_step)
         return self._command.copy()
+
+    def _gravity_at(self, t: float) -> Vector:
+        """The reference's gravity compensation (4,) [N m] at its sample nearest ``t`` [s] (faults, recovery).
+
+        Gravity only: the inertia feed-forward of a moving reference would push a handle the loop cannot see.
+        """
+        traj = self.trajectory
+        assert traj is not None
+        k = 0 if self._t0 is None else int(min(traj.samples - 1, max(0, round((t - self._t0) / traj.dt))))
+        return np.asarray(traj.gravity[k])
 
     def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
         """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m] at ``t`` [s].
@@ -602,7 +628,7 @@ class PositionLoop:
             self.status = "recovering"
             if s.safety.fault_mode == "zero":
                 return self._output_zero()
-            laws.output_into(ref[R_FF:R_D], self._command, self.limits, s.safety.max_torque_step)
+            laws.output_into(self._gravity_at(t), self._command, self.limits, s.safety.max_torque_step)
             return self._command.copy()
         laws.friction_into(ref[R_QD:R_FF], self._ratios, self._coulomb, self._viscous, s.friction_smoothing,
                            self._friction)

@@ -310,3 +310,48 @@ def test_a_hand_built_trajectory_is_checked(device):
     T_out[:, 3] = 0.5  # outside the stroke
     with pytest.raises(JointLimitError, match="T = 0.5"):
         loop.follow(dataclasses.replace(good, q=T_out))
+
+
+@pytest.mark.parametrize("compiled", PATHS)
+def test_a_fault_in_mid_move_commands_the_references_gravity_only(device, compiled):
+    """Blind encoders in mid-move: the gravity compensation at the reference, not its frozen inertia feed-forward."""
+    loop = PositionLoop(device, compiled=compiled)
+    loop.start()
+    plan = loop.move_to((0.5, 0.2, 0.0, 0.30))
+    k_peak = int(np.argmax(np.abs(plan.qdd).max(axis=1)))
+    t = 0.0
+    for k in range(k_peak + 1):  # perfect tracking up to the peak acceleration
+        loop.step(plan.q[k], t)
+        t += DT
+    inertial = np.abs(loop.feedforward - plan.gravity[k_peak]).max()
+    assert inertial > 0.002  # the M qdd part is there at the peak
+    for _ in range(30):  # blind: the command slews to the gravity at the reference's sample
+        loop.step([math.nan] * 4, t)
+        t += DT
+    k = min(plan.samples - 1, round((t - DT) / DT))
+    np.testing.assert_allclose(loop.command, plan.gravity[k], atol=1e-12)
+    assert loop.status == "fault"
+
+
+def test_hold_in_mid_move_stops_smoothly_and_follow_needs_the_references_rates(device):
+    """hold() at the fastest point of a move: a jerk-limited stop, no tracking stop (review: it tripped in 1 cycle)."""
+    loop = PositionLoop(device)
+    loop.start()
+    plan = loop.move_to((0.5, 0.2, 0.0, 0.30))
+    k_fast = int(np.argmax(np.abs(plan.qd).max(axis=1)))
+    t = 0.0
+    for k in range(k_fast + 1):
+        loop.step(plan.q[k], t)
+        t += DT
+    moving = loop.rate_reference
+    assert np.abs(moving).max() > 1.0
+    with pytest.raises(InputError, match="rate"):  # a trajectory at rest while the reference moves
+        loop.follow(JointTrajectory.from_configurations(device, [plan.configurations[k_fast]], DT))
+    loop.hold()
+    stop = loop.trajectory
+    np.testing.assert_allclose(stop.qd[0], moving, atol=1e-9)  # it starts from the reference's rates
+    np.testing.assert_allclose(stop.q[-1], plan.q[k_fast], atol=1e-6)  # and comes back where hold() was called
+    for i in range(stop.samples + 50):  # the handle follows the new reference from the next cycle on
+        loop.step(stop.q[min(i, stop.samples - 1)], t)
+        t += DT
+    assert loop.stop is None and loop.status == "holding"
