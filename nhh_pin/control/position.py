@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InputError, JointLimitError, NhhError, UnreachablePose
+from ..errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
 from ..model import Device
 from ..validation import as_scalar
 from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
@@ -138,6 +138,13 @@ class PositionSettings:
         Cutoff of the rate filter of the readings [Hz].
     dt : float
         Sample period of planned trajectories [s].
+    min_singularity_index : float
+        The smallest parallel-singularity index (:meth:`~nhh_pin.Device.parallel_singularity_index`) a
+        reference may come to (default 1e-3; the haptic loop fades its force from 2e-3 to 2e-4): closer, the
+        actuated inertia and the joint rates a handle motion needs grow without bound, and a plan is refused.
+        Measured on the paper design with the default gains: moves to the cone's rim whose path comes to
+        3.3e-4 and 4.9e-6 tripped the rate tracking stop on the exact model (at 7.6e-4), one that comes to
+        1.9e-3 tracks without a stop.
     safety : SafetySettings
         The safety layer's settings used here: ``max_torque_step`` (the slew limit), ``min_dt`` and
         ``stale_timeout`` (the clock), ``range_margin``, ``recovery_cycles``, ``event_log_size``, ``fault_mode``.
@@ -167,6 +174,7 @@ class PositionSettings:
     friction_smoothing: float = 2.0
     velocity_cutoff: float = 300.0
     dt: float = 1e-3
+    min_singularity_index: float = 1e-3
     safety: SafetySettings = field(default_factory=SafetySettings)
 
     def __post_init__(self) -> None:
@@ -179,7 +187,8 @@ class PositionSettings:
             raise InputError(f"PositionSettings.inertia_feedforward: expected True or False, got "
                              f"{self.inertia_feedforward!r}")
         for name in ("max_frequency", "damping_ratio", "handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed",
-                     "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "rate_cutoff", "dt"):
+                     "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "rate_cutoff", "dt",
+                     "min_singularity_index"):
             _scalar(name, getattr(self, name))
         if not isinstance(self.safety, SafetySettings):
             raise InputError(f"PositionSettings.safety: expected SafetySettings, got {type(self.safety).__name__}")
@@ -370,6 +379,8 @@ class PositionLoop:
 
         Raises
         ------
+        SingularConfigurationError
+            A sample closer to a parallel singularity than ``min_singularity_index``.
         UnreachablePose
             A sample whose feed-forward (gravity, inertia) exceeds a motor's limit: near a parallel
             singularity both grow without bound, and a clipped feed-forward cannot follow the plan.
@@ -378,6 +389,13 @@ class PositionLoop:
         ff = np.array(traj.gravity)
         if s.inertia_feedforward:
             ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
+        index = np.array([self.device.parallel_singularity_index(q, check_closure=False) for q in traj.configurations])
+        near = np.flatnonzero(~(index >= s.min_singularity_index))
+        if near.size:
+            k = int(near[0])
+            raise SingularConfigurationError(f"trajectory: sample {k} (t = {k * traj.dt:.4f} s) comes to a parallel "
+                                             f"singularity index of {index[k]:.3g}, below min_singularity_index "
+                                             f"{s.min_singularity_index:.3g}: plan around it")
         over = ~(np.abs(ff) <= self.limits)
         if over.any():  # beyond the motors (near a singularity the inertia and gravity grow without bound)
             k, j = (int(x) for x in np.argwhere(over)[0])

@@ -16,7 +16,8 @@ from nhh_pin.control import (
     joint_move,
 )
 from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
-from nhh_pin.errors import InputError, JointLimitError, NhhError, UnreachablePose
+from nhh_pin.errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
+from nhh_pin.hardware import DeployedLoop, SimulatedDevice
 
 PATHS = [pytest.param(True, id="compiled"), pytest.param(False, id="python")]
 DT = 1e-3
@@ -287,11 +288,38 @@ def test_a_joint_move_from_a_moving_reference_starts_from_its_rates(device):
 
 def test_a_plan_the_motors_cannot_follow_is_refused(device):
     """Near a parallel singularity the feed-forward grows without bound: refused, named, not clipped (review)."""
+    goal = (2.618, math.radians(26.0), math.radians(-50.0), 0.332)
     loop = PositionLoop(device)
     loop.start()
-    with pytest.raises(UnreachablePose, match="feed-forward of .* N m on motor"):
-        loop.move_to((2.618, math.radians(26.0), math.radians(-50.0), 0.332))
+    with pytest.raises(SingularConfigurationError, match="singularity index of .* below min_singularity_index"):
+        loop.move_to(goal)
     assert loop.trajectory is not None and loop.trajectory.samples == 1  # still holding the home
+    lax = PositionLoop(device, PositionSettings(min_singularity_index=1e-12))
+    lax.start()
+    with pytest.raises(UnreachablePose, match="feed-forward of .* N m on motor"):
+        lax.move_to(goal)
+
+
+def test_a_move_to_the_rim_is_refused_or_tracked_without_a_stop_on_the_model(device):
+    """Moves to the cone's rim on the exact twin: refused with a typed error before they start, or no stop (review)."""
+    w = device.design.workspace
+    outcomes = []
+    for goal in ((2.09, w.cone_half_angle, 0.0, 0.332), (2.09, w.cone_half_angle, -w.self_rotation_max, 0.30),
+                 (2.09, 0.9 * w.cone_half_angle, 0.0, 0.30)):
+        loop = PositionLoop(device)
+        twin = SimulatedDevice(device, device.home())
+        deployed = DeployedLoop(loop, twin.encoders, twin.drive)
+        loop.start()
+        try:
+            plan = loop.move_to(goal)
+        except (SingularConfigurationError, UnreachablePose):
+            outcomes.append("refused")
+            continue
+        for _ in range(plan.samples + 100):
+            deployed.cycle(twin)
+        assert loop.stop is None, loop.stop
+        outcomes.append("tracked")
+    assert outcomes == ["refused", "refused", "tracked"]
 
 
 def test_a_hand_built_trajectory_is_checked(device):
