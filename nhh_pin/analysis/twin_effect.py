@@ -17,7 +17,6 @@ twin) and, as the control experiment, on the exact twin (``errors=None``: the pl
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +28,7 @@ from ..errors import InputError
 from ..hardware import DeployedLoop, Hand, SimulatedDevice
 from ..hardware.twin_errors import TwinErrors
 from ..model import Device
-from ..validation import as_vector
+from ..validation import as_positive, as_vector
 
 __all__ = ["FixtureResult", "fixture_force", "holding_torque_error", "released_drift"]
 
@@ -52,8 +51,7 @@ def released_drift(device: Device, q0: ArrayLike, errors: TwinErrors | None, see
     The haptic loop renders nothing (a zero viscous field): the motors carry the CAD gravity
     compensation only. ``errors=None``: the exact twin.
     """
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise InputError(f"duration: expected a positive time [s], got {duration!r}")
+    duration = as_positive(duration, "duration", "s")
     sim = SimulatedDevice(device, q0, dt=dt, errors=errors, seed=seed)
     deployed = _deployed(device, sim, ViscousField(0.0, 0.0), None)
     p0 = sim.handle_position()

@@ -10,7 +10,6 @@ not hidden.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from ..errors import InputError, NhhError
 from ..hardware import SimulatedDevice
 from ..hardware.twin_errors import TwinErrors
 from ..model import Design, Device
+from ..validation import as_positive
 from .twin_effect import fixture_force, holding_torque_error, released_drift
 
 __all__ = ["TwinStudy", "plot_twin_study", "twin_study"]
@@ -128,56 +128,47 @@ def _poses(device: Device, n: int, seed: int) -> Array:
 
 
 @dataclass
-class _SeedResult:
-    drift: Array
-    holding: Array
-    viscous: Array
-    friction: Array
-    torque: Array
+class _TaskResult:
+    drift: Array  # (P,) [m]
+    holding: Array  # (P, 4) [N m]: the twin's holding-torque error, or the exact twin's CAD holding torque
+    reads: list[Array]  # per fixture condition, (F, 3, 3) [N]
+    torques: list[Array]  # the same, the torque read [N m]
     failures: list[str]
 
 
-def _seed_task(args: tuple[Design, int, Array, int, float, TwinErrors]) -> _SeedResult:
-    """One twin (seed) over every pose: drift, holding torque, fixture forces (a worker's task)."""
+def _task(args: tuple[Design, int | None, Array, int, float, TwinErrors | None]) -> _TaskResult:
+    """One twin (``errors``, ``seed``; None: the exact twin) over every pose: drift, holding torque, fixture reads.
+
+    The fixture's conditions: the exact twin; or the twin with its Coulomb friction zero, then in full. The
+    drift is measured in the first condition. A worker's task.
+    """
     design, seed, poses, n_fixture, duration, errors = args
     device = Device(design)
     P = poses.shape[0]
-    out = _SeedResult(np.full(P, np.nan), np.full((P, 4), np.nan), np.full((n_fixture, 3, 3), np.nan),
-                      np.full((n_fixture, 3, 3), np.nan), np.full((n_fixture, 3, 3), np.nan), [])
+    conditions = [("exact twin", None)] if errors is None else [("Coulomb zero", errors.without_coulomb()),
+                                                                 ("full", errors)]
+    out = _TaskResult(np.full(P, np.nan), np.full((P, 4), np.nan),
+                      [np.full((n_fixture, 3, 3), np.nan) for _ in conditions],
+                      [np.full((n_fixture, 3, 3), np.nan) for _ in conditions], [])
+    label = "exact twin" if errors is None else f"seed {seed}"
     for k, pose in enumerate(poses):
         try:
             q0 = device.ik(*pose)
-            out.holding[k] = holding_torque_error(device, SimulatedDevice(device, q0, errors=errors, seed=seed))
-            out.drift[k] = np.linalg.norm(released_drift(device, q0, errors.without_coulomb(), seed, duration)[-1])
+            out.holding[k] = (device.gravity_motor_torques(q0) if errors is None else
+                              holding_torque_error(device, SimulatedDevice(device, q0, errors=errors, seed=seed)))
+            out.drift[k] = np.linalg.norm(released_drift(device, q0, conditions[0][1], seed, duration)[-1])
         except NhhError as exc:
-            out.failures.append(f"seed {seed}, pose {k}: {type(exc).__name__}: {exc}")
+            out.failures.append(f"{label}, pose {k}: {type(exc).__name__}: {exc}")
     for k in range(n_fixture):
         q0 = device.ik(*poses[k])
         for r, F in enumerate(REQUESTS):
-            for read, e, what in ((out.viscous, errors.without_coulomb(), "Coulomb zero"), (out.friction, errors, "full")):
+            for c, (what, e) in enumerate(conditions):
                 try:
                     res = fixture_force(device, q0, F, e, seed)
-                    read[k, r] = res.read
-                    if read is out.viscous:
-                        out.torque[k, r] = res.torque_read
+                    out.reads[c][k, r], out.torques[c][k, r] = res.read, res.torque_read
                 except NhhError as exc:
-                    out.failures.append(f"seed {seed}, fixture pose {k}, request {r} ({what}): {type(exc).__name__}: {exc}")
+                    out.failures.append(f"{label}, fixture pose {k}, request {r} ({what}): {type(exc).__name__}: {exc}")
     return out
-
-
-def _exact_task(args: tuple[Design, Array, int, float]) -> tuple[Array, Array, Array]:
-    """The exact twin (the control experiment): drift (P,), fixture reads (F, 3, 3), CAD holding torques (P, 4)."""
-    design, poses, n_fixture, duration = args
-    device = Device(design)
-    drift = np.full(poses.shape[0], np.nan)
-    fixture = np.full((n_fixture, 3, 3), np.nan)
-    hold = np.array([device.gravity_motor_torques(device.ik(*p)) for p in poses])
-    for k, pose in enumerate(poses):
-        drift[k] = np.linalg.norm(released_drift(device, device.ik(*pose), None, None, duration)[-1])
-    for k in range(n_fixture):
-        for r, F in enumerate(REQUESTS):
-            fixture[k, r] = fixture_force(device, device.ik(*poses[k]), F, None).read
-    return drift, fixture, hold
 
 
 def twin_study(design: Design, name: str, seeds: Sequence[int] = range(5), n_poses: int = 20, n_fixture: int = 3,
@@ -187,28 +178,28 @@ def twin_study(design: Design, name: str, seeds: Sequence[int] = range(5), n_pos
     if not (isinstance(n_poses, int) and n_poses >= 1 and isinstance(n_fixture, int) and 0 <= n_fixture <= n_poses):
         raise InputError(f"n_poses, n_fixture: expected 1 <= n_poses and 0 <= n_fixture <= n_poses, "
                          f"got {n_poses}, {n_fixture}")
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        raise InputError(f"duration: expected a positive time [s], got {duration!r}")
+    duration = as_positive(duration, "duration", "s")
     seeds = list(seeds)
     errors = errors or TwinErrors()
     poses = _poses(Device(design), n_poses, pose_seed)
     tasks = [(design, s, poses, n_fixture, duration, errors) for s in seeds]
+    control = (design, None, poses, n_fixture, duration, None)
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
-            exact_future = pool.submit(_exact_task, (design, poses, n_fixture, duration))
-            results = list(progress(pool.map(_seed_task, tasks), show_progress, f"twin study, {name}", len(tasks)))
-            drift_exact, fixture_exact, holding_torque = exact_future.result()
+            exact_future = pool.submit(_task, control)
+            results = list(progress(pool.map(_task, tasks), show_progress, f"twin study, {name}", len(tasks)))
+            exact = exact_future.result()
     else:
-        drift_exact, fixture_exact, holding_torque = _exact_task((design, poses, n_fixture, duration))
-        results = [_seed_task(t) for t in progress(tasks, show_progress, f"twin study, {name}")]
-    return TwinStudy(name=name, seeds=seeds, poses=poses, drift_exact=drift_exact,
+        exact = _task(control)
+        results = [_task(t) for t in progress(tasks, show_progress, f"twin study, {name}")]
+    return TwinStudy(name=name, seeds=seeds, poses=poses, drift_exact=exact.drift,
                      drift=np.array([r.drift for r in results]), holding_error=np.array([r.holding for r in results]),
-                     holding_torque=holding_torque,
-                     fixture_exact=np.broadcast_to(fixture_exact, (len(seeds), n_fixture, 3, 3)).copy(),
-                     fixture_viscous=np.array([r.viscous for r in results]),
-                     fixture_friction=np.array([r.friction for r in results]),
-                     torque_viscous=np.array([r.torque for r in results]), duration=duration,
-                     failures=[f for r in results for f in r.failures])
+                     holding_torque=exact.holding,
+                     fixture_exact=np.broadcast_to(exact.reads[0], (len(seeds), n_fixture, 3, 3)).copy(),
+                     fixture_viscous=np.array([r.reads[0] for r in results]),
+                     fixture_friction=np.array([r.reads[1] for r in results]),
+                     torque_viscous=np.array([r.torques[0] for r in results]), duration=duration,
+                     failures=exact.failures + [f for r in results for f in r.failures])
 
 
 def plot_twin_study(studies: Sequence[TwinStudy], path: Path) -> None:

@@ -37,7 +37,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ConvergenceError, InputError
-from ..validation import as_vector
+from ..validation import as_positive, as_vector
 from .assembly import Assembler
 from .dynamics import ClosedChainDynamics
 from .state import ChainState
@@ -131,8 +131,7 @@ class FrictionIntegrator:
             A bad ``tau_a``, ``dt`` or ``locked``.
         """
         tau_a = as_vector(tau_a, self._act.size, "tau_a")
-        if not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0):
-            raise InputError(f"dt: expected a positive step [s], got {dt!r}")
+        dt = as_positive(dt, "dt", "s")
         na = self._act.size
         if not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) and 0 <= k < na for k in locked):
             raise InputError(f"locked: expected actuated indices in [0, {na - 1}], got {locked!r}")

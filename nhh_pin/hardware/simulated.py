@@ -35,7 +35,7 @@ from ..closed_chain.friction import FrictionIntegrator, JointFriction
 from ..errors import InputError
 from ..model import NHH_CLOSURES, Device
 from ..model.urdf import ACTUATED_JOINTS
-from ..validation import as_vector
+from ..validation import as_positive, as_vector
 from .driver import Reading
 from .drives import MotorDrive
 from .encoders import Encoders
@@ -182,8 +182,7 @@ class SimulatedDevice:
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
         if errors is not None and not isinstance(errors, TwinErrors):
             raise InputError(f"errors: expected TwinErrors or None, got {type(errors).__name__}")
-        if not (isinstance(dt, (int, float)) and not isinstance(dt, bool) and math.isfinite(dt) and dt > 0):
-            raise InputError(f"dt: expected a positive cycle [s], got {dt!r}")
+        dt = as_positive(dt, "dt", "s")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
             raise InputError(f"seed: expected an integer >= 0 or None, got {seed!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:

@@ -8,6 +8,7 @@ import pinocchio as pin
 import pytest
 
 from nhh_pin.analysis.twin_effect import fixture_force, holding_torque_error, released_drift
+from nhh_pin.analysis.twin_study import REQUESTS, twin_study
 from nhh_pin.control import ConstantWrench
 from nhh_pin.errors import InputError
 from nhh_pin.hardware import Driver, Hand, SimulatedDevice, SimulatedIMU, TwinErrors
@@ -326,3 +327,17 @@ def test_a_stiff_fixture_is_stable_on_the_twin(device):
         sim.write(np.zeros(4))
     assert np.linalg.norm(sim.handle_position() - p - np.array([0.002, 0.0, 0.0])) < 1e-3
     assert np.all(np.isfinite(sim.hand_force))
+
+
+def test_the_twin_study_summarises_its_arrays(device):
+    """The README's figures: the summary recomputed by numpy from the study's arrays; the control near zero."""
+    st = twin_study(device.design, "paper", seeds=[0], n_poses=2, n_fixture=1, duration=0.05)
+    s = st.summary()
+    assert st.drift.shape == (1, 2) and st.holding_error.shape == (1, 2, 4) and st.fixture_viscous.shape == (1, 1, 3, 3)
+    assert not st.failures and s["failures"] == 0
+    assert s["drift_mm_max"] == pytest.approx(1e3 * st.drift.max()) and s["drift_exact_mm_max"] < 1e-6
+    np.testing.assert_allclose(s["holding_error_rms_mNm"], 1e3 * np.sqrt((st.holding_error[0] ** 2).mean(axis=0)))
+    np.testing.assert_allclose(st.holding_torque, [device.gravity_motor_torques(device.ik(*p)) for p in st.poses])
+    assert s["fixture_exact_error_N_max"] < 0.01  # the exact twin reads the 2 N requests
+    along = np.array([st.fixture_friction[0, 0, r] @ REQUESTS[r] / 2.0 for r in range(3)])
+    assert s["fixture_friction_along_N_mean"] == pytest.approx(along.mean())
