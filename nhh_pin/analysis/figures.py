@@ -16,6 +16,7 @@ import pinocchio as pin
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.projections.polar import PolarAxes
+from matplotlib.ticker import FixedLocator, FormatStrFormatter, NullFormatter
 
 from .dexterity import SINGULAR_THRESHOLD, ConeMap
 from .workspace import boundary_points
@@ -225,7 +226,10 @@ def plot_polar_maps(psi: Any, theta: Any, fields: dict[str, Any], label: str | S
         norm: Any
         if log:
             floor = max(lo, hi * 1e-4, 1e-12)
-            norm = LogNorm(vmin=floor, vmax=max(hi, floor * 10))
+            if hi > floor * (1 + 1e-6):
+                norm = LogNorm(vmin=floor, vmax=hi)
+            else:  # a constant panel: a narrow range around its value
+                norm = LogNorm(vmin=floor / 1.25, vmax=floor * 1.25)
             cmap = "viridis"
             V = np.maximum(V, floor)
         elif symmetric and lo < 0 < hi:
@@ -240,6 +244,11 @@ def plot_polar_maps(psi: Any, theta: Any, fields: dict[str, Any], label: str | S
         cbar = fig.colorbar(mesh, ax=ax, shrink=0.65, pad=0.08, location="bottom")
         cbar.set_label(labels[k], fontsize=8)
         cbar.ax.tick_params(labelsize=7)
+        if log:  # decades only: the minor ticks' labels of a short log range run into each other
+            cbar.ax.xaxis.set_minor_formatter(NullFormatter())
+            if norm.vmax / norm.vmin < 10:
+                cbar.ax.xaxis.set_major_formatter(FormatStrFormatter("%.3g"))
+                cbar.ax.xaxis.set_major_locator(FixedLocator(np.geomspace(norm.vmin, norm.vmax, 4).tolist()))
         notes = []
         if hi - lo <= 1e-6 * max(abs(hi), 1e-12):
             notes.append(f"constant over the cone: {hi:.4g}")

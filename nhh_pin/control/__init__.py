@@ -8,6 +8,7 @@ from .passivity import PassiveEnvironment, PassivityController
 from .position import POSITION_FAULT_KINDS, POSITION_STATUSES, PositionLoop, PositionSettings
 from .qp import BoxLeastSquares, QPResult, QPStatus
 from .safety import FAULT_KINDS, Event, FaultKind, FaultMode, SafetySettings, Watchdog, limit_wrench, slew_limit
+from .stiffness import StiffnessCap, WallImpedance, declared_impedance, handle_damping
 from .tracking import PoseTracker, TrackingSettings, TrackingStatus
 from .trajectory import JointTrajectory, handle_move, handle_trajectory, joint_move, task_poses, time_scaled_path
 from .wrench import (
@@ -28,5 +29,6 @@ __all__ = ["ConstantWrench", "PassiveEnvironment", "PassivityController",
     "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchBudget", "WrenchRenderer", "WrenchResult", "limit_wrench",
     "solve_wrench", "torques_for_wrench", "uniform_scaling",
     "POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings", "JointTrajectory", "handle_move",
-    "handle_trajectory", "joint_move", "task_poses", "time_scaled_path",
+    "handle_trajectory", "joint_move", "task_poses", "time_scaled_path", "StiffnessCap", "WallImpedance",
+    "declared_impedance", "handle_damping",
 ]

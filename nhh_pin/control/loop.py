@@ -90,6 +90,7 @@ from .fused import SENSE_CODES, render_normal, sense_constants, sense_normal
 from .laws import COMPILED, PYTHON, LawSet
 from .osqp_embedded import EmbeddedBoxQP
 from .safety import Event, FaultKind, SafetySettings, Watchdog
+from .stiffness import StiffnessCap, WallImpedance, declared_impedance
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
 from .wrench_laws import Q_SIZE, TARGET_CAP, TIE_BREAK
@@ -234,6 +235,11 @@ class HapticLoop:
         See the module docstring.
     watchdog : Watchdog
         Active fault, counts per kind, ring buffer of events.
+    notices : list of Event
+        What the loop says once per kind and is not a fault: ``"stiffness_cap"``, the first cycle whose environment
+        asked more stiffness than the safety layer's cap at the pose (``capped_cycles`` counts them all);
+        ``"stiffness_cap_unavailable"``, the first whose cap could not be computed (its wrench withheld);
+        ``"stiffness_cap_inactive"``, an environment that declares no stiffness (not capped).
     laws : LawSet
         The laws the cycle runs (compiled or not).
     cycles : collections.Counter
@@ -260,6 +266,9 @@ class HapticLoop:
         self.device = device
         self.environment = environment
         self.safety = s = safety or SafetySettings()
+        cap = s.stiffness_cap
+        if cap is not None and (cap.device.design != device.design or cap.device.model.nv != device.model.nv):
+            raise InputError(f"safety.stiffness_cap: made for {cap.device!r}, not for the loop's {device!r}")
         #: the compiled handle terms, or None on the Python path (one Pinocchio pass per cycle)
         self.compiled_terms: CompiledTerms | None = None
         if compiled:
@@ -283,6 +292,12 @@ class HapticLoop:
         self.tracker = PoseTracker(kin, tracking or TrackingSettings(), warm)
         self._wrench_limits = np.array([s.speed_limit, s.overspeed_damping, s.max_force, s.max_torque])
         self.watchdog = Watchdog(s.recovery_cycles, s.event_log_size)
+        #: what the loop said once (an environment limited to the stiffness cap): events that are not faults
+        self.notices: list[Event] = []
+        #: cycles whose environment wrench the stiffness cap scaled down, and its damping matrix's computations
+        self.capped_cycles = 0
+        self.cap_refreshes = 0
+        self._cap_memo: tuple[StiffnessCap, Vector, Vector, float, Vector] | None = None
         self.profile = profile
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
         self.cycles: Counter[str] = Counter()
@@ -343,6 +358,7 @@ class HapticLoop:
         The motor command is not reset: the next commands move from it at the slew limit.
         """
         self.tracker.lose()
+        self._cap_memo = None
         self._t_prev: float | None = None
         self._t_ramp: float | None = None
         self._reset_rates()
@@ -694,7 +710,7 @@ class HapticLoop:
                 return out
             c.mark()
             return self._render(c)
-        F_env, failed = self._ask_environment(state, t)
+        F_env, failed = self._ask_environment(state, t, packed)
         if F_env is None:
             return failed
         if times is not None:
@@ -755,12 +771,66 @@ class HapticLoop:
             self._fused_key = (id(s), id(ts), fq, ft)
         return self._fused_consts
 
-    def _ask_environment(self, state: HandleState, t: float) -> tuple[Vector | None, Vector]:
-        """The environment's wrench (6,) [N, N m] at ``state``, or None and the command of its "environment" fault."""
+    def _ask_environment(self, state: HandleState, t: float, packed: Vector) -> tuple[Vector | None, Vector]:
+        """The environment's wrench (6,) [N, N m] at ``state``, or None and the command of its "environment" fault.
+
+        Scaled down to the safety layer's stiffness cap (if any) at the handle's pose (``packed``: the cycle's terms).
+        """
         try:
-            return np.ascontiguousarray(self.environment.wrench(state), dtype=np.float64).reshape(6), _EMPTY
+            F = np.ascontiguousarray(self.environment.wrench(state), dtype=np.float64).reshape(6)
         except Exception as exc:  # noqa: BLE001 - any environment failure is a fault, by design
             return None, self._fault(t, "environment", f"{type(exc).__name__}: {exc}")
+        if self.safety.stiffness_cap is not None:
+            try:
+                impedance = declared_impedance(self.environment)
+                factor = self._cap_factor(state, t, packed, impedance)
+            except Exception as exc:  # noqa: BLE001 - a bad declaration is the environment's fault, by design
+                return None, self._fault(t, "environment", f"stiffness cap: {type(exc).__name__}: {exc}")
+            if impedance.stiffness is None and impedance.rotational_stiffness is None:
+                self._notice(t, "stiffness_cap_inactive", "the environment declares no stiffness: the stiffness cap "
+                             "does not apply to it (said once)")
+            elif factor < 1.0 and bool(np.any(F)):
+                F = F * factor
+                self.capped_cycles += 1
+                if factor == 0.0:
+                    self._notice(t, "stiffness_cap_unavailable", "the stiffness cap cannot be computed here (a "
+                                 "singular handle Jacobian, or a direction without friction): the environment's "
+                                 "wrench is withheld (said once)")
+                else:
+                    self._notice(t, "stiffness_cap", f"the environment asks more than the stiffness cap here: its "
+                                 f"wrench is scaled by {factor:.3f} (said once)")
+        return F, _EMPTY
+
+    def _notice(self, t: float, kind: str, message: str) -> None:
+        """Append a notice of ``kind`` unless one was said already (:attr:`notices`)."""
+        if all(e.kind != kind for e in self.notices):
+            self.notices.append(Event(float(t), kind, message))
+
+    def _cap_factor(self, state: HandleState, t: float, packed: Vector, impedance: WallImpedance) -> float:
+        """The stiffness cap's factor (:class:`~nhh_pin.control.stiffness.StiffnessCap`) at the handle's pose.
+
+        Its damping matrix is refreshed after the handle moved or time passed; 0 where it cannot be computed (a
+        singular Jacobian).
+        """
+        cap = cast(StiffnessCap, self.safety.stiffness_cap)
+        p, R = state.position, state.rotation
+        memo = self._cap_memo
+        if memo is not None and memo[0] is cap:
+            _, p0, R0, t0, D = memo
+            turned = math.acos(max(-1.0, min(1.0, 0.5 * (float(np.sum(R0 * R)) - 1.0))))
+            stale = (not 0.0 <= t - t0 <= cap.refresh_time or float(np.linalg.norm(p - p0)) > cap.refresh_distance
+                     or turned > cap.refresh_angle)
+        else:
+            stale = True
+        if stale:
+            try:
+                D = cap.damping(state.q, packed[O_JT:O_TG].reshape(4, 4))
+            except NhhError:
+                self._cap_memo = None
+                return 0.0
+            self._cap_memo = (cap, p.copy(), R.copy(), t, D)
+            self.cap_refreshes += 1
+        return cap.factor(impedance, D, R)
 
     def _non_finite_wrench(self, t: float, F_env: Vector) -> Vector:
         """The "environment" fault of a wrench that is not finite: its command."""
@@ -999,7 +1069,7 @@ class HapticLoop:
         state = cast(HandleState, self.state)  # set by _move
         rendering = tracker.status == "tracking" and not c.held
         if rendering:
-            F_env, failed = self._ask_environment(state, t)
+            F_env, failed = self._ask_environment(state, t, c.packed)
             if F_env is None:
                 return failed
             fade = float(c.packed[O_FADE])

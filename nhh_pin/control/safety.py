@@ -17,6 +17,10 @@ As haptic SDKs provide, and what a surgeon's hand on the handle needs:
 * the final **clip** to the motor limits, then a **slew limit**: no motor command changes by more
   than ``max_torque_step`` [N m] from one cycle to the next, whatever happens (faults included:
   the motors release over a few cycles instead of kicking);
+* a **stiffness cap** per pose and rate (``stiffness_cap``, :class:`~nhh_pin.control.stiffness.StiffnessCap`: the
+  passivity condition the Z-width maps evaluate, at the handle's pose): an environment that declares a stiffness
+  and damping beyond it has its wrench scaled down to the cap, and the loop says so once
+  (:attr:`~nhh_pin.HapticLoop.notices`);
 * a **watchdog** (:class:`Watchdog`, :data:`FAULT_KINDS`): every failure makes the command fall
   back to gravity compensation at the last valid configuration (``fault_mode="zero"``: zero
   torque). A fault stays active until ``recovery_cycles`` consecutive good cycles have passed,
@@ -39,6 +43,7 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..model.handle import SingularityBlend
 from .laws import limit_wrench_into, output_into
+from .stiffness import StiffnessCap
 
 __all__ = ["FAULT_KINDS", "Event", "FaultKind", "FaultMode", "SafetySettings", "Watchdog", "limit_wrench", "slew_limit"]
 
@@ -130,6 +135,11 @@ class SafetySettings:
         Length of the ring buffer of events.
     fault_mode : {"gravity", "zero"}
         The command while faulted.
+    stiffness_cap : StiffnessCap, optional
+        The largest wall impedance per pose at the loop's rate (:mod:`~nhh_pin.control.stiffness`); None (the
+        default): no cap. Make it for the rate the loop runs at (the cap does not measure it: a 1 kHz cap on a
+        loop at 500 Hz is twice too high), with the friction of the device it runs on; the loop checks that it was
+        made for its design. Settings holding one compare equal only with the same cap object.
     """
 
     ramp_time: float = 0.5
@@ -157,6 +167,7 @@ class SafetySettings:
     range_margin: float = 1e-3
     event_log_size: int = 256
     fault_mode: FaultMode = "gravity"
+    stiffness_cap: StiffnessCap | None = None
     blend: SingularityBlend = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -189,6 +200,8 @@ class SafetySettings:
         if self.singularity_zero >= self.singularity_full:
             raise InputError(f"SafetySettings: singularity_zero {self.singularity_zero} must be below "
                              f"singularity_full {self.singularity_full}")
+        if self.stiffness_cap is not None and not isinstance(self.stiffness_cap, StiffnessCap):
+            raise InputError(f"SafetySettings.stiffness_cap: expected a StiffnessCap or None, got {self.stiffness_cap!r}")
         if self.fault_mode not in ("gravity", "zero"):
             raise InputError(f"SafetySettings.fault_mode: expected 'gravity' or 'zero', got {self.fault_mode!r}")
         object.__setattr__(self, "blend", SingularityBlend(self.singularity_zero, self.singularity_full,

@@ -33,3 +33,30 @@ def test_the_table_and_the_figure(tmp_path):
     bad = subprocess.run([sys.executable, "scripts/zwidth.py", "--rates", "0"], cwd=ROOT, capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "rates" in bad.stderr
+
+
+def test_the_maps_quick(tmp_path):
+    """nhh-zwidth-maps --quick here (no Dask workers): the CSV's caps against the formula from its own columns (the
+    least friction, at most the friction of the motion along the direction alone), the any-normal cap no larger than
+    any axis's, the figures written."""
+    out = subprocess.run([sys.executable, "scripts/zwidth_maps.py", "--quick", "--workers", "0", "--rates", "1000",
+                          "2000", "--no-progress", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "zwidth_maps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 8 * 3
+    for row in rows:
+        for d in ("lateral", "lateral_y", "axial", "torsion"):
+            b = float(row[f"least_viscous_{d}"])
+            assert b <= float(row[f"viscous_{d}"]) * (1 + 1e-4)
+            assert float(row[f"cap_{d}_1000Hz"]) == pytest.approx(2 * b / (3e-3), rel=1e-4)
+            assert float(row[f"cap_{d}_2000Hz"]) == pytest.approx(2 * float(row[f"cap_{d}_1000Hz"]), rel=1e-4)
+        assert float(row["cap_translation_1000Hz"]) <= min(float(row[f"cap_{d}_1000Hz"])
+                                                           for d in ("lateral", "lateral_y", "axial")) * (1 + 1e-4)
+    for name in ("zwidth_caps.png", "zwidth_translation_cap.png", "zwidth_stability_lateral.png"):
+        assert (tmp_path / name).stat().st_size > 20_000
+    assert "cap of a wall with any normal" in out.stdout
+    bad = subprocess.run([sys.executable, "scripts/zwidth_maps.py", "--grid", "0", "3", "1", "1"], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "grid" in bad.stderr

@@ -21,8 +21,10 @@ The reduction holds the other directions still; a hand that leaves them free fee
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ...errors import InputError, SingularConfigurationError
 from ...hardware.encoders import Encoders
@@ -30,10 +32,51 @@ from ...hardware.twin_errors import TwinDraw
 from ...model import Device
 from .one_dof import OneDofDevice
 
-__all__ = ["DIRECTIONS", "reduce_to_direction"]
+__all__ = ["DIRECTIONS", "PoseReduction", "friction_arrays", "reduce_along", "reduce_pose", "reduce_to_direction"]
 
 #: The rendered directions and their index in the handle's coordinates.
 DIRECTIONS = {"lateral": 0, "lateral_y": 1, "axial": 2, "torsion": 3}
+
+
+@dataclass(frozen=True)
+class PoseReduction:
+    """The four rendered directions at one pose (module docstring), before a friction is chosen.
+
+    Attributes
+    ----------
+    mass : numpy.ndarray
+        Apparent mass per direction (4,) [kg x 3, kg m^2].
+    joint_rates : numpy.ndarray
+        Tree velocities per unit rate of each direction (4, nv) [rad/s or m/s per m/s or rad/s].
+    resolution : numpy.ndarray
+        Largest step of each direction's reading for one count of the moving encoders (4,) [m x 3, rad].
+    """
+
+    mass: NDArray[np.float64]
+    joint_rates: NDArray[np.float64]
+    resolution: NDArray[np.float64]
+
+
+def reduce_pose(device: Device, q: ArrayLike, encoders: Encoders | None = None) -> PoseReduction:
+    """The mass, the tree rates and the encoder step of every rendered direction at ``q`` (one kinematics pass).
+
+    Raises
+    ------
+    SingularConfigurationError
+        At a parallel or serial singularity.
+    """
+    terms = device.terms(q, gravity=False)
+    S = device.velocity_map(q)
+    try:
+        rates = np.linalg.solve(terms.Jt, np.eye(4))   # column i: qa_dot of direction i
+    except np.linalg.LinAlgError as exc:
+        raise SingularConfigurationError("the handle Jacobian is singular here: no reduction") from exc
+    res = (Encoders.for_device(device) if encoders is None else encoders).resolution
+    step = np.empty(4)
+    for i in range(4):
+        moving = np.abs(rates[:, i]) > 1e-9 * float(np.max(np.abs(rates[:, i])))
+        step[i] = float(np.sum((np.abs(terms.Jt[i]) * res)[moving]))
+    return PoseReduction(np.diag(device.apparent_inertia(q)).copy(), (S @ rates).T.copy(), step)
 
 
 def reduce_to_direction(device: Device, q: ArrayLike, direction: str, draw: TwinDraw,
@@ -42,7 +85,8 @@ def reduce_to_direction(device: Device, q: ArrayLike, direction: str, draw: Twin
 
     ``encoders``: the resolutions (default :meth:`Encoders.for_device <nhh_pin.hardware.Encoders.for_device>`: 4096
     counts per motor turn). Module docstring for the formulas; the twin's inertias are not used (the device's model
-    is what the controller and the maps know).
+    is what the controller and the maps know). ``draw`` may be any friction with per-tree-joint ``coulomb`` and
+    ``viscous`` arrays (nv,) (a :class:`~nhh_pin.closed_chain.friction.JointFriction`).
 
     Raises
     ------
@@ -53,19 +97,62 @@ def reduce_to_direction(device: Device, q: ArrayLike, direction: str, draw: Twin
     """
     if direction not in DIRECTIONS:
         raise InputError(f"direction: expected one of {sorted(DIRECTIONS)}, got {direction!r}")
-    i = DIRECTIONS[direction]
-    nv = device.model.nv
-    if draw.coulomb.shape != (nv,) or draw.viscous.shape != (nv,):
-        raise InputError(f"draw: expected friction per tree joint ({nv},), got {draw.coulomb.shape}")
+    return reduce_along(device, q, np.eye(4)[DIRECTIONS[direction]], draw, encoders)
+
+
+def reduce_along(device: Device, q: ArrayLike, w: ArrayLike, draw: TwinDraw,
+                 encoders: Encoders | None = None) -> OneDofDevice:
+    """The 1-DoF device along the unit vector ``w`` (4,) of the rendered coordinates at ``q``.
+
+    ``w``: a wall's normal in the handle frame, ``(R^T n, 0)``; ``(0, 0, 0, 1)``, the torsion; or a motion that mixes
+    them (the least-dissipating motion of a wall, :func:`~nhh_pin.control.stiffness.least_friction`): its coordinate
+    then counts metres and radians together, and the mass, friction and step are per unit of it.
+
+    The module docstring's formulas with ``qa_dot = Jt^-1 w``: mass ``w^T Lambda w``, the friction of the tree rates
+    ``S qa_dot``, and the step of the reading ``w . (Jt qa)``.
+
+    Raises
+    ------
+    InputError
+        ``w`` not a unit vector of 4; a draw of another size.
+    SingularConfigurationError
+        At a parallel or serial singularity.
+    """
+    w = np.asarray(w, dtype=float)
+    if w.shape != (4,) or not np.all(np.isfinite(w)) or abs(float(np.linalg.norm(w)) - 1.0) > 1e-9:
+        raise InputError(f"w: expected a unit vector of 4 (rendered coordinates), got {w.tolist()}")
+    coulomb, viscous = friction_arrays(draw, device.model.nv)
     terms = device.terms(q, gravity=False)
     S = device.velocity_map(q)
     try:
-        qa_dot = np.linalg.solve(terms.Jt, np.eye(4)[i])
+        qa_dot = np.linalg.solve(terms.Jt, w)
     except np.linalg.LinAlgError as exc:
         raise SingularConfigurationError("the handle Jacobian is singular here: no reduction") from exc
     v = S @ qa_dot
-    mass = float(device.apparent_inertia(q)[i, i])
     res = (Encoders.for_device(device) if encoders is None else encoders).resolution
     moving = np.abs(qa_dot) > 1e-9 * float(np.max(np.abs(qa_dot)))
-    return OneDofDevice(mass, float(np.sum(draw.viscous * v * v)), float(np.sum(draw.coulomb * np.abs(v))),
-                        float(np.sum((np.abs(terms.Jt[i]) * res)[moving])))
+    step = float(np.sum((np.abs(w @ terms.Jt) * res)[moving]))
+    mass = float(w @ device.apparent_inertia(q) @ w)
+    return OneDofDevice(mass, float(np.sum(viscous * v * v)), float(np.sum(coulomb * np.abs(v))), step)
+
+
+def friction_arrays(friction: object, nv: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(coulomb, viscous)`` (nv,) of a friction per tree joint (a twin draw, a joint friction), checked.
+
+    Raises
+    ------
+    InputError
+        No such arrays, another size, negative or non-finite values.
+    """
+    c, b = getattr(friction, "coulomb", None), getattr(friction, "viscous", None)
+    try:
+        if c is None or b is None:
+            raise TypeError("no coulomb and viscous attributes")
+        coulomb = np.asarray(c, dtype=np.float64)
+        viscous = np.asarray(b, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"friction: expected coulomb and viscous arrays per tree joint, got {friction!r}") from exc
+    for name, a in (("coulomb", coulomb), ("viscous", viscous)):
+        if a.shape != (nv,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise InputError(f"friction.{name}: expected {nv} finite values >= 0 per tree joint, got {a.tolist()}")
+    return coulomb, viscous
