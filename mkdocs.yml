@@ -89,6 +89,7 @@ nav:
       - Position control (robotic mode): position_control.md
       - Identification and calibration: identification.md
       - "What wall the nHH can render: the 1-DoF theory": zwidth.md
+      - "Transparency in free space": transparency.md
   - API reference:
       - api/index.md
       - nhh_pin: api/nhh_pin.md

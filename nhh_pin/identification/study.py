@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..hardware import SimulatedDevice, TwinErrors
-from ..model import Device, is_physically_consistent
+from ..model import Device, IdentifiedModel, is_physically_consistent
 from .base import base_parameters
 from .dynamic import FilterSettings, identification_data, identify, prediction_rms, run_excitation, true_parameters
 from .excitation import optimise_excitation
@@ -39,7 +39,7 @@ Vector = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class RunResult:
-    """One seed's figures (module docstring); ``rms_ratio`` (4,), the others scalars."""
+    """One seed's figures (module docstring); ``rms_ratio`` (4,), the others scalars; ``model`` the identified model."""
 
     seed: int
     relative_error: float
@@ -53,6 +53,7 @@ class RunResult:
     simulated_time: float
     compute_time: float
     rows: int
+    model: IdentifiedModel | None = None
 
 
 def identification_run(device: Device, seed: int, periods: int = 2, held_out_periods: int = 1,
@@ -94,4 +95,4 @@ def identification_run(device: Device, seed: int, periods: int = 2, held_out_per
                      float(np.linalg.norm(beta_c - beta) / np.linalg.norm(beta)), float(fit.covers(beta).mean()),
                      prediction_rms(base, data_h, fit.beta) / truth_rms, prediction_rms(base, data_h, beta_c) / truth_rms,
                      consistent, cfit.cost / ls_cost, fit.condition,
-                     float(simulated), time.perf_counter() - t_start, fit.rows)
+                     float(simulated), time.perf_counter() - t_start, fit.rows, model)
