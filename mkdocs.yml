@@ -85,6 +85,7 @@ nav:
       - Design synthesis: tutorials/design-synthesis.md
       - Designing for guarantees: synthesis_guarantees.md
       - Comparison with an SPM: tutorials/spm-comparison.md
+      - "A wall the device can render, a handle that feels light": tutorials/zwidth-and-transparency.md
       - Teleoperation: teleoperation.md
       - Position control (robotic mode): position_control.md
       - Identification and calibration: identification.md
