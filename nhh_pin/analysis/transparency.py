@@ -245,6 +245,8 @@ def free_space_pass(device: Device, path: PassPath, speed: float, compensation: 
     speed = as_positive(speed, "speed", "m/s")
     length, ramp = as_positive(length, "length", "m"), as_positive(ramp, "ramp", "s")
     settle, dt = as_positive(settle, "settle", "s"), as_positive(dt, "dt", "s")
+    if isinstance(after, bool) or not isinstance(after, (int, float)) or not 0.0 <= after < math.inf:
+        raise InputError(f"after: expected a time >= 0 [s], got {after!r}")
     if not isinstance(compensation, Compensation):
         raise InputError(f"compensation: expected a Compensation, got {type(compensation).__name__}")
     if not isinstance(path, PassPath):
@@ -303,7 +305,9 @@ STUDY_TILT = 0.2
 
 
 def standard_passes(device: Device, length: float = STUDY_LENGTH, tilt: float = STUDY_TILT) -> dict[str, PassPath]:
-    """The three paths of the study, centred at ``tilt`` [rad], azimuth 0, mid-stroke (their length plus the ramps').
+    """The three paths of the study: their first ``length`` [m] centred at ``tilt`` [rad], azimuth 0, mid-stroke.
+
+    A pass at ``speed`` runs on for ``speed * ramp`` beyond that (the two ramps).
 
     ``"lateral x"``, ``"lateral y"``: arcs at constant insertion along the handle frame's x and y at the centre;
     ``"axial"``: a line along the shaft.
@@ -378,7 +382,7 @@ def _passes(args: tuple[Design, int, Identification, str, tuple[float, ...], flo
     device = Device(design)
     path = standard_passes(device, length)[direction]
     centre = device.ik(0.0, STUDY_TILT, 0.0, design.workspace.mid_stroke)
-    mass = felt_mass(device, centre, path.tangent(0.5 * (length + max(speeds) * RAMP)))
+    mass = felt_mass(device, centre, path.tangent(0.5 * length))   # the tangent at the path's centre
     rows: list[dict[str, Any]] = []
     for c in study_compensations(device, seed, identified):
         for v in speeds:

@@ -9,12 +9,21 @@ rendered coordinates (handle-frame lateral x, y, shaft; torsion about the shaft)
 ``f = Jt^-T S^T tau_f`` (4,), put in the base frame at the handle centre (the two moments across the shaft are
 zero: through the remote centre they do no work the motors can deliver apart from the lateral force's).
 
-**It is positive feedback.** Compensating more viscous friction than the device has gives it negative damping, and
-a Coulomb term switched by a noisy velocity chatters. ``fraction`` (default 0.8) compensates part of the model, and
-``v_c`` is a smoothing velocity far above the encoder's noise (defaults: 0.05 rad/s on a revolute joint, 5 mm/s on a
-prismatic one), not the plant's stiction velocity: below it the compensation fades linearly to zero. With a
-:class:`~nhh_pin.control.StiffnessCap` in the safety layer, make the cap with the friction the compensation leaves
-(:meth:`FrictionCompensation.remaining`): the cap counts on the device's viscous friction, which this pays back.
+**It is positive feedback, and nothing here knows whether a hand holds the handle.** Paying all of the device's
+friction leaves a released handle gliding; paying more (a model above the device's, or ``fraction`` too high) gives
+it negative damping and a push along its motion, and it runs on to the edge of the workspace, where the loop's
+range checks fault and release the motors (measured on the realistic twin by an independent review: a model 1.5x the
+twin's at ``fraction`` 0.8 drove a released handle axially into the end of the stroke at 0.23 m/s; the twin's own
+friction at 0.8, and the identified friction at 0.8, stop it). Hence ``fraction`` (default 0.8: the margin for the
+model's error), and the compensation fades out between ``fade_speed`` and twice it (0.4-0.8 m/s at the handle;
+3-6 rad/s about the shaft): it never pushes a handle faster than that. The Coulomb term is smoothed with ``v_c``
+(defaults 0.05 rad/s on a revolute joint, 5 mm/s on a prismatic one), not the plant's stiction velocity (1e-4);
+one encoder count through the loop's velocity filter is of that order (0.17 rad/s, 3.2 mm/s), so a hand holding
+still with a 0.5 mm tremor gets up to 0.57 N of buzz (0.26 N with 0.3 rad/s and 30 mm/s, at the price of twice the
+force felt in motion). With a :class:`~nhh_pin.control.StiffnessCap` in the safety layer, make the cap with the
+friction the compensation leaves (:meth:`FrictionCompensation.remaining`): the cap counts on the device's viscous
+friction, which this pays back. Each call costs a velocity map and the handle terms (~80 us: the loop's cycle goes
+from ~20 to ~105 us median).
 """
 
 from __future__ import annotations
@@ -27,12 +36,16 @@ from numpy.typing import ArrayLike, NDArray
 from ..closed_chain import ChainState
 from ..errors import InputError, SingularConfigurationError
 from ..model import Device
+from ..validation import as_positive, as_vector
 from .environments import Environment, HandleState
 
 __all__ = ["FrictionCompensation", "JointFrictionLeft", "joint_friction_efforts"]
 
 Vector = NDArray[np.float64]
 
+#: Handle speed [m/s] and rate about the shaft [rad/s] from which the compensation fades (to none at twice them).
+FADE_SPEED = 0.4
+FADE_RATE = 3.0
 #: Default smoothing velocity of the compensation's Coulomb term: revolute [rad/s], prismatic [m/s] joints.
 SMOOTHING_REVOLUTE = 0.05
 SMOOTHING_PRISMATIC = 5e-3
@@ -81,10 +94,15 @@ class FrictionCompensation:
         In [0, 1]: the part of the model compensated.
     smoothing : float or array (nv,), optional
         ``v_c`` [rad/s or m/s] of the Coulomb term (default: per joint type, module docstring).
+    fade_speed : float
+        [m/s]: the compensation fades linearly from full at this handle speed to none at twice it.
+    fade_rate : float
+        [rad/s]: likewise with the handle's rate about the shaft.
     """
 
     def __init__(self, device: Device, friction: object, environment: Environment | None = None,
-                 fraction: float = 0.8, smoothing: ArrayLike | None = None) -> None:
+                 fraction: float = 0.8, smoothing: ArrayLike | None = None, fade_speed: float = FADE_SPEED,
+                 fade_rate: float = FADE_RATE) -> None:
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
         model = device.model
@@ -103,6 +121,8 @@ class FrictionCompensation:
         if environment is not None and not callable(getattr(environment, "wrench", None)):
             raise InputError(f"environment: expected an Environment (a wrench(state) method) or None, got {environment!r}")
         self.environment = environment
+        self.fade_speed = as_positive(fade_speed, "fade_speed", "m/s")
+        self.fade_rate = as_positive(fade_rate, "fade_rate", "rad/s")
         self._state = ChainState(device.chain)
 
     def __repr__(self) -> str:
@@ -111,7 +131,9 @@ class FrictionCompensation:
     def remaining(self, friction: object | None = None) -> JointFrictionLeft:
         """The friction per tree joint left on a device whose own is ``friction`` (default: the model's).
 
-        ``max(b - fraction b_model, 0)``, and likewise for the Coulomb terms.
+        ``b - fraction b_model``, and likewise for the Coulomb terms: signed. A negative value is a joint the
+        compensation makes active (it pays more than the device loses there); a
+        :class:`~nhh_pin.control.StiffnessCap` made with it refuses it, as it should.
 
         What a :class:`~nhh_pin.control.StiffnessCap` must be made with when the loop also runs this compensation:
         the viscous friction the cap counts on is the part not paid back.
@@ -121,30 +143,36 @@ class FrictionCompensation:
                                                              "friction.coulomb", "N m or N")
         b = self.viscous if friction is None else _per_joint(getattr(friction, "viscous", None), nv,
                                                              "friction.viscous", "N m s/rad or N s/m")
-        return JointFrictionLeft(np.maximum(c - self.fraction * self.coulomb, 0.0),
-                                 np.maximum(b - self.fraction * self.viscous, 0.0))
+        return JointFrictionLeft(c - self.fraction * self.coulomb, b - self.fraction * self.viscous)
 
     def compensation(self, q: ArrayLike, qa_dot: ArrayLike) -> Vector:
         """The compensating wrench (6,) [N, N m] (base frame, at the handle centre) at ``q`` and motor rates ``qa_dot``.
 
+        ``fraction`` of the model's, times the speed fade (:attr:`fade_speed`, :attr:`fade_rate`).
+
         Raises
         ------
+        InputError
+            ``q`` or ``qa_dot`` (4,) [rad/s x 3, m/s] not finite or of the wrong size.
         SingularConfigurationError
             The handle Jacobian ``Jt`` is singular at ``q``.
         """
-        q = np.asarray(q, dtype=float)
+        q = as_vector(q, self.device.model.nq, "q")
+        qa_dot = as_vector(qa_dot, 4, "qa_dot [rad/s x 3, m/s]")
         S = self._state.update(q).velocity_map
         terms = self.device.terms(q, check_closure=False, gravity=False)
-        tau_a = S.T @ joint_friction_efforts(S @ np.asarray(qa_dot, dtype=float), self.coulomb, self.viscous,
-                                             self.smoothing)
+        tau_a = S.T @ joint_friction_efforts(S @ qa_dot, self.coulomb, self.viscous, self.smoothing)
         try:
             f = np.linalg.solve(terms.Jt.T, tau_a)
         except np.linalg.LinAlgError as exc:
             raise SingularConfigurationError("the handle Jacobian is singular here: no friction compensation") from exc
         if not np.all(np.isfinite(f)):
             raise SingularConfigurationError("the handle Jacobian is singular here: no friction compensation")
+        rates = terms.Jt @ qa_dot   # handle-frame velocity [m/s] and the rate about the shaft [rad/s]
+        fade = (min(1.0, max(0.0, 2.0 - float(np.linalg.norm(rates[:3])) / self.fade_speed))
+                * min(1.0, max(0.0, 2.0 - abs(float(rates[3])) / self.fade_rate)))
         R = terms.placement.rotation
-        return self.fraction * np.r_[R @ f[:3], f[3] * R[:, 2]]
+        return self.fraction * fade * np.r_[R @ f[:3], f[3] * R[:, 2]]
 
     def wrench(self, state: HandleState) -> Vector:
         """The environment's wrench plus :meth:`compensation` at ``state`` (6,) [N, N m]."""

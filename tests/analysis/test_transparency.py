@@ -20,7 +20,14 @@ from nhh_pin.analysis.transparency import (
     standard_passes,
 )
 from nhh_pin.closed_chain import ChainState
-from nhh_pin.control import FrictionCompensation, HandleState, VirtualWall, declared_impedance, joint_friction_efforts
+from nhh_pin.control import (
+    FrictionCompensation,
+    HandleState,
+    StiffnessCap,
+    VirtualWall,
+    declared_impedance,
+    joint_friction_efforts,
+)
 from nhh_pin.errors import InputError, NhhError, SingularConfigurationError
 from nhh_pin.hardware import TwinErrors
 from nhh_pin.model.handle import HandleTerms
@@ -41,7 +48,7 @@ def test_the_compensation_pays_the_joint_friction(knee):
     rng = np.random.default_rng(5)
     state = ChainState(knee.chain)
     for fraction in (1.0, 0.8):
-        fc = FrictionCompensation(knee, draw, fraction=fraction)
+        fc = FrictionCompensation(knee, draw, fraction=fraction, fade_speed=1e9, fade_rate=1e9)   # no fade here
         for _ in range(5):
             q = knee.ik(*knee.random_pose(rng))
             qa_dot = rng.normal(scale=0.3, size=4)
@@ -64,10 +71,57 @@ def test_the_compensation_pays_the_joint_friction(knee):
     assert declared_impedance(wrapped).stiffness == 300.0
     left = fc.remaining()
     np.testing.assert_allclose(left.viscous, (1 - 0.8) * draw.viscous)
+    over = FrictionCompensation(knee, type("F", (), {"coulomb": draw.coulomb, "viscous": 2 * draw.viscous})(),
+                                fraction=0.8).remaining(draw)
+    np.testing.assert_allclose(over.viscous, -0.6 * draw.viscous)          # signed: the joints it makes active
+    with pytest.raises(InputError, match="viscous"):
+        StiffnessCap(knee, over, 1000.0)
     np.testing.assert_allclose(FrictionCompensation(knee, draw, fraction=1.0).remaining(draw).coulomb, 0.0, atol=1e-15)
     more = FrictionCompensation(knee, draw, fraction=0.5).remaining(type("F", (), {"coulomb": 2 * draw.coulomb,
                                                                                    "viscous": 2 * draw.viscous})())
     np.testing.assert_allclose(more.viscous, 1.5 * draw.viscous)
+
+
+def test_the_compensation_fades_with_the_handle_speed(knee):
+    """Full up to fade_speed, none from twice it, linear between; likewise with the rate about the shaft."""
+    draw = TwinErrors().draw(knee, seed=1)
+    fc = FrictionCompensation(knee, draw, fraction=1.0, fade_speed=0.2, fade_rate=1.0)
+    ref = FrictionCompensation(knee, draw, fraction=1.0, fade_speed=1e9, fade_rate=1e9)
+    q = knee.ik(0.4, 0.25, 0.1, 0.26)
+    Jt = knee.terms(q, gravity=False).Jt
+    for rendered, expected in (((0.1, 0, 0, 0), 1.0), ((0.3, 0, 0, 0), 0.5), ((0, 0.4, 0, 0), 0.0),
+                               ((0, 0, 0.25, 0), 0.75), ((0, 0, 0, 1.5), 0.5), ((0, 0, 0.3, 1.5), 0.25)):
+        qa_dot = np.linalg.solve(Jt, np.array(rendered, dtype=float))
+        np.testing.assert_allclose(fc.compensation(q, qa_dot), expected * ref.compensation(q, qa_dot), atol=1e-12)
+
+
+def test_a_released_handle_stops(knee):
+    """On the realistic twin the hand drags the handle at 0.2 m/s and lets go while it moves: with 0.8 of the
+    twin's own friction paid the handle stops within 50 mm, the loop normal throughout (a model that pays more than
+    the device loses would not: module docstring)."""
+    from nhh_pin.hardware import DeployedLoop, Hand, SimulatedDevice
+    draw = TwinErrors().draw(knee, seed=0)
+    for name in ("lateral x", "axial"):
+        path = standard_passes(knee)[name]
+        q0 = configuration_at(knee, path.start)
+
+        def target(t, path=path):
+            return path.point(float(pass_distance(np.array([t - 0.4]), 0.2, 0.05, 1.0)[0]))
+        sim = SimulatedDevice(knee, q0, errors=TwinErrors(), seed=0,
+                              hand=Hand(target, stiffness=3000.0, damping=40.0, tremor=0.0, release_time=0.6))
+        loop = nhh_pin.HapticLoop(knee, FrictionCompensation(knee, draw), nhh_pin.control.SafetySettings(ramp_time=0.2))
+        deployed = DeployedLoop(loop, sim.encoders, sim.drive)
+        loop.start(knee.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
+        P = []
+        for _ in range(1600):
+            deployed.cycle(sim)
+            P.append(sim.handle_position())
+        P = np.array(P)
+        v = np.linalg.norm(np.diff(P, axis=0), axis=1) / 1e-3
+        assert v[598] > 0.15, name                        # moving when released
+        assert v[-100:].max() < 1e-3, name                # stopped
+        assert np.linalg.norm(P[-1] - P[600]) < 0.05, name
+        assert set(loop.cycles) == {"normal"}, (name, loop.cycles)
 
 
 def test_the_compensation_refuses_bad_input(knee, monkeypatch):
@@ -77,6 +131,13 @@ def test_the_compensation_refuses_bad_input(knee, monkeypatch):
                           ({"smoothing": [0.1, 0.2]}, "smoothing"), ({"environment": 3}, "environment")):
         with pytest.raises(InputError, match=match):
             FrictionCompensation(**{"device": knee, "friction": draw, **kwargs})
+    fc = FrictionCompensation(knee, draw)
+    q = knee.ik(0.3, 0.2, 0.0, 0.27)
+    for qa_dot in (np.full(4, np.nan), np.ones(3), [1, 2, 3, np.inf]):
+        with pytest.raises(InputError, match="qa_dot"):
+            fc.compensation(q, qa_dot)
+    with pytest.raises(InputError, match="fade_speed"):
+        FrictionCompensation(knee, draw, fade_speed=0.0)
 
     class Bad:
         coulomb = np.full(knee.model.nv, -1.0)

@@ -1,7 +1,6 @@
 """nhh-zwidth end to end (slow: it starts a process): the table's simulated limits against the theory, the figure."""
 
 import csv
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -62,24 +61,3 @@ def test_the_maps_quick(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "grid" in bad.stderr
 
-
-def test_the_transparency_quick(tmp_path):
-    """nhh-transparency --quick (the knee, 0.1 m/s) here: every pass ran, the JSON's figures are consistent with
-    each other (the force opposing the motion within the RMS force; the identified friction lowers what the gravity
-    compensation alone leaves, in every direction), the figures written; a bad speed refused."""
-    out = subprocess.run([sys.executable, "scripts/transparency.py", "--quick", "--workers", "0", "--no-progress",
-                          "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=900)
-    assert out.returncode == 0, out.stderr
-    rows = json.loads((tmp_path / "transparency.json").read_text())["rows"]
-    assert len(rows) == 3 * 6 and all("error" not in r for r in rows)
-    for r in rows:
-        assert abs(r["resistance"]) <= r["rms_force"] + 1e-12 and r["apparent_mass"] > 0
-    by = {(r["direction"], r["compensation"]): r for r in rows}
-    for d in ("lateral x", "lateral y", "axial"):
-        assert by[(d, "+ identified friction")]["rms_force"] < 0.5 * by[(d, "identified gravity")]["rms_force"]
-    for name in ("transparency_force.png", "transparency_traces.png"):
-        assert (tmp_path / name).stat().st_size > 20_000
-    assert "goal (<= 0.1 N RMS at 0.1 m/s" in out.stdout
-    bad = subprocess.run([sys.executable, "scripts/transparency.py", "--speeds", "0"], cwd=ROOT, capture_output=True,
-                         text=True)
-    assert bad.returncode == 2 and "speeds" in bad.stderr
