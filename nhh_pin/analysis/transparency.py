@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..control import ConstantWrench, FrictionCompensation, HapticLoop, SafetySettings
+from ..control.trajectory import task_poses
 from ..errors import InputError, NhhError
 from ..hardware import DeployedLoop, Hand, MotorDrive, SimulatedDevice
 from ..hardware.twin_errors import TwinErrors
@@ -209,23 +210,17 @@ def pass_distance(t: ArrayLike, speed: float, ramp: float, cruise: float) -> Arr
 def configuration_at(device: Device, p: ArrayLike, phi: float = 0.0) -> Array:
     """The assembled ``q`` whose handle centre is at ``p`` (3,) [m], base frame, with self-rotation ``phi`` [rad].
 
+    The task pose of ``p`` (:func:`~nhh_pin.control.trajectory.task_poses`) through the inverse kinematics.
+
     Raises
     ------
     InputError
-        ``p`` is not a task pose of the device (or not (3,) finite).
+        ``p`` not (3,) finite.
+    UnreachablePose
+        ``p`` outside the task workspace.
     """
     p = as_vector(p, 3, "p [m]")
-    e0 = device.pose(device.ik(0.0, 0.3, phi, float(np.linalg.norm(p)))).placement.rotation[:, 2]
-    e90 = device.pose(device.ik(0.5 * math.pi, 0.3, phi, float(np.linalg.norm(p)))).placement.rotation[:, 2]
-    a0, a90 = e0 - e0[2] * np.array([0, 0, 1.0]), e90 - e90[2] * np.array([0, 0, 1.0])
-    lateral = p - p[2] * np.array([0, 0, 1.0])
-    psi = math.atan2(float(lateral @ a90) / float(a90 @ a90), float(lateral @ a0) / float(a0 @ a0))
-    theta = math.atan2(float(np.linalg.norm(lateral)), float(p[2]))
-    q = device.ik(psi, theta, phi, float(np.linalg.norm(p)))  # the handle centre is T from the remote centre
-    err = float(np.linalg.norm(device.pose(q).placement.translation - p))
-    if err > 1e-6:
-        raise InputError(f"the pass's start {p.tolist()} [m] is not a task pose of this device ({err:.2e} m off)")
-    return q
+    return device.ik(*task_poses(device, p[None, :], [phi])[0])
 
 
 def free_space_pass(device: Device, path: PassPath, speed: float, compensation: Compensation,

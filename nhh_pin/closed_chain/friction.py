@@ -42,7 +42,7 @@ from .assembly import Assembler
 from .dynamics import ClosedChainDynamics
 from .state import ChainState
 
-__all__ = ["FrictionIntegrator", "JointFriction", "implicit_friction"]
+__all__ = ["FrictionIntegrator", "JointFriction", "friction_arrays", "implicit_friction"]
 
 Vector = NDArray[np.float64]
 #: ``external(s, q, v) -> actuated efforts (na,)``, ``s`` [s] the sub-step's start after the step's: efforts
@@ -87,6 +87,31 @@ class JointFriction:
     def efforts(self, w: Vector) -> Vector:
         """Friction efforts (nv,) [N m or N] on the joints at joint velocities ``w`` (nv,)."""
         return -(self.coulomb * np.tanh(w / self.stiction_velocity) + self.viscous * w)
+
+
+def friction_arrays(friction: object, nv: int, names: tuple[str, ...] = ("coulomb", "viscous")
+                    ) -> tuple[Vector, ...]:
+    """The per-joint arrays ``names`` (nv,) of a friction, checked finite and >= 0.
+
+    Any object that has them: a :class:`JointFriction`, a twin's draw, an identified model. By default
+    ``(coulomb, viscous)`` [N m or N, N m s/rad or N s/m].
+
+    Raises
+    ------
+    InputError
+        An array missing, of another size, negative or not finite.
+    """
+    values = [getattr(friction, name, None) for name in names]
+    try:
+        if any(v is None for v in values):
+            raise TypeError("missing")
+        arrays = tuple(np.asarray(v, dtype=np.float64) for v in values)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"friction: expected {' and '.join(names)} arrays per tree joint, got {friction!r}") from exc
+    for name, a in zip(names, arrays, strict=True):
+        if a.shape != (nv,) or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise InputError(f"friction.{name}: expected {nv} finite values >= 0 per tree joint, got {a.tolist()}")
+    return arrays
 
 
 class FrictionIntegrator:

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
+from ..closed_chain.friction import JointFriction, friction_arrays
 from ..errors import InputError, SingularConfigurationError
 from ..model import Device
 from ..validation import as_positive, as_vector
@@ -52,23 +53,33 @@ SMOOTHING_PRISMATIC = 5e-3
 
 
 def joint_friction_efforts(v: ArrayLike, coulomb: ArrayLike, viscous: ArrayLike, smoothing: ArrayLike) -> Vector:
-    """``c tanh(v / v_c) + b v`` (nv,) [N m or N] at the tree rates ``v`` (nv,) [rad/s or m/s]."""
-    v = np.asarray(v, dtype=float)
-    return np.asarray(coulomb) * np.tanh(v / np.asarray(smoothing)) + np.asarray(viscous) * v
+    """``c tanh(v / v_c) + b v`` (nv,) [N m or N] at the tree rates ``v`` (nv,) [rad/s or m/s].
+
+    The friction :class:`~nhh_pin.closed_chain.friction.JointFriction` opposes to ``v``, with ``v_c`` its
+    regularisation velocity.
+    """
+    model = JointFriction(np.asarray(coulomb, dtype=float), np.asarray(viscous, dtype=float),
+                          np.asarray(smoothing, dtype=float))
+    return -model.efforts(np.asarray(v, dtype=float))
 
 
-def _per_joint(value: object, nv: int, name: str, unit: str, positive: bool = False) -> Vector:
+def _read_only(a: Vector) -> Vector:
+    a = np.array(a, dtype=np.float64)
+    a.flags.writeable = False
+    return a
+
+
+def _smoothing(value: object, nv: int) -> Vector:
+    """``v_c`` (nv,) [rad/s or m/s] from one value or one per tree joint, each finite and > 0."""
     try:
         a = np.array(value, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{name}: expected {nv} values [{unit}] per tree joint, got {value!r}") from exc
+        raise InputError(f"smoothing: expected {nv} values [rad/s or m/s] per tree joint, got {value!r}") from exc
     if a.size == 1:
         a = np.full(nv, float(a[0]))
-    if a.shape != (nv,) or not np.all(np.isfinite(a)) or np.any(a <= 0 if positive else a < 0):
-        raise InputError(f"{name}: expected {nv} finite values {'> 0' if positive else '>= 0'} [{unit}] per tree "
-                         f"joint, got {a.tolist()}")
-    a.flags.writeable = False
-    return a
+    if a.shape != (nv,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise InputError(f"smoothing: expected {nv} finite values > 0 [rad/s or m/s] per tree joint, got {a.tolist()}")
+    return _read_only(a)
 
 
 @dataclass(frozen=True)
@@ -108,13 +119,13 @@ class FrictionCompensation:
         model = device.model
         nv = model.nv
         self.device = device
-        self.coulomb = _per_joint(getattr(friction, "coulomb", None), nv, "friction.coulomb", "N m or N")
-        self.viscous = _per_joint(getattr(friction, "viscous", None), nv, "friction.viscous", "N m s/rad or N s/m")
+        coulomb, viscous = friction_arrays(friction, nv)
+        self.coulomb, self.viscous = _read_only(coulomb), _read_only(viscous)
         if smoothing is None:
             kinds = [j.shortname() for j in model.joints][1:]
             smoothing = [SMOOTHING_PRISMATIC if "P" in k.replace("JointModel", "") else SMOOTHING_REVOLUTE
                          for k in kinds]
-        self.smoothing = _per_joint(smoothing, nv, "smoothing", "rad/s or m/s", positive=True)
+        self.smoothing = _smoothing(smoothing, nv)
         if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
             raise InputError(f"fraction: expected a number in [0, 1], got {fraction!r}")
         self.fraction = float(fraction)
@@ -124,6 +135,7 @@ class FrictionCompensation:
         self.fade_speed = as_positive(fade_speed, "fade_speed", "m/s")
         self.fade_rate = as_positive(fade_rate, "fade_rate", "rad/s")
         self._state = ChainState(device.chain)
+        self._model = JointFriction(self.coulomb, self.viscous, self.smoothing)
 
     def __repr__(self) -> str:
         return f"FrictionCompensation({self.fraction:g} of the model, on {self.environment!r})"
@@ -138,11 +150,7 @@ class FrictionCompensation:
         What a :class:`~nhh_pin.control.StiffnessCap` must be made with when the loop also runs this compensation:
         the viscous friction the cap counts on is the part not paid back.
         """
-        nv = self.coulomb.size
-        c = self.coulomb if friction is None else _per_joint(getattr(friction, "coulomb", None), nv,
-                                                             "friction.coulomb", "N m or N")
-        b = self.viscous if friction is None else _per_joint(getattr(friction, "viscous", None), nv,
-                                                             "friction.viscous", "N m s/rad or N s/m")
+        c, b = (self.coulomb, self.viscous) if friction is None else friction_arrays(friction, self.coulomb.size)
         return JointFrictionLeft(c - self.fraction * self.coulomb, b - self.fraction * self.viscous)
 
     def compensation(self, q: ArrayLike, qa_dot: ArrayLike) -> Vector:
@@ -161,7 +169,7 @@ class FrictionCompensation:
         qa_dot = as_vector(qa_dot, 4, "qa_dot [rad/s x 3, m/s]")
         S = self._state.update(q).velocity_map
         terms = self.device.terms(q, check_closure=False, gravity=False)
-        tau_a = S.T @ joint_friction_efforts(S @ qa_dot, self.coulomb, self.viscous, self.smoothing)
+        tau_a = -S.T @ self._model.efforts(S @ qa_dot)
         try:
             f = np.linalg.solve(terms.Jt.T, tau_a)
         except np.linalg.LinAlgError as exc:

@@ -42,6 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
+from ..closed_chain.friction import friction_arrays
 from ..errors import InputError, SingularConfigurationError
 from ..model import Device
 from ..validation import as_positive
@@ -175,16 +176,8 @@ class StiffnessCap:
                  n_frequencies: int = 512) -> None:
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
-        nv = device.model.nv
-        viscous = getattr(friction, "viscous", None)
-        try:
-            if viscous is None:
-                raise TypeError("no viscous attribute")
-            b = np.array(viscous, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"friction: expected a viscous array per tree joint, got {friction!r}") from exc
-        if b.shape != (nv,) or not np.all(np.isfinite(b)) or np.any(b < 0):
-            raise InputError(f"friction.viscous: expected {nv} finite values >= 0 per tree joint, got {b.tolist()}")
+        (b,) = friction_arrays(friction, device.model.nv, ("viscous",))
+        b = b.copy()
         if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 16:
             raise InputError(f"delay: expected a whole number of cycles in [0, 16], got {delay!r}")
         if isinstance(n_frequencies, bool) or not isinstance(n_frequencies, (int, np.integer)) or n_frequencies < 16:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ...closed_chain.friction import friction_arrays
 from ...errors import InputError, SingularConfigurationError
 from ...hardware.encoders import Encoders
 from ...hardware.twin_errors import TwinDraw
@@ -135,24 +136,3 @@ def reduce_along(device: Device, q: ArrayLike, w: ArrayLike, draw: TwinDraw,
     mass = float(w @ device.apparent_inertia(q) @ w)
     return OneDofDevice(mass, float(np.sum(viscous * v * v)), float(np.sum(coulomb * np.abs(v))), step)
 
-
-def friction_arrays(friction: object, nv: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``(coulomb, viscous)`` (nv,) of a friction per tree joint (a twin draw, a joint friction), checked.
-
-    Raises
-    ------
-    InputError
-        No such arrays, another size, negative or non-finite values.
-    """
-    c, b = getattr(friction, "coulomb", None), getattr(friction, "viscous", None)
-    try:
-        if c is None or b is None:
-            raise TypeError("no coulomb and viscous attributes")
-        coulomb = np.asarray(c, dtype=np.float64)
-        viscous = np.asarray(b, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"friction: expected coulomb and viscous arrays per tree joint, got {friction!r}") from exc
-    for name, a in (("coulomb", coulomb), ("viscous", viscous)):
-        if a.shape != (nv,) or not np.all(np.isfinite(a)) or np.any(a < 0):
-            raise InputError(f"friction.{name}: expected {nv} finite values >= 0 per tree joint, got {a.tolist()}")
-    return coulomb, viscous
