@@ -9,6 +9,9 @@
    configuration (the goal is none).
 3. Frozen encoders: a spring pulls, the hand lets go and the encoders freeze; cycles until the
    watchdog trips, with the frozen-encoder detector, with the IMU alone, and with neither.
+4. Friction stops on the realistic twin (the paper's and the knee design): a firm hand drags the handle
+   along a lateral arc or the shaft at 0.2 and 0.3 m/s, then lets go or stops dead; runs that lose the
+   pose to the frozen-encoder rule (the goal is none) and the fastest stop rates against its thresholds.
 
 Writes pose_sensing.json and three PNGs; prints the figures the README quotes.
 """
@@ -24,11 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from .._progress import progress
+from ..analysis.friction_stops import friction_stop_census
+from ..analysis.identification_check import study_designs
 from ..analysis.pose_sensing import frozen_runaway, mode_census, replay, rim_path, sample_poses, workspace_path
 from ..analysis.sensing_figures import plot_mode_census, plot_replay
+from ..control import SafetySettings
 from ..hardware import SimulatedIMU
 from ..model import Device
-from ._common import load_design, make_parser, positive_float, positive_int, run_main, wrote
+from ._common import load_design, make_parser, nonnegative_int, positive_float, positive_int, run_main, wrote
 
 PROG = "nhh-pose-sensing"
 
@@ -44,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rim-phis", type=positive_int, default=11,
                         help="self-rotations of the rim replays, evenly over [-50, 50] deg (each at both stroke ends)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the poses and of the IMU noise")
+    parser.add_argument("--stop-seeds", type=nonnegative_int, default=5,
+                        help="realistic twins (seeds 0..N-1) of the friction-stop census, 24 runs each (0: skip it)")
     return parser
 
 
@@ -107,6 +115,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{r.travel_at_detection * 1000:.1f} mm)") if r.detected_after >= 0 else "never tripped"
         print(f"frozen encoders, {name.replace('_', ' ')}: {when}; over the run at most {r.max_speed:.2f} m/s, "
               f"{r.max_travel * 1000:.0f} mm")
+    devices = {name: Device(d) for name, d in study_designs().items()}
+    stops = friction_stop_census(devices, range(args.stop_seeds), show_progress=True) if args.stop_seeds else []
+    report["friction_stops"] = [r.summary() for r in stops]
+    if stops:
+        s = SafetySettings()
+        lost = [r for r in stops if r.lost]
+        rev, tr = max(r.revolute_rate for r in stops), max(r.translation_rate for r in stops)
+        print(f"friction stops on the realistic twin ({len(stops)} runs, seeds 0-{args.stop_seeds - 1}): "
+              f"{len(lost)} lost the pose; fastest stop {rev:.3f} rad/s (revolute, threshold "
+              f"{s.frozen_joint_rate:g}, margin {s.frozen_joint_rate / rev:.2f}x), {tr:.4f} m/s (translation, "
+              f"{s.frozen_speed:g}, {s.frozen_speed / tr:.2f}x)")
+        for stop in lost:
+            print(f"  lost: {stop.path} {stop.speed} m/s {stop.kind} seed {stop.seed}: {stop.lost}")
     (args.out / "pose_sensing.json").write_text(json.dumps(report, indent=1, default=float))
     print(wrote([args.out / "pose_sensing.json", args.out / "mode_census.png", args.out / "replay_workspace.png"]))
     return 0

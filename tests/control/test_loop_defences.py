@@ -390,3 +390,69 @@ def test_the_shaft_resting_on_its_end_stop_is_not_a_dead_encoder(device, compile
 def test_a_stale_timeout_as_long_as_the_frozen_time_is_refused():
     with pytest.raises(nhh_pin.InputError, match="stale_timeout"):
         SafetySettings(stale_timeout=0.05)
+
+
+def _quantised(qa, res=RES):
+    return np.round(np.asarray(qa) / res) * res
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("joint, factor", [(0, 1.3), (2, 1.3), (3, 1.1)])
+@pytest.mark.parametrize("phase", [0.05, 0.5, 0.95])
+@pytest.mark.parametrize("gap", [1e-3, 4.5e-3])
+def test_a_dead_encoder_that_freezes_between_two_samples_is_caught(device, compiled, joint, factor, phase, gap):
+    """A reading moving a little faster than its threshold freezes part-way through a sampling interval (a regular
+    1 ms one, or an accepted 4.5 ms one): its last change is a part of a step and reads slow, the change before it
+    does not, so the exact stop is caught ~30 ms after the freeze (quantised to the encoders' counts)."""
+    s = SafetySettings()
+    rate = factor * (s.frozen_speed if joint == 3 else s.frozen_joint_rate)
+    q = device.ik(0.3, 0.2, 0.1, 0.27)
+    qa0 = device.actuated(q)
+    loop = HapticLoop(device, still_environment(), s, compiled=compiled)  # no IMU, no push: the exact-stop rule alone
+    loop.start(q)
+    n_move = 40
+    stamps = [k * 1e-3 for k in range(n_move)]
+    t_freeze = stamps[-1] + phase * gap
+    stamps += [stamps[-1] + gap + k * 1e-3 for k in range(200)]
+
+    def reading(t):
+        qa = qa0.copy()
+        qa[joint] += rate * min(t, t_freeze)
+        return _quantised(qa)
+
+    first = None
+    for t in stamps:
+        loop.step(reading(t), t)
+        if first is None and loop.watchdog.counts["frozen_encoder"]:
+            first = t
+    assert loop.watchdog.counts["clock"] == 0
+    assert first is not None, "never caught"
+    assert first - t_freeze <= s.frozen_time + gap + 1e-3, first - t_freeze
+    assert loop.tracker.status == "unhomed"
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("rate_hz", [1000.0, 4000.0])
+@pytest.mark.parametrize("joint, rate, stop_time", [(3, 0.3, 0.025), (3, 0.2, 0.02), (2, 2.0, 0.02), (0, 3.0, 0.02)])
+def test_a_stop_by_friction_is_not_a_dead_encoder(device, compiled, rate_hz, joint, rate, stop_time):
+    """A reading decelerating uniformly from ``rate`` to rest in ``stop_time``: a physical stop, the pose kept
+    (quantised to the encoders' counts). The realistic twin's friction stops a released shaft at ~10 m/s^2 (0.2 m/s
+    in 20 ms); here up to 12 m/s^2 along the shaft and 150 rad/s^2 at a revolute joint."""
+    q = device.ik(0.3, 0.2, 0.1, 0.25)
+    qa0 = device.actuated(q)
+    loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)
+    loop.start(q)
+    dt = 1.0 / rate_hz
+    decel = rate / stop_time
+    t_stop_start = 0.04
+    for k in range(int(0.15 * rate_hz)):
+        t = k * dt
+        if t < t_stop_start:
+            x = rate * t
+        else:
+            tau = min(t - t_stop_start, stop_time)
+            x = rate * t_stop_start + rate * tau - 0.5 * decel * tau * tau
+        qa = qa0.copy()
+        qa[joint] += x
+        loop.step(_quantised(qa), t)
+    assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status == "tracking", loop.events
