@@ -8,7 +8,18 @@ from .loop import NORMAL_STATUSES, STAGES, HapticLoop
 from .passivity import PassiveEnvironment, PassivityController
 from .position import POSITION_FAULT_KINDS, POSITION_STATUSES, PositionLoop, PositionSettings
 from .qp import BoxLeastSquares, QPResult, QPStatus
-from .safety import FAULT_KINDS, Event, FaultKind, FaultMode, SafetySettings, Watchdog, limit_wrench, slew_limit
+from .safety import (
+    DRIVE_FAULT_KINDS,
+    FAULT_KINDS,
+    DriveFault,
+    Event,
+    FaultKind,
+    FaultMode,
+    SafetySettings,
+    Watchdog,
+    limit_wrench,
+    slew_limit,
+)
 from .stiffness import StiffnessCap, WallImpedance, declared_impedance, handle_damping
 from .tracking import PoseTracker, TrackingSettings, TrackingStatus
 from .trajectory import JointTrajectory, handle_move, handle_trajectory, joint_move, task_poses, time_scaled_path
@@ -32,4 +43,5 @@ __all__ = ["ConstantWrench", "PassiveEnvironment", "PassivityController",
     "POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings", "JointTrajectory", "handle_move",
     "handle_trajectory", "joint_move", "task_poses", "time_scaled_path", "StiffnessCap", "WallImpedance",
     "declared_impedance", "handle_damping", "FrictionCompensation", "JointFrictionLeft", "joint_friction_efforts",
+    "DRIVE_FAULT_KINDS", "DriveFault",
 ]

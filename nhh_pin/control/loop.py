@@ -92,7 +92,7 @@ from .filters import LowPassFilter
 from .fused import SENSE_CODES, render_normal, sense_constants, sense_normal
 from .laws import COMPILED, PYTHON, LawSet
 from .osqp_embedded import EmbeddedBoxQP
-from .safety import Event, FaultKind, SafetySettings, Watchdog
+from .safety import DriveFault, Event, FaultKind, SafetySettings, Watchdog, drive_fault_of
 from .stiffness import StiffnessCap, WallImpedance, declared_impedance
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -507,6 +507,26 @@ class HapticLoop:
             return self._output(np.zeros(4))
         return self._output(self._gravity_fallback)
 
+    def _drive_fault(self, t: object, drive: object) -> Vector:
+        """A fault the driver reported: zero torque at once (no slew limit), the sample not used (a break in it)."""
+        fault = drive_fault_of(drive) or DriveFault("malformed_frame", "empty drive status")
+        try:
+            stamp = float(t)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            stamp = math.nan
+        if math.isfinite(stamp):
+            self._t_prev = stamp  # the driver's clock went on: the next sample is not a clock fault
+        else:
+            stamp = self._t_prev or 0.0
+        self.watchdog.trip(stamp, fault.kind, fault.message)
+        self._reason = fault.kind
+        self.status = "fault"
+        self._t_ramp = None
+        self.wanted = np.zeros(6)
+        self._command = np.zeros(4)  # the motors are off: the next commands start from zero, at the slew limit
+        self.cycles[self._reason] += 1
+        return np.zeros(4)
+
     def _device_changed(self, t: float) -> Vector | None:
         """A "solver" fault towards zero torque if the renderer's device changed (its limits are stale), else None."""
         renderer = self.renderer
@@ -616,11 +636,13 @@ class HapticLoop:
         return None
 
     # ------------------------------------------------------------------ cycle
-    def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
+    def step(self, encoders: ArrayLike, t: float, imu: object = None, drive: object = None) -> Vector:
         """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` at time ``t`` [s].
 
         ``imu`` is an optional shaft-orientation measurement (module docstring), None on a cycle
-        without a fresh sample. Never raises: every failure is a watchdog fault. The stages, in
+        without a fresh sample. ``drive`` is what the driver reports with the sample: None when the drives
+        and the bus are fine, else a :class:`~nhh_pin.control.safety.DriveFault`, which commands zero torque
+        at once (the readings of that sample are not used). Never raises: every failure is a watchdog fault. The stages, in
         order: the sample (readings, clock, IMU sample), the pose (tracking), the terms at it (and
         the near-singular zone, the IMU's agreement), the accepted step (impossible motion), the
         motion (rates, handle state, overspeed), the wrench (environment, safety layer, frozen
@@ -628,6 +650,8 @@ class HapticLoop:
         """
         self._samples += 1
         self._reason = "normal"
+        if drive is not None:
+            return self._drive_fault(t, drive)
         if self._fused:
             if imu is None:
                 out = self._fused_step(encoders, t)

@@ -49,14 +49,15 @@ from ..errors import InputError, JointLimitError, NhhError, SingularConfiguratio
 from ..model import Device
 from ..validation import as_scalar
 from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
-from .safety import Event, SafetySettings, Watchdog
+from .safety import DRIVE_FAULT_KINDS, DriveFault, Event, SafetySettings, Watchdog, drive_fault_of
 from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
 
 __all__ = ["POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings"]
 
 Vector = NDArray[np.float64]
 #: The watchdog's kinds of fault of position control ("tracking_error": the tracking stop, latched).
-POSITION_FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "clock", "tracking_error")
+POSITION_FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "clock", "tracking_error"
+                                         ) + DRIVE_FAULT_KINDS
 #: Every value of :attr:`PositionLoop.status`.
 POSITION_STATUSES = ("idle", "moving", "holding", "fault", "recovering", "stopped")
 _Four = tuple[float, float, float, float]
@@ -582,13 +583,27 @@ class PositionLoop:
         k = 0 if self._t0 is None else int(min(traj.samples - 1, max(0, round((t - self._t0) / traj.dt))))
         return np.asarray(traj.gravity[k])
 
-    def step(self, encoders: ArrayLike, t: float, imu: object = None) -> Vector:
+    def step(self, encoders: ArrayLike, t: float, imu: object = None, drive: object = None) -> Vector:
         """Motor torques (4,) [N m] for the readings ``(theta1, theta2, theta3, T)`` [rad, rad, rad, m] at ``t`` [s].
 
-        ``imu`` is accepted for the driver loop's contract and not used. Never raises: a bad reading or
-        clock is a watchdog fault (module docstring).
+        ``imu`` is accepted for the driver loop's contract and not used. ``drive``: what the driver reports
+        with the sample (None, or a :class:`~nhh_pin.control.safety.DriveFault`): a drive fault latches the
+        stop (zero torque at once, until :meth:`reset`). Never raises: a bad reading or clock is a watchdog
+        fault (module docstring).
         """
         laws, s = self.laws, self.settings
+        if drive is not None:
+            fault = drive_fault_of(drive) or DriveFault("malformed_frame", "empty drive status")
+            stamp = self._t_prev or 0.0
+            try:
+                stamp = float(t) if math.isfinite(float(t)) else stamp
+            except (TypeError, ValueError):
+                pass
+            self.watchdog.trip(stamp, fault.kind, f"{fault.message}: motors off until reset()")
+            self.stop = self.watchdog.fault
+            self.status = "stopped"
+            self._command = np.zeros(4)
+            return np.zeros(4)
         try:
             qa = np.array(encoders, dtype=np.float64).reshape(4)
             t = float(t)

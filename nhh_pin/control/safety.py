@@ -27,7 +27,10 @@ As haptic SDKs provide, and what a surgeon's hand on the handle needs:
   then clears (``fault`` back to None) and the force ramps in once. Time stamps are taken on
   every readable sample, faulted or not, so one late sample cannot cascade into false "clock"
   faults. Events are counted per kind and kept in a bounded ring buffer (one entry per fault
-  onset or change of kind, not per cycle).
+  onset or change of kind, not per cycle). A fault the driver reports with its sample
+  (:class:`DriveFault`, :data:`DRIVE_FAULT_KINDS`: a drive fault, a lost heartbeat, a late or missing PDO, a
+  malformed frame, a bus error) commands zero torque at once, without the slew limit: the drives may not be
+  executing commands any more.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,15 +48,41 @@ from ..model.handle import SingularityBlend
 from .laws import limit_wrench_into, output_into
 from .stiffness import StiffnessCap
 
-__all__ = ["FAULT_KINDS", "Event", "FaultKind", "FaultMode", "SafetySettings", "Watchdog", "limit_wrench", "slew_limit"]
+__all__ = ["DRIVE_FAULT_KINDS", "FAULT_KINDS", "DriveFault", "Event", "FaultKind", "FaultMode", "SafetySettings",
+           "Watchdog", "drive_fault_of", "limit_wrench", "slew_limit"]
 
 Vector = NDArray[np.float64]
 FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "encoder_jump", "frozen_encoder", "clock", "imu",
-                    "pose_lost", "environment", "overspeed", "solver"]
+                    "pose_lost", "environment", "overspeed", "solver", "drive_fault", "heartbeat_lost", "pdo_missing",
+                    "malformed_frame", "bus_error"]
 FaultMode = Literal["gravity", "zero"]
+#: The faults a driver reports with its sample (:attr:`~nhh_pin.hardware.Reading.drive`): a drive in its fault state,
+#: a drive's heartbeat not heard, a SYNC or PDO late or missing, a frame of the wrong length or layout, the bus in
+#: error (bus-off, a send that failed). Each stops the motors in the cycle it arrives (zero torque at once).
+DRIVE_FAULT_KINDS: tuple[str, ...] = ("drive_fault", "heartbeat_lost", "pdo_missing", "malformed_frame", "bus_error")
 #: Every kind of watchdog fault.
 FAULT_KINDS: tuple[str, ...] = ("non_finite_encoder", "encoder_out_of_range", "encoder_jump", "frozen_encoder",
-                                "clock", "imu", "pose_lost", "environment", "overspeed", "solver")
+                                "clock", "imu", "pose_lost", "environment", "overspeed", "solver") + DRIVE_FAULT_KINDS
+
+
+class DriveFault(NamedTuple):
+    """A fault a driver reports with its sample: ``kind`` (one of :data:`DRIVE_FAULT_KINDS`) and what happened."""
+
+    kind: str
+    message: str
+
+
+def drive_fault_of(drive: object) -> DriveFault | None:
+    """``drive`` (a loop's ``drive`` argument) as a :class:`DriveFault`, or None when it reports nothing.
+
+    Anything that is not None and not a well-formed DriveFault is itself a fault ("malformed_frame"): a
+    driver's report is never silently ignored.
+    """
+    if drive is None:
+        return None
+    if isinstance(drive, DriveFault) and drive.kind in DRIVE_FAULT_KINDS and isinstance(drive.message, str):
+        return drive
+    return DriveFault("malformed_frame", f"unreadable drive status {drive!r}")
 
 
 def _positive(name: str, v: object) -> None:

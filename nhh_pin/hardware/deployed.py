@@ -33,8 +33,11 @@ class CycleLoop(Protocol):
         """The last motor command (4,) [N m]."""
         ...
 
-    def step(self, encoders: ArrayLike, t: float, imu: object = None) -> NDArray[np.float64]:
-        """Motor torques (4,) [N m] for the readings (4,) [rad x 3, m] at ``t`` [s]; never raises."""
+    def step(self, encoders: ArrayLike, t: float, imu: object = None, drive: object = None) -> NDArray[np.float64]:
+        """Motor torques (4,) [N m] for the readings (4,) [rad x 3, m] at ``t`` [s]; never raises.
+
+        ``drive``: a fault the driver reported (:class:`~nhh_pin.control.DriveFault`), or None.
+        """
         ...
 
     def ramp_down(self) -> NDArray[np.float64]:
@@ -105,9 +108,15 @@ class DeployedLoop:
     def cycle(self, driver: Driver) -> NDArray[np.float64]:
         """Read, step the loop, write the currents; returns the motor torques [N m].
 
-        Never raises for bad readings: they are the loop's faults.
+        Never raises for bad readings: they are the loop's faults, and so is a fault the driver reports with
+        its sample (:attr:`Reading.drive`: zero torque at once).
         """
         reading = driver.read()
+        drive = reading.drive if len(reading) > 3 else None  # a driver's own 3-field sample type
+        if drive is not None:  # the drives or the bus failed: the counts of this sample are not used
+            tau = self.loop.step(np.full(4, np.nan), reading.t, None, drive)
+            driver.write(self.drive.currents(tau))
+            return tau
         try:
             qa = self.encoders.to_joint(reading.counts)
         except InputError:

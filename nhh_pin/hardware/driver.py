@@ -9,6 +9,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..control.safety import DriveFault
 from ..errors import NhhError
 
 __all__ = ["Driver", "MockDriver", "Reading", "ReplayDriver"]
@@ -26,11 +27,16 @@ class Reading(NamedTuple):
         frame, or None without an IMU.
     t : float
         Time stamp [s] of the sample (the device's clock).
+    drive : DriveFault or None
+        What the driver reports with the sample: None when every drive is operational and every frame
+        arrived in time, else the fault (:class:`~nhh_pin.control.safety.DriveFault`: a drive fault, a
+        lost heartbeat, a late or missing PDO, a malformed frame, a bus error), which stops the motors.
     """
 
     counts: NDArray[np.int64]
     imu: object
     t: float
+    drive: DriveFault | None = None
 
 
 @runtime_checkable

@@ -6,7 +6,16 @@ import numpy as np
 import pytest
 
 import nhh_pin
-from nhh_pin.control import FAULT_KINDS, NORMAL_STATUSES, HapticLoop, SafetySettings, WrenchRenderer, limit_wrench
+from nhh_pin.control import (
+    DRIVE_FAULT_KINDS,
+    FAULT_KINDS,
+    NORMAL_STATUSES,
+    DriveFault,
+    HapticLoop,
+    SafetySettings,
+    WrenchRenderer,
+    limit_wrench,
+)
 from nhh_pin.control.environments import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 
 DT = 1e-3
@@ -117,6 +126,23 @@ def test_watchdog_trips_on_every_fault_kind(device, mode):
         assert loop.fault is None
     check(loop, loop.step(stopped, (30 + n - 1) * DT), "frozen_encoder", None)
     assert loop.q is None and loop.tracker.status == "unhomed"  # the pose is lost
+    # a fault the driver reports: zero torque at once, whatever the fault mode and the previous command
+    for kind in DRIVE_FAULT_KINDS:
+        target = device.pose(q).placement.translation + [0.03, 0.0, 0.0]
+        loop, qa, q = _running_loop(device, Spring(target_position=target, stiffness=200.0, damping=0.0),
+                                    fault_mode=mode, ramp_time=1e-3)
+        for k in range(3, 40):
+            loop.step(qa + 1e-7 * k, k * DT)
+        assert np.abs(loop.command).max() > 0.05  # the spring pulls: a command to cut
+        tau = loop.step(qa, 40 * DT, None, DriveFault(kind, "node 2: what happened"))
+        assert loop.fault.kind == kind and loop.fault.message == "node 2: what happened" and loop.status == "fault"
+        np.testing.assert_array_equal(tau, np.zeros(4))
+        np.testing.assert_array_equal(loop.command, np.zeros(4))
+        for k in range(41, 41 + loop.safety.recovery_cycles + 2):  # the drives are back: the loop recovers
+            tau = loop.step(qa + 1e-7 * k, k * DT)
+            assert np.abs(tau).max() <= loop.safety.max_torque_step * (k - 40) + 1e-12  # from zero, slew-limited
+        assert loop.fault is None and loop.watchdog.counts["clock"] == 0
+        seen.add(kind)
     assert seen == set(FAULT_KINDS)
 
 
