@@ -86,6 +86,7 @@ nav:
       - Designing for guarantees: synthesis_guarantees.md
       - Comparison with an SPM: tutorials/spm-comparison.md
       - "A wall the device can render, a handle that feels light": tutorials/zwidth-and-transparency.md
+      - Bringing up the nHH on CANopen drives: tutorials/canopen-drives.md
       - Teleoperation: teleoperation.md
       - Position control (robotic mode): position_control.md
       - Identification and calibration: identification.md

@@ -137,6 +137,12 @@ class _Drive:
         self.malform = False
         self.silent = False
         self.rpdo_errors = 0
+        #: the PDO mappings and layouts read from the dictionary, forgotten on every SDO write
+        self.cache: dict[tuple[str, int], object] = {}
+        node.add_write_callback(self._forget)
+
+    def _forget(self, **_: object) -> None:
+        self.cache.clear()
 
     def value(self, index: int, subindex: int | None = None) -> int:
         v = self.sdo[index] if subindex is None else self.sdo[index][subindex]
@@ -222,6 +228,11 @@ class SimulatedDrives:
         d = self._drive(node)
         d.silent = cast(_SimulatedNmt, d.node.nmt).silent = True
 
+    def unsilence(self, node: int) -> None:
+        """The drive ``node`` sends its heartbeats again."""
+        d = self._drive(node)
+        d.silent = cast(_SimulatedNmt, d.node.nmt).silent = False
+
     def skip(self, node: int, syncs: int = 1) -> None:
         """The drive ``node`` does not answer the next ``syncs`` SYNCs."""
         self._drive(node).skip = int(syncs)
@@ -260,13 +271,27 @@ class SimulatedDrives:
                     d.target = v
 
     def _mapped(self, d: _Drive, mapping: int) -> list[tuple[int, int]]:
+        key = ("mapped", mapping)
+        if key not in d.cache:
+            d.cache[key] = self._read_mapped(d, mapping)
+        return d.cache[key]  # type: ignore[return-value]
+
+    def _layout(self, d: _Drive, mapping: int) -> str:
+        key = ("layout", mapping)
+        if key not in d.cache:
+            d.cache[key] = self._read_layout(d, mapping)
+        return d.cache[key]  # type: ignore[return-value]
+
+    @staticmethod
+    def _read_mapped(d: _Drive, mapping: int) -> list[tuple[int, int]]:
         out = []
         for k in range(1, d.value(mapping, 0) + 1):
             entry = d.value(mapping, k)
             out.append((entry >> 16, entry & 0xFF))
         return out
 
-    def _layout(self, d: _Drive, mapping: int) -> str:
+    @staticmethod
+    def _read_layout(d: _Drive, mapping: int) -> str:
         fmt = "<"
         for k in range(1, d.value(mapping, 0) + 1):
             entry = d.value(mapping, k)

@@ -97,6 +97,8 @@ REFUSED = [
     ("bench_loop", ["--cycles", "0"], "integer >= 1"),
     ("view", ["--loops", "0"], "integer >= 1"),
     ("pose_sensing", ["--poses", "0"], "integer >= 1"),
+    ("pose_sensing", ["--stop-seeds", "-1"], ">= 0"),
+    ("canopen_drives", ["--cycles", "10"], "integer >= 200"),
     ("safety_report", ["--stiffnesses", "-2000"], "positive"),
 ]
 

@@ -84,6 +84,22 @@ def test_pose_sensing_script(tmp_path):
         assert (tmp_path / name).stat().st_size > 10_000
 
 
+@pytest.mark.parametrize("fault", ["none", "drive_fault"])
+def test_canopen_script(tmp_path, fault):
+    """The tutorial's command: the loop over the virtual bus with simulated CiA 402 drives, a fault and recovery."""
+    out = run("scripts/canopen_drives.py", "--out", str(tmp_path), "--cycles", "300", "--fault", fault).stdout
+    assert "bring-up:" in out and "to OPERATION ENABLED" in out
+    assert "RPDO1 mapping: 0x60400010 0x60710010" in out and "TPDO1 mapping: 0x60410010 0x60640020" in out
+    for label in ("DeployedLoop.cycle over CAN", "simulated plant step", "HapticLoop.step", "CAN path (the rest)",
+                  "host write()", "host read() CPU"):
+        assert label in out
+    report = json.loads((tmp_path / "canopen.json").read_text())
+    assert report["cycles"] == 300 and 9.0 <= report["frames_per_cycle"] <= 9.5
+    if fault != "none":
+        assert "fault drive_fault: seen after 0 cycle(s), zero torque in that cycle: True; normal again" in out
+        assert report["zero_torque_at_fault"] and report["recovered_after"] > 0
+
+
 def test_safety_report_script(tmp_path):
     out = run("scripts/safety_report.py", "--out", str(tmp_path), "--fuzz-calls", "400", "--kick-duration", "2",
               "--stiffnesses", "2000").stdout

@@ -271,7 +271,7 @@ def test_each_fault_over_the_bus_stops_the_motors_in_the_cycle_it_is_seen(device
         assert loop.fault.kind == "drive_fault" and b.host.states[1] == "FAULT"  # latched until reset
         b.host.fault_reset()
     elif kind == "heartbeat_lost":
-        b.drives.drives[2].silent = b.drives.drives[2].node.nmt.silent = False
+        b.drives.unsilence(3)
     elif kind == "bus_error":
         b.bus.bus_off = False
     _recovers(b, dep, loop)
