@@ -94,10 +94,6 @@ BUGS: list[tuple[str, str, str, str]] = [
      "        G[:, j] = S[:, idx[j]]\n", "        G[:, j] = S[:, idx[j]] * (np.abs(S[:, idx[j]]) == 1.0)\n"),
     ("a jammed joint not locked", "nhh_pin/closed_chain/friction.py",
      "free[np.asarray(locked, dtype=int)] = False", "free[np.asarray(locked, dtype=int)] = True"),
-    ("the frozen-encoder rule: the rate at a stop from the last change alone", "nhh_pin/control/laws.py",
-     "rate_at_change[j] = max(abs(rate), abs(change_rate[j]))", "rate_at_change[j] = abs(rate)"),
-    ("the frozen-encoder rule: the previous change counted when the reading turned back", "nhh_pin/control/laws.py",
-     "if rate * change_rate[j] > 0.0:  # on in the same direction", "if True:"),
 ]
 
 

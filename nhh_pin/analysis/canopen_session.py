@@ -16,6 +16,7 @@ import math
 import time
 import uuid
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import can
 import numpy as np
@@ -26,6 +27,7 @@ from ..control import HapticLoop, SafetySettings, Spring
 from ..errors import InputError
 from ..hardware import DeployedLoop, Hand, SimulatedDevice, SimulatedIMU
 from ..hardware.canopen_driver import CanopenDriver, CanopenSettings
+from ..hardware.recording import SessionRecorder
 from ..hardware.simulated_drives import FaultyVirtualBus, SimulatedDrives
 from ..hardware.twin_errors import TwinErrors
 from ..model import Device
@@ -128,10 +130,11 @@ class _TimedLoop:
 
 
 def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: int = 0, exact: bool = False,
-                 heartbeat_ms: int = 20, show_progress: bool = False) -> CanRun:
+                 heartbeat_ms: int = 20, show_progress: bool = False, record: str | Path | None = None) -> CanRun:
     """The loop over the bus for ``cycles`` periods of 1 ms (module docstring); ``fault`` injected at half-time.
 
     ``exact``: the exact twin (no friction, no model error) instead of the realistic one drawn from ``seed``.
+    ``record``: an MCAP file the session is recorded to (:class:`~nhh_pin.hardware.recording.SessionRecorder`).
 
     Raises
     ------
@@ -155,6 +158,7 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
     host = CanopenDriver(bus, settings=CanopenSettings(heartbeat_ms=heartbeat_ms, pdo_timeout=2.0),
                          imu=lambda: drives.imu_sample)
     plant_s: list[float] = []
+    recorder: SessionRecorder | None = None
     real_write = sim.write
 
     def timed_write(currents: object) -> None:
@@ -175,6 +179,9 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
         loop.start(q0)
         timed = _TimedLoop(loop)
         deployed = DeployedLoop(timed, sim.encoders, sim.drive)  # type: ignore[arg-type]
+        if record is not None:
+            recorder = SessionRecorder(record)
+            recorder.attach(loop, deployed)
         sent0, received0 = host.frames_sent, host.frames_received
         run = CanRun(n_bring, host.states, mapping, cycles, {}, [], 0, 0, [], [], [], fault)
         plant_s.clear()
@@ -208,6 +215,8 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
         run.write_s, run.read_cpu_s = timed_host.write_s, timed_host.read_cpu_s
         return run
     finally:
+        if recorder is not None:
+            recorder.close()
         host.network.disconnect()
         drives.close()
 

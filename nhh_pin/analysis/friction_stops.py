@@ -36,7 +36,10 @@ KINDS = ("release", "stop")
 
 @dataclass(frozen=True)
 class FrictionStop:
-    """One stop: whether the pose was lost, and the fastest stop rate of a still reading (revolute, translation)."""
+    """One stop: whether the pose was lost, and the fastest stop rate of a still reading (revolute, translation).
+
+    The rates are 0 after a pose loss (the rule's bookkeeping restarts with it).
+    """
 
     path: str
     speed: float  # [m/s]

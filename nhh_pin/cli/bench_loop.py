@@ -124,6 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--cycles", type=positive_int, default=10000, help="1 kHz cycles per path")
     parser.add_argument("--block", type=positive_int, default=500, help="cycles per block (the paths alternate)")
     parser.add_argument("--runner", action="store_true", help="run the real-time runner instead")
+    parser.add_argument("--recording", action="store_true",
+                        help="the cost of a session recording instead: HapticLoop.step with and without a "
+                             "SessionRecorder (alternating blocks, one run), and the recorder's cycle() call alone")
     parser.add_argument("--duration", type=positive_float, default=10.0, help="runner: seconds per rate")
     parser.add_argument("--rate", type=positive_float, nargs="+", default=[1000.0], help="runner: rates [Hz]")
     parser.add_argument("--driver", choices=["replay", "simulated"], default="replay",
@@ -195,6 +198,55 @@ def bench_paths(dev: Device, cycles: int, block: int) -> int:
     problems = record_problems(dev, p_mid, q_start, encoders, t)
     if problems:
         qp_comparison(problems)
+    return 0
+
+
+def bench_recording(dev: Device, cycles: int, block: int) -> int:
+    """HapticLoop.step (the default compiled path, the bench gesture and wall) with and without a recorder."""
+    import tempfile
+
+    from ..hardware.recording import SessionRecorder
+
+    t, poses, encoders = gesture_stream(dev, cycles)
+    q_start = dev.ik(*poses[0])
+    p_mid = dev.pose(q_start).placement.translation + np.array([WALL_OFFSET, 0.0, 0.0])
+    plain, recorded = _wall_loop(dev, p_mid, True, profile=False), _wall_loop(dev, p_mid, True, profile=False)
+    plain.start(q_start)
+    recorded.start(q_start)
+    times = {"HapticLoop.step, no recorder": np.zeros(cycles), "HapticLoop.step, recorded": np.zeros(cycles),
+             "SessionRecorder.cycle (in the step above)": np.zeros(cycles)}
+    pc = time.perf_counter
+    with tempfile.TemporaryDirectory() as tmp:
+        recorder = SessionRecorder(Path(tmp) / "bench.mcap", queue_size=cycles + 1)
+        recorder.attach(recorded)
+        real = recorder.cycle
+        inner = times["SessionRecorder.cycle (in the step above)"]
+        k_now = [0]
+
+        def timed(*a: object) -> None:
+            b = pc()
+            real(*a)  # type: ignore[arg-type]
+            inner[k_now[0]] = pc() - b
+
+        recorder.cycle = timed  # type: ignore[method-assign,assignment]
+        for k0 in range(0, cycles, block):
+            ks = range(k0, min(k0 + block, cycles))
+            for name, loop in (("HapticLoop.step, no recorder", plain), ("HapticLoop.step, recorded", recorded)):
+                w = times[name]
+                for k in ks:
+                    k_now[0] = k
+                    a = pc()
+                    loop.step(encoders[k], t[k])
+                    w[k] = pc() - a
+        recorder.close()
+        size = (Path(tmp) / "bench.mcap").stat().st_size
+    same = recorded.cycles == plain.cycles
+    print(f"{cycles} cycles each in blocks of {block} (statuses the same: {same}); recorder: {recorder.written} "
+          f"messages, {recorder.dropped} dropped, {size / 1e6:.2f} MB, events {recorder.events}")
+    for name, w in times.items():
+        print(row(name, w))
+    extra = np.median(times["HapticLoop.step, recorded"]) - np.median(times["HapticLoop.step, no recorder"])
+    print(f"recording overhead per cycle (difference of the medians): {extra * 1e6:.1f} us")
     return 0
 
 
@@ -310,6 +362,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     dev = Device()
     if args.runner:
         return run_runner(dev, args)
+    if args.recording:
+        return bench_recording(dev, args.cycles, args.block)
     with realtime_settings(args.cpu, args.fifo) as notes:
         if notes:
             print("; ".join(notes))

@@ -9,7 +9,7 @@ lost heartbeat, a missing PDO, a malformed frame, a bus-off) and recovers from i
 
 Prints the bring-up, the PDO mapping, the statuses and events, the frames per cycle, and the time per cycle
 (median and p99): the whole DeployedLoop.cycle over the bus, the simulated plant's step, HapticLoop.step, and the
-CAN path (the rest). Writes canopen.json.
+CAN path (the rest). Writes canopen.json; --record also the session, in MCAP (nhh-replay plays it back).
 """
 
 from __future__ import annotations
@@ -35,6 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--fault", choices=FAULTS, default="none", help="a fault to inject half-way")
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the realistic twin's draw")
     parser.add_argument("--exact", action="store_true", help="the exact twin instead of the realistic one")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="record the session to this MCAP file (nhh-replay plays it back)")
     return parser
 
 
@@ -42,8 +44,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.record is not None:
+        args.record.parent.mkdir(parents=True, exist_ok=True)
     run = run_over_can(Device(load_design(args.design)), args.cycles, args.fault, args.seed, args.exact,
-                       show_progress=True)
+                       show_progress=True, record=args.record)
     print(f"bring-up: {run.bring_up_syncs} SYNCs to {', '.join(sorted(set(run.states)))}")
     for name, entries in run.mapping.items():
         print(f"  {name} mapping: {' '.join(entries)}")
@@ -60,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{label:32s} median {st['median_us']:8.1f} us   p99 {st['p99_us']:8.1f} us   (n={st['n']:.0f})")
     path = args.out / "canopen.json"
     path.write_text(json.dumps(run.summary(), indent=1))
-    print(wrote([path]))
+    print(wrote([path] + ([args.record] if args.record is not None else [])))
     failed = run.fault != "none" and (run.fault_seen_after < 0 or not run.zero_torque_at_fault
                                       or run.recovered_after < 0)
     return 1 if failed else 0

@@ -122,10 +122,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         s = SafetySettings()
         lost = [r for r in stops if r.lost]
         rev, tr = max(r.revolute_rate for r in stops), max(r.translation_rate for r in stops)
+        margin_rev = f"{s.frozen_joint_rate / rev:.2f}x" if rev > 0 else "none stopped"
+        margin_tr = f"{s.frozen_speed / tr:.2f}x" if tr > 0 else "none stopped"
         print(f"friction stops on the realistic twin ({len(stops)} runs, seeds 0-{args.stop_seeds - 1}): "
-              f"{len(lost)} lost the pose; fastest stop {rev:.3f} rad/s (revolute, threshold "
-              f"{s.frozen_joint_rate:g}, margin {s.frozen_joint_rate / rev:.2f}x), {tr:.4f} m/s (translation, "
-              f"{s.frozen_speed:g}, {s.frozen_speed / tr:.2f}x)")
+              f"{len(lost)} lost the pose; fastest stop kept {rev:.3f} rad/s (revolute, threshold "
+              f"{s.frozen_joint_rate:g}, margin {margin_rev}), {tr:.4f} m/s (translation, {s.frozen_speed:g}, "
+              f"margin {margin_tr})")
         for stop in lost:
             print(f"  lost: {stop.path} {stop.speed} m/s {stop.kind} seed {stop.seed}: {stop.lost}")
     (args.out / "pose_sensing.json").write_text(json.dumps(report, indent=1, default=float))

@@ -71,8 +71,7 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
                  q_guess: Vector, ci: NDArray[np.int64], cf: Vector, grav: Vector, seen: Vector, has_old: bool,
                  t_old: float, qa_old: Vector, qa_prev: Vector, t_qa_prev: float, p_prev: Vector, R_prev: Vector,
                  t_p_prev: float, p_accepted: Vector, t_accepted: float, qa_accepted: Vector, settled: bool,
-                 ratios: Vector, limits: Vector, still_since: Vector, rate_at_change: Vector, change_rate: Vector,
-                 rates: Vector,
+                 ratios: Vector, limits: Vector, still_since: Vector, rate_at_change: Vector, rates: Vector,
                  twist: Vector, buf: Vector, packed: Vector) -> tuple[int, float, float]:
     """A tracked cycle without an IMU sample, from the reading to the handle state: ``(code, speed, still)``.
 
@@ -86,11 +85,11 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
     :func:`~nhh_pin.control.laws.update_rates` from the previous reading and placement, then the
     overspeed limit. ``consts`` holds the settings (:func:`sense_constants`).
 
-    Returns code 0 when every check passed: then ``still_since``, ``rate_at_change``, ``change_rate``, ``rates`` (4,)
+    Returns code 0 when every check passed: then ``still_since``, ``rate_at_change``, ``rates`` (4,)
     and ``twist`` (6,) are updated, ``packed`` (``O_SIZE``) holds the packed terms and ``buf`` the
     configuration (nq), the gravity fallback (4) [N m], the handle position (3) [m], copies of the
     rates and the twist; ``speed`` [m/s] and ``still`` [s] (the longest still reading) are returned with it.
-    Any other code (an index of :data:`SENSE_CODES`): the first check that did not pass, and the five
+    Any other code (an index of :data:`SENSE_CODES`): the first check that did not pass, and the four
     state arrays untouched.
     """
     nq = q_guess.size
@@ -100,8 +99,7 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
         return 2, 0.0, 0.0
     ss = still_since.copy()
     rc = rate_at_change.copy()
-    cr = change_rate.copy()
-    still = stillness_into(qa, seen, t, has_old, t_old, qa_old, consts[C_WINDOW], ss, rc, cr)
+    still = stillness_into(qa, seen, t, has_old, t_old, qa_old, consts[C_WINDOW], ss, rc)
     q = buf[:nq]
     code, _ = warm_entry(wi, wf, qa, q_guess, consts[C_MAX_STEP], q)
     if code != 0:
@@ -134,7 +132,6 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
     for j in range(4):
         still_since[j] = ss[j]
         rate_at_change[j] = rc[j]
-        change_rate[j] = cr[j]
         rates[j] = r[j]
         buf[base + j] = r[j]
     for j in range(6):
@@ -203,7 +200,7 @@ _f, _b = types.float64, types.boolean
 # compiles a new variant in a cycle); under NUMBA_DISABLE_JIT=1 (mutation testing) the plain functions.
 sense_normal = numba.njit(types.Tuple((types.int64, _f, _f))(
     _w1, _f, _f, _ro1, _ri1, _ro1, _ro1, _ri1, _ro1, _ro1, _ro1, _b, _f, _ro1, _ro1, _f, _ro1, _ro2, _f, _ro1, _f, _ro1,
-    _b, _ro1, _ro1, _w1, _w1, _w1, _w1, _w1, _w1, _w1), cache=True, nogil=True, error_model="numpy")(sense_normal)
+    _b, _ro1, _ro1, _w1, _w1, _w1, _w1, _w1, _w1), cache=True, nogil=True, error_model="numpy")(sense_normal)
 render_normal = numba.njit(types.int64(
     _ro1, _ro1, _f, _f, _ro1, _f, _ro1, _ro1, _ro1, _ro1, _f, _f, types.int64, types.intp, types.intp, _w1, _w1,
     types.Array(types.int32, 1, "C"), _b, types.Array(types.int64, 1, "C"), _w1, _ro1, _f, _w1, _w1),

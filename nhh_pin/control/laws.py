@@ -75,18 +75,13 @@ def clock_ok(dt: float, min_dt: float, stale_timeout: float) -> bool:
 
 
 def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector,
-                   window_time: float, still_since: Vector, rate_at_change: Vector, change_rate: Vector) -> float:
+                   window_time: float, still_since: Vector, rate_at_change: Vector) -> float:
     """The frozen-encoder bookkeeping of a reading, in place; returns the longest time [s] a reading is unchanged.
 
     Per joint: ``still_since`` [s] is the stamp of the first sample showing the current reading
-    (``t`` where it differs from ``seen``, the previous one). Where a reading changes, the change's
-    rate [rad/s, m/s] is taken against the oldest reading of the window (``qa_old`` at ``t_old``,
-    when ``has_old`` and ``t > t_old``), over at least ``window_time`` [s]; ``change_rate`` keeps it,
-    signed, and ``rate_at_change`` becomes its size or, when the previous change went the same way, the
-    larger of the two sizes. A reading that freezes between two samples moves by part of a step at its
-    last change, which reads slow; the change before it covered whole steps, so ``rate_at_change`` is
-    the rate it had when it stopped. A reading that turns back (a one-sample glitch undone, a count
-    dithering) is judged by its last change alone.
+    (``t`` where it differs from ``seen``, the previous one); where a reading changes,
+    ``rate_at_change`` becomes its rate [rad/s, m/s] against the oldest reading of the window
+    (``qa_old`` at ``t_old``, when ``has_old`` and ``t > t_old``), over at least ``window_time`` [s].
     """
     changed = False
     for j in range(4):
@@ -95,12 +90,7 @@ def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: flo
     if changed and has_old and t > t_old:
         for j in range(4):
             if qa[j] != seen[j]:
-                rate = (qa[j] - qa_old[j]) / max(t - t_old, window_time)
-                if rate * change_rate[j] > 0.0:  # on in the same direction
-                    rate_at_change[j] = max(abs(rate), abs(change_rate[j]))
-                else:
-                    rate_at_change[j] = abs(rate)
-                change_rate[j] = rate
+                rate_at_change[j] = abs(qa[j] - qa_old[j]) / max(t - t_old, window_time)
     top = 0.0
     for j in range(4):
         if qa[j] != seen[j]:

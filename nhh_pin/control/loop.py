@@ -31,11 +31,8 @@ Frozen encoders (:attr:`SafetySettings.frozen_time` = T, default 30 ms, measured
 time stamps, so the same at any loop rate). Two rules, per joint:
 
 * an exact stop: a reading unchanged for T right after it was moving faster than
-  ``frozen_joint_rate`` (revolute, 0.75 rad/s) or ``frozen_speed`` (translation, 0.05 m/s) when it
-  stopped: the larger of its last two changes' rates (the last alone if it turned back), each averaged
-  over the ``frozen_rate_window`` (3 ms) before the change. A physical stop decelerates (the device's
-  own friction takes ~20 ms to stop a released handle); a dead encoder stops at once, and freezing
-  between two samples only shortens the last change, not the one before it. The
+  ``frozen_joint_rate`` (revolute) or ``frozen_speed`` (translation), averaged over the
+  ``frozen_rate_window`` (20 ms) before it stopped (a physical stop decelerates; a dead encoder stops at once). The
   encoders no longer tell the pose: it is lost (zero torque, unhomed; the IMU re-establishes it
   only once the readings change);
 * pushed but still: the translation reading (6.8 um per count with the default encoders), or all
@@ -64,7 +61,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter, deque
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -297,6 +294,8 @@ class HapticLoop:
         self.watchdog = Watchdog(s.recovery_cycles, s.event_log_size)
         #: what the loop said once (an environment limited to the stiffness cap): events that are not faults
         self.notices: list[Event] = []
+        #: the session recorder each cycle goes to (:meth:`~nhh_pin.hardware.recording.SessionRecorder.attach`), or None
+        self.recorder: Any = None
         #: cycles whose environment wrench the stiffness cap scaled down, and its damping matrix's computations
         self.capped_cycles = 0
         self.cap_refreshes = 0
@@ -344,7 +343,7 @@ class HapticLoop:
             laws.limit_wrench_into(z6, 1.0, 1.0, a3, 0.0, self._wrench_limits, np.zeros(6))
         laws.check_reading(self.device.actuated(q), self._centers, self._lo, self._hi, 0.0)
         laws.clock_ok(1e-3, 1e-5, 5e-3)
-        laws.stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.005, np.zeros(4), np.zeros(4), np.zeros(4))
+        laws.stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
         for qa in (z4, _frozen_view(np.zeros(4))):  # the stages pass the cycle's (read-only) readings
             laws.frozen_rule(1.0, qa, np.zeros(4), np.zeros(4), self._freeze_rates, self._lo, self._hi, 0.03,
                              np.zeros((6, 4)), z6, 1.0)
@@ -395,8 +394,7 @@ class HapticLoop:
     def _reset_stillness(self) -> None:
         """Forget the frozen-encoder bookkeeping."""
         self._still_since = np.zeros(4)  # [s] stamp of the first sample showing each current reading
-        self._rate_at_change = np.zeros(4)  # [rad/s, m/s] the larger of the last two changes' rates
-        self._change_rate = np.zeros(4)  # [rad/s, m/s] the last change's rate, signed
+        self._rate_at_change = np.zeros(4)
         self._qa_seen: Vector | None = None
         self._window.clear()
 
@@ -606,7 +604,7 @@ class HapticLoop:
         else:
             t_old, qa_old = window[0] if window else (0.0, qa)
             longest = self.laws.stillness_into(qa, seen, t, bool(window), t_old, qa_old, self.safety.frozen_rate_window,
-                                               self._still_since, self._rate_at_change, self._change_rate)
+                                               self._still_since, self._rate_at_change)
         seen = qa.copy()
         self._qa_seen = seen
         self._observed_sample = self._samples
@@ -642,12 +640,20 @@ class HapticLoop:
         ``imu`` is an optional shaft-orientation measurement (module docstring), None on a cycle
         without a fresh sample. ``drive`` is what the driver reports with the sample: None when the drives
         and the bus are fine, else a :class:`~nhh_pin.control.safety.DriveFault`, which commands zero torque
-        at once (the readings of that sample are not used). Never raises: every failure is a watchdog fault. The stages, in
-        order: the sample (readings, clock, IMU sample), the pose (tracking), the terms at it (and
+        at once (the readings of that sample are not used). Never raises: every failure is a watchdog fault.
+        With a :attr:`recorder` (:class:`~nhh_pin.hardware.recording.SessionRecorder`) the cycle is queued for
+        it. The stages, in order: the sample (readings, clock, IMU sample), the pose (tracking), the terms at it (and
         the near-singular zone, the IMU's agreement), the accepted step (impossible motion), the
         motion (rates, handle state, overspeed), the wrench (environment, safety layer, frozen
         encoders, a fault clearing), the rendering and the output.
         """
+        out = self._step(encoders, t, imu, drive)
+        if self.recorder is not None:
+            self.recorder.cycle(self, encoders, t, imu, drive, out)
+        return out
+
+    def _step(self, encoders: ArrayLike, t: float, imu: object, drive: object) -> Vector:
+        """:meth:`step` without the recording."""
         self._samples += 1
         self._reason = "normal"
         if drive is not None:
@@ -714,8 +720,8 @@ class HapticLoop:
                                           q_guess, ct.ci, ct.cf, ct.gravity, seen, bool(window), t_old, qa_old,
                                           qa_prev, self._t_qa_prev, p0, R0, tp, p_acc, self._t_accepted,
                                           self._qa_accepted, self._twist_updates >= _SETTLED_UPDATES, self._ratios,
-                                          self.limits, self._still_since, self._rate_at_change, self._change_rate,
-                                          self._filter.value, self._twist_filter.value, buf, packed)
+                                          self.limits, self._still_since, self._rate_at_change, self._filter.value,
+                                          self._twist_filter.value, buf, packed)
         self.fused[SENSE_CODES[code]] += 1
         if code:
             return None

@@ -134,18 +134,14 @@ class SafetySettings:
         Force [N] the environment asks along a joint's motion above which a still reading of that
         joint means the handle must be moving (unless a hand holds it still).
     frozen_speed : float
-        Rate of the translation reading [m/s] when it stopped, above which an exact stop is not
-        physical: the larger of its last two changes' rates, each averaged over the
-        ``frozen_rate_window`` before the change.
+        Rate of the translation reading [m/s], averaged over the ``frozen_rate_window`` before it
+        stopped, above which an exact stop is not physical.
     frozen_joint_rate : float
         The same for the revolute readings [rad/s].
     frozen_rate_window : float
-        Time [s] over which the rate of a reading at each change is averaged (at least: right
+        Time [s] over which the rate of a reading before it stopped is averaged (at least: right
         after a start or a break in the samples the change is divided by this time, not by the
-        shorter span known; at most 8192 readings are kept, 1.6 MHz at 5 ms). Short, so that the
-        device's own friction stopping the handle (~20 ms on the realistic twin) reads slow at
-        the stop; long enough to hold a few counts (shorter than the sample period, one count over
-        one period reads as a fast motion).
+        shorter span known; at most 8192 readings are kept, 410 kHz at 20 ms).
     jump_speed : float
         Largest handle speed [m/s] a reading may imply from the last accepted pose (default
         3 m/s, 1.5 x ``max_speed``; must not be below it).
@@ -192,8 +188,8 @@ class SafetySettings:
     frozen_time: float = 0.03
     frozen_force: float = 0.5
     frozen_speed: float = 0.05
-    frozen_joint_rate: float = 0.75
-    frozen_rate_window: float = 0.003
+    frozen_joint_rate: float = 0.5
+    frozen_rate_window: float = 0.02
     jump_speed: float = 3.0
     max_acceleration: float = 200.0
     encoder_resolution: tuple[float, float, float, float] = (3.741e-4, 3.741e-4, 3.741e-4, 6.768e-6)

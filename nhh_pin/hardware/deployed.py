@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -74,6 +74,9 @@ class DeployedLoop:
         self.loop = loop
         self.encoders = encoders
         self.drive = drive
+        #: the session recorder (:class:`~nhh_pin.hardware.recording.SessionRecorder`) given the raw counts and the
+        #: currents of each cycle, or None
+        self.recorder: Any = None
 
     def home(self, driver: Driver, samples: int = 100, max_spread: int = 2) -> Encoders:
         """Homing (:mod:`nhh_pin.hardware.homing`): calibrate the encoders at the mechanical home, start the loop there.
@@ -113,14 +116,19 @@ class DeployedLoop:
         """
         reading = driver.read()
         drive = reading.drive if len(reading) > 3 else None  # a driver's own 3-field sample type
+        recorder = self.recorder
+        if recorder is not None:
+            recorder.deployed_counts(reading.counts)
         if drive is not None:  # the drives or the bus failed: the counts of this sample are not used
             tau = self.loop.step(np.full(4, np.nan), reading.t, None, drive)
-            driver.write(self.drive.currents(tau))
-            return tau
-        try:
-            qa = self.encoders.to_joint(reading.counts)
-        except InputError:
-            qa = np.full(4, np.nan)
-        tau = self.loop.step(qa, reading.t, reading.imu)
-        driver.write(self.drive.currents(tau))
+        else:
+            try:
+                qa = self.encoders.to_joint(reading.counts)
+            except InputError:
+                qa = np.full(4, np.nan)
+            tau = self.loop.step(qa, reading.t, reading.imu)
+        currents = self.drive.currents(tau)
+        driver.write(currents)
+        if recorder is not None:
+            recorder.deployed_currents(currents)
         return tau

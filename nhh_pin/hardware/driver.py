@@ -98,15 +98,20 @@ class ReplayDriver:
         The time stamp source [s] (default ``time.perf_counter``).
     imu : sequence, optional
         One IMU measurement per row (None: no IMU).
+    drive : sequence, optional
+        One drive status per row (:attr:`Reading.drive`: None or a fault; None: none reported).
     """
 
     def __init__(self, counts: ArrayLike, clock: Callable[[], float] = time.perf_counter,
-                 imu: list[object] | None = None) -> None:
+                 imu: list[object] | None = None, drive: list[DriveFault | None] | None = None) -> None:
         c = np.asarray(counts)
         if c.ndim != 2 or c.shape[1] != 4 or c.shape[0] < 1 or not np.issubdtype(c.dtype, np.integer):
             raise NhhError(f"ReplayDriver: expected (n, 4) integer counts, got an array of shape {c.shape} ({c.dtype})")
         if imu is not None and len(imu) != c.shape[0]:
             raise NhhError(f"ReplayDriver: {len(imu)} IMU samples for {c.shape[0]} count rows")
+        if drive is not None and len(drive) != c.shape[0]:
+            raise NhhError(f"ReplayDriver: {len(drive)} drive statuses for {c.shape[0]} count rows")
+        self.drive = drive
         self.counts = c.astype(np.int64)
         self.imu = imu
         self.clock = clock
@@ -120,7 +125,8 @@ class ReplayDriver:
         """The next recorded sample, stamped now."""
         k = self.reads % self.counts.shape[0]
         self.reads += 1
-        return Reading(self.counts[k], None if self.imu is None else self.imu[k], self.clock() - self.t0)
+        return Reading(self.counts[k], None if self.imu is None else self.imu[k], self.clock() - self.t0,
+                       None if self.drive is None else self.drive[k])
 
     def write(self, currents: ArrayLike) -> None:
         """Keep a current command [A]."""

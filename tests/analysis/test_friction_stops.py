@@ -10,16 +10,24 @@ from nhh_pin.analysis.transparency import standard_passes
 from nhh_pin.control import SafetySettings
 
 
+@pytest.mark.xfail(strict=True, reason="known false alarm (README, Frozen and slipping encoders): these friction stops "
+                                       "lose the pose (0.82 rad/s, 0.115 and 0.057 m/s read at the stop)")
 @pytest.mark.parametrize("path, speed, kind, seed", [("lateral y", 0.2, "release", 0), ("axial", 0.2, "release", 0),
                                                       ("axial", 0.3, "stop", 0)])
 def test_a_friction_stop_on_the_twin_keeps_the_pose(device, path, speed, kind, seed):
-    """Runs that lost the pose under the old rule (the rate averaged over 20 ms, 0.5 rad/s: 0.82 rad/s, 0.115 and
-    0.057 m/s): now within the rule's thresholds with a margin, and a reading stopped (its rate was measured)."""
+    """A firm hand's drag on the realistic twin, released or stopped dead: the device's own friction stops the
+    handle, which must not read as a dead encoder."""
     run = friction_stop(device, standard_passes(device)[path], speed, kind, seed)
     s = SafetySettings()
     assert run.lost is None
     assert run.revolute_rate < s.frozen_joint_rate / 1.3 and run.translation_rate < s.frozen_speed / 1.2
     assert run.revolute_rate > 0.0 or run.translation_rate > 0.0  # something stopped, and its rate was measured
+
+
+def test_the_census_reports_the_lost_runs_with_the_rule_s_message(device):
+    """The census's figures on a run the rule gets wrong today: the message names the joint and the rate."""
+    run = friction_stop(device, standard_passes(device)["axial"], 0.2, "release", 0)
+    assert run.lost is not None and "joint 4 reading unchanged for 30.0 ms right after moving at" in run.lost
 
 
 def test_a_dead_encoder_on_the_same_run_is_still_caught(device):

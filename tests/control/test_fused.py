@@ -113,11 +113,11 @@ def test_a_cycle_it_leaves_is_untouched_and_run_by_the_stages(device, monkeypatc
     exits = []
 
     def checked(*args):
-        state = [np.array(a, copy=True) for a in args[25:30]]  # still_since, rate_at_change, change_rate, rates, twist
+        state = [np.array(a, copy=True) for a in args[25:29]]  # still_since, rate_at_change, rates, twist
         out = real(*args)
         if out[0]:
             exits.append(SENSE_CODES[out[0]])
-            for before, after in zip(state, args[25:30], strict=True):
+            for before, after in zip(state, args[25:29], strict=True):
                 np.testing.assert_array_equal(after, before)
         return out
 

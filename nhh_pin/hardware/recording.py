@@ -1,0 +1,513 @@
+"""Session recordings in MCAP: every cycle of a haptic loop, written off the cycle's thread, and played back.
+
+A :class:`SessionRecorder` attached to a :class:`~nhh_pin.HapticLoop` (:meth:`SessionRecorder.attach`, right after
+:meth:`~nhh_pin.HapticLoop.start`) receives each cycle from :meth:`~nhh_pin.HapticLoop.step`: the readings as given
+(and, through a :class:`~nhh_pin.hardware.DeployedLoop`, the raw counts and the currents), the IMU sample, the
+drive status, the time stamp, the tracked configuration, the handle's pose, the environment's request, the wrench
+after the safety layer, the motor torques, the status, and the watchdog's events and the loop's notices. The
+cycle only copies these into a bounded queue (``put_nowait``): it never blocks on the disk. A writer thread
+encodes them (JSON, with JSON schemas) and writes them to an MCAP file (zstd chunks); a full queue drops the
+cycle and counts it (:attr:`~SessionRecorder.dropped`), a failed write (a full disk) is an event
+(:attr:`~SessionRecorder.events`) and stops the writing, never the loop. Recordings are opt-in: a loop without a
+recorder does one ``is None`` test a cycle.
+
+Topics (standard viewers, Foxglove's among them, plot the JSON fields and show the two ``foxglove.*`` schemas):
+
+* ``/nhh/cycle`` (``nhh.Cycle``): one message a cycle (fields in :data:`CYCLE_SCHEMA`);
+* ``/nhh/pose`` (``foxglove.PoseInFrame``): the handle's frame in the base frame, while tracked;
+* ``/nhh/events`` (``foxglove.Log``): the watchdog's events and the loop's notices.
+
+Metadata records: ``nhh.session`` (the design as TOML, the safety and tracking settings, the solver, the start
+configuration, the compiled flag, the encoders and the drives when deployed) and ``nhh.versions`` (the library's,
+Python's and the dependencies'). :func:`read_session` reads a file back; :func:`replay_session` rebuilds the loop
+from the metadata, feeds it the recorded environment's requests (:class:`RecordedEnvironment`) and the recorded
+samples (through a :class:`~nhh_pin.hardware.ReplayDriver` when the counts were recorded) and compares its torques
+with the recorded ones, bit for bit; the versions that differ from the recording's are reported.
+
+Not recorded: a re-homing during the session (the recording starts at one :meth:`~nhh_pin.HapticLoop.start`), a
+renderer or stiffness cap of the user's own (:func:`replay_session` refuses such a recording), an identified model
+loaded into the device.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import json
+import math
+import platform
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control import DriveFault, HapticLoop, SafetySettings, TrackingSettings
+from ..control.environments import HandleState
+from ..errors import InputError, NhhError
+from ..model import Design, Device
+
+__all__ = ["CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult", "Session", "SessionRecorder", "read_session",
+           "replay_session", "versions"]
+
+Array = NDArray[np.float64]
+
+_NUMBERS = {"type": "array", "items": {"type": "number"}}
+_MAYBE_NUMBERS = {"type": ["array", "null"], "items": {"type": "number"}}
+#: The JSON schema of a ``/nhh/cycle`` message (SI units: s, rad and m, N and N m, A).
+CYCLE_SCHEMA: dict[str, Any] = {
+    "type": "object", "title": "nhh.Cycle",
+    "properties": {
+        "cycle": {"type": "integer", "description": "the cycle's number in the session"},
+        "t": {"type": "number", "description": "the sample's time stamp [s]"},
+        "readings": {**_MAYBE_NUMBERS, "description": "theta1, theta2, theta3 [rad], T [m] as given to step()"},
+        "counts": {**_MAYBE_NUMBERS, "description": "the encoders' counts (deployed)"},
+        "imu": {**_MAYBE_NUMBERS, "description": "the IMU's sample, flattened as given (rotation, quaternion or axis)"},
+        "drive": {"type": ["object", "null"], "description": "the driver's fault (kind, message), or null"},
+        "status": {"type": "string"}, "reason": {"type": "string", "description": "the cycle's reason or fault kind"},
+        "q": {**_MAYBE_NUMBERS, "description": "the tracked configuration, or null while unhomed"},
+        "requested": {**_MAYBE_NUMBERS, "description": "the environment's wrench this cycle [N, N m], if asked"},
+        "wanted": {**_NUMBERS, "description": "the wrench after the safety layer [N, N m]"},
+        "torques": {**_NUMBERS, "description": "the motor torque command [N m]"},
+        "currents": {**_MAYBE_NUMBERS, "description": "the current command [A] (deployed)"},
+    },
+}
+_POSE_SCHEMA = {"type": "object", "title": "foxglove.PoseInFrame", "properties": {
+    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+    "frame_id": {"type": "string"},
+    "pose": {"type": "object", "properties": {
+        "position": {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}},
+        "orientation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}}}}}
+_LOG_SCHEMA = {"type": "object", "title": "foxglove.Log", "properties": {
+    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+    "level": {"type": "integer", "description": "3 warning, 4 error"}, "message": {"type": "string"},
+    "name": {"type": "string"}, "file": {"type": "string"}, "line": {"type": "integer"}}}
+_PACKAGES = ("nhh_pin", "pin", "numpy", "scipy", "numba", "osqp", "python-can", "canopen", "mcap")
+
+
+def versions() -> dict[str, str]:
+    """Python's and the installed versions of the library and its dependencies (``"absent"`` if not installed)."""
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+class _Tap:
+    """The loop's environment, its requests kept for the recorder (everything else passed through)."""
+
+    def __init__(self, environment: object) -> None:
+        self.inner = environment
+        self.last: Array | None = None
+
+    def wrench(self, state: HandleState) -> object:
+        F = self.inner.wrench(state)  # type: ignore[attr-defined]
+        self.last = np.array(F, dtype=float).reshape(-1).copy() if F is not None else None
+        return F
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+
+def _stamp(t: float) -> dict[str, int]:
+    ns = max(0, int(round(t * 1e9)))
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _flat(x: object) -> list[float] | None:
+    if x is None:
+        return None
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return a.reshape(-1).tolist()
+
+
+class SessionRecorder:
+    """An MCAP recording of a loop's cycles (module docstring).
+
+    Parameters
+    ----------
+    output : path or binary file
+        Where the MCAP file goes (a file object is not closed by :meth:`close`).
+    queue_size : int
+        Cycles the queue holds before it drops (default 4096: 4 s at 1 kHz).
+    """
+
+    def __init__(self, output: str | Path | IO[bytes], queue_size: int = 4096) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        if isinstance(queue_size, bool) or not isinstance(queue_size, int) or queue_size < 1:
+            raise InputError(f"queue_size: expected an integer >= 1, got {queue_size!r}")
+        self._own = not hasattr(output, "write")
+        self._stream: IO[bytes] = open(output, "wb") if self._own else output  # type: ignore[arg-type,assignment]  # noqa: SIM115
+        # small chunks: compressing one is a short pause of the writer thread
+        self._writer = Writer(self._stream, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
+        self._queue: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=queue_size)
+        #: cycles dropped because the queue was full (or after a failed write)
+        self.dropped = 0
+        #: messages written
+        self.written = 0
+        #: what went wrong with the recording: (kind, message), e.g. ("recording_failed", "[Errno 28] ...")
+        self.events: list[tuple[str, str]] = []
+        self._failed = False
+        self._loop: HapticLoop | None = None
+        self._cycle = 0
+        self._counts: object = None
+        self._last_event: object = None
+        self._notices = 0
+        self._thread = threading.Thread(target=self._run, name="nhh-recorder", daemon=True)
+        self._started = False
+
+    # ------------------------------------------------------------------ the cycle's side
+    def attach(self, loop: HapticLoop, deployed: object = None) -> None:
+        """Record ``loop`` from its next cycle; call right after :meth:`~nhh_pin.HapticLoop.start`.
+
+        ``deployed``: the :class:`~nhh_pin.hardware.DeployedLoop` running it, whose encoders and drives are recorded
+        (it records the counts and currents itself).
+
+        Raises
+        ------
+        InputError
+            Not a HapticLoop, one that has run cycles since its start, or a recorder already attached.
+        """
+        if not isinstance(loop, HapticLoop):
+            raise InputError(f"loop: expected a HapticLoop, got {type(loop).__name__}")
+        if self._loop is not None:
+            raise InputError("this recorder is attached already: one recorder per loop and session")
+        if sum(loop.cycles.values()) and loop.q is None:
+            raise InputError("attach the recorder right after start(): the loop has run unhomed cycles")
+        meta = {"design": loop.device.design.to_toml(), "safety": json.dumps(_settings(loop.safety)),
+                "tracking": json.dumps(dataclasses.asdict(loop.tracker.settings)),
+                "solver": type(getattr(loop.renderer, "qp", None)).__name__,
+                "renderer": type(loop.renderer).__name__, "compiled": json.dumps(bool(loop.laws.compiled)),
+                "start": json.dumps(None if loop.q is None else loop.q.tolist()),
+                "cycles_before": json.dumps(int(sum(loop.cycles.values())))}
+        if deployed is not None:
+            meta["encoders"] = json.dumps(_plain(deployed.encoders))  # type: ignore[attr-defined]
+            meta["drive"] = json.dumps(_plain(deployed.drive))  # type: ignore[attr-defined]
+            deployed.recorder = self  # type: ignore[attr-defined]
+        self._writer.start(profile="nhh", library="nhh_pin")
+        self._writer.add_metadata("nhh.session", meta)
+        self._writer.add_metadata("nhh.versions", versions())
+        self._channels = {}
+        for topic, title, schema in (("/nhh/cycle", "nhh.Cycle", CYCLE_SCHEMA),
+                                     ("/nhh/pose", "foxglove.PoseInFrame", _POSE_SCHEMA),
+                                     ("/nhh/events", "foxglove.Log", _LOG_SCHEMA)):
+            sid = self._writer.register_schema(title, "jsonschema", json.dumps(schema).encode())
+            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        self._tap = _Tap(loop.environment)
+        loop.environment = self._tap  # type: ignore[assignment]
+        self._loop = loop
+        self._last_event = loop.watchdog.last_fault
+        self._notices = len(loop.notices)
+        loop.recorder = self
+        self._started = True
+        self._thread.start()
+
+    def deployed_counts(self, counts: object) -> None:
+        """The counts of the sample the next cycle steps on (called by :meth:`~nhh_pin.hardware.DeployedLoop.cycle`)."""
+        self._counts = counts
+
+    def cycle(self, loop: HapticLoop, encoders: object, t: object, imu: object, drive: object, tau: Array) -> None:
+        """One cycle, copied into the queue (called by :meth:`~nhh_pin.HapticLoop.step`); never blocks, never raises."""
+        try:
+            tap = self._tap
+            requested, tap.last = tap.last, None
+            new_event = loop.watchdog.last_fault
+            events = None
+            if new_event is not self._last_event and new_event is not None:
+                events = [(new_event.t, 4, new_event.kind, new_event.message)]
+            self._last_event = new_event
+            if len(loop.notices) > self._notices:
+                events = (events or []) + [(e.t, 3, e.kind, e.message) for e in loop.notices[self._notices:]]
+                self._notices = len(loop.notices)
+            state = loop.state if loop.q is not None else None
+            pose = None if state is None else (np.array(state.position), np.array(state.rotation))
+            item = (self._cycle, t, np.array(encoders, dtype=float) if encoders is not None else None, self._counts,
+                    _flat(imu), drive, loop.status, loop._reason, None if loop.q is None else loop.q.copy(),
+                    requested, loop.wanted.copy(), np.array(tau), pose, events)
+            self._counts = None
+            self._cycle += 1
+            if self._failed:
+                self.dropped += 1
+                return
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+        except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
+            if not self._failed:
+                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
+            self._failed = True
+            self.dropped += 1
+
+    def deployed_currents(self, currents: object) -> None:
+        """The currents [A] the last cycle commanded (called by :meth:`~nhh_pin.hardware.DeployedLoop.cycle`)."""
+        try:
+            self._queue.put_nowait(("currents", _flat(currents)))
+        except queue.Full:
+            self.dropped += 1
+
+    # ------------------------------------------------------------------ the writer's side
+    def _run(self) -> None:
+        pending: dict[str, Any] | None = None
+        while True:
+            item = self._queue.get()
+            if item is None:
+                break
+            if self._failed:
+                continue
+            try:
+                if item[0] == "currents":
+                    if pending is not None:
+                        pending["msg"]["currents"] = item[1]
+                    continue
+                if pending is not None:
+                    self._write(pending)
+                pending = self._encode(item)
+                time.sleep(0)  # give the GIL back after each message: the cycle's thread never waits a switch interval
+            except Exception as exc:  # noqa: BLE001 - a full disk, a closed file: an event, the loop goes on
+                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
+                self._failed = True
+        if pending is not None and not self._failed:
+            try:
+                self._write(pending)
+            except Exception as exc:  # noqa: BLE001
+                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
+                self._failed = True
+
+    def _encode(self, item: tuple[Any, ...]) -> dict[str, Any]:
+        (k, t, readings, counts, imu, drive, status, reason, q, requested, wanted, tau, pose, events) = item
+        msg = {"cycle": k, "t": float(t), "readings": None if readings is None else readings.tolist(),
+               "counts": _flat(counts), "imu": imu,
+               "drive": None if drive is None else {"kind": getattr(drive, "kind", "malformed_frame"),
+                                                     "message": str(getattr(drive, "message", drive))},
+               "status": status, "reason": reason, "q": None if q is None else q.tolist(),
+               "requested": None if requested is None else requested.tolist(), "wanted": wanted.tolist(),
+               "torques": tau.tolist(), "currents": None}
+        return {"msg": msg, "pose": pose, "events": events}
+
+    def _write(self, pending: dict[str, Any]) -> None:
+        msg = pending["msg"]
+        t = msg["t"] if isinstance(msg["t"], float) and math.isfinite(msg["t"]) else 0.0
+        ns = max(0, int(round(t * 1e9)))
+        w = self._writer
+        w.add_message(self._channels["/nhh/cycle"], ns, json.dumps(msg).encode(), ns, sequence=msg["cycle"])
+        self.written += 1
+        if pending["pose"] is not None:
+            p, R = pending["pose"]
+            import pinocchio as pin
+
+            quat = pin.Quaternion(R)
+            pose = {"timestamp": _stamp(t), "frame_id": "base", "pose": {
+                "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
+                "orientation": {"x": quat.x, "y": quat.y, "z": quat.z, "w": quat.w}}}
+            w.add_message(self._channels["/nhh/pose"], ns, json.dumps(pose).encode(), ns)
+            self.written += 1
+        for te, level, kind, message in pending["events"] or ():
+            log = {"timestamp": _stamp(te), "level": level, "message": message, "name": kind, "file": "", "line": 0}
+            w.add_message(self._channels["/nhh/events"], ns, json.dumps(log).encode(), ns)
+            self.written += 1
+
+    def close(self) -> None:
+        """Write what the queue holds, finish the file (its summary and index), detach from the loop."""
+        if self._started:
+            self._queue.put(None)
+            self._thread.join()
+            try:  # the summary and index of what was written, even after a failure
+                self._writer.finish()
+            except Exception as exc:  # noqa: BLE001 - a full disk: an event
+                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
+                self._failed = True
+            self._started = False
+        if self._loop is not None:
+            self._loop.recorder = None
+            self._loop.environment = self._tap.inner  # type: ignore[assignment]
+        if self._own:
+            self._stream.close()
+
+
+def _plain(obj: object) -> dict[str, Any]:
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}  # type: ignore[arg-type]
+
+
+def _settings(s: SafetySettings) -> dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(s):
+        if not f.init:
+            continue
+        v = getattr(s, f.name)
+        out[f.name] = None if f.name == "stiffness_cap" and v is None else (repr(v) if f.name == "stiffness_cap" else v)
+    return out
+
+
+@dataclass
+class Session:
+    """A recording read back: its metadata, versions, cycles (``/nhh/cycle`` messages, in order) and events."""
+
+    meta: dict[str, str]
+    versions: dict[str, str]
+    cycles: list[dict[str, Any]]
+    events: list[dict[str, Any]] = field(default_factory=list)
+    poses: int = 0
+
+
+def read_session(path: str | Path) -> Session:
+    """The recording at ``path`` (:class:`Session`).
+
+    Raises
+    ------
+    NhhError
+        Not an MCAP file of this library (no ``nhh.session`` metadata).
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    meta: dict[str, str] = {}
+    vers: dict[str, str] = {}
+    cycles, events, poses = [], [], 0
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            for m in reader.iter_metadata():
+                if m.name == "nhh.session":
+                    meta = dict(m.metadata)
+                elif m.name == "nhh.versions":
+                    vers = dict(m.metadata)
+            for _, channel, message in reader.iter_messages(log_time_order=False):
+                if channel.topic == "/nhh/cycle":
+                    cycles.append(json.loads(message.data))
+                elif channel.topic == "/nhh/events":
+                    events.append(json.loads(message.data))
+                elif channel.topic == "/nhh/pose":
+                    poses += 1
+    except (McapError, OSError, ValueError) as exc:
+        raise NhhError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from exc
+    if not meta:
+        raise NhhError(f"{path}: no nhh.session metadata (not a recording of this library)")
+    cycles.sort(key=lambda c: c["cycle"])
+    return Session(meta, vers, cycles, events, poses)
+
+
+class RecordedEnvironment:
+    """The recorded environment's requests, returned in order (checked against the asking state's time stamp)."""
+
+    def __init__(self, cycles: list[dict[str, Any]]) -> None:
+        self._asks: Iterator[tuple[float, list[float]]] = iter(
+            [(c["t"], c["requested"]) for c in cycles if c["requested"] is not None])
+
+    def wrench(self, state: HandleState) -> Array:
+        """The next recorded request (6,) [N, N m].
+
+        Raises
+        ------
+        NhhError
+            The replay asks at another time than the recording did, or more often (the replay diverged).
+        """
+        try:
+            t, F = next(self._asks)
+        except StopIteration:
+            raise NhhError(f"replay diverged: the loop asks the environment at t = {state.t} s, the recording "
+                           "has no more requests") from None
+        if t != state.t:
+            raise NhhError(f"replay diverged: the loop asks the environment at t = {state.t} s, the recording at {t} s")
+        return np.array(F, dtype=float)
+
+
+@dataclass
+class ReplayResult:
+    """What a replay reproduced, against the recording.
+
+    The cycles, those whose torques equal the recording's bit for bit, the largest difference [N m], the statuses
+    that differ, and the versions that differ from the recording's.
+    """
+
+    cycles: int
+    equal: int
+    max_difference: float
+    status_mismatches: int
+    version_mismatches: dict[str, tuple[str, str]]
+
+    @property
+    def reproduced(self) -> bool:
+        """Every cycle's torques and status as recorded."""
+        return self.equal == self.cycles and self.status_mismatches == 0
+
+
+def replay_session(path: str | Path, clock_check: Callable[[], None] | None = None) -> ReplayResult:
+    """Play the recording at ``path`` back through a loop rebuilt from its metadata (module docstring).
+
+    Raises
+    ------
+    NhhError
+        Not a recording, or one that cannot be replayed (a renderer or stiffness cap of the user's own, a loop
+        recorded after unhomed cycles, no cycles).
+    """
+    from .deployed import DeployedLoop
+    from .driver import ReplayDriver
+    from .drives import MotorDrive
+    from .encoders import Encoders
+
+    session = read_session(path)
+    meta = session.meta
+    if meta.get("renderer") != "WrenchRenderer":
+        raise NhhError(f"{path}: recorded with a renderer of the user's own ({meta.get('renderer')}): not replayable")
+    safety_fields = json.loads(meta["safety"])
+    if safety_fields.get("stiffness_cap") is not None:
+        raise NhhError(f"{path}: recorded with a stiffness cap, which the recording does not carry: not replayable")
+    safety_fields.pop("stiffness_cap", None)
+    safety_fields["encoder_resolution"] = tuple(safety_fields["encoder_resolution"])
+    start = json.loads(meta["start"])
+    if start is None or not session.cycles:
+        raise NhhError(f"{path}: no start configuration or no cycles: nothing to replay")
+    device = Device(Design.from_toml(meta["design"]))
+    tracking = TrackingSettings(**json.loads(meta["tracking"]))
+    loop = HapticLoop(device, RecordedEnvironment(session.cycles), SafetySettings(**safety_fields), tracking=tracking,
+                      compiled=json.loads(meta["compiled"]))
+    loop.start(np.array(start))
+    cycles = session.cycles
+    taus: list[Array] = []
+    statuses: list[str] = []
+    if "encoders" in meta and all(c["counts"] is not None for c in cycles):
+        enc = json.loads(meta["encoders"])
+        encoders = Encoders(**{k: tuple(v) for k, v in enc.items()})
+        drive = MotorDrive(**{k: tuple(v) for k, v in json.loads(meta["drive"]).items()})
+        stamps = iter([0.0] + [c["t"] for c in cycles])
+        imu: list[object] = [None if c["imu"] is None else _imu(c["imu"]) for c in cycles]
+        drives: list[DriveFault | None] = [None if c["drive"] is None else _drive(c["drive"]) for c in cycles]
+        replay = ReplayDriver(np.array([c["counts"] for c in cycles], dtype=np.int64), clock=lambda: next(stamps),
+                              imu=imu, drive=drives)
+        deployed = DeployedLoop(loop, encoders, drive)
+        for _ in cycles:
+            taus.append(deployed.cycle(replay))
+            statuses.append(loop.status)
+    else:
+        for c in cycles:
+            taus.append(loop.step(np.array(c["readings"]), c["t"], None if c["imu"] is None else _imu(c["imu"]),
+                                  None if c["drive"] is None else _drive(c["drive"])))
+            statuses.append(loop.status)
+    recorded = np.array([c["torques"] for c in cycles])
+    got = np.array(taus)
+    equal = int(np.sum(np.all(got == recorded, axis=1)))
+    mismatched = sum(s != c["status"] for s, c in zip(statuses, cycles, strict=True))
+    now = versions()
+    diff = {k: (v, now.get(k, "absent")) for k, v in session.versions.items() if now.get(k, "absent") != v}
+    return ReplayResult(len(cycles), equal, float(np.max(np.abs(got - recorded))), mismatched, diff)
+
+
+def _imu(flat: list[float]) -> Array:
+    a = np.array(flat, dtype=float)
+    return a.reshape(3, 3) if a.size == 9 else a
+
+
+def _drive(d: dict[str, str]) -> DriveFault:
+    return DriveFault(d["kind"], d["message"])
