@@ -12,6 +12,7 @@ simulated drives' protocol work).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import uuid
@@ -153,10 +154,25 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
     sim = SimulatedDevice(plant_device, q0, errors=None if exact else TwinErrors(), seed=seed,
                           imu=SimulatedIMU(seed=seed), hand=hand)
     channel = f"nhh-{uuid.uuid4().hex}"
-    drives = SimulatedDrives(sim, can.Bus(interface="virtual", channel=channel))
-    bus = FaultyVirtualBus(channel)
-    host = CanopenDriver(bus, settings=CanopenSettings(heartbeat_ms=heartbeat_ms, pdo_timeout=2.0),
-                         imu=lambda: drives.imu_sample)
+    drives: SimulatedDrives | None = None
+    host: CanopenDriver | None = None
+    try:
+        drives = SimulatedDrives(sim, can.Bus(interface="virtual", channel=channel))
+        bus = FaultyVirtualBus(channel)
+        # the wait for the answers ends when they arrive; the plant's first step compiles (seconds, cold)
+        host = CanopenDriver(bus, settings=CanopenSettings(heartbeat_ms=heartbeat_ms, pdo_timeout=60.0),
+                             imu=lambda: drives.imu_sample if drives is not None else None)
+        return _run(device, sim, drives, bus, host, q0, p0, cycles, fault, record, show_progress)
+    finally:
+        if host is not None:
+            host.shutdown()
+        if drives is not None:
+            drives.close()
+
+
+def _run(device: Device, sim: SimulatedDevice, drives: SimulatedDrives, bus: FaultyVirtualBus, host: CanopenDriver,
+         q0: Array, p0: Array, cycles: int, fault: str, record: str | Path | None, show_progress: bool) -> CanRun:
+    """:func:`run_over_can` once the bus is up."""
     plant_s: list[float] = []
     recorder: SessionRecorder | None = None
     real_write = sim.write
@@ -188,7 +204,10 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
         timed_host = _TimedHost(host)
         inject = cycles // 2 if fault != "none" else -1
         recover_at = -1
+        heartbeat_cycles = round(host.settings.heartbeat_ms * 1e-3 / host.settings.cycle_period)
         for k in progress(range(cycles), show_progress, "cycles over CAN"):
+            if k == 100:  # the plant is warm (compiled): the wait for the answers can be short now
+                host.settings = dataclasses.replace(host.settings, pdo_timeout=0.05)
             if k == inject:
                 _inject(fault, drives, bus)
             n_plant = len(plant_s)
@@ -204,6 +223,8 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
                 recover_at = k + 20
             if k == recover_at:
                 _recover(fault, drives, bus, host)
+            if fault == "heartbeat_lost" and k == recover_at + 3 * heartbeat_cycles:
+                host.fault_reset()  # once the drive is heard again: a lost drive latches as a fault does
             if recover_at >= 0 and k > recover_at and run.recovered_after < 0 and loop.fault is None \
                     and loop.status in ("exact", "qp", "fallback", "gravity_clipped"):
                 run.recovered_after = k - recover_at
@@ -217,8 +238,6 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
     finally:
         if recorder is not None:
             recorder.close()
-        host.network.disconnect()
-        drives.close()
 
 
 def _inject(fault: str, drives: SimulatedDrives, bus: FaultyVirtualBus) -> None:
@@ -237,7 +256,7 @@ def _inject(fault: str, drives: SimulatedDrives, bus: FaultyVirtualBus) -> None:
 def _recover(fault: str, drives: SimulatedDrives, bus: FaultyVirtualBus, host: CanopenDriver) -> None:
     if fault == "drive_fault":
         host.fault_reset()
-    elif fault == "heartbeat_lost":
+    elif fault == "heartbeat_lost":  # heard again (the reset follows three producer periods later)
         drives.unsilence(3)
     elif fault == "bus_error":
         bus.bus_off = False

@@ -22,6 +22,7 @@ statistics; --histogram writes the cycle-time and jitter histograms as a PNG.
 from __future__ import annotations
 
 import argparse
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -44,6 +45,7 @@ from ..hardware import (
     SimulatedDevice,
     realtime_settings,
 )
+from ..hardware.recording import SessionRecorder
 from ..model import Device
 from ._common import make_parser, positive_float, positive_int, run_main
 
@@ -203,10 +205,6 @@ def bench_paths(dev: Device, cycles: int, block: int) -> int:
 
 def bench_recording(dev: Device, cycles: int, block: int) -> int:
     """HapticLoop.step (the default compiled path, the bench gesture and wall) with and without a recorder."""
-    import tempfile
-
-    from ..hardware.recording import SessionRecorder
-
     t, poses, encoders = gesture_stream(dev, cycles)
     q_start = dev.ik(*poses[0])
     p_mid = dev.pose(q_start).placement.translation + np.array([WALL_OFFSET, 0.0, 0.0])

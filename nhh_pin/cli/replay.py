@@ -23,14 +23,18 @@ PROG = "nhh-replay"
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("recording", type=Path, help="an MCAP file written by SessionRecorder")
+    parser.add_argument("recording", type=Path, nargs="?", default=None,
+                        help="an MCAP file written by SessionRecorder (required)")
     parser.add_argument("--figure", type=Path, default=None, help="write a figure of the session to this PNG")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.recording is None:
+        parser.error("the recording to replay is required")
     session = read_session(args.recording)
     kinds = sorted({e["name"] for e in session.events})
     print(f"{args.recording}: {len(session.cycles)} cycles, {session.poses} poses, {len(session.events)} events "

@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=positive_float, default=20.0, help="simulated time [s] (>= 17 for the clutch and "
                    "contact phases at 9-11 s and 14-17 s)")
     p.add_argument("--out", type=Path, default=Path("out/teleop"), help="output folder")
+    p.add_argument("--record", type=Path, default=None,
+                   help="record the master's haptic loop to this MCAP file (nhh-replay plays it back)")
     p.add_argument("--meshcat", action="store_true", help="play the run in meshcat (master and slave side by side) "
                    "and export the page to OUT/teleop_scene.html")
     p.add_argument("--passivity-experiment", action="store_true", help="also run the delayed contact (50 ms, "
@@ -101,10 +103,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.bench:
         _bench(dev, cfg, scenario)
         return 0
-    res, s = report.run_report(dev, cfg, scenario, a.out, progress=True)
+    res, s = report.run_report(dev, cfg, scenario, a.out, progress=True, record=a.record)
     print(report.format_summary(s, cfg))
     print(f"clutch events: {res.clutch_events}; slave held for the master: {res.hold_events}")
-    files = [a.out / f"teleop_{name}" for name in report.REPORT_FILES]
+    files = [a.out / f"teleop_{name}" for name in report.REPORT_FILES] + ([a.record] if a.record else [])
     if a.passivity_experiment:
         runs = report.passivity_experiment(dev, cfg, a.out)
         for label, (r, sm) in runs.items():

@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..control.safety import DriveFault
 from ..errors import InputError, NhhError
 from .cia402 import (
+    ABORT_CONNECTION,
     CST_MODE,
     MODES_OF_OPERATION,
     RATED_TORQUE,
@@ -58,10 +59,12 @@ from .cia402 import (
 from .driver import Reading
 from .drives import MotorDrive
 
-__all__ = ["CanopenDriver", "CanopenSettings", "DriveBringUpError"]
+__all__ = ["HOST_NODE_ID", "CanopenDriver", "CanopenSettings", "DriveBringUpError"]
 
 Array = NDArray[np.float64]
 _NMT_OPERATIONAL = 5
+#: The node id the host's heartbeat goes out with (0x700 + id), which the drives consume (0x1016).
+HOST_NODE_ID = 0x7F
 _NMT_NAMES = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
 
 
@@ -153,8 +156,8 @@ class CanopenDriver:
         self._bus_error: str | None = None
         self._controlword = [0] * 4
         self._awaiting = False  # a SYNC whose answers read() has not taken
-        self._enable = False
-        self._resetting = False
+        self._latched = True  # no torque before bring_up() / fault_reset()
+        self._walk = 0  # cycles left to a reset's walk to OPERATION ENABLED
         self.rated = np.ones(4)  # [N m] read from each drive's 0x6076 at bring-up
         #: the target torques last sent [per mille of the rated torque]
         self.targets = np.zeros(4, dtype=np.int64)
@@ -183,6 +186,8 @@ class CanopenDriver:
             if len(data) != TPDO1_FORMAT.size:
                 self._malformed.append(f"node {can_id - 0x180}: TPDO1 of {len(data)} bytes (expected "
                                        f"{TPDO1_FORMAT.size})")
+                if self._awaiting:
+                    self._answered[k] = True  # it answered, unreadably: no need to wait for it
             elif not self._awaiting:
                 self._late[k] += 1  # an answer to a SYNC already given up on
             else:
@@ -207,42 +212,51 @@ class CanopenDriver:
             self.frames_received += 1
             if len(data) >= 2:
                 code = struct.unpack_from("<H", bytes(data))[0]
-                if code:
+                if code:  # any error the drive signals (a refused RPDO included) latches as a drive fault
                     self._emcy[can_id - 0x80] = code
+                    self._latched = True
 
     # ------------------------------------------------------------------ bring-up
     def bring_up(self) -> int:
         """Configure the drives and bring them to OPERATION ENABLED (module docstring); returns the SYNCs it took.
 
+        A drive found in FAULT is reset on the way (as :meth:`fault_reset` does).
+
         Raises
         ------
         DriveBringUpError
-            A drive that does not answer its SDOs, is not a CiA 402 drive, or does not reach OPERATION ENABLED
-            within ``bring_up_cycles``.
+            A drive that does not answer its SDOs, is not a CiA 402 drive, the bus in error, or the drives not in
+            OPERATION ENABLED within ``bring_up_cycles``.
         """
         s = self.settings
-        self.network.nmt.send_command(0x80)  # all nodes: enter pre-operational
-        for node_id, node in zip(s.node_ids, self.nodes, strict=True):
-            node.sdo.RESPONSE_TIMEOUT = s.sdo_timeout
-            sdo = cast(Any, node.sdo)
-            try:
+        try:
+            self.network.nmt.send_command(0x80)  # all nodes: enter pre-operational
+            for node_id, node in zip(s.node_ids, self.nodes, strict=True):
+                node.sdo.RESPONSE_TIMEOUT = s.sdo_timeout
+                sdo = cast(Any, node.sdo)
                 kind = int(sdo[0x1000].raw)
                 if kind & 0xFFFF != 402:
                     raise DriveBringUpError(f"node {node_id}: device type 0x{kind:08X} is not a CiA 402 drive")
                 self.rated[self._index[node_id]] = int(sdo[RATED_TORQUE].raw) / 1000.0
                 sdo[0x1017].raw = s.heartbeat_ms
+                # the drive watches the host: its heartbeat (consumer 0x1016), and a fault on losing it (0x6007 = 1)
+                sdo[0x1016][1].raw = (HOST_NODE_ID << 16) | round(s.heartbeat_timeout * s.heartbeat_ms)
+                sdo[ABORT_CONNECTION].raw = 1
                 sdo[0x1006].raw = round(s.cycle_period * 1e6)
                 self._map(sdo, 0x1400, 0x1600, 0x200 + node_id, RPDO1_MAP)
                 self._map(sdo, 0x1800, 0x1A00, 0x180 + node_id, TPDO1_MAP)
                 sdo[MODES_OF_OPERATION].raw = CST_MODE
-            except (canopen.SdoAbortedError, canopen.SdoCommunicationError) as exc:
-                raise DriveBringUpError(f"node {node_id}: SDO failed during bring-up ({exc})") from exc
-        if not np.all(self.rated > 0):
-            raise DriveBringUpError(f"a drive reports a rated torque of zero: {self.rated.tolist()} N m")
-        self.network.nmt.send_command(0x01)  # all nodes: start
+            if not np.all(self.rated > 0):
+                raise DriveBringUpError(f"a drive reports a rated torque of zero: {self.rated.tolist()} N m")
+            self.network.nmt.send_command(0x01)  # all nodes: start
+        except (canopen.SdoAbortedError, canopen.SdoCommunicationError) as exc:
+            raise DriveBringUpError(f"an SDO failed during bring-up ({exc})") from exc
+        except (can.CanError, OSError) as exc:
+            raise DriveBringUpError(f"the bus failed during bring-up ({type(exc).__name__}: {exc})") from exc
         with self._cond:
             self._heard = [self.syncs] * 4
-        self._enable = True
+            self._emcy.clear()
+        self.fault_reset()
         start = self.syncs
         for _ in range(s.bring_up_cycles):
             reading = self.read()
@@ -266,68 +280,92 @@ class CanopenDriver:
     def fault_reset(self) -> None:
         """Walk every drive back to OPERATION ENABLED from the next :meth:`write` (a fault reset where in FAULT).
 
-        A drive seen in FAULT shuts every drive down (controlword 0x0006) until this is called.
+        Once the drives are enabled, any drive that leaves OPERATION ENABLED, any EMCY and any lost drive latch: every
+        drive is shut down (controlword 0x0006, zero target) until this is called. The walk gives up (latched again)
+        after ``bring_up_cycles`` cycles.
         """
         with self._cond:
             self._emcy.clear()
-            self._resetting = True
-        self._enable = True
+            self._latched = False
+            self._walk = self.settings.bring_up_cycles
 
     # ------------------------------------------------------------------ the cycle
-    def _send(self, can_id: int, data: bytes) -> None:
+    def _send(self, can_id: int, data: bytes) -> bool:
+        """Send one frame; a failure of any kind is the next reading's bus error, never an exception."""
         try:
             self.network.send_message(can_id, data)
-            self.frames_sent += 1
-        except (can.CanError, RuntimeError) as exc:
-            self._bus_error = f"sending 0x{can_id:03X} failed: {exc}"
+        except Exception as exc:  # noqa: BLE001 - python-can, canopen's re-raised listener errors, OS errors
+            self._bus_error = f"sending 0x{can_id:03X} failed ({type(exc).__name__}: {exc})"
+            return False
+        self.frames_sent += 1
+        return True
 
     def _sync(self) -> None:
         with self._cond:
             self._answered = [False] * 4
             self._awaiting = True
-            if self.syncs:
-                self.t += self.settings.cycle_period
-            self.syncs += 1
-        self._send(0x80, b"")
+        if self._send(0x80, b""):
+            with self._cond:
+                if self.syncs:
+                    self.t += self.settings.cycle_period
+                self.syncs += 1
+                if self.syncs % max(1, round(self.settings.heartbeat_ms * 1e-3 / self.settings.cycle_period)) == 0:
+                    beat = True
+                else:
+                    beat = False
+            if beat:
+                self._send(0x700 + HOST_NODE_ID, bytes([_NMT_OPERATIONAL]))  # the host's heartbeat
+        else:
+            with self._cond:
+                self._awaiting = False  # no SYNC went out: nothing to wait for, the clock does not move
 
     def read(self) -> Reading:
         """The counts the drives sampled at the last SYNC, the IMU, the stamp [s] and the drive status.
 
-        Sends a SYNC first if none is awaiting an answer (the first read).
+        Sends a SYNC first if none is awaiting an answer (the first read). Never raises.
         """
         if not self._awaiting:
             self._send_targets(np.zeros(4))
             self._sync()
         deadline = time.perf_counter() + self.settings.pdo_timeout
         with self._cond:
-            while not all(self._answered) and self._bus_error is None:
+            waited = self._awaiting
+            while self._awaiting and not all(self._answered) and self._bus_error is None:
                 left = deadline - time.perf_counter()
                 if left <= 0 or not self._cond.wait(left):
                     break
             self._awaiting = False
-            faulted = any(state_of(st) in ("FAULT", "FAULT REACTION ACTIVE") for st in self._status)
-            if faulted and not self._resetting:
-                self._enable = False  # a drive fault latches: every drive is shut down until fault_reset()
-            elif not faulted:
-                self._resetting = False
-            fault = self._fault()
+            fault = self._fault(waited)
+            if fault is not None and self._walk <= 0 and fault.kind in ("drive_fault", "heartbeat_lost"):
+                self._latched = True
             counts = self._counts.copy()
             malformed, self._malformed = self._malformed, []
-        if malformed:
+        if malformed and (fault is None or fault.kind in ("pdo_missing", "drive_fault")):
             fault = DriveFault("malformed_frame", "; ".join(malformed))
-        imu = self.imu() if self.imu is not None else None
+        try:
+            imu = self.imu() if self.imu is not None else None
+        except Exception as exc:  # noqa: BLE001 - the host's IMU failing is the loop's IMU fault, not an exception
+            imu = f"the IMU failed: {type(exc).__name__}: {exc}"
         t = self.clock() if self.clock is not None else self.t
         return Reading(counts, imu, t, fault)
 
-    def _fault(self) -> DriveFault | None:
-        """The first of: bus error, missing or late TPDO, lost heartbeat, a drive faulted or not enabled."""
+    def _fault(self, waited: bool) -> DriveFault | None:
+        """The reading's fault, or None.
+
+        The first of: bus error, a drive out of NMT OPERATIONAL, missing or late TPDO, lost heartbeat, an EMCY, a
+        drive faulted or not enabled, the latch.
+        """
         s, ids = self.settings, self.settings.node_ids
         if self._bus_error is not None or getattr(self.network.bus, "state", can.BusState.ACTIVE) == can.BusState.ERROR:
             why, self._bus_error = self._bus_error or "the CAN controller is in bus error (bus-off)", None
             return DriveFault("bus_error", why)
+        for k, node in enumerate(ids):
+            if self._nmt[k] != _NMT_OPERATIONAL:
+                return DriveFault("drive_fault", f"node {node} is {_NMT_NAMES.get(self._nmt[k], self._nmt[k])}, "
+                                                 "not OPERATIONAL (a reboot needs bring_up() again)")
         missing = [ids[k] for k in range(4) if not self._answered[k]]
-        if missing:
-            return DriveFault("pdo_missing", f"no TPDO1 from node(s) {missing} within "
+        if missing or not waited:
+            return DriveFault("pdo_missing", f"no TPDO1 from node(s) {missing or list(ids)} within "
                                              f"{s.pdo_timeout * 1e3:.3g} ms of SYNC {self.syncs}")
         late = [ids[k] for k in range(4) if self._late[k]]
         if late:
@@ -339,47 +377,78 @@ class CanopenDriver:
             return DriveFault("heartbeat_lost", f"no heartbeat from node(s) {lost} for more than "
                                                 f"{s.heartbeat_timeout * s.heartbeat_ms:.0f} ms")
         for k, node in enumerate(ids):
-            if self._nmt[k] != _NMT_OPERATIONAL:
-                return DriveFault("drive_fault", f"node {node} is {_NMT_NAMES.get(self._nmt[k], self._nmt[k])}, "
-                                                 "not OPERATIONAL")
+            code = self._emcy.get(node)
             state = state_of(self._status[k])
-            if state != "OPERATION ENABLED":
-                code = self._emcy.get(node)
+            if code or state != "OPERATION ENABLED":
                 why = f" (error 0x{code:04X})" if code else ""
                 return DriveFault("drive_fault", f"node {node} in {state}{why}")
+        if self._latched:
+            return DriveFault("drive_fault", "the drives are shut down after a fault: fault_reset() to go on")
         return None
 
     def _send_targets(self, currents: Array) -> None:
-        torque = np.where(np.isfinite(currents), currents, 0.0) * np.asarray(self.drive.torque_constant)
+        i = np.where(np.isfinite(currents), currents, 0.0)
+        lim = np.asarray(self.drive.current_limit)
+        torque = np.clip(i, -lim, lim) * np.asarray(self.drive.torque_constant)
         permille = torque_to_permille(torque, self.rated)
+        states = [state_of(st) for st in self._status]
+        enabled = all(st == "OPERATION ENABLED" for st in states)
+        if self._walk > 0:  # a reset's walk: until every drive is enabled, or the walk's budget is spent
+            self._walk = 0 if enabled else self._walk - 1
+            if self._walk == 0 and not enabled:
+                self._latched = True
+        elif not enabled and not self._latched:
+            self._latched = True  # a drive left OPERATION ENABLED by itself: latch
+        walking = self._walk > 0
         for k, node in enumerate(self.settings.node_ids):
-            state = state_of(self._status[k])
-            cw = controlword_towards(state, self._controlword[k]) if self._enable else 0x0006
+            cw = controlword_towards(states[k], self._controlword[k]) if walking or not self._latched else 0x0006
+            target = int(permille[k]) if states[k] == "OPERATION ENABLED" and not self._latched and not walking else 0
             self._controlword[k] = cw
-            target = int(permille[k]) if state == "OPERATION ENABLED" and self._enable else 0
-            self.targets[k] = target
-            self._send(0x200 + node, RPDO1_FORMAT.pack(cw, target))
+            if self._send(0x200 + node, RPDO1_FORMAT.pack(cw, target)):
+                self.targets[k] = target  # what the drive was sent (a failed send keeps what it has)
 
     def write(self, currents: ArrayLike) -> None:
         """Send the currents [A] as target torques (RPDO1s), then the SYNC that applies them.
 
-        Non-finite currents are sent as zero; a drive not in OPERATION ENABLED gets zero.
+        The currents are clipped to the drives' current limits; non-finite ones are sent as zero; a drive not in
+        OPERATION ENABLED, or any drive while the drives are latched after a fault, gets zero. Never raises for
+        what the bus does (the next reading's fault).
+
+        Raises
+        ------
+        InputError
+            ``currents`` is not 4 numbers.
         """
-        i = np.asarray(currents, dtype=float).reshape(4)
+        try:
+            i = np.asarray(currents, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"currents: expected 4 numbers [A], got {currents!r}") from exc
+        if i.shape != (4,):
+            raise InputError(f"currents: expected shape (4,) [A], got {i.shape}")
         self._send_targets(i)
         self._sync()
 
     def permille(self, currents: ArrayLike) -> NDArray[np.int64]:
-        """The target torques (per mille of the rated torque) :meth:`write` sends for ``currents`` [A]."""
+        """The target torques (per mille of the rated torque) :meth:`write` sends for ``currents`` [A] when enabled."""
         i = np.asarray(currents, dtype=float).reshape(4)
-        return torque_to_permille(np.where(np.isfinite(i), i, 0.0) * np.asarray(self.drive.torque_constant),
-                                  self.rated)
+        lim = np.asarray(self.drive.current_limit)
+        return torque_to_permille(np.clip(np.where(np.isfinite(i), i, 0.0), -lim, lim)
+                                  * np.asarray(self.drive.torque_constant), self.rated)
 
     def shutdown(self) -> None:
-        """Zero torque and shutdown (controlword 0x0006) to every drive, NMT pre-operational, leave the bus."""
-        self._enable = False
+        """Zero torque and shutdown (controlword 0x0006) to every drive, NMT pre-operational, leave the bus.
+
+        Never raises: a bus that fails meanwhile leaves the drives to their own watchdog (0x6007).
+        """
+        self._latched, self._walk = True, 0
         for node in self.settings.node_ids:
             self._send(0x200 + node, RPDO1_FORMAT.pack(0x0006, 0))
         self._sync()
-        self.network.nmt.send_command(0x80)
-        self.network.disconnect()
+        try:
+            self.network.nmt.send_command(0x80)
+        except Exception:  # noqa: BLE001, S110 - leaving anyway
+            pass
+        try:
+            self.network.disconnect()
+        except Exception:  # noqa: BLE001, S110 - the listener's own error, re-raised on leaving
+            pass

@@ -28,13 +28,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 
-__all__ = ["CONTROLWORD", "CST_MODE", "ERROR_CODE", "FAULT_RESET", "MAX_TORQUE", "MODES_OF_OPERATION",
+__all__ = ["ABORT_CONNECTION", "CONTROLWORD", "CST_MODE", "ERROR_CODE", "FAULT_RESET", "MAX_TORQUE", "MODES_OF_OPERATION",
            "MODES_OF_OPERATION_DISPLAY", "POSITION_ACTUAL", "RATED_TORQUE", "RPDO1_FORMAT", "RPDO1_MAP", "STATES",
            "STATUSWORD", "TARGET_TORQUE", "TORQUE_ACTUAL", "TPDO1_FORMAT", "TPDO1_MAP", "VELOCITY_ACTUAL",
            "controlword_towards", "drive_dictionary", "next_state", "permille_to_torque", "state_of", "statusword_of",
            "torque_to_permille"]
 
 ERROR_CODE: Final = 0x603F
+#: Abort connection option code: what the drive does on a communication loss (1: its fault).
+ABORT_CONNECTION: Final = 0x6007
 CONTROLWORD: Final = 0x6040
 STATUSWORD: Final = 0x6041
 MODES_OF_OPERATION: Final = 0x6060
@@ -68,11 +70,14 @@ TPDO1_FORMAT: Final = struct.Struct("<Hi")
 
 
 def state_of(statusword: int) -> str:
-    """The CiA 402 state (one of :data:`STATES`) a statusword reports."""
+    """The CiA 402 state (one of :data:`STATES`) a statusword reports.
+
+    A pattern of no state is read as FAULT when its fault bit (3) is set, else NOT READY TO SWITCH ON.
+    """
     for name, (mask, value) in zip(STATES, _DECODE, strict=True):
         if statusword & mask == value:
             return name
-    return "NOT READY TO SWITCH ON"  # a pattern of no state (bit 6 set with a low nibble of no state)
+    return "FAULT" if statusword & 0x0008 else "NOT READY TO SWITCH ON"
 
 
 def statusword_of(state: str) -> int:
@@ -85,7 +90,8 @@ def next_state(state: str, controlword: int, previous: int) -> str:
 
     CiA 402's transitions 2-12 and 15: shutdown (``xxxx x110``), switch on (``0111``), enable operation (``1111``),
     disable voltage (``xx0x``), quick stop (``x01x``), disable operation (``0111`` when enabled), fault reset
-    (bit 7 rising) from FAULT only. NOT READY TO SWITCH ON moves on by itself, FAULT REACTION ACTIVE ends in FAULT.
+    (bit 7 rising) from FAULT only. NOT READY TO SWITCH ON moves on by itself, FAULT REACTION ACTIVE ends in FAULT;
+    a quick stop (option code 2) does not return to OPERATION ENABLED: the drive completes it to SWITCH ON DISABLED.
     """
     if state == "FAULT":
         rising = bool(controlword & FAULT_RESET) and not previous & FAULT_RESET
@@ -107,8 +113,8 @@ def next_state(state: str, controlword: int, previous: int) -> str:
                                                  "OPERATION ENABLED") else state
     if low == 0x07:  # switch on, or disable operation
         return "SWITCHED ON" if state in ("READY TO SWITCH ON", "SWITCHED ON", "OPERATION ENABLED") else state
-    if low == 0x0F:  # enable operation (from SWITCHED ON; back from a quick stop)
-        if state in ("SWITCHED ON", "OPERATION ENABLED", "QUICK STOP ACTIVE"):
+    if low == 0x0F:  # enable operation (from SWITCHED ON; not back from a quick stop: option code 2, no transition 16)
+        if state in ("SWITCHED ON", "OPERATION ENABLED"):
             return "OPERATION ENABLED"
         return "SWITCHED ON" if state == "READY TO SWITCH ON" else state
     return state
@@ -198,6 +204,11 @@ def drive_dictionary(node_id: int, rated_torque: float, heartbeat_ms: int = 100,
     d.add_object(_var("COB-ID SYNC", 0x1005, 0, od.UNSIGNED32, "rw", 0x80))
     d.add_object(_var("Communication cycle period", 0x1006, 0, od.UNSIGNED32, "rw", round(cycle_period * 1e6)))
     d.add_object(_var("Producer heartbeat time", 0x1017, 0, od.UNSIGNED16, "rw", heartbeat_ms))
+    consumer = od.ODArray("Consumer heartbeat time", 0x1016)
+    consumer.add_member(_var("Highest sub-index supported", 0x1016, 0, od.UNSIGNED8, "const", 1))
+    consumer.add_member(_var("Consumer heartbeat time 1", 0x1016, 1, od.UNSIGNED32, "rw", 0))  # node << 16 | ms
+    d.add_object(consumer)
+    d.add_object(_var("Abort connection option code", ABORT_CONNECTION, 0, od.INTEGER16, "rw", 0))
     _pdo_objects(d, 0x1400, 0x200 + node_id, 0x1600, RPDO1_MAP, "RPDO1")
     _pdo_objects(d, 0x1800, 0x180 + node_id, 0x1A00, TPDO1_MAP, "TPDO1")
     d.add_object(_var("Error code", ERROR_CODE, 0, od.UNSIGNED16, "ro", 0))

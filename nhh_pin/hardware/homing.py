@@ -63,8 +63,8 @@ def calibrate_at_home(driver: Driver, encoders: Encoders, device: Device, sample
     Raises
     ------
     HomingError
-        A reading is not 4 integer counts, its time stamp does not advance (a stale sample), the
-        device moved, or the IMU says it is not at home.
+        A reading is not 4 integer counts, its time stamp does not advance (a stale sample), it came
+        with a drive or bus fault (:attr:`Reading.drive`), the device moved, or the IMU says it is not at home.
     InputError
         A bad argument (``driver`` not a :class:`Driver`, ``samples``, ``max_spread`` or
         ``imu_tolerance`` out of range).
@@ -87,6 +87,10 @@ def calibrate_at_home(driver: Driver, encoders: Encoders, device: Device, sample
     for k in range(samples):
         reading = driver.read()
         driver.write(np.zeros(4))
+        drive = reading.drive if len(reading) > 3 else None
+        if drive is not None:  # counts that came with a drive or bus fault may be stale: never calibrated on
+            raise HomingError(f"reading {k}: the driver reports {getattr(drive, 'kind', drive)} "
+                              f"({getattr(drive, 'message', '')}): no homing on these counts")
         try:
             raw = np.asarray(reading.counts)
             c = raw.astype(float).reshape(-1)

@@ -51,6 +51,10 @@ from ..control import DriveFault, HapticLoop, SafetySettings, TrackingSettings
 from ..control.environments import HandleState
 from ..errors import InputError, NhhError
 from ..model import Design, Device
+from .deployed import DeployedLoop
+from .driver import ReplayDriver
+from .drives import MotorDrive
+from .encoders import Encoders
 
 __all__ = ["CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult", "Session", "SessionRecorder", "read_session",
            "replay_session", "versions"]
@@ -163,6 +167,8 @@ class SessionRecorder:
         self._loop: HapticLoop | None = None
         self._cycle = 0
         self._counts: object = None
+        self._deployed = False
+        self._held: tuple[Any, ...] | None = None
         self._last_event: object = None
         self._notices = 0
         self._thread = threading.Thread(target=self._run, name="nhh-recorder", daemon=True)
@@ -192,6 +198,7 @@ class SessionRecorder:
                 "renderer": type(loop.renderer).__name__, "compiled": json.dumps(bool(loop.laws.compiled)),
                 "start": json.dumps(None if loop.q is None else loop.q.tolist()),
                 "cycles_before": json.dumps(int(sum(loop.cycles.values())))}
+        self._deployed = deployed is not None
         if deployed is not None:
             meta["encoders"] = json.dumps(_plain(deployed.encoders))  # type: ignore[attr-defined]
             meta["drive"] = json.dumps(_plain(deployed.drive))  # type: ignore[attr-defined]
@@ -241,6 +248,9 @@ class SessionRecorder:
             if self._failed:
                 self.dropped += 1
                 return
+            if self._deployed:  # queued with its currents, by deployed_currents()
+                self._held = item
+                return
             self._queue.put_nowait(item)
         except queue.Full:
             self.dropped += 1
@@ -251,15 +261,20 @@ class SessionRecorder:
             self.dropped += 1
 
     def deployed_currents(self, currents: object) -> None:
-        """The currents [A] the last cycle commanded (called by :meth:`~nhh_pin.hardware.DeployedLoop.cycle`)."""
+        """The currents [A] the last cycle commanded; the cycle goes to the queue with them.
+
+        Called by :meth:`~nhh_pin.hardware.DeployedLoop.cycle`.
+        """
+        item, self._held = self._held, None
+        if item is None:
+            return
         try:
-            self._queue.put_nowait(("currents", _flat(currents)))
+            self._queue.put_nowait((*item, _flat(currents)))
         except queue.Full:
             self.dropped += 1
 
     # ------------------------------------------------------------------ the writer's side
     def _run(self) -> None:
-        pending: dict[str, Any] | None = None
         while True:
             item = self._queue.get()
             if item is None:
@@ -267,33 +282,22 @@ class SessionRecorder:
             if self._failed:
                 continue
             try:
-                if item[0] == "currents":
-                    if pending is not None:
-                        pending["msg"]["currents"] = item[1]
-                    continue
-                if pending is not None:
-                    self._write(pending)
-                pending = self._encode(item)
+                self._write(self._encode(item))
                 time.sleep(0)  # give the GIL back after each message: the cycle's thread never waits a switch interval
             except Exception as exc:  # noqa: BLE001 - a full disk, a closed file: an event, the loop goes on
                 self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
                 self._failed = True
-        if pending is not None and not self._failed:
-            try:
-                self._write(pending)
-            except Exception as exc:  # noqa: BLE001
-                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-                self._failed = True
 
     def _encode(self, item: tuple[Any, ...]) -> dict[str, Any]:
-        (k, t, readings, counts, imu, drive, status, reason, q, requested, wanted, tau, pose, events) = item
+        (k, t, readings, counts, imu, drive, status, reason, q, requested, wanted, tau, pose, events) = item[:14]
+        currents = item[14] if len(item) > 14 else None
         msg = {"cycle": k, "t": float(t), "readings": None if readings is None else readings.tolist(),
                "counts": _flat(counts), "imu": imu,
                "drive": None if drive is None else {"kind": getattr(drive, "kind", "malformed_frame"),
                                                      "message": str(getattr(drive, "message", drive))},
                "status": status, "reason": reason, "q": None if q is None else q.tolist(),
                "requested": None if requested is None else requested.tolist(), "wanted": wanted.tolist(),
-               "torques": tau.tolist(), "currents": None}
+               "torques": tau.tolist(), "currents": currents}
         return {"msg": msg, "pose": pose, "events": events}
 
     def _write(self, pending: dict[str, Any]) -> None:
@@ -452,11 +456,6 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
         Not a recording, or one that cannot be replayed (a renderer or stiffness cap of the user's own, a loop
         recorded after unhomed cycles, no cycles).
     """
-    from .deployed import DeployedLoop
-    from .driver import ReplayDriver
-    from .drives import MotorDrive
-    from .encoders import Encoders
-
     session = read_session(path)
     meta = session.meta
     if meta.get("renderer") != "WrenchRenderer":

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
 from .cia402 import (
+    ABORT_CONNECTION,
     CONTROLWORD,
     CST_MODE,
     ERROR_CODE,
@@ -200,7 +201,12 @@ class SimulatedDrives:
             node.nmt._heartbeat_time_ms = heartbeat_ms
             self.network.add_node(node)
             self.drives.append(_Drive(node, node_id))
+        self._host_heard: dict[int, int] = {}
+        self._emcy_out: list[tuple[int, bytes]] = []
         self.network.subscribe(0x80, self._on_sync)
+        for host in range(1, 128):
+            if host not in ids:
+                self.network.subscribe(0x700 + host, self._on_host_heartbeat)
         for d in self.drives:
             self.network.subscribe(0x200 + d.id, self._on_rpdo)
         self.network.connect()
@@ -305,14 +311,36 @@ class SimulatedDrives:
         pm = np.zeros(4, dtype=np.int64)
         rated = np.empty(4)
         for k, d in enumerate(self.drives):
+            if d.state == "QUICK STOP ACTIVE":  # the quick stop completes (option code 2): the motor stopped
+                d.state = "SWITCH ON DISABLED"
             d.state = next_state(d.state, d.controlword, d.applied)
             d.applied = d.controlword
+            self._watch_host(d)
             rated[k] = d.value(RATED_TORQUE) / 1000.0
             if d.state == "OPERATION ENABLED" and d.value(MODES_OF_OPERATION) == CST_MODE:
                 limit = d.value(MAX_TORQUE)
                 pm[k] = max(-limit, min(limit, d.target))
             d.set(TORQUE_ACTUAL, int(pm[k]))
         return permille_currents(pm, rated, self.motor_drive)
+
+    def _watch_host(self, d: _Drive) -> None:
+        """The drive's heartbeat consumer (0x1016): the host unheard for its time, with 0x6007 = 1, is its fault."""
+        entry = d.value(0x1016, 1)
+        ms = entry & 0xFFFF
+        if not ms or d.value(ABORT_CONNECTION) != 1 or d.state in ("FAULT", "FAULT REACTION ACTIVE"):
+            return
+        host = (entry >> 16) & 0x7F
+        heard = self._host_heard.get(host)
+        if heard is None:
+            self._host_heard[host] = heard = self.syncs  # from the first SYNC it watches
+        if (self.syncs - heard) * self.sim.dt * 1000.0 > ms:
+            d.state = "FAULT"
+            d.set(ERROR_CODE, 0x8130)  # life guard or heartbeat error
+            self._emcy_out.append((0x80 + d.id, struct.pack("<HB5x", 0x8130, 0x11)))
+
+    def _on_host_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        with self._lock:
+            self._host_heard[can_id - 0x700] = self.syncs
 
     def _heartbeat_due(self, d: _Drive) -> bool:
         ms = d.node.nmt._heartbeat_time_ms
@@ -353,5 +381,6 @@ class SimulatedDrives:
                 frames.append((0x180 + d.id, payload))
             beats = [(0x700 + d.id, bytes([d.node.nmt._state])) for d in self.drives
                      if not d.silent and self._heartbeat_due(d)]
-        for cob, payload in frames + beats:
+            emcy, self._emcy_out = self._emcy_out, []
+        for cob, payload in emcy + frames + beats:
             self.network.send_message(cob, payload)

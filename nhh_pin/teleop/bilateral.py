@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,7 @@ from ..control.passivity import PassivityController
 from ..control.safety import Event
 from ..errors import InputError, NhhError
 from ..hardware import SimulatedIMU
+from ..hardware.recording import SessionRecorder
 from ..model import Device
 from .clutch import ClutchSchedule
 from .delay import MAX_DELAY, DelayLine
@@ -434,7 +436,8 @@ class TeleopCycle:
 
 
 def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scenario: Scenario | None = None,
-                           progress: bool = False, tissue: TissueScene | None = None) -> TeleopResult:
+                           progress: bool = False, tissue: TissueScene | None = None,
+                           record: str | Path | None = None) -> TeleopResult:
     """Run the bilateral chain along ``scenario`` at ``cfg.dt``.
 
     Parameters
@@ -449,6 +452,9 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
         Show a progress bar.
     tissue : TissueScene, optional
         The tissue (default :func:`build_tissue`).
+    record : path, optional
+        Record the master's haptic loop to this MCAP file (:class:`~nhh_pin.hardware.recording.SessionRecorder`;
+        ``nhh-replay`` plays it back).
 
     Returns
     -------
@@ -487,6 +493,10 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
     q0 = device.ik(*target.pose(0.0))
     cycle = TeleopCycle(device, cfg, slave, tissue, ClutchSchedule(scenario.clutch), q0)
     loop, feedback, passivity = cycle.loop, cycle.feedback, cycle.passivity
+    recorder = None
+    if record is not None:
+        recorder = SessionRecorder(record)
+        recorder.attach(loop)
     imu = SimulatedIMU(output="quaternion", seed=cfg.imu_seed) if cfg.imu else None
     ratios = device.transmission.ratios
     act = device.actuated_idx
@@ -555,7 +565,11 @@ def simulate_teleoperation(device: Device, cfg: TeleopConfig | None = None, scen
         w_hand = cfg.hand.wrench(t, pos, R, J[:3] @ qa_dot, J[3:] @ qa_dot, hp, hR)
         return np.asarray(tau_m * ratios + J.T @ w_hand)
 
-    device.simulate(q0, np.zeros(device.model.nv), efforts, dt=dt, duration=scenario.duration, progress=progress)
+    try:
+        device.simulate(q0, np.zeros(device.model.nv), efforts, dt=dt, duration=scenario.duration, progress=progress)
+    finally:
+        if recorder is not None:
+            recorder.close()
     return TeleopResult(log=TeleopLog(log), scenario=scenario, config=cfg, slave=slave, tissue=tissue,
                         limits=loop.limits.copy(), events=list(loop.events), fault_counts=dict(loop.watchdog.counts),
                         holds=cycle.ik.holds, clutch_events=cycle.clutch_events, hold_events=cycle.hold_events)

@@ -33,15 +33,17 @@ def load_average() -> float:
 
 
 def run_report(device: Device, cfg: TeleopConfig, scenario: Scenario, out: Path, prefix: str = "teleop_",
-               progress: bool = False) -> tuple[TeleopResult, dict[str, Any]]:
+               progress: bool = False, record: Path | None = None) -> tuple[TeleopResult, dict[str, Any]]:
     """Simulate, then write ``{prefix}tracking.png``, ``force.png``, ``clutch.png`` and ``log.csv`` in ``out``.
+
+    ``record``: also record the master's loop to this MCAP file.
 
     Returns the result and its :func:`~nhh_pin.teleop.metrics.summary` (plus ``load_before``,
     ``load_after``: the 1-minute load average around the run).
     """
     out.mkdir(parents=True, exist_ok=True)
     load0 = load_average()
-    res = simulate_teleoperation(device, cfg, scenario, progress=progress)
+    res = simulate_teleoperation(device, cfg, scenario, progress=progress, record=record)
     s = summary(res)
     s["load_before"], s["load_after"] = load0, load_average()
     plot_tracking(res, out / f"{prefix}tracking.png")

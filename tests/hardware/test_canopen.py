@@ -35,14 +35,19 @@ class Bus:
 
     def __init__(self, sim, **settings):
         channel = f"nhh-{uuid.uuid4().hex}"
+        self.host = None
         self.drives = SimulatedDrives(sim, can.Bus(interface="virtual", channel=channel))
         self.bus = FaultyVirtualBus(channel)
-        settings.setdefault("pdo_timeout", 5.0)  # wall clock: the simulated plant takes ~1 ms a step
+        # wall clock, and ended by the answers: the plant takes ~1 ms a step, but its first compiles (seconds, cold)
+        settings.setdefault("pdo_timeout", 60.0)
         self.host = CanopenDriver(self.bus, settings=CanopenSettings(**settings), imu=lambda: self.drives.imu_sample)
 
     def close(self):
-        self.host.network.disconnect()
-        self.drives.close()
+        try:
+            if self.host is not None:
+                self.host.shutdown()  # never raises
+        finally:
+            self.drives.close()
 
 
 @pytest.fixture
@@ -55,8 +60,13 @@ def buses():
         return b
 
     yield make
+    errors = []
     for b in made:
-        b.close()
+        try:
+            b.close()
+        except Exception as exc:  # noqa: BLE001 - close every bus, then report
+            errors.append(exc)
+    assert not errors, errors
 
 
 # ---------------------------------------------------------------------------------------------- the profile
@@ -201,7 +211,8 @@ def test_the_loop_over_the_bus_equals_the_plant_fed_the_same_quantised_torques(d
     assert np.abs(sim.q - q0).max() > 1e-3  # the hand moved the handle: the comparison is not of a still plant
     # mostly normal cycles (the twin's friction can hold the shaft against the spring: a frozen-encoder spell)
     assert can_loop.loop.cycles["normal"] > 250 and max(abs(pending)) > 0.0, dict(can_loop.loop.cycles)
-    assert b.host.syncs == n_bring + 401 and b.host.frames_sent == 5 * b.host.syncs  # 4 RPDO1s and a SYNC a cycle
+    # 4 RPDO1s and a SYNC a cycle, and the host's heartbeat every 100 ms
+    assert b.host.syncs == n_bring + 401 and b.host.frames_sent == 5 * b.host.syncs + b.host.syncs // 100
 
 
 # ---------------------------------------------------------------------------------------------- faults
@@ -234,7 +245,9 @@ def _recovers(b, dep, loop, cycles=60):
 @pytest.mark.parametrize("kind", ["drive_fault", "heartbeat_lost", "pdo_missing", "pdo_late", "malformed_frame",
                                   "bus_error"])
 def test_each_fault_over_the_bus_stops_the_motors_in_the_cycle_it_is_seen(device, buses, kind):
-    b, dep, loop = _running(device, buses, heartbeat_ms=10, pdo_timeout=5.0 if kind != "pdo_missing" else 0.3)
+    b, dep, loop = _running(device, buses, heartbeat_ms=10)
+    if kind in ("pdo_missing", "pdo_late"):  # a short wait for the answers, once the plant is warm
+        b.host.settings = CanopenSettings(heartbeat_ms=10, pdo_timeout=0.3)
     if kind == "drive_fault":
         b.drives.fault(2, 0x2310)
     elif kind == "heartbeat_lost":
@@ -242,7 +255,6 @@ def test_each_fault_over_the_bus_stops_the_motors_in_the_cycle_it_is_seen(device
     elif kind == "pdo_missing":
         b.drives.skip(1, 1)
     elif kind == "pdo_late":
-        b.host.settings = CanopenSettings(heartbeat_ms=10, pdo_timeout=0.3)
         b.drives.delay(4)
     elif kind == "malformed_frame":
         b.drives.malform(2)
@@ -262,16 +274,26 @@ def test_each_fault_over_the_bus_stops_the_motors_in_the_cycle_it_is_seen(device
         assert _targets(b) == [0, 0, 0, 0]  # and the drives were sent zero targets
     message = loop.fault.message
     assert {"drive_fault": "node 2 in FAULT (error 0x2310)", "heartbeat_lost": "no heartbeat from node(s) [3]",
-            "pdo_missing": "no TPDO1 from node(s) [1]", "pdo_late": "node(s) [4]",
+            "pdo_missing": "no TPDO1 from node(s) [1]", "pdo_late": "no TPDO1 from node(s) [4]",
             "malformed_frame": "node 2: TPDO1 of 5 bytes", "bus_error": "bus-off"}[kind] in message, message
+    if kind == "pdo_late":  # the held answer arrives with the next SYNC's: named late within two cycles
+        seen, said = Recorder(b.host), []
+        for _ in range(2):
+            dep.cycle(seen)
+            said.append(None if seen.last.drive is None else seen.last.drive.message)
+        assert any(m and "late TPDO1 from node(s) [4]" in m for m in said), said
     # recovery
     if kind == "drive_fault":
         for _ in range(5):
             dep.cycle(b.host)
         assert loop.fault.kind == "drive_fault" and b.host.states[1] == "FAULT"  # latched until reset
         b.host.fault_reset()
-    elif kind == "heartbeat_lost":
+    elif kind == "heartbeat_lost":  # a drive lost latches, as a fault does: heard again, then reset
         b.drives.unsilence(3)
+        for _ in range(5):
+            dep.cycle(b.host)
+        assert loop.fault.kind in ("heartbeat_lost", "drive_fault") and _targets(b) == [0, 0, 0, 0]  # latched
+        b.host.fault_reset()
     elif kind == "bus_error":
         b.bus.bus_off = False
     _recovers(b, dep, loop)
@@ -309,3 +331,83 @@ def test_a_drive_fault_that_loses_the_pose_is_recovered_by_a_fault_reset_and_hom
     dep.home(b.host, samples=50)
     assert loop.tracker.status == "tracking" and np.abs(loop.q - home).max() < 1e-3
     _recovers(b, dep, loop, cycles=30)
+
+
+def test_a_drive_that_refuses_its_rpdo_is_a_drive_fault_and_every_drive_is_shut_down(device, buses):
+    """Node 2's RPDO mapping no longer matches the host's frame: it signals EMCY 0x8210 (length error) and would
+    keep its last target; the host latches, zero targets to all, until fault_reset()."""
+    b, dep, loop = _running(device, buses)
+    b.drives.drives[1].node.sdo[0x1600][0].raw = 1  # one object mapped: the 4-byte RPDO1 is refused
+    for _ in range(3):
+        tau = dep.cycle(b.host)
+    assert loop.fault.kind == "drive_fault" and "error 0x8210" in loop.fault.message, loop.fault
+    np.testing.assert_array_equal(tau, np.zeros(4))
+    for _ in range(3):
+        dep.cycle(b.host)
+    assert _targets(b) == [0, 0, 0, 0] and all(s != "OPERATION ENABLED" for s in b.host.states[0:1])
+
+
+def test_the_drives_watch_the_host_and_fault_when_its_heartbeat_stops(device, buses, monkeypatch):
+    """Bring-up sets each drive's heartbeat consumer (0x1016) on the host and its abort connection option (0x6007 =
+    1: fault): a host that stops its heartbeat (crashed while SYNCs still go out) has the drives fault themselves."""
+    from nhh_pin.hardware import canopen_driver
+
+    b, dep, loop = _running(device, buses, heartbeat_ms=10)
+    for d in b.drives.drives:
+        assert d.value(0x1016, 1) == (0x7F << 16) | 25 and d.value(0x6007) == 1
+    monkeypatch.setattr(canopen_driver, "HOST_NODE_ID", 0x7E)  # the drives no longer hear the host's heartbeat
+    for _ in range(60):
+        dep.cycle(b.host)
+    assert all(st == "FAULT" for st in b.host.states) and loop.fault.kind == "drive_fault"
+    assert "error 0x8130" in loop.fault.message  # heartbeat error
+
+
+def test_a_drive_that_leaves_operation_enabled_by_itself_is_not_re_enabled_without_a_reset(device, buses):
+    b, dep, loop = _running(device, buses)
+    b.drives.drives[2].state = "SWITCH ON DISABLED"  # its own input, a power stage it turned off
+    for _ in range(20):
+        dep.cycle(b.host)
+    assert b.host.states[2] != "OPERATION ENABLED" and loop.fault.kind == "drive_fault"
+    assert _targets(b) == [0, 0, 0, 0]
+    b.host.fault_reset()
+    _recovers(b, dep, loop)
+
+
+def test_bring_up_resets_a_drive_found_in_fault(device, buses):
+    b = buses(SimulatedDevice(device, device.home()))
+    b.drives.fault(3, 0x5530)
+    assert b.host.bring_up() >= 3 and b.host.states == ("OPERATION ENABLED",) * 4
+
+
+def test_homing_refuses_counts_that_came_with_a_drive_fault(device, buses):
+    b, dep, loop = _running(device, buses, heartbeat_ms=10)
+    b.host.settings = CanopenSettings(heartbeat_ms=10, pdo_timeout=0.2)
+    b.drives.skip(2, 1000)  # node 2 stops answering: its counts would be stale
+    with pytest.raises(nhh_pin.HomingError, match="pdo_missing"):
+        dep.home(b.host, samples=20)
+
+
+def test_the_host_clips_currents_and_refuses_what_is_not_four_numbers(device, buses):
+    b, dep, loop = _running(device, buses)
+    np.testing.assert_array_equal(b.host.permille([1000.0, -1000.0, 9.0, 0.0]), [1000, -1000, 1000, 0])
+    with pytest.raises(nhh_pin.InputError, match="shape"):
+        b.host.write(np.zeros((2, 2)))
+    with pytest.raises(nhh_pin.InputError, match="4 numbers"):
+        b.host.write("abcd")
+
+
+def test_a_statusword_of_no_state_with_its_fault_bit_is_a_fault():
+    for sw in (0x0048, 0x004F, 0x0068, 0xFFFF):
+        assert state_of(sw) == "FAULT", hex(sw)
+    assert next_state("QUICK STOP ACTIVE", 0x000F, 0x0002) == "QUICK STOP ACTIVE"  # no transition 16
+
+
+def test_a_sync_that_was_not_sent_does_not_move_the_clock(device, buses):
+    b, dep, loop = _running(device, buses)
+    t0, n0 = b.host.t, b.host.syncs
+    b.bus.bus_off = True
+    for _ in range(5):
+        dep.cycle(b.host)
+    assert b.host.t == t0 and b.host.syncs == n0 and loop.fault.kind == "bus_error"
+    b.bus.bus_off = False
+    _recovers(b, dep, loop)

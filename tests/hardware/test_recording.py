@@ -138,24 +138,29 @@ def test_a_replay_that_diverges_says_so(device, tmp_path):
     assert 0.0 < result.max_difference < 1e-15
 
 
-def test_a_full_queue_drops_cycles_and_counts_them_the_loop_never_waits(device, tmp_path):
+def test_a_full_queue_drops_cycles_and_counts_them_the_loop_never_waits(device, tmp_path, monkeypatch):
+    from nhh_pin.hardware import recording
+
     loop, dep, sim = _session(device)
     rec = SessionRecorder(tmp_path / "s.mcap", queue_size=5)
-    gate = threading.Event()
-    real = rec._encode
-
-    def slow(item):  # the writer stalls (a slow disk) until released
-        gate.wait(10)
-        return real(item)
-
-    rec._encode = slow
     rec.attach(loop, dep)
+    gate = threading.Event()
+
+    class SlowJson:  # the writer thread's encoding stalls (a slow disk, a busy machine) until released
+        loads = staticmethod(json.loads)
+
+        @staticmethod
+        def dumps(obj):
+            gate.wait(10)
+            return json.dumps(obj)
+
+    monkeypatch.setattr(recording, "json", SlowJson)
     for _ in range(60):
         dep.cycle(sim)
     assert rec.dropped > 40  # the cycles went on; the queue kept 5 (+ one in the writer's hands)
     gate.set()
     rec.close()
-    assert len(read_session(tmp_path / "s.mcap").cycles) + rec.dropped >= 60 - 1
+    assert len(read_session(tmp_path / "s.mcap").cycles) + rec.dropped == 60
 
 
 class FullDisk(io.RawIOBase):
@@ -213,3 +218,18 @@ def test_the_docs_recording_replays_and_the_script_reports_versions(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "replayed: 600 of 600 cycles with the recorded torques bit for bit" in out.stdout
     assert "drive_fault" in out.stdout and (tmp_path / "s.png").stat().st_size > 20_000
+
+
+def test_a_teleoperation_session_is_recorded_and_replays(device, tmp_path):
+    """The master's loop of the bilateral chain (the IMU as quaternions, the teleoperation's own environment)."""
+    from nhh_pin.teleop import Scenario, TeleopConfig, simulate_teleoperation
+
+    path = tmp_path / "teleop.mcap"
+    run = simulate_teleoperation(device, TeleopConfig(robot="ur5"), Scenario(duration=0.5, clutch=(), contact=None),
+                                 record=path)
+    session = read_session(path)
+    assert len(session.cycles) >= 400 and session.cycles[10]["imu"] is not None
+    motor = run.log["motor"]
+    n = min(len(motor), len(session.cycles))
+    assert [c["torques"] for c in session.cycles[:n]] == motor[:n].tolist()
+    assert replay_session(path).reproduced
