@@ -54,7 +54,6 @@ from .cia402 import (
     controlword_towards,
     drive_dictionary,
     state_of,
-    torque_to_permille,
 )
 from .driver import Reading
 from .drives import MotorDrive
@@ -115,6 +114,12 @@ class CanopenSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
                 raise InputError(f"CanopenSettings.{name}: expected an integer in {lo}-{hi}, got {v!r}")
+        if HOST_NODE_ID in ids:
+            raise InputError(f"CanopenSettings.node_ids: {HOST_NODE_ID} is the host's own (its heartbeat's COB-ID)")
+        consumer = self.heartbeat_timeout * self.heartbeat_ms
+        if not (self.heartbeat_timeout >= 1.5 and consumer <= 65535):
+            raise InputError(f"CanopenSettings.heartbeat_timeout: expected >= 1.5 producer periods and a consumer "
+                             f"time <= 65535 ms, got {self.heartbeat_timeout} x {self.heartbeat_ms} ms")
 
 
 class CanopenDriver:
@@ -158,6 +163,10 @@ class CanopenDriver:
         self._awaiting = False  # a SYNC whose answers read() has not taken
         self._latched = True  # no torque before bring_up() / fault_reset()
         self._walk = 0  # cycles left to a reset's walk to OPERATION ENABLED
+        self._walk_start = 0
+        self._stopped: set[int] = set()  # drives sent NMT pre-operational by the latch
+        self._last_fault: DriveFault | None = None
+        self._latch_age = 0
         self.rated = np.ones(4)  # [N m] read from each drive's 0x6076 at bring-up
         #: the target torques last sent [per mille of the rated torque]
         self.targets = np.zeros(4, dtype=np.int64)
@@ -237,7 +246,10 @@ class CanopenDriver:
                 kind = int(sdo[0x1000].raw)
                 if kind & 0xFFFF != 402:
                     raise DriveBringUpError(f"node {node_id}: device type 0x{kind:08X} is not a CiA 402 drive")
-                self.rated[self._index[node_id]] = int(sdo[RATED_TORQUE].raw) / 1000.0
+                rated = int(sdo[RATED_TORQUE].raw) / 1000.0
+                if not rated > 0:
+                    raise DriveBringUpError(f"node {node_id}: a rated torque (0x6076) of {rated} N m")
+                self.rated[self._index[node_id]] = rated
                 sdo[0x1017].raw = s.heartbeat_ms
                 # the drive watches the host: its heartbeat (consumer 0x1016), and a fault on losing it (0x6007 = 1)
                 sdo[0x1016][1].raw = (HOST_NODE_ID << 16) | round(s.heartbeat_timeout * s.heartbeat_ms)
@@ -246,15 +258,14 @@ class CanopenDriver:
                 self._map(sdo, 0x1400, 0x1600, 0x200 + node_id, RPDO1_MAP)
                 self._map(sdo, 0x1800, 0x1A00, 0x180 + node_id, TPDO1_MAP)
                 sdo[MODES_OF_OPERATION].raw = CST_MODE
-            if not np.all(self.rated > 0):
-                raise DriveBringUpError(f"a drive reports a rated torque of zero: {self.rated.tolist()} N m")
             self.network.nmt.send_command(0x01)  # all nodes: start
         except (canopen.SdoAbortedError, canopen.SdoCommunicationError) as exc:
             raise DriveBringUpError(f"an SDO failed during bring-up ({exc})") from exc
-        except (can.CanError, OSError) as exc:
+        except (can.CanError, OSError, RuntimeError) as exc:
             raise DriveBringUpError(f"the bus failed during bring-up ({type(exc).__name__}: {exc})") from exc
         with self._cond:
             self._heard = [self.syncs] * 4
+            self._nmt = [_NMT_OPERATIONAL] * 4  # as commanded; a heartbeat that says otherwise overrides it
             self._emcy.clear()
         self.fault_reset()
         start = self.syncs
@@ -288,6 +299,12 @@ class CanopenDriver:
             self._emcy.clear()
             self._latched = False
             self._walk = self.settings.bring_up_cycles
+            self._walk_start = self.syncs
+            restart = bool(self._stopped) or any(n != _NMT_OPERATIONAL for n in self._nmt)
+            self._stopped = set()
+        if self.syncs and restart and self._send(0x000, bytes([0x01, 0])):  # NMT start: stopped drives take PDOs
+            with self._cond:
+                self._nmt = [_NMT_OPERATIONAL] * 4
 
     # ------------------------------------------------------------------ the cycle
     def _send(self, can_id: int, data: bytes) -> bool:
@@ -330,7 +347,8 @@ class CanopenDriver:
         deadline = time.perf_counter() + self.settings.pdo_timeout
         with self._cond:
             waited = self._awaiting
-            while self._awaiting and not all(self._answered) and self._bus_error is None:
+            while (self._awaiting and self._bus_error is None
+                   and not all(a or n != _NMT_OPERATIONAL for a, n in zip(self._answered, self._nmt, strict=True))):
                 left = deadline - time.perf_counter()
                 if left <= 0 or not self._cond.wait(left):
                     break
@@ -340,13 +358,19 @@ class CanopenDriver:
                 self._latched = True
             counts = self._counts.copy()
             malformed, self._malformed = self._malformed, []
-        if malformed and (fault is None or fault.kind in ("pdo_missing", "drive_fault")):
+        if malformed and (fault is None or fault.kind == "pdo_missing"):
             fault = DriveFault("malformed_frame", "; ".join(malformed))
         try:
             imu = self.imu() if self.imu is not None else None
         except Exception as exc:  # noqa: BLE001 - the host's IMU failing is the loop's IMU fault, not an exception
             imu = f"the IMU failed: {type(exc).__name__}: {exc}"
-        t = self.clock() if self.clock is not None else self.t
+        t = self.t
+        if self.clock is not None:
+            try:
+                t = float(self.clock())
+            except Exception:  # noqa: BLE001 - a failing clock: the SYNC schedule's stamp
+                t = self.t
+        self._last_fault = fault
         return Reading(counts, imu, t, fault)
 
     def _fault(self, waited: bool) -> DriveFault | None:
@@ -363,6 +387,11 @@ class CanopenDriver:
             if self._nmt[k] != _NMT_OPERATIONAL:
                 return DriveFault("drive_fault", f"node {node} is {_NMT_NAMES.get(self._nmt[k], self._nmt[k])}, "
                                                  "not OPERATIONAL (a reboot needs bring_up() again)")
+        period = s.heartbeat_ms * 1e-3 / s.cycle_period
+        lost = [ids[k] for k in range(4) if self.syncs - self._heard[k] > s.heartbeat_timeout * period]
+        if lost:
+            return DriveFault("heartbeat_lost", f"no heartbeat from node(s) {lost} for more than "
+                                                f"{s.heartbeat_timeout * s.heartbeat_ms:.0f} ms")
         missing = [ids[k] for k in range(4) if not self._answered[k]]
         if missing or not waited:
             return DriveFault("pdo_missing", f"no TPDO1 from node(s) {missing or list(ids)} within "
@@ -371,11 +400,6 @@ class CanopenDriver:
         if late:
             self._late = [0] * 4
             return DriveFault("pdo_missing", f"late TPDO1 from node(s) {late} (an answer to an earlier SYNC)")
-        period = s.heartbeat_ms * 1e-3 / s.cycle_period
-        lost = [ids[k] for k in range(4) if self.syncs - self._heard[k] > s.heartbeat_timeout * period]
-        if lost:
-            return DriveFault("heartbeat_lost", f"no heartbeat from node(s) {lost} for more than "
-                                                f"{s.heartbeat_timeout * s.heartbeat_ms:.0f} ms")
         for k, node in enumerate(ids):
             code = self._emcy.get(node)
             state = state_of(self._status[k])
@@ -386,26 +410,47 @@ class CanopenDriver:
             return DriveFault("drive_fault", "the drives are shut down after a fault: fault_reset() to go on")
         return None
 
-    def _send_targets(self, currents: Array) -> None:
+    def _permille(self, currents: Array) -> NDArray[np.int64]:
+        """Target torques [per mille] for ``currents`` [A].
+
+        Clipped to the current limits, rounded towards zero, never beyond the limits' per mille of the rated torque
+        nor 1000.
+        """
         i = np.where(np.isfinite(currents), currents, 0.0)
         lim = np.asarray(self.drive.current_limit)
-        torque = np.clip(i, -lim, lim) * np.asarray(self.drive.torque_constant)
-        permille = torque_to_permille(torque, self.rated)
+        kt = np.asarray(self.drive.torque_constant)
+        cap = np.minimum(np.floor(1000.0 * kt * lim / self.rated), 1000.0)
+        pm = np.trunc(1000.0 * np.clip(i, -lim, lim) * kt / self.rated)
+        return np.clip(pm, -cap, cap).astype(np.int64)
+
+    def _send_targets(self, currents: Array) -> None:
+        permille = self._permille(currents)
         states = [state_of(st) for st in self._status]
         enabled = all(st == "OPERATION ENABLED" for st in states)
         if self._walk > 0:  # a reset's walk: until every drive is enabled, or the walk's budget is spent
-            self._walk = 0 if enabled else self._walk - 1
+            late_fault = self.syncs - self._walk_start > 4 and any(st in ("FAULT", "FAULT REACTION ACTIVE")
+                                                                  for st in states)
+            self._walk = 0 if enabled or late_fault else self._walk - 1
             if self._walk == 0 and not enabled:
-                self._latched = True
+                self._latched = True  # given up, or a fault that came up during the walk: latched again
         elif not enabled and not self._latched:
             self._latched = True  # a drive left OPERATION ENABLED by itself: latch
         walking = self._walk > 0
+        self._latch_age = self._latch_age + 1 if self._latched else 0
+        quiet = self._last_fault is not None  # a faulted reading: no torque until a clean one
         for k, node in enumerate(self.settings.node_ids):
             cw = controlword_towards(states[k], self._controlword[k]) if walking or not self._latched else 0x0006
-            target = int(permille[k]) if states[k] == "OPERATION ENABLED" and not self._latched and not walking else 0
+            target = 0 if (states[k] != "OPERATION ENABLED" or self._latched or walking or quiet) else int(permille[k])
             self._controlword[k] = cw
             if self._send(0x200 + node, RPDO1_FORMAT.pack(cw, target)):
                 self.targets[k] = target  # what the drive was sent (a failed send keeps what it has)
+            if self._latch_age > 3 and states[k] == "OPERATION ENABLED" and node not in self._stopped:
+                # latched, yet this drive still says OPERATION ENABLED (it refuses its RPDO, say): NMT
+                # pre-operational, on which it drops its PDOs and faults (0x6007 = 1)
+                if self._send(0x000, bytes([0x80, node])):
+                    self._stopped.add(node)
+                    with self._cond:
+                        self._status[k] = 0  # unknown until it answers again
 
     def write(self, currents: ArrayLike) -> None:
         """Send the currents [A] as target torques (RPDO1s), then the SYNC that applies them.
@@ -429,11 +474,20 @@ class CanopenDriver:
         self._sync()
 
     def permille(self, currents: ArrayLike) -> NDArray[np.int64]:
-        """The target torques (per mille of the rated torque) :meth:`write` sends for ``currents`` [A] when enabled."""
-        i = np.asarray(currents, dtype=float).reshape(4)
-        lim = np.asarray(self.drive.current_limit)
-        return torque_to_permille(np.clip(np.where(np.isfinite(i), i, 0.0), -lim, lim)
-                                  * np.asarray(self.drive.torque_constant), self.rated)
+        """The target torques (per mille of the rated torque) :meth:`write` sends for ``currents`` [A] when enabled.
+
+        Raises
+        ------
+        InputError
+            ``currents`` is not 4 numbers.
+        """
+        try:
+            i = np.asarray(currents, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"currents: expected 4 numbers [A], got {currents!r}") from exc
+        if i.shape != (4,):
+            raise InputError(f"currents: expected shape (4,) [A], got {i.shape}")
+        return self._permille(i)
 
     def shutdown(self) -> None:
         """Zero torque and shutdown (controlword 0x0006) to every drive, NMT pre-operational, leave the bus.

@@ -71,11 +71,14 @@ CYCLE_SCHEMA: dict[str, Any] = {
         "t": {"type": "number", "description": "the sample's time stamp [s]"},
         "readings": {**_MAYBE_NUMBERS, "description": "theta1, theta2, theta3 [rad], T [m] as given to step()"},
         "counts": {**_MAYBE_NUMBERS, "description": "the encoders' counts (deployed)"},
-        "imu": {**_MAYBE_NUMBERS, "description": "the IMU's sample, flattened as given (rotation, quaternion or axis)"},
+        "imu": {"type": ["array", "object", "null"], "items": {"type": "number"},
+                "description": "the IMU's sample, flattened as given (rotation, quaternion or axis), or {object: text}"},
         "drive": {"type": ["object", "null"], "description": "the driver's fault (kind, message), or null"},
         "status": {"type": "string"}, "reason": {"type": "string", "description": "the cycle's reason or fault kind"},
         "q": {**_MAYBE_NUMBERS, "description": "the tracked configuration, or null while unhomed"},
-        "requested": {**_MAYBE_NUMBERS, "description": "the environment's wrench this cycle [N, N m], if asked"},
+        "requested": {"type": ["array", "object", "null"], "items": {"type": "number"},
+                      "description": "the environment's wrench this cycle [N, N m] if asked, or {raised: [type, "
+                                     "message]}, {none: true}, {object: repr}"},
         "wanted": {**_NUMBERS, "description": "the wrench after the safety layer [N, N m]"},
         "torques": {**_NUMBERS, "description": "the motor torque command [N m]"},
         "currents": {**_MAYBE_NUMBERS, "description": "the current command [A] (deployed)"},
@@ -110,11 +113,21 @@ class _Tap:
 
     def __init__(self, environment: object) -> None:
         self.inner = environment
-        self.last: Array | None = None
+        self.last: object = None  # this cycle's request: a list, or what else happened (raised, None, not numbers)
 
     def wrench(self, state: HandleState) -> object:
-        F = self.inner.wrench(state)  # type: ignore[attr-defined]
-        self.last = np.array(F, dtype=float).reshape(-1).copy() if F is not None else None
+        try:
+            F = self.inner.wrench(state)  # type: ignore[attr-defined]
+        except Exception as exc:
+            self.last = {"raised": [type(exc).__name__, str(exc)]}
+            raise
+        if F is None:
+            self.last = {"none": True}
+        else:
+            try:
+                self.last = np.array(F, dtype=float).reshape(-1).tolist()
+            except (TypeError, ValueError):
+                self.last = {"object": repr(F)}
         return F
 
     def __getattr__(self, name: str) -> object:
@@ -126,13 +139,13 @@ def _stamp(t: float) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _flat(x: object) -> list[float] | None:
+def _flat(x: object) -> list[float] | dict[str, str] | None:
     if x is None:
         return None
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
-        return None
+        return {"object": str(x)}  # not numbers (a driver's message): replayed as its text
     return a.reshape(-1).tolist()
 
 
@@ -168,6 +181,7 @@ class SessionRecorder:
         self._cycle = 0
         self._counts: object = None
         self._deployed = False
+        self._deployed_loop: object = None
         self._held: tuple[Any, ...] | None = None
         self._last_event: object = None
         self._notices = 0
@@ -203,6 +217,7 @@ class SessionRecorder:
             meta["encoders"] = json.dumps(_plain(deployed.encoders))  # type: ignore[attr-defined]
             meta["drive"] = json.dumps(_plain(deployed.drive))  # type: ignore[attr-defined]
             deployed.recorder = self  # type: ignore[attr-defined]
+        self._deployed_loop = deployed
         self._writer.start(profile="nhh", library="nhh_pin")
         self._writer.add_metadata("nhh.session", meta)
         self._writer.add_metadata("nhh.versions", versions())
@@ -229,6 +244,11 @@ class SessionRecorder:
         """One cycle, copied into the queue (called by :meth:`~nhh_pin.HapticLoop.step`); never blocks, never raises."""
         try:
             tap = self._tap
+            if loop.environment is not tap:  # replaced after attach: record the new one from the next cycle
+                self.events.append(("environment_replaced", f"cycle {self._cycle}: the loop's environment was "
+                                                            "replaced; a replay diverges from here"))
+                self._tap = _Tap(loop.environment)
+                loop.environment = self._tap  # type: ignore[assignment]
             requested, tap.last = tap.last, None
             new_event = loop.watchdog.last_fault
             events = None
@@ -240,7 +260,8 @@ class SessionRecorder:
                 self._notices = len(loop.notices)
             state = loop.state if loop.q is not None else None
             pose = None if state is None else (np.array(state.position), np.array(state.rotation))
-            item = (self._cycle, t, np.array(encoders, dtype=float) if encoders is not None else None, self._counts,
+            item = (self._cycle, t, np.array(encoders, dtype=float) if encoders is not None else None,
+                    None if self._counts is None else np.array(self._counts),
                     _flat(imu), drive, loop.status, loop._reason, None if loop.q is None else loop.q.copy(),
                     requested, loop.wanted.copy(), np.array(tau), pose, events)
             self._counts = None
@@ -280,6 +301,7 @@ class SessionRecorder:
             if item is None:
                 break
             if self._failed:
+                self.dropped += 1
                 continue
             try:
                 self._write(self._encode(item))
@@ -296,7 +318,7 @@ class SessionRecorder:
                "drive": None if drive is None else {"kind": getattr(drive, "kind", "malformed_frame"),
                                                      "message": str(getattr(drive, "message", drive))},
                "status": status, "reason": reason, "q": None if q is None else q.tolist(),
-               "requested": None if requested is None else requested.tolist(), "wanted": wanted.tolist(),
+               "requested": requested, "wanted": wanted.tolist(),
                "torques": tau.tolist(), "currents": currents}
         return {"msg": msg, "pose": pose, "events": events}
 
@@ -335,7 +357,11 @@ class SessionRecorder:
             self._started = False
         if self._loop is not None:
             self._loop.recorder = None
-            self._loop.environment = self._tap.inner  # type: ignore[assignment]
+            if self._loop.environment is self._tap:  # the user's environment back (unless they replaced it)
+                self._loop.environment = self._tap.inner  # type: ignore[assignment]
+            self._loop = None
+        if self._deployed_loop is not None and getattr(self._deployed_loop, "recorder", None) is self:
+            self._deployed_loop.recorder = None  # type: ignore[attr-defined]
         if self._own:
             self._stream.close()
 
@@ -406,7 +432,7 @@ class RecordedEnvironment:
     """The recorded environment's requests, returned in order (checked against the asking state's time stamp)."""
 
     def __init__(self, cycles: list[dict[str, Any]]) -> None:
-        self._asks: Iterator[tuple[float, list[float]]] = iter(
+        self._asks: Iterator[tuple[float, Any]] = iter(
             [(c["t"], c["requested"]) for c in cycles if c["requested"] is not None])
 
     def wrench(self, state: HandleState) -> Array:
@@ -424,6 +450,13 @@ class RecordedEnvironment:
                            "has no more requests") from None
         if t != state.t:
             raise NhhError(f"replay diverged: the loop asks the environment at t = {state.t} s, the recording at {t} s")
+        if isinstance(F, dict):  # what the recorded environment did instead of a wrench
+            if "raised" in F:
+                name, message = F["raised"]
+                raise type(name, (Exception,), {})(message)
+            if "none" in F:
+                return None  # type: ignore[return-value]
+            raise NhhError(f"the recorded environment returned {F['object']}, which a replay cannot reproduce")
         return np.array(F, dtype=float)
 
 
@@ -503,7 +536,9 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
     return ReplayResult(len(cycles), equal, float(np.max(np.abs(got - recorded))), mismatched, diff)
 
 
-def _imu(flat: list[float]) -> Array:
+def _imu(flat: list[float] | dict[str, str]) -> object:
+    if isinstance(flat, dict):
+        return flat["object"]
     a = np.array(flat, dtype=float)
     return a.reshape(3, 3) if a.size == 9 else a
 

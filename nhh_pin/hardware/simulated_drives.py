@@ -313,11 +313,18 @@ class SimulatedDrives:
         for k, d in enumerate(self.drives):
             if d.state == "QUICK STOP ACTIVE":  # the quick stop completes (option code 2): the motor stopped
                 d.state = "SWITCH ON DISABLED"
-            d.state = next_state(d.state, d.controlword, d.applied)
-            d.applied = d.controlword
+            if d.node.nmt.state != "OPERATIONAL":  # no PDOs: the controlword no longer reaches the drive
+                if d.state == "OPERATION ENABLED" and d.value(ABORT_CONNECTION) == 1:
+                    d.state = "FAULT"  # the abort connection option: a fault on losing the host
+                    d.set(ERROR_CODE, 0x8100)
+                    self._emcy_out.append((0x80 + d.id, struct.pack("<HB5x", 0x8100, 0x11)))
+            else:
+                d.state = next_state(d.state, d.controlword, d.applied)
+                d.applied = d.controlword
             self._watch_host(d)
             rated[k] = d.value(RATED_TORQUE) / 1000.0
-            if d.state == "OPERATION ENABLED" and d.value(MODES_OF_OPERATION) == CST_MODE:
+            if d.state == "OPERATION ENABLED" and d.value(MODES_OF_OPERATION) == CST_MODE \
+                    and d.node.nmt.state == "OPERATIONAL":
                 limit = d.value(MAX_TORQUE)
                 pm[k] = max(-limit, min(limit, d.target))
             d.set(TORQUE_ACTUAL, int(pm[k]))

@@ -15,7 +15,7 @@ import pytest
 
 import nhh_pin
 from nhh_pin.control import ConstantWrench, HapticLoop, SafetySettings, Spring
-from nhh_pin.hardware import DeployedLoop, Hand, SimulatedDevice, SimulatedIMU
+from nhh_pin.hardware import DeployedLoop, Hand, MotorDrive, SimulatedDevice, SimulatedIMU
 from nhh_pin.hardware.canopen_driver import CanopenDriver, CanopenSettings, DriveBringUpError
 from nhh_pin.hardware.cia402 import (
     STATES,
@@ -337,14 +337,21 @@ def test_a_drive_that_refuses_its_rpdo_is_a_drive_fault_and_every_drive_is_shut_
     """Node 2's RPDO mapping no longer matches the host's frame: it signals EMCY 0x8210 (length error) and would
     keep its last target; the host latches, zero targets to all, until fault_reset()."""
     b, dep, loop = _running(device, buses)
+    b.host.settings = CanopenSettings(pdo_timeout=0.05)  # the stopped drive answers no more
     b.drives.drives[1].node.sdo[0x1600][0].raw = 1  # one object mapped: the 4-byte RPDO1 is refused
     for _ in range(3):
         tau = dep.cycle(b.host)
     assert loop.fault.kind == "drive_fault" and "error 0x8210" in loop.fault.message, loop.fault
     np.testing.assert_array_equal(tau, np.zeros(4))
-    for _ in range(3):
+    for _ in range(5):
         dep.cycle(b.host)
-    assert _targets(b) == [0, 0, 0, 0] and all(s != "OPERATION ENABLED" for s in b.host.states[0:1])
+    assert _targets(b) == [0, 0, 0, 0] and all(s != "OPERATION ENABLED" for s in b.host.states)
+    refusing = b.drives.drives[1]  # the drive itself: stopped (NMT), faulted, no torque
+    assert refusing.state == "FAULT" and refusing.value(0x6077) == 0
+    b.host.fault_reset()  # it still refuses its RPDO: the walk gives up, latched again
+    for _ in range(60):
+        dep.cycle(b.host)
+    assert loop.fault is not None and refusing.value(0x6077) == 0 and _targets(b) == [0, 0, 0, 0]
 
 
 def test_the_drives_watch_the_host_and_fault_when_its_heartbeat_stops(device, buses, monkeypatch):
@@ -390,6 +397,11 @@ def test_homing_refuses_counts_that_came_with_a_drive_fault(device, buses):
 def test_the_host_clips_currents_and_refuses_what_is_not_four_numbers(device, buses):
     b, dep, loop = _running(device, buses)
     np.testing.assert_array_equal(b.host.permille([1000.0, -1000.0, 9.0, 0.0]), [1000, -1000, 1000, 0])
+    # rounded towards zero, never beyond the current limit's per mille of the rated torque
+    b.host.drive = MotorDrive(torque_constant=(0.1,) * 4, current_limit=(8.0049,) * 4)
+    np.testing.assert_array_equal(b.host.permille([9.0, -9.0, 0.00399, 0.0]), [1000, -1000, 0, 0])
+    b.host.rated = np.full(4, 0.4)
+    np.testing.assert_array_equal(b.host.permille([8.0, -8.0, 1.9999, 0.0]), [1000, -1000, 499, 0])
     with pytest.raises(nhh_pin.InputError, match="shape"):
         b.host.write(np.zeros((2, 2)))
     with pytest.raises(nhh_pin.InputError, match="4 numbers"):
@@ -411,3 +423,49 @@ def test_a_sync_that_was_not_sent_does_not_move_the_clock(device, buses):
     assert b.host.t == t0 and b.host.syncs == n0 and loop.fault.kind == "bus_error"
     b.bus.bus_off = False
     _recovers(b, dep, loop)
+
+
+def test_a_drive_that_is_lost_is_named_lost_and_latches(device, buses):
+    """No TPDO and no heartbeat: after the heartbeat's time it is heartbeat_lost (latched), not an endless
+    pdo_missing; and no write goes out with torque while a reading is faulted."""
+    b, dep, loop = _running(device, buses, heartbeat_ms=10)
+    b.host.settings = CanopenSettings(heartbeat_ms=10, pdo_timeout=0.05)
+    b.drives.silence(3)
+    b.drives.skip(3, 10**6)
+    kinds = set()
+    for _ in range(60):
+        r = b.host.read()
+        kinds.add(None if r.drive is None else r.drive.kind)
+        b.host.write(np.full(4, 3.0))  # a caller that ignores the fault: the driver gates it
+        assert _targets(b) == [0, 0, 0, 0]
+    assert "heartbeat_lost" in kinds
+    b.drives.unsilence(3)
+    b.drives.skip(3, 0)
+    for _ in range(10):
+        b.host.read()
+        b.host.write(np.full(4, 3.0))
+    assert _targets(b) == [0, 0, 0, 0]  # latched until fault_reset()
+
+
+def test_a_fault_that_comes_up_during_the_reset_walk_latches_again(device, buses):
+    b, dep, loop = _running(device, buses)
+    b.drives.fault(2)
+    for _ in range(5):
+        dep.cycle(b.host)
+    b.host.fault_reset()
+    for _ in range(8):
+        dep.cycle(b.host)
+    b.drives.drives[0].state = "FAULT"  # a new fault, no EMCY
+    for _ in range(20):
+        b.host.read()
+        b.host.write(np.full(4, 3.0))
+    assert b.host.states[0] == "FAULT" and _targets(b) == [0, 0, 0, 0]
+
+
+def test_settings_refuse_a_watchdog_that_would_be_off_or_truncated():
+    with pytest.raises(nhh_pin.InputError, match="heartbeat_timeout"):
+        CanopenSettings(heartbeat_ms=1, heartbeat_timeout=0.4)
+    with pytest.raises(nhh_pin.InputError, match="heartbeat_timeout"):
+        CanopenSettings(heartbeat_ms=40000, heartbeat_timeout=2.0)
+    with pytest.raises(nhh_pin.InputError, match="host's own"):
+        CanopenSettings(node_ids=(1, 2, 3, 127))

@@ -233,3 +233,49 @@ def test_a_teleoperation_session_is_recorded_and_replays(device, tmp_path):
     n = min(len(motor), len(session.cycles))
     assert [c["torques"] for c in session.cycles[:n]] == motor[:n].tolist()
     assert replay_session(path).reproduced
+
+
+class Flaky:
+    """A spring that raises once, returns None once, and is otherwise the spring."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, 0
+
+    def wrench(self, state):
+        self.calls += 1
+        if self.calls == 50:
+            raise RuntimeError("the scene's server went away")
+        if self.calls == 70:
+            return None
+        return self.inner.wrench(state)
+
+
+def test_what_an_environment_or_a_driver_does_wrong_is_replayed_too(device, tmp_path):
+    """An environment that raises or returns None, an IMU sample that is a driver's message: the replay reproduces
+    them (the loop's faults and all); an environment replaced after attach is said, and close() keeps it."""
+    loop, dep, sim = _session(device, seed=4)
+    loop.environment = Flaky(loop.environment)
+    rec = SessionRecorder(tmp_path / "odd.mcap")
+    rec.attach(loop)
+    for k in range(150):
+        r = sim.read()
+        imu = "the IMU failed: OSError: unplugged" if k == 60 else r.imu
+        tau = loop.step(sim.encoders.to_joint(r.counts), r.t, imu)
+        sim.write(sim.drive.currents(tau))
+    rec.close()
+    assert loop.watchdog.counts["environment"] >= 2 and loop.watchdog.counts["imu"] >= 1
+    result = replay_session(tmp_path / "odd.mcap")
+    assert result.reproduced, result
+    # replaced after attach
+    loop2, _, sim2 = _session(device, seed=5)
+    rec2 = SessionRecorder(tmp_path / "swap.mcap")
+    rec2.attach(loop2)
+    new = Spring(target_position=np.zeros(3), stiffness=10.0, damping=0.0)
+    for k in range(30):
+        if k == 10:
+            loop2.environment = new
+        r = sim2.read()
+        sim2.write(sim2.drive.currents(loop2.step(sim2.encoders.to_joint(r.counts), r.t, r.imu)))
+    rec2.close()
+    assert rec2.events and rec2.events[0][0] == "environment_replaced"
+    assert loop2.environment is new and loop2.recorder is None
