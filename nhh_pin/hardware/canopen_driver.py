@@ -67,6 +67,17 @@ HOST_NODE_ID = 0x7F
 _NMT_NAMES = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
 
 
+def _as_currents(currents: ArrayLike) -> Array:
+    """``currents`` as 4 floats [A], or an InputError naming what arrived."""
+    try:
+        i = np.asarray(currents, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"currents: expected 4 numbers [A], got {currents!r}") from exc
+    if i.shape != (4,):
+        raise InputError(f"currents: expected shape (4,) [A], got {i.shape}")
+    return i
+
+
 class DriveBringUpError(NhhError):
     """The drives could not be brought to OPERATION ENABLED (an SDO refused or unanswered, a wrong device, a fault)."""
 
@@ -464,13 +475,7 @@ class CanopenDriver:
         InputError
             ``currents`` is not 4 numbers.
         """
-        try:
-            i = np.asarray(currents, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"currents: expected 4 numbers [A], got {currents!r}") from exc
-        if i.shape != (4,):
-            raise InputError(f"currents: expected shape (4,) [A], got {i.shape}")
-        self._send_targets(i)
+        self._send_targets(_as_currents(currents))
         self._sync()
 
     def permille(self, currents: ArrayLike) -> NDArray[np.int64]:
@@ -481,13 +486,7 @@ class CanopenDriver:
         InputError
             ``currents`` is not 4 numbers.
         """
-        try:
-            i = np.asarray(currents, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"currents: expected 4 numbers [A], got {currents!r}") from exc
-        if i.shape != (4,):
-            raise InputError(f"currents: expected shape (4,) [A], got {i.shape}")
-        return self._permille(i)
+        return self._permille(_as_currents(currents))
 
     def shutdown(self) -> None:
         """Zero torque and shutdown (controlword 0x0006) to every drive, NMT pre-operational, leave the bus.
