@@ -430,10 +430,12 @@ def test_a_dead_encoder_that_freezes_between_two_samples_is_caught(device, compi
         loop.step(reading(t), t)
         if first is None and loop.watchdog.counts["frozen_encoder"]:
             first = t
-    assert loop.watchdog.counts["clock"] == 0
+    clock, status = loop.watchdog.counts["clock"], loop.tracker.status
+    del loop  # an expected failure's traceback must not keep the loop (and its solver's library) alive
+    assert clock == 0
     assert first is not None, "never caught"
     assert first - t_freeze <= s.frozen_time + gap + 1e-3, first - t_freeze
-    assert loop.tracker.status == "unhomed"
+    assert status == "unhomed"
 
 
 @pytest.mark.xfail(strict=True, reason="known false alarm (README, Frozen and slipping encoders): the rule averages "
@@ -463,4 +465,6 @@ def test_a_stop_by_friction_is_not_a_dead_encoder(device, compiled, rate_hz, joi
         qa = qa0.copy()
         qa[joint] += x
         loop.step(_quantised(qa), t)
-    assert loop.watchdog.counts["frozen_encoder"] == 0 and loop.tracker.status == "tracking", loop.events
+    frozen, status, events = loop.watchdog.counts["frozen_encoder"], loop.tracker.status, list(loop.events)
+    del loop  # an expected failure's traceback must not keep the loop (and its solver's library) alive
+    assert frozen == 0 and status == "tracking", events
