@@ -89,7 +89,7 @@ from .filters import LowPassFilter
 from .fused import SENSE_CODES, render_normal, sense_constants, sense_normal
 from .laws import COMPILED, PYTHON, LawSet
 from .osqp_embedded import EmbeddedBoxQP
-from .safety import DriveFault, Event, FaultKind, SafetySettings, Watchdog, drive_fault_of
+from .safety import Event, FaultKind, SafetySettings, Watchdog, drive_fault_of, fault_stamp
 from .stiffness import StiffnessCap, WallImpedance, declared_impedance
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -507,11 +507,8 @@ class HapticLoop:
 
     def _drive_fault(self, t: object, drive: object) -> Vector:
         """A fault the driver reported: zero torque at once (no slew limit), the sample not used (a break in it)."""
-        fault = drive_fault_of(drive) or DriveFault("malformed_frame", "empty drive status")
-        try:
-            stamp = float(t)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
-            stamp = math.nan
+        fault = drive_fault_of(drive)
+        stamp = fault_stamp(t, math.nan)
         if math.isfinite(stamp):
             self._t_prev = stamp  # the driver's clock went on: the next sample is not a clock fault
         else:

@@ -49,7 +49,7 @@ from ..errors import InputError, JointLimitError, NhhError, SingularConfiguratio
 from ..model import Device
 from ..validation import as_scalar
 from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
-from .safety import DRIVE_FAULT_KINDS, DriveFault, Event, SafetySettings, Watchdog, drive_fault_of
+from .safety import DRIVE_FAULT_KINDS, Event, SafetySettings, Watchdog, drive_fault_of, fault_stamp
 from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
 
 __all__ = ["POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings"]
@@ -593,13 +593,9 @@ class PositionLoop:
         """
         laws, s = self.laws, self.settings
         if drive is not None:
-            fault = drive_fault_of(drive) or DriveFault("malformed_frame", "empty drive status")
-            stamp = self._t_prev or 0.0
-            try:
-                stamp = float(t) if math.isfinite(float(t)) else stamp
-            except (TypeError, ValueError):
-                pass
-            self.watchdog.trip(stamp, fault.kind, f"{fault.message}: motors off until reset()")
+            fault = drive_fault_of(drive)
+            self.watchdog.trip(fault_stamp(t, self._t_prev or 0.0), fault.kind, f"{fault.message}: motors off until "
+                                                                                  "reset()")
             self.stop = self.watchdog.fault
             self.status = "stopped"
             self._command = np.zeros(4)

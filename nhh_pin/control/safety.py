@@ -49,7 +49,7 @@ from .laws import limit_wrench_into, output_into
 from .stiffness import StiffnessCap
 
 __all__ = ["DRIVE_FAULT_KINDS", "FAULT_KINDS", "DriveFault", "Event", "FaultKind", "FaultMode", "SafetySettings",
-           "Watchdog", "drive_fault_of", "limit_wrench", "slew_limit"]
+           "Watchdog", "drive_fault_of", "fault_stamp", "limit_wrench", "slew_limit"]
 
 Vector = NDArray[np.float64]
 FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "encoder_jump", "frozen_encoder", "clock", "imu",
@@ -72,17 +72,24 @@ class DriveFault(NamedTuple):
     message: str
 
 
-def drive_fault_of(drive: object) -> DriveFault | None:
-    """``drive`` (a loop's ``drive`` argument) as a :class:`DriveFault`, or None when it reports nothing.
+def drive_fault_of(drive: object) -> DriveFault:
+    """A driver's report ``drive`` (a loop's ``drive`` argument, not None) as a :class:`DriveFault`.
 
-    Anything that is not None and not a well-formed DriveFault is itself a fault ("malformed_frame"): a
-    driver's report is never silently ignored.
+    Anything that is not a well-formed DriveFault is itself a fault ("malformed_frame"): a driver's report is never
+    silently ignored.
     """
-    if drive is None:
-        return None
     if isinstance(drive, DriveFault) and drive.kind in DRIVE_FAULT_KINDS and isinstance(drive.message, str):
         return drive
     return DriveFault("malformed_frame", f"unreadable drive status {drive!r}")
+
+
+def fault_stamp(t: object, fallback: float) -> float:
+    """``t`` as a time stamp [s] for a fault's event, or ``fallback`` when it is not a finite number."""
+    try:
+        stamp = float(t)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return fallback
+    return stamp if math.isfinite(stamp) else fallback
 
 
 def _positive(name: str, v: object) -> None:

@@ -195,6 +195,11 @@ class CanopenDriver:
 
     # ------------------------------------------------------------------ what the drives say
     @property
+    def _heartbeat_cycles(self) -> float:
+        """The heartbeat producer period, in cycles."""
+        return self.settings.heartbeat_ms * 1e-3 / self.settings.cycle_period
+
+    @property
     def states(self) -> tuple[str, ...]:
         """Each drive's CiA 402 state (from its last statusword)."""
         return tuple(state_of(s) for s in self._status)
@@ -337,10 +342,7 @@ class CanopenDriver:
                 if self.syncs:
                     self.t += self.settings.cycle_period
                 self.syncs += 1
-                if self.syncs % max(1, round(self.settings.heartbeat_ms * 1e-3 / self.settings.cycle_period)) == 0:
-                    beat = True
-                else:
-                    beat = False
+                beat = self.syncs % max(1, round(self._heartbeat_cycles)) == 0
             if beat:
                 self._send(0x700 + HOST_NODE_ID, bytes([_NMT_OPERATIONAL]))  # the host's heartbeat
         else:
@@ -398,8 +400,7 @@ class CanopenDriver:
             if self._nmt[k] != _NMT_OPERATIONAL:
                 return DriveFault("drive_fault", f"node {node} is {_NMT_NAMES.get(self._nmt[k], self._nmt[k])}, "
                                                  "not OPERATIONAL (a reboot needs bring_up() again)")
-        period = s.heartbeat_ms * 1e-3 / s.cycle_period
-        lost = [ids[k] for k in range(4) if self.syncs - self._heard[k] > s.heartbeat_timeout * period]
+        lost = [ids[k] for k in range(4) if self.syncs - self._heard[k] > s.heartbeat_timeout * self._heartbeat_cycles]
         if lost:
             return DriveFault("heartbeat_lost", f"no heartbeat from node(s) {lost} for more than "
                                                 f"{s.heartbeat_timeout * s.heartbeat_ms:.0f} ms")

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..control import Watchdog
 from ..errors import HomingError, InputError
 from ..model import Device
-from .driver import Driver
+from .driver import Driver, drive_status
 from .drives import MotorDrive
 from .encoders import Encoders
 from .homing import calibrate_at_home
@@ -115,7 +115,7 @@ class DeployedLoop:
         its sample (:attr:`Reading.drive`: zero torque at once).
         """
         reading = driver.read()
-        drive = reading.drive if len(reading) > 3 else None  # a driver's own 3-field sample type
+        drive = drive_status(reading)
         recorder = self.recorder
         if recorder is not None:
             recorder.deployed_counts(reading.counts)

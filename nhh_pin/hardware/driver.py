@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..control.safety import DriveFault
 from ..errors import NhhError
 
-__all__ = ["Driver", "MockDriver", "Reading", "ReplayDriver"]
+__all__ = ["Driver", "MockDriver", "Reading", "ReplayDriver", "drive_status"]
 
 
 class Reading(NamedTuple):
@@ -37,6 +37,11 @@ class Reading(NamedTuple):
     imu: object
     t: float
     drive: DriveFault | None = None
+
+
+def drive_status(reading: tuple[object, ...]) -> object:
+    """A sample's :attr:`Reading.drive`, or None for a driver's own three-field sample type."""
+    return reading[3] if len(reading) > 3 else None
 
 
 @runtime_checkable

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from ..errors import HomingError, InputError
 from ..kinematics import parse_shaft_orientation
 from ..model import Device
-from .driver import Driver
+from .driver import Driver, drive_status
 from .encoders import Encoders
 
 __all__ = ["calibrate_at_home"]
@@ -87,7 +87,7 @@ def calibrate_at_home(driver: Driver, encoders: Encoders, device: Device, sample
     for k in range(samples):
         reading = driver.read()
         driver.write(np.zeros(4))
-        drive = reading.drive if len(reading) > 3 else None
+        drive = drive_status(reading)
         if drive is not None:  # counts that came with a drive or bus fault may be stale: never calibrated on
             raise HomingError(f"reading {k}: the driver reports {getattr(drive, 'kind', drive)} "
                               f"({getattr(drive, 'message', '')}): no homing on these counts")

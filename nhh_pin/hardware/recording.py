@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..control import DriveFault, HapticLoop, SafetySettings, TrackingSettings
@@ -180,7 +181,6 @@ class SessionRecorder:
         self._loop: HapticLoop | None = None
         self._cycle = 0
         self._counts: object = None
-        self._deployed = False
         self._deployed_loop: object = None
         self._held: tuple[Any, ...] | None = None
         self._last_event: object = None
@@ -212,7 +212,6 @@ class SessionRecorder:
                 "renderer": type(loop.renderer).__name__, "compiled": json.dumps(bool(loop.laws.compiled)),
                 "start": json.dumps(None if loop.q is None else loop.q.tolist()),
                 "cycles_before": json.dumps(int(sum(loop.cycles.values())))}
-        self._deployed = deployed is not None
         if deployed is not None:
             meta["encoders"] = json.dumps(_plain(deployed.encoders))  # type: ignore[attr-defined]
             meta["drive"] = json.dumps(_plain(deployed.drive))  # type: ignore[attr-defined]
@@ -269,7 +268,7 @@ class SessionRecorder:
             if self._failed:
                 self.dropped += 1
                 return
-            if self._deployed:  # queued with its currents, by deployed_currents()
+            if self._deployed_loop is not None:  # queued with its currents, by deployed_currents()
                 self._held = item
                 return
             self._queue.put_nowait(item)
@@ -331,8 +330,6 @@ class SessionRecorder:
         self.written += 1
         if pending["pose"] is not None:
             p, R = pending["pose"]
-            import pinocchio as pin
-
             quat = pin.Quaternion(R)
             pose = {"timestamp": _stamp(t), "frame_id": "base", "pose": {
                 "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
@@ -376,7 +373,7 @@ def _settings(s: SafetySettings) -> dict[str, Any]:
         if not f.init:
             continue
         v = getattr(s, f.name)
-        out[f.name] = None if f.name == "stiffness_cap" and v is None else (repr(v) if f.name == "stiffness_cap" else v)
+        out[f.name] = v if f.name != "stiffness_cap" or v is None else repr(v)  # a cap is named, not carried
     return out
 
 

@@ -35,6 +35,7 @@ import canopen
 import numpy as np
 from can.interfaces.virtual import VirtualBus
 from canopen.nmt import NmtSlave
+from canopen.objectdictionary import SIGNED_TYPES, ODVariable
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
@@ -95,6 +96,11 @@ def permille_currents(permille: ArrayLike, rated: ArrayLike, drive: MotorDrive) 
     With ``drive``'s torque constants: what the plant receives (the host's quantised command).
     """
     return permille_to_torque(np.asarray(permille), np.asarray(rated)) / np.asarray(drive.torque_constant)
+
+
+def _emcy(node: int, error_code: int, register: int) -> tuple[int, bytes]:
+    """An EMCY frame of ``node``: (COB-ID, data) with the error code and the error register (CiA 301)."""
+    return 0x80 + node, struct.pack("<HB5x", error_code, register)
 
 
 class _SimulatedNmt(NmtSlave):
@@ -227,7 +233,7 @@ class SimulatedDrives:
         with self._lock:
             d.state = "FAULT"
             d.set(ERROR_CODE, error_code)
-        self.network.send_message(0x80 + node, struct.pack("<HB5x", error_code, 0x01))
+        self.network.send_message(*_emcy(node, error_code, 0x01))
 
     def silence(self, node: int) -> None:
         """The drive ``node`` sends no more heartbeats."""
@@ -266,7 +272,7 @@ class SimulatedDrives:
         layout = self._layout(d, 0x1600)
         if len(data) != struct.calcsize(layout):
             d.rpdo_errors += 1  # a real drive signals EMCY 0x8210 (PDO not processed, length error)
-            self.network.send_message(0x80 + d.id, struct.pack("<HB5x", 0x8210, 0x10))
+            self.network.send_message(*_emcy(d.id, 0x8210, 0x10))
             return
         values = struct.unpack(layout, bytes(data))
         with self._lock:
@@ -277,50 +283,34 @@ class SimulatedDrives:
                     d.target = v
 
     def _mapped(self, d: _Drive, mapping: int) -> list[tuple[int, int]]:
-        key = ("mapped", mapping)
-        if key not in d.cache:
-            d.cache[key] = self._read_mapped(d, mapping)
-        return d.cache[key]  # type: ignore[return-value]
+        """The (index, subindex) a PDO mapping (0x1600, 0x1A00) holds, in order."""
+        return self._mapping(d, mapping)[0]
 
     def _layout(self, d: _Drive, mapping: int) -> str:
-        key = ("layout", mapping)
-        if key not in d.cache:
-            d.cache[key] = self._read_layout(d, mapping)
+        """The mapping's little-endian struct layout, each object signed as the dictionary types it."""
+        return self._mapping(d, mapping)[1]
+
+    @staticmethod
+    def _mapping(d: _Drive, mapping: int) -> tuple[list[tuple[int, int]], str]:
+        key = ("mapping", mapping)
+        if key not in d.cache:  # read from the dictionary, forgotten on every SDO write
+            entries, fmt = [], "<"
+            for k in range(1, d.value(mapping, 0) + 1):
+                entry = d.value(mapping, k)
+                index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+                obj = d.node.object_dictionary[index]
+                var = obj if isinstance(obj, ODVariable) else obj[sub]
+                entries.append((index, sub))
+                fmt += (_SIGNED if var.data_type in SIGNED_TYPES else _UNSIGNED)[bits]
+            d.cache[key] = (entries, fmt)
         return d.cache[key]  # type: ignore[return-value]
-
-    @staticmethod
-    def _read_mapped(d: _Drive, mapping: int) -> list[tuple[int, int]]:
-        out = []
-        for k in range(1, d.value(mapping, 0) + 1):
-            entry = d.value(mapping, k)
-            out.append((entry >> 16, entry & 0xFF))
-        return out
-
-    @staticmethod
-    def _read_layout(d: _Drive, mapping: int) -> str:
-        fmt = "<"
-        for k in range(1, d.value(mapping, 0) + 1):
-            entry = d.value(mapping, k)
-            index, bits = entry >> 16, entry & 0xFF
-            signed = index in (POSITION_ACTUAL, TARGET_TORQUE, TORQUE_ACTUAL, 0x606C, MODES_OF_OPERATION)
-            fmt += (_SIGNED if signed else _UNSIGNED)[bits]
-        return fmt
 
     def _currents(self) -> Array:
         """The state machines' step on the controlwords, then each drive's current [A] from its target."""
         pm = np.zeros(4, dtype=np.int64)
         rated = np.empty(4)
         for k, d in enumerate(self.drives):
-            if d.state == "QUICK STOP ACTIVE":  # the quick stop completes (option code 2): the motor stopped
-                d.state = "SWITCH ON DISABLED"
-            if d.node.nmt.state != "OPERATIONAL":  # no PDOs: the controlword no longer reaches the drive
-                if d.state == "OPERATION ENABLED" and d.value(ABORT_CONNECTION) == 1:
-                    d.state = "FAULT"  # the abort connection option: a fault on losing the host
-                    d.set(ERROR_CODE, 0x8100)
-                    self._emcy_out.append((0x80 + d.id, struct.pack("<HB5x", 0x8100, 0x11)))
-            else:
-                d.state = next_state(d.state, d.controlword, d.applied)
-                d.applied = d.controlword
+            self._step_state(d)
             self._watch_host(d)
             rated[k] = d.value(RATED_TORQUE) / 1000.0
             if d.state == "OPERATION ENABLED" and d.value(MODES_OF_OPERATION) == CST_MODE \
@@ -329,6 +319,23 @@ class SimulatedDrives:
                 pm[k] = max(-limit, min(limit, d.target))
             d.set(TORQUE_ACTUAL, int(pm[k]))
         return permille_currents(pm, rated, self.motor_drive)
+
+    def _step_state(self, d: _Drive) -> None:
+        """The drive's state machine at a SYNC.
+
+        A quick stop completes; the controlword applies in NMT OPERATIONAL; out of it, with 0x6007 = 1, an enabled
+        drive faults.
+        """
+        if d.state == "QUICK STOP ACTIVE":  # the quick stop completes (option code 2): the motor stopped
+            d.state = "SWITCH ON DISABLED"
+        if d.node.nmt.state != "OPERATIONAL":  # no PDOs: the controlword no longer reaches the drive
+            if d.state == "OPERATION ENABLED" and d.value(ABORT_CONNECTION) == 1:
+                d.state = "FAULT"  # the abort connection option: a fault on losing the host
+                d.set(ERROR_CODE, 0x8100)
+                self._emcy_out.append(_emcy(d.id, 0x8100, 0x11))
+        else:
+            d.state = next_state(d.state, d.controlword, d.applied)
+            d.applied = d.controlword
 
     def _watch_host(self, d: _Drive) -> None:
         """The drive's heartbeat consumer (0x1016): the host unheard for its time, with 0x6007 = 1, is its fault."""
@@ -343,7 +350,7 @@ class SimulatedDrives:
         if (self.syncs - heard) * self.sim.dt * 1000.0 > ms:
             d.state = "FAULT"
             d.set(ERROR_CODE, 0x8130)  # life guard or heartbeat error
-            self._emcy_out.append((0x80 + d.id, struct.pack("<HB5x", 0x8130, 0x11)))
+            self._emcy_out.append(_emcy(d.id, 0x8130, 0x11))
 
     def _on_host_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self._lock:
@@ -357,10 +364,9 @@ class SimulatedDrives:
         with self._lock:
             if self.syncs:
                 self.sim.write(self._currents())
-            else:
+            else:  # the first SYNC: the states step, the plant starts its clock
                 for d in self.drives:
-                    d.state = next_state(d.state, d.controlword, d.applied)
-                    d.applied = d.controlword
+                    self._step_state(d)
             self.syncs += 1
             reading = self.sim.read()
             self.imu_sample = reading.imu
