@@ -294,7 +294,9 @@ class HapticLoop:
         self.watchdog = Watchdog(s.recovery_cycles, s.event_log_size)
         #: what the loop said once (an environment limited to the stiffness cap): events that are not faults
         self.notices: list[Event] = []
-        #: the session recorder each cycle goes to (:meth:`~nhh_pin.hardware.recording.SessionRecorder.attach`), or None
+        #: the session recorder each cycle, and each call that changes the loop between cycles (:meth:`reset`,
+        #: :meth:`start`, :meth:`motors_stopped`, :meth:`ramp_down`), goes to
+        #: (:meth:`~nhh_pin.hardware.recording.SessionRecorder.attach`), or None
         self.recorder: Any = None
         #: cycles whose environment wrench the stiffness cap scaled down, and its damping matrix's computations
         self.capped_cycles = 0
@@ -359,6 +361,8 @@ class HapticLoop:
 
         The motor command is not reset: the next commands move from it at the slew limit.
         """
+        if self.recorder is not None:
+            self.recorder.call("reset")
         self.tracker.lose()
         self._cap_memo = None
         self._t_prev: float | None = None
@@ -423,6 +427,8 @@ class HapticLoop:
             ``q0`` is not an assembled configuration of this device.
         """
         q = self.device.home() if q0 is None else self.device.check_q(q0)
+        if self.recorder is not None:
+            self.recorder.call("start", q)
         self.tracker.start(q)
         self._t_ramp = None
         self._reset_rates()
@@ -480,11 +486,15 @@ class HapticLoop:
         The loop's last command becomes zero, so that the next commands start from what the motors
         really have, at the slew limit; nothing is rendered until the next :meth:`step`.
         """
+        if self.recorder is not None:
+            self.recorder.call("motors_stopped")
         self._command = np.zeros(4)
         self.wanted = np.zeros(6)
 
     def ramp_down(self) -> Vector:
         """The next command (4,) [N m] towards zero at the slew limit (to stop, or before homing)."""
+        if self.recorder is not None:
+            self.recorder.call("ramp_down")
         self.wanted = np.zeros(6)
         return self._output(np.zeros(4))
 

@@ -16,7 +16,9 @@ needs, one SYNC per :meth:`~CanopenDriver.write`:
   drives' torque constants), sends the four RPDO1s, then the SYNC;
 * **faults are data**: a drive in FAULT (its EMCY error code named), a drive not in OPERATION ENABLED or out of
   NMT OPERATIONAL, a heartbeat not heard for ``heartbeat_timeout`` producer periods, a TPDO missing after the wait
-  or arriving late, a frame of the wrong length, a send that failed or a bus in error: the reading's
+  or arriving late, a frame of the wrong length, a send that failed or a bus in error (python-can's ``state``,
+  or an error frame of class bus-off, as SocketCAN sends them; every error frame is counted in
+  :attr:`~CanopenDriver.error_frames`): the reading's
   :attr:`~nhh_pin.hardware.Reading.drive` (:class:`~nhh_pin.control.DriveFault`), which the loops turn into a
   named fault with zero torque at once. :meth:`~CanopenDriver.fault_reset` walks the drives back up.
 
@@ -65,6 +67,25 @@ _NMT_OPERATIONAL = 5
 #: The node id the host's heartbeat goes out with (0x700 + id), which the drives consume (0x1016).
 HOST_NODE_ID = 0x7F
 _NMT_NAMES = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
+
+
+# SocketCAN's error classes (linux/can/error.h), in an error frame's identifier
+_CAN_ERR_BUSOFF = 0x040
+_ERROR_CLASSES = {0x001: "tx_timeout", 0x002: "lost_arbitration", 0x004: "controller", 0x008: "protocol",
+                  0x010: "transceiver", 0x020: "no_ack", _CAN_ERR_BUSOFF: "bus_off", 0x080: "bus_error",
+                  0x100: "restarted"}
+
+
+class _ErrorFrames(can.Listener):
+    """The bus's error frames, to the driver: bus-off is a bus error at the next read; every class is counted."""
+
+    def __init__(self, driver: CanopenDriver) -> None:
+        self.driver = driver
+
+    def on_message_received(self, msg: can.Message) -> None:
+        """Pass an error frame's classes on; ignore every other frame."""
+        if msg.is_error_frame:
+            self.driver._on_error_frame(msg.arbitration_id & 0x1FFFFFFF, bytes(msg.data))
 
 
 def _as_currents(currents: ArrayLike) -> Array:
@@ -187,11 +208,14 @@ class CanopenDriver:
         #: frames sent and received by the cycle (bring-up's SDO traffic aside)
         self.frames_sent = 0
         self.frames_received = 0
+        #: error frames received (SocketCAN delivers the controller's errors as frames), by error class
+        self.error_frames: dict[str, int] = {}
         for i in ids:
             self.network.subscribe(0x180 + i, self._on_tpdo)
             self.network.subscribe(0x700 + i, self._on_heartbeat)
             self.network.subscribe(0x80 + i, self._on_emcy)
         self.network.connect()
+        self.network.notifier.add_listener(_ErrorFrames(self))  # canopen's own listener drops error frames
 
     # ------------------------------------------------------------------ what the drives say
     @property
@@ -240,6 +264,15 @@ class CanopenDriver:
                 if code:  # any error the drive signals (a refused RPDO included) latches as a drive fault
                     self._emcy[can_id - 0x80] = code
                     self._latched = True
+
+    def _on_error_frame(self, classes: int, data: bytes) -> None:
+        names = [name for bit, name in _ERROR_CLASSES.items() if classes & bit] or [f"0x{classes:X}"]
+        with self._cond:
+            for name in names:
+                self.error_frames[name] = self.error_frames.get(name, 0) + 1
+            if classes & _CAN_ERR_BUSOFF:
+                self._bus_error = "the CAN controller went bus-off (an error frame said so)"
+            self._cond.notify_all()
 
     # ------------------------------------------------------------------ bring-up
     def bring_up(self) -> int:

@@ -5,9 +5,11 @@ A :class:`SessionRecorder` attached to a :class:`~nhh_pin.HapticLoop` (:meth:`Se
 (and, through a :class:`~nhh_pin.hardware.DeployedLoop`, the raw counts and the currents), the IMU sample, the
 drive status, the time stamp, the tracked configuration, the handle's pose, the environment's request, the wrench
 after the safety layer, the motor torques, the status, and the watchdog's events and the loop's notices. The
-cycle only copies these into a bounded queue (``put_nowait``): it never blocks on the disk. A writer thread
-encodes them (JSON, with JSON schemas) and writes them to an MCAP file (zstd chunks); a full queue drops the
-cycle and counts it (:attr:`~SessionRecorder.dropped`), a failed write (a full disk) is an event
+cycle only pickles these (plain Python values) into a bounded ring in shared memory: it never blocks on the disk and
+never waits for a lock. A writer process of its own (:mod:`~nhh_pin.hardware.session_writer`, which imports the
+standard library and mcap only) encodes them (JSON, with JSON schemas) and writes them to an MCAP file (zstd
+chunks), so that its work never competes with the cycle for the interpreter's lock. A full ring drops the cycle and
+counts it (:attr:`~SessionRecorder.dropped`); a failed write (a full disk) or a writer that dies is an event
 (:attr:`~SessionRecorder.events`) and stops the writing, never the loop. Recordings are opt-in: a loop without a
 recorder does one ``is None`` test a cycle.
 
@@ -16,6 +18,7 @@ Topics (standard viewers, Foxglove's among them, plot the JSON fields and show t
 * ``/nhh/cycle`` (``nhh.Cycle``): one message a cycle (fields in :data:`CYCLE_SCHEMA`);
 * ``/nhh/pose`` (``foxglove.PoseInFrame``): the handle's frame in the base frame, while tracked;
 * ``/nhh/events`` (``foxglove.Log``): the watchdog's events and the loop's notices.
+* ``/nhh/calls`` (``nhh.Call``): the calls that changed the loop between cycles (fields in :data:`CALL_SCHEMA`).
 
 Metadata records: ``nhh.session`` (the design as TOML, the safety and tracking settings, the solver, the start
 configuration, the compiled flag, the encoders and the drives when deployed) and ``nhh.versions`` (the library's,
@@ -24,9 +27,12 @@ from the metadata, feeds it the recorded environment's requests (:class:`Recorde
 samples (through a :class:`~nhh_pin.hardware.ReplayDriver` when the counts were recorded) and compares its torques
 with the recorded ones, bit for bit; the versions that differ from the recording's are reported.
 
-Not recorded: a re-homing during the session (the recording starts at one :meth:`~nhh_pin.HapticLoop.start`), a
-renderer or stiffness cap of the user's own (:func:`replay_session` refuses such a recording), an identified model
-loaded into the device.
+The calls that change the loop between cycles (:meth:`~nhh_pin.HapticLoop.reset`, ``start``, ``motors_stopped``,
+``ramp_down``: a homing makes the last three, and recalibrates the encoders) are recorded too (``/nhh/calls``,
+``nhh.Call``) and made again by the replay before the cycle they came before.
+
+Not recorded: a renderer or stiffness cap of the user's own (:func:`replay_session` refuses such a recording), an
+identified model loaded into the device, position control.
 """
 
 from __future__ import annotations
@@ -34,18 +40,19 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import json
-import math
+import os
+import pickle
 import platform
-import queue
-import threading
-import time
+import shutil
+import subprocess
+import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..control import DriveFault, HapticLoop, SafetySettings, TrackingSettings
@@ -56,9 +63,10 @@ from .deployed import DeployedLoop
 from .driver import ReplayDriver
 from .drives import MotorDrive
 from .encoders import Encoders
+from .session_writer import CLOSING, DISCARDED, FAILED, R_ITEMS, W_ITEMS, WRITTEN, Ring
 
-__all__ = ["CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult", "Session", "SessionRecorder", "read_session",
-           "replay_session", "versions"]
+__all__ = ["CALL_SCHEMA", "CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult", "Session", "SessionRecorder",
+           "read_session", "replay_session", "versions"]
 
 Array = NDArray[np.float64]
 
@@ -83,6 +91,16 @@ CYCLE_SCHEMA: dict[str, Any] = {
         "wanted": {**_NUMBERS, "description": "the wrench after the safety layer [N, N m]"},
         "torques": {**_NUMBERS, "description": "the motor torque command [N m]"},
         "currents": {**_MAYBE_NUMBERS, "description": "the current command [A] (deployed)"},
+    },
+}
+#: The JSON schema of a ``/nhh/calls`` message: a call that changed the loop between two cycles.
+CALL_SCHEMA: dict[str, Any] = {
+    "type": "object", "title": "nhh.Call",
+    "properties": {
+        "cycle": {"type": "integer", "description": "the cycle it came before"},
+        "method": {"type": "string", "enum": ["reset", "start", "motors_stopped", "ramp_down"]},
+        "q": {**_MAYBE_NUMBERS, "description": "start(): the configuration [rad, m]"},
+        "encoders": {"type": ["object", "null"], "description": "start() when deployed: the encoders' calibration"},
     },
 }
 _POSE_SCHEMA = {"type": "object", "title": "foxglove.PoseInFrame", "properties": {
@@ -135,11 +153,6 @@ class _Tap:
         return getattr(self.inner, name)
 
 
-def _stamp(t: float) -> dict[str, int]:
-    ns = max(0, int(round(t * 1e9)))
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
 def _flat(x: object) -> list[float] | dict[str, str] | None:
     if x is None:
         return None
@@ -150,32 +163,51 @@ def _flat(x: object) -> list[float] | dict[str, str] | None:
     return a.reshape(-1).tolist()
 
 
+#: how long :meth:`SessionRecorder.close` waits for the writer process to finish the file [s]
+CLOSE_TIMEOUT = 60.0
+#: the cycles between two checks that the writer process is alive
+_LIVENESS_EVERY = 256
+
+
 class SessionRecorder:
-    """An MCAP recording of a loop's cycles (module docstring).
+    """An MCAP recording of a loop's cycles (module docstring), written by a process of its own.
 
     Parameters
     ----------
     output : path or binary file
-        Where the MCAP file goes (a file object is not closed by :meth:`close`).
+        Where the MCAP file goes. A path is opened here (its errors raised here) and written by the writer
+        process; a file object receives the recording at :meth:`close` (the process writes a temporary file) and is
+        not closed by it.
     queue_size : int
-        Cycles the queue holds before it drops (default 4096: 4 s at 1 kHz).
+        Cycles the queue holds before it drops (default 4096: 4 s at 1 kHz), in a ring of ``queue_size`` KiB
+        (1 MiB at least).
+
+    Attributes
+    ----------
+    dropped : int
+        Cycles not recorded: the queue was full, or the recording had failed.
+    written : int
+        Messages written to the file (as far as the writer process has gone; final after :meth:`close`).
+    events : list of (kind, message)
+        What went wrong with the recording, e.g. ``("recording_failed", "OSError: [Errno 28] ...")``.
+
+    Use it as a context manager, or call :meth:`close`: a recorder never closed is finished by its writer process
+    when this process exits (the file stays readable after a crash).
     """
 
     def __init__(self, output: str | Path | IO[bytes], queue_size: int = 4096) -> None:
-        from mcap.writer import CompressionType, Writer
-
         if isinstance(queue_size, bool) or not isinstance(queue_size, int) or queue_size < 1:
             raise InputError(f"queue_size: expected an integer >= 1, got {queue_size!r}")
-        self._own = not hasattr(output, "write")
-        self._stream: IO[bytes] = open(output, "wb") if self._own else output  # type: ignore[arg-type,assignment]  # noqa: SIM115
-        # small chunks: compressing one is a short pause of the writer thread
-        self._writer = Writer(self._stream, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
-        self._queue: queue.Queue[tuple[Any, ...] | None] = queue.Queue(maxsize=queue_size)
-        #: cycles dropped because the queue was full (or after a failed write)
-        self.dropped = 0
-        #: messages written
-        self.written = 0
-        #: what went wrong with the recording: (kind, message), e.g. ("recording_failed", "[Errno 28] ...")
+        self._user_stream: IO[bytes] | None = output if hasattr(output, "write") else None  # type: ignore[assignment]
+        # the file the writer process writes: the path's, or a temporary one copied into the user's stream at close
+        self._file: IO[bytes] = (tempfile.TemporaryFile() if self._user_stream is not None  # noqa: SIM115
+                                 else open(output, "wb"))  # type: ignore[arg-type]  # noqa: SIM115
+        self._queue_size = queue_size
+        self._ring: Ring | None = None
+        self._process: subprocess.Popen[bytes] | None = None
+        self._stderr: IO[bytes] | None = None
+        self._dropped = 0
+        self._written = 0
         self.events: list[tuple[str, str]] = []
         self._failed = False
         self._loop: HapticLoop | None = None
@@ -185,24 +217,43 @@ class SessionRecorder:
         self._held: tuple[Any, ...] | None = None
         self._last_event: object = None
         self._notices = 0
-        self._thread = threading.Thread(target=self._run, name="nhh-recorder", daemon=True)
         self._started = False
+
+    def __enter__(self) -> SessionRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def dropped(self) -> int:
+        """Cycles not recorded: the ring was full, or the recording had failed."""
+        ring = self._ring
+        return self._dropped + (int(ring.header[DISCARDED]) if ring is not None else 0)
+
+    @property
+    def written(self) -> int:
+        """Messages written to the file so far (final after :meth:`close`)."""
+        ring = self._ring
+        return int(ring.header[WRITTEN]) if ring is not None else self._written
 
     # ------------------------------------------------------------------ the cycle's side
     def attach(self, loop: HapticLoop, deployed: object = None) -> None:
         """Record ``loop`` from its next cycle; call right after :meth:`~nhh_pin.HapticLoop.start`.
 
         ``deployed``: the :class:`~nhh_pin.hardware.DeployedLoop` running it, whose encoders and drives are recorded
-        (it records the counts and currents itself).
+        (it records the counts and currents itself). Starts the writer process.
 
         Raises
         ------
         InputError
             Not a HapticLoop, one that has run cycles since its start, or a recorder already attached.
+        NhhError
+            The writer process could not be started.
         """
         if not isinstance(loop, HapticLoop):
             raise InputError(f"loop: expected a HapticLoop, got {type(loop).__name__}")
-        if self._loop is not None:
+        if self._loop is not None or self._started:
             raise InputError("this recorder is attached already: one recorder per loop and session")
         if sum(loop.cycles.values()) and loop.q is None:
             raise InputError("attach the recorder right after start(): the loop has run unhomed cycles")
@@ -215,17 +266,14 @@ class SessionRecorder:
         if deployed is not None:
             meta["encoders"] = json.dumps(_plain(deployed.encoders))  # type: ignore[attr-defined]
             meta["drive"] = json.dumps(_plain(deployed.drive))  # type: ignore[attr-defined]
+        start = {"metadata": [("nhh.session", meta), ("nhh.versions", versions())],
+                 "channels": [(topic, title, json.dumps(schema)) for topic, title, schema in (
+                     ("/nhh/cycle", "nhh.Cycle", CYCLE_SCHEMA), ("/nhh/pose", "foxglove.PoseInFrame", _POSE_SCHEMA),
+                     ("/nhh/events", "foxglove.Log", _LOG_SCHEMA), ("/nhh/calls", "nhh.Call", CALL_SCHEMA))]}
+        self._start_writer(start)
+        if deployed is not None:
             deployed.recorder = self  # type: ignore[attr-defined]
         self._deployed_loop = deployed
-        self._writer.start(profile="nhh", library="nhh_pin")
-        self._writer.add_metadata("nhh.session", meta)
-        self._writer.add_metadata("nhh.versions", versions())
-        self._channels = {}
-        for topic, title, schema in (("/nhh/cycle", "nhh.Cycle", CYCLE_SCHEMA),
-                                     ("/nhh/pose", "foxglove.PoseInFrame", _POSE_SCHEMA),
-                                     ("/nhh/events", "foxglove.Log", _LOG_SCHEMA)):
-            sid = self._writer.register_schema(title, "jsonschema", json.dumps(schema).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "json", sid)
         self._tap = _Tap(loop.environment)
         loop.environment = self._tap  # type: ignore[assignment]
         self._loop = loop
@@ -233,7 +281,45 @@ class SessionRecorder:
         self._notices = len(loop.notices)
         loop.recorder = self
         self._started = True
-        self._thread.start()
+
+    def _start_writer(self, start: dict[str, Any]) -> None:
+        ring, ring_fd = Ring.create(self._queue_size)
+        out_fd = self._file.fileno()
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - read at close, if the process failed
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, str(Path(__file__).with_name("session_writer.py")), str(ring_fd), str(out_fd),
+                 str(os.getpid())], pass_fds=(ring_fd, out_fd), stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, stderr=self._stderr, close_fds=True)
+        except OSError as exc:
+            ring.release()
+            raise NhhError(f"the recorder's writer process could not be started: {exc}") from exc
+        finally:
+            os.close(ring_fd)
+        self._ring = ring
+        ring.push(pickle.dumps(start, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def call(self, method: str, q: object = None) -> None:
+        """A call that changes the loop between cycles, replayed before the next cycle; never raises.
+
+        Called by :meth:`~nhh_pin.HapticLoop.reset`, ``start``, ``motors_stopped`` and ``ramp_down``. A ``start``
+        records the configuration [rad, m], and the encoders' calibration when deployed (a homing changes it).
+        """
+        try:
+            encoders = None
+            if method == "start" and self._deployed_loop is not None:
+                encoders = _plain(self._deployed_loop.encoders)  # type: ignore[attr-defined]
+            if self._failed or self._writer_failed():
+                return
+            record = ("call", self._cycle, method, None if q is None else np.asarray(q, dtype=float).tolist(),
+                      encoders)
+            if not self._ring.push(pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL)):  # type: ignore[union-attr]
+                self.events.append(("recording_failed", f"cycle {self._cycle}: the ring was full when the loop's "
+                                                        f"{method}() was called; a replay diverges from here"))
+        except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
+            if not self._failed:
+                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
+            self._failed = True
 
     def deployed_counts(self, counts: object) -> None:
         """The counts of the sample the next cycle steps on (called by :meth:`~nhh_pin.hardware.DeployedLoop.cycle`)."""
@@ -252,33 +338,34 @@ class SessionRecorder:
             new_event = loop.watchdog.last_fault
             events = None
             if new_event is not self._last_event and new_event is not None:
-                events = [(new_event.t, 4, new_event.kind, new_event.message)]
+                events = [(float(new_event.t), 4, new_event.kind, new_event.message)]
             self._last_event = new_event
             if len(loop.notices) > self._notices:
-                events = (events or []) + [(e.t, 3, e.kind, e.message) for e in loop.notices[self._notices:]]
+                events = (events or []) + [(float(e.t), 3, e.kind, e.message) for e in loop.notices[self._notices:]]
                 self._notices = len(loop.notices)
-            state = loop.state if loop.q is not None else None
-            pose = None if state is None else (np.array(state.position), np.array(state.rotation))
-            item = (self._cycle, t, np.array(encoders, dtype=float) if encoders is not None else None,
-                    None if self._counts is None else np.array(self._counts),
-                    _flat(imu), drive, loop.status, loop._reason, None if loop.q is None else loop.q.copy(),
-                    requested, loop.wanted.copy(), np.array(tau), pose, events)
+            tracked = loop.q is not None
+            state = loop.state if tracked else None
+            item = (self._cycle, float(t),  # type: ignore[arg-type]
+                    None if encoders is None else np.asarray(encoders, dtype=float).tolist(), _flat(self._counts),
+                    _flat(imu), None if drive is None else {"kind": getattr(drive, "kind", "malformed_frame"),
+                                                            "message": str(getattr(drive, "message", drive))},
+                    loop.status, loop._reason, loop.q.tolist() if tracked else None, requested,  # type: ignore[union-attr]
+                    loop.wanted.tolist(), np.asarray(tau, dtype=float).tolist(),
+                    None if state is None else (state.position.tolist(), state.rotation.reshape(-1).tolist()), events)
             self._counts = None
             self._cycle += 1
-            if self._failed:
-                self.dropped += 1
+            if self._failed or self._writer_failed():
+                self._dropped += 1
                 return
             if self._deployed_loop is not None:  # queued with its currents, by deployed_currents()
                 self._held = item
                 return
-            self._queue.put_nowait(item)
-        except queue.Full:
-            self.dropped += 1
+            self._push(item)
         except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
             if not self._failed:
                 self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
             self._failed = True
-            self.dropped += 1
+            self._dropped += 1
 
     def deployed_currents(self, currents: object) -> None:
         """The currents [A] the last cycle commanded; the cycle goes to the queue with them.
@@ -289,69 +376,49 @@ class SessionRecorder:
         if item is None:
             return
         try:
-            self._queue.put_nowait((*item, _flat(currents)))
-        except queue.Full:
-            self.dropped += 1
-
-    # ------------------------------------------------------------------ the writer's side
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                break
-            if self._failed:
-                self.dropped += 1
-                continue
-            try:
-                self._write(self._encode(item))
-                time.sleep(0)  # give the GIL back after each message: the cycle's thread never waits a switch interval
-            except Exception as exc:  # noqa: BLE001 - a full disk, a closed file: an event, the loop goes on
+            self._push((*item, _flat(currents)))
+        except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
+            if not self._failed:
                 self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-                self._failed = True
+            self._failed = True
+            self._dropped += 1
 
-    def _encode(self, item: tuple[Any, ...]) -> dict[str, Any]:
-        (k, t, readings, counts, imu, drive, status, reason, q, requested, wanted, tau, pose, events) = item[:14]
-        currents = item[14] if len(item) > 14 else None
-        msg = {"cycle": k, "t": float(t), "readings": None if readings is None else readings.tolist(),
-               "counts": _flat(counts), "imu": imu,
-               "drive": None if drive is None else {"kind": getattr(drive, "kind", "malformed_frame"),
-                                                     "message": str(getattr(drive, "message", drive))},
-               "status": status, "reason": reason, "q": None if q is None else q.tolist(),
-               "requested": requested, "wanted": wanted.tolist(),
-               "torques": tau.tolist(), "currents": currents}
-        return {"msg": msg, "pose": pose, "events": events}
+    def _push(self, item: tuple[Any, ...]) -> None:
+        if not self._ring.push(pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)):  # type: ignore[union-attr]
+            self._dropped += 1
 
-    def _write(self, pending: dict[str, Any]) -> None:
-        msg = pending["msg"]
-        t = msg["t"] if isinstance(msg["t"], float) and math.isfinite(msg["t"]) else 0.0
-        ns = max(0, int(round(t * 1e9)))
-        w = self._writer
-        w.add_message(self._channels["/nhh/cycle"], ns, json.dumps(msg).encode(), ns, sequence=msg["cycle"])
-        self.written += 1
-        if pending["pose"] is not None:
-            p, R = pending["pose"]
-            quat = pin.Quaternion(R)
-            pose = {"timestamp": _stamp(t), "frame_id": "base", "pose": {
-                "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
-                "orientation": {"x": quat.x, "y": quat.y, "z": quat.z, "w": quat.w}}}
-            w.add_message(self._channels["/nhh/pose"], ns, json.dumps(pose).encode(), ns)
-            self.written += 1
-        for te, level, kind, message in pending["events"] or ():
-            log = {"timestamp": _stamp(te), "level": level, "message": message, "name": kind, "file": "", "line": 0}
-            w.add_message(self._channels["/nhh/events"], ns, json.dumps(log).encode(), ns)
-            self.written += 1
+    def _writer_failed(self) -> bool:
+        """Whether the writer process has failed or died (said once in :attr:`events`); checked every cycle."""
+        ring = self._ring
+        if ring is None:
+            return True
+        if ring.header[FAILED]:
+            self._failed = True
+            self.events.append(("recording_failed", ring.error()))
+            return True
+        if self._cycle % _LIVENESS_EVERY == 0 and self._process is not None and self._process.poll() is not None:
+            self._failed = True
+            self.events.append(("recording_failed", f"the writer process exited (code {self._process.returncode}) "
+                                                    f"before the session's end: {self._process_stderr()}"))
+            return True
+        return False
+
+    def _process_stderr(self) -> str:
+        if self._stderr is None:
+            return ""
+        self._stderr.seek(0)
+        text = self._stderr.read().decode(errors="replace").strip()
+        return text.splitlines()[-1] if text else "(nothing on its stderr)"
 
     def close(self) -> None:
-        """Write what the queue holds, finish the file (its summary and index), detach from the loop."""
+        """Finish the recording and detach from the loop.
+
+        The writer process writes what the ring holds and finishes the file (its summary and index); this waits for
+        it (up to :data:`CLOSE_TIMEOUT`), then copies the file into the stream given, if one was.
+        """
         if self._started:
-            self._queue.put(None)
-            self._thread.join()
-            try:  # the summary and index of what was written, even after a failure
-                self._writer.finish()
-            except Exception as exc:  # noqa: BLE001 - a full disk: an event
-                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-                self._failed = True
             self._started = False
+            self._finish_writer()
         if self._loop is not None:
             self._loop.recorder = None
             if self._loop.environment is self._tap:  # the user's environment back (unless they replaced it)
@@ -359,8 +426,43 @@ class SessionRecorder:
             self._loop = None
         if self._deployed_loop is not None and getattr(self._deployed_loop, "recorder", None) is self:
             self._deployed_loop.recorder = None  # type: ignore[attr-defined]
-        if self._own:
-            self._stream.close()
+        if not self._file.closed:
+            self._file.close()
+
+    def _finish_writer(self) -> None:
+        ring, process = self._ring, self._process
+        assert ring is not None and process is not None
+        ring.header[CLOSING] = 1
+        try:
+            code = process.wait(CLOSE_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+            code = 0
+            self.events.append(("recording_failed", f"the writer process did not finish in {CLOSE_TIMEOUT:g} s "
+                                                    "and was killed: the file has no summary"))
+            self._failed = True
+        if ring.header[FAILED] and not self._failed:
+            self.events.append(("recording_failed", ring.error()))
+            self._failed = True
+        elif code != 0 and not self._failed:
+            self.events.append(("recording_failed", f"the writer process exited with code {code}: "
+                                                    f"{self._process_stderr()}"))
+            self._failed = True
+        self._dropped += int(ring.header[DISCARDED]) + (ring.header[W_ITEMS] - ring.header[R_ITEMS])
+        self._written = int(ring.header[WRITTEN])
+        self._ring = None
+        ring.release()
+        if self._stderr is not None:
+            self._stderr.close()
+        if self._user_stream is not None:  # what was written, even after a failure (as a path keeps it)
+            try:
+                self._file.seek(0)
+                shutil.copyfileobj(self._file, self._user_stream)
+                self._user_stream.flush()
+            except Exception as exc:  # noqa: BLE001 - a full disk: an event
+                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
+                self._failed = True
 
 
 def _plain(obj: object) -> dict[str, Any]:
@@ -379,13 +481,18 @@ def _settings(s: SafetySettings) -> dict[str, Any]:
 
 @dataclass
 class Session:
-    """A recording read back: its metadata, versions, cycles (``/nhh/cycle`` messages, in order) and events."""
+    """A recording read back.
+
+    Its metadata, versions, cycles (``/nhh/cycle`` messages, in order), events, and the calls that changed the loop
+    between cycles (``/nhh/calls``, in order).
+    """
 
     meta: dict[str, str]
     versions: dict[str, str]
     cycles: list[dict[str, Any]]
     events: list[dict[str, Any]] = field(default_factory=list)
     poses: int = 0
+    calls: list[dict[str, Any]] = field(default_factory=list)
 
 
 def read_session(path: str | Path) -> Session:
@@ -401,7 +508,7 @@ def read_session(path: str | Path) -> Session:
 
     meta: dict[str, str] = {}
     vers: dict[str, str] = {}
-    cycles, events, poses = [], [], 0
+    cycles, events, calls, poses = [], [], [], 0
     try:
         with open(path, "rb") as f:
             reader = make_reader(f)
@@ -417,12 +524,15 @@ def read_session(path: str | Path) -> Session:
                     events.append(json.loads(message.data))
                 elif channel.topic == "/nhh/pose":
                     poses += 1
+                elif channel.topic == "/nhh/calls":
+                    calls.append(json.loads(message.data))
     except (McapError, OSError, ValueError) as exc:
         raise NhhError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from exc
     if not meta:
         raise NhhError(f"{path}: no nhh.session metadata (not a recording of this library)")
     cycles.sort(key=lambda c: c["cycle"])
-    return Session(meta, vers, cycles, events, poses)
+    calls.sort(key=lambda c: c["cycle"])  # stable: in the order made
+    return Session(meta, vers, cycles, events, poses, calls)
 
 
 class RecordedEnvironment:
@@ -504,6 +614,7 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
                       compiled=json.loads(meta["compiled"]))
     loop.start(np.array(start))
     cycles = session.cycles
+    calls = _Calls(loop, session.calls)
     taus: list[Array] = []
     statuses: list[str] = []
     if "encoders" in meta and all(c["counts"] is not None for c in cycles):
@@ -516,11 +627,13 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
         replay = ReplayDriver(np.array([c["counts"] for c in cycles], dtype=np.int64), clock=lambda: next(stamps),
                               imu=imu, drive=drives)
         deployed = DeployedLoop(loop, encoders, drive)
-        for _ in cycles:
+        for k in range(len(cycles)):
+            calls.replay(k, deployed)
             taus.append(deployed.cycle(replay))
             statuses.append(loop.status)
     else:
-        for c in cycles:
+        for k, c in enumerate(cycles):
+            calls.replay(k, None)
             taus.append(loop.step(np.array(c["readings"]), c["t"], None if c["imu"] is None else _imu(c["imu"]),
                                   None if c["drive"] is None else _drive(c["drive"])))
             statuses.append(loop.status)
@@ -531,6 +644,27 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
     now = versions()
     diff = {k: (v, now.get(k, "absent")) for k, v in session.versions.items() if now.get(k, "absent") != v}
     return ReplayResult(len(cycles), equal, float(np.max(np.abs(got - recorded))), mismatched, diff)
+
+
+class _Calls:
+    """The recorded calls between cycles, made again on the replay's loop before the cycle they came before."""
+
+    def __init__(self, loop: HapticLoop, calls: list[dict[str, Any]]) -> None:
+        self.loop = loop
+        self.pending = list(reversed(calls))
+
+    def replay(self, cycle: int, deployed: DeployedLoop | None) -> None:
+        while self.pending and self.pending[-1]["cycle"] <= cycle:
+            c = self.pending.pop()
+            method = c["method"]
+            if method == "start":
+                if deployed is not None and c.get("encoders") is not None:  # a homing recalibrated them
+                    deployed.encoders = Encoders(**{k: tuple(v) for k, v in c["encoders"].items()})
+                self.loop.start(np.array(c["q"]))
+            elif method in ("reset", "motors_stopped", "ramp_down"):
+                getattr(self.loop, method)()
+            else:
+                raise NhhError(f"the recording has a call replay does not know: {method!r}")
 
 
 def _imu(flat: list[float] | dict[str, str]) -> object:

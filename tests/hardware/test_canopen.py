@@ -26,6 +26,7 @@ from nhh_pin.hardware.cia402 import (
     statusword_of,
     torque_to_permille,
 )
+from nhh_pin.hardware.recording import SessionRecorder, read_session, replay_session
 from nhh_pin.hardware.simulated_drives import FaultyVirtualBus, SimulatedDrives, permille_currents
 from nhh_pin.hardware.twin_errors import TwinErrors
 
@@ -34,7 +35,7 @@ class Bus:
     """Simulated drives and the host on one virtual channel; closed at the end of the test."""
 
     def __init__(self, sim, **settings):
-        channel = f"nhh-{uuid.uuid4().hex}"
+        self.channel = channel = f"nhh-{uuid.uuid4().hex}"
         self.host = None
         self.drives = SimulatedDrives(sim, can.Bus(interface="virtual", channel=channel))
         self.bus = FaultyVirtualBus(channel)
@@ -300,10 +301,11 @@ def test_each_fault_over_the_bus_stops_the_motors_in_the_cycle_it_is_seen(device
     assert loop.tracker.status == "tracking"
 
 
-def test_a_drive_fault_that_loses_the_pose_is_recovered_by_a_fault_reset_and_homing(device, buses):
+def test_a_drive_fault_that_loses_the_pose_is_recovered_by_a_fault_reset_and_homing(device, buses, tmp_path):
     """A drive faults while the hand drags the handle 4 cm away: the loop uses no reading while faulted, so after the
     fault reset the readings are far from the tracked pose, the pose is lost (no IMU), and the fixture's homing
-    (the handle in its fixture at the mechanical home) brings the loop back."""
+    (the handle in its fixture at the mechanical home) brings the loop back. The session, recorded, replays bit
+    for bit: the homing's calls and its new encoder calibration included."""
     home = device.home()
     p_home = device.pose(home).placement.translation.copy()
     sim = SimulatedDevice(device, home)
@@ -312,6 +314,8 @@ def test_a_drive_fault_that_loses_the_pose_is_recovered_by_a_fault_reset_and_hom
     loop = HapticLoop(device, ConstantWrench(np.zeros(6)))
     loop.start(home)
     dep = DeployedLoop(loop, sim.encoders, sim.drive)
+    recorder = SessionRecorder(tmp_path / "rehomed.mcap")
+    recorder.attach(loop, dep)
     away = p_home + np.array([0.04, 0.0, 0.0])
     sim.hand = Hand(lambda t: away, stiffness=400.0, damping=10.0, tremor=0.0)
     b.drives.fault(1, 0x3210)  # DC link overvoltage
@@ -331,6 +335,13 @@ def test_a_drive_fault_that_loses_the_pose_is_recovered_by_a_fault_reset_and_hom
     dep.home(b.host, samples=50)
     assert loop.tracker.status == "tracking" and np.abs(loop.q - home).max() < 1e-3
     _recovers(b, dep, loop, cycles=30)
+    recorder.close()
+    session = read_session(tmp_path / "rehomed.mcap")
+    methods = [c["method"] for c in session.calls]
+    assert methods[-2:] == ["reset", "start"] and set(methods[:-2]) <= {"ramp_down"}
+    assert session.calls[-1]["cycle"] == 400
+    assert session.calls[-1]["encoders"]["home_counts"] == list(dep.encoders.home_counts)
+    assert recorder.events == [] and replay_session(tmp_path / "rehomed.mcap").reproduced
 
 
 def test_a_drive_that_refuses_its_rpdo_is_a_drive_fault_and_every_drive_is_shut_down(device, buses):
@@ -423,6 +434,30 @@ def test_a_sync_that_was_not_sent_does_not_move_the_clock(device, buses):
     assert b.host.t == t0 and b.host.syncs == n0 and loop.fault.kind == "bus_error"
     b.bus.bus_off = False
     _recovers(b, dep, loop)
+
+
+def test_an_error_frame_saying_bus_off_is_a_bus_error_and_other_classes_are_counted(device, buses):
+    """SocketCAN reports the controller's errors as error frames (canopen drops them): bus-off is a bus error in the
+    next reading, with zero torque; a controller warning is counted and is not a fault."""
+    b, dep, loop = _running(device, buses)
+    controller = can.Bus(interface="virtual", channel=b.channel)
+    try:
+        controller.send(can.Message(is_error_frame=True, arbitration_id=0x004, data=[0, 0x04, 0, 0, 0, 0, 0, 0],
+                                    is_extended_id=True))
+        for _ in range(3):
+            dep.cycle(b.host)
+        assert b.host.error_frames == {"controller": 1} and loop.fault is None
+        controller.send(can.Message(is_error_frame=True, arbitration_id=0x040 | 0x004, is_extended_id=True))
+        for k in range(5):
+            tau = dep.cycle(b.host)
+            if loop.fault is not None:
+                break
+        assert loop.fault.kind == "bus_error" and "bus-off" in loop.fault.message
+        np.testing.assert_array_equal(tau, np.zeros(4))
+        assert b.host.error_frames == {"controller": 2, "bus_off": 1}
+    finally:
+        controller.shutdown()
+    _recovers(b, dep, loop)  # the controller came back (error-active again): the loop goes on
 
 
 def test_a_drive_that_is_lost_is_named_lost_and_latches(device, buses):

@@ -1,16 +1,20 @@
 """Session recordings in MCAP: what is written, read back by the mcap reader, replayed bit for bit, and how the
 recorder fails (a full queue, a full disk) without ever stopping the loop."""
 
+import collections
 import errno
 import io
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
-import threading
+import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from mcap.reader import make_reader
 
@@ -18,6 +22,7 @@ import nhh_pin
 from nhh_pin.control import DriveFault, HapticLoop, SafetySettings, Spring
 from nhh_pin.hardware import DeployedLoop, Hand, SimulatedDevice, SimulatedIMU
 from nhh_pin.hardware.recording import CYCLE_SCHEMA, SessionRecorder, read_session, replay_session, versions
+from nhh_pin.hardware.session_writer import W_BYTES, Ring, quaternion
 from nhh_pin.hardware.twin_errors import TwinErrors
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -67,7 +72,8 @@ def test_a_recording_holds_every_cycle_and_reads_back_with_the_mcap_reader(devic
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     topics = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
-    assert topics == {"/nhh/cycle": "nhh.Cycle", "/nhh/pose": "foxglove.PoseInFrame", "/nhh/events": "foxglove.Log"}
+    assert topics == {"/nhh/cycle": "nhh.Cycle", "/nhh/pose": "foxglove.PoseInFrame", "/nhh/events": "foxglove.Log",
+                      "/nhh/calls": "nhh.Call"}
     assert summary.statistics.message_count == 800 + len(session.events)
     pose = json.loads(next(m for _, ch, m in make_reader(open(path, "rb")).iter_messages(topics=["/nhh/pose"])).data)
     assert set(pose["pose"]["orientation"]) == set("xyzw")
@@ -100,6 +106,35 @@ def test_a_deployed_recording_replays_bit_for_bit_and_a_direct_one_too(device, t
     assert session.cycles[150]["drive"] == {"kind": "pdo_missing", "message": "injected"}
     assert "pdo_missing" in {e["name"] for e in session.events}
     assert replay_session(tmp_path / "direct.mcap").reproduced
+
+
+def test_the_calls_between_cycles_are_recorded_and_made_again_by_the_replay(device, tmp_path):
+    """A stop (ramp_down, motors_stopped), the pose forgotten (reset) and started again mid-session: each call goes to
+    /nhh/calls with the cycle it came before, and the replay, which makes them again, reproduces the torques."""
+    loop, _, sim = _session(device, seed=6)
+    q_restart = loop.q.copy()
+    with SessionRecorder(tmp_path / "calls.mcap") as rec:
+        rec.attach(loop)
+
+        def cycles(n):
+            for _ in range(n):
+                r = sim.read()
+                sim.write(sim.drive.currents(loop.step(sim.encoders.to_joint(r.counts), r.t, r.imu)))
+
+        cycles(100)
+        for _ in range(3):
+            sim.write(sim.drive.currents(loop.ramp_down()))
+        cycles(20)
+        loop.motors_stopped()
+        loop.reset()
+        cycles(20)
+        loop.start(q_restart)
+        cycles(60)
+    session = read_session(tmp_path / "calls.mcap")
+    assert [(c["cycle"], c["method"]) for c in session.calls] == (
+        [(100, "ramp_down")] * 3 + [(120, "motors_stopped"), (120, "reset"), (140, "start")])
+    assert session.calls[-1]["q"] == q_restart.tolist() and session.calls[-1]["encoders"] is None
+    assert replay_session(tmp_path / "calls.mcap").reproduced
 
 
 def test_a_replay_that_diverges_says_so(device, tmp_path):
@@ -138,29 +173,39 @@ def test_a_replay_that_diverges_says_so(device, tmp_path):
     assert 0.0 < result.max_difference < 1e-15
 
 
-def test_a_full_queue_drops_cycles_and_counts_them_the_loop_never_waits(device, tmp_path, monkeypatch):
-    from nhh_pin.hardware import recording
+def _wait(predicate, seconds=20.0):
+    deadline = time.monotonic() + seconds
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.01)
 
+
+def _state(pid):
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+
+
+def test_a_full_queue_drops_cycles_and_counts_them_the_loop_never_waits(device, tmp_path):
+    """The writer process stalls (SIGSTOP: a slow disk, a busy machine): the ring keeps 5 cycles, the rest are
+    dropped and counted, the loop goes on; once it runs again, the file holds exactly what was not dropped."""
     loop, dep, sim = _session(device)
     rec = SessionRecorder(tmp_path / "s.mcap", queue_size=5)
     rec.attach(loop, dep)
-    gate = threading.Event()
-
-    class SlowJson:  # the writer thread's encoding stalls (a slow disk, a busy machine) until released
-        loads = staticmethod(json.loads)
-
-        @staticmethod
-        def dumps(obj):
-            gate.wait(10)
-            return json.dumps(obj)
-
-    monkeypatch.setattr(recording, "json", SlowJson)
-    for _ in range(60):
+    for _ in range(3):
         dep.cycle(sim)
-    assert rec.dropped > 40  # the cycles went on; the queue kept 5 (+ one in the writer's hands)
-    gate.set()
+    _wait(lambda: rec.written == 6)  # 3 cycles and their poses: the ring is empty
+    pid = rec._process.pid
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        _wait(lambda: _state(pid) == "T")
+        for _ in range(60):
+            tau = dep.cycle(sim)
+        assert np.all(np.isfinite(tau))
+        assert rec.dropped == 55
+    finally:
+        os.kill(pid, signal.SIGCONT)
     rec.close()
-    assert len(read_session(tmp_path / "s.mcap").cycles) + rec.dropped == 60
+    assert rec.dropped == 55 and rec.events == []
+    assert [c["cycle"] for c in read_session(tmp_path / "s.mcap").cycles] == list(range(8))
 
 
 class FullDisk(io.RawIOBase):
@@ -183,16 +228,129 @@ class FullDisk(io.RawIOBase):
 
 
 def test_a_full_disk_is_an_event_and_the_loop_goes_on(device):
+    """/dev/full fails every write with ENOSPC, as a full disk does: the writer process says so, the cycle's side
+    sees it at its next cycle and drops the rest; the loop never notices."""
+    loop, dep, sim = _session(device)
+    rec = SessionRecorder("/dev/full")
+    rec.attach(loop, dep)
+    k = 0
+    while not rec.events:
+        assert k < 20_000, "the full disk was never reported"
+        tau = dep.cycle(sim)
+        k += 1
+    assert rec.events[0][0] == "recording_failed" and "No space left" in rec.events[0][1]
+    dropped = rec.dropped
+    for _ in range(50):
+        tau = dep.cycle(sim)
+    assert np.all(np.isfinite(tau)) and loop.cycles["normal"] > 0 and rec.dropped >= dropped + 50
+    rec.close()
+    assert len(rec.events) == 1  # said once
+
+
+def test_a_stream_that_fails_at_close_is_an_event(device):
+    """A file object receives the recording at close(): a full disk there is an event, close() does not raise."""
     loop, dep, sim = _session(device)
     disk = FullDisk(20_000)
-    rec = SessionRecorder(disk)
-    rec.attach(loop, dep)
-    for _ in range(800):
-        tau = dep.cycle(sim)
-    assert np.all(np.isfinite(tau)) and loop.cycles["normal"] > 0
-    rec.close()
+    with SessionRecorder(disk) as rec:
+        rec.attach(loop, dep)
+        for _ in range(300):
+            dep.cycle(sim)
     assert rec.events and rec.events[0][0] == "recording_failed" and "No space left" in rec.events[0][1]
-    assert rec.dropped > 0
+    assert loop.recorder is None
+    # and a stream with room gets the whole recording
+    loop, dep, sim = _session(device)
+    stream = io.BytesIO()
+    with SessionRecorder(stream) as rec:
+        rec.attach(loop, dep)
+        for _ in range(50):
+            dep.cycle(sim)
+    assert rec.events == [] and not stream.closed
+    summary = make_reader(io.BytesIO(stream.getvalue())).get_summary()
+    assert summary.statistics.message_count == 100
+
+
+def test_a_writer_that_dies_is_an_event_and_the_loop_goes_on(device, tmp_path):
+    loop, dep, sim = _session(device)
+    rec = SessionRecorder(tmp_path / "s.mcap")
+    rec.attach(loop, dep)
+    rec._process.kill()
+    rec._process.wait()
+    for _ in range(300):
+        tau = dep.cycle(sim)
+    assert np.all(np.isfinite(tau))
+    assert rec.events and "writer process exited (code -9)" in rec.events[0][1] and rec.dropped > 40
+    rec.close()
+    assert len(rec.events) == 1
+
+
+def test_a_crashed_session_leaves_a_readable_recording(tmp_path):
+    """The loop's process dies without close(): the writer process sees its parent gone and finishes the file."""
+    path = tmp_path / "crash.mcap"
+    code = f"""
+import os, sys
+sys.path.insert(0, {str(ROOT)!r})
+sys.path.insert(0, {str(ROOT / "tests" / "hardware")!r})
+import nhh_pin
+from test_recording import _session
+from nhh_pin.hardware.recording import SessionRecorder
+loop, dep, sim = _session(nhh_pin.Device())
+rec = SessionRecorder({str(path)!r})
+rec.attach(loop, dep)
+for _ in range(120):
+    dep.cycle(sim)
+os._exit(3)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 3, out.stderr
+    _wait(lambda: path.exists() and _has_summary(path))
+    session = read_session(path)
+    assert [c["cycle"] for c in session.cycles] == list(range(120))
+
+
+def _has_summary(path):
+    try:
+        with open(path, "rb") as f:
+            return make_reader(f).get_summary() is not None
+    except Exception:  # noqa: BLE001 - still being written
+        return False
+
+
+def test_the_ring_keeps_records_in_order_across_its_wrap_and_refuses_what_does_not_fit():
+    """The ring against a deque: random record sizes, pushed and popped in random bursts, wrapping many times."""
+    rng = np.random.default_rng(0)
+    ring, fd = Ring.create(items=8, bytes_per_item=16)
+    os.close(fd)
+    ring.capacity = 200  # a small ring (of the mapping's first 200 bytes): wraps every few records
+    reference = collections.deque()
+    refused = 0
+    for _ in range(3000):
+        if rng.random() < 0.55:
+            b = rng.bytes(int(rng.integers(0, 60)))
+            held = sum(4 + len(x) for x in reference)
+            fits = held + 4 + len(b) <= 200 and len(reference) < 8
+            assert ring.push(b) == fits
+            if fits:
+                reference.append(b)
+            else:
+                refused += 1
+        else:
+            assert ring.pop() == (reference.popleft() if reference else None)
+    assert refused > 100 and ring.header[W_BYTES] > 20 * 200
+    ring.release()
+
+
+def test_the_pose_quaternion_is_pinocchios():
+    """Shepperd's method (the writer process has no Pinocchio) against pin.Quaternion, every branch included."""
+    rng = np.random.default_rng(1)
+    rotations = [pin.exp3(rng.normal(size=3)) for _ in range(200)]
+    rotations += [pin.exp3(np.pi * axis) for axis in np.eye(3)]  # half-turns: the x, y, z branches
+    rotations += [pin.exp3((np.pi - 1e-9) * v / np.linalg.norm(v)) for v in rng.normal(size=(20, 3))]
+    for R in rotations:
+        mine = np.array(quaternion(R.reshape(-1).tolist()))
+        q = pin.Quaternion(R)
+        theirs = np.array([q.x, q.y, q.z, q.w])
+        assert min(np.abs(mine - theirs).max(), np.abs(mine + theirs).max()) < 1e-12
+        assert abs(np.linalg.norm(mine) - 1) < 1e-15 * 10 and mine[3] >= 0
 
 
 def test_bad_uses_are_typed_errors(device, tmp_path):
