@@ -7,9 +7,10 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from .position_census import TwinCensus
 from .position_tracking import TrackingResult
 
-__all__ = ["plot_tracking"]
+__all__ = ["plot_census", "plot_tracking"]
 
 
 def plot_tracking(runs: Sequence[tuple[str, TrackingResult]], path: str | Path, title: str) -> Path:
@@ -49,6 +50,44 @@ def plot_tracking(runs: Sequence[tuple[str, TrackingResult]], path: str | Path, 
     ax.set_title(f"motor commands ({runs[0][0]})", fontsize=9)
     ax.legend(fontsize=8, ncol=4)
     ax.grid(alpha=0.3)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    return out
+
+
+def plot_census(censuses: Sequence[tuple[str, Sequence[TwinCensus]]], path: str | Path, title: str) -> Path:
+    """Each census move's largest position and rate error over their bounds (1 = a tracking stop), per design.
+
+    ``censuses`` are ``(design label, twins)`` pairs (:func:`~nhh_pin.analysis.position_census.position_census`);
+    one panel per design, the moves along the handle's path and in joint space marked apart, stops in red.
+    """
+    fig = Figure(figsize=(5.2 * len(censuses), 4.8))
+    fig.suptitle(title, fontsize=10)
+    for k, (label, twins) in enumerate(censuses):
+        ax = fig.add_subplot(1, len(censuses), k + 1)
+        moves = [m for t in twins for m in t.moves]
+        for space, marker in (("handle", "o"), ("joint", "s")):
+            ms = [m for m in moves if m.space == space and not m.stopped]
+            ax.scatter([m.position_ratio for m in ms], [m.rate_ratio for m in ms], marker=marker, s=18, alpha=0.7,
+                       label=f"{space} space ({len(ms)} moves)")
+        stops = [m for m in moves if m.stopped]
+        if stops:
+            ax.scatter([m.position_ratio for m in stops], [m.rate_ratio for m in stops], c="r", marker="x", s=40,
+                       label=f"tracking stop ({len(stops)})")
+        ax.axvline(1.0, color="r", lw=0.8, ls="--")
+        ax.axhline(1.0, color="r", lw=0.8, ls="--")
+        top = max([1.1] + [m.position_ratio * 1.05 for m in moves] + [m.rate_ratio * 1.05 for m in moves])
+        ax.set_xlim(0, top)
+        ax.set_ylim(0, top)
+        ax.set_aspect("equal")
+        ax.set_xlabel("max position error / tracking_bound [-]")
+        ax.set_ylabel("max rate error / rate_bound [-]")
+        worst = max([0.0] + [max(m.position_ratio, m.rate_ratio) for m in moves])
+        ax.set_title(f"{label}: {len(moves)} moves, {sum(t.refused for t in twins)} refused, worst {worst:.2f}",
+                     fontsize=9)
+        ax.legend(fontsize=7, loc="lower right")
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=110)

@@ -488,7 +488,8 @@ class PositionLoop:
         """Plan and start a move to the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m]; returns the plan.
 
         ``space="handle"``: along the handle's natural path (:func:`~nhh_pin.control.trajectory.handle_move`)
-        under the handle and torsion limits, from a reference at rest; ``"joint"``: jerk-limited in joint
+        under the handle and torsion limits, from a reference at rest, slowed down where a joint would exceed its
+        rate or acceleration limit; ``"joint"``: jerk-limited in joint
         space (:func:`~nhh_pin.control.trajectory.joint_move`) under the joint limits, from the reference's
         current rates. Both are checked against the joint rate and acceleration limits.
 
@@ -510,7 +511,7 @@ class PositionLoop:
                                  "wait for the end of the move, or move in joint space")
             traj = handle_move(self.device, q0, self._goal(pose),
                                s.handle_speed, s.handle_acceleration, s.handle_jerk, s.torsion_speed,
-                               s.torsion_acceleration, s.torsion_jerk, s.dt)
+                               s.torsion_acceleration, s.torsion_jerk, s.dt, s.max_velocity, s.max_acceleration)
         else:
             traj = joint_move(self.device, q0, q_goal, s.max_velocity, s.max_acceleration, s.max_jerk, s.dt, rate)
         traj.check(s.max_velocity, s.max_acceleration)

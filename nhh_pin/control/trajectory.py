@@ -399,7 +399,8 @@ def time_scaled_path(device: Device, path: Callable[[Vector], tuple[ArrayLike, A
 
 def handle_move(device: Device, start: ArrayLike, goal: tuple[float, float, float, float], speed: float,
                 acceleration: float, jerk: float, torsion_speed: float, torsion_acceleration: float,
-                torsion_jerk: float, dt: float = 1e-3) -> JointTrajectory:
+                torsion_jerk: float, dt: float = 1e-3, joint_velocity: ArrayLike | None = None,
+                joint_acceleration: ArrayLike | None = None) -> JointTrajectory:
     """A move from the configuration ``start`` (nq,) to the task pose ``goal`` ``(psi, theta, phi, T)``.
 
     The shaft direction by spherical interpolation (a great circle: it stays in the cone), ``T`` and
@@ -408,13 +409,44 @@ def handle_move(device: Device, start: ArrayLike, goal: tuple[float, float, floa
     [m/s^3] and the self-rotation's within ``torsion_*`` [rad/s, rad/s^2, rad/s^3]; each sample through
     the inverse kinematics.
 
+    With ``joint_velocity`` and ``joint_acceleration`` (4,) [rad/s x 3, m/s; rad/s^2 x 3, m/s^2], the move is
+    slowed down along the same path until the actuated joints stay within them too: the handle's limits are scaled
+    by ``f``, ``f^2`` and ``f^3`` (ruckig's time-optimal profile is then the same profile ``1/f`` times slower),
+    ``f`` from the largest excess, a few times at most.
+
     Raises
     ------
     InputError
-        Bad limits, non-finite values.
+        Bad limits, non-finite values; a move still beyond the joint limits after slowing down.
     UnreachablePose
         ``goal`` (or a pose on the way) outside the task workspace or the device's reach.
     """
+    traj = _handle_move(device, start, goal, speed, acceleration, jerk, torsion_speed, torsion_acceleration,
+                        torsion_jerk, dt)
+    if joint_velocity is None and joint_acceleration is None:
+        return traj
+    if joint_velocity is None or joint_acceleration is None:
+        raise InputError("joint_velocity and joint_acceleration: give both, or neither")
+    vmax, amax = _positive4("joint_velocity", joint_velocity), _positive4("joint_acceleration", joint_acceleration)
+    f = 1.0
+    for _ in range(_SLOWDOWNS):
+        excess = max(float(np.max(np.abs(traj.qd) / vmax)), math.sqrt(float(np.max(np.abs(traj.qdd) / amax))))
+        if excess <= 1.0:
+            break
+        f /= excess * 1.02
+        traj = _handle_move(device, start, goal, speed * f, acceleration * f**2, jerk * f**3, torsion_speed * f,
+                            torsion_acceleration * f**2, torsion_jerk * f**3, dt)
+    traj.check(vmax, amax)  # the last plan, or the error naming what is still beyond
+    return traj
+
+
+#: how many times :func:`handle_move` slows a move down to keep the joints within their limits
+_SLOWDOWNS = 6
+
+
+def _handle_move(device: Device, start: ArrayLike, goal: tuple[float, float, float, float], speed: float,
+                 acceleration: float, jerk: float, torsion_speed: float, torsion_acceleration: float,
+                 torsion_jerk: float, dt: float) -> JointTrajectory:
     q0 = device.check_q(start)
     pose0 = device.pose(q0)
     g = tuple(as_scalar(x, n) for x, n in zip(goal, ("psi", "theta", "phi", "T"), strict=True)) \

@@ -18,7 +18,7 @@ needs, one SYNC per :meth:`~CanopenDriver.write`:
   NMT OPERATIONAL, a heartbeat not heard for ``heartbeat_timeout`` producer periods, a TPDO missing after the wait
   or arriving late, a frame of the wrong length, a send that failed or a bus in error (python-can's ``state``,
   or an error frame of class bus-off, as SocketCAN sends them; every error frame is counted in
-  :attr:`~CanopenDriver.error_frames`): the reading's
+  :attr:`~CanopenDriver.error_frames`, by SocketCAN's classes on SocketCAN and the virtual bus): the reading's
   :attr:`~nhh_pin.hardware.Reading.drive` (:class:`~nhh_pin.control.DriveFault`), which the loops turn into a
   named fault with zero torque at once. :meth:`~CanopenDriver.fault_reset` walks the drives back up.
 
@@ -73,19 +73,31 @@ _NMT_NAMES = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERA
 _CAN_ERR_BUSOFF = 0x040
 _ERROR_CLASSES = {0x001: "tx_timeout", 0x002: "lost_arbitration", 0x004: "controller", 0x008: "protocol",
                   0x010: "transceiver", 0x020: "no_ack", _CAN_ERR_BUSOFF: "bus_off", 0x080: "bus_error",
-                  0x100: "restarted"}
+                  0x100: "restarted", 0x200: "error_counter"}
+
+
+def _socketcan_classes(bus: can.BusABC) -> bool:
+    """Whether the bus's error frames carry SocketCAN's classes.
+
+    SocketCAN's do, and python-can's virtual bus's are read so, since simulations and the tests play SocketCAN's
+    part on it. Other interfaces put their own codes there (PCAN: bit, form, stuff errors): counted as
+    ``error_frame``, never read as bus-off.
+    """
+    names = {c.__name__ for c in type(bus).__mro__}
+    return bool(names & {"SocketcanBus", "VirtualBus"})
 
 
 class _ErrorFrames(can.Listener):
     """The bus's error frames, to the driver: bus-off is a bus error at the next read; every class is counted."""
 
-    def __init__(self, driver: CanopenDriver) -> None:
+    def __init__(self, driver: CanopenDriver, socketcan: bool) -> None:
         self.driver = driver
+        self.socketcan = socketcan
 
     def on_message_received(self, msg: can.Message) -> None:
         """Pass an error frame's classes on; ignore every other frame."""
         if msg.is_error_frame:
-            self.driver._on_error_frame(msg.arbitration_id & 0x1FFFFFFF, bytes(msg.data))
+            self.driver._on_error_frame(msg.arbitration_id & 0x1FFFFFFF if self.socketcan else None)
 
 
 def _as_currents(currents: ArrayLike) -> Array:
@@ -215,7 +227,8 @@ class CanopenDriver:
             self.network.subscribe(0x700 + i, self._on_heartbeat)
             self.network.subscribe(0x80 + i, self._on_emcy)
         self.network.connect()
-        self.network.notifier.add_listener(_ErrorFrames(self))  # canopen's own listener drops error frames
+        # canopen's own listener drops error frames
+        self.network.notifier.add_listener(_ErrorFrames(self, _socketcan_classes(bus)))
 
     # ------------------------------------------------------------------ what the drives say
     @property
@@ -265,14 +278,17 @@ class CanopenDriver:
                     self._emcy[can_id - 0x80] = code
                     self._latched = True
 
-    def _on_error_frame(self, classes: int, data: bytes) -> None:
-        names = [name for bit, name in _ERROR_CLASSES.items() if classes & bit] or [f"0x{classes:X}"]
+    def _on_error_frame(self, classes: int | None) -> None:
+        if classes is None:  # an interface whose error codes are not SocketCAN's
+            names = ["error_frame"]
+        else:
+            names = [name for bit, name in _ERROR_CLASSES.items() if classes & bit] or [f"0x{classes:X}"]
         with self._cond:
             for name in names:
                 self.error_frames[name] = self.error_frames.get(name, 0) + 1
-            if classes & _CAN_ERR_BUSOFF:
+            if classes is not None and classes & _CAN_ERR_BUSOFF:
                 self._bus_error = "the CAN controller went bus-off (an error frame said so)"
-            self._cond.notify_all()
+                self._cond.notify_all()  # a read waiting for the drives' answers stops waiting
 
     # ------------------------------------------------------------------ bring-up
     def bring_up(self) -> int:

@@ -38,15 +38,18 @@ identified model loaded into the device, position control.
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import importlib.metadata
 import json
 import os
 import pickle
 import platform
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
+import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,13 +60,14 @@ from numpy.typing import NDArray
 
 from ..control import DriveFault, HapticLoop, SafetySettings, TrackingSettings
 from ..control.environments import HandleState
+from ..control.safety import drive_fault_of
 from ..errors import InputError, NhhError
 from ..model import Design, Device
 from .deployed import DeployedLoop
 from .driver import ReplayDriver
 from .drives import MotorDrive
 from .encoders import Encoders
-from .session_writer import CLOSING, DISCARDED, FAILED, R_ITEMS, W_ITEMS, WRITTEN, Ring
+from .session_writer import CLOSING, DISCARDED, FAILED, R_ITEMS, SKIPPED, W_ITEMS, WRITTEN, Ring
 
 __all__ = ["CALL_SCHEMA", "CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult", "Session", "SessionRecorder",
            "read_session", "replay_session", "versions"]
@@ -169,6 +173,14 @@ CLOSE_TIMEOUT = 60.0
 _LIVENESS_EVERY = 256
 
 
+def _writer_may_finish(ring: Ring) -> None:
+    """A recorder collected without :meth:`SessionRecorder.close`: its writer finishes the file and exits."""
+    try:
+        ring.header[CLOSING] = 1
+    except (ValueError, TypeError):  # released already
+        pass
+
+
 class SessionRecorder:
     """An MCAP recording of a loop's cycles (module docstring), written by a process of its own.
 
@@ -218,6 +230,8 @@ class SessionRecorder:
         self._last_event: object = None
         self._notices = 0
         self._started = False
+        self._used = False
+        self._finalizer: weakref.finalize | None = None
 
     def __enter__(self) -> SessionRecorder:
         return self
@@ -255,6 +269,8 @@ class SessionRecorder:
             raise InputError(f"loop: expected a HapticLoop, got {type(loop).__name__}")
         if self._loop is not None or self._started:
             raise InputError("this recorder is attached already: one recorder per loop and session")
+        if self._used:
+            raise InputError("this recorder has recorded its session: a recorder records one session, make a new one")
         if sum(loop.cycles.values()) and loop.q is None:
             raise InputError("attach the recorder right after start(): the loop has run unhomed cycles")
         meta = {"design": loop.device.design.to_toml(), "safety": json.dumps(_settings(loop.safety)),
@@ -283,21 +299,40 @@ class SessionRecorder:
         self._started = True
 
     def _start_writer(self, start: dict[str, Any]) -> None:
-        ring, ring_fd = Ring.create(self._queue_size)
-        out_fd = self._file.fileno()
-        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - read at close, if the process failed
+        if self._file.closed:
+            raise InputError("this recorder is closed: a recorder records one session, make a new one")
+        payload = pickle.dumps(start, protocol=pickle.HIGHEST_PROTOCOL)
         try:
+            ring, ring_fd = Ring.create(self._queue_size)
+        except OSError as exc:
+            raise NhhError(f"no room for the recorder's ring of {self._queue_size} cycles in shared memory: {exc}; "
+                           "give a smaller queue_size") from exc
+        out_fd = -1
+        try:
+            # descriptors >= 3 for the writer: 0-2 become its standard streams (a process started without them
+            # would otherwise hand it its own output as its stderr)
+            out_fd = fcntl.fcntl(self._file.fileno(), fcntl.F_DUPFD_CLOEXEC, 3)
+            self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 - read at close, if the process failed
             self._process = subprocess.Popen(
                 [sys.executable, str(Path(__file__).with_name("session_writer.py")), str(ring_fd), str(out_fd),
                  str(os.getpid())], pass_fds=(ring_fd, out_fd), stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL, stderr=self._stderr, close_fds=True)
         except OSError as exc:
             ring.release()
+            if self._stderr is not None:
+                self._stderr.close()
+                self._stderr = None
             raise NhhError(f"the recorder's writer process could not be started: {exc}") from exc
         finally:
             os.close(ring_fd)
+            if out_fd >= 0:
+                os.close(out_fd)
         self._ring = ring
-        ring.push(pickle.dumps(start, protocol=pickle.HIGHEST_PROTOCOL))
+        self._finalizer = weakref.finalize(self, _writer_may_finish, ring)  # a recorder dropped unclosed
+        if not ring.push(payload):
+            self.events.append(("recording_failed", f"the session's metadata ({len(payload)} bytes) does not fit "
+                                                    "the ring: nothing is recorded"))
+            self._failed = True
 
     def call(self, method: str, q: object = None) -> None:
         """A call that changes the loop between cycles, replayed before the next cycle; never raises.
@@ -347,8 +382,7 @@ class SessionRecorder:
             state = loop.state if tracked else None
             item = (self._cycle, float(t),  # type: ignore[arg-type]
                     None if encoders is None else np.asarray(encoders, dtype=float).tolist(), _flat(self._counts),
-                    _flat(imu), None if drive is None else {"kind": getattr(drive, "kind", "malformed_frame"),
-                                                            "message": str(getattr(drive, "message", drive))},
+                    _flat(imu), None if drive is None else _drive_record(drive),
                     loop.status, loop._reason, loop.q.tolist() if tracked else None, requested,  # type: ignore[union-attr]
                     loop.wanted.tolist(), np.asarray(tau, dtype=float).tolist(),
                     None if state is None else (state.position.tolist(), state.rotation.reshape(-1).tolist()), events)
@@ -418,6 +452,7 @@ class SessionRecorder:
         """
         if self._started:
             self._started = False
+            self._used = True
             self._finish_writer()
         if self._loop is not None:
             self._loop.recorder = None
@@ -432,6 +467,8 @@ class SessionRecorder:
     def _finish_writer(self) -> None:
         ring, process = self._ring, self._process
         assert ring is not None and process is not None
+        if self._finalizer is not None:
+            self._finalizer.detach()
         ring.header[CLOSING] = 1
         try:
             code = process.wait(CLOSE_TIMEOUT)
@@ -449,6 +486,9 @@ class SessionRecorder:
             self.events.append(("recording_failed", f"the writer process exited with code {code}: "
                                                     f"{self._process_stderr()}"))
             self._failed = True
+        if ring.header[SKIPPED]:
+            self.events.append(("recording_skipped", f"{ring.header[SKIPPED]} record(s) could not be encoded and "
+                                                     "were skipped (counted in dropped)"))
         self._dropped += int(ring.header[DISCARDED]) + (ring.header[W_ITEMS] - ring.header[R_ITEMS])
         self._written = int(ring.header[WRITTEN])
         self._ring = None
@@ -493,46 +533,84 @@ class Session:
     events: list[dict[str, Any]] = field(default_factory=list)
     poses: int = 0
     calls: list[dict[str, Any]] = field(default_factory=list)
+    #: the file had no summary (a full disk, a killed writer): read up to where it was cut
+    truncated: bool = False
+
+    def add_metadata(self, name: str, record: dict[str, str]) -> None:
+        """A metadata record of the file."""
+        if name == "nhh.session":
+            self.meta = record
+        elif name == "nhh.versions":
+            self.versions = record
+
+    def add_message(self, topic: str, data: bytes) -> None:
+        """A message of the file, by its topic."""
+        if topic == "/nhh/cycle":
+            self.cycles.append(json.loads(data))
+        elif topic == "/nhh/events":
+            self.events.append(json.loads(data))
+        elif topic == "/nhh/pose":
+            self.poses += 1
+        elif topic == "/nhh/calls":
+            self.calls.append(json.loads(data))
 
 
 def read_session(path: str | Path) -> Session:
     """The recording at ``path`` (:class:`Session`).
 
+    A file without its summary (a disk that filled, a writer killed) is read record by record up to where it was
+    cut: what its complete chunks hold, with :attr:`Session.truncated` set.
+
     Raises
     ------
     NhhError
-        Not an MCAP file of this library (no ``nhh.session`` metadata).
+        Not an MCAP file of this library (no ``nhh.session`` metadata, not MCAP at all).
     """
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
-    meta: dict[str, str] = {}
-    vers: dict[str, str] = {}
-    cycles, events, calls, poses = [], [], [], 0
+    session = Session({}, {}, [])
     try:
         with open(path, "rb") as f:
             reader = make_reader(f)
             for m in reader.iter_metadata():
-                if m.name == "nhh.session":
-                    meta = dict(m.metadata)
-                elif m.name == "nhh.versions":
-                    vers = dict(m.metadata)
+                session.add_metadata(m.name, dict(m.metadata))
             for _, channel, message in reader.iter_messages(log_time_order=False):
-                if channel.topic == "/nhh/cycle":
-                    cycles.append(json.loads(message.data))
-                elif channel.topic == "/nhh/events":
-                    events.append(json.loads(message.data))
-                elif channel.topic == "/nhh/pose":
-                    poses += 1
-                elif channel.topic == "/nhh/calls":
-                    calls.append(json.loads(message.data))
+                session.add_message(channel.topic, message.data)
     except (McapError, OSError, ValueError) as exc:
-        raise NhhError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from exc
-    if not meta:
+        try:
+            session = _stream_session(path)
+        except (McapError, OSError, ValueError):
+            session = Session({}, {}, [])
+        if not session.meta:
+            raise NhhError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from exc
+    if not session.meta:
         raise NhhError(f"{path}: no nhh.session metadata (not a recording of this library)")
-    cycles.sort(key=lambda c: c["cycle"])
-    calls.sort(key=lambda c: c["cycle"])  # stable: in the order made
-    return Session(meta, vers, cycles, events, poses, calls)
+    session.cycles.sort(key=lambda c: c["cycle"])
+    session.calls.sort(key=lambda c: c["cycle"])  # stable: in the order made
+    return session
+
+
+def _stream_session(path: str | Path) -> Session:
+    """A file without its summary, read record by record until it ends (:func:`read_session`)."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    session = Session({}, {}, [], truncated=True)
+    topics: dict[int, str] = {}
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f, validate_crcs=True).records:
+                if isinstance(record, Metadata):
+                    session.add_metadata(record.name, dict(record.metadata))
+                elif isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message) and record.channel_id in topics:
+                    session.add_message(topics[record.channel_id], record.data)
+        except (McapError, ValueError, EOFError, struct.error):  # where the file was cut
+            pass
+    return session
 
 
 class RecordedEnvironment:
@@ -606,13 +684,14 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
     safety_fields.pop("stiffness_cap", None)
     safety_fields["encoder_resolution"] = tuple(safety_fields["encoder_resolution"])
     start = json.loads(meta["start"])
-    if start is None or not session.cycles:
-        raise NhhError(f"{path}: no start configuration or no cycles: nothing to replay")
+    if not session.cycles:
+        raise NhhError(f"{path}: no cycles: nothing to replay")
     device = Device(Design.from_toml(meta["design"]))
     tracking = TrackingSettings(**json.loads(meta["tracking"]))
     loop = HapticLoop(device, RecordedEnvironment(session.cycles), SafetySettings(**safety_fields), tracking=tracking,
                       compiled=json.loads(meta["compiled"]))
-    loop.start(np.array(start))
+    if start is not None:  # else attached to a fresh loop before its start (or its IMU homing): unhomed, as it was
+        loop.start(np.array(start))
     cycles = session.cycles
     calls = _Calls(loop, session.calls)
     taus: list[Array] = []
@@ -665,6 +744,12 @@ class _Calls:
                 getattr(self.loop, method)()
             else:
                 raise NhhError(f"the recording has a call replay does not know: {method!r}")
+
+
+def _drive_record(drive: object) -> dict[str, str]:
+    """A driver's report as the loop reads it (:func:`~nhh_pin.control.safety.drive_fault_of`): kind, message."""
+    fault = drive_fault_of(drive)
+    return {"kind": str(fault.kind), "message": str(fault.message)}
 
 
 def _imu(flat: list[float] | dict[str, str]) -> object:

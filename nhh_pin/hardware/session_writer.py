@@ -10,13 +10,15 @@ are others.
 
 The ring: one producer (the cycle), one consumer (this process), in a shared ``mmap``. Records are a 4-byte length
 and a pickle. The producer writes a record, then advances its byte counter; the consumer reads a record, then
-advances its own; each counter has one writer and is an aligned 8-byte store. A record that does not fit, or a
+advances its own; each counter has one writer and is an aligned 8-byte store. That a counter's store is seen after
+the data's rests on the processor keeping stores in order (x86-64's TSO; Python issues no barrier), which ARM does
+not promise: on ARM a torn record is possible, and would be skipped as unreadable. A record that does not fit, or a
 ring that holds ``items`` records already, is dropped by the producer and counted there. The writer's failure
 (a full disk) is a flag and a message in the ring's header, read by the cycle's side.
 
-The consumer finishes the file (its summary and index) when the producer sets ``closing``, or when its parent has
-died: a crashed session still leaves a readable recording. Not a public interface (POSIX only: inherited file
-descriptors).
+The consumer finishes the file (its summary and index) when the producer sets ``closing`` (or the producer's
+recorder is garbage-collected), or when its parent has died: a crashed session still leaves a readable recording.
+Not a public interface (POSIX only: inherited file descriptors).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from typing import Any
 HEADER_BYTES = 512
 # the header's slots (unsigned 64-bit): the producer's, then the consumer's
 W_BYTES, W_ITEMS, CLOSING = 0, 1, 2
-R_BYTES, R_ITEMS, WRITTEN, FAILED, DISCARDED, ERROR_LEN = 3, 4, 5, 6, 7, 8
+R_BYTES, R_ITEMS, WRITTEN, FAILED, DISCARDED, ERROR_LEN, SKIPPED = 3, 4, 5, 6, 7, 8, 9
 ERROR_AT, ERROR_MAX = 128, HEADER_BYTES - 128
 _LEN = struct.Struct("<I")
 #: how long the writer sleeps when the ring is empty [s]
@@ -53,15 +55,37 @@ class Ring:
 
     @staticmethod
     def create(items: int, bytes_per_item: int = 1024) -> tuple[Ring, int]:
-        """A new ring in an anonymous file (unlinked), and the file's descriptor for the consumer to inherit."""
+        """A new ring in an anonymous file (unlinked), and the file's descriptor (>= 3) for the consumer to inherit.
+
+        The file's pages are allocated here (``posix_fallocate``) and mapped in (``MAP_POPULATE``): a shared-memory
+        file system too small for the ring is an ``OSError`` now, not a SIGBUS in the cycle when a page is first
+        written, and the cycle takes no page fault on its first pass.
+
+        Raises
+        ------
+        OSError
+            No room for the ring (``ENOSPC``), no temporary directory.
+        """
+        import fcntl
         import tempfile
 
         size = HEADER_BYTES + max(items * bytes_per_item, 1 << 20)  # room for the session's metadata too
         shm = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
         fd, path = tempfile.mkstemp(prefix="nhh-ring-", dir=shm)
-        os.unlink(path)
-        os.ftruncate(fd, size)
-        return Ring(mmap.mmap(fd, size), items), fd
+        try:
+            os.unlink(path)
+            high = fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 3)  # never 0-2, which the writer's stdio takes
+            os.close(fd)
+            fd = high
+            if hasattr(os, "posix_fallocate"):
+                os.posix_fallocate(fd, 0, size)
+            else:  # pragma: no cover - macOS
+                os.ftruncate(fd, size)
+            mm = mmap.mmap(fd, size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0))
+        except BaseException:
+            os.close(fd)
+            raise
+        return Ring(mm, items), fd
 
     def release(self) -> None:
         """Drop the views and unmap (the counters are gone after this)."""
@@ -216,16 +240,24 @@ def _leave_the_loops_cpus() -> None:
         pass
 
 
-def serve(ring: Ring, out: Any, parent: int) -> None:
-    """Write the ring's records to ``out`` until the producer closes (or the parent dies), then finish the file."""
+def serve(ring: Ring, out: Any, parent: int, failed: bool = False) -> None:
+    """Write the ring's records to ``out`` until the producer closes (or the parent dies), then finish the file.
+
+    A record that cannot be read or encoded is skipped and counted (``SKIPPED``, and in ``DISCARDED``); a failed
+    write (an ``OSError``: a full disk) stops the writing, said through :meth:`Ring.fail`, and every record after it
+    is counted in ``DISCARDED``, the one that failed included.
+    """
     h = ring.header
     session: SessionFile | None = None
-    failed = False
+    finishing = False
     while True:
         payload = ring.pop()
         if payload is None:
-            if h[CLOSING] or os.getppid() != parent:
+            if finishing:
                 break
+            if h[CLOSING] or os.getppid() != parent:
+                finishing = True  # one more pass: a record pushed just before the flag is written too
+                continue
             time.sleep(IDLE_SLEEP)
             continue
         if failed:
@@ -239,15 +271,23 @@ def serve(ring: Ring, out: Any, parent: int) -> None:
                 session.call(record)
             else:
                 session.cycle(record)
-                h[WRITTEN] = session.written
-        except Exception as exc:  # noqa: BLE001 - a full disk, an unwritable record: said, the rest discarded
+            h[WRITTEN] = session.written
+        except OSError as exc:  # a full disk, a closed file: said, the rest discarded
             ring.fail(f"{type(exc).__name__}: {exc}")
             failed = True
+            h[DISCARDED] += 1
+        except Exception as exc:  # noqa: BLE001 - one record that cannot be encoded: skipped, counted
+            if session is None:  # the session's own start record: nothing can be written
+                ring.fail(f"the session's metadata could not be written: {type(exc).__name__}: {exc}")
+                failed = True
+            h[SKIPPED] += 1
+            h[DISCARDED] += 1
     try:
         if session is not None:
-            session.finish()  # the summary and index of what was written, even after a failure
+            session.finish()  # the summary and index of what was written (a full disk may refuse them too)
             h[WRITTEN] = session.written
-        out.close()
+        if out is not None:
+            out.close()
     except Exception as exc:  # noqa: BLE001
         if not failed:
             ring.fail(f"{type(exc).__name__}: {exc}")
@@ -259,6 +299,10 @@ def main(argv: list[str]) -> int:
     _leave_the_loops_cpus()
     ring = Ring(mmap.mmap(ring_fd, 0))
     os.close(ring_fd)
+    if out_fd < 3:  # the parent gives descriptors >= 3: 0-2 are this process's standard streams, not the file
+        ring.fail(f"the output's file descriptor {out_fd} is one of the writer's standard streams")
+        serve(ring, None, parent, failed=True)
+        return 1
     serve(ring, os.fdopen(out_fd, "wb"), parent)
     return 0
 

@@ -379,7 +379,8 @@ def run_static_experiment(device: Device, driver: Driver, plan: StaticPlan, enco
         except (UnreachablePose, SingularConfigurationError):  # the straight joint path leaves the reach: the handle's
             traj = handle_move(ctrl, q_ref, tuple(plan.poses[k]), scale * s.handle_speed, scale * s.handle_acceleration,
                                scale * s.handle_jerk, scale * s.torsion_speed, scale * s.torsion_acceleration,
-                               scale * s.torsion_jerk, s.dt)
+                               scale * s.torsion_jerk, s.dt, scale * np.array(s.max_velocity),
+                               scale * np.array(s.max_acceleration))
             loop.follow(traj)
             for _ in range(traj.samples):
                 cycle()

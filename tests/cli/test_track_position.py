@@ -29,3 +29,12 @@ def test_the_script_prints_the_figures_and_writes_the_plot(tmp_path):
     short = subprocess.run([sys.executable, "scripts/track_position.py", "--duration", "0.1", "--out", str(tmp_path)],
                            cwd=ROOT, capture_output=True, text=True)
     assert short.returncode == 2 and "error: InputError" in short.stderr and "too short" in short.stderr
+
+
+def test_a_run_beyond_the_rms_bound_exits_with_status_1(tmp_path, capsys):
+    from nhh_pin.cli.track_position import main
+
+    assert main(["--out", str(tmp_path), "--seeds", "3", "--duration", "0.5", "--max-rms", "0.001"]) == 1
+    assert "beyond 0.001 mm" in capsys.readouterr().out
+    assert main(["--out", str(tmp_path), "--seeds", "3", "--duration", "0.5", "--exact"]) == 0
+    assert "within 0.5 mm" in capsys.readouterr().out

@@ -259,10 +259,11 @@ def test_bad_references_are_typed_errors(device):
     far = JointTrajectory.from_configurations(device, device.ik(0.5, 0.2, 0.0, 0.3)[None], DT)
     with pytest.raises(InputError, match="starts .* from the reference"):
         loop.follow(far)
-    fast = PositionLoop(device, PositionSettings(max_velocity=(0.1, 0.1, 0.1, 0.01)))
-    fast.start()
-    with pytest.raises(InputError, match="exceeds the limit"):
-        fast.move_to((0.5, 0.2, 0.0, 0.3))
+    slow = PositionLoop(device, PositionSettings(max_velocity=(0.1, 0.1, 0.1, 0.01)))
+    slow.start()
+    plan = slow.move_to((0.5, 0.2, 0.0, 0.3))  # along the handle's path: slowed down to the joints' limits
+    plan.check((0.1, 0.1, 0.1, 0.01), slow.settings.max_acceleration)
+    assert np.abs(plan.qd).max(axis=0)[2] > 0.09  # (theta3 sets the pace)
     with pytest.raises(InputError, match="settings"):
         PositionLoop(device, SafetySettings())
     with pytest.raises(InputError, match="limit"):

@@ -72,6 +72,40 @@ def test_a_handle_move_ends_at_its_goal_within_the_cone(device):
     assert twist.max() <= 1.0 * 1.001
 
 
+def test_a_handle_move_too_fast_for_a_joint_is_slowed_down_along_the_same_path(device, monkeypatch):
+    """Near the reach theta2 turns fast for a slow handle: with the joint limits given, the move is the same path
+    slowed down until every joint is within them (it was refused)."""
+    from nhh_pin.control import trajectory
+
+    q0, goal = device.home(), (-1.0, math.radians(24.0), 0.0, 0.25)
+    limits = (0.1, 1.0, 20.0, 1.0, 5.0, 100.0)
+    V, A = np.array([3.0, 3.0, 3.0, 0.3]), np.array([30.0, 30.0, 30.0, 3.0])
+    fast = handle_move(device, q0, goal, *limits)
+    with pytest.raises(InputError, match="theta2 .* rate .* exceeds the limit 3"):
+        fast.check(V, A)
+    slow = handle_move(device, q0, goal, *limits, joint_velocity=V, joint_acceleration=A)
+    slow.check(V, A)
+    assert np.abs(slow.qd[:, 1]).max() > 0.9 * 3.0  # as fast as the limit allows, not slower than it must
+    assert slow.duration > 2 * fast.duration
+    np.testing.assert_allclose(slow.configurations[-1], fast.configurations[-1], atol=1e-12)
+    # the same path: every slowed handle position lies on the fast plan's polyline
+    pf, ps = fast.handle_positions(device), slow.handle_positions(device)
+    seg = pf[1:] - pf[:-1]
+    for p in ps[::50]:
+        u = np.clip(np.einsum("ij,ij->i", p - pf[:-1], seg) / np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-30), 0, 1)
+        assert np.linalg.norm(pf[:-1] + u[:, None] * seg - p, axis=1).min() < 1e-5
+    # the claim it rests on: ruckig's profile with limits f, f^2, f^3 times is the same profile 1/f times slower
+    f = 0.5
+    half = handle_move(device, q0, goal, limits[0] * f, limits[1] * f**2, limits[2] * f**3, limits[3] * f,
+                       limits[4] * f**2, limits[5] * f**3)
+    assert half.duration == pytest.approx(fast.duration / f, abs=2 * fast.dt)
+    with pytest.raises(InputError, match="give both"):
+        handle_move(device, q0, goal, *limits, joint_velocity=V)
+    monkeypatch.setattr(trajectory, "_SLOWDOWNS", 0)  # no slowing allowed: the error names the joint, as before
+    with pytest.raises(InputError, match="theta2 .* exceeds the limit"):
+        handle_move(device, q0, goal, *limits, joint_velocity=V, joint_acceleration=A)
+
+
 def test_task_poses_invert_the_shaft_convention(device, rng):
     poses = np.array([device.random_pose(rng) for _ in range(20)])
     positions = np.array([device.pose(device.ik(*p)).placement.translation for p in poses])

@@ -448,15 +448,26 @@ def test_an_error_frame_saying_bus_off_is_a_bus_error_and_other_classes_are_coun
             dep.cycle(b.host)
         assert b.host.error_frames == {"controller": 1} and loop.fault is None
         controller.send(can.Message(is_error_frame=True, arbitration_id=0x040 | 0x004, is_extended_id=True))
-        for k in range(5):
-            tau = dep.cycle(b.host)
-            if loop.fault is not None:
-                break
+        tau = dep.cycle(b.host)  # the frame is in before the drives' answers to the next SYNC: seen at once
         assert loop.fault.kind == "bus_error" and "bus-off" in loop.fault.message
         np.testing.assert_array_equal(tau, np.zeros(4))
         assert b.host.error_frames == {"controller": 2, "bus_off": 1}
+        controller.send(can.Message(is_error_frame=True, arbitration_id=0x200, is_extended_id=True))
+        for _ in range(2):
+            dep.cycle(b.host)
+        assert b.host.error_frames["error_counter"] == 1
     finally:
         controller.shutdown()
+    # another interface's error frame (PCAN puts its own codes in the identifier): counted, never read as bus-off
+    from nhh_pin.hardware.canopen_driver import _ErrorFrames, _socketcan_classes
+
+    class PcanBus:  # stands for python-can's PCAN interface (only its class's name is read)
+        pass
+
+    assert _socketcan_classes(b.bus) and not _socketcan_classes(PcanBus())
+    _ErrorFrames(b.host, socketcan=False).on_message_received(
+        can.Message(is_error_frame=True, arbitration_id=0x040, is_extended_id=True))
+    assert b.host.error_frames["error_frame"] == 1 and b.host._bus_error is None
     _recovers(b, dep, loop)  # the controller came back (error-active again): the loop goes on
 
 

@@ -7,9 +7,11 @@ import io
 import json
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -437,3 +439,159 @@ def test_what_an_environment_or_a_driver_does_wrong_is_replayed_too(device, tmp_
     rec2.close()
     assert rec2.events and rec2.events[0][0] == "environment_replaced"
     assert loop2.environment is new and loop2.recorder is None
+
+
+def _cycles(loop, sim, n, drive=lambda k: None):
+    for k in range(n):
+        r = sim.read()
+        sim.write(sim.drive.currents(loop.step(sim.encoders.to_joint(r.counts), r.t, r.imu, drive(k))))
+
+
+def test_an_odd_driver_report_is_recorded_as_the_loop_reads_it_and_the_recording_goes_on(device, tmp_path):
+    """A report that is no DriveFault (bytes, a lock: review) is the loop's malformed_frame; the recorder records
+    that, not the object (which ended the whole recording)."""
+    loop, _, sim = _session(device, seed=7)
+    with SessionRecorder(tmp_path / "odd.mcap") as rec:
+        rec.attach(loop)
+        _cycles(loop, sim, 60, lambda k: {10: b"\x81 garbage", 30: threading.Lock()}.get(k))
+    assert rec.events == [] and rec.dropped == 0
+    session = read_session(tmp_path / "odd.mcap")
+    assert len(session.cycles) == 60 and session.cycles[10]["drive"]["kind"] == "malformed_frame"
+    assert "garbage" in session.cycles[10]["drive"]["message"]
+    assert replay_session(tmp_path / "odd.mcap").reproduced
+
+
+def test_a_recorder_attached_before_start_replays(device, tmp_path):
+    """Attached to a fresh loop, started afterwards (review: the replay refused it)."""
+    q0 = device.ik(0.4, 0.2, 0.1, 0.26)
+    loop, _, sim = _session(device, seed=8)
+    fresh = HapticLoop(device, loop.environment, SafetySettings(ramp_time=0.02))
+    with SessionRecorder(tmp_path / "fresh.mcap") as rec:
+        rec.attach(fresh)
+        fresh.start(q0)
+        _cycles(fresh, sim, 80)
+    assert read_session(tmp_path / "fresh.mcap").calls[0]["method"] == "start"
+    assert replay_session(tmp_path / "fresh.mcap").reproduced
+
+
+def test_a_used_recorder_refuses_a_second_session_and_leaks_nothing(device, tmp_path):
+    fds = set(os.listdir("/proc/self/fd"))
+    loop, dep, sim = _session(device)
+    rec = SessionRecorder(tmp_path / "a.mcap")
+    rec.attach(loop, dep)
+    for _ in range(5):
+        dep.cycle(sim)
+    rec.close()
+    rec.close()  # twice: harmless
+    with pytest.raises(nhh_pin.InputError, match="one session"):
+        rec.attach(loop)
+    left = {f: os.readlink(f"/proc/self/fd/{f}") for f in set(os.listdir("/proc/self/fd")) - fds
+            if os.path.exists(f"/proc/self/fd/{f}")}
+    assert not [t for t in left.values() if "nhh-ring" in t or t.endswith(".mcap") or "(deleted)" in t], left
+
+
+def test_no_room_for_the_ring_is_a_typed_error_at_attach(device, tmp_path, monkeypatch):
+    """A shared-memory file system too small for the ring: the pages are allocated at attach (posix_fallocate), so
+    it is an NhhError there, never a SIGBUS in a cycle (review: the loop process died of it)."""
+    def full(fd, offset, length):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "posix_fallocate", full)
+    loop, dep, _ = _session(device)
+    fds = set(os.listdir("/proc/self/fd"))
+    rec = SessionRecorder(tmp_path / "x.mcap")
+    with pytest.raises(nhh_pin.NhhError, match="no room for the recorder's ring"):
+        rec.attach(loop, dep)
+    rec.close()
+    assert loop.recorder is None and set(os.listdir("/proc/self/fd")) <= fds
+
+
+def test_a_recorder_dropped_without_close_lets_its_writer_finish_the_file(device, tmp_path):
+    loop, dep, sim = _session(device)
+    rec = SessionRecorder(tmp_path / "dropped.mcap")
+    rec.attach(loop, dep)
+    for _ in range(30):
+        dep.cycle(sim)
+    process = rec._process
+    del rec, loop, dep
+    import gc
+
+    gc.collect()
+    process.wait(30)  # the writer saw the flag: it finished the file and exited
+    assert process.returncode == 0
+    assert len(read_session(tmp_path / "dropped.mcap").cycles) == 30
+
+
+def test_a_process_without_standard_streams_still_records_to_its_file(tmp_path):
+    """The output's descriptor could be 0-2 in a process started without them (review: the recording went into the
+    writer's stderr)."""
+    path = tmp_path / "nostdio.mcap"
+    code = f"""
+import os, sys
+sys.path.insert(0, {str(ROOT)!r})
+sys.path.insert(0, {str(ROOT / "tests" / "hardware")!r})
+for fd in (0, 1, 2):
+    os.close(fd)
+import nhh_pin
+from test_recording import _session
+from nhh_pin.hardware.recording import SessionRecorder
+loop, dep, sim = _session(nhh_pin.Device())
+with SessionRecorder({str(path)!r}) as rec:
+    rec.attach(loop, dep)
+    for _ in range(40):
+        dep.cycle(sim)
+sys.exit(0 if rec.events == [] else 4)
+"""
+    out = subprocess.run([sys.executable, "-c", code], stdin=subprocess.DEVNULL, capture_output=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert len(read_session(path).cycles) == 40
+
+
+def test_a_file_cut_short_is_read_up_to_the_cut(device, tmp_path):
+    """A file without its summary (a full disk, a killed writer): its complete chunks are read, in order."""
+    loop, dep, sim = _session(device)
+    with SessionRecorder(tmp_path / "s.mcap") as rec:
+        rec.attach(loop, dep)
+        for _ in range(600):
+            dep.cycle(sim)
+    data = (tmp_path / "s.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    whole, cut = read_session(tmp_path / "s.mcap"), read_session(tmp_path / "cut.mcap")
+    assert not whole.truncated and cut.truncated and cut.meta == whole.meta
+    assert 0 < len(cut.cycles) < 600 and cut.cycles == whole.cycles[: len(cut.cycles)]
+
+
+def test_the_writer_writes_a_record_pushed_as_it_sees_the_closing_flag():
+    """The race the review forced: the ring empty, a record pushed, then the flag; the writer drains once more."""
+    from nhh_pin.hardware import session_writer as sw
+
+    ring, fd = Ring.create(items=16)
+    os.close(fd)
+
+    class Racing(Ring):
+        raced = False
+
+        def pop(self):
+            payload = super().pop()
+            if payload is None and not self.raced:
+                self.raced = True
+                self.push(b"late")
+                self.header[sw.CLOSING] = 1
+            return payload
+
+    racing = Racing(ring.mm, 16)
+
+    class Out(io.BytesIO):
+        def close(self):  # kept open to be read
+            pass
+
+    start = {"metadata": [], "channels": [("/nhh/calls", "nhh.Call", "{}")]}
+    racing.push(pickle.dumps(start))
+    racing.push(pickle.dumps(("call", 0, "reset", None, None)))
+    real_push = racing.push
+    racing.push = lambda b: real_push(pickle.dumps(("call", 1, "start", [0.0] * 4, None)))  # the late one
+    sw.serve(racing, Out(), os.getppid())
+    assert racing.raced and ring.header[sw.WRITTEN] == 2 and ring.header[sw.DISCARDED] == 0
+    racing.header.release()
+    racing.data.release()
+    ring.release()
