@@ -6,9 +6,11 @@ false one. For each twin (:class:`~nhh_pin.hardware.TwinErrors`' defaults drawn 
 the device is homed in its fixture, then makes ``moves`` moves with :meth:`~nhh_pin.control.PositionLoop.move_to`
 to random task poses (:meth:`~nhh_pin.Device.random_pose`, at least :data:`MIN_INDEX` from a parallel singularity),
 alternately along the handle's path and in joint space, each followed by ``settle`` seconds of holding. Every cycle,
-the loop's position and rate errors are divided by their bounds; each move keeps its largest ratio of each kind (1
+the loop's position and rate errors are divided by their bounds (the rate's as the stop uses it, grown with the
+reference's rate and acceleration: ``PositionLoop.rate_allowed``); each move keeps its largest ratio of each kind (1
 is a stop) and the joint it came from. Moves the planner refuses (a plan that comes too close to a singularity, or
-whose feed-forward exceeds the motors) are counted and drawn again.
+whose feed-forward exceeds the motors, or a goal within the tracking bound of a joint's range) are counted and drawn
+again. A move that ends in a stop or a watchdog fault ends its twin's census.
 
 The margin against a false stop is ``1 / max ratio``.
 """
@@ -25,7 +27,7 @@ from numpy.typing import NDArray
 
 from .._progress import progress
 from ..control import PositionLoop, PositionSettings
-from ..errors import InputError, NhhError, SingularConfigurationError, UnreachablePose
+from ..errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
 from ..hardware import DeployedLoop, Encoders, SimulatedDevice, TwinErrors
 from ..model import Design, Device
 
@@ -45,7 +47,8 @@ class CensusMove:
 
     Its goal ``(psi, theta, phi, T)`` [rad, rad, rad, m], ``space``, planned ``duration`` [s], the largest position
     and rate error over their bounds during the move and its settling (``position_ratio``, ``rate_ratio``,
-    dimensionless; 1 is a stop), the joint (0-3) of each, and whether it ``stopped``.
+    dimensionless; 1 is a stop), the joint (0-3) of each, whether it ``stopped`` (the tracking stop) or ``faulted``
+    (a watchdog fault: a reading out of the encoders' range, ...).
     """
 
     goal: tuple[float, float, float, float]
@@ -56,6 +59,7 @@ class CensusMove:
     rate_ratio: float
     rate_joint: int
     stopped: bool
+    faulted: bool = False
 
 
 @dataclass
@@ -71,6 +75,11 @@ class TwinCensus:
     def stops(self) -> int:
         """The moves that tripped the tracking stop."""
         return sum(m.stopped for m in self.moves)
+
+    @property
+    def faults(self) -> int:
+        """The moves that ended in a watchdog fault."""
+        return sum(m.faulted for m in self.moves)
 
 
 def _goal(device: Device, rng: np.random.Generator) -> tuple[float, float, float, float]:
@@ -93,8 +102,8 @@ def _twin_census(args: tuple[Design, int | None, int, float, PositionSettings, i
     loop = PositionLoop(device, settings)
     deployed = DeployedLoop(loop, Encoders.for_device(device), twin.drive)
     out = TwinCensus(seed)
-    bound, rate_bound = np.array(settings.tracking_bound), np.array(settings.rate_bound)
-    rng = np.random.default_rng([goal_seed, -1 if seed is None else seed])
+    bound = np.array(settings.tracking_bound)
+    rng = np.random.default_rng([goal_seed, 2**32 if seed is None else seed])  # (the exact twin: a stream of its own)
     try:
         deployed.home(twin)
         while len(out.moves) < moves:
@@ -102,7 +111,7 @@ def _twin_census(args: tuple[Design, int | None, int, float, PositionSettings, i
             goal = _goal(device, rng)
             try:
                 plan = loop.move_to(goal, space=space)
-            except (SingularConfigurationError, UnreachablePose):
+            except (SingularConfigurationError, UnreachablePose, JointLimitError):
                 out.refused += 1
                 if out.refused > _DRAWS:
                     raise
@@ -111,16 +120,20 @@ def _twin_census(args: tuple[Design, int | None, int, float, PositionSettings, i
             jp = jr = 0
             for _ in range(plan.samples + int(round(settle / settings.dt))):
                 deployed.cycle(twin)
-                p, r = np.abs(loop.error) / bound, np.abs(loop.rate_error) / rate_bound
+                p, r = np.abs(loop.error) / bound, np.abs(loop.rate_error) / loop.rate_allowed
                 if p.max() > worst_p:
                     worst_p, jp = float(p.max()), int(p.argmax())
                 if r.max() > worst_r:
                     worst_r, jr = float(r.max()), int(r.argmax())
-                if loop.stop is not None:
+                if loop.stop is not None or loop.status == "fault":
                     break
-            out.moves.append(CensusMove(goal, space, plan.duration, worst_p, jp, worst_r, jr, loop.stop is not None))
+            out.moves.append(CensusMove(goal, space, plan.duration, worst_p, jp, worst_r, jr, loop.stop is not None,
+                                        loop.status == "fault"))
             if loop.stop is not None:  # the motors are off and the handle falls: this twin's census ends
                 out.failure = f"tracking stop: {loop.stop.message}"
+                break
+            if loop.status == "fault":  # a watchdog fault (a reading out of range, ...): the census ends too
+                out.failure = f"fault: {loop.watchdog.fault.message if loop.watchdog.fault else loop.status}"
                 break
     except NhhError as exc:
         out.failure = f"{type(exc).__name__}: {exc}"

@@ -62,7 +62,7 @@ def plot_census(censuses: Sequence[tuple[str, Sequence[TwinCensus]]], path: str 
     ``censuses`` are ``(design label, twins)`` pairs (:func:`~nhh_pin.analysis.position_census.position_census`);
     one panel per design, the moves along the handle's path and in joint space marked apart, stops in red.
     """
-    fig = Figure(figsize=(5.2 * len(censuses), 4.8))
+    fig = Figure(figsize=(5.6 * len(censuses), 5.4))
     fig.suptitle(title, fontsize=10)
     for k, (label, twins) in enumerate(censuses):
         ax = fig.add_subplot(1, len(censuses), k + 1)
@@ -82,7 +82,7 @@ def plot_census(censuses: Sequence[tuple[str, Sequence[TwinCensus]]], path: str 
         ax.set_ylim(0, top)
         ax.set_aspect("equal")
         ax.set_xlabel("max position error / tracking_bound [-]")
-        ax.set_ylabel("max rate error / rate_bound [-]")
+        ax.set_ylabel("max rate error / its bound (grown with the reference) [-]")
         worst = max([0.0] + [max(m.position_ratio, m.rate_ratio) for m in moves])
         ax.set_title(f"{label}: {len(moves)} moves, {sum(t.refused for t in twins)} refused, worst {worst:.2f}",
                      fontsize=9)

@@ -103,7 +103,8 @@ def census(args: argparse.Namespace) -> int:
         label = "exact twin" if t.seed is None else f"seed {t.seed}"
         worst_p = max([0.0] + [m.position_ratio for m in t.moves])
         worst_r = max([0.0] + [m.rate_ratio for m in t.moves])
-        print(f"{label}: {len(t.moves)} moves ({t.refused} refused by the planner), {t.stops} tracking stops, largest "
+        print(f"{label}: {len(t.moves)} moves ({t.refused} refused by the planner), {t.stops} tracking stops, "
+              f"{t.faults} faults, largest "
               f"position error {worst_p:.3f} and rate error {worst_r:.3f} of their bounds"
               f"{'; ended: ' + t.failure if t.failure else ''}")
     moves = [m for t in twins for m in t.moves]
@@ -113,12 +114,12 @@ def census(args: argparse.Namespace) -> int:
           f"{1 / worst if worst else math.inf:.2f}x)")
     plant = "exact twin" if args.exact else f"realistic twins, seeds {', '.join(str(s) for s in seeds)}"
     png = plot_census([(name, twins)], args.out / "census.png",
-                      f"position control's false-stop census, {name}, {plant}: {args.moves} random moves each")
+                      f"position control's false-stop census, {name}\n{plant}: {args.moves} random moves each")
     js = args.out / "census.json"
     js.write_text(json.dumps([{"seed": t.seed, "refused": t.refused, "failure": t.failure,
                                "moves": [dataclasses.asdict(m) for m in t.moves]} for t in twins], indent=1))
     print(wrote([png, js]))
-    return 1 if stops or any(t.failure for t in twins) else 0
+    return 1 if stops or any(t.failure for t in twins) else 0  # a fault or an error ends a twin's census
 
 
 def run() -> None:

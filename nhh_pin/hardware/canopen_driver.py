@@ -83,8 +83,16 @@ def _socketcan_classes(bus: can.BusABC) -> bool:
     part on it. Other interfaces put their own codes there (PCAN: bit, form, stuff errors): counted as
     ``error_frame``, never read as bus-off.
     """
-    names = {c.__name__ for c in type(bus).__mro__}
-    return bool(names & {"SocketcanBus", "VirtualBus"})
+    from can.interfaces.virtual import VirtualBus
+
+    kinds: tuple[type, ...] = (VirtualBus,)
+    try:
+        from can.interfaces.socketcan import SocketcanBus
+
+        kinds += (SocketcanBus,)
+    except ImportError:  # pragma: no cover - not Linux
+        pass
+    return isinstance(bus, kinds)  # (a ThreadSafeBus passes isinstance for the bus it wraps)
 
 
 class _ErrorFrames(can.Listener):

@@ -41,6 +41,7 @@ import dataclasses
 import fcntl
 import importlib.metadata
 import json
+import math
 import os
 import pickle
 import platform
@@ -49,6 +50,8 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -74,15 +77,18 @@ __all__ = ["CALL_SCHEMA", "CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult",
 
 Array = NDArray[np.float64]
 
-_NUMBERS = {"type": "array", "items": {"type": "number"}}
-_MAYBE_NUMBERS = {"type": ["array", "null"], "items": {"type": "number"}}
+# JSON has no NaN or infinity: a non-finite number is written as null (a reading the loop refused, say)
+_NUMBERS = {"type": "array", "items": {"type": ["number", "null"]}}
+_MAYBE_NUMBERS = {"type": ["array", "object", "null"], "items": {"type": ["number", "null"]}}
 #: The JSON schema of a ``/nhh/cycle`` message (SI units: s, rad and m, N and N m, A).
 CYCLE_SCHEMA: dict[str, Any] = {
     "type": "object", "title": "nhh.Cycle",
     "properties": {
         "cycle": {"type": "integer", "description": "the cycle's number in the session"},
-        "t": {"type": "number", "description": "the sample's time stamp [s]"},
-        "readings": {**_MAYBE_NUMBERS, "description": "theta1, theta2, theta3 [rad], T [m] as given to step()"},
+        "t": {"type": ["number", "null", "object"],
+              "description": "the sample's time stamp [s] (null: not finite; {object: text}: not a number)"},
+        "readings": {**_MAYBE_NUMBERS, "description": "theta1, theta2, theta3 [rad], T [m] as given to step() (null: "
+                                                      "not finite; {object: text}: not numbers)"},
         "counts": {**_MAYBE_NUMBERS, "description": "the encoders' counts (deployed)"},
         "imu": {"type": ["array", "object", "null"], "items": {"type": "number"},
                 "description": "the IMU's sample, flattened as given (rotation, quaternion or axis), or {object: text}"},
@@ -158,13 +164,26 @@ class _Tap:
 
 
 def _flat(x: object) -> list[float] | dict[str, str] | None:
+    """An array as a flat list of floats, None as None, anything else as ``{"object": its text}``."""
     if x is None:
         return None
+    if type(x) is np.ndarray and (x.dtype == np.float64 or x.dtype == np.int64):  # the common cases, as they are
+        return x.ravel().tolist()  # type: ignore[no-any-return]
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
-        return {"object": str(x)}  # not numbers (a driver's message): replayed as its text
-    return a.reshape(-1).tolist()
+        return {"object": str(x)}  # not numbers (a driver's message, ragged readings): replayed as its text
+    return a.reshape(-1).tolist()  # type: ignore[no-any-return]
+
+
+def _number(x: object) -> float | dict[str, str]:
+    """A time stamp as a float, or ``{"object": its text}`` if it is not a number (the loop's clock fault)."""
+    if type(x) is float:
+        return x
+    try:
+        return float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return {"object": str(x)}
 
 
 #: how long :meth:`SessionRecorder.close` waits for the writer process to finish the file [s]
@@ -173,12 +192,16 @@ CLOSE_TIMEOUT = 60.0
 _LIVENESS_EVERY = 256
 
 
-def _writer_may_finish(ring: Ring) -> None:
-    """A recorder collected without :meth:`SessionRecorder.close`: its writer finishes the file and exits."""
+def _writer_may_finish(ring: Ring, process: subprocess.Popen[bytes]) -> None:
+    """A recorder collected without :meth:`SessionRecorder.close`: its writer finishes the file and exits.
+
+    A thread reaps it (no zombie left behind).
+    """
     try:
         ring.header[CLOSING] = 1
     except (ValueError, TypeError):  # released already
-        pass
+        return
+    threading.Thread(target=process.wait, name="nhh-recorder-reaper", daemon=True).start()
 
 
 class SessionRecorder:
@@ -231,6 +254,8 @@ class SessionRecorder:
         self._notices = 0
         self._started = False
         self._used = False
+        self._skipped = 0
+        self._calls_dropped = 0
         self._finalizer: weakref.finalize | None = None
 
     def __enter__(self) -> SessionRecorder:
@@ -244,6 +269,12 @@ class SessionRecorder:
         """Cycles not recorded: the ring was full, or the recording had failed."""
         ring = self._ring
         return self._dropped + (int(ring.header[DISCARDED]) if ring is not None else 0)
+
+    @property
+    def writer_pid(self) -> int | None:
+        """The writer process's id while it runs (None before :meth:`attach` and after :meth:`close`)."""
+        process = self._process
+        return None if process is None or process.returncode is not None else process.pid
 
     @property
     def written(self) -> int:
@@ -261,7 +292,7 @@ class SessionRecorder:
         Raises
         ------
         InputError
-            Not a HapticLoop, one that has run cycles since its start, or a recorder already attached.
+            Not a HapticLoop, one that has run cycles, a recorder already attached, or one used already.
         NhhError
             The writer process could not be started.
         """
@@ -271,8 +302,10 @@ class SessionRecorder:
             raise InputError("this recorder is attached already: one recorder per loop and session")
         if self._used:
             raise InputError("this recorder has recorded its session: a recorder records one session, make a new one")
-        if sum(loop.cycles.values()) and loop.q is None:
-            raise InputError("attach the recorder right after start(): the loop has run unhomed cycles")
+        ran = int(sum(loop.cycles.values()))
+        if ran:  # its motor command and its watchdog's record are not a fresh loop's: a replay would differ
+            raise InputError(f"attach the recorder to a loop that has run no cycle (right after start()); this one "
+                             f"has run {ran}")
         meta = {"design": loop.device.design.to_toml(), "safety": json.dumps(_settings(loop.safety)),
                 "tracking": json.dumps(dataclasses.asdict(loop.tracker.settings)),
                 "solver": type(getattr(loop.renderer, "qp", None)).__name__,
@@ -328,7 +361,7 @@ class SessionRecorder:
             if out_fd >= 0:
                 os.close(out_fd)
         self._ring = ring
-        self._finalizer = weakref.finalize(self, _writer_may_finish, ring)  # a recorder dropped unclosed
+        self._finalizer = weakref.finalize(self, _writer_may_finish, ring, self._process)  # dropped unclosed
         if not ring.push(payload):
             self.events.append(("recording_failed", f"the session's metadata ({len(payload)} bytes) does not fit "
                                                     "the ring: nothing is recorded"))
@@ -349,8 +382,10 @@ class SessionRecorder:
             record = ("call", self._cycle, method, None if q is None else np.asarray(q, dtype=float).tolist(),
                       encoders)
             if not self._ring.push(pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL)):  # type: ignore[union-attr]
-                self.events.append(("recording_failed", f"cycle {self._cycle}: the ring was full when the loop's "
-                                                        f"{method}() was called; a replay diverges from here"))
+                self._calls_dropped += 1
+                if self._calls_dropped == 1:
+                    self.events.append(("recording_failed", f"cycle {self._cycle}: the ring was full when the loop's "
+                                                            f"{method}() was called; a replay diverges from here"))
         except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
             if not self._failed:
                 self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
@@ -380,26 +415,33 @@ class SessionRecorder:
                 self._notices = len(loop.notices)
             tracked = loop.q is not None
             state = loop.state if tracked else None
-            item = (self._cycle, float(t),  # type: ignore[arg-type]
-                    None if encoders is None else np.asarray(encoders, dtype=float).tolist(), _flat(self._counts),
-                    _flat(imu), None if drive is None else _drive_record(drive),
+            item = (self._cycle, _number(t), _flat(encoders), _flat(self._counts), _flat(imu),
+                    None if drive is None else _drive_record(drive),
                     loop.status, loop._reason, loop.q.tolist() if tracked else None, requested,  # type: ignore[union-attr]
-                    loop.wanted.tolist(), np.asarray(tau, dtype=float).tolist(),
-                    None if state is None else (state.position.tolist(), state.rotation.reshape(-1).tolist()), events)
+                    loop.wanted.tolist(), _flat(tau),
+                    None if state is None else (state.position.tolist(), state.rotation.ravel().tolist()), events)
+        except Exception as exc:  # noqa: BLE001 - the recording never stops the loop: this cycle is skipped
+            self._skip(exc)
+            return
+        finally:
             self._counts = None
             self._cycle += 1
-            if self._failed or self._writer_failed():
-                self._dropped += 1
-                return
-            if self._deployed_loop is not None:  # queued with its currents, by deployed_currents()
-                self._held = item
-                return
-            self._push(item)
-        except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
-            if not self._failed:
-                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-            self._failed = True
+        if self._failed or (self._cycle % _LIVENESS_EVERY == 0 or self._ring.header[FAILED]) \
+                and self._writer_failed():  # type: ignore[union-attr]
             self._dropped += 1
+            return
+        if self._deployed_loop is not None:  # queued with its currents, by deployed_currents()
+            self._held = item
+            return
+        self._push(item)
+
+    def _skip(self, exc: Exception) -> None:
+        """A cycle the recorder could not take (said once): counted in :attr:`dropped`, the recording goes on."""
+        self._dropped += 1
+        self._skipped += 1
+        if self._skipped == 1:
+            self.events.append(("recording_skipped", f"cycle {self._cycle}: {type(exc).__name__}: {exc} (this and "
+                                                     "any later such cycle are skipped, counted in dropped)"))
 
     def deployed_currents(self, currents: object) -> None:
         """The currents [A] the last cycle commanded; the cycle goes to the queue with them.
@@ -410,15 +452,19 @@ class SessionRecorder:
         if item is None:
             return
         try:
-            self._push((*item, _flat(currents)))
+            item = (*item, _flat(currents))
         except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
-            if not self._failed:
-                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-            self._failed = True
-            self._dropped += 1
+            self._skip(exc)
+            return
+        self._push(item)
 
     def _push(self, item: tuple[Any, ...]) -> None:
-        if not self._ring.push(pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)):  # type: ignore[union-attr]
+        try:
+            payload = pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:  # noqa: BLE001 - something unpicklable (a driver's object): skipped
+            self._skip(exc)
+            return
+        if not self._ring.push(payload):  # type: ignore[union-attr]
             self._dropped += 1
 
     def _writer_failed(self) -> bool:
@@ -469,6 +515,12 @@ class SessionRecorder:
         assert ring is not None and process is not None
         if self._finalizer is not None:
             self._finalizer.detach()
+        # what the file lacks, in its metadata (nhh.end): the replay says it cannot be whole
+        end = pickle.dumps(("end", {"dropped": self._dropped, "calls_dropped": self._calls_dropped,
+                                    "skipped": self._skipped}), protocol=pickle.HIGHEST_PROTOCOL)
+        deadline = time.monotonic() + 2.0
+        while not ring.push(end) and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.005)  # the writer is draining a full ring
         ring.header[CLOSING] = 1
         try:
             code = process.wait(CLOSE_TIMEOUT)
@@ -535,6 +587,8 @@ class Session:
     calls: list[dict[str, Any]] = field(default_factory=list)
     #: the file had no summary (a full disk, a killed writer): read up to where it was cut
     truncated: bool = False
+    #: what the recorder could not record, as it said at close (``dropped``, ``calls_dropped``, ``skipped``)
+    end: dict[str, str] = field(default_factory=dict)
 
     def add_metadata(self, name: str, record: dict[str, str]) -> None:
         """A metadata record of the file."""
@@ -542,6 +596,8 @@ class Session:
             self.meta = record
         elif name == "nhh.versions":
             self.versions = record
+        elif name == "nhh.end":
+            self.end = record
 
     def add_message(self, topic: str, data: bytes) -> None:
         """A message of the file, by its topic."""
@@ -566,7 +622,6 @@ def read_session(path: str | Path) -> Session:
     NhhError
         Not an MCAP file of this library (no ``nhh.session`` metadata, not MCAP at all).
     """
-    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     session = Session({}, {}, [])
@@ -577,10 +632,10 @@ def read_session(path: str | Path) -> Session:
                 session.add_metadata(m.name, dict(m.metadata))
             for _, channel, message in reader.iter_messages(log_time_order=False):
                 session.add_message(channel.topic, message.data)
-    except (McapError, OSError, ValueError) as exc:
+    except Exception as exc:  # noqa: BLE001 - McapError, struct.error, ... from a file cut short: read it streaming
         try:
             session = _stream_session(path)
-        except (McapError, OSError, ValueError):
+        except Exception:  # noqa: BLE001 - not MCAP at all
             session = Session({}, {}, [])
         if not session.meta:
             raise NhhError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from exc
@@ -650,7 +705,7 @@ class ReplayResult:
     """What a replay reproduced, against the recording.
 
     The cycles, those whose torques equal the recording's bit for bit, the largest difference [N m], the statuses
-    that differ, and the versions that differ from the recording's.
+    that differ, the versions that differ from the recording's, and what the recording lacks.
     """
 
     cycles: int
@@ -658,11 +713,15 @@ class ReplayResult:
     max_difference: float
     status_mismatches: int
     version_mismatches: dict[str, tuple[str, str]]
+    #: cycles missing from the recording's numbering (dropped by a full ring), and calls between cycles it lost
+    missing: int = 0
+    lost_calls: int = 0
 
     @property
     def reproduced(self) -> bool:
-        """Every cycle's torques and status as recorded."""
-        return self.equal == self.cycles and self.status_mismatches == 0
+        """Every cycle's torques and status as recorded, from a recording with nothing missing."""
+        return (self.equal == self.cycles and self.status_mismatches == 0 and self.missing == 0
+                and self.lost_calls == 0)
 
 
 def replay_session(path: str | Path, clock_check: Callable[[], None] | None = None) -> ReplayResult:
@@ -700,7 +759,7 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
         enc = json.loads(meta["encoders"])
         encoders = Encoders(**{k: tuple(v) for k, v in enc.items()})
         drive = MotorDrive(**{k: tuple(v) for k, v in json.loads(meta["drive"]).items()})
-        stamps = iter([0.0] + [c["t"] for c in cycles])
+        stamps = iter([0.0] + [_value(c["t"]) for c in cycles])
         imu: list[object] = [None if c["imu"] is None else _imu(c["imu"]) for c in cycles]
         drives: list[DriveFault | None] = [None if c["drive"] is None else _drive(c["drive"]) for c in cycles]
         replay = ReplayDriver(np.array([c["counts"] for c in cycles], dtype=np.int64), clock=lambda: next(stamps),
@@ -713,7 +772,7 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
     else:
         for k, c in enumerate(cycles):
             calls.replay(k, None)
-            taus.append(loop.step(np.array(c["readings"]), c["t"], None if c["imu"] is None else _imu(c["imu"]),
+            taus.append(loop.step(_values(c["readings"]), _value(c["t"]), None if c["imu"] is None else _imu(c["imu"]),
                                   None if c["drive"] is None else _drive(c["drive"])))
             statuses.append(loop.status)
     recorded = np.array([c["torques"] for c in cycles])
@@ -722,7 +781,11 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
     mismatched = sum(s != c["status"] for s, c in zip(statuses, cycles, strict=True))
     now = versions()
     diff = {k: (v, now.get(k, "absent")) for k, v in session.versions.items() if now.get(k, "absent") != v}
-    return ReplayResult(len(cycles), equal, float(np.max(np.abs(got - recorded))), mismatched, diff)
+    numbers = [c["cycle"] for c in cycles]
+    # the holes in the numbering (from 0), or what the recorder said it dropped (at the end too), the larger
+    missing = max(numbers[-1] + 1 - len(set(numbers)), int(session.end.get("dropped", "0")))
+    return ReplayResult(len(cycles), equal, float(np.max(np.abs(got - recorded))), mismatched, diff, missing,
+                        int(session.end.get("calls_dropped", "0")))
 
 
 class _Calls:
@@ -750,6 +813,20 @@ def _drive_record(drive: object) -> dict[str, str]:
     """A driver's report as the loop reads it (:func:`~nhh_pin.control.safety.drive_fault_of`): kind, message."""
     fault = drive_fault_of(drive)
     return {"kind": str(fault.kind), "message": str(fault.message)}
+
+
+def _value(x: object) -> object:
+    """A recorded number back: null as NaN, ``{object: text}`` as the text."""
+    if x is None:
+        return math.nan
+    return x["object"] if isinstance(x, dict) else x
+
+
+def _values(x: object) -> object:
+    """Recorded numbers back: nulls as NaN, ``{object: text}`` as the text."""
+    if x is None:
+        return None
+    return x["object"] if isinstance(x, dict) else np.array(x, dtype=float)
 
 
 def _imu(flat: list[float] | dict[str, str]) -> object:

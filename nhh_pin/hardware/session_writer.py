@@ -171,6 +171,17 @@ def quaternion(R: list[float]) -> tuple[float, float, float, float]:
     return sign * x / norm, sign * y / norm, sign * z / norm, sign * w / norm
 
 
+def finite(x: Any) -> Any:
+    """``x`` with every non-finite float replaced by None (JSON has no NaN or infinity; viewers parse strictly)."""
+    if type(x) is float:
+        return x if math.isfinite(x) else None
+    if isinstance(x, (list, tuple)):
+        return [finite(v) for v in x]
+    if isinstance(x, dict):
+        return {k: finite(v) for k, v in x.items()}
+    return x
+
+
 #: the fields of a cycle's record, in order (then ``currents`` when deployed); what a ``/nhh/cycle`` message holds
 CYCLE_FIELDS = ("cycle", "t", "readings", "counts", "imu", "drive", "status", "reason", "q", "requested", "wanted",
                 "torques")
@@ -197,8 +208,8 @@ class SessionFile:
     def cycle(self, record: tuple[Any, ...]) -> None:
         """Write one cycle: ``/nhh/cycle``, ``/nhh/pose`` while tracked, ``/nhh/events``."""
         pose, events = record[12], record[13]
-        msg = dict(zip(CYCLE_FIELDS, record[:12]))
-        msg["currents"] = record[14] if len(record) > 14 else None
+        msg = finite(dict(zip(CYCLE_FIELDS, record[:12])))
+        msg["currents"] = finite(record[14]) if len(record) > 14 else None
         t = msg["t"] if isinstance(msg["t"], float) and math.isfinite(msg["t"]) else 0.0
         ns = max(0, int(round(t * 1e9)))
         self.last_ns = ns
@@ -269,6 +280,8 @@ def serve(ring: Ring, out: Any, parent: int, failed: bool = False) -> None:
                 session = SessionFile(out, record)
             elif record[0] == "call":
                 session.call(record)
+            elif record[0] == "end":
+                session.writer.add_metadata("nhh.end", {k: str(v) for k, v in record[1].items()})
             else:
                 session.cycle(record)
             h[WRITTEN] = session.written

@@ -15,7 +15,7 @@ from nhh_pin.control import (
     SafetySettings,
     joint_move,
 )
-from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
+from nhh_pin.control.position_laws import R_D, R_K, R_QDD
 from nhh_pin.errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
 from nhh_pin.hardware import DeployedLoop, SimulatedDevice
 
@@ -50,7 +50,7 @@ def test_stiffness_and_damping_are_the_capped_modes_of_the_inertia(device, pose)
     kp = (60.0, 50.0, 70.0, 40000.0)
     loop = PositionLoop(device, PositionSettings(kp=kp, damping_ratio=0.4, max_frequency=35.0))
     row = loop.reference_table(JointTrajectory.from_configurations(device, q[None], DT))[0]
-    D, K = row[R_D:R_K].reshape(4, 4), row[R_K:R_SIZE].reshape(4, 4)
+    D, K = row[R_D:R_K].reshape(4, 4), row[R_K:R_QDD].reshape(4, 4)
     K2, D2, w2, M = _modal_gains(device, q, kp, 35.0, 0.4)
     np.testing.assert_allclose(K, K2, rtol=1e-9, atol=1e-9 * np.abs(K2).max())
     np.testing.assert_allclose(D, D2, rtol=1e-9, atol=1e-9 * np.abs(D2).max())
@@ -64,7 +64,7 @@ def test_stiffness_and_damping_are_the_capped_modes_of_the_inertia(device, pose)
         assert v @ D @ v == pytest.approx(2 * 0.4 * math.sqrt(w2k[k]) * (v @ M @ v), rel=1e-9)
     uncapped = PositionLoop(device, PositionSettings(kp=kp, max_frequency=1e3)).reference_table(
         JointTrajectory.from_configurations(device, q[None], DT))[0]
-    np.testing.assert_allclose(uncapped[R_K:R_SIZE].reshape(4, 4), np.diag(kp), atol=1e-9 * max(kp))
+    np.testing.assert_allclose(uncapped[R_K:R_QDD].reshape(4, 4), np.diag(kp), atol=1e-9 * max(kp))
 
 
 def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
@@ -79,6 +79,7 @@ def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
         # the constrained forward dynamics at rest (the Coriolis terms are not fed forward) gives the acceleration
         a = device.dynamics.forward(q, np.zeros(device.model.nv), efforts)
         np.testing.assert_allclose(a[device.actuated_idx], traj.qdd[k], rtol=1e-6, atol=1e-6 * np.abs(traj.qdd).max())
+    np.testing.assert_array_equal(table[:, R_QDD:], traj.qdd)  # the rate bound's acceleration (its own columns)
 
 
 @pytest.mark.parametrize("compiled", PATHS)
@@ -230,7 +231,8 @@ def test_the_compiled_and_python_paths_agree_cycle_by_cycle(device, rng):
     ("ki", (0.2, -0.1, 0.2, 40.0)), ("damping_ratio", -0.4), ("damping_ratio", math.inf), ("max_integral", (1, 1, 1, 0)),
     ("inertia_feedforward", 1), ("max_effort", (0.0, 1.0, 1.0, 1.0)), ("tracking_bound", "x"),
     ("max_velocity", (1.0, 1.0, 1.0, math.inf)), ("handle_speed", -0.1), ("velocity_cutoff", True),
-    ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6),
+    ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6), ("rate_lag", -0.01),
+    ("rate_lag", math.nan), ("rate_lag", True), ("rate_lag_hold", 0.0),
 ])
 def test_bad_settings_are_input_errors_naming_the_field(field, value):
     with pytest.raises(InputError, match=field):
@@ -289,7 +291,7 @@ def test_a_joint_move_from_a_moving_reference_starts_from_its_rates(device):
 
 def test_a_plan_the_motors_cannot_follow_is_refused(device):
     """Near a parallel singularity the feed-forward grows without bound: refused, named, not clipped (review)."""
-    goal = (2.618, math.radians(26.0), math.radians(-50.0), 0.332)
+    goal = (2.618, math.radians(26.0), math.radians(-50.0), 0.331)  # (1 mm inside the stroke: move_to refuses its end)
     loop = PositionLoop(device)
     loop.start()
     with pytest.raises(SingularConfigurationError, match="singularity index of .* below min_singularity_index"):
@@ -305,7 +307,7 @@ def test_a_move_to_the_rim_is_refused_or_tracked_without_a_stop_on_the_model(dev
     """Moves to the cone's rim on the exact twin: refused with a typed error before they start, or no stop (review)."""
     w = device.design.workspace
     outcomes = []
-    for goal in ((2.09, w.cone_half_angle, 0.0, 0.332), (2.09, w.cone_half_angle, -w.self_rotation_max, 0.30),
+    for goal in ((2.09, w.cone_half_angle, 0.0, 0.331), (2.09, w.cone_half_angle, -w.self_rotation_max, 0.30),
                  (2.09, 0.9 * w.cone_half_angle, 0.0, 0.30)):
         loop = PositionLoop(device)
         twin = SimulatedDevice(device, device.home())

@@ -448,7 +448,10 @@ def test_an_error_frame_saying_bus_off_is_a_bus_error_and_other_classes_are_coun
             dep.cycle(b.host)
         assert b.host.error_frames == {"controller": 1} and loop.fault is None
         controller.send(can.Message(is_error_frame=True, arbitration_id=0x040 | 0x004, is_extended_id=True))
-        tau = dep.cycle(b.host)  # the frame is in before the drives' answers to the next SYNC: seen at once
+        for _ in range(2):  # seen in the next reading, or the one after if the drives' answers came in first
+            tau = dep.cycle(b.host)
+            if loop.fault is not None:
+                break
         assert loop.fault.kind == "bus_error" and "bus-off" in loop.fault.message
         np.testing.assert_array_equal(tau, np.zeros(4))
         assert b.host.error_frames == {"controller": 2, "bus_off": 1}
@@ -461,13 +464,21 @@ def test_an_error_frame_saying_bus_off_is_a_bus_error_and_other_classes_are_coun
     # another interface's error frame (PCAN puts its own codes in the identifier): counted, never read as bus-off
     from nhh_pin.hardware.canopen_driver import _ErrorFrames, _socketcan_classes
 
-    class PcanBus:  # stands for python-can's PCAN interface (only its class's name is read)
+    class PcanBus:  # stands for python-can's PCAN interface
         pass
 
-    assert _socketcan_classes(b.bus) and not _socketcan_classes(PcanBus())
+    wrapped = can.ThreadSafeBus(interface="virtual", channel=b.channel)
+    try:
+        assert _socketcan_classes(b.bus) and _socketcan_classes(wrapped) and not _socketcan_classes(PcanBus())
+    finally:
+        wrapped.shutdown()
+    seen = loop.watchdog.counts["bus_error"]
     _ErrorFrames(b.host, socketcan=False).on_message_received(
         can.Message(is_error_frame=True, arbitration_id=0x040, is_extended_id=True))
-    assert b.host.error_frames["error_frame"] == 1 and b.host._bus_error is None
+    assert b.host.error_frames["error_frame"] == 1
+    for _ in range(3):
+        dep.cycle(b.host)
+    assert loop.watchdog.counts["bus_error"] == seen  # (not read as bus-off)
     _recovers(b, dep, loop)  # the controller came back (error-active again): the loop goes on
 
 

@@ -195,7 +195,7 @@ def test_a_full_queue_drops_cycles_and_counts_them_the_loop_never_waits(device, 
     for _ in range(3):
         dep.cycle(sim)
     _wait(lambda: rec.written == 6)  # 3 cycles and their poses: the ring is empty
-    pid = rec._process.pid
+    pid = rec.writer_pid
     os.kill(pid, signal.SIGSTOP)
     try:
         _wait(lambda: _state(pid) == "T")
@@ -208,6 +208,37 @@ def test_a_full_queue_drops_cycles_and_counts_them_the_loop_never_waits(device, 
     rec.close()
     assert rec.dropped == 55 and rec.events == []
     assert [c["cycle"] for c in read_session(tmp_path / "s.mcap").cycles] == list(range(8))
+    result = replay_session(tmp_path / "s.mcap")
+    assert result.equal == 8 and result.missing == 55 and not result.reproduced  # (the 55 after cycle 7 are lost)
+
+
+def test_a_recording_with_holes_does_not_count_as_reproduced(device, tmp_path):
+    """Cycles dropped in the middle (the writer stalled) and calls lost: the replay says the recording is not whole,
+    and the recorder says once that a call was lost (review: 'reproduced' with holes, an event per call)."""
+    loop, dep, sim = _session(device)
+    rec = SessionRecorder(tmp_path / "holes.mcap", queue_size=5)
+    rec.attach(loop, dep)
+    for _ in range(3):
+        dep.cycle(sim)
+    _wait(lambda: rec.written == 6)
+    pid = rec.writer_pid
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        _wait(lambda: _state(pid) == "T")
+        for _ in range(20):
+            dep.cycle(sim)
+        for _ in range(50):
+            sim.write(sim.drive.currents(loop.ramp_down()))  # 50 calls on a full ring
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    for _ in range(20):
+        dep.cycle(sim)
+    rec.close()
+    assert [kind for kind, _ in rec.events] == ["recording_failed"] and "ramp_down()" in rec.events[0][1]
+    session = read_session(tmp_path / "holes.mcap")
+    assert session.end["calls_dropped"] == "50" and int(session.end["dropped"]) == rec.dropped
+    result = replay_session(tmp_path / "holes.mcap")
+    assert result.missing == 15 and result.lost_calls == 50 and not result.reproduced
 
 
 class FullDisk(io.RawIOBase):
@@ -275,8 +306,9 @@ def test_a_writer_that_dies_is_an_event_and_the_loop_goes_on(device, tmp_path):
     loop, dep, sim = _session(device)
     rec = SessionRecorder(tmp_path / "s.mcap")
     rec.attach(loop, dep)
-    rec._process.kill()
-    rec._process.wait()
+    pid = rec.writer_pid
+    os.kill(pid, signal.SIGKILL)
+    _wait(lambda: _state(pid) == "Z")  # dead (its parent reaps it when it looks)
     for _ in range(300):
         tau = dep.cycle(sim)
     assert np.all(np.isfinite(tau))
@@ -366,6 +398,11 @@ def test_bad_uses_are_typed_errors(device, tmp_path):
     with pytest.raises(nhh_pin.InputError, match="attached already"):
         rec.attach(loop)
     rec.close()
+    ran, _, sim = _session(device)
+    r = sim.read()
+    ran.step(sim.encoders.to_joint(r.counts), r.t)
+    with pytest.raises(nhh_pin.InputError, match="has run 1"):  # its command and watchdog are not a fresh loop's
+        SessionRecorder(tmp_path / "y.mcap").attach(ran)
     (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
     with pytest.raises(nhh_pin.NhhError, match="not a readable MCAP"):
         read_session(tmp_path / "junk.mcap")
@@ -512,13 +549,12 @@ def test_a_recorder_dropped_without_close_lets_its_writer_finish_the_file(device
     rec.attach(loop, dep)
     for _ in range(30):
         dep.cycle(sim)
-    process = rec._process
+    pid = rec.writer_pid
     del rec, loop, dep
     import gc
 
     gc.collect()
-    process.wait(30)  # the writer saw the flag: it finished the file and exited
-    assert process.returncode == 0
+    _wait(lambda: not os.path.exists(f"/proc/{pid}"), 30)  # finished, exited and reaped (no zombie)
     assert len(read_session(tmp_path / "dropped.mcap").cycles) == 30
 
 
@@ -559,6 +595,14 @@ def test_a_file_cut_short_is_read_up_to_the_cut(device, tmp_path):
     whole, cut = read_session(tmp_path / "s.mcap"), read_session(tmp_path / "cut.mcap")
     assert not whole.truncated and cut.truncated and cut.meta == whole.meta
     assert 0 < len(cut.cycles) < 600 and cut.cycles == whole.cycles[: len(cut.cycles)]
+    # cut anywhere (in the metadata, a chunk, a record, the summary): a prefix, or a typed error (review: struct.error)
+    for at in range(0, len(data), 1009):
+        (tmp_path / "cut.mcap").write_bytes(data[:at])
+        try:
+            part = read_session(tmp_path / "cut.mcap")
+        except nhh_pin.NhhError:
+            continue
+        assert part.cycles == whole.cycles[: len(part.cycles)] and part.meta == whole.meta
 
 
 def test_the_writer_writes_a_record_pushed_as_it_sees_the_closing_flag():
@@ -595,3 +639,33 @@ def test_the_writer_writes_a_record_pushed_as_it_sees_the_closing_flag():
     racing.header.release()
     racing.data.release()
     ring.release()
+
+
+def test_bad_stamps_and_readings_are_recorded_as_the_loop_got_them_in_strict_json(device, tmp_path):
+    """A stamp that is None, readings that are text, ragged or NaN (the loop's faults): each is recorded (null for a
+    non-finite number, {object: text} for what is not numbers), every message is strict JSON, the replay reproduces
+    them (review: one bad stamp ended the recording; NaN made invalid JSON)."""
+    loop, _, sim = _session(device, seed=9)
+    bad = {100: ("t", None), 120: ("readings", "x"), 140: ("readings", [1.0, 2.0]), 160: ("readings", np.full(4, np.nan)),
+           180: ("t", math.inf)}
+    with SessionRecorder(tmp_path / "bad.mcap") as rec:
+        rec.attach(loop)
+        for k in range(300):
+            r = sim.read()
+            readings, t = sim.encoders.to_joint(r.counts), r.t
+            if k in bad:
+                field, value = bad[k]
+                readings, t = (value, t) if field == "readings" else (readings, value)
+            sim.write(sim.drive.currents(loop.step(readings, t, r.imu)))
+    assert rec.events == [] and rec.dropped == 0 and loop.watchdog.counts["clock"] >= 1
+
+    def strict(constant):
+        raise ValueError(f"not strict JSON: {constant}")
+
+    with open(tmp_path / "bad.mcap", "rb") as f:
+        for _, _, message in make_reader(f).iter_messages():
+            json.loads(message.data, parse_constant=strict)
+    cycles = read_session(tmp_path / "bad.mcap").cycles
+    assert len(cycles) == 300 and cycles[100]["t"] == {"object": "None"} and cycles[180]["t"] is None
+    assert cycles[160]["readings"] == [None] * 4 and cycles[120]["readings"] == {"object": "x"}
+    assert replay_session(tmp_path / "bad.mcap").reproduced
