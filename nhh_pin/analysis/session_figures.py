@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..hardware.recording import Session
+from ..hardware.recording import Session, recorded_numbers
 
 __all__ = ["plot_session"]
 
@@ -25,12 +25,12 @@ def plot_session(session: Session, path: str | Path, title: str = "Recorded sess
     [mN m]; the cycles not in normal operation are shaded, the watchdog's events marked.
     """
     cycles = session.cycles
-    t = np.array([c["t"] for c in cycles])
-    t = t - t[0]
-    readings = np.array([c["readings"] if c["readings"] is not None and all(np.isfinite(c["readings"]))
-                         else [np.nan] * 4 for c in cycles])
-    wanted = np.array([c["wanted"] for c in cycles])
-    torques = np.array([c["torques"] for c in cycles])
+    t = np.array([recorded_numbers(c["t"], 1)[0] for c in cycles])
+    finite = np.flatnonzero(np.isfinite(t))
+    t = t - (t[finite[0]] if finite.size else 0.0)
+    readings = np.array([recorded_numbers(c["readings"], 4) for c in cycles])
+    wanted = np.array([recorded_numbers(c["wanted"], 6) for c in cycles])
+    torques = np.array([recorded_numbers(c["torques"], 4) for c in cycles])
     faulted = np.array([c["status"] in _FAULTED for c in cycles])
     fig = Figure(figsize=(9.0, 7.5), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)

@@ -236,7 +236,7 @@ class CanopenDriver:
             self.network.subscribe(0x80 + i, self._on_emcy)
         self.network.connect()
         # canopen's own listener drops error frames
-        self.network.notifier.add_listener(_ErrorFrames(self, _socketcan_classes(bus)))
+        cast(Any, self.network.notifier).add_listener(_ErrorFrames(self, _socketcan_classes(bus)))  # (connect made it)
 
     # ------------------------------------------------------------------ what the drives say
     @property

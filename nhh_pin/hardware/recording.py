@@ -56,7 +56,7 @@ import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,7 +73,7 @@ from .encoders import Encoders
 from .session_writer import CLOSING, DISCARDED, FAILED, R_ITEMS, SKIPPED, W_ITEMS, WRITTEN, Ring
 
 __all__ = ["CALL_SCHEMA", "CYCLE_SCHEMA", "RecordedEnvironment", "ReplayResult", "Session", "SessionRecorder",
-           "read_session", "replay_session", "versions"]
+           "read_session", "recorded_numbers", "replay_session", "versions"]
 
 Array = NDArray[np.float64]
 
@@ -168,12 +168,12 @@ def _flat(x: object) -> list[float] | dict[str, str] | None:
     if x is None:
         return None
     if type(x) is np.ndarray and (x.dtype == np.float64 or x.dtype == np.int64):  # the common cases, as they are
-        return x.ravel().tolist()  # type: ignore[no-any-return]
+        return x.ravel().tolist()
     try:
         a = np.asarray(x, dtype=float)
     except (TypeError, ValueError):
         return {"object": str(x)}  # not numbers (a driver's message, ragged readings): replayed as its text
-    return a.reshape(-1).tolist()  # type: ignore[no-any-return]
+    return a.reshape(-1).tolist()
 
 
 def _number(x: object) -> float | dict[str, str]:
@@ -426,8 +426,9 @@ class SessionRecorder:
         finally:
             self._counts = None
             self._cycle += 1
-        if self._failed or (self._cycle % _LIVENESS_EVERY == 0 or self._ring.header[FAILED]) \
-                and self._writer_failed():  # type: ignore[union-attr]
+        ring = self._ring
+        if self._failed or ring is None or (self._cycle % _LIVENESS_EVERY == 0 or ring.header[FAILED]) \
+                and self._writer_failed():
             self._dropped += 1
             return
         if self._deployed_loop is not None:  # queued with its currents, by deployed_currents()
@@ -759,7 +760,7 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
         enc = json.loads(meta["encoders"])
         encoders = Encoders(**{k: tuple(v) for k, v in enc.items()})
         drive = MotorDrive(**{k: tuple(v) for k, v in json.loads(meta["drive"]).items()})
-        stamps = iter([0.0] + [_value(c["t"]) for c in cycles])
+        stamps = iter([0.0] + [cast(float, _value(c["t"])) for c in cycles])  # (a text stamp: the loop's fault)
         imu: list[object] = [None if c["imu"] is None else _imu(c["imu"]) for c in cycles]
         drives: list[DriveFault | None] = [None if c["drive"] is None else _drive(c["drive"]) for c in cycles]
         replay = ReplayDriver(np.array([c["counts"] for c in cycles], dtype=np.int64), clock=lambda: next(stamps),
@@ -772,7 +773,8 @@ def replay_session(path: str | Path, clock_check: Callable[[], None] | None = No
     else:
         for k, c in enumerate(cycles):
             calls.replay(k, None)
-            taus.append(loop.step(_values(c["readings"]), _value(c["t"]), None if c["imu"] is None else _imu(c["imu"]),
+            taus.append(loop.step(cast(Any, _values(c["readings"])), cast(float, _value(c["t"])),
+                                  None if c["imu"] is None else _imu(c["imu"]),
                                   None if c["drive"] is None else _drive(c["drive"])))
             statuses.append(loop.status)
     recorded = np.array([c["torques"] for c in cycles])
@@ -813,6 +815,19 @@ def _drive_record(drive: object) -> dict[str, str]:
     """A driver's report as the loop reads it (:func:`~nhh_pin.control.safety.drive_fault_of`): kind, message."""
     fault = drive_fault_of(drive)
     return {"kind": str(fault.kind), "message": str(fault.message)}
+
+
+def recorded_numbers(x: object, size: int) -> Array:
+    """A recorded field as ``size`` floats, for figures and analyses of a session.
+
+    Nulls (non-finite numbers) are NaN; a field that is not ``size`` numbers (null, ``{object: text}``, another
+    length) is NaN throughout.
+    """
+    if isinstance(x, list) and len(x) == size:
+        return np.array([math.nan if v is None else v for v in x], dtype=float)
+    if size == 1 and isinstance(x, (int, float)) and not isinstance(x, bool):
+        return np.array([float(x)])
+    return np.full(size, math.nan)
 
 
 def _value(x: object) -> object:

@@ -231,6 +231,7 @@ def test_a_recording_with_holes_does_not_count_as_reproduced(device, tmp_path):
             sim.write(sim.drive.currents(loop.ramp_down()))  # 50 calls on a full ring
     finally:
         os.kill(pid, signal.SIGCONT)
+    _wait(lambda: rec.written == 16)  # the 5 cycles the ring kept, written: it has room again
     for _ in range(20):
         dep.cycle(sim)
     rec.close()
@@ -238,7 +239,8 @@ def test_a_recording_with_holes_does_not_count_as_reproduced(device, tmp_path):
     session = read_session(tmp_path / "holes.mcap")
     assert session.end["calls_dropped"] == "50" and int(session.end["dropped"]) == rec.dropped
     result = replay_session(tmp_path / "holes.mcap")
-    assert result.missing == 15 and result.lost_calls == 50 and not result.reproduced
+    # 15 in the stall, and any the 5-cycle ring drops after it (the writer wakes every 2 ms)
+    assert result.missing == rec.dropped >= 15 and result.lost_calls == 50 and not result.reproduced
 
 
 class FullDisk(io.RawIOBase):
