@@ -6,8 +6,7 @@ false one. For each twin (:class:`~nhh_pin.hardware.TwinErrors`' defaults drawn 
 the device is homed in its fixture, then makes ``moves`` moves with :meth:`~nhh_pin.control.PositionLoop.move_to`
 to random task poses (:meth:`~nhh_pin.Device.random_pose`, at least :data:`MIN_INDEX` from a parallel singularity),
 alternately along the handle's path and in joint space, each followed by ``settle`` seconds of holding. Every cycle,
-the loop's position and rate errors are divided by their bounds (the rate's as the stop uses it, grown with the
-reference's rate and acceleration: ``PositionLoop.rate_allowed``); each move keeps its largest ratio of each kind (1
+the loop's position and rate errors are divided by their bounds ; each move keeps its largest ratio of each kind (1
 is a stop) and the joint it came from. Moves the planner refuses (a plan that comes too close to a singularity, or
 whose feed-forward exceeds the motors, or a goal within the tracking bound of a joint's range) are counted and drawn
 again. A move that ends in a stop or a watchdog fault ends its twin's census.
@@ -37,7 +36,7 @@ Array = NDArray[np.float64]
 
 #: the smallest parallel-singularity index of a goal (the twin study's)
 MIN_INDEX = 0.01
-#: draws of a goal allowed per move before the census gives up on the twin
+#: draws of a goal allowed per move (and plans refused per move) before the census gives up on the twin
 _DRAWS = 50
 
 
@@ -102,35 +101,39 @@ def _twin_census(args: tuple[Design, int | None, int, float, PositionSettings, i
     loop = PositionLoop(device, settings)
     deployed = DeployedLoop(loop, Encoders.for_device(device), twin.drive)
     out = TwinCensus(seed)
-    bound = np.array(settings.tracking_bound)
+    bound, rate_bound = np.array(settings.tracking_bound), np.array(settings.rate_bound)
     rng = np.random.default_rng([goal_seed, 2**32 if seed is None else seed])  # (the exact twin: a stream of its own)
     try:
         deployed.home(twin)
+        draws = 0
         while len(out.moves) < moves:
             space = "handle" if len(out.moves) % 2 == 0 else "joint"
             goal = _goal(device, rng)
             try:
                 plan = loop.move_to(goal, space=space)
-            except (SingularConfigurationError, UnreachablePose, JointLimitError):
-                out.refused += 1
-                if out.refused > _DRAWS:
+            except (SingularConfigurationError, UnreachablePose, JointLimitError, InputError):
+                out.refused += 1  # (InputError: a plan beyond the limits, a path across a joint's range end)
+                draws += 1
+                if draws > _DRAWS:  # for this move
                     raise
                 continue
+            draws = 0
             worst_p = worst_r = 0.0
             jp = jr = 0
             for _ in range(plan.samples + int(round(settle / settings.dt))):
                 deployed.cycle(twin)
-                p, r = np.abs(loop.error) / bound, np.abs(loop.rate_error) / loop.rate_allowed
+                p, r = np.abs(loop.error) / bound, np.abs(loop.rate_error) / rate_bound
                 if p.max() > worst_p:
                     worst_p, jp = float(p.max()), int(p.argmax())
                 if r.max() > worst_r:
                     worst_r, jr = float(r.max()), int(r.argmax())
                 if loop.stop is not None or loop.status == "fault":
                     break
-            out.moves.append(CensusMove(goal, space, plan.duration, worst_p, jp, worst_r, jr, loop.stop is not None,
-                                        loop.status == "fault"))
+            stopped = loop.stop is not None and loop.stop.kind == "tracking_error"
+            out.moves.append(CensusMove(goal, space, plan.duration, worst_p, jp, worst_r, jr, stopped,
+                                        loop.status == "fault" or (loop.stop is not None and not stopped)))
             if loop.stop is not None:  # the motors are off and the handle falls: this twin's census ends
-                out.failure = f"tracking stop: {loop.stop.message}"
+                out.failure = f"{'tracking stop' if stopped else loop.stop.kind}: {loop.stop.message}"
                 break
             if loop.status == "fault":  # a watchdog fault (a reading out of range, ...): the census ends too
                 out.failure = f"fault: {loop.watchdog.fault.message if loop.watchdog.fault else loop.status}"

@@ -82,7 +82,7 @@ def plot_census(censuses: Sequence[tuple[str, Sequence[TwinCensus]]], path: str 
         ax.set_ylim(0, top)
         ax.set_aspect("equal")
         ax.set_xlabel("max position error / tracking_bound [-]")
-        ax.set_ylabel("max rate error / its bound (grown with the reference) [-]")
+        ax.set_ylabel("max rate error / rate_bound [-]")
         worst = max([0.0] + [max(m.position_ratio, m.rate_ratio) for m in moves])
         ax.set_title(f"{label}: {len(moves)} moves, {sum(t.refused for t in twins)} refused, worst {worst:.2f}",
                      fontsize=9)

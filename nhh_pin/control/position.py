@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
 from ..model import Device
 from ..validation import as_scalar
-from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_QDD, R_SIZE, PositionLawSet
+from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
 from .safety import DRIVE_FAULT_KINDS, Event, SafetySettings, Watchdog, drive_fault_of, fault_stamp
 from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
 
@@ -119,21 +119,6 @@ class PositionSettings:
     rate_bound : 4 floats
         Largest rate tracking error [rad/s x 3, m/s], low-passed at ``rate_cutoff``; beyond it, the tracking stop
         (a jammed joint trips it within a few ms once its reference moves faster than the bound).
-    rate_fraction : float
-        The rate bound is at least this fraction of the reference's rate (a joint lags a fast reference by a
-        fraction of its rate, a jammed one by all of it); default 0.25, which leaves ``rate_bound`` in force below
-        1.2 rad/s (0.12 m/s).
-    rate_lag, rate_lag_free, rate_lag_hold : float, 4 floats, float
-        While the reference accelerates fast, a joint lags it (and, catching up, overshoots it) by about its
-        acceleration times the loop's time constant, on a device whose inertia is not its model's: the rate
-        bound grows by ``rate_lag`` [s] times the reference's acceleration magnitude beyond ``rate_lag_free``
-        [rad/s^2 x 3, m/s^2], held as a peak that decays with the time constant ``rate_lag_hold`` [s] (the
-        overshoot comes after the acceleration). Defaults 0.02 s, (10, 10, 10, 1) and 0.05 s. These and
-        ``rate_fraction`` come from the false-stop census (``nhh-track-position --census``: without them, 2 of 5
-        twins of the paper's design and 1 of 5 of the knee design tripped in 100 random moves at the default joint
-        limits). A jam while the reference accelerates by less
-        than ``rate_lag_free`` (as along the 2 s benchmark circle) is seen as before; during a faster
-        acceleration, up to ``rate_lag * (|qdd| - rate_lag_free)`` more rate error is needed.
     rate_cutoff : float
         Cutoff of the low-pass of the rate tracking error [Hz] (the readings' differences are noisy: one
         encoder count per cycle is 0.37 rad/s at 1 kHz).
@@ -176,10 +161,6 @@ class PositionSettings:
     tracking_bound: _Four = (0.01, 0.01, 0.01, 0.001)
     rate_bound: _Four = (0.3, 0.3, 0.3, 0.03)
     rate_cutoff: float = 20.0
-    rate_fraction: float = 0.25
-    rate_lag: float = 0.02
-    rate_lag_free: _Four = (10.0, 10.0, 10.0, 1.0)
-    rate_lag_hold: float = 0.05
     max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
     max_acceleration: _Four = (30.0, 30.0, 30.0, 3.0)
     max_jerk: _Four = (600.0, 600.0, 600.0, 60.0)
@@ -201,19 +182,15 @@ class PositionSettings:
         for name in ("kp", "max_effort", "max_integral", "tracking_bound", "rate_bound", "max_velocity",
                      "max_acceleration", "max_jerk"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=True))
-        for name in ("ki", "coulomb", "viscous", "rate_lag_free"):
+        for name in ("ki", "coulomb", "viscous"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=False))
         if not isinstance(self.inertia_feedforward, bool):
             raise InputError(f"PositionSettings.inertia_feedforward: expected True or False, got "
                              f"{self.inertia_feedforward!r}")
         for name in ("max_frequency", "damping_ratio", "handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed",
                      "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "rate_cutoff", "dt",
-                     "min_singularity_index", "rate_lag_hold"):
+                     "min_singularity_index"):
             _scalar(name, getattr(self, name))
-        for name, what in (("rate_lag", "a time in [0, 1] s"), ("rate_fraction", "a fraction in [0, 1]")):
-            r = getattr(self, name)
-            if isinstance(r, bool) or not isinstance(r, (int, float)) or not (math.isfinite(r) and 0 <= r <= 1):
-                raise InputError(f"PositionSettings.{name}: expected {what}, got {r!r}")
         if not isinstance(self.safety, SafetySettings):
             raise InputError(f"PositionSettings.safety: expected SafetySettings, got {type(self.safety).__name__}")
         if self.velocity_cutoff >= 0.5 / self.safety.min_dt:
@@ -280,14 +257,7 @@ class PositionLoop:
         self._integral = np.zeros(4)
         self._max_effort, self._bound = np.array(s.max_effort), np.array(s.tracking_bound)
         self._rate_bound = np.array(s.rate_bound)
-        self._rate_free = np.array(s.rate_lag_free)
         self.rate_error = np.zeros(4)
-        #: the reference's acceleration magnitudes held as decaying peaks [rad/s^2 x 3, m/s^2]: the rate bound
-        #: grows by ``rate_lag`` times them (:class:`PositionSettings`)
-        self.rate_envelope = np.zeros(4)
-        #: the rate error's bound of the last cycle [rad/s x 3, m/s] (:class:`PositionSettings`: ``rate_bound``,
-        #: grown with the reference's rate and acceleration)
-        self.rate_allowed = np.zeros(4)
         self._coulomb, self._viscous = np.array(s.coulomb), np.array(s.viscous)
         self.watchdog = Watchdog(s.safety.recovery_cycles, s.safety.event_log_size, POSITION_FAULT_KINDS)
         self._command = np.zeros(4)
@@ -314,8 +284,7 @@ class PositionLoop:
         ref = np.zeros(R_SIZE)
         laws.reference_into(0.0, 0.0, 1e-3, _readonly(np.zeros((2, R_SIZE))), ref)
         laws.tracking_check(ref[R_Q:R_QD], z4, self._bound, np.zeros(4))
-        laws.rate_check(ref[R_QD:R_FF], ref[R_QDD:R_SIZE], z4, _readonly(np.zeros(4)), 1e-3, 0.5, np.zeros(4),
-                        self._rate_bound, 0.25, 0.01, self._rate_free, 0.9, np.zeros(4), np.zeros(4))
+        laws.rate_check(ref[R_QD:R_FF], z4, _readonly(np.zeros(4)), 1e-3, 0.5, np.zeros(4), self._rate_bound)
         laws.filter_gain(50.0, 1e-3)
         laws.friction_into(ref[R_QD:R_FF], self._ratios, z4, z4, 1.0, np.zeros(4))
         laws.position_command_into(_readonly(np.zeros(4)), z4, ref, z4, self._ki, self._max_effort, self._max_integral,
@@ -336,8 +305,6 @@ class PositionLoop:
         self._rates[:] = 0.0
         self._integral[:] = 0.0
         self.rate_error[:] = 0.0
-        self.rate_envelope[:] = 0.0
-        self.rate_allowed[:] = self._rate_bound
         self._done = False
         self.qa: Vector | None = None  # the last accepted reading
         self.status = "idle"
@@ -447,13 +414,13 @@ class PositionLoop:
         w2 = np.minimum(np.maximum(w2, 0.0), (2.0 * math.pi * s.max_frequency) ** 2)
         K = root @ np.einsum("nij,nj,nkj->nik", V, w2, V) @ root
         D = 2.0 * s.damping_ratio * root @ np.einsum("nij,nj,nkj->nik", V, np.sqrt(w2), V) @ root
-        table = np.hstack([traj.q, traj.qd, ff, D.reshape(n, 16), K.reshape(n, 16), traj.qdd])
+        table = np.hstack([traj.q, traj.qd, ff, D.reshape(n, 16), K.reshape(n, 16)])
         return _readonly(np.ascontiguousarray(table))
 
     @property
     def stiffness(self) -> Vector:
         """The last reference's stiffness matrix (4, 4) [N m/rad x 3, N/m] (:class:`PositionSettings`)."""
-        return self._ref[R_K:R_QDD].reshape(4, 4).copy()
+        return self._ref[R_K:R_SIZE].reshape(4, 4).copy()
 
     def _configuration(self) -> tuple[Vector, Vector]:
         """The configuration (nq,) and rates (4,) the next reference starts from: the reference's, else the reading's."""
@@ -682,9 +649,8 @@ class PositionLoop:
         self._done = laws.reference_into(t, self._t0, traj.dt, self._table, ref)
         j = laws.tracking_check(ref[R_Q:R_QD], qa, self._bound, self.error)
         jr = -1 if prev is None or t_prev is None else laws.rate_check(
-            ref[R_QD:R_FF], ref[R_QDD:R_SIZE], qa, prev, t - t_prev, laws.filter_gain(s.rate_cutoff, t - t_prev),
-            self.rate_error, self._rate_bound, s.rate_fraction, s.rate_lag, self._rate_free,
-            math.exp(-(t - t_prev) / s.rate_lag_hold), self.rate_envelope, self.rate_allowed)
+            ref[R_QD:R_FF], qa, prev, t - t_prev, laws.filter_gain(s.rate_cutoff, t - t_prev), self.rate_error,
+            self._rate_bound)
         if j >= 0 or jr >= 0:
             if j >= 0:
                 name, unit = JOINT_UNITS[j]
@@ -693,8 +659,8 @@ class PositionLoop:
             else:
                 name, unit = JOINT_UNITS[jr]
                 msg = (f"rate tracking error of {name} {self.rate_error[jr]:.4g} {unit}/s beyond the bound "
-                       f"{self.rate_allowed[jr]:.4g} {unit}/s (rate_bound {self._rate_bound[jr]:.4g}, grown with the "
-                       f"reference's rate {ref[R_QD + jr]:.4g} {unit}/s and acceleration): motors off until reset()")
+                       f"{self._rate_bound[jr]:.4g} {unit}/s (reference rate {ref[R_QD + jr]:.4g} {unit}/s): motors off "
+                       "until reset()")
             self.watchdog.trip(t, "tracking_error", msg)
             self.stop = self.watchdog.fault
             self.status = "stopped"

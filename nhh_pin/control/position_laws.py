@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from .laws import check_reading, clock_ok, filter_gain, output_into, update_rates
 
-__all__ = ["COMPILED", "PYTHON", "R_D", "R_FF", "R_K", "R_Q", "R_QD", "R_QDD", "R_SIZE", "PositionLawSet", "friction_into",
+__all__ = ["COMPILED", "PYTHON", "R_D", "R_FF", "R_K", "R_Q", "R_QD", "R_SIZE", "PositionLawSet", "friction_into",
            "position_command_into", "rate_check", "reference_into", "tracking_check"]
 
 Vector = NDArray[np.float64]
@@ -41,9 +41,9 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 #: Layout of a reference row (:func:`reference_into`): the joints, their rates, the feed-forward motor torques
-#: [N m], the damping matrix (4, 4) row-major [N m s/rad x 3, N s/m], the stiffness matrix (4, 4) row-major
-#: [N m/rad x 3, N/m] and the joints' accelerations [rad/s^2 x 3, m/s^2].
-R_Q, R_QD, R_FF, R_D, R_K, R_QDD, R_SIZE = 0, 4, 8, 12, 28, 44, 48
+#: [N m], the damping matrix (4, 4) row-major [N m s/rad x 3, N s/m] and the stiffness matrix (4, 4) row-major
+#: [N m/rad x 3, N/m].
+R_Q, R_QD, R_FF, R_D, R_K, R_SIZE = 0, 4, 8, 12, 28, 44
 
 
 def reference_into(t: float, t0: float, dt: float, table: Vector, out: Vector) -> bool:
@@ -52,7 +52,7 @@ def reference_into(t: float, t0: float, dt: float, table: Vector, out: Vector) -
     ``table`` (n, 44) holds one row per sample, every ``dt`` [s] (layout :data:`R_Q` ...: the joints [rad x 3,
     m], their rates [rad/s x 3, m/s], the feed-forward motor torques [N m], the damping and stiffness matrices), interpolated
     linearly between the two samples around ``t - t0``. Before ``t0`` the first row; at and after the last
-    sample, the last row at rest (its rates and accelerations zero). Returns True once the trajectory has ended.
+    sample, the last row at rest (its rates zero). Returns True once the trajectory has ended.
     """
     n, m = table.shape[0], table.shape[1]
     s = (t - t0) / dt
@@ -62,8 +62,6 @@ def reference_into(t: float, t0: float, dt: float, table: Vector, out: Vector) -
         for c in range(m):
             out[c] = table[n - 1, c]
         for c in range(R_QD, R_FF):
-            out[c] = 0.0
-        for c in range(R_QDD, R_SIZE):
             out[c] = 0.0
         return True
     k = int(s)
@@ -99,32 +97,20 @@ def tracking_check(q_des: Vector, qa: Vector, bound: Vector, error: Vector) -> i
     return first
 
 
-def rate_check(qd_des: Vector, qdd_des: Vector, qa: Vector, qa_prev: Vector, dt: float, gain: float, error: Vector,
-               bound: Vector, fraction: float, lag: float, free: Vector, decay: float, envelope: Vector,
-               allowed: Vector) -> int:
-    """The rate tracking error, low-passed in place, and the first joint (0-3) beyond its bound, or -1.
+def rate_check(qd_des: Vector, qa: Vector, qa_prev: Vector, dt: float, gain: float, error: Vector,
+               bound: Vector) -> int:
+    """The rate tracking error, low-passed in place, and the first joint (0-3) beyond its ``bound``, or -1.
 
     ``error`` (4,) [rad/s x 3, m/s] moves by ``gain`` (:func:`~nhh_pin.control.laws.filter_gain`) towards
     ``qd_des - (qa - qa_prev) / dt`` (the reference rates minus the readings' difference over ``dt`` [s]).
     A jammed joint stops at once while its reference moves on: its rate error is the reference's rate
     within a few filter time constants, long before its position error grows to a position bound.
-
-    The bound of each joint, into ``allowed`` (4,), is ``max(bound, fraction |qd_des|) + lag max(0, envelope -
-    free)`` [rad/s x 3, m/s]: a joint lags a fast reference by a fraction of its rate, and a jammed one by all of
-    it; ``envelope`` (4,), in place, is the reference's acceleration magnitude ``|qdd_des|`` [rad/s^2 x 3, m/s^2]
-    held as a peak that decays by ``decay`` (0-1) a cycle; ``lag`` [s] is the time a joint lags (or, catching up,
-    overshoots) its accelerating reference by, the loop's time constant; below the accelerations ``free`` (4,)
-    the bound does not grow. A non-finite error counts as beyond the bound.
+    A non-finite error counts as beyond the bound.
     """
     first = -1
     for j in range(4):
-        a = abs(qdd_des[j])
-        envelope[j] = a if a > envelope[j] * decay else envelope[j] * decay
         error[j] += gain * (qd_des[j] - (qa[j] - qa_prev[j]) / dt - error[j])
-        grow = envelope[j] - free[j]
-        moving = fraction * abs(qd_des[j])
-        allowed[j] = (moving if moving > bound[j] else bound[j]) + (lag * grow if grow > 0.0 else 0.0)
-        if first < 0 and not abs(error[j]) <= allowed[j]:
+        if first < 0 and not abs(error[j]) <= bound[j]:
             first = j
     return first
 

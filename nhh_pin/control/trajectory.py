@@ -423,6 +423,11 @@ def handle_move(device: Device, start: ArrayLike, goal: tuple[float, float, floa
     """
     traj = _handle_move(device, start, goal, speed, acceleration, jerk, torsion_speed, torsion_acceleration,
                         torsion_jerk, dt)
+    steps = np.abs(np.diff(traj.q[:, :3], axis=0))
+    if (steps > math.pi / 2).any():  # a revolute joint wraps from one end of its branch to the other: no time scale helps
+        k, j = (int(x) for x in np.argwhere(steps > math.pi / 2)[0])
+        raise InputError(f"handle_move: joint {_unit(j, 0)} jumps by {steps[k, j]:.4g} between samples {k} and {k + 1}: "
+                         "the path crosses the end of its range; plan the move through another pose")
     if joint_velocity is None and joint_acceleration is None:
         return traj
     if joint_velocity is None or joint_acceleration is None:

@@ -15,7 +15,7 @@ from nhh_pin.control import (
     SafetySettings,
     joint_move,
 )
-from nhh_pin.control.position_laws import R_D, R_K, R_QDD
+from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
 from nhh_pin.errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
 from nhh_pin.hardware import DeployedLoop, SimulatedDevice
 
@@ -50,7 +50,7 @@ def test_stiffness_and_damping_are_the_capped_modes_of_the_inertia(device, pose)
     kp = (60.0, 50.0, 70.0, 40000.0)
     loop = PositionLoop(device, PositionSettings(kp=kp, damping_ratio=0.4, max_frequency=35.0))
     row = loop.reference_table(JointTrajectory.from_configurations(device, q[None], DT))[0]
-    D, K = row[R_D:R_K].reshape(4, 4), row[R_K:R_QDD].reshape(4, 4)
+    D, K = row[R_D:R_K].reshape(4, 4), row[R_K:R_SIZE].reshape(4, 4)
     K2, D2, w2, M = _modal_gains(device, q, kp, 35.0, 0.4)
     np.testing.assert_allclose(K, K2, rtol=1e-9, atol=1e-9 * np.abs(K2).max())
     np.testing.assert_allclose(D, D2, rtol=1e-9, atol=1e-9 * np.abs(D2).max())
@@ -64,7 +64,7 @@ def test_stiffness_and_damping_are_the_capped_modes_of_the_inertia(device, pose)
         assert v @ D @ v == pytest.approx(2 * 0.4 * math.sqrt(w2k[k]) * (v @ M @ v), rel=1e-9)
     uncapped = PositionLoop(device, PositionSettings(kp=kp, max_frequency=1e3)).reference_table(
         JointTrajectory.from_configurations(device, q[None], DT))[0]
-    np.testing.assert_allclose(uncapped[R_K:R_QDD].reshape(4, 4), np.diag(kp), atol=1e-9 * max(kp))
+    np.testing.assert_allclose(uncapped[R_K:R_SIZE].reshape(4, 4), np.diag(kp), atol=1e-9 * max(kp))
 
 
 def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
@@ -79,7 +79,6 @@ def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
         # the constrained forward dynamics at rest (the Coriolis terms are not fed forward) gives the acceleration
         a = device.dynamics.forward(q, np.zeros(device.model.nv), efforts)
         np.testing.assert_allclose(a[device.actuated_idx], traj.qdd[k], rtol=1e-6, atol=1e-6 * np.abs(traj.qdd).max())
-    np.testing.assert_array_equal(table[:, R_QDD:], traj.qdd)  # the rate bound's acceleration (its own columns)
 
 
 @pytest.mark.parametrize("compiled", PATHS)
@@ -231,8 +230,7 @@ def test_the_compiled_and_python_paths_agree_cycle_by_cycle(device, rng):
     ("ki", (0.2, -0.1, 0.2, 40.0)), ("damping_ratio", -0.4), ("damping_ratio", math.inf), ("max_integral", (1, 1, 1, 0)),
     ("inertia_feedforward", 1), ("max_effort", (0.0, 1.0, 1.0, 1.0)), ("tracking_bound", "x"),
     ("max_velocity", (1.0, 1.0, 1.0, math.inf)), ("handle_speed", -0.1), ("velocity_cutoff", True),
-    ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6), ("rate_lag", -0.01),
-    ("rate_lag", math.nan), ("rate_lag", True), ("rate_lag_hold", 0.0),
+    ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6),
 ])
 def test_bad_settings_are_input_errors_naming_the_field(field, value):
     with pytest.raises(InputError, match=field):
@@ -270,6 +268,19 @@ def test_bad_references_are_typed_errors(device):
         PositionLoop(device, SafetySettings())
     with pytest.raises(InputError, match="limit"):
         PositionLoop(device, limit="huge")
+
+
+def test_a_goal_within_the_tracking_bound_of_a_joints_range_is_refused(device):
+    """At the stroke's end an overshoot within the tracking bound would read outside the encoders' range: a fault that
+    the twin (no end stops) never left, rather than a stop (found by the false-stop census)."""
+    lo, hi = device.design.stroke_range
+    loop = PositionLoop(device)
+    loop.start()
+    for T in (lo, lo + 0.0009, hi - 0.0005):
+        with pytest.raises(JointLimitError, match=r"T = .* within the tracking bound 0.001 m of its range"):
+            loop.move_to((0.0, 0.1, 0.0, T))
+    for T in (lo + 0.0011, hi - 0.0011):
+        assert loop.move_to((0.0, 0.1, 0.0, T), space="joint").q[-1, 3] == pytest.approx(T, abs=1e-9)
 
 
 def test_a_joint_move_from_a_moving_reference_starts_from_its_rates(device):

@@ -7,7 +7,6 @@ import pytest
 
 from nhh_pin.control import position_laws
 
-FREE = np.array([10.0, 10.0, 10.0, 1.0])  # [rad/s^2 x 3, m/s^2]
 SETS = [pytest.param(position_laws.COMPILED, id="compiled"), pytest.param(position_laws.PYTHON, id="python")]
 
 
@@ -24,14 +23,11 @@ def test_reference_interpolates_as_numpy_interp_and_rests_after_the_end(laws, rn
     assert laws.reference_into(t0 - 1.0, t0, dt, table, out) is False  # before the start: the first sample
     np.testing.assert_array_equal(out, table[0])
     rates = slice(position_laws.R_QD, position_laws.R_FF)
-    accelerations = slice(position_laws.R_QDD, position_laws.R_SIZE)
     for t in (times[-1], times[-1] + 3.0):  # at and after the end: the last sample, at rest
         assert laws.reference_into(float(t), t0, dt, table, out) is True
         np.testing.assert_array_equal(out[rates], np.zeros(4))
-        np.testing.assert_array_equal(out[accelerations], np.zeros(4))
         last = table[-1].copy()
         last[rates] = 0.0
-        last[accelerations] = 0.0
         np.testing.assert_array_equal(out, last)
     single = rng.normal(size=(1, position_laws.R_SIZE))
     assert laws.reference_into(0.0, 0.0, dt, single, out) is True  # one sample: held, at rest
@@ -64,56 +60,19 @@ def test_friction_is_coulomb_tanh_plus_viscous_at_the_motor_speed(laws, rng):
 @pytest.mark.parametrize("laws", SETS)
 def test_rate_check_low_passes_the_rate_error_and_names_the_first_joint_beyond(laws):
     bound, dt, gain = np.array([0.3, 0.3, 0.3, 0.03]), 1e-3, 0.1
-    qd_des, rest = np.array([0.5, 0.0, 0.0, 0.0]), np.zeros(4)
+    qd_des = np.array([0.5, 0.0, 0.0, 0.0])
     qa = np.array([0.1, 0.2, 0.3, 0.25])
-    err, env = np.zeros(4), np.zeros(4)
+    err = np.zeros(4)
     # a joint that stops while its reference moves at 0.5 rad/s: the filtered error 0.5 (1 - (1 - gain)^k)
     for k in range(1, 40):
-        j = laws.rate_check(qd_des, rest, qa, qa, dt, gain, err, bound, 0.25, 0.01, FREE, 0.98, env, np.zeros(4))
+        j = laws.rate_check(qd_des, qa, qa, dt, gain, err, bound)
         assert err[0] == pytest.approx(0.5 * (1 - (1 - gain) ** k), rel=1e-12)
         assert j == (0 if err[0] > 0.3 else -1)
     moving = qa + np.array([0.0, 0.0, 0.0, -0.04]) * dt  # the translation moving at -0.04 m/s against 0
     err = np.zeros(4)
-    assert laws.rate_check(np.zeros(4), rest, moving, qa, dt, 1.0, err, bound, 0.25, 0.01, FREE, 0.98, env, np.zeros(4)) == 3
+    assert laws.rate_check(np.zeros(4), moving, qa, dt, 1.0, err, bound) == 3
     assert err[3] == pytest.approx(0.04)
-    assert laws.rate_check(np.zeros(4), rest, np.full(4, math.nan), qa, dt, 1.0, err, bound, 0.25, 0.01, FREE, 0.98, env,
-                            np.zeros(4)) == 0
-
-
-@pytest.mark.parametrize("laws", SETS)
-def test_the_rate_bound_grows_with_the_references_acceleration_held_as_a_decaying_peak(laws):
-    """bound + lag * max(0, envelope - free), the envelope |qdd| held and decaying by `decay` a cycle (a second
-    formulation: the running max of |qdd_k| decay^(n - k))."""
-    bound, dt, lag, decay = np.array([0.3, 0.3, 0.3, 0.03]), 1e-3, 0.02, math.exp(-1e-3 / 0.05)
-    qa = np.zeros(4)
-    err, env = np.zeros(4), np.zeros(4)
-    profile = np.concatenate([np.linspace(0, 30, 30), np.full(40, 30.0), np.zeros(200)])  # [rad/s^2], joint 1
-    mine = 0.0
-    for a in profile:
-        qdd = np.array([0.0, -a, 0.0, 0.0])
-        laws.rate_check(np.zeros(4), qdd, qa, qa, dt, 1.0, err, bound, 0.25, lag, FREE, decay, env, np.zeros(4))
-        mine = max(a, mine * decay)
-        assert env[1] == pytest.approx(mine, rel=1e-12) and env[0] == 0.0
-
-    allowed = np.zeros(4)
-
-    def beyond(envelope, lag=lag, rate=0.0, error=0.55):
-        """Joint 1's reference at ``rate``, its readings moving ``error`` slower (a filter of gain 1)."""
-        ref = np.array([0.0, rate, 0.0, 0.0])
-        moved = qa + np.array([0.0, rate - error, 0.0, 0.0]) * dt
-        return laws.rate_check(ref, np.zeros(4), moved, qa, dt, 1.0, np.zeros(4), bound, 0.25, lag, FREE, 1.0,
-                               np.array(envelope, dtype=float), allowed)
-
-    assert beyond([0.0, 30.0, 0.0, 0.0]) == -1  # just after 30 rad/s^2: 0.3 + 0.02 (30 - 10) = 0.7
-    assert allowed[1] == pytest.approx(0.7, rel=1e-12) and allowed[3] == pytest.approx(0.03, rel=1e-12)
-    assert beyond([0.0, 20.0, 0.0, 0.0]) == 1 and allowed[1] == pytest.approx(0.5)  # 0.3 + 0.02 (20 - 10)
-    assert beyond([0.0, 9.0, 0.0, 0.0]) == 1 and beyond([0.0, 0.0, 0.0, 0.0]) == 1  # below `free`: the bound
-    assert beyond([0.0, 30.0, 0.0, 0.0], lag=0.0) == 1
-    # a fast reference: the bound is a quarter of its rate (a lag of 0.55 at 3 rad/s is within 0.75) ...
-    assert beyond(np.zeros(4), rate=3.0) == -1 and allowed[1] == pytest.approx(0.75, rel=1e-12)
-    # ... a jam (all of the rate as error) is not, nor a lag of 0.55 at 1 rad/s (0.25 * 1 < 0.3: the bound)
-    assert beyond(np.zeros(4), rate=3.0, error=3.0) == 1
-    assert beyond(np.zeros(4), rate=1.0) == 1 and allowed[1] == 0.3
+    assert laws.rate_check(np.zeros(4), np.full(4, math.nan), qa, dt, 1.0, err, bound) == 0
 
 
 @pytest.mark.parametrize("laws", SETS)
@@ -143,7 +102,7 @@ def test_command_is_the_capped_pid_through_the_ratios_plus_the_feed_forward(laws
         q_des += 5e-4  # a bias: the integral grows to its clamp
         ff, fr = rng.normal(scale=0.05, size=4), rng.normal(scale=0.01, size=4)
         D, K = rng.normal(scale=0.1, size=(4, 4)), rng.normal(scale=30.0, size=(4, 4))
-        ref = np.concatenate([q_des, qd_des, ff, D.ravel(), K.ravel(), np.zeros(4)])
+        ref = np.concatenate([q_des, qd_des, ff, D.ravel(), K.ravel()])
         assert ref.size == L.R_SIZE
         laws.position_command_into(qa, qd, ref, fr, ki, cap, icap, ratios, dt, integral, out)
         mine = np.clip(mine + ki * (q_des - qa) * dt, -icap, icap)

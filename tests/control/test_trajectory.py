@@ -207,3 +207,13 @@ def test_the_knee_design_plans_through_its_own_kinematics():
     end = knee.pose(traj.configurations[-1])
     assert (end.psi, end.theta, end.phi, end.T) == pytest.approx(goal, abs=1e-9)
     np.testing.assert_allclose(traj.gravity[-1], knee.gravity_motor_torques(knee.ik(*goal)), atol=1e-14)
+
+
+def test_a_handle_move_whose_path_wraps_a_joint_past_its_range_is_a_typed_error(device):
+    """theta3 turns past the end of its branch on this path: the ik's angle jumps by 2 pi between two samples, which no
+    slowing down can follow (review: it was slowed 1000x, then refused as 1157 s long, the joint unnamed)."""
+    q0 = device.ik(0.535095, 0.148186, -0.050074, 0.306607)
+    goal = (1.3004, 0.446729, -0.219486, 0.230176)
+    with pytest.raises(InputError, match=r"theta3 .* jumps by 6.28 between samples .* crosses the end of its range"):
+        handle_move(device, q0, goal, 0.15, 1.0, 20.0, 1.0, 5.0, 100.0,
+                    joint_velocity=[3.0, 3.0, 3.0, 0.3], joint_acceleration=[30.0, 30.0, 30.0, 3.0])
