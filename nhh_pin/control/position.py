@@ -284,11 +284,12 @@ class PositionLoop:
         ref = np.zeros(R_SIZE)
         laws.reference_into(0.0, 0.0, 1e-3, _readonly(np.zeros((2, R_SIZE))), ref)
         laws.tracking_check(ref[R_Q:R_QD], z4, self._bound, np.zeros(4))
-        laws.rate_check(ref[R_QD:R_FF], z4, _readonly(np.zeros(4)), 1e-3, 0.5, np.zeros(4), self._rate_bound)
+        for prev in (np.zeros(4), _readonly(np.zeros(4))):  # step()'s arrays are writable; a caller's may not be
+            laws.rate_check(ref[R_QD:R_FF], z4, prev, 1e-3, 0.5, np.zeros(4), self._rate_bound)
+            laws.position_command_into(prev, z4, ref, z4, self._ki, self._max_effort, self._max_integral,
+                                       self._ratios, 1e-3, np.zeros(4), np.zeros(4))
         laws.filter_gain(50.0, 1e-3)
         laws.friction_into(ref[R_QD:R_FF], self._ratios, z4, z4, 1.0, np.zeros(4))
-        laws.position_command_into(_readonly(np.zeros(4)), z4, ref, z4, self._ki, self._max_effort, self._max_integral,
-                                   self._ratios, 1e-3, np.zeros(4), np.zeros(4))
         laws.output_into(z4, np.zeros(4), self.limits, 1.0)
 
     # ------------------------------------------------------------------ lifecycle

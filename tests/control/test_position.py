@@ -397,3 +397,17 @@ def test_hold_in_mid_move_stops_smoothly_and_follow_needs_the_references_rates(d
         loop.step(stop.q[min(i, stop.samples - 1)], t)
         t += DT
     assert loop.stop is None and loop.status == "holding"
+
+
+def test_no_law_compiles_in_a_cycle_after_construction(device):
+    """The warm-up compiles every law with the argument types of a cycle: a cold numba cache cost the first two cycles
+    153 and 82 ms (position_command_into and rate_check with writable readings; review)."""
+    loop = PositionLoop(device)
+    laws = {name: getattr(loop.laws, name) for name in dir(loop.laws) if hasattr(getattr(loop.laws, name), "signatures")}
+    assert laws, "the compiled law set has numba dispatchers"
+    before = {name: len(f.signatures) for name, f in laws.items()}
+    loop.start()
+    plan = loop.move_to((0.3, 0.15, 0.1, 0.29), space="joint")
+    for k in range(min(plan.samples, 60)):
+        loop.step(plan.q[k], k * DT)
+    assert {name: len(f.signatures) for name, f in laws.items()} == before
