@@ -252,8 +252,7 @@ class SessionRecorder:
         self._held: tuple[Any, ...] | None = None
         self._last_event: object = None
         self._notices = 0
-        self._started = False
-        self._used = False
+        self._used = False  # closed: a recorder records one session
         self._skipped = 0
         self._calls_dropped = 0
         self._finalizer: weakref.finalize | None = None
@@ -298,7 +297,7 @@ class SessionRecorder:
         """
         if not isinstance(loop, HapticLoop):
             raise InputError(f"loop: expected a HapticLoop, got {type(loop).__name__}")
-        if self._loop is not None or self._started:
+        if self._loop is not None or self._ring is not None:
             raise InputError("this recorder is attached already: one recorder per loop and session")
         if self._used:
             raise InputError("this recorder has recorded its session: a recorder records one session, make a new one")
@@ -311,7 +310,7 @@ class SessionRecorder:
                 "solver": type(getattr(loop.renderer, "qp", None)).__name__,
                 "renderer": type(loop.renderer).__name__, "compiled": json.dumps(bool(loop.laws.compiled)),
                 "start": json.dumps(None if loop.q is None else loop.q.tolist()),
-                "cycles_before": json.dumps(int(sum(loop.cycles.values())))}
+                "cycles_before": json.dumps(ran)}
         if deployed is not None:
             meta["encoders"] = json.dumps(_plain(deployed.encoders))  # type: ignore[attr-defined]
             meta["drive"] = json.dumps(_plain(deployed.drive))  # type: ignore[attr-defined]
@@ -329,11 +328,8 @@ class SessionRecorder:
         self._last_event = loop.watchdog.last_fault
         self._notices = len(loop.notices)
         loop.recorder = self
-        self._started = True
 
     def _start_writer(self, start: dict[str, Any]) -> None:
-        if self._file.closed:
-            raise InputError("this recorder is closed: a recorder records one session, make a new one")
         payload = pickle.dumps(start, protocol=pickle.HIGHEST_PROTOCOL)
         try:
             ring, ring_fd = Ring.create(self._queue_size)
@@ -363,9 +359,7 @@ class SessionRecorder:
         self._ring = ring
         self._finalizer = weakref.finalize(self, _writer_may_finish, ring, self._process)  # dropped unclosed
         if not ring.push(payload):
-            self.events.append(("recording_failed", f"the session's metadata ({len(payload)} bytes) does not fit "
-                                                    "the ring: nothing is recorded"))
-            self._failed = True
+            self._fail(f"the session's metadata ({len(payload)} bytes) does not fit the ring: nothing is recorded")
 
     def call(self, method: str, q: object = None) -> None:
         """A call that changes the loop between cycles, replayed before the next cycle; never raises.
@@ -388,8 +382,7 @@ class SessionRecorder:
                                                             f"{method}() was called; a replay diverges from here"))
         except Exception as exc:  # noqa: BLE001 - the recording never stops the loop
             if not self._failed:
-                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-            self._failed = True
+                self._fail(f"{type(exc).__name__}: {exc}")
 
     def deployed_counts(self, counts: object) -> None:
         """The counts of the sample the next cycle steps on (called by :meth:`~nhh_pin.hardware.DeployedLoop.cycle`)."""
@@ -436,6 +429,11 @@ class SessionRecorder:
             return
         self._push(item)
 
+    def _fail(self, message: str) -> None:
+        """The recording stops (the loop never does): said in :attr:`events`."""
+        self.events.append(("recording_failed", message))
+        self._failed = True
+
     def _skip(self, exc: Exception) -> None:
         """A cycle the recorder could not take (said once): counted in :attr:`dropped`, the recording goes on."""
         self._dropped += 1
@@ -474,13 +472,11 @@ class SessionRecorder:
         if ring is None:
             return True
         if ring.header[FAILED]:
-            self._failed = True
-            self.events.append(("recording_failed", ring.error()))
+            self._fail(ring.error())
             return True
         if self._cycle % _LIVENESS_EVERY == 0 and self._process is not None and self._process.poll() is not None:
-            self._failed = True
-            self.events.append(("recording_failed", f"the writer process exited (code {self._process.returncode}) "
-                                                    f"before the session's end: {self._process_stderr()}"))
+            self._fail(f"the writer process exited (code {self._process.returncode}) before the session's end: "
+                       f"{self._process_stderr()}")
             return True
         return False
 
@@ -497,9 +493,8 @@ class SessionRecorder:
         The writer process writes what the ring holds and finishes the file (its summary and index); this waits for
         it (up to :data:`CLOSE_TIMEOUT`), then copies the file into the stream given, if one was.
         """
-        if self._started:
-            self._started = False
-            self._used = True
+        self._used = True
+        if self._ring is not None:
             self._finish_writer()
         if self._loop is not None:
             self._loop.recorder = None
@@ -529,16 +524,12 @@ class SessionRecorder:
             process.kill()
             process.wait()
             code = 0
-            self.events.append(("recording_failed", f"the writer process did not finish in {CLOSE_TIMEOUT:g} s "
-                                                    "and was killed: the file has no summary"))
-            self._failed = True
+            self._fail(f"the writer process did not finish in {CLOSE_TIMEOUT:g} s and was killed: the file has no "
+                       "summary")
         if ring.header[FAILED] and not self._failed:
-            self.events.append(("recording_failed", ring.error()))
-            self._failed = True
+            self._fail(ring.error())
         elif code != 0 and not self._failed:
-            self.events.append(("recording_failed", f"the writer process exited with code {code}: "
-                                                    f"{self._process_stderr()}"))
-            self._failed = True
+            self._fail(f"the writer process exited with code {code}: {self._process_stderr()}")
         if ring.header[SKIPPED]:
             self.events.append(("recording_skipped", f"{ring.header[SKIPPED]} record(s) could not be encoded and "
                                                      "were skipped (counted in dropped)"))
@@ -554,8 +545,7 @@ class SessionRecorder:
                 shutil.copyfileobj(self._file, self._user_stream)
                 self._user_stream.flush()
             except Exception as exc:  # noqa: BLE001 - a full disk: an event
-                self.events.append(("recording_failed", f"{type(exc).__name__}: {exc}"))
-                self._failed = True
+                self._fail(f"{type(exc).__name__}: {exc}")
 
 
 def _plain(obj: object) -> dict[str, Any]:

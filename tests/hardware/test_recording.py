@@ -43,6 +43,13 @@ def _session(device, cycles=400, seed=1, deployed=True, faults=False):
     return loop, dep, sim
 
 
+def _cycles(loop, sim, n, drive=lambda k: None):
+    """``n`` cycles of ``loop`` stepped directly on ``sim`` (``drive(k)``: the driver's report of cycle k)."""
+    for k in range(n):
+        r = sim.read()
+        sim.write(sim.drive.currents(loop.step(sim.encoders.to_joint(r.counts), r.t, r.imu, drive(k))))
+
+
 def test_a_recording_holds_every_cycle_and_reads_back_with_the_mcap_reader(device, tmp_path):
     loop, dep, sim = _session(device)
     path = tmp_path / "s.mcap"
@@ -98,11 +105,7 @@ def test_a_deployed_recording_replays_bit_for_bit_and_a_direct_one_too(device, t
     loop2, _, sim2 = _session(device, seed=3)
     rec2 = SessionRecorder(tmp_path / "direct.mcap")
     rec2.attach(loop2)
-    for k in range(300):
-        r = sim2.read()
-        tau = loop2.step(sim2.encoders.to_joint(r.counts), r.t, r.imu,
-                         DriveFault("pdo_missing", "injected") if k == 150 else None)
-        sim2.write(sim2.drive.currents(tau))
+    _cycles(loop2, sim2, 300, lambda k: DriveFault("pdo_missing", "injected") if k == 150 else None)
     rec2.close()
     session = read_session(tmp_path / "direct.mcap")
     assert session.cycles[150]["drive"] == {"kind": "pdo_missing", "message": "injected"}
@@ -117,21 +120,15 @@ def test_the_calls_between_cycles_are_recorded_and_made_again_by_the_replay(devi
     q_restart = loop.q.copy()
     with SessionRecorder(tmp_path / "calls.mcap") as rec:
         rec.attach(loop)
-
-        def cycles(n):
-            for _ in range(n):
-                r = sim.read()
-                sim.write(sim.drive.currents(loop.step(sim.encoders.to_joint(r.counts), r.t, r.imu)))
-
-        cycles(100)
+        _cycles(loop, sim, 100)
         for _ in range(3):
             sim.write(sim.drive.currents(loop.ramp_down()))
-        cycles(20)
+        _cycles(loop, sim, 20)
         loop.motors_stopped()
         loop.reset()
-        cycles(20)
+        _cycles(loop, sim, 20)
         loop.start(q_restart)
-        cycles(60)
+        _cycles(loop, sim, 60)
     session = read_session(tmp_path / "calls.mcap")
     assert [(c["cycle"], c["method"]) for c in session.calls] == (
         [(100, "ramp_down")] * 3 + [(120, "motors_stopped"), (120, "reset"), (140, "start")])
@@ -470,20 +467,12 @@ def test_what_an_environment_or_a_driver_does_wrong_is_replayed_too(device, tmp_
     rec2 = SessionRecorder(tmp_path / "swap.mcap")
     rec2.attach(loop2)
     new = Spring(target_position=np.zeros(3), stiffness=10.0, damping=0.0)
-    for k in range(30):
-        if k == 10:
-            loop2.environment = new
-        r = sim2.read()
-        sim2.write(sim2.drive.currents(loop2.step(sim2.encoders.to_joint(r.counts), r.t, r.imu)))
+    _cycles(loop2, sim2, 10)
+    loop2.environment = new
+    _cycles(loop2, sim2, 20)
     rec2.close()
     assert rec2.events and rec2.events[0][0] == "environment_replaced"
     assert loop2.environment is new and loop2.recorder is None
-
-
-def _cycles(loop, sim, n, drive=lambda k: None):
-    for k in range(n):
-        r = sim.read()
-        sim.write(sim.drive.currents(loop.step(sim.encoders.to_joint(r.counts), r.t, r.imu, drive(k))))
 
 
 def test_an_odd_driver_report_is_recorded_as_the_loop_reads_it_and_the_recording_goes_on(device, tmp_path):
