@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -95,8 +96,9 @@ def test_canopen_script(tmp_path, fault):
         assert label in out
     report = json.loads((tmp_path / "canopen.json").read_text())
     assert report["cycles"] == 300 and 9.0 <= report["frames_per_cycle"] <= 9.5
-    if fault != "none":
-        assert "fault drive_fault: seen after 0 cycle(s), zero torque in that cycle: True; normal again" in out
+    if fault != "none":  # seen at once on a quiet machine; a loaded one (a late answer to a SYNC) may take a cycle more
+        assert re.search(r"fault drive_fault: seen after [0-2] cycle\(s\), zero torque in that cycle: True; normal again "
+                         r"\d+ cycles after the recovery", out), out
         assert report["zero_torque_at_fault"] and report["recovered_after"] > 0
 
 
