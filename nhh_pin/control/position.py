@@ -153,7 +153,7 @@ class PositionSettings:
 
     kp: _Four = (60.0, 60.0, 60.0, 40000.0)
     max_frequency: float = 35.0
-    damping_ratio: float = 0.4
+    damping_ratio: float = 0.6
     inertia_feedforward: bool = True
     ki: _Four = (1000.0, 1000.0, 1000.0, 400000.0)
     max_integral: _Four = (0.5, 0.5, 0.5, 10.0)
@@ -163,13 +163,13 @@ class PositionSettings:
     rate_cutoff: float = 20.0
     max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
     max_acceleration: _Four = (30.0, 30.0, 30.0, 3.0)
-    max_jerk: _Four = (600.0, 600.0, 600.0, 60.0)
+    max_jerk: _Four = (150.0, 150.0, 150.0, 15.0)
     handle_speed: float = 0.15
     handle_acceleration: float = 1.0
-    handle_jerk: float = 20.0
+    handle_jerk: float = 5.0
     torsion_speed: float = 1.0
     torsion_acceleration: float = 5.0
-    torsion_jerk: float = 100.0
+    torsion_jerk: float = 25.0
     coulomb: _Four = (0.0, 0.0, 0.0, 0.0)
     viscous: _Four = (0.0, 0.0, 0.0, 0.0)
     friction_smoothing: float = 2.0

@@ -28,6 +28,21 @@ def test_a_census_with_a_bound_too_tight_records_the_stop_and_ends_the_twin():
     assert twin.moves[0].position_ratio >= 1.0 and twin.failure.startswith("tracking stop")
 
 
+def test_the_default_limits_start_a_move_gently_enough_for_the_twins_static_friction():
+    """Seed 3's joint-space move: stuck in static friction while its reference accelerates, a joint's rate error
+    came to the bound (1.006 of it, a false stop) under the defaults of 2026-12-23 (jerk 600 rad/s^3, damping ratio
+    0.4); the gentler start and the better damped modes of today's defaults leave it at 0.64."""
+    previous = PositionSettings(damping_ratio=0.4, max_jerk=(600.0, 600.0, 600.0, 60.0), handle_jerk=20.0,
+                                torsion_jerk=100.0)
+    (before,) = position_census(nhh_pin.Design(), seeds=[3], moves=2, settings=previous)
+    (now,) = position_census(nhh_pin.Design(), seeds=[3], moves=2)
+    assert [m.space for m in now.moves] == [m.space for m in before.moves] == ["handle", "joint"]
+    assert [m.goal for m in now.moves] == [m.goal for m in before.moves]
+    assert before.moves[1].rate_ratio > 0.95
+    assert now.stops == 0 and now.failure is None and max(m.rate_ratio for m in now.moves) < 0.8
+    assert now.moves[1].duration > before.moves[1].duration  # (the price: a slower start)
+
+
 @pytest.mark.parametrize("moves, settle", [(0, 0.3), (True, 0.3), (2, -1.0), (2, float("nan"))])
 def test_bad_census_arguments_are_input_errors(moves, settle):
     with pytest.raises(nhh_pin.InputError):
