@@ -124,7 +124,12 @@ class PositionSettings:
         encoder count per cycle is 0.37 rad/s at 1 kHz).
     max_velocity, max_acceleration, max_jerk : 4 floats
         Joint limits of planned moves and followed trajectories [rad/s x 3, m/s; rad/s^2, m/s^2; rad/s^3, m/s^3]
-        (the jerk only for planned moves).
+        (the jerk only for planned moves). A planned move starts from rest, where static friction holds a joint until
+        the command frees it: a reference that accelerates away faster would lag the joint by most of its rate, the
+        jam's signature (the false-stop census, ``docs/position_control.md``), hence the soft default jerk.
+    stop_jerk : 4 floats
+        Joint jerk limits [rad/s^3 x 3, m/s^3] of the stop :meth:`PositionLoop.hold` makes in mid-move (from moving
+        joints, no static friction to free: sharper than a planned start, a shorter stopping distance).
     handle_speed, handle_acceleration, handle_jerk : float
         Limits of the handle along a planned handle-space move [m/s, m/s^2, m/s^3].
     torsion_speed, torsion_acceleration, torsion_jerk : float
@@ -164,6 +169,7 @@ class PositionSettings:
     max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
     max_acceleration: _Four = (30.0, 30.0, 30.0, 3.0)
     max_jerk: _Four = (150.0, 150.0, 150.0, 15.0)
+    stop_jerk: _Four = (600.0, 600.0, 600.0, 60.0)
     handle_speed: float = 0.15
     handle_acceleration: float = 1.0
     handle_jerk: float = 5.0
@@ -180,7 +186,7 @@ class PositionSettings:
 
     def __post_init__(self) -> None:
         for name in ("kp", "max_effort", "max_integral", "tracking_bound", "rate_bound", "max_velocity",
-                     "max_acceleration", "max_jerk"):
+                     "max_acceleration", "max_jerk", "stop_jerk"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=True))
         for name in ("ki", "coulomb", "viscous"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=False))
@@ -441,7 +447,7 @@ class PositionLoop:
         """Hold the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] (default: where the reference, or the handle, is).
 
         The pose must lie within the tracking bound of the current reference (far poses: :meth:`move_to`). In
-        mid-move, the reference stops along a jerk-limited joint move from its current rates (ruckig) and
+        mid-move, the reference stops along a jerk-limited joint move (``stop_jerk``) from its current rates (ruckig) and
         returns to where it was when called (or goes to ``pose``): a reference that stopped at once would
         trip the rate tracking stop.
 
@@ -456,7 +462,7 @@ class PositionLoop:
         s = self.settings
         if np.abs(rate).max() > 0:  # in mid-move: a jerk-limited stop from the reference's rates, back to where it was
             q_goal = q_now if pose is None else self._pose_configuration(pose)
-            traj = joint_move(self.device, q_now, q_goal, s.max_velocity, s.max_acceleration, s.max_jerk, s.dt, rate)
+            traj = joint_move(self.device, q_now, q_goal, s.max_velocity, s.max_acceleration, s.stop_jerk, s.dt, rate)
             traj.check(s.max_velocity, s.max_acceleration)
             self._begin(traj)
             return

@@ -399,6 +399,33 @@ def test_hold_in_mid_move_stops_smoothly_and_follow_needs_the_references_rates(d
     assert loop.stop is None and loop.status == "holding"
 
 
+def test_hold_in_mid_move_stops_at_the_stop_jerk_sharper_and_shorter_than_a_planned_start(device):
+    """hold() mid-move plans with ``stop_jerk`` (600 rad/s^3), not the soft ``max_jerk`` (150) of planned starts: its
+    jerk (second difference of the rates) passes max_jerk, stays within stop_jerk, and the joints run less far past
+    where hold() was called than with the start's jerk."""
+    def stop_after_fastest(settings):
+        loop = PositionLoop(device, settings)
+        loop.start()
+        plan = loop.move_to((0.5, 0.2, 0.0, 0.30), space="joint")
+        k_fast = int(np.argmax(np.abs(plan.qd).max(axis=1)))
+        for k in range(k_fast + 1):
+            loop.step(plan.q[k], k * DT)
+        loop.hold()
+        return loop.trajectory, plan.q[k_fast]
+
+    s = PositionSettings()
+    stop, q_hold = stop_after_fastest(s)
+    soft, _ = stop_after_fastest(PositionSettings(stop_jerk=s.max_jerk))
+    jerk = np.abs(np.diff(stop.qd, 2, axis=0)).max(axis=0) / DT**2
+    assert (jerk <= np.array(s.stop_jerk) * (1 + 1e-6)).all() and (jerk > np.array(s.max_jerk)).any()
+    run_past = np.abs(stop.q - q_hold).max(axis=0)
+    run_past_soft = np.abs(soft.q - q_hold).max(axis=0)
+    j = int(np.argmax(run_past_soft))
+    assert run_past[j] < 0.8 * run_past_soft[j] and stop.duration < soft.duration
+    with pytest.raises(InputError, match="stop_jerk"):
+        PositionSettings(stop_jerk=(600.0, 0.0, 600.0, 60.0))
+
+
 def test_no_law_compiles_in_a_cycle_after_construction(device):
     """The warm-up compiles every law with the argument types of a cycle: a cold numba cache cost the first two cycles
     153 and 82 ms (position_command_into and rate_check with writable readings; review)."""
