@@ -131,11 +131,15 @@ class _TimedLoop:
 
 
 def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: int = 0, exact: bool = False,
-                 heartbeat_ms: int = 20, show_progress: bool = False, record: str | Path | None = None) -> CanRun:
+                 heartbeat_ms: int = 20, show_progress: bool = False, record: str | Path | None = None,
+                 frozen_friction: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> CanRun:
     """The loop over the bus for ``cycles`` periods of 1 ms (module docstring); ``fault`` injected at half-time.
 
     ``exact``: the exact twin (no friction, no model error) instead of the realistic one drawn from ``seed``.
     ``record``: an MCAP file the session is recorded to (:class:`~nhh_pin.hardware.recording.SessionRecorder`).
+    ``frozen_friction``: the joints' static friction [N m x 3, N] the loop's frozen-encoder rule allows for
+    (:attr:`~nhh_pin.control.SafetySettings.frozen_friction`; e.g. from a static experiment's log,
+    :func:`~nhh_pin.identification.frozen_friction_from`).
 
     Raises
     ------
@@ -146,6 +150,7 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
         raise InputError(f"fault: expected one of {FAULTS}, got {fault!r}")
     if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 200:
         raise InputError(f"cycles: expected an integer >= 200, got {cycles!r}")
+    safety = SafetySettings(ramp_time=0.05, frozen_friction=frozen_friction)  # (checked before the bus is up)
     q0 = device.ik(0.4, 0.2, 0.1, device.design.workspace.mid_stroke)
     plant_device = Device(device.design)  # its own: the plant runs on the drives' thread
     p0 = plant_device.pose(q0).placement.translation.copy()
@@ -162,7 +167,7 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
         # the wait for the answers ends when they arrive; the plant's first step compiles (seconds, cold)
         host = CanopenDriver(bus, settings=CanopenSettings(heartbeat_ms=heartbeat_ms, pdo_timeout=60.0),
                              imu=lambda: drives.imu_sample if drives is not None else None)
-        return _run(device, sim, drives, bus, host, q0, p0, cycles, fault, record, show_progress)
+        return _run(device, sim, drives, bus, host, q0, p0, cycles, fault, record, show_progress, safety)
     finally:
         if host is not None:
             host.shutdown()
@@ -171,7 +176,8 @@ def run_over_can(device: Device, cycles: int = 2000, fault: str = "none", seed: 
 
 
 def _run(device: Device, sim: SimulatedDevice, drives: SimulatedDrives, bus: FaultyVirtualBus, host: CanopenDriver,
-         q0: Array, p0: Array, cycles: int, fault: str, record: str | Path | None, show_progress: bool) -> CanRun:
+         q0: Array, p0: Array, cycles: int, fault: str, record: str | Path | None, show_progress: bool,
+         safety: SafetySettings) -> CanRun:
     """:func:`run_over_can` once the bus is up."""
     plant_s: list[float] = []
     recorder: SessionRecorder | None = None
@@ -190,8 +196,7 @@ def _run(device: Device, sim: SimulatedDevice, drives: SimulatedDrives, bus: Fau
         for name, index in (("RPDO1", 0x1600), ("TPDO1", 0x1A00)):
             mapping[name] = [f"0x{node.value(index, k):08X}" for k in range(1, node.value(index, 0) + 1)]
         target = p0 + np.array([0.01, 0.0, 0.0])
-        loop = HapticLoop(device, Spring(target_position=target, stiffness=150.0, damping=1.0),
-                          SafetySettings(ramp_time=0.05))
+        loop = HapticLoop(device, Spring(target_position=target, stiffness=150.0, damping=1.0), safety)
         loop.start(q0)
         timed = _TimedLoop(loop)
         deployed = DeployedLoop(timed, sim.encoders, sim.drive)  # type: ignore[arg-type]

@@ -10,6 +10,11 @@ lost heartbeat, a missing PDO, a malformed frame, a bus-off) and recovers from i
 Prints the bring-up, the PDO mapping, the statuses and events, the frames per cycle, and the time per cycle
 (median and p99): the whole DeployedLoop.cycle over the bus, the simulated plant's step, HapticLoop.step, and the
 CAN path (the rest). Writes canopen.json; --record also the session, in MCAP (nhh-replay plays it back).
+
+--static-log: a static experiment's log (nhh-identify's static_log.npz, of the same design and twin) from which the
+joints' static friction is taken (identification.frozen_friction_from) for the loop's frozen-encoder rule: without it
+the rule takes a handle the shaft's friction holds still against the spring for a dead encoder, and withholds the
+wrench (the 'fault' cycles of the statuses).
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..analysis.canopen_session import FAULTS, run_over_can
+from ..identification import frozen_friction_from
+from ..identification.log_file import load_log
 from ..model import Device
 from ._common import int_at_least, load_design, make_parser, nonnegative_int, run_main, wrote
 
@@ -37,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--exact", action="store_true", help="the exact twin instead of the realistic one")
     parser.add_argument("--record", type=Path, default=None,
                         help="record the session to this MCAP file (nhh-replay plays it back)")
+    parser.add_argument("--static-log", type=Path, default=None,
+                        help="a static experiment's log (nhh-identify's static_log.npz): the joints' static friction "
+                             "for the frozen-encoder rule")
     return parser
 
 
@@ -46,8 +56,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     if args.record is not None:
         args.record.parent.mkdir(parents=True, exist_ok=True)
-    run = run_over_can(Device(load_design(args.design)), args.cycles, args.fault, args.seed, args.exact,
-                       show_progress=True, record=args.record)
+    device = Device(load_design(args.design))
+    friction = (0.0, 0.0, 0.0, 0.0)
+    if args.static_log is not None:
+        friction = frozen_friction_from(load_log(args.static_log), device)
+        print(f"static friction from {args.static_log}: {', '.join(f'{x:.3g}' for x in friction)} [N m x 3, N]")
+    run = run_over_can(device, args.cycles, args.fault, args.seed, args.exact, show_progress=True, record=args.record,
+                       frozen_friction=friction)
     print(f"bring-up: {run.bring_up_syncs} SYNCs to {', '.join(sorted(set(run.states)))}")
     for name, entries in run.mapping.items():
         print(f"  {name} mapping: {' '.join(entries)}")

@@ -32,7 +32,7 @@ from ..hardware.payload import Payload
 from ..identification.log_file import load_log, save_log
 from ..identification.payload import payload_device
 from ..identification.pipeline import identify_static
-from ..identification.static import run_on_twin, static_plan
+from ..identification.static import frozen_friction_from, run_on_twin, static_plan
 from ..model import Design, load
 from ._common import make_parser, positive_float, positive_int, run_main, wrote
 
@@ -114,12 +114,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{'the paper design' if args.design is None else args.design}: {log0.n} poses, simulated experiment "
           f"{log0.duration + log1.duration:.1f} s, computing {time.perf_counter() - start:.1f} s")
     print("\n".join(_table(ident, beta_cad, beta_true, factor_true)))
+    friction = frozen_friction_from(log0, device)
+    print(f"static friction at the joints (the crossings' largest band x 1.25, for SafetySettings.frozen_friction): "
+          f"{', '.join(f'{x:.3g}' for x in friction)} [N m x 3, N]")
     summary: dict[str, object] = {
         "poses": log0.n, "experiment_s": log0.duration + log1.duration, "compute_s": time.perf_counter() - start,
         "base_parameters": [base.describe(i) for i in range(base.rank)], "beta": ident.fit.beta.tolist(),
         "beta_half_width": ident.fit.half_width.tolist(), "beta_cad": beta_cad.tolist(),
         "torque_constant_factor": ident.fit.torque_constant_factor.tolist(),
-        "torque_constant_factor_half_width": ident.fit.factor_half_width.tolist(), "model": str(model_path)}
+        "torque_constant_factor_half_width": ident.fit.factor_half_width.tolist(), "model": str(model_path),
+        "frozen_friction": list(friction)}
     if beta_true is not None and factor_true is not None:
         rel = float(np.linalg.norm(ident.fit.beta - beta_true) / np.linalg.norm(beta_true))
         rel_cad = float(np.linalg.norm(beta_cad - beta_true) / np.linalg.norm(beta_true))

@@ -100,15 +100,17 @@ def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: flo
 
 
 def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vector, freeze_rates: Vector, lo: Vector,
-                hi: Vector, frozen_time: float, J_h: Vector, F: Vector, frozen_force: float) -> tuple[int, int, float,
-                                                                                                    float]:
+                hi: Vector, frozen_time: float, J_h: Vector, F: Vector, frozen_force: float,
+                frozen_friction: Vector) -> tuple[int, int, float, float]:
     """The frozen-encoder rules: ``(code, joint, still time [s], rate or push)``; code 0 when neither applies.
 
     Code 1, an exact stop: a reading still for ``frozen_time`` [s] (``t - still_since``) right after
     moving faster than its ``freeze_rates`` [rad/s, m/s] (``rate_at_change``), not at a mechanical
     stop (``lo``, ``hi``); its rate is returned. Code 2, pushed but still: the translation reading,
-    or all four, still while the wrench ``F`` (6,) [N, N m] pushes more than ``frozen_force`` [N]
-    along the joint's motion, ``|J_h[:, k] . F| / max(|J_h[:3, k]|, 1e-3)``; the push is returned.
+    or all four, still while the wrench ``F`` (6,) [N, N m] pushes along the joint's motion,
+    ``|J_h[:, k] . F| / max(|J_h[:3, k]|, 1e-3)`` [N], more than ``frozen_force`` [N] beyond what the joint's
+    friction holds, ``frozen_friction[k] / max(|J_h[:3, k]|, 1e-3)`` (``frozen_friction`` (4,) the static friction
+    efforts at the joints [N m x 3, N]); the push is returned.
     The first joint that applies is named (the translation first for code 2).
     """
     slack = 1e-9  # stamps are sums of float periods
@@ -123,16 +125,19 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
         if still[k] and rate_at_change[k] > freeze_rates[k] and not (qa[k] <= lo[k] or qa[k] >= hi[k]):
             return 1, k, t - still_since[k], rate_at_change[k]
     push = np.empty(4)
+    beyond = np.empty(4, dtype=np.bool_)
     first = -1
     for k in range(4):
         acc = 0.0
         for r in range(6):
             acc += J_h[r, k] * F[r]
         col = math.sqrt(J_h[0, k] * J_h[0, k] + J_h[1, k] * J_h[1, k] + J_h[2, k] * J_h[2, k])
-        push[k] = abs(acc) / max(col, 1e-3)
-        if first < 0 and still[k] and push[k] > frozen_force:
+        col = max(col, 1e-3)
+        push[k] = abs(acc) / col
+        beyond[k] = push[k] > frozen_force + frozen_friction[k] / col
+        if first < 0 and still[k] and beyond[k]:
             first = k
-    if still[3] and push[3] > frozen_force:
+    if still[3] and beyond[3]:
         return 2, 3, t - still_since[3], push[3]
     if n_still == 4 and first >= 0:
         return 2, first, t - still_since[first], push[first]

@@ -37,7 +37,9 @@ time stamps, so the same at any loop rate). Two rules, per joint:
   only once the readings change);
 * pushed but still: the translation reading (6.8 um per count with the default encoders), or all
   four readings, unchanged for T while the environment pushes more than
-  ``frozen_force`` along that joint's motion (``|J_h[:, k] . F| / |J_h[:3, k]|``). Unless a hand
+  ``frozen_force`` along that joint's motion (``|J_h[:, k] . F| / |J_h[:3, k]|``) beyond what the joint's
+  static friction holds (``frozen_friction[k] / |J_h[:3, k]|``; default 0, measured by the static
+  experiment: :func:`~nhh_pin.identification.frozen_friction_from`). Unless a hand
   holds it perfectly still, the handle must then move. The pose is kept (gravity compensation at
   it) and no wrench is rendered until the readings move. A hand that holds the translation still to
   one count for T while pushing is the false alarm this accepts (a hand's tremor moves it by
@@ -311,6 +313,7 @@ class HapticLoop:
         self._observed_sample = -1
         self._reason = "normal"
         self._freeze_rates = np.array([s.frozen_joint_rate] * 3 + [s.frozen_speed])
+        self._frozen_friction = np.array(s.frozen_friction, dtype=float)
         self._resolution = np.array(s.encoder_resolution)
         self._tau_filter = 1.0 / (2.0 * math.pi * s.velocity_cutoff)
         self.fused: Counter[str] = Counter()
@@ -348,7 +351,7 @@ class HapticLoop:
         laws.stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
         for qa in (z4, _frozen_view(np.zeros(4))):  # the stages pass the cycle's (read-only) readings
             laws.frozen_rule(1.0, qa, np.zeros(4), np.zeros(4), self._freeze_rates, self._lo, self._hi, 0.03,
-                             np.zeros((6, 4)), z6, 1.0)
+                             np.zeros((6, 4)), z6, 1.0, np.zeros(4))
         laws.gravity_fallback_into(z4, self._ratios, self.limits, np.zeros(4))
         laws.output_into(z4, np.zeros(4), self.limits, 1.0)
         kin = self.device.kinematics
@@ -623,7 +626,7 @@ class HapticLoop:
         s = self.safety
         code, k, still_for, value = self.laws.frozen_rule(t, qa, self._still_since, self._rate_at_change,
                                                           self._freeze_rates, self._lo, self._hi, s.frozen_time,
-                                                          J_h, F_env, s.frozen_force)
+                                                          J_h, F_env, s.frozen_force, self._frozen_friction)
         if code == 1:  # an exact stop right after moving: the encoders no longer tell the pose
             unit = "m/s" if k == 3 else "rad/s"
             self._frozen_reading = qa.copy()
@@ -635,9 +638,11 @@ class HapticLoop:
                                                     f"right after moving at {value:.3g} {unit}: pose lost")
         if code == 2:  # pushed but still: the translation (a fine reading), or all four readings
             which = "the translation reading" if k == 3 else "all four readings"
+            held = s.frozen_force + self._frozen_friction[k] / max(float(np.linalg.norm(J_h[:3, k])), 1e-3)
             return self._fault(t, "frozen_encoder", f"{which} unchanged for {1e3 * still_for:.1f} ms while the "
-                                                    f"environment pushes {value:.2f} N along joint {k + 1}'s motion: "
-                                                    "no wrench until it moves (the pose is kept)")
+                                                    f"environment pushes {value:.2f} N along joint {k + 1}'s motion "
+                                                    f"(beyond the {held:.2f} N of frozen_force and its frozen_friction):"
+                                                    " no wrench until it moves (the pose is kept)")
         return None
 
     # ------------------------------------------------------------------ cycle

@@ -138,8 +138,15 @@ class SafetySettings:
         so independent of the loop rate), while the handle must be moving, is a "frozen_encoder"
         fault (see :class:`~nhh_pin.HapticLoop`).
     frozen_force : float
-        Force [N] the environment asks along a joint's motion above which a still reading of that
-        joint means the handle must be moving (unless a hand holds it still).
+        Force [N] the environment asks along a joint's motion, beyond what the joint's friction holds
+        (``frozen_friction``), above which a still reading of that joint means the handle must be moving
+        (unless a hand holds it still).
+    frozen_friction : 4 floats
+        The static friction of each joint as efforts at the joints [N m x 3, N] (motor, capstan and the
+        passive joints' share together; default 0: unknown): a push within it leaves the device still. The
+        static experiment measures it (:func:`~nhh_pin.identification.frozen_friction_from`); on the realistic
+        twin the translation's is 2-7 N, and with the default 0 the "pushed but still" rule takes a handle held by
+        it for a dead encoder.
     frozen_speed : float
         Rate of the translation reading [m/s], averaged over the ``frozen_rate_window`` before it
         stopped, above which an exact stop is not physical.
@@ -194,6 +201,7 @@ class SafetySettings:
     recovery_cycles: int = 10
     frozen_time: float = 0.03
     frozen_force: float = 0.5
+    frozen_friction: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     frozen_speed: float = 0.05
     frozen_joint_rate: float = 0.5
     frozen_rate_window: float = 0.02
@@ -220,6 +228,14 @@ class SafetySettings:
                 raise InputError(f"SafetySettings.{name}: expected an integer >= 1, got {v!r}")
         if self.speed_limit > self.max_speed:
             raise InputError(f"SafetySettings: speed_limit {self.speed_limit} must not exceed max_speed {self.max_speed}")
+        ff = self.frozen_friction
+        if isinstance(ff, (list, np.ndarray)):  # (any sequence of four: kept as a tuple, hashable like the rest)
+            ff = tuple(ff.tolist() if isinstance(ff, np.ndarray) else ff)
+            object.__setattr__(self, "frozen_friction", ff)
+        if not (isinstance(ff, tuple) and len(ff) == 4
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
+                        for x in ff)):
+            raise InputError(f"SafetySettings.frozen_friction: expected 4 finite values >= 0 [N m x 3, N], got {ff!r}")
         res = self.encoder_resolution
         if not (isinstance(res, tuple) and len(res) == 4
                 and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0

@@ -34,28 +34,38 @@ from .calibration import (
 )
 from .consistency import ConsistentFit, consistent_fit, log_cholesky, log_cholesky_to_parameters, parameter_scales
 from .dynamic import (
-                      DynamicFit,
-                      ExcitationLog,
-                      FilterSettings,
-                      IdentificationData,
-                      identification_data,
-                      identify,
-                      prediction_rms,
-                      run_excitation,
-                      true_parameters,
-                      weighted_least_squares,
+    DynamicFit,
+    ExcitationLog,
+    FilterSettings,
+    IdentificationData,
+    identification_data,
+    identify,
+    prediction_rms,
+    run_excitation,
+    true_parameters,
+    weighted_least_squares,
 )
 from .excitation import FourierExcitation, base_condition_number, optimise_excitation
 from .gravity import GravityFit, base_matrix, complete_consistent, fit_gravity, gravity_rows, identified_model
 from .payload import fit_with_payload, payload_device, payload_torques
 from .regressor import INERTIAL_NAMES, ClosedChainRegressor, ModelParameters
-from .static import EXPERIMENT_SETTINGS, StaticLog, StaticPlan, crossing, run_on_twin, run_static_experiment, static_plan
+from .static import (
+    EXPERIMENT_SETTINGS,
+    StaticLog,
+    StaticPlan,
+    crossing,
+    frozen_friction_from,
+    run_on_twin,
+    run_static_experiment,
+    static_plan,
+)
 from .study import RunResult, identification_run
 
 __all__ = ["BASE_KINDS", "EXPERIMENT_SETTINGS", "INERTIAL_NAMES", "BaseParameters", "ClosedChainRegressor",
            "ConsistentFit", "GravityFit", "ModelParameters", "StaticLog", "StaticPlan", "base_matrix", "base_parameters",
-           "complete_consistent", "consistent_fit", "crossing", "fit_gravity", "fit_with_payload", "gravity_rows",
-           "identified_model", "log_cholesky", "parameter_scales", "payload_device", "payload_torques", "random_states",
+           "complete_consistent", "consistent_fit", "crossing", "fit_gravity", "fit_with_payload", "frozen_friction_from",
+           "gravity_rows", "identified_model", "log_cholesky", "parameter_scales", "payload_device", "payload_torques",
+           "random_states",
            "run_on_twin", "run_static_experiment", "static_plan",
            "CALIBRATION_PARAMETERS", "GEOMETRY_PARAMETERS", "CalibrationReadings", "CalibrationResult", "NotIdentifiable",
            "calibrate", "collect_readings", "identifiability", "pose_plan", "with_encoder_offsets"]

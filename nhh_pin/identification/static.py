@@ -45,8 +45,8 @@ from ..hardware.payload import Payload
 from ..model import Device
 from ..validation import as_positive, as_vector
 
-__all__ = ["DEFAULT_DELTA", "EXPERIMENT_SETTINGS", "StaticLog", "StaticPlan", "crossing", "run_on_twin",
-           "run_static_experiment", "static_plan"]
+__all__ = ["DEFAULT_DELTA", "EXPERIMENT_SETTINGS", "StaticLog", "StaticPlan", "crossing", "frozen_friction_from",
+           "run_on_twin", "run_static_experiment", "static_plan"]
 
 Array = NDArray[np.float64]
 #: Position control during the experiment: the defaults but the rate filter's cutoff, 30 Hz instead of 300 (the
@@ -249,6 +249,15 @@ class StaticLog:
         """``(qa, torque)`` (N, 4) each: the two sides averaged (the Coulomb friction's parts cancel)."""
         return self.qa.mean(axis=1), self.torque.mean(axis=1)
 
+    def friction_band(self) -> Array:
+        """(N, 4) half the two sides' difference of the motor torques [N m]: the friction the motors paid at each pose.
+
+        Crossing a pose moves every joint at once at a constant rate, one way and back; what the two sides' commands
+        differ by is twice the friction against that motion (motor, capstan and the passive joints' share
+        together, Coulomb plus the crossing rate's viscous part), by the controller's nominal torque constants.
+        """
+        return np.abs(self.torque[:, 0] - self.torque[:, 1]) / 2.0
+
     def side(self, k: int) -> tuple[Array, Array]:
         """``(qa, torque)`` (N, 4) of one side only (0: crossed upwards, 1: downwards)."""
         if k not in (0, 1):
@@ -260,6 +269,30 @@ class StaticLog:
         idx = np.arange(self.n)[np.asarray(rows)]
         return StaticLog(self.design_vector, self.poses[idx], self.qa[idx], self.torque[idx], self.torque_std[idx],
                          self.t[idx], self.window, self.duration, self.compute_time, self.payload)
+
+
+def frozen_friction_from(log: StaticLog, device: Device, margin: float = 1.25) -> tuple[float, float, float, float]:
+    """The static friction of each joint [N m x 3, N] for :attr:`~nhh_pin.control.SafetySettings.frozen_friction`.
+
+    The largest friction band over the log's poses (:meth:`StaticLog.friction_band`, motor torques [N m]) brought to
+    the joints through the transmission's ratios, times ``margin`` (> 0; default 1.25: the band varies over the
+    workspace and with the direction of the motion, and the largest seen is not the largest there is). The frozen-
+    encoder rule then counts a push as one the device must yield to only beyond it.
+
+    Raises
+    ------
+    InputError
+        A bad margin, or a log from another design.
+    """
+    if not isinstance(log, StaticLog):
+        raise InputError(f"frozen_friction_from: expected a StaticLog (a static experiment's), got {type(log).__name__}")
+    m = as_positive(margin, "margin", "-")
+    if not np.allclose(log.design_vector, device.design.design_vector, rtol=0, atol=1e-9):
+        raise InputError(f"frozen_friction_from: the log was measured on the design "
+                         f"{np.round(log.design_vector * 1e3, 3).tolist()} mm, the device is "
+                         f"{np.round(device.design.design_vector * 1e3, 3).tolist()} mm")
+    efforts = device.transmission.ratios * log.friction_band().max(axis=0) * m
+    return (float(efforts[0]), float(efforts[1]), float(efforts[2]), float(efforts[3]))
 
 
 def crossing(device: Device, q_from: ArrayLike, q_to: ArrayLike, duration: float, ramp: float,

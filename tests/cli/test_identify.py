@@ -15,7 +15,7 @@ from nhh_pin.hardware.payload import Payload
 from nhh_pin.identification import ClosedChainRegressor, base_parameters
 from nhh_pin.identification.log_file import load_log, save_log
 from nhh_pin.identification.payload import payload_device
-from nhh_pin.identification.static import StaticLog, static_plan
+from nhh_pin.identification.static import StaticLog, frozen_friction_from, static_plan
 from nhh_pin.model import IdentifiedModel
 
 pytestmark = pytest.mark.slow
@@ -90,6 +90,21 @@ def test_on_the_twin_with_the_prior_and_without(tmp_path):
     for name in ("static_log.npz", "static_payload_log.npz"):
         assert load_log(tmp_path / name).n == 3
     assert load_log(tmp_path / "static_payload_log.npz").payload.mass == 2.0
+    # the static friction for the frozen-encoder rule, from the crossings' bands; the CAN session takes it from the log
+    friction = frozen_friction_from(load_log(tmp_path / "static_log.npz"), nh.load())
+    np.testing.assert_allclose(summary["frozen_friction"], friction, rtol=1e-12)
+    assert 2.0 * 1.25 < friction[3] < 7.0 * 1.25 * 1.1  # the shaft's 2-7 N (x the margin; viscous, torque constants)
+    assert "static friction at the joints" in out.stdout
+    sessions = {}
+    for extra in ([], ["--static-log", str(tmp_path / "static_log.npz")]):
+        can = subprocess.run([sys.executable, "scripts/canopen_drives.py", "--seed", "3", "--cycles", "1000", "--out",
+                              str(tmp_path / "can"), *extra], cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert can.returncode == 0, can.stderr
+        sessions[bool(extra)] = json.loads((tmp_path / "can" / "canopen.json").read_text())["statuses"]
+    assert f"static friction from {tmp_path / 'static_log.npz'}" in can.stdout
+    # the spring pulls the handle along the shaft against a hand that reverses: the shaft's friction holds it still
+    # at each reversal, which the rule took for a dead encoder without the friction
+    assert sessions[False].get("frozen_encoder", 0) > 100 and sessions[True].get("frozen_encoder", 0) < 20
     # the least squares alone: three poses do not pin the gravity down (a 21 g body's centre of mass moves by
     # metres), and the model is refused rather than written
     alone = identify("--logs", str(tmp_path), "--no-prior", "--out", str(tmp_path / "alone"))

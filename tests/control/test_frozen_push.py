@@ -7,8 +7,9 @@ import re
 import numpy as np
 import pytest
 
-from nhh_pin.control import HapticLoop
+from nhh_pin.control import HapticLoop, SafetySettings
 from nhh_pin.control.environments import Spring
+from nhh_pin.errors import InputError
 
 DT = 1e-3
 POSE = (0.3, math.radians(10), 0.0, 0.28)
@@ -36,3 +37,46 @@ def test_the_reported_push_is_the_force_along_the_joints_motion(device, compiled
     expected = abs(J[:, joint] @ F) / np.linalg.norm(J[:3, joint])
     assert push == pytest.approx(expected, abs=0.006)  # printed with 2 decimals
     assert expected > 0.5  # above frozen_force: the reason it tripped
+
+
+def _pushed(device, compiled, axis, safety):
+    """40 cycles still at POSE under a 5 N spring pull along the handle's axis ``axis``; the loop."""
+    q = device.ik(*POSE)
+    qa = device.actuated(q)
+    placement = device.pose(q).placement
+    spring = Spring(target_position=placement.translation + 0.01 * placement.rotation[:, axis], stiffness=500.0,
+                    damping=0.0)
+    loop = HapticLoop(device, spring, safety, compiled=compiled)
+    loop.start(q)
+    for k in range(40):
+        loop.step(qa, k * DT)
+    return loop
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_push_the_joints_friction_holds_is_no_frozen_encoder(device, compiled):
+    """Along the shaft the push is 5 N (the translation's column of J_h is a unit vector): with the translation's
+    static friction at 6 N the still reading is what the device does; at 4 N, 1 N beyond it (> frozen_force 0.5), it
+    is a fault. Laterally, the revolute joints' friction efforts [N m] over their columns' lengths [m]."""
+    shaft_held = _pushed(device, compiled, 2, SafetySettings(frozen_friction=(0.0, 0.0, 0.0, 6.0)))
+    assert shaft_held.fault is None and not shaft_held.events
+    shaft_free = _pushed(device, compiled, 2, SafetySettings(frozen_friction=[0.0, 0.0, 0.0, 4.0]))
+    assert shaft_free.fault is not None and "translation reading" in shaft_free.fault.message
+    assert "pushes 5.00 N along joint 4's motion (beyond the 4.50 N" in shaft_free.fault.message
+    J = shaft_held.terms.J_h
+    col = np.linalg.norm(J[:3, :3], axis=0)
+    F = np.r_[5.0 * device.pose(device.ik(*POSE)).placement.rotation[:, 0], np.zeros(3)]
+    push = np.abs(J[:, :3].T @ F) / col  # [N] along each revolute joint's motion
+    holds = tuple((push * col * 1.1).tolist()) + (6.0,)  # each joint's friction 10 % above its push
+    lateral_held = _pushed(device, compiled, 0, SafetySettings(frozen_friction=holds))
+    assert lateral_held.fault is None
+    short = tuple(((push - 1.0).clip(0.0) * col).tolist()) + (6.0,)  # 1 N beyond each joint's friction
+    lateral_free = _pushed(device, compiled, 0, SafetySettings(frozen_friction=short))
+    assert lateral_free.fault is not None and "all four readings" in lateral_free.fault.message
+
+
+@pytest.mark.parametrize("bad", [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0, -1.0), (0.0, 0.0, 0.0, math.nan), "abcd",
+                                 (0.0, 0.0, True, 0.0)])
+def test_bad_frozen_friction_is_an_input_error(bad):
+    with pytest.raises(InputError, match="frozen_friction"):
+        SafetySettings(frozen_friction=bad)

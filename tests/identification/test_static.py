@@ -18,10 +18,12 @@ from nhh_pin.identification import (
     crossing,
     fit_gravity,
     fit_with_payload,
+    frozen_friction_from,
     identified_model,
     run_on_twin,
     static_plan,
 )
+from nhh_pin.identification.static import DEFAULT_DELTA
 from nhh_pin.model import IdentifiedModel
 
 
@@ -193,3 +195,17 @@ def test_the_experiment_on_the_twin_averages_the_coulomb_friction_away(device):
         assert np.abs(both[k] - truth).max() < 0.25 * single.min()
         assert single.min() > 5e-3  # the friction band: several mN m each side
     assert np.all(log.torque_std > 0)
+    # the band is the plant's friction against the crossing's motion, paid by the motors: S^T c sign(S qa_dot)
+    band = log.friction_band()
+    for k in range(log.n):
+        q = device.fk(qa[k], q_guess=plan.configurations[k])
+        S = device.velocity_map(q)
+        paid = S.T @ (sim.twin.coulomb * np.sign(S @ DEFAULT_DELTA)) / device.transmission.ratios / f
+        np.testing.assert_allclose(band[k], np.abs(paid), rtol=0.12, atol=1e-3)
+        assert band[k, 3] * device.transmission.ratios[3] > 2.0  # the shaft's 2-7 N
+    ff = frozen_friction_from(log, device)
+    np.testing.assert_allclose(ff, 1.25 * device.transmission.ratios * band.max(axis=0), rtol=1e-12)
+    with pytest.raises(InputError, match="margin"):
+        frozen_friction_from(log, device, margin=0.0)
+    with pytest.raises(InputError, match="measured on the design"):
+        frozen_friction_from(log, nhh_pin.load(nhh_pin.Design(a=0.05)))
