@@ -443,11 +443,25 @@ class PositionLoop:
             raise NhhError("no reference and no reading yet: start(q0), or run a cycle first")
         return dev.fk(self.qa, q_guess=dev.home() if self._q_guess is None else self._q_guess), np.zeros(4)
 
+    def _reference_acceleration(self) -> Vector:
+        """The reference's acceleration (4,) [rad/s^2 x 3, m/s^2] at the last cycle's sample, within the limits.
+
+        A stop planned from the rates alone would start from zero acceleration: called while the reference
+        decelerates towards a goal at the stroke's end, it would first re-accelerate and plan past the goal.
+        """
+        traj = self.trajectory
+        if traj is None or self._t0 is None or self._t_prev is None or self._done:
+            return np.zeros(4)
+        k = min(traj.samples - 1, max(0, round((self._t_prev - self._t0) / traj.dt)))
+        limit = np.array(self.settings.max_acceleration)
+        return np.clip(traj.qdd[k], -limit, limit)
+
     def hold(self, pose: tuple[float, float, float, float] | None = None) -> None:
         """Hold the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] (default: where the reference, or the handle, is).
 
         The pose must lie within the tracking bound of the current reference (far poses: :meth:`move_to`). In
-        mid-move, the reference stops along a jerk-limited joint move (``stop_jerk``) from its current rates (ruckig) and
+        mid-move, the reference stops along a jerk-limited joint move (``stop_jerk``) from its current rates and
+        accelerations (ruckig) and
         returns to where it was when called (or goes to ``pose``): a reference that stopped at once would
         trip the rate tracking stop.
 
@@ -460,9 +474,10 @@ class PositionLoop:
         """
         q_now, rate = self._configuration()
         s = self.settings
-        if np.abs(rate).max() > 0:  # in mid-move: a jerk-limited stop from the reference's rates, back to where it was
+        if np.abs(rate).max() > 0:  # in mid-move: a jerk-limited stop from the reference's state, back to where it was
             q_goal = q_now if pose is None else self._pose_configuration(pose)
-            traj = joint_move(self.device, q_now, q_goal, s.max_velocity, s.max_acceleration, s.stop_jerk, s.dt, rate)
+            traj = joint_move(self.device, q_now, q_goal, s.max_velocity, s.max_acceleration, s.stop_jerk, s.dt, rate,
+                              self._reference_acceleration())
             traj.check(s.max_velocity, s.max_acceleration)
             self._begin(traj)
             return

@@ -426,6 +426,29 @@ def test_hold_in_mid_move_stops_at_the_stop_jerk_sharper_and_shorter_than_a_plan
         PositionSettings(stop_jerk=(600.0, 0.0, 600.0, 60.0))
 
 
+def test_hold_while_decelerating_to_a_goal_at_the_strokes_end_stops_short_of_it(device):
+    """A stop planned from the reference's rates alone started from zero acceleration: called while the reference
+    decelerated towards a goal near the stroke's end it re-accelerated, planned past the range and was refused
+    (UnreachablePose; review: 18 of 100 instants of this move under the earlier defaults). From the reference's
+    acceleration too, every instant's stop stays within the goal."""
+    start, goal = (0.0, 0.0, 0.0, 0.225), (0.0, 0.0, 0.0, 0.3305)
+    settings = PositionSettings(stop_jerk=(600.0, 600.0, 600.0, 60.0), max_jerk=(600.0, 600.0, 600.0, 60.0))
+    plan = None
+    for k_hold in range(5, 640, 5):
+        loop = PositionLoop(device, settings, compiled=False)
+        loop.start(device.ik(*start))
+        plan = loop.move_to(goal, space="joint")
+        if k_hold >= plan.samples - 1:
+            break
+        for k in range(k_hold + 1):
+            loop.step(plan.q[k], k * DT)
+        loop.hold()
+        stop = loop.trajectory
+        np.testing.assert_allclose(stop.qdd[0], plan.qdd[k_hold], atol=1e-9)  # from the reference's acceleration
+        assert stop.q[:, 3].max() <= goal[3] + 1e-9
+    assert plan is not None and plan.samples > 300
+
+
 def test_no_law_compiles_in_a_cycle_after_construction(device):
     """The warm-up compiles every law with the argument types of a cycle: a cold numba cache cost the first two cycles
     153 and 82 ms (position_command_into and rate_check with writable readings; review)."""
