@@ -101,8 +101,8 @@ def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: flo
 
 def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vector, freeze_rates: Vector, lo: Vector,
                 hi: Vector, frozen_time: float, J_h: Vector, F: Vector, frozen_force: float,
-                frozen_friction: Vector) -> tuple[int, int, float, float]:
-    """The frozen-encoder rules: ``(code, joint, still time [s], rate or push)``; code 0 when neither applies.
+                frozen_friction: Vector) -> tuple[int, int, float, float, float]:
+    """The frozen-encoder rules: ``(code, joint, still time [s], rate or push, its threshold)``; code 0: neither.
 
     Code 1, an exact stop: a reading still for ``frozen_time`` [s] (``t - still_since``) right after
     moving faster than its ``freeze_rates`` [rad/s, m/s] (``rate_at_change``), not at a mechanical
@@ -110,7 +110,7 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
     or all four, still while the wrench ``F`` (6,) [N, N m] pushes along the joint's motion,
     ``|J_h[:, k] . F| / max(|J_h[:3, k]|, 1e-3)`` [N], more than ``frozen_force`` [N] beyond what the joint's
     friction holds, ``frozen_friction[k] / max(|J_h[:3, k]|, 1e-3)`` (``frozen_friction`` (4,) the static friction
-    efforts at the joints [N m x 3, N]); the push is returned.
+    efforts at the joints [N m x 3, N]); the push [N] and that threshold [N] are returned.
     The first joint that applies is named (the translation first for code 2).
     """
     slack = 1e-9  # stamps are sums of float periods
@@ -120,12 +120,13 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
         still[k] = t - still_since[k] >= frozen_time - slack
         n_still += 1 if still[k] else 0
     if n_still == 0:
-        return 0, -1, 0.0, 0.0
+        return 0, -1, 0.0, 0.0, 0.0
     for k in range(4):
         if still[k] and rate_at_change[k] > freeze_rates[k] and not (qa[k] <= lo[k] or qa[k] >= hi[k]):
-            return 1, k, t - still_since[k], rate_at_change[k]
+            return 1, k, t - still_since[k], rate_at_change[k], freeze_rates[k]
     push = np.empty(4)
     beyond = np.empty(4, dtype=np.bool_)
+    held = np.empty(4)
     first = -1
     for k in range(4):
         acc = 0.0
@@ -134,14 +135,15 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
         col = math.sqrt(J_h[0, k] * J_h[0, k] + J_h[1, k] * J_h[1, k] + J_h[2, k] * J_h[2, k])
         col = max(col, 1e-3)
         push[k] = abs(acc) / col
-        beyond[k] = push[k] > frozen_force + frozen_friction[k] / col
+        held[k] = frozen_force + frozen_friction[k] / col
+        beyond[k] = push[k] > held[k]
         if first < 0 and still[k] and beyond[k]:
             first = k
     if still[3] and beyond[3]:
-        return 2, 3, t - still_since[3], push[3]
+        return 2, 3, t - still_since[3], push[3], held[3]
     if n_still == 4 and first >= 0:
-        return 2, first, t - still_since[first], push[first]
-    return 0, -1, 0.0, 0.0
+        return 2, first, t - still_since[first], push[first], held[first]
+    return 0, -1, 0.0, 0.0, 0.0
 
 
 def jump_bounds(qa: Vector, qa_accepted: Vector, rates: Vector, elapsed: float, p: Vector, p_accepted: Vector,
@@ -292,7 +294,7 @@ class LawSet(NamedTuple):
     check_reading: Callable[..., int]
     clock_ok: Callable[..., bool]
     stillness_into: Callable[..., float]
-    frozen_rule: Callable[..., tuple[int, int, float, float]]
+    frozen_rule: Callable[..., tuple[int, int, float, float, float]]
     jump_bounds: Callable[..., tuple[float, float]]
     gravity_fallback_into: Callable[..., None]
     update_rates: Callable[..., float]

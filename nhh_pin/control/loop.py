@@ -624,7 +624,7 @@ class HapticLoop:
     def _frozen(self, t: float, qa: Vector, J_h: Vector, F_env: Vector) -> Vector | None:
         """The frozen-encoder rules (module docstring, :func:`~nhh_pin.control.laws.frozen_rule`): a fault, or None."""
         s = self.safety
-        code, k, still_for, value = self.laws.frozen_rule(t, qa, self._still_since, self._rate_at_change,
+        code, k, still_for, value, held = self.laws.frozen_rule(t, qa, self._still_since, self._rate_at_change,
                                                           self._freeze_rates, self._lo, self._hi, s.frozen_time,
                                                           J_h, F_env, s.frozen_force, self._frozen_friction)
         if code == 1:  # an exact stop right after moving: the encoders no longer tell the pose
@@ -638,11 +638,10 @@ class HapticLoop:
                                                     f"right after moving at {value:.3g} {unit}: pose lost")
         if code == 2:  # pushed but still: the translation (a fine reading), or all four readings
             which = "the translation reading" if k == 3 else "all four readings"
-            held = s.frozen_force + self._frozen_friction[k] / max(float(np.linalg.norm(J_h[:3, k])), 1e-3)
             return self._fault(t, "frozen_encoder", f"{which} unchanged for {1e3 * still_for:.1f} ms while the "
                                                     f"environment pushes {value:.2f} N along joint {k + 1}'s motion "
-                                                    f"(beyond the {held:.2f} N of frozen_force and its frozen_friction):"
-                                                    " no wrench until it moves (the pose is kept)")
+                                                    f"(beyond its threshold {held:.2f} N: frozen_force + the joint's "
+                                                    "frozen_friction): no wrench until it moves (the pose is kept)")
         return None
 
     # ------------------------------------------------------------------ cycle

@@ -229,13 +229,19 @@ class SafetySettings:
         if self.speed_limit > self.max_speed:
             raise InputError(f"SafetySettings: speed_limit {self.speed_limit} must not exceed max_speed {self.max_speed}")
         ff = self.frozen_friction
-        if isinstance(ff, (list, np.ndarray)):  # (any sequence of four: kept as a tuple, hashable like the rest)
-            ff = tuple(ff.tolist() if isinstance(ff, np.ndarray) else ff)
-            object.__setattr__(self, "frozen_friction", ff)
-        if not (isinstance(ff, tuple) and len(ff) == 4
-                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x >= 0
-                        for x in ff)):
+        given = ff.tolist() if isinstance(ff, np.ndarray) and ff.ndim == 1 else ff
+        if not (isinstance(given, (tuple, list)) and len(given) == 4
+                and all(isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+                        and math.isfinite(x) and x >= 0 for x in given)):
             raise InputError(f"SafetySettings.frozen_friction: expected 4 finite values >= 0 [N m x 3, N], got {ff!r}")
+        ff = (float(given[0]), float(given[1]), float(given[2]), float(given[3]))  # (a tuple of floats, hashable)
+        object.__setattr__(self, "frozen_friction", ff)
+        # the rendered force is capped at max_force: beyond it the rule would be off along the shaft, silently (the
+        # switch that lifts the rule on purpose is a large frozen_force, as a fixture needs)
+        if ff[3] > 0 and self.frozen_force + ff[3] >= self.max_force:
+            raise InputError(f"SafetySettings.frozen_friction: the translation's {ff[3]:g} N plus frozen_force "
+                             f"{self.frozen_force:g} N reaches max_force {self.max_force:g} N, beyond any push the loop "
+                             "renders: the pushed-but-still rule would never trip along the shaft")
         res = self.encoder_resolution
         if not (isinstance(res, tuple) and len(res) == 4
                 and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0

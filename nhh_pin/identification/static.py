@@ -275,9 +275,16 @@ def frozen_friction_from(log: StaticLog, device: Device, margin: float = 1.25) -
     """The static friction of each joint [N m x 3, N] for :attr:`~nhh_pin.control.SafetySettings.frozen_friction`.
 
     The largest friction band over the log's poses (:meth:`StaticLog.friction_band`, motor torques [N m]) brought to
-    the joints through the transmission's ratios, times ``margin`` (> 0; default 1.25: the band varies over the
+    the joints through the transmission's ratios, times ``margin`` (>= 1; default 1.25: the band varies over the
     workspace and with the direction of the motion, and the largest seen is not the largest there is). The frozen-
     encoder rule then counts a push as one the device must yield to only beyond it.
+
+    What it is and is not: the friction at the crossings' constant rate (sliding, not a break-away peak, which a real
+    device may have above it), by the controller's nominal torque constants, against a motion of all four joints
+    at once. Along the shaft that is the translation's own friction (on the twin within 0.3 % of its truth); at the
+    revolute joints the friction a push along one joint's motion meets varies with the pose and the direction
+    (on a 14-pose log of the paper design, -25 % to +17 % of the twin's), so the value there is an estimate. The
+    log records the design's lengths, not its transmission: the device's ratios convert it.
 
     Raises
     ------
@@ -286,7 +293,16 @@ def frozen_friction_from(log: StaticLog, device: Device, margin: float = 1.25) -
     """
     if not isinstance(log, StaticLog):
         raise InputError(f"frozen_friction_from: expected a StaticLog (a static experiment's), got {type(log).__name__}")
+    if not isinstance(device, Device):
+        raise InputError(f"frozen_friction_from: expected a Device, got {type(device).__name__}")
+    log.check()  # (a non-finite torque names its pose)
+    if log.n < 2:
+        raise InputError(f"frozen_friction_from: expected a log of at least 2 poses (the friction varies over the "
+                         f"workspace), got {log.n}")
     m = as_positive(margin, "margin", "-")
+    if m < 1.0:
+        raise InputError(f"frozen_friction_from: margin {m:g} is below 1: the threshold would be below the friction "
+                         "measured")
     if not np.allclose(log.design_vector, device.design.design_vector, rtol=0, atol=1e-9):
         raise InputError(f"frozen_friction_from: the log was measured on the design "
                          f"{np.round(log.design_vector * 1e3, 3).tolist()} mm, the device is "

@@ -62,7 +62,7 @@ def test_a_push_the_joints_friction_holds_is_no_frozen_encoder(device, compiled)
     assert shaft_held.fault is None and not shaft_held.events
     shaft_free = _pushed(device, compiled, 2, SafetySettings(frozen_friction=[0.0, 0.0, 0.0, 4.0]))
     assert shaft_free.fault is not None and "translation reading" in shaft_free.fault.message
-    assert "pushes 5.00 N along joint 4's motion (beyond the 4.50 N" in shaft_free.fault.message
+    assert "pushes 5.00 N along joint 4's motion (beyond its threshold 4.50 N" in shaft_free.fault.message
     J = shaft_held.terms.J_h
     col = np.linalg.norm(J[:3, :3], axis=0)
     F = np.r_[5.0 * device.pose(device.ik(*POSE)).placement.rotation[:, 0], np.zeros(3)]
@@ -76,7 +76,15 @@ def test_a_push_the_joints_friction_holds_is_no_frozen_encoder(device, compiled)
 
 
 @pytest.mark.parametrize("bad", [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0, -1.0), (0.0, 0.0, 0.0, math.nan), "abcd",
-                                 (0.0, 0.0, True, 0.0)])
+                                 (0.0, 0.0, True, 0.0), np.array(1.0), np.zeros((2, 2)), (0.0, 0.0, 0.0, 9.5),
+                                 (1e300,) * 4])
 def test_bad_frozen_friction_is_an_input_error(bad):
+    """Including a shaft friction that with frozen_force reaches max_force (10 N): the rule would be off."""
     with pytest.raises(InputError, match="frozen_friction"):
         SafetySettings(frozen_friction=bad)
+
+
+def test_frozen_friction_is_kept_as_four_floats():
+    for given in ([0.1, 0.2, 0.3, 4], np.array([0.1, 0.2, 0.3, 4.0], dtype=np.float32), (np.float32(0.1), 0, 0, 4)):
+        ff = SafetySettings(frozen_friction=given).frozen_friction
+        assert isinstance(ff, tuple) and all(type(x) is float for x in ff) and ff[3] == 4.0

@@ -46,8 +46,8 @@ def test_still_readings_under_a_push_name_the_translation_or_all_four(device, co
     placement = device.pose(q).placement
     shaft, lateral = placement.rotation[:, 2], placement.rotation[:, 0]
     for direction, text in ((shaft, r"the translation reading unchanged for 30\.0 ms while the environment pushes "
-                                    r"[0-9.]+ N along joint 4's motion \(beyond the 0\.50 N of frozen_force and its "
-                                    r"frozen_friction\): no wrench until it moves \(the pose is kept\)"),
+                                    r"[0-9.]+ N along joint 4's motion \(beyond its threshold 0\.50 N: frozen_force \+ the "
+                                    r"joint's frozen_friction\): no wrench until it moves \(the pose is kept\)"),
                             (lateral, r"all four readings unchanged for 30\.0 ms while the environment pushes "
                                       r"[0-9.]+ N along joint [123]'s motion")):
         spring = Spring(target_position=placement.translation + 0.01 * direction, stiffness=500.0, damping=0.0)

@@ -205,7 +205,17 @@ def test_the_experiment_on_the_twin_averages_the_coulomb_friction_away(device):
         assert band[k, 3] * device.transmission.ratios[3] > 2.0  # the shaft's 2-7 N
     ff = frozen_friction_from(log, device)
     np.testing.assert_allclose(ff, 1.25 * device.transmission.ratios * band.max(axis=0), rtol=1e-12)
-    with pytest.raises(InputError, match="margin"):
-        frozen_friction_from(log, device, margin=0.0)
+    for margin in (0.0, 0.9, float("nan")):
+        with pytest.raises(InputError, match="margin"):
+            frozen_friction_from(log, device, margin=margin)
+    with pytest.raises(InputError, match="at least 2 poses"):
+        frozen_friction_from(log.select([0]), device)
+    with pytest.raises(InputError, match="expected a Device"):
+        frozen_friction_from(log, None)
+    torque = log.torque.copy()
+    torque[1, 0, 2] = np.nan
+    bad = StaticLog(log.design_vector, log.poses, log.qa, torque, log.torque_std, log.t, log.window)
+    with pytest.raises(InputError, match="non-finite values at pose 1"):
+        frozen_friction_from(bad, device)
     with pytest.raises(InputError, match="measured on the design"):
         frozen_friction_from(log, nhh_pin.load(nhh_pin.Design(a=0.05)))
