@@ -38,7 +38,7 @@ def test_the_default_limits_start_a_move_gently_enough_for_the_twins_static_fric
     (now,) = position_census(nhh_pin.Design(), seeds=[3], moves=2)
     assert [m.space for m in now.moves] == [m.space for m in before.moves] == ["handle", "joint"]
     assert [m.goal for m in now.moves] == [m.goal for m in before.moves]
-    assert before.moves[1].rate_ratio > 0.95
+    assert before.stops == 1 and before.moves[1].stopped and before.moves[1].rate_ratio >= 1.0
     assert now.stops == 0 and now.failure is None and max(m.rate_ratio for m in now.moves) < 0.8
     assert now.moves[1].duration > before.moves[1].duration  # (the price: a slower start)
 
