@@ -166,7 +166,7 @@ class PositionSettings:
     tracking_bound: _Four = (0.01, 0.01, 0.01, 0.001)
     rate_bound: _Four = (0.3, 0.3, 0.3, 0.03)
     rate_cutoff: float = 20.0
-    max_velocity: _Four = (3.0, 3.0, 3.0, 0.3)
+    max_velocity: _Four = (2.0, 2.0, 2.0, 0.3)
     max_acceleration: _Four = (30.0, 30.0, 30.0, 3.0)
     max_jerk: _Four = (150.0, 150.0, 150.0, 15.0)
     stop_jerk: _Four = (600.0, 600.0, 600.0, 60.0)

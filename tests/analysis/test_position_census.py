@@ -31,9 +31,9 @@ def test_a_census_with_a_bound_too_tight_records_the_stop_and_ends_the_twin():
 def test_the_default_limits_start_a_move_gently_enough_for_the_twins_static_friction():
     """Seed 3's joint-space move: stuck in static friction while its reference accelerates, a joint's rate error
     came to the bound (1.006 of it, a false stop) under the defaults of 2026-12-23 (jerk 600 rad/s^3, damping ratio
-    0.4); the gentler start and the better damped modes of today's defaults leave it at 0.64."""
+    0.4, 3 rad/s); the gentler start, the better damped modes and the lower rates of today's defaults leave it below 0.8."""
     previous = PositionSettings(damping_ratio=0.4, max_jerk=(600.0, 600.0, 600.0, 60.0), handle_jerk=20.0,
-                                torsion_jerk=100.0)
+                                torsion_jerk=100.0, max_velocity=(3.0, 3.0, 3.0, 0.3))
     (before,) = position_census(nhh_pin.Design(), seeds=[3], moves=2, settings=previous)
     (now,) = position_census(nhh_pin.Design(), seeds=[3], moves=2)
     assert [m.space for m in now.moves] == [m.space for m in before.moves] == ["handle", "joint"]
