@@ -125,7 +125,6 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
         if still[k] and rate_at_change[k] > freeze_rates[k] and not (qa[k] <= lo[k] or qa[k] >= hi[k]):
             return 1, k, t - still_since[k], rate_at_change[k], freeze_rates[k]
     push = np.empty(4)
-    beyond = np.empty(4, dtype=np.bool_)
     held = np.empty(4)
     first = -1
     for k in range(4):
@@ -136,10 +135,9 @@ def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vecto
         col = max(col, 1e-3)
         push[k] = abs(acc) / col
         held[k] = frozen_force + frozen_friction[k] / col
-        beyond[k] = push[k] > held[k]
-        if first < 0 and still[k] and beyond[k]:
+        if first < 0 and still[k] and push[k] > held[k]:
             first = k
-    if still[3] and beyond[3]:
+    if still[3] and push[3] > held[3]:
         return 2, 3, t - still_since[3], push[3], held[3]
     if n_still == 4 and first >= 0:
         return 2, first, t - still_since[first], push[first], held[first]

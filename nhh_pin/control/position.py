@@ -434,14 +434,19 @@ class PositionLoop:
         dev = self.device
         traj = self.trajectory
         if traj is not None:
-            k = 0 if self._t0 is None or self._t_prev is None else \
-                min(traj.samples - 1, max(0, round((self._t_prev - self._t0) / traj.dt)))
+            k = self._sample_index(traj)
             if self._t0 is None or self._done or k == traj.samples - 1:
                 return traj.configurations[-1 if self._done else k].copy(), np.zeros(4)
             return dev.fk(self.reference, q_guess=traj.configurations[k]), self.rate_reference
         if self.qa is None:
             raise NhhError("no reference and no reading yet: start(q0), or run a cycle first")
         return dev.fk(self.qa, q_guess=dev.home() if self._q_guess is None else self._q_guess), np.zeros(4)
+
+    def _sample_index(self, traj: JointTrajectory) -> int:
+        """The sample of ``traj`` the last cycle stepped on (0 before the first cycle of it)."""
+        if self._t0 is None or self._t_prev is None:
+            return 0
+        return int(min(traj.samples - 1, max(0, round((self._t_prev - self._t0) / traj.dt))))
 
     def _reference_acceleration(self) -> Vector:
         """The reference's acceleration (4,) [rad/s^2 x 3, m/s^2] at the last cycle's sample, within the limits.
@@ -452,9 +457,8 @@ class PositionLoop:
         traj = self.trajectory
         if traj is None or self._t0 is None or self._t_prev is None or self._done:
             return np.zeros(4)
-        k = min(traj.samples - 1, max(0, round((self._t_prev - self._t0) / traj.dt)))
         limit = np.array(self.settings.max_acceleration)
-        return np.clip(traj.qdd[k], -limit, limit)
+        return np.clip(traj.qdd[self._sample_index(traj)], -limit, limit)
 
     def hold(self, pose: tuple[float, float, float, float] | None = None) -> None:
         """Hold the task pose ``(psi, theta, phi, T)`` [rad, rad, rad, m] (default: where the reference, or the handle, is).

@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..model.handle import SingularityBlend
+from ..validation import as_vector
 from .laws import limit_wrench_into, output_into
 from .stiffness import StiffnessCap
 
@@ -228,12 +229,9 @@ class SafetySettings:
                 raise InputError(f"SafetySettings.{name}: expected an integer >= 1, got {v!r}")
         if self.speed_limit > self.max_speed:
             raise InputError(f"SafetySettings: speed_limit {self.speed_limit} must not exceed max_speed {self.max_speed}")
-        ff = self.frozen_friction
-        given = ff.tolist() if isinstance(ff, np.ndarray) and ff.ndim == 1 else ff
-        if not (isinstance(given, (tuple, list)) and len(given) == 4
-                and all(isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
-                        and math.isfinite(x) and x >= 0 for x in given)):
-            raise InputError(f"SafetySettings.frozen_friction: expected 4 finite values >= 0 [N m x 3, N], got {ff!r}")
+        given = as_vector(self.frozen_friction, 4, "SafetySettings.frozen_friction [N m x 3, N]")
+        if (given < 0).any():
+            raise InputError(f"SafetySettings.frozen_friction: expected values >= 0 [N m x 3, N], got {given.tolist()}")
         ff = (float(given[0]), float(given[1]), float(given[2]), float(given[3]))  # (a tuple of floats, hashable)
         object.__setattr__(self, "frozen_friction", ff)
         # the rendered force is capped at max_force: beyond it the rule would be off along the shaft, silently (the

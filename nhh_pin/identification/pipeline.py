@@ -126,9 +126,7 @@ def identify_static(device: Device, log: StaticLog, loaded: StaticLog, source: s
     for name, lg in (("log", log), ("loaded", loaded)):
         if not isinstance(lg, StaticLog):
             raise InputError(f"{name}: expected a StaticLog, got {type(lg).__name__}")
-        if not np.allclose(lg.design_vector, device.design.design_vector, rtol=0, atol=1e-9):
-            raise InputError(f"{name}: measured on the design {np.round(lg.design_vector * 1e3, 3).tolist()} mm, "
-                             f"the device is {np.round(device.design.design_vector * 1e3, 3).tolist()} mm")
+        lg.check_device(device, name)
     reg = ClosedChainRegressor(device)
     base = base_parameters(reg, "gravity")
     ls = fit_with_payload(log, loaded, reg, base, guesses=guesses)

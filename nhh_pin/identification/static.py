@@ -251,6 +251,15 @@ class StaticLog:
         """``(qa, torque)`` (N, 4) each: the two sides averaged (the Coulomb friction's parts cancel)."""
         return self.qa.mean(axis=1), self.torque.mean(axis=1)
 
+    def check_device(self, device: Device, name: str = "log") -> None:
+        """Raise :class:`~nhh_pin.errors.InputError` unless the log was measured on ``device``'s design.
+
+        ``name``: the argument's, for the message.
+        """
+        if not np.allclose(self.design_vector, device.design.design_vector, rtol=0, atol=1e-9):
+            raise InputError(f"{name}: measured on the design {np.round(self.design_vector * 1e3, 3).tolist()} mm, "
+                             f"the device is {np.round(device.design.design_vector * 1e3, 3).tolist()} mm")
+
     def friction_band(self) -> Array:
         """(N, 4) half the two sides' difference of the motor torques [N m]: the friction the motors paid at each pose.
 
@@ -305,10 +314,7 @@ def frozen_friction_from(log: StaticLog, device: Device, margin: float = 1.25) -
     if m < 1.0:
         raise InputError(f"frozen_friction_from: margin {m:g} is below 1: the threshold would be below the friction "
                          "measured")
-    if not np.allclose(log.design_vector, device.design.design_vector, rtol=0, atol=1e-9):
-        raise InputError(f"frozen_friction_from: the log was measured on the design "
-                         f"{np.round(log.design_vector * 1e3, 3).tolist()} mm, the device is "
-                         f"{np.round(device.design.design_vector * 1e3, 3).tolist()} mm")
+    log.check_device(device, "frozen_friction_from: log")
     efforts = device.transmission.ratios * log.friction_band().max(axis=0) * m
     return (float(efforts[0]), float(efforts[1]), float(efforts[2]), float(efforts[3]))
 
