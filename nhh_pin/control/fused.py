@@ -47,46 +47,49 @@ __all__ = ["C_SIZE", "SENSE_CODES", "render_normal", "sense_normal", "sense_cons
 Vector = NDArray[np.float64]
 
 #: Layout of :func:`sense_normal`'s constants: joint-range centres (3), lower and upper readings (4 each),
-#: range margin, min_dt, stale_timeout, frozen_rate_window, warm max_step, rate and twist cutoffs,
-#: uncertain_below, jump_speed, max_acceleration, the filter's time constant, encoder resolution (4), max_speed.
-(C_CENTERS, C_LO, C_HI, C_MARGIN, C_MIN_DT, C_STALE, C_WINDOW, C_MAX_STEP, C_CUT_Q, C_CUT_T, C_UNCERTAIN, C_JUMP_SPEED,
- C_MAX_ACC, C_TAU, C_RES, C_MAX_SPEED, C_SIZE) = 0, 3, 7, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 26, 27
+#: range margin, min_dt, stale_timeout, warm max_step, rate and twist cutoffs, uncertain_below, jump_speed,
+#: max_acceleration, the filter's time constant, encoder resolution (4), max_speed, the stop-rate fit's times (4),
+#: frozen_rate_window.
+(C_CENTERS, C_LO, C_HI, C_MARGIN, C_MIN_DT, C_STALE, C_MAX_STEP, C_CUT_Q, C_CUT_T, C_UNCERTAIN, C_JUMP_SPEED,
+ C_MAX_ACC, C_TAU, C_RES, C_MAX_SPEED, C_RATE_T, C_LONG, C_SIZE) = (0, 3, 7, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21,
+                                                                   25, 26, 30, 31)
 #: Why :func:`sense_normal` left a cycle to the stages (its return code; 0: the cycle was run).
 SENSE_CODES = ("run", "reading", "clock", "warm_step", "terms", "uncertain", "jump", "no_rate", "speed")
 
 
 def sense_constants(centers: Vector, lo: Vector, hi: Vector, margin: float, min_dt: float, stale_timeout: float,
-                    window_time: float, max_step: float, cutoff_q: float, cutoff_t: float, uncertain_below: float,
-                    jump_speed: float, max_acceleration: float, tau_filter: float, resolution: Vector,
-                    max_speed: float) -> Vector:
+                    rate_times: Vector, long_time: float, max_step: float, cutoff_q: float, cutoff_t: float,
+                    uncertain_below: float, jump_speed: float, max_acceleration: float, tau_filter: float,
+                    resolution: Vector, max_speed: float) -> Vector:
     """The constants of :func:`sense_normal`, packed (layout ``C_*``), read-only."""
-    c = np.concatenate([centers, lo, hi, [margin, min_dt, stale_timeout, window_time, max_step, cutoff_q, cutoff_t,
-                                          uncertain_below, jump_speed, max_acceleration, tau_filter], resolution,
-                        [max_speed]]).astype(np.float64)
+    c = np.concatenate([centers, lo, hi, [margin, min_dt, stale_timeout, max_step, cutoff_q, cutoff_t, uncertain_below,
+                                          jump_speed, max_acceleration, tau_filter], resolution, [max_speed],
+                        rate_times, [long_time]]).astype(np.float64)
     c.flags.writeable = False
     return c
 
 
 def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArray[np.int64], wf: Vector,
-                 q_guess: Vector, ci: NDArray[np.int64], cf: Vector, grav: Vector, seen: Vector, has_old: bool,
-                 t_old: float, qa_old: Vector, qa_prev: Vector, t_qa_prev: float, p_prev: Vector, R_prev: Vector,
+                 q_guess: Vector, ci: NDArray[np.int64], cf: Vector, grav: Vector, seen: Vector, t_seen: float,
+                 qa_prev: Vector, t_qa_prev: float, p_prev: Vector, R_prev: Vector,
                  t_p_prev: float, p_accepted: Vector, t_accepted: float, qa_accepted: Vector, settled: bool,
-                 ratios: Vector, limits: Vector, still_since: Vector, rate_at_change: Vector, rates: Vector,
-                 twist: Vector, buf: Vector, packed: Vector) -> tuple[int, float, float]:
+                 ratios: Vector, limits: Vector, still_since: Vector, rate_at_change: Vector, stop_fit: NDArray[np.float64],
+                 rates: Vector, twist: Vector, buf: Vector, packed: Vector) -> tuple[int, float, float]:
     """A tracked cycle without an IMU sample, from the reading to the handle state: ``(code, speed, still)``.
 
     In the order of the loop's stages: :func:`~nhh_pin.control.laws.check_reading` (on ``qa``, the
     loop's copy of the reading, in place), :func:`~nhh_pin.control.laws.clock_ok` (``t - t_prev``),
-    :func:`~nhh_pin.control.laws.stillness_into` (the previous reading ``seen``, the window's oldest
-    ``qa_old`` at ``t_old``), the warm step from ``q_guess`` (:func:`~nhh_pin.kinematics.compiled_warm.warm_entry`,
-    constants ``wi``, ``wf``), the handle terms (:func:`~nhh_pin.model.compiled_terms.chain_terms`,
-    constants ``ci``, ``cf``, gravity ``grav``), the near-singular zone (``uncertain_below``),
-    :func:`~nhh_pin.control.laws.jump_bounds` from the last accepted pose, the gravity fallback and
+    :func:`~nhh_pin.control.laws.stillness_into` (the previous reading ``seen`` at ``t_seen``, the fit's
+    moments ``stop_fit`` (4, :data:`~nhh_pin.control.laws.N_MOMENTS`)), the warm step from ``q_guess``
+    (:func:`~nhh_pin.kinematics.compiled_warm.warm_entry`, constants ``wi``, ``wf``), the handle terms
+    (:func:`~nhh_pin.model.compiled_terms.chain_terms`, constants ``ci``, ``cf``, gravity ``grav``), the
+    near-singular zone (``uncertain_below``), :func:`~nhh_pin.control.laws.jump_bounds` from the last
+    accepted pose, the gravity fallback and
     :func:`~nhh_pin.control.laws.update_rates` from the previous reading and placement, then the
     overspeed limit. ``consts`` holds the settings (:func:`sense_constants`).
 
-    Returns code 0 when every check passed: then ``still_since``, ``rate_at_change``, ``rates`` (4,)
-    and ``twist`` (6,) are updated, ``packed`` (``O_SIZE``) holds the packed terms and ``buf`` the
+    Returns code 0 when every check passed: then ``still_since``, ``rate_at_change``, ``stop_fit``, ``rates``
+    (4,) and ``twist`` (6,) are updated, ``packed`` (``O_SIZE``) holds the packed terms and ``buf`` the
     configuration (nq), the gravity fallback (4) [N m], the handle position (3) [m], copies of the
     rates and the twist; ``speed`` [m/s] and ``still`` [s] (the longest still reading) are returned with it.
     Any other code (an index of :data:`SENSE_CODES`): the first check that did not pass, and the four
@@ -99,7 +102,8 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
         return 2, 0.0, 0.0
     ss = still_since.copy()
     rc = rate_at_change.copy()
-    still = stillness_into(qa, seen, t, has_old, t_old, qa_old, consts[C_WINDOW], ss, rc)
+    fit = stop_fit.copy()
+    still = stillness_into(qa, seen, t, t_seen, consts[C_RATE_T:C_LONG], consts[C_LONG], ss, rc, fit)
     q = buf[:nq]
     code, _ = warm_entry(wi, wf, qa, q_guess, consts[C_MAX_STEP], q)
     if code != 0:
@@ -132,6 +136,8 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
     for j in range(4):
         still_since[j] = ss[j]
         rate_at_change[j] = rc[j]
+        for k in range(fit.shape[1]):
+            stop_fit[j, k] = fit[j, k]
         rates[j] = r[j]
         buf[base + j] = r[j]
     for j in range(6):
@@ -199,8 +205,9 @@ _f, _b = types.float64, types.boolean
 # Compiled here, with explicit signatures (read-only arrays: a writable one is taken as well, so that no call
 # compiles a new variant in a cycle); under NUMBA_DISABLE_JIT=1 (mutation testing) the plain functions.
 sense_normal = numba.njit(types.Tuple((types.int64, _f, _f))(
-    _w1, _f, _f, _ro1, _ri1, _ro1, _ro1, _ri1, _ro1, _ro1, _ro1, _b, _f, _ro1, _ro1, _f, _ro1, _ro2, _f, _ro1, _f, _ro1,
-    _b, _ro1, _ro1, _w1, _w1, _w1, _w1, _w1, _w1), cache=True, nogil=True, error_model="numpy")(sense_normal)
+    _w1, _f, _f, _ro1, _ri1, _ro1, _ro1, _ri1, _ro1, _ro1, _ro1, _f, _ro1, _f, _ro1, _ro2, _f, _ro1, _f, _ro1,
+    _b, _ro1, _ro1, _w1, _w1, types.Array(types.float64, 2, "C"), _w1, _w1, _w1, _w1), cache=True, nogil=True,
+    error_model="numpy")(sense_normal)
 render_normal = numba.njit(types.int64(
     _ro1, _ro1, _f, _f, _ro1, _f, _ro1, _ro1, _ro1, _ro1, _f, _f, types.int64, types.intp, types.intp, _w1, _w1,
     types.Array(types.int32, 1, "C"), _b, types.Array(types.int64, 1, "C"), _w1, _ro1, _f, _w1, _w1),

@@ -38,9 +38,9 @@ from numpy.typing import NDArray
 from ..model.compiled_terms import log3_into
 from .wrench_laws import qp_finish, qp_prepare, render_exact
 
-__all__ = ["COMPILED", "PYTHON", "LawSet", "check_reading", "clock_ok", "filter_gain", "frozen_rule",
-           "gravity_fallback_into", "jump_bounds", "limit_wrench_into", "low_pass_into", "output_into", "stillness_into",
-           "update_rates"]
+__all__ = ["COMPILED", "HELD_FACTOR", "N_MOMENTS", "PYTHON", "LawSet", "check_reading", "clock_ok", "filter_gain",
+           "frozen_rule", "gravity_fallback_into", "jump_bounds", "limit_wrench_into", "low_pass_into", "output_into",
+           "stillness_into", "stillness_reset", "update_rates"]
 
 Vector = NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
@@ -74,29 +74,93 @@ def clock_ok(dt: float, min_dt: float, stale_timeout: float) -> bool:
     return min_dt <= dt <= stale_timeout
 
 
-def stillness_into(qa: Vector, seen: Vector, t: float, has_old: bool, t_old: float, qa_old: Vector,
-                   window_time: float, still_since: Vector, rate_at_change: Vector) -> float:
+#: Per joint, the stop-rate fit's numbers in :func:`stillness_into`'s ``moments``.
+N_MOMENTS = 11
+#: A rate at a change counts up to this many times the reading's rate over the long time (a knock from rest is
+#: fast, but short).
+HELD_FACTOR = 2.0
+
+
+def stillness_into(qa: Vector, seen: Vector, t: float, t_seen: float, rate_times: Vector, long_time: float,
+                   still_since: Vector, rate_at_change: Vector, moments: Vector) -> float:
     """The frozen-encoder bookkeeping of a reading, in place; returns the longest time [s] a reading is unchanged.
 
-    Per joint: ``still_since`` [s] is the stamp of the first sample showing the current reading
-    (``t`` where it differs from ``seen``, the previous one); where a reading changes,
-    ``rate_at_change`` becomes its rate [rad/s, m/s] against the oldest reading of the window
-    (``qa_old`` at ``t_old``, when ``has_old`` and ``t > t_old``), over at least ``window_time`` [s].
+    Per joint ``j``: ``still_since`` [s] is the stamp of the first sample showing the current reading
+    (``t`` where it differs from ``seen``, the previous sample's, stamped ``t_seen`` [s]). Where a
+    reading changes, ``rate_at_change`` becomes the rate [rad/s, m/s] it had then, the smaller of:
+
+    * the slope at ``t`` of the quadratic fitted by least squares to the earlier readings, each weighted
+      ``exp((t_i - t) / rate_times[j])`` (``rate_times`` (4,) [s]). The changed reading itself is not
+      in the fit, so a reading that freezes part-way through an interval reads at its full rate. A
+      physical stop decelerates, and the fit follows it down to the rate of its last count; a dead
+      encoder stops at once, and the fit keeps the rate it had. Fewer than three earlier readings fit
+      a line (two) or nothing (one);
+    * :data:`HELD_FACTOR` times its rate over the long time at the previous sample,
+      ``sum w (x_i - x_p) / sum w (t_i - t_p)`` with ``w = exp((t_i - t_p) / long_time)`` [s]: a knock that
+      moves a reading from rest for a few milliseconds is not a motion a dead encoder could stop;
+
+    and 0 where either goes against the change (a glitch undone, a reading turning back).
+
+    ``moments`` (4, :data:`N_MOMENTS`) carries both fits of the earlier readings, updated in place: per joint
+    ``sum w u^k`` (k = 0..4) then ``sum w (x_i - x) u^k`` (k = 0..2), with ``u = (t_i - t) / rate_times[j]``,
+    ``w = exp(u)`` and ``x`` the current reading; then ``sum w``, ``sum w (t_i - t)``, ``sum w (x_i - x)``
+    with the long time's weights. After a break in the samples it holds the one reading: ``[1, 0, 0, 0, 0,
+    0, 0, 0, 1, 0, 0]`` (:func:`stillness_reset`). ``t - t_seen`` must be positive.
     """
-    changed = False
-    for j in range(4):
-        if qa[j] != seen[j]:
-            changed = True
-    if changed and has_old and t > t_old:
-        for j in range(4):
-            if qa[j] != seen[j]:
-                rate_at_change[j] = abs(qa[j] - qa_old[j]) / max(t - t_old, window_time)
     top = 0.0
     for j in range(4):
-        if qa[j] != seen[j]:
+        m = moments[j]
+        dt = t - t_seen
+        dx = qa[j] - seen[j]
+        changed = qa[j] != seen[j]
+        held = m[10] / m[9] if m[9] < 0.0 else 0.0  # the long rate at the previous sample (0 from one reading)
+        d = dt / rate_times[j]
+        e = math.exp(-d)
+        # the origin of u moves to t (u -> u - d, the weights by exp(-d)), that of x to the new reading
+        s0, s1, s2, s3, s4, n0, n1, n2 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
+        d2 = d * d
+        s4 = e * (s4 - 4.0 * d * s3 + 6.0 * d2 * s2 - 4.0 * d2 * d * s1 + d2 * d2 * s0)
+        s3 = e * (s3 - 3.0 * d * s2 + 3.0 * d2 * s1 - d2 * d * s0)
+        s2 = e * (s2 - 2.0 * d * s1 + d2 * s0)
+        s1 = e * (s1 - d * s0)
+        s0 = e * s0
+        n2 = e * (n2 - 2.0 * d * n1 + d2 * n0) - dx * s2
+        n1 = e * (n1 - d * n0) - dx * s1
+        n0 = e * n0 - dx * s0
+        if changed:
             still_since[j] = t
+            # the slope c1 of x = c0 + c1 u + c2 u^2 (Cramer's rule), a line's if the quadratic is not determined
+            det = s0 * (s2 * s4 - s3 * s3) - s1 * (s1 * s4 - s2 * s3) + s2 * (s1 * s3 - s2 * s2)
+            lin = s0 * s2 - s1 * s1
+            if det > 1e-9 * s0 * s0 * s0:
+                c1 = (s0 * (n1 * s4 - s3 * n2) - n0 * (s1 * s4 - s2 * s3) + s2 * (s1 * n2 - n1 * s2)) / det
+            elif lin > 1e-9 * s0 * s0:
+                c1 = (s0 * n1 - s1 * n0) / lin
+            else:
+                c1 = 0.0
+            fitted = c1 / rate_times[j]
+            if fitted * dx > 0.0 and held * dx > 0.0:
+                rate_at_change[j] = min(abs(fitted), HELD_FACTOR * abs(held))
+            else:
+                rate_at_change[j] = 0.0
+        el = math.exp(-dt / long_time)
+        m[9] = el * (m[9] - dt * m[8])
+        m[8] = el * m[8]
+        m[10] = el * m[10] - dx * m[8]
+        m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7] = s0, s1, s2, s3, s4, n0, n1, n2
+        m[0] += 1.0  # and this reading
+        m[8] += 1.0
         top = max(top, t - still_since[j])
     return top
+
+
+def stillness_reset(moments: Vector) -> None:
+    """:func:`stillness_into`'s ``moments`` (4, :data:`N_MOMENTS`) holding one reading (after a break in the samples)."""
+    for j in range(4):
+        for k in range(N_MOMENTS):
+            moments[j, k] = 0.0
+        moments[j, 0] = 1.0
+        moments[j, 8] = 1.0
 
 
 def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vector, freeze_rates: Vector, lo: Vector,

@@ -31,8 +31,12 @@ Frozen encoders (:attr:`SafetySettings.frozen_time` = T, default 30 ms, measured
 time stamps, so the same at any loop rate). Two rules, per joint:
 
 * an exact stop: a reading unchanged for T right after it was moving faster than
-  ``frozen_joint_rate`` (revolute) or ``frozen_speed`` (translation), averaged over the
-  ``frozen_rate_window`` (20 ms) before it stopped (a physical stop decelerates; a dead encoder stops at once). The
+  ``frozen_joint_rate`` (revolute) or ``frozen_speed`` (translation) when it last changed: the slope there of
+  a quadratic fitted to the readings before, weighted over ``frozen_rate_time`` (3 ms revolute, 2 ms
+  translation; :func:`~nhh_pin.control.laws.stillness_into`). A physical stop decelerates, and the fit
+  follows it down (the realistic twin's friction stops read 0.54 of the thresholds at most); a dead encoder
+  stops at once and reads the rate it had. A knock that stops the handle within a count from above the
+  thresholds reads as a dead encoder too. The
   encoders no longer tell the pose: it is lost (zero torque, unhomed; the IMU re-establishes it
   only once the readings change);
 * pushed but still: the translation reading (6.8 um per count with the default encoders), or all
@@ -89,7 +93,7 @@ from .environments import Environment, HandleState
 from .exact_qp import ExactBoxQP
 from .filters import LowPassFilter
 from .fused import SENSE_CODES, render_normal, sense_constants, sense_normal
-from .laws import COMPILED, PYTHON, LawSet
+from .laws import COMPILED, N_MOMENTS, PYTHON, LawSet, stillness_reset
 from .osqp_embedded import EmbeddedBoxQP
 from .safety import Event, FaultKind, SafetySettings, Watchdog, drive_fault_of, fault_stamp
 from .stiffness import StiffnessCap, WallImpedance, declared_impedance
@@ -114,28 +118,9 @@ CYCLE_REASONS = ("normal", "unhomed", "uncertain", "held", "singular", "recoveri
                  "overspeed", "solver")
 #: Twist updates after which the velocity estimate has settled (95 % of a step at 1 kHz, 100 Hz cutoff).
 _SETTLED_UPDATES = 5
-#: Readings kept for the frozen-encoder rule's rate (a memory bound: the window is trimmed by time).
-_WINDOW_MAX = 8192
 #: Slack [s] when a duration between time stamps is compared with a threshold (stamps are sums of
 #: float periods: 33 ms - 3 ms is not exactly 30 ms).
 _CLOCK_SLACK = 1e-9
-
-
-def _window_start(window: deque[tuple[float, Vector]], t_old: float) -> int:
-    """How many of the oldest readings are not needed (``window[k]`` is the newest one at or before ``t_old``).
-
-    The window is trimmed (:func:`_trim_window`) only once the sample is accepted.
-    """
-    k, n, cut = 0, len(window), t_old + _CLOCK_SLACK
-    while k + 1 < n and window[k + 1][0] <= cut:
-        k += 1
-    return k
-
-
-def _trim_window(window: deque[tuple[float, Vector]], k: int) -> None:
-    """Drop the ``k`` oldest readings (:func:`_window_start`)."""
-    for _ in range(k):
-        window.popleft()
 
 
 def _positive_vector(value: object, name: str) -> Vector:
@@ -308,13 +293,13 @@ class HapticLoop:
         self.stage_times: dict[str, deque[float]] = {k: deque(maxlen=1_000_000) for k in STAGES}
         self.cycles: Counter[str] = Counter()
         self._command = np.zeros(4)
-        self._window: deque[tuple[float, Vector]] = deque(maxlen=_WINDOW_MAX)
         self._samples = 0  # samples given to step(); the last one observed by the stillness bookkeeping
         self._observed_sample = -1
         self._reason = "normal"
         self._freeze_rates = np.array([s.frozen_joint_rate] * 3 + [s.frozen_speed])
         self._frozen_friction = np.array(s.frozen_friction, dtype=float)
         self._resolution = np.array(s.encoder_resolution)
+        self._rate_times = np.array(s.frozen_rate_time, dtype=float)
         self._tau_filter = 1.0 / (2.0 * math.pi * s.velocity_cutoff)
         self.fused: Counter[str] = Counter()
         self._fused = self.laws.compiled and self.compiled_terms is not None  # the fused cycle (nhh_pin.control.fused)
@@ -348,7 +333,11 @@ class HapticLoop:
             laws.limit_wrench_into(z6, 1.0, 1.0, a3, 0.0, self._wrench_limits, np.zeros(6))
         laws.check_reading(self.device.actuated(q), self._centers, self._lo, self._hi, 0.0)
         laws.clock_ok(1e-3, 1e-5, 5e-3)
-        laws.stillness_into(z4, z4, 1.0, True, 0.0, z4, 0.02, np.zeros(4), np.zeros(4))
+        for a4 in (z4, r4):
+            for b4 in (z4, r4):
+                fit = np.zeros((4, N_MOMENTS))
+                stillness_reset(fit)
+                laws.stillness_into(a4, b4, 1.0, 0.999, self._rate_times, 0.02, np.zeros(4), np.zeros(4), fit)
         for qa in (z4, _frozen_view(np.zeros(4))):  # the stages pass the cycle's (read-only) readings
             laws.frozen_rule(1.0, qa, np.zeros(4), np.zeros(4), self._freeze_rates, self._lo, self._hi, 0.03,
                              np.zeros((6, 4)), z6, 1.0, np.zeros(4))
@@ -403,7 +392,8 @@ class HapticLoop:
         self._still_since = np.zeros(4)  # [s] stamp of the first sample showing each current reading
         self._rate_at_change = np.zeros(4)
         self._qa_seen: Vector | None = None
-        self._window.clear()
+        self._t_seen = 0.0  # [s] its stamp
+        self._stop_fit = np.zeros((4, N_MOMENTS))  # the stop-rate fits' moments (laws.stillness_into)
 
     def _previous_reading(self) -> Vector | None:
         """The reading observed on the previous sample, or None after a break in the stream.
@@ -601,24 +591,22 @@ class HapticLoop:
         return self._output(self._gravity_fallback)
 
     def _observe_stillness(self, qa: Vector, t: float) -> float:
-        """Per joint, since when its reading has not changed, the rate before it stopped; the longest still time [s].
+        """Per joint, since when its reading has not changed, the rate it had when it changed; the longest still time [s].
 
-        :func:`~nhh_pin.control.laws.stillness_into` over the readings of the last ``frozen_rate_window``.
+        :func:`~nhh_pin.control.laws.stillness_into`, from the previous sample (after a break in the samples, the
+        fit restarts from this one).
         """
         seen = self._previous_reading()
-        window = self._window
-        _trim_window(window, _window_start(window, t - self.safety.frozen_rate_window))
         if seen is None:
             self._still_since[:] = t
+            stillness_reset(self._stop_fit)  # this reading alone
             longest = 0.0
         else:
-            t_old, qa_old = window[0] if window else (0.0, qa)
-            longest = self.laws.stillness_into(qa, seen, t, bool(window), t_old, qa_old, self.safety.frozen_rate_window,
-                                               self._still_since, self._rate_at_change)
-        seen = qa.copy()
-        self._qa_seen = seen
+            longest = self.laws.stillness_into(qa, seen, t, self._t_seen, self._rate_times,
+                                               self.safety.frozen_rate_window, self._still_since,
+                                               self._rate_at_change, self._stop_fit)
+        self._qa_seen, self._t_seen = qa.copy(), t
         self._observed_sample = self._samples
-        window.append((t, seen))
         return float(longest)
 
     def _frozen(self, t: float, qa: Vector, J_h: Vector, F_env: Vector) -> Vector | None:
@@ -706,7 +694,7 @@ class HapticLoop:
         cycle through the stages. Then the environment and :func:`~nhh_pin.control.fused.render_normal`,
         or the stages' tail (frozen readings, a fault clearing, another renderer) or the renderer's own path.
         """
-        tracker, window, s = self.tracker, self._window, self.safety
+        tracker, s = self.tracker, self.safety
         q_guess, placement, p_acc, qa_prev = tracker.q, self._placement_prev, self._p_accepted, self._qa_prev
         seen = self._qa_seen if self._observed_sample == self._samples - 1 else None  # (_previous_reading)
         renderer = self.renderer
@@ -720,28 +708,23 @@ class HapticLoop:
         times = [time.perf_counter()] if self.profile else None
         t = float(t)
         qa = encoders.copy()  # a copy: drivers may refill one buffer
-        old = _window_start(window, t - s.frozen_rate_window)  # trimmed below if the sample is accepted
-        t_old, qa_old = window[old] if window else (0.0, qa)
         consts = self._fused_constants()
         nq = q_guess.size
         buf, packed = np.empty(nq + _FUSED_EXTRA), np.empty(O_SIZE)
         ct, warm = cast(CompiledTerms, self.compiled_terms), self._fused_warm
         p0, R0, tp = placement
         code, speed, still = sense_normal(qa, t, self._t_prev, consts, warm.wi, warm.wf,
-                                          q_guess, ct.ci, ct.cf, ct.gravity, seen, bool(window), t_old, qa_old,
+                                          q_guess, ct.ci, ct.cf, ct.gravity, seen, self._t_seen,
                                           qa_prev, self._t_qa_prev, p0, R0, tp, p_acc, self._t_accepted,
                                           self._qa_accepted, self._twist_updates >= _SETTLED_UPDATES, self._ratios,
-                                          self.limits, self._still_since, self._rate_at_change, self._filter.value,
-                                          self._twist_filter.value, buf, packed)
+                                          self.limits, self._still_since, self._rate_at_change, self._stop_fit,
+                                          self._filter.value, self._twist_filter.value, buf, packed)
         self.fused[SENSE_CODES[code]] += 1
         if code:
             return None
         # what the stages commit on a normal cycle, in their order
         self._t_prev = t
-        seen = qa.copy()
-        self._qa_seen, self._observed_sample = seen, self._samples
-        _trim_window(window, old)
-        window.append((t, seen))
+        self._qa_seen, self._t_seen, self._observed_sample = qa.copy(), t, self._samples
         buf.flags.writeable = False  # what the environment gets is read-only (as the stages' arrays)
         qa.flags.writeable = False
         q, twist = buf[:nq], buf[nq + 11:nq + 17]
@@ -823,9 +806,9 @@ class HapticLoop:
         s, ts, fq, ft = self.safety, self.tracker.settings, self._filter.cutoff, self._twist_filter.cutoff
         if self._fused_key != (id(s), id(ts), fq, ft):  # (the settings are frozen: replaced, never changed)
             self._fused_consts = sense_constants(self._centers, self._lo, self._hi, s.range_margin, s.min_dt,
-                                                 s.stale_timeout, s.frozen_rate_window, ts.max_step, fq, ft,
-                                                 ts.uncertain_below, s.jump_speed, s.max_acceleration, self._tau_filter,
-                                                 self._resolution, s.max_speed)
+                                                 s.stale_timeout, self._rate_times, s.frozen_rate_window, ts.max_step,
+                                                 fq, ft, ts.uncertain_below, s.jump_speed, s.max_acceleration,
+                                                 self._tau_filter, self._resolution, s.max_speed)
             self._fused_key = (id(s), id(ts), fq, ft)
         return self._fused_consts
 

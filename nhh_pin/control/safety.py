@@ -149,14 +149,24 @@ class SafetySettings:
         twin the translation's is 2-7 N, and with the default 0 the "pushed but still" rule takes a handle held by
         it for a dead encoder.
     frozen_speed : float
-        Rate of the translation reading [m/s], averaged over the ``frozen_rate_window`` before it
-        stopped, above which an exact stop is not physical.
+        Rate of the translation reading [m/s] when it last changed (``frozen_rate_time``), above which
+        an exact stop is not physical.
     frozen_joint_rate : float
         The same for the revolute readings [rad/s].
+    frozen_rate_time : 4 floats
+        Per joint, the time constant [s] of the weights of the fit that gives a reading's rate when it
+        last changed (:func:`~nhh_pin.control.laws.stillness_into`: a quadratic, least squares, the
+        readings before weighted ``exp(-age / time)``; default 3 ms for the revolute readings, 2 ms for the
+        finer translation one). Shorter follows a stop more closely and reads the encoders' counts as
+        noise; the default reads a dead encoder at 1.3 x ``frozen_joint_rate`` as >= 1.23 x (1.04 x of 1.1 x
+        ``frozen_speed``) and the realistic twin's friction stops at <= 0.54 x (0.36 x); meant for samples
+        at least every ~``time`` (1 kHz and up).
     frozen_rate_window : float
-        Time [s] over which the rate of a reading before it stopped is averaged (at least: right
-        after a start or a break in the samples the change is divided by this time, not by the
-        shorter span known; at most 8192 readings are kept, 410 kHz at 20 ms).
+        The long time [s]: a rate at a change counts up to twice the reading's rate over it (exponential
+        weights, :func:`~nhh_pin.control.laws.stillness_into`), so that a knock moving a reading from rest
+        for a few milliseconds is not taken for a motion a dead encoder stopped: with the default 20 ms, a
+        knock from rest of less than ~5 mrad (13 counts) or ~0.5 mm then stopping is not one; an encoder
+        dying within ~10 ms of the joint starting to move can be missed.
     jump_speed : float
         Largest handle speed [m/s] a reading may imply from the last accepted pose (default
         3 m/s, 1.5 x ``max_speed``; must not be below it).
@@ -205,6 +215,7 @@ class SafetySettings:
     frozen_friction: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     frozen_speed: float = 0.05
     frozen_joint_rate: float = 0.5
+    frozen_rate_time: tuple[float, float, float, float] = (0.003, 0.003, 0.003, 0.002)
     frozen_rate_window: float = 0.02
     jump_speed: float = 3.0
     max_acceleration: float = 200.0
@@ -240,6 +251,11 @@ class SafetySettings:
             raise InputError(f"SafetySettings.frozen_friction: the translation's {ff[3]:g} N plus frozen_force "
                              f"{self.frozen_force:g} N reaches max_force {self.max_force:g} N, beyond any push the loop "
                              "renders: the pushed-but-still rule would never trip along the shaft")
+        times = as_vector(self.frozen_rate_time, 4, "SafetySettings.frozen_rate_time [s]")
+        if not (times > 0).all():
+            raise InputError(f"SafetySettings.frozen_rate_time: expected 4 values > 0 [s], got {times.tolist()}")
+        object.__setattr__(self, "frozen_rate_time", (float(times[0]), float(times[1]), float(times[2]),
+                                                      float(times[3])))
         res = self.encoder_resolution
         if not (isinstance(res, tuple) and len(res) == 4
                 and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0

@@ -77,10 +77,10 @@ def test_pose_sensing_script(tmp_path):
     out = run("scripts/pose_sensing.py", "--out", str(tmp_path), "--poses", "40", "--replay-duration", "2",
               "--rim-phis", "1", "--stop-seeds", "1").stdout
     assert "0 wrong, " in out and "normal-status cycles on a wrong configuration: 0" in out
-    assert "friction stops on the realistic twin (24 runs, seeds 0-0): 12 lost the pose" in out  # the known alarm
+    assert "friction stops on the realistic twin (24 runs, seeds 0-0): 0 lost the pose" in out  # 12 under the 20 ms rule
     report = json.loads((tmp_path / "pose_sensing.json").read_text())
     assert report["census"]["poses"] == 40 and report["census"]["fk_with_imu"]["wrong"] == 0
-    assert len(report["friction_stops"]) == 24 and sum(bool(r["lost"]) for r in report["friction_stops"]) == 12
+    assert len(report["friction_stops"]) == 24 and sum(bool(r["lost"]) for r in report["friction_stops"]) == 0
     for name in ("mode_census.png", "replay_workspace.png"):
         assert (tmp_path / name).stat().st_size > 10_000
 

@@ -113,11 +113,11 @@ def test_a_cycle_it_leaves_is_untouched_and_run_by_the_stages(device, monkeypatc
     exits = []
 
     def checked(*args):
-        state = [np.array(a, copy=True) for a in args[25:29]]  # still_since, rate_at_change, rates, twist
+        state = [np.array(a, copy=True) for a in args[23:28]]  # still_since, rate_at_change, stop_fit, rates, twist
         out = real(*args)
         if out[0]:
             exits.append(SENSE_CODES[out[0]])
-            for before, after in zip(state, args[25:29], strict=True):
+            for before, after in zip(state, args[23:28], strict=True):
                 np.testing.assert_array_equal(after, before)
         return out
 
@@ -176,8 +176,8 @@ def test_the_fused_functions_run_uncompiled_as_compiled(device):
 
 
 @pytest.mark.parametrize("stamp", [math.inf, 0.02], ids=["infinite", "late"])
-def test_a_refused_stamp_keeps_the_frozen_encoder_window(device, stamp):
-    """A sample refused for its stamp must not trim the readings' window (found by review: the fused path
+def test_a_refused_stamp_keeps_the_frozen_encoder_bookkeeping(device, stamp):
+    """A sample refused for its stamp must not change the stillness bookkeeping (found by review: the fused path
     trimmed it with the bad stamp, and a dead encoder after it went unnoticed)."""
     loops = _pair(device, still_environment)
     qa0 = device.actuated(device.ik(*POSE))

@@ -396,15 +396,9 @@ def _quantised(qa, res=RES):
     return np.round(np.asarray(qa) / res) * res
 
 
-_GAP_MISS = pytest.mark.xfail(strict=True, reason="known gap (README, Frozen and slipping encoders): after an "
-                               "accepted 4.5 ms interval a translation freezing part-way reads below 0.05 m/s")
-
-
 @pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("joint, factor, gap, phase", [
-    *[(j, f, g, ph) for j, f in ((0, 1.3), (2, 1.3), (3, 1.1)) for g in (1e-3, 4.5e-3) for ph in (0.05, 0.5, 0.95)
-      if not (j == 3 and g > 2e-3 and ph < 0.9)],
-    pytest.param(3, 1.1, 4.5e-3, 0.05, marks=_GAP_MISS), pytest.param(3, 1.1, 4.5e-3, 0.5, marks=_GAP_MISS)])
+    (j, f, g, ph) for j, f in ((0, 1.3), (2, 1.3), (3, 1.1)) for g in (1e-3, 4.5e-3) for ph in (0.05, 0.5, 0.95)])
 def test_a_dead_encoder_that_freezes_between_two_samples_is_caught(device, compiled, joint, factor, phase, gap):
     """A reading moving a little faster than its threshold freezes part-way through a sampling interval (a regular
     1 ms one, or an accepted 4.5 ms one): the exact stop is caught ~30 ms after the freeze (quantised to the
@@ -438,9 +432,6 @@ def test_a_dead_encoder_that_freezes_between_two_samples_is_caught(device, compi
     assert status == "unhomed"
 
 
-@pytest.mark.xfail(strict=True, reason="known false alarm (README, Frozen and slipping encoders): the rule averages "
-                                       "the rate over the 20 ms before the stop, which a friction stop of ~20 ms keeps "
-                                       "above the thresholds")
 @pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("rate_hz", [1000.0, 4000.0])
 @pytest.mark.parametrize("joint, rate, stop_time", [(3, 0.3, 0.025), (3, 0.2, 0.02), (2, 2.0, 0.02), (0, 3.0, 0.02)])
@@ -466,5 +457,8 @@ def test_a_stop_by_friction_is_not_a_dead_encoder(device, compiled, rate_hz, joi
         qa[joint] += x
         loop.step(_quantised(qa), t)
     frozen, status, events = loop.watchdog.counts["frozen_encoder"], loop.tracker.status, list(loop.events)
+    stop_rate = loop.stop_rates[joint]
+    threshold = SafetySettings().frozen_speed if joint == 3 else SafetySettings().frozen_joint_rate
     del loop  # an expected failure's traceback must not keep the loop (and its solver's library) alive
     assert frozen == 0 and status == "tracking", events
+    assert stop_rate < threshold / 1.25, stop_rate  # the fit followed the stop down, with a margin
