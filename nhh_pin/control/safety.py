@@ -165,8 +165,8 @@ class SafetySettings:
         The long time [s]: a rate at a change counts up to twice the reading's rate over it (exponential
         weights, :func:`~nhh_pin.control.laws.stillness_into`), so that a knock moving a reading from rest
         for a few milliseconds is not taken for a motion a dead encoder stopped: with the default 20 ms, a
-        knock from rest of less than ~5 mrad (13 counts) or ~0.5 mm then stopping is not one; an encoder
-        dying within ~10 ms of the joint starting to move can be missed.
+        knock from rest of less than ~5 mrad (13 counts) or ~0.5 mm then stopping is not one; a reading
+        stepping from rest to 1.3 x its threshold and dying within 12 ms is missed (7 ms at 2 x, 4 ms at 4 x).
     jump_speed : float
         Largest handle speed [m/s] a reading may imply from the last accepted pose (default
         3 m/s, 1.5 x ``max_speed``; must not be below it).
