@@ -12,6 +12,7 @@ remote centre of rotation. Packages, bottom to top (every import points down):
 * :mod:`nhh_pin.viz` (meshcat) and :mod:`nhh_pin.cli` (the command-line jobs).
 """
 
+from . import jit_cache  # noqa: F401 - first: drops stale caches of the compiled laws before any is loaded
 from .closed_chain import ChainState, ClosedChain, ClosedChainDynamics, Closure, DynamicsSettings, SimulationResult
 from .control import (
     Environment,

@@ -92,7 +92,7 @@ def sense_normal(qa: Vector, t: float, t_prev: float, consts: Vector, wi: NDArra
     (4,) and ``twist`` (6,) are updated, ``packed`` (``O_SIZE``) holds the packed terms and ``buf`` the
     configuration (nq), the gravity fallback (4) [N m], the handle position (3) [m], copies of the
     rates and the twist; ``speed`` [m/s] and ``still`` [s] (the longest still reading) are returned with it.
-    Any other code (an index of :data:`SENSE_CODES`): the first check that did not pass, and the four
+    Any other code (an index of :data:`SENSE_CODES`): the first check that did not pass, and the five
     state arrays untouched.
     """
     nq = q_guess.size

@@ -75,9 +75,9 @@ def clock_ok(dt: float, min_dt: float, stale_timeout: float) -> bool:
 
 
 #: Per joint, the stop-rate fit's numbers in :func:`stillness_into`'s ``moments``.
-N_MOMENTS = 11
-#: A rate at a change counts up to this many times the reading's rate over the long time (a knock from rest is
-#: fast, but short).
+N_MOMENTS = 10
+#: A rate at a change counts up to this many times the reading's mean speed over the long time (a knock from rest
+#: is fast, but short).
 HELD_FACTOR = 2.0
 
 
@@ -95,17 +95,19 @@ def stillness_into(qa: Vector, seen: Vector, t: float, t_seen: float, rate_times
       physical stop decelerates, and the fit follows it down to the rate of its last count; a dead
       encoder stops at once, and the fit keeps the rate it had. Fewer than three earlier readings fit
       a line (two) or nothing (one);
-    * :data:`HELD_FACTOR` times its rate over the long time at the previous sample,
-      ``sum w (x_i - x_p) / sum w (t_i - t_p)`` with ``w = exp((t_i - t_p) / long_time)`` [s]: a knock that
-      moves a reading from rest for a few milliseconds is not a motion a dead encoder could stop;
+    * :data:`HELD_FACTOR` times its mean speed over the long time at the previous sample,
+      ``sum w |x_i - x_(i-1)| / sum w (t_i - t_(i-1))`` with ``w = exp((t_i - t_p) / long_time)`` [s] (a speed,
+      whatever the direction: a reading that has just turned back is moving): a knock that moves a reading
+      from rest for a few milliseconds is not a motion a dead encoder could stop;
 
-    and 0 where either goes against the change (a glitch undone, a reading turning back).
+    and 0 where the fit goes against the change (a glitch undone, a reading turning back). Where the fit is
+    not determined (one earlier reading) the rate is left as it was.
 
     ``moments`` (4, :data:`N_MOMENTS`) carries both fits of the earlier readings, updated in place: per joint
     ``sum w u^k`` (k = 0..4) then ``sum w (x_i - x) u^k`` (k = 0..2), with ``u = (t_i - t) / rate_times[j]``,
-    ``w = exp(u)`` and ``x`` the current reading; then ``sum w``, ``sum w (t_i - t)``, ``sum w (x_i - x)``
-    with the long time's weights. After a break in the samples it holds the one reading: ``[1, 0, 0, 0, 0,
-    0, 0, 0, 1, 0, 0]`` (:func:`stillness_reset`). ``t - t_seen`` must be positive.
+    ``w = exp(u)`` and ``x`` the current reading; then ``sum w |dx|`` and ``sum w dt`` over the intervals,
+    with the long time's weights. After a reset it holds the one reading: ``[1, 0, ..., 0]``
+    (:func:`stillness_reset`). ``t - t_seen`` must be positive.
     """
     top = 0.0
     for j in range(4):
@@ -113,7 +115,7 @@ def stillness_into(qa: Vector, seen: Vector, t: float, t_seen: float, rate_times
         dt = t - t_seen
         dx = qa[j] - seen[j]
         changed = qa[j] != seen[j]
-        held = m[10] / m[9] if m[9] < 0.0 else 0.0  # the long rate at the previous sample (0 from one reading)
+        held = m[8] / m[9] if m[9] > 0.0 else 0.0  # the mean speed at the previous sample (0 from one reading)
         d = dt / rate_times[j]
         e = math.exp(-d)
         # the origin of u moves to t (u -> u - d, the weights by exp(-d)), that of x to the new reading
@@ -137,30 +139,27 @@ def stillness_into(qa: Vector, seen: Vector, t: float, t_seen: float, rate_times
             elif lin > 1e-9 * s0 * s0:
                 c1 = (s0 * n1 - s1 * n0) / lin
             else:
-                c1 = 0.0
+                c1 = math.nan  # one earlier reading: the rate is kept
             fitted = c1 / rate_times[j]
-            if fitted * dx > 0.0 and held * dx > 0.0:
-                rate_at_change[j] = min(abs(fitted), HELD_FACTOR * abs(held))
-            else:
+            if fitted * dx > 0.0:
+                rate_at_change[j] = min(abs(fitted), HELD_FACTOR * held)
+            elif not math.isnan(fitted):
                 rate_at_change[j] = 0.0
         el = math.exp(-dt / long_time)
-        m[9] = el * (m[9] - dt * m[8])
-        m[8] = el * m[8]
-        m[10] = el * m[10] - dx * m[8]
+        m[8] = el * m[8] + abs(dx)
+        m[9] = el * m[9] + dt
         m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7] = s0, s1, s2, s3, s4, n0, n1, n2
         m[0] += 1.0  # and this reading
-        m[8] += 1.0
         top = max(top, t - still_since[j])
     return top
 
 
 def stillness_reset(moments: Vector) -> None:
-    """:func:`stillness_into`'s ``moments`` (4, :data:`N_MOMENTS`) holding one reading (after a break in the samples)."""
+    """:func:`stillness_into`'s ``moments`` (4, :data:`N_MOMENTS`) holding one reading (after a reset)."""
     for j in range(4):
         for k in range(N_MOMENTS):
             moments[j, k] = 0.0
         moments[j, 0] = 1.0
-        moments[j, 8] = 1.0
 
 
 def frozen_rule(t: float, qa: Vector, still_since: Vector, rate_at_change: Vector, freeze_rates: Vector, lo: Vector,

@@ -593,18 +593,23 @@ class HapticLoop:
     def _observe_stillness(self, qa: Vector, t: float) -> float:
         """Per joint, since when its reading has not changed, the rate it had when it changed; the longest still time [s].
 
-        :func:`~nhh_pin.control.laws.stillness_into`, from the previous sample (after a break in the samples, the
-        fit restarts from this one).
+        :func:`~nhh_pin.control.laws.stillness_into` from the last observed sample. Across a break in the samples
+        (:meth:`_previous_reading`) the fit carries on from the last observed reading (its weights decay with the
+        time between), but the still times count again from this sample; after a reset, or a stamp not after the
+        last observed one, the fit restarts from this reading.
         """
         seen = self._previous_reading()
-        if seen is None:
+        if self._qa_seen is None or not t > self._t_seen:
             self._still_since[:] = t
             stillness_reset(self._stop_fit)  # this reading alone
             longest = 0.0
         else:
-            longest = self.laws.stillness_into(qa, seen, t, self._t_seen, self._rate_times,
+            longest = self.laws.stillness_into(qa, self._qa_seen, t, self._t_seen, self._rate_times,
                                                self.safety.frozen_rate_window, self._still_since,
                                                self._rate_at_change, self._stop_fit)
+            if seen is None:  # a break: nothing was seen still across it
+                self._still_since[:] = t
+                longest = 0.0
         self._qa_seen, self._t_seen = qa.copy(), t
         self._observed_sample = self._samples
         return float(longest)

@@ -158,14 +158,14 @@ class SafetySettings:
         last changed (:func:`~nhh_pin.control.laws.stillness_into`: a quadratic, least squares, the
         readings before weighted ``exp(-age / time)``; default 3 ms for the revolute readings, 2 ms for the
         finer translation one). Shorter follows a stop more closely and reads the encoders' counts as
-        noise; the default reads a dead encoder at 1.3 x ``frozen_joint_rate`` as >= 1.23 x (1.04 x of 1.1 x
+        noise; the default reads a dead encoder at 1.3 x ``frozen_joint_rate`` as >= 1.21 x (1.04 x of 1.1 x
         ``frozen_speed``) and the realistic twin's friction stops at <= 0.54 x (0.36 x); meant for samples
-        at least every ~``time`` (1 kHz and up).
+        at least every ~``time`` (1 kHz and up); 1e-4 s to ``frozen_time``.
     frozen_rate_window : float
-        The long time [s]: a rate at a change counts up to twice the reading's rate over it (exponential
-        weights, :func:`~nhh_pin.control.laws.stillness_into`), so that a knock moving a reading from rest
-        for a few milliseconds is not taken for a motion a dead encoder stopped: with the default 20 ms, a
-        knock from rest of less than ~5 mrad (13 counts) or ~0.5 mm then stopping is not one; a reading
+        The long time [s]: a rate at a change counts up to twice the reading's mean speed over it
+        (exponential weights, :func:`~nhh_pin.control.laws.stillness_into`), so that a knock moving a reading
+        from rest for a few milliseconds is not taken for a motion a dead encoder stopped: with the default
+        20 ms, a knock from rest of less than ~6 mrad (16 counts) or ~0.6 mm then stopping is not one; a reading
         stepping from rest to 1.3 x its threshold and dying within 12 ms is missed (7 ms at 2 x, 4 ms at 4 x).
     jump_speed : float
         Largest handle speed [m/s] a reading may imply from the last accepted pose (default
@@ -252,8 +252,10 @@ class SafetySettings:
                              f"{self.frozen_force:g} N reaches max_force {self.max_force:g} N, beyond any push the loop "
                              "renders: the pushed-but-still rule would never trip along the shaft")
         times = as_vector(self.frozen_rate_time, 4, "SafetySettings.frozen_rate_time [s]")
-        if not (times > 0).all():
-            raise InputError(f"SafetySettings.frozen_rate_time: expected 4 values > 0 [s], got {times.tolist()}")
+        if not ((times >= 1e-4) & (times <= self.frozen_time)).all():  # shorter weighs no earlier reading: no rate
+            raise InputError(f"SafetySettings.frozen_rate_time: expected 4 values in [1e-4, frozen_time = "
+                             f"{self.frozen_time:g}] [s], got {times.tolist()}")
+        object.__setattr__(self, "frozen_rate_window", float(self.frozen_rate_window))
         object.__setattr__(self, "frozen_rate_time", (float(times[0]), float(times[1]), float(times[2]),
                                                       float(times[3])))
         res = self.encoder_resolution

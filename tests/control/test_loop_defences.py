@@ -360,7 +360,7 @@ def test_unusable_samples_are_a_break_too(device, compiled, break_kind):
 def test_one_count_after_start_is_not_a_fast_motion(device, compiled, rate_hz):
     """The hand settles by one count at the second sample, then holds still: no pose loss at any rate.
 
-    (One count over one 0.25 ms period is 1.5 rad/s: the rate is taken over the whole 20 ms window.)
+    (One count over one 0.25 ms period is 1.5 rad/s: the fit of the earlier readings reads no motion before it.)
     """
     loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)
     loop.start()
@@ -462,3 +462,57 @@ def test_a_stop_by_friction_is_not_a_dead_encoder(device, compiled, rate_hz, joi
     del loop  # an expected failure's traceback must not keep the loop (and its solver's library) alive
     assert frozen == 0 and status == "tracking", events
     assert stop_rate < threshold / 1.25, stop_rate  # the fit followed the stop down, with a margin
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("kind", ["nan", "stamp"])
+@pytest.mark.parametrize("joint, rate", [(0, 2.0), (3, 0.2)])
+def test_a_dead_encoder_a_few_samples_after_a_break_is_caught(device, compiled, kind, joint, rate):
+    """A reading moving at 4x its threshold, one unusable sample (a NaN reading or a repeated stamp), two more
+    moving samples, then frozen: the fit carries on across the break and the exact stop is caught (found by
+    review: a fit restarted at the break read 0 and never tripped)."""
+    q = device.ik(0.3, 0.2, 0.1, 0.27)
+    qa0 = device.actuated(q)
+    loop = HapticLoop(device, still_environment(), SafetySettings(), compiled=compiled)
+    loop.start(q)
+    k_bad = 60
+    t_freeze = (k_bad + 2) * 1e-3
+    for k in range(k_bad + 100):
+        t = k * 1e-3
+        qa = qa0.copy()
+        qa[joint] += rate * min(t, t_freeze)
+        qa = _quantised(qa)
+        if k == k_bad:
+            if kind == "nan":
+                qa = np.full(4, np.nan)
+            else:
+                t = (k - 1) * 1e-3
+        loop.step(qa, t)
+    frozen = [e for e in loop.events if e.kind == "frozen_encoder"]
+    del loop
+    assert frozen and "right after moving at" in frozen[0].message
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize("joint", [0, 3])
+def test_a_dead_encoder_just_after_a_reversal_is_caught(device, compiled, joint):
+    """A reading oscillating at 10 Hz (peak rate 4x its threshold) dies 12 ms after turning back, at ~2.9x: caught
+    (found by review: a long rate taken as a net displacement read ~0 there)."""
+    threshold = SafetySettings().frozen_speed if joint == 3 else SafetySettings().frozen_joint_rate
+    peak, f = 4 * threshold, 10.0
+    amplitude = peak / (2 * np.pi * f)
+    q = device.ik(0.3, 0.2, 0.1, 0.27)
+    qa0 = device.actuated(q)
+    loop = HapticLoop(device, still_environment(), SafetySettings(max_speed=2.0), compiled=compiled)
+    loop.start(q)
+    death = 0.275 + 0.012  # 12 ms after the sine's extreme at 0.275 s (its rate turns there)
+    for k in range(400):
+        t = k * 1e-3
+        qa = qa0.copy()
+        qa[joint] += amplitude * np.sin(2 * np.pi * f * min(t, death))
+        loop.step(_quantised(qa), t)
+    frozen = [e for e in loop.events if e.kind == "frozen_encoder"]
+    true_rate = abs(peak * np.cos(2 * np.pi * f * death))
+    del loop
+    assert true_rate > 2.5 * threshold
+    assert frozen and "right after moving at" in frozen[0].message

@@ -17,12 +17,12 @@ def _batch_rate(ts, xs, k, tau, long_time):
     A = np.stack([np.ones(k), u, u * u], 1) * np.sqrt(w)[:, None]
     c = np.linalg.lstsq(A, (xs[:k] - xs[k]) * np.sqrt(w), rcond=None)[0]
     fitted = c[1] / tau
-    p = k - 1  # the long rate at the previous sample
-    wl = np.exp((ts[:p] - ts[p]) / long_time)
-    held = (wl * (xs[:p] - xs[p])).sum() / (wl * (ts[:p] - ts[p])).sum()
+    p = k - 1  # the mean speed at the previous sample, over the intervals up to it
+    wl = np.exp((ts[1:p + 1] - ts[p]) / long_time)
+    held = (wl * np.abs(np.diff(xs[:p + 1]))).sum() / (wl * np.diff(ts[:p + 1])).sum()
     dx = xs[k] - xs[k - 1]
-    if fitted * dx > 0 and held * dx > 0:
-        return min(abs(fitted), HELD_FACTOR * abs(held))
+    if fitted * dx > 0:
+        return min(abs(fitted), HELD_FACTOR * held)
     return 0.0
 
 
@@ -74,8 +74,8 @@ def test_a_constant_speed_reads_its_speed_and_a_partial_last_step_does_not_chang
 
 def test_a_glitch_undone_and_a_knock_from_rest_are_not_motions():
     """At rest, a reading jumping 1 rad for one sample and back reads 0 (the change goes against the fit); a
-    knock from rest, 1 rad/s for 4 ms (4 mrad, quantised), reads 0.35 rad/s (twice its long rate), below the
-    rule's 0.5, where the fit alone reads 0.77."""
+    knock from rest, 1 rad/s for 4 ms (4 mrad, quantised), reads 0.30 rad/s (twice its mean speed over the long
+    time), below the rule's 0.5, where the fit alone reads 0.77."""
     ts = np.arange(100) * 1e-3
     x = np.zeros(100)
     x[50] = 1.0
@@ -89,7 +89,7 @@ def test_a_glitch_undone_and_a_knock_from_rest_are_not_motions():
     rate = _run(ts, np.repeat(x[:, None], 4, 1))[last - 1][0][0]
     fitted_alone = _run(ts, np.repeat(x[:, None], 4, 1), long_time=1e-4)[last - 1][0][0]  # a long time of 0.1 ms
     assert 0.0 < rate < 0.5 < fitted_alone
-    assert rate == pytest.approx(0.35, abs=0.02) and fitted_alone == pytest.approx(0.77, abs=0.02)
+    assert rate == pytest.approx(0.30, abs=0.02) and fitted_alone == pytest.approx(0.77, abs=0.02)
 
 
 def test_a_stop_decelerating_reads_slow():

@@ -1,0 +1,46 @@
+"""numba's cache of the compiled laws is dropped when a compiled module they call into changes (nhh_pin.jit_cache)."""
+
+from pathlib import Path
+
+from nhh_pin import jit_cache
+from nhh_pin.jit_cache import COMPILED_MODULES, refresh
+
+ROOT = Path(jit_cache.__file__).resolve().parent
+
+
+def test_every_module_with_cached_compilations_is_listed():
+    """A new module with ``cache=True`` must be in the list, or an edit of it leaves stale callers' caches."""
+    found = {str(p.relative_to(ROOT)) for p in ROOT.rglob("*.py")
+             if "cache=True" in p.read_text() and p.name != "jit_cache.py"}
+    assert found == set(COMPILED_MODULES)
+
+
+def test_an_edited_callee_drops_the_callers_caches(tmp_path):
+    laws, fused = tmp_path / "laws.py", tmp_path / "fused.py"
+    laws.write_text("def law(): return 1\n")
+    fused.write_text("from laws import law\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    stamp = cache / "stamp"
+    files = [cache / "fused.sense-12.py311.nbi", cache / "fused.sense-12.py311.1.nbc", cache / "laws.law-1.py311.nbi"]
+    other = cache / "fused.cpython-311.pyc"
+    for f in [*files, other]:
+        f.write_text("x")
+    assert refresh([laws, fused], stamp)  # no stamp yet: the caches are not known to match
+    assert not any(f.exists() for f in files) and other.exists()
+    for f in files:
+        f.write_text("x")
+    assert not refresh([laws, fused], stamp)  # unchanged sources: the caches stay
+    assert all(f.exists() for f in files)
+    laws.write_text("def law(): return 2\n")  # the callee edited, the caller's file untouched
+    assert refresh([laws, fused], stamp)
+    assert not any(f.exists() for f in files) and other.exists()
+
+
+def test_an_unreadable_source_leaves_the_caches(tmp_path):
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    kept = cache / "gone.f-1.py311.nbi"
+    kept.write_text("x")
+    assert not refresh([tmp_path / "gone.py"], cache / "stamp")
+    assert kept.exists()
