@@ -7,13 +7,16 @@ would not be in the fused cycle until ``fused.py`` itself changed. :func:`refres
 every module with compiled functions (:data:`COMPILED_MODULES`) and, when the hash differs from the one stamped
 beside the caches, deletes their cached compilations (``__pycache__/<module>.*.nbi`` and ``.nbc``) before any is
 loaded; the package calls it on import. Only the caches next to the sources are handled (numba's default when the
-package's folder is writable); a read-only install cannot change without a reinstall, which changes every time
-stamp. Importing this module runs :func:`refresh_package`.
+package's folder is writable): with ``NUMBA_CACHE_DIR`` set they are elsewhere and not refreshed (clear that folder
+after changing the sources); a read-only install cannot change without a reinstall, which changes every time stamp.
+A process that imported the old sources and compiles after another one refreshed may still write an old cache
+(not reproduced by a review that tried). Importing this module runs :func:`refresh_package`.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -45,19 +48,25 @@ def refresh(sources: Sequence[Path], stamp: Path) -> bool:
             return False
     except OSError:
         pass
+    cleared = True
     for path in sources:
         cache = path.parent / "__pycache__"
         for pattern in (f"{path.stem}.*.nbi", f"{path.stem}.*.nbc"):
             for f in cache.glob(pattern):
                 try:
                     f.unlink()
-                except OSError:
+                except FileNotFoundError:  # another process deleted it first
                     pass
-    try:
-        stamp.parent.mkdir(exist_ok=True)
-        stamp.write_text(new + "\n")
-    except OSError:
-        pass
+                except OSError:
+                    cleared = False
+    if cleared:  # the stamp says the caches match the sources: never while a stale one is left
+        try:
+            stamp.parent.mkdir(exist_ok=True)
+            tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
+            tmp.write_text(new + "\n")
+            os.replace(tmp, stamp)  # whole or not at all, for a process reading it at the same time
+        except OSError:
+            pass
     return True
 
 

@@ -44,3 +44,26 @@ def test_an_unreadable_source_leaves_the_caches(tmp_path):
     kept.write_text("x")
     assert not refresh([tmp_path / "gone.py"], cache / "stamp")
     assert kept.exists()
+
+
+def test_a_cache_that_cannot_be_deleted_leaves_the_stamp_unwritten(tmp_path, monkeypatch):
+    """Where a stale cache stays, the next import must try again: the stamp is not written."""
+    src = tmp_path / "laws.py"
+    src.write_text("x = 1\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    stuck = cache / "laws.f-1.py311.nbi"
+    stuck.write_text("x")
+    real_unlink = Path.unlink
+
+    def refuse(self, *args, **kwargs):
+        if self == stuck:
+            raise PermissionError("in use")
+        return real_unlink(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "unlink", refuse)
+    stamp = cache / "stamp"
+    assert refresh([src], stamp) and not stamp.exists() and stuck.exists()
+    monkeypatch.setattr(Path, "unlink", real_unlink)
+    assert refresh([src], stamp) and stamp.exists() and not stuck.exists()
+    assert not any(p.name.endswith(".tmp") for p in cache.iterdir())
