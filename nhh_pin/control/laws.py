@@ -110,9 +110,10 @@ def stillness_into(qa: Vector, seen: Vector, t: float, t_seen: float, rate_times
     (:func:`stillness_reset`). ``t - t_seen`` must be positive.
     """
     top = 0.0
+    dt = t - t_seen
+    el = math.exp(-dt / long_time)  # the long time's decay over the interval
     for j in range(4):
         m = moments[j]
-        dt = t - t_seen
         dx = qa[j] - seen[j]
         changed = qa[j] != seen[j]
         held = m[8] / m[9] if m[9] > 0.0 else 0.0  # the mean speed at the previous sample (0 from one reading)
@@ -145,7 +146,6 @@ def stillness_into(qa: Vector, seen: Vector, t: float, t_seen: float, rate_times
                 rate_at_change[j] = min(abs(fitted), HELD_FACTOR * held)
             elif not math.isnan(fitted):
                 rate_at_change[j] = 0.0
-        el = math.exp(-dt / long_time)
         m[8] = el * m[8] + abs(dx)
         m[9] = el * m[9] + dt
         m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7] = s0, s1, s2, s3, s4, n0, n1, n2
