@@ -95,7 +95,7 @@ from .filters import LowPassFilter
 from .fused import SENSE_CODES, render_normal, sense_constants, sense_normal
 from .laws import COMPILED, N_MOMENTS, PYTHON, LawSet, stillness_reset
 from .osqp_embedded import EmbeddedBoxQP
-from .safety import Event, FaultKind, SafetySettings, Watchdog, drive_fault_of, fault_stamp
+from .safety import Event, FaultKind, SafetySettings, Watchdog, check_motor_limits, drive_fault_of, fault_stamp
 from .stiffness import StiffnessCap, WallImpedance, declared_impedance
 from .tracking import PoseTracker, TrackingSettings
 from .wrench import WrenchRenderer
@@ -193,7 +193,8 @@ class HapticLoop:
     safety : SafetySettings, optional
         Limits of the safety layer.
     limit : {"nominal", "peak"} or array_like
-        Motor limits of the renderer (see :class:`~nhh_pin.control.wrench.WrenchRenderer`).
+        Motor limits of the renderer (see :class:`~nhh_pin.control.wrench.WrenchRenderer`), no larger than the
+        motors' peak torques (:class:`~nhh_pin.errors.InputError` otherwise, also for a given ``renderer``'s).
     profile : bool
         Record per-stage times in :attr:`stage_times` [s].
     renderer : WrenchRenderer, optional
@@ -266,7 +267,8 @@ class HapticLoop:
         self.laws: LawSet = COMPILED if self.compiled_terms is not None else PYTHON
         self.renderer = (renderer if renderer is not None
                          else WrenchRenderer(device, limit=limit, compiled=self.laws.compiled))
-        self.limits = _positive_vector(getattr(self.renderer, "limits", None), "renderer.limits [N m]")
+        self.limits = check_motor_limits(getattr(self.renderer, "limits", None), device.transmission.peak,
+                                         "renderer.limits")
         self._ratios = _positive_vector(getattr(self.renderer, "ratios", None), "renderer.ratios")
         act = device.actuated_idx
         self._lo, self._hi = device.lower[act].copy(), device.upper[act].copy()

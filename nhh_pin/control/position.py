@@ -49,7 +49,7 @@ from ..errors import InputError, JointLimitError, NhhError, SingularConfiguratio
 from ..model import Device
 from ..validation import as_scalar
 from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
-from .safety import DRIVE_FAULT_KINDS, Event, SafetySettings, Watchdog, drive_fault_of, fault_stamp
+from .safety import DRIVE_FAULT_KINDS, Event, SafetySettings, Watchdog, check_motor_limits, drive_fault_of, fault_stamp
 from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
 
 __all__ = ["POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings"]
@@ -124,12 +124,14 @@ class PositionSettings:
         encoder count per cycle is 0.37 rad/s at 1 kHz).
     max_velocity, max_acceleration, max_jerk : 4 floats
         Joint limits of planned moves and followed trajectories [rad/s x 3, m/s; rad/s^2, m/s^2; rad/s^3, m/s^3]
-        (the jerk only for planned moves). A planned move starts from rest, where static friction holds a joint until
-        the command frees it: a reference that accelerates away faster would lag the joint by most of its rate, the
-        jam's signature (the false-stop census, ``docs/position_control.md``), hence the soft default jerk.
+        (the jerk only for planned moves; a followed trajectory's is checked against ``stop_jerk``). A planned move
+        starts from rest, where static friction holds a joint until the command frees it: a reference that
+        accelerates away faster would lag the joint by most of its rate, the jam's signature (the false-stop
+        census, ``docs/position_control.md``), hence the soft default jerk.
     stop_jerk : 4 floats
         Joint jerk limits [rad/s^3 x 3, m/s^3] of the stop :meth:`PositionLoop.hold` makes in mid-move (from moving
-        joints, no static friction to free: sharper than a planned start, a shorter stopping distance).
+        joints, no static friction to free: sharper than a planned start, a shorter stopping distance); the
+        sharpest jerk the loop plans, and so the largest a trajectory given to :meth:`PositionLoop.follow` may have.
     handle_speed, handle_acceleration, handle_jerk : float
         Limits of the handle along a planned handle-space move [m/s, m/s^2, m/s^3].
     torsion_speed, torsion_acceleration, torsion_jerk : float
@@ -214,7 +216,8 @@ class PositionLoop:
     settings : PositionSettings, optional
         Gains and limits.
     limit : {"nominal", "peak"} or array_like
-        Motor torque limits (4,) [N m] of the output law (the transmission's nominal or peak torques, or values).
+        Motor torque limits (4,) [N m] of the output law (the transmission's nominal or peak torques, or values
+        no larger than the peak torques).
     compiled : bool
         Run the laws compiled (:data:`nhh_pin.control.position_laws.COMPILED`); False runs the same functions
         uncompiled (the reference path of the tests).
@@ -251,7 +254,7 @@ class PositionLoop:
                 raise InputError(f"limit: expected 'nominal', 'peak' or 4 motor torques [N m], got {limit!r}")
             limits = (tr.nominal if limit == "nominal" else tr.peak).copy()
         else:
-            limits = np.array(_four("limit", limit, positive=True))
+            limits = check_motor_limits(limit, tr.peak, "limit")
         self.limits = limits
         self.laws: PositionLawSet = COMPILED if compiled else PYTHON
         self._ratios = tr.ratios.copy()
@@ -302,8 +305,13 @@ class PositionLoop:
     def reset(self) -> None:
         """Idle: forget the reference, the tracking stop and the rate estimate (the watchdog's record is kept).
 
+        A latched stop's event stops being the active :attr:`fault` (the reset acknowledges it; it stays in
+        :attr:`events` and ``watchdog.last_fault``); another active fault clears over good readings, as always.
         The motor command is not reset: the next commands move from it at the slew limit.
         """
+        stop = getattr(self, "stop", None)
+        if stop is not None and self.watchdog.fault is stop:
+            self.watchdog.acknowledge()
         self.trajectory: JointTrajectory | None = None
         self._t0: float | None = None
         self.stop: Event | None = None
@@ -370,9 +378,13 @@ class PositionLoop:
         return self._output_zero()
 
     # ------------------------------------------------------------------ references
-    def _begin(self, traj: JointTrajectory) -> None:
+    def _refuse_if_stopped(self) -> None:
+        """The first check of a new reference: a latched stop is released by :meth:`reset` only."""
         if self.stop is not None:
             raise NhhError(f"the tracking stop is latched ({self.stop.message}): reset() first")
+
+    def _begin(self, traj: JointTrajectory) -> None:
+        self._refuse_if_stopped()
         self._table = self.reference_table(traj)
         self.trajectory, self._t0, self._done = traj, None, False
         self._q_guess = traj.configurations[-1]  # the assembly mode to find the handle in after a reset
@@ -476,6 +488,7 @@ class PositionLoop:
         NhhError
             The tracking stop is latched, or there is no reading yet.
         """
+        self._refuse_if_stopped()
         q_now, rate = self._configuration()
         s = self.settings
         if np.abs(rate).max() > 0:  # in mid-move: a jerk-limited stop from the reference's state, back to where it was
@@ -529,6 +542,7 @@ class PositionLoop:
         NhhError
             The tracking stop is latched, or there is no reading yet.
         """
+        self._refuse_if_stopped()
         s = self.settings
         if space not in ("handle", "joint"):
             raise InputError(f"space: expected 'handle' or 'joint', got {space!r}")
@@ -558,13 +572,18 @@ class PositionLoop:
     def follow(self, trajectory: JointTrajectory) -> None:
         """Follow ``trajectory`` from the next cycle on (its time 0 at that cycle's stamp).
 
-        It must start within the tracking bound of the current reference (or of the handle, while idle)
-        and respect the joint rate and acceleration limits.
+        It must be built for this loop's device (its configurations close this device's loops, with this device's
+        gravity and inertia), start within the tracking bound and the rate bound of the current reference (or of
+        the handle, while idle) and within ``stop_jerk`` of its acceleration, and respect the joint rate and
+        acceleration limits and ``stop_jerk``, the sharpest jerk the loop plans itself.
 
         Raises
         ------
         InputError
-            Not a :class:`~nhh_pin.control.trajectory.JointTrajectory`, beyond the limits, starting too far.
+            Not a :class:`~nhh_pin.control.trajectory.JointTrajectory`, another device's, beyond the limits,
+            starting too far.
+        ClosureViolation
+            Configurations that do not close this device's loops (another design's).
         JointLimitError
             A sample outside the joint limits.
         UnreachablePose
@@ -574,8 +593,9 @@ class PositionLoop:
         """
         if not isinstance(trajectory, JointTrajectory):
             raise InputError(f"trajectory: expected a JointTrajectory, got {type(trajectory).__name__}")
+        self._refuse_if_stopped()
         s = self.settings
-        trajectory.check(s.max_velocity, s.max_acceleration)
+        trajectory.check(s.max_velocity, s.max_acceleration, s.stop_jerk)
         act = self.device.actuated_idx
         out = ~((trajectory.q >= self.device.lower[act] - 1e-9) & (trajectory.q <= self.device.upper[act] + 1e-9))
         if out.any():
@@ -583,6 +603,7 @@ class PositionLoop:
             raise JointLimitError(f"follow: sample {k} (t = {k * trajectory.dt:.4f} s): joint {JOINT_UNITS[j][0]} = "
                                   f"{trajectory.q[k, j]:.6g} {JOINT_UNITS[j][1]} outside its limits "
                                   f"[{self.device.lower[act][j]:.6g}, {self.device.upper[act][j]:.6g}]")
+        self._check_built_here(trajectory)
         q_now, rate = self._configuration()
         rate_gap = np.abs(trajectory.qd[0] - rate)
         if (rate_gap > self._rate_bound).any():
@@ -590,6 +611,13 @@ class PositionLoop:
             raise InputError(f"follow: the trajectory starts at a rate {rate_gap[j]:.4g} {JOINT_UNITS[j][1]}/s from the "
                              f"reference's on joint {JOINT_UNITS[j][0]}, beyond the rate bound {self._rate_bound[j]:.4g}: "
                              "start it from the reference's rates")
+        jerk = np.abs(trajectory.qdd[0] - self._reference_acceleration()) / trajectory.dt
+        if (jerk > np.array(s.stop_jerk) * (1 + 1e-6)).any():
+            j = int(np.argmax(jerk / np.array(s.stop_jerk)))
+            raise InputError(f"follow: the trajectory starts at an acceleration {trajectory.qdd[0, j]:.4g} "
+                             f"{JOINT_UNITS[j][1]}/s^2 on joint {JOINT_UNITS[j][0]}, a jerk of {jerk[j]:.4g} "
+                             f"{JOINT_UNITS[j][1]}/s^3 from the reference's, beyond stop_jerk {s.stop_jerk[j]:.4g}: start "
+                             "it from the reference's acceleration")
         gap = np.abs(trajectory.q[0] - self.device.actuated(q_now))
         if (gap > self._bound).any():
             j = int(np.argmax(gap / self._bound))
@@ -598,6 +626,29 @@ class PositionLoop:
                              "its start first")
         self._begin(trajectory)
 
+    def _check_built_here(self, traj: JointTrajectory) -> None:
+        """Refuse a trajectory built for another device (its configurations, gravity and inertia are the loop's).
+
+        Its joints must be its configurations' actuated joints; its first, middle and last configurations must
+        close this device's loops, with this device's gravity compensation and actuated inertia (a trajectory
+        of another design, or of another mass model, would feed the wrong torques forward).
+        """
+        dev = self.device
+        if traj.configurations.shape[1] != dev.model.nq:
+            raise InputError(f"trajectory: configurations of {traj.configurations.shape[1]} coordinates, this device "
+                             f"has {dev.model.nq}: built for another device")
+        if not np.allclose(traj.configurations[:, dev.actuated_idx], traj.q, rtol=0.0, atol=1e-9):
+            raise InputError("trajectory: its joints q are not its configurations' actuated joints")
+        for k in sorted({0, traj.samples // 2, traj.samples - 1}):
+            q = dev.check_q(traj.configurations[k])  # ClosureViolation: another design's configurations
+            S = dev.velocity_map(q, check_closure=False)
+            ours = (dev.gravity_motor_torques(q), S.T @ dev.dynamics.mass_matrix(q) @ S)
+            for name, mine, theirs in zip(("gravity", "inertia"), ours, (traj.gravity[k], traj.inertia[k]), strict=True):
+                if not np.allclose(theirs, mine, rtol=1e-9, atol=1e-12):
+                    raise InputError(f"trajectory: sample {k}'s {name} differs from this device's by up to "
+                                     f"{np.abs(np.asarray(theirs) - mine).max():.3g}: built for another device or "
+                                     "mass model (build it with this loop's device)")
+
     # ------------------------------------------------------------------ cycle
     def _output_zero(self) -> Vector:
         self.laws.output_into(np.zeros(4), self._command, self.limits, self.settings.safety.max_torque_step)
@@ -605,7 +656,7 @@ class PositionLoop:
 
     def _fault(self, t: float, kind: str, message: str) -> Vector:
         self.watchdog.trip(t, kind, message)
-        self.status = "fault"
+        self.status = "stopped" if self.stop is not None else "fault"  # a latched stop stays one until reset()
         if self.stop is not None or self.trajectory is None or self.settings.safety.fault_mode == "zero":
             return self._output_zero()
         self.laws.output_into(self._gravity_at(t), self._command, self.limits, self.settings.safety.max_torque_step)
@@ -655,6 +706,8 @@ class PositionLoop:
         self._t_prev = t
         if t_prev is not None and not laws.clock_ok(t - t_prev, s.safety.min_dt, s.safety.stale_timeout):
             self._qa_prev = None  # no rate across a bad step
+            if self._t0 is not None:  # the reference pauses over a bad step: a clock that jumps (back or on) moves
+                self._t0 += t - t_prev  # the plan's time base with it, never the reference along its plan
             return self._fault(t, "clock", f"time step {(t - t_prev) * 1000:.3f} ms outside "
                                            f"[{s.safety.min_dt * 1000:.3f}, {s.safety.stale_timeout * 1000:.3f}] ms")
         prev = self._qa_prev
@@ -667,6 +720,7 @@ class PositionLoop:
             self.status = "stopped"
             return self._output_zero()
         if traj is None:
+            self.watchdog.good()  # (a fault clears over good readings while idle too)
             self.status = "idle"
             return self._output_zero()
         if self._t0 is None:

@@ -50,7 +50,7 @@ from .laws import limit_wrench_into, output_into
 from .stiffness import StiffnessCap
 
 __all__ = ["DRIVE_FAULT_KINDS", "FAULT_KINDS", "DriveFault", "Event", "FaultKind", "FaultMode", "SafetySettings",
-           "Watchdog", "drive_fault_of", "fault_stamp", "limit_wrench", "slew_limit"]
+           "Watchdog", "check_motor_limits", "drive_fault_of", "fault_stamp", "limit_wrench", "slew_limit"]
 
 Vector = NDArray[np.float64]
 FaultKind = Literal["non_finite_encoder", "encoder_out_of_range", "encoder_jump", "frozen_encoder", "clock", "imu",
@@ -330,6 +330,11 @@ class Watchdog:
             self.events.append(event)
             self.fault = self.last_fault = event
 
+    def acknowledge(self) -> None:
+        """End the active fault now (a latched stop the user reset); it stays :attr:`last_fault` and in the events."""
+        self.fault = None
+        self.good_cycles = 0
+
     def good(self) -> bool:
         """Record a good cycle; True when the loop may render (no fault, or it just cleared)."""
         if self.fault is None:
@@ -384,6 +389,31 @@ def limit_wrench(F: Vector, ramp: float, v: Vector, speed: float, settings: Safe
                              np.ascontiguousarray(v, dtype=np.float64), float(speed), limits, out):
         raise InputError(f"F: expected finite values, got {np.asarray(F).tolist()}")
     return out
+
+
+def check_motor_limits(limits: object, peak: Vector, name: str) -> Vector:
+    """``limits`` (4,) [N m] as finite positive motor torques no larger than the motors' ``peak`` (4,) [N m].
+
+    A loop's command is clipped to its limits: a limit above the motors' peak torque (the design's transmission,
+    :attr:`~nhh_pin.Design.transmission`) would let it command what the motors must not deliver.
+
+    Raises
+    ------
+    InputError
+        Not 4 finite positive values, or one above its motor's peak (the message names the motor).
+    """
+    try:
+        arr = np.array(limits, dtype=float).reshape(4)
+    except Exception as exc:  # noqa: BLE001 - anything that is not 4 numbers
+        raise InputError(f"{name}: expected 4 finite positive motor torques [N m], got {limits!r}") from exc
+    if not (np.isfinite(arr).all() and (arr > 0).all()):
+        raise InputError(f"{name}: expected 4 finite positive motor torques [N m], got {arr.tolist()}")
+    over = np.flatnonzero(arr > peak * (1.0 + 1e-12))
+    if over.size:
+        j = int(over[0])
+        raise InputError(f"{name}: motor {j + 1}'s limit {arr[j]:.6g} N m is above its peak torque {peak[j]:.6g} N m "
+                         "(the design's transmission): a loop must not command more than the motors take")
+    return arr
 
 
 def slew_limit(command: Vector, previous: Vector, step: float) -> Vector:

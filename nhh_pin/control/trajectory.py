@@ -72,7 +72,7 @@ def _readonly(a: Vector) -> Vector:
 
 def _unit(j: int, order: int) -> str:
     name, unit = JOINT_UNITS[j]
-    return f"{name} [{unit}{'' if order == 0 else '/s' if order == 1 else '/s^2'}]"
+    return f"{name} [{unit}{('', '/s', '/s^2', '/s^3')[order]}]"
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,21 +191,27 @@ class JointTrajectory:
         return cls(dt, _readonly(qa), _readonly(rates), _readonly(acc), _readonly(Q), _readonly(gravity),
                    _readonly(inertia))
 
-    def check(self, max_velocity: ArrayLike, max_acceleration: ArrayLike) -> None:
-        """Refuse a trajectory faster than ``max_velocity`` or ``max_acceleration`` (4,) [rad/s x 3, m/s(^2)].
+    def check(self, max_velocity: ArrayLike, max_acceleration: ArrayLike, max_jerk: ArrayLike | None = None) -> None:
+        """Refuse a trajectory faster than ``max_velocity``, ``max_acceleration`` or ``max_jerk`` (4,) each.
+
+        [rad/s x 3, m/s; rad/s^2 x 3, m/s^2; rad/s^3 x 3, m/s^3]. The jerk (checked when ``max_jerk`` is given) is
+        the accelerations' difference between consecutive samples over ``dt``: a jerk-limited plan's exact
+        accelerations meet their limit to round-off.
 
         Raises
         ------
         InputError
             The first sample and joint beyond a limit, with its value and the limit.
         """
-        for order, (values, limit) in enumerate(((self.qd, _positive4("max_velocity", max_velocity)),
-                                                 (self.qdd, _positive4("max_acceleration", max_acceleration))),
-                                                start=1):
+        checks = [(self.qd, _positive4("max_velocity", max_velocity)),
+                  (self.qdd, _positive4("max_acceleration", max_acceleration))]
+        if max_jerk is not None:
+            checks.append((np.diff(self.qdd, axis=0) / self.dt, _positive4("max_jerk", max_jerk)))
+        for order, (values, limit) in enumerate(checks, start=1):
             over = ~(np.abs(values) <= limit * (1 + _LIMIT_SLACK) + _LIMIT_SLACK)  # NaN is over
             if over.any():
                 k, j = (int(x) for x in np.argwhere(over)[0])
-                what = "rate" if order == 1 else "acceleration"
+                what = ("rate", "acceleration", "jerk")[order - 1]
                 raise InputError(f"trajectory: joint {_unit(j, order)} {what} {values[k, j]:.6g} at t = "
                                  f"{k * self.dt:.4f} s exceeds the limit {limit[j]:.6g}")
 

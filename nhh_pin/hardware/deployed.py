@@ -86,6 +86,10 @@ class DeployedLoop:
         the loop is reset and started at the home.
         Returns the calibrated encoders (also kept in :attr:`encoders`).
 
+        Homing is an explicit recovery: its reset forgets what the loop latched, a lost pose (the haptic loop),
+        a tracking stop or a drive fault (position control; :meth:`~nhh_pin.control.PositionLoop.reset`
+        acknowledges it, and it stays in the loop's events). Home once the cause is cleared.
+
         Raises
         ------
         HomingError

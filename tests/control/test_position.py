@@ -159,17 +159,25 @@ def test_the_tracking_stop_latches_and_releases_the_motors_at_the_slew_limit(dev
         t += DT
         np.testing.assert_array_equal(loop.step(qa0, t), np.zeros(4))
         assert loop.status == "stopped" and loop.stop is not None
+    stop = loop.stop
     for bad in ([math.nan, 0.0, 0.0, 0.276], qa0 + 5.0):  # a fault after the stop: the motors stay off
         t += DT
         np.testing.assert_array_equal(loop.step(bad, t), np.zeros(4))
-        assert loop.stop is not None
+        assert loop.stop is stop and loop.status == "stopped"  # a stop, not a passing fault
     for _ in range(20):  # the fault clears: still latched
         t += DT
         np.testing.assert_array_equal(loop.step(qa0, t), np.zeros(4))
     with pytest.raises(NhhError, match="reset"):
         loop.hold()
+    loop.step(qa0 + 5.0, t)  # the stop the active fault again (a fault of its own kind) ...
+    assert loop.fault is not None and loop.fault.kind == "encoder_out_of_range"
     loop.reset()
-    assert loop.stop is None
+    assert loop.stop is None and loop.fault is not None  # ... which reset() does not acknowledge
+    for _ in range(loop.settings.safety.recovery_cycles):  # good readings while idle clear it
+        t += DT
+        loop.step(qa0, t)
+    assert loop.fault is None and loop.watchdog.last_fault.kind == "encoder_out_of_range"
+    assert stop in loop.events
     np.testing.assert_array_equal(loop.step(qa0, t + DT), np.zeros(4))
     assert loop.status == "idle"
     loop.hold()  # the handle where the reading is
