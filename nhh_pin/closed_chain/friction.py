@@ -20,7 +20,13 @@ friction does not chatter whatever its slope ``c / v``:
 3. locked joints (a jammed joint) keep ``u_k = 0``: the minimisation runs on the other coordinates
    (the impulse the lock needs is what the inertia metric gives: an inelastic stop);
 4. the configuration advances by ``h S u+`` (``pinocchio.integrate``), the passive joints are
-   re-assembled and the velocity projected (``v = S(q) u+``), as in :mod:`~nhh_pin.closed_chain.simulation`.
+   re-assembled and the velocity projected (``v = S(q) u+``), as in :mod:`~nhh_pin.closed_chain.simulation`;
+5. **end stops** (``stops``: each actuated coordinate's range, infinite for none): an actuated joint whose
+   sub-step would carry it past its stop, moving outwards, is locked for the sub-step (3.: the impulse of
+   an inelastic stop, the other joints' rates through the inertia metric) and put on the stop (a position
+   correction of at most ``h |u|``, re-assembled); a joint on its stop stays locked while the sub-step would
+   carry it outwards, and leaves it as soon as it would move inwards. Repeated (at most ``na`` times) while
+   a lock makes another joint cross its stop.
 
 First order in ``h``: the tests halve ``h`` and check that a released trajectory changes by < 1 %.
 """
@@ -125,12 +131,26 @@ class FrictionIntegrator:
         Per tree velocity index.
     substeps : int
         Sub-steps per :meth:`step`.
+    stops : tuple of two array_like, optional
+        The end stops ``(lower, upper)`` (na,) of the actuated coordinates [rad, m] (``-inf``/``inf``: none;
+        None: no stops).
     """
 
-    def __init__(self, dyn: ClosedChainDynamics, friction: JointFriction, substeps: int = 4) -> None:
+    def __init__(self, dyn: ClosedChainDynamics, friction: JointFriction, substeps: int = 4,
+                 stops: tuple[ArrayLike, ArrayLike] | None = None) -> None:
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise InputError(f"substeps: expected an integer >= 1, got {substeps!r}")
         friction.check(dyn.model.nv)
+        na = dyn.chain.actuated_v.size
+        self._stops: tuple[Vector, Vector] | None = None
+        if stops is not None:
+            if not (isinstance(stops, tuple) and len(stops) == 2):
+                raise InputError(f"stops: expected (lower, upper), each {na} values [rad, m], got {stops!r}")
+            lo, hi = (np.array(x, dtype=float).reshape(-1) for x in stops)
+            if lo.shape != (na,) or hi.shape != (na,) or np.isnan(lo).any() or np.isnan(hi).any() or not (lo < hi).all():
+                raise InputError(f"stops: expected lower < upper, each {na} values (infinite: no stop), got "
+                                 f"{lo.tolist()}, {hi.tolist()}")
+            self._stops = (lo, hi)
         self.dyn = dyn
         self.friction = friction
         self.substeps = int(substeps)
@@ -174,14 +194,42 @@ class FrictionIntegrator:
         last_q, last_S = self._last
         S = last_S if last_q is not None and np.array_equal(last_q, q) else self._state.update(q).velocity_map.copy()
         M_a = S.T @ dyn.mass_matrix(q) @ S
-        u = v[act] * free
-        u_new = self._implicit_friction(M_a, S, v[act] + h * a[act], u, h, free)
+        u_free = v[act] + h * a[act]
+        u_new = self._implicit_friction(M_a, S, u_free, v[act] * free, h, free)
+        on_stop = None
+        if self._stops is not None:
+            u_new, on_stop = self._end_stops(q[dyn.chain.actuated_q], M_a, S, u_free, u_new, h, free)
         q = pin.integrate(dyn.model, q, h * (S @ u_new))
+        if on_stop is not None:
+            qa = q[dyn.chain.actuated_q]
+            q[dyn.chain.actuated_q] = np.where(np.isnan(on_stop), qa, on_stop)
         if dyn.chain.rows.size:
             q = self._assembler.assemble(q[dyn.chain.actuated_q], q, limit_tol=np.inf)
         S = self._state.update(q).velocity_map.copy()
         self._last = (q.copy(), S)  # the next sub-step starts here
         return q, S @ u_new
+
+    def _end_stops(self, qa: Vector, M_a: Vector, S: Vector, u_free: Vector, u_new: Vector, h: float,
+                   free: NDArray[np.bool_]) -> tuple[Vector, Vector | None]:
+        """The sub-step's rates with the joints that would cross their stop locked, and where each stopped joint goes.
+
+        Returns ``(u, on_stop)``: ``on_stop`` (na,) the stop a locked joint is put on (NaN for the others), or
+        None when no joint reaches a stop.
+        """
+        assert self._stops is not None
+        lo, hi = self._stops
+        stopped = np.zeros(free.size, dtype=bool)
+        on_stop = np.full(free.size, np.nan)
+        for _ in range(free.size):
+            ahead = qa + h * u_new
+            up, down = (ahead >= hi) & (u_new > 0), (ahead <= lo) & (u_new < 0)
+            hit = free & ~stopped & (up | down)
+            if not hit.any():
+                break
+            stopped |= hit
+            on_stop[hit & up], on_stop[hit & down] = hi[hit & up], lo[hit & down]
+            u_new = self._implicit_friction(M_a, S, u_free, u_new * ~stopped, h, free & ~stopped)
+        return u_new, (on_stop if stopped.any() else None)
 
     def _implicit_friction(self, M_a: Vector, S: Vector, u_free: Vector, u0: Vector, h: float,
                            free: NDArray[np.bool_]) -> Vector:

@@ -5,7 +5,10 @@
 motor torques through the transmission and the hand's force on the handle. :meth:`read` returns
 what the hardware would: quantised encoder counts, an IMU measurement of the shaft and the clock.
 Faults can be injected: frozen encoders, a hand letting go, jammed joints. A homing fixture can
-hold the device still for the first cycles (``held_until``).
+hold the device still for the first cycles (``held_until``). The translation has **end stops** at the ends of
+its stroke (``end_stops=True``, the default): inelastic, the joint locked on its stop while the efforts push it
+outwards (:mod:`nhh_pin.closed_chain.friction`, step 5). The revolute joints have none: their ranges in the model
+are the branch of a full turn the encoders unwrap into, not mechanical limits.
 
 Two plants:
 
@@ -167,6 +170,9 @@ class SimulatedDevice:
         Sub-steps per cycle of the realistic twin's integration (default 4: 0.25 ms at 1 kHz).
     payload : Payload, optional
         A known mass on the handle, carried by the plant (module docstring; None: none).
+    end_stops : bool
+        The translation's end stops at its stroke's ends (module docstring; False: none, the handle may leave
+        the stroke).
 
     Attributes
     ----------
@@ -184,7 +190,7 @@ class SimulatedDevice:
     def __init__(self, device: Device, q0: ArrayLike, dt: float = 1e-3, encoders: Encoders | None = None,
                  drive: MotorDrive | None = None, imu: SimulatedIMU | bool | None = None, hand: Hand | None = None,
                  held_until: float = 0.0, errors: TwinErrors | None = None, seed: int | None = None,
-                 substeps: int = 4, payload: Payload | None = None) -> None:
+                 substeps: int = 4, payload: Payload | None = None, end_stops: bool = True) -> None:
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
         if errors is not None and not isinstance(errors, TwinErrors):
@@ -200,8 +206,16 @@ class SimulatedDevice:
             raise InputError(f"hand: expected a Hand or None, got {type(hand).__name__}")
         if payload is not None and not isinstance(payload, Payload):
             raise InputError(f"payload: expected a Payload or None, got {type(payload).__name__}")
+        if not isinstance(end_stops, bool):
+            raise InputError(f"end_stops: expected True or False, got {end_stops!r}")
         self.payload = payload
         self.device = device
+        act = device.actuated_idx
+        #: the end stops (lower, upper) (4,) of the actuated joints [rad, m] (infinite: none), or None
+        self.end_stops: tuple[Array, Array] | None = None
+        if end_stops:
+            self.end_stops = (np.r_[-np.inf, -np.inf, -np.inf, device.lower[act[3]]],
+                              np.r_[np.inf, np.inf, np.inf, device.upper[act[3]]])
         self.q, self.v = check_initial_state(device.chain, np.asarray(q0, dtype=float), np.zeros(device.model.nv))
         self.dt = float(dt)
         self.t = 0.0
@@ -225,7 +239,8 @@ class SimulatedDevice:
                 plant_model = payload.added_to(plant_model)
             self.plant = ClosedChainDynamics(ClosedChain(plant_model, NHH_CLOSURES, ACTUATED_JOINTS))
             self._integrator = FrictionIntegrator(self.plant, JointFriction(tw.coulomb, tw.viscous,
-                                                                            tw.stiction_velocity), substeps)
+                                                                            tw.stiction_velocity), substeps,
+                                                  self.end_stops)
             k = np.asarray(self.drive.torque_constant) * tw.torque_constant_factor
             self.plant_drive = MotorDrive(tuple(float(x) for x in k), self.drive.current_limit,  # type: ignore[arg-type]
                                           self.drive.direction)
@@ -300,13 +315,21 @@ class SimulatedDevice:
         else:
             if self.hand is not None:
                 efforts = efforts + self._hand_efforts(0.0, self.q, self.v)
-            if jammed:  # the exact twin's plant, sub-stepped with the lock and no friction
-                if self._jam_integrator is None:
-                    self._jam_integrator = FrictionIntegrator(self.plant, JointFriction.none(dev.model.nv))
-                self.q, self.v = self._jam_integrator.step(self.q, self.v, efforts, self.dt, None, jammed)
-            else:
-                self.q, self.v = self._integrator.step(self.q, self.v, efforts, self.dt)
+            q, v = (None, None) if jammed else self._integrator.step(self.q, self.v, efforts, self.dt)
+            if q is None or v is None or self._past_a_stop(q):  # jammed, or at an end stop: the exact twin's plant
+                if self._jam_integrator is None:  # sub-stepped with the locks and no friction
+                    self._jam_integrator = FrictionIntegrator(self.plant, JointFriction.none(dev.model.nv),
+                                                              stops=self.end_stops)
+                q, v = self._jam_integrator.step(self.q, self.v, efforts, self.dt, None, jammed)
+            self.q, self.v = q, v
         self.t += self.dt
+
+    def _past_a_stop(self, q: Array) -> bool:
+        """Whether the configuration ``q`` has an actuated joint on or past an end stop."""
+        if self.end_stops is None:
+            return False
+        qa = self.device.actuated(q)
+        return bool(((qa <= self.end_stops[0]) | (qa >= self.end_stops[1])).any())
 
     def _hand_efforts(self, s: float, q: Array, v: Array) -> Array:
         """The actuated efforts (4,) of the hand on the handle at ``(q, v)``, ``s`` [s] into the cycle."""

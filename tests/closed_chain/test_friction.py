@@ -180,3 +180,30 @@ def test_a_solve_that_carries_joints_across_their_friction_kink_converges_to_the
     w = S @ u
     gradient = M_A @ (u - U_FREE) + S.T @ (c * np.tanh(w / VS) + b * w)  # stationarity of the sub-step's function
     assert np.abs(gradient).max() < 1e-9 * np.abs(M_A @ U_FREE).max()
+
+
+def test_a_falling_slider_stops_on_its_end_stop_and_leaves_it_when_pushed_out():
+    """Closed forms: free fall to the stop at -d (arrival at sqrt(2 d / g)), then at rest exactly on it under
+    gravity or a push below m g; a push above m g lifts it off at (tau - m g) / m."""
+    dyn, d = _slider(), 0.05
+    integ = FrictionIntegrator(dyn, JointFriction.none(1), substeps=4, stops=([-d], [0.3]))
+    traj = _run(integ, np.zeros(1), np.zeros(1), 200)
+    qs, vs = np.array([q[0] for q, _ in traj]), np.array([v[0] for _, v in traj])
+    arrival = math.sqrt(2 * d / G)
+    k = int(np.argmax(qs == -d))
+    assert (k + 1) * 1e-3 == pytest.approx(arrival, abs=2e-3)  # (first order in the sub-step)
+    assert (qs[k:] == -d).all() and (vs[k:] == 0.0).all() and (qs >= -d).all()  # on the stop, at rest: inelastic
+    held = _run(integ, np.array([-d]), np.zeros(1), 50, tau=(0.9 * MASS * G,))
+    assert all(q[0] == -d and v[0] == 0.0 for q, v in held)
+    lifted = _run(integ, np.array([-d]), np.zeros(1), 100, tau=(2 * MASS * G,))
+    assert lifted[-1][1][0] == pytest.approx(G * 0.1, rel=1e-9)  # (2 m g - m g) / m for 0.1 s, off the stop at once
+    up = _run(integ, np.zeros(1), np.zeros(1), 400, tau=(2 * MASS * G,))  # the upper stop, from below
+    assert up[-1][0][0] == 0.3 and up[-1][1][0] == 0.0
+    assert max(q[0] for q, _ in up) == 0.3
+
+
+def test_end_stops_are_checked(device, twin_plant):
+    _, dyn = twin_plant
+    for stops in (([0.0] * 4,), ([0.0] * 3, [1.0] * 3), ([0.0] * 4, [0.0] * 4), ([math.nan] * 4, [1.0] * 4)):
+        with pytest.raises(InputError, match="stops"):
+            FrictionIntegrator(dyn, JointFriction.none(dyn.model.nv), stops=stops)

@@ -141,7 +141,7 @@ def test_homing_is_the_explicit_recovery_from_a_jam_stop(device):
             call()
     freed = SimulatedDevice(device, device.home(), held_until=1.0)  # the jam cleared, the device held at its home
     deployed.home(freed)
-    assert loop.stop is None and stop in loop.events
-    for _ in range(50):  # (the motors off, the handle fell out of the stroke: that fault clears over good cycles)
+    assert loop.stop is None and loop.fault is None and stop in loop.events  # (the handle fell onto the end stop)
+    for _ in range(50):
         deployed.cycle(freed)
     assert loop.stop is None and loop.fault is None and loop.status == "holding"

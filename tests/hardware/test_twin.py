@@ -342,3 +342,43 @@ def test_the_twin_study_summarises_its_arrays(device):
     assert s["fixture_exact_error_N_max"] < 0.01  # the exact twin reads the 2 N requests
     along = np.array([st.fixture_friction[0, 0, r] @ REQUESTS[r] / 2.0 for r in range(3)])
     assert s["fixture_friction_along_N_mean"] == pytest.approx(along.mean())
+
+
+@pytest.mark.parametrize("errors", [None, TwinErrors().without_coulomb()], ids=["exact", "twin"])
+def test_a_falling_handle_stops_on_the_strokes_end_and_loses_energy_there(device, errors):
+    """The translation's end stop: inelastic (the mechanical energy does not grow through the impact), exactly on
+    the stroke's end afterwards; without end stops the handle leaves the stroke."""
+    q0 = device.ik(0.3, 0.2, 0.0, 0.225)  # shaft tilted, the handle low: it falls along the shaft onto T = 0.22 m
+    lo = device.lower[device.actuated_idx[3]]
+    sim = SimulatedDevice(device, q0, errors=errors, seed=2)
+    plant = sim.plant
+    energy = [plant.kinetic_energy(sim.q, sim.v) + plant.potential_energy(sim.q)]
+    T = []
+    for _ in range(300):  # (the twin's viscous friction slows the fall: 5-26 N s/m along the shaft)
+        sim.write(np.zeros(4))
+        energy.append(plant.kinetic_energy(sim.q, sim.v) + plant.potential_energy(sim.q))
+        T.append(device.actuated(sim.q)[3])
+    T = np.array(T)
+    k = int(np.argmax(T == lo))
+    assert T[k] == lo and (T[k:] == lo).all() and (T >= lo).all()  # on the stop from its arrival on
+    assert np.diff(energy).max() < 1e-6 * abs(energy[0])  # never gains energy, at the impact included
+    assert energy[k] - energy[k + 1] > 0 or energy[k - 1] - energy[k] > 0  # (the impact dissipates)
+    free = SimulatedDevice(device, q0, errors=errors, seed=2, end_stops=False)
+    for _ in range(k + 20):
+        free.write(np.zeros(4))
+    assert device.actuated(free.q)[3] < lo - 1e-3
+    with pytest.raises(InputError, match="end_stops"):
+        SimulatedDevice(device, q0, end_stops=1)
+
+
+def test_a_handle_on_its_stop_leaves_it_when_the_motor_pulls_it_in(device):
+    q0 = device.ik(0.3, 0.2, 0.0, 0.221)
+    sim = SimulatedDevice(device, q0)
+    for _ in range(60):
+        sim.write(np.zeros(4))
+    lo = device.lower[device.actuated_idx[3]]
+    assert device.actuated(sim.q)[3] == lo
+    push = sim.drive.currents(np.r_[device.gravity_motor_torques(sim.q)[:3], 0.0] + [0, 0, 0, 0.3])
+    for _ in range(30):  # the translation motor drives the handle up the shaft: off the stop
+        sim.write(push)
+    assert device.actuated(sim.q)[3] > lo + 1e-3
