@@ -17,7 +17,7 @@ from nhh_pin.control import (
 )
 from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
 from nhh_pin.errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
-from nhh_pin.hardware import DeployedLoop, SimulatedDevice
+from nhh_pin.hardware import DeployedLoop, SimulatedDevice, TwinErrors
 
 PATHS = [pytest.param(True, id="compiled"), pytest.param(False, id="python")]
 DT = 1e-3
@@ -469,3 +469,32 @@ def test_no_law_compiles_in_a_cycle_after_construction(device):
     for k in range(min(plan.samples, 60)):
         loop.step(plan.q[k], k * DT)
     assert {name: len(f.signatures) for name, f in laws.items()} == before
+
+
+def _kicked_hold(device, damping_ratio, cycles):
+    """A held pose on a plant that is the model but for two cycles of actuation delay, theta3 kicked at 0.15 rad/s."""
+    none = (0.0, 0.0)
+    errors = TwinErrors(mass=0, com=0, inertia=0, torque_constant=0, motor_coulomb=none, motor_viscous=none,
+                        passive_coulomb=none, passive_viscous=none, slide_coulomb=none, slide_viscous=none,
+                        encoder_offset=0, current_noise=0, delay_cycles=2)
+    q0 = device.ik(0.3, 0.15, 0.1, 0.28)
+    twin = SimulatedDevice(device, q0, errors=errors, seed=0)
+    loop = PositionLoop(device, dataclasses.replace(PositionSettings(), damping_ratio=damping_ratio))
+    deployed = DeployedLoop(loop, twin.encoders, twin.drive)
+    loop.start(q0)
+    twin.v = device.velocity_map(twin.q) @ np.array([0.0, 0.0, 0.15, 0.0])
+    errors_after = []
+    for k in range(cycles):
+        deployed.cycle(twin)
+        if loop.stop is not None:
+            return loop, k, None
+        errors_after.append(np.abs(device.actuated(twin.q) - device.actuated(q0))[:3].max())
+    return loop, cycles, np.array(errors_after)
+
+
+def test_the_default_damping_holds_with_two_cycles_of_delay_where_a_lighter_one_does_not(device):
+    """The damping ratio alone (0.6, the default) against 0.4, which a drive's second cycle of delay destabilises."""
+    loop, _, errors = _kicked_hold(device, PositionSettings().damping_ratio, 1000)
+    assert loop.stop is None and errors[500:].max() < 1e-3  # settled to the quantisation's ripple, no stop
+    light, k, _ = _kicked_hold(device, 0.4, 1000)
+    assert light.stop is not None and k < 500  # the oscillation grows into the rate tracking stop
