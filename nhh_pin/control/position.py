@@ -611,8 +611,8 @@ class PositionLoop:
             raise InputError(f"follow: the trajectory starts at a rate {rate_gap[j]:.4g} {JOINT_UNITS[j][1]}/s from the "
                              f"reference's on joint {JOINT_UNITS[j][0]}, beyond the rate bound {self._rate_bound[j]:.4g}: "
                              "start it from the reference's rates")
-        jerk = np.abs(trajectory.qdd[0] - self._reference_acceleration()) / trajectory.dt
-        if (jerk > np.array(s.stop_jerk) * (1 + 1e-6)).any():
+        jerk = np.abs(trajectory.qdd[0] - self._reference_acceleration()) / s.dt  # (a step in one cycle, whatever
+        if (jerk > np.array(s.stop_jerk) * (1 + 1e-6)).any():  # the trajectory's own sample period)
             j = int(np.argmax(jerk / np.array(s.stop_jerk)))
             raise InputError(f"follow: the trajectory starts at an acceleration {trajectory.qdd[0, j]:.4g} "
                              f"{JOINT_UNITS[j][1]}/s^2 on joint {JOINT_UNITS[j][0]}, a jerk of {jerk[j]:.4g} "
@@ -706,8 +706,9 @@ class PositionLoop:
         self._t_prev = t
         if t_prev is not None and not laws.clock_ok(t - t_prev, s.safety.min_dt, s.safety.stale_timeout):
             self._qa_prev = None  # no rate across a bad step
-            if self._t0 is not None:  # the reference pauses over a bad step: a clock that jumps (back or on) moves
-                self._t0 += t - t_prev  # the plan's time base with it, never the reference along its plan
+            if self._t0 is not None and t < t_prev:  # a clock that jumps back moves the plan's time base with it
+                self._t0 += t - t_prev  # (else the reference would replay its plan from the start, far from the
+                # handle); a gap forwards is real time that passed, with the device moving: the reference goes on
             return self._fault(t, "clock", f"time step {(t - t_prev) * 1000:.3f} ms outside "
                                            f"[{s.safety.min_dt * 1000:.3f}, {s.safety.stale_timeout * 1000:.3f}] ms")
         prev = self._qa_prev

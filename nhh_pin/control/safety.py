@@ -402,11 +402,8 @@ def check_motor_limits(limits: object, peak: Vector, name: str) -> Vector:
     InputError
         Not 4 finite positive values, or one above its motor's peak (the message names the motor).
     """
-    try:
-        arr = np.array(limits, dtype=float).reshape(4)
-    except Exception as exc:  # noqa: BLE001 - anything that is not 4 numbers
-        raise InputError(f"{name}: expected 4 finite positive motor torques [N m], got {limits!r}") from exc
-    if not (np.isfinite(arr).all() and (arr > 0).all()):
+    arr = as_vector(limits, 4, f"{name} [N m]").copy()  # 4 finite real numbers (no strings, no 2 x 2)
+    if not (arr > 0).all():
         raise InputError(f"{name}: expected 4 finite positive motor torques [N m], got {arr.tolist()}")
     over = np.flatnonzero(arr > peak * (1.0 + 1e-12))
     if over.size:

@@ -45,9 +45,9 @@ def test_reset_acknowledges_the_latched_stop(device, compiled):
 
 
 @pytest.mark.parametrize("compiled", PATHS)
-@pytest.mark.parametrize("jump", [-0.5, -2 * DT, 0.05])
-def test_a_clock_that_jumps_pauses_the_reference_instead_of_moving_it_along_its_plan(device, compiled, jump):
-    """A jump back used to replay the plan from its start (far from the handle: a false stop); on, to skip ahead."""
+@pytest.mark.parametrize("jump", [-0.5, -2 * DT])
+def test_a_clock_that_jumps_back_pauses_the_reference_instead_of_replaying_its_plan(device, compiled, jump):
+    """A jump back used to replay the plan from its start (far from the handle: a false stop)."""
     loop, plan = _moving(device, compiled)
     ref_loop, _ = _moving(device, compiled)  # the same move on a steady clock
     k_jump = plan.samples // 3  # mid-move
@@ -64,6 +64,30 @@ def test_a_clock_that_jumps_pauses_the_reference_instead_of_moving_it_along_its_
         ref_loop.step(plan.q[k], t + k * DT)
         np.testing.assert_allclose(loop.reference, ref_loop.reference, rtol=0, atol=1e-12)
     assert loop.stop is None and loop.status == "moving"
+
+
+@pytest.mark.parametrize("bad", ["nan", "stall"])
+def test_a_run_of_bad_readings_or_a_stall_mid_move_keeps_the_reference_in_real_time(device, bad):
+    """The device moves on meanwhile (the drive holds its last current): a reference paused over the gap would lag
+    the handle into a false stop (an independent review's runs: 5 NaN readings, a 6 ms stall)."""
+    twin = SimulatedDevice(device, device.home(), held_until=math.inf)
+    loop = PositionLoop(device)
+    deployed = DeployedLoop(loop, twin.encoders, twin.drive)
+    deployed.home(twin)
+    twin.held_until = twin.t
+    plan = loop.move_to(GOAL, space="joint")
+    for _ in range(plan.samples // 3):
+        deployed.cycle(twin)
+    currents = twin.drive.currents(loop.command)
+    for _ in range(6):  # six cycles without a usable reading (NaN counts) or without the loop (a stall)
+        if bad == "nan":
+            twin.read()
+            loop.step(np.full(4, math.nan), twin.t)
+        twin.write(currents)
+    for _ in range(plan.samples):
+        deployed.cycle(twin)
+    assert loop.stop is None, loop.stop
+    assert loop.watchdog.counts["clock" if bad == "stall" else "non_finite_encoder"] >= 1
 
 
 def test_follow_refuses_another_devices_trajectory(device):
@@ -99,6 +123,9 @@ def test_follow_refuses_a_jerk_beyond_the_stop_jerk(device):
     qdd[:, 0] += 1.2 * s.stop_jerk[0] * DT  # smooth, but starts away from the held reference's zero acceleration
     with pytest.raises(InputError, match="starts at an acceleration"):
         loop.follow(dataclasses.replace(plan, qdd=qdd))
+    coarse = dataclasses.replace(plan, dt=0.05, qdd=np.full_like(qdd, 0.0) + [25.0, 0, 0, 0])  # no jerk inside
+    with pytest.raises(InputError, match="starts at an acceleration"):  # the step at its start is one cycle's
+        loop.follow(coarse)
     loop.follow(plan)
 
 
@@ -115,7 +142,7 @@ def test_a_planned_move_meets_its_jerk_limit_as_the_check_measures_it(device):
 def test_motor_limits_above_the_peak_torque_are_refused(device):
     peak = device.transmission.peak
     assert np.array_equal(PositionLoop(device, limit=peak).limits, peak)
-    for limit in (peak * [1, 1, 1.01, 1], [math.inf] * 4):
+    for limit in (peak * [1, 1, 1.01, 1], [math.inf] * 4, [[0.4, 0.4], [0.4, 0.4]], ["0.5"] * 4, [0.5, 0.5, 0.5, 0]):
         with pytest.raises(InputError, match="limit"):
             PositionLoop(device, limit=limit)
     with pytest.raises(InputError, match="motor 2's limit .* above its peak torque"):
@@ -125,10 +152,11 @@ def test_motor_limits_above_the_peak_torque_are_refused(device):
 
 def test_homing_is_the_explicit_recovery_from_a_jam_stop(device):
     """A jammed joint latches the stop; homing (the device at its home, the loop reset) releases it, on record."""
-    twin = SimulatedDevice(device, device.home(), held_until=0.2)  # held at its home for the homing
+    twin = SimulatedDevice(device, device.home(), held_until=math.inf)  # held at its home for the homing ...
     loop = PositionLoop(device)
     deployed = DeployedLoop(loop, twin.encoders, twin.drive)
     deployed.home(twin)
+    twin.held_until = twin.t  # ... and let go
     plan = loop.move_to(GOAL, space="joint")
     twin.jam(twin.t + 0.1, [1])  # theta2 blocked 0.1 s into the move
     for _ in range(plan.samples):
@@ -139,8 +167,9 @@ def test_homing_is_the_explicit_recovery_from_a_jam_stop(device):
                  lambda: loop.follow(plan)):  # the stop named first, whatever else is wrong with the call
         with pytest.raises(NhhError, match="tracking stop is latched"):
             call()
-    freed = SimulatedDevice(device, device.home(), held_until=1.0)  # the jam cleared, the device held at its home
+    freed = SimulatedDevice(device, device.home(), held_until=math.inf)  # the jam cleared, the device at its home
     deployed.home(freed)
+    freed.held_until = freed.t
     assert loop.stop is None and loop.fault is None and stop in loop.events  # (the handle fell onto the end stop)
     for _ in range(50):
         deployed.cycle(freed)
