@@ -23,6 +23,7 @@ Each cycle (the laws of :mod:`nhh_pin.control.position_laws` and :mod:`nhh_pin.c
    ``max_frequency``), a damping matrix that damps every mode alike (``damping_ratio``), the integral clamped
    (``max_integral``; ``ki = 0`` makes it a PD), the effort capped per joint (``max_effort``); + gravity
    compensation (and ``M qdd``) at the reference
+   + the velocity-product efforts ``C(q, qd) qd`` at the reference (``velocity_feedforward``)
    + friction feed-forward at the reference rates (Coulomb, smoothed near zero speed, + viscous, per motor);
 6. the output law of the safety layer (:func:`~nhh_pin.control.laws.output_into`): clip to the motor limits,
    slew limit (``SafetySettings.max_torque_step``), clip.
@@ -106,6 +107,13 @@ class PositionSettings:
         delays, before it damps the heavy ones.
     inertia_feedforward : bool
         Add ``M qdd_des`` (the reference's inertia times its acceleration) to the feed-forward.
+    velocity_feedforward : bool
+        Add the velocity-product efforts ``C(q_des, qd_des) qd_des`` (Coriolis and centrifugal, the closures' drift
+        included: :meth:`~nhh_pin.closed_chain.ClosedChainDynamics.inverse` at zero actuated acceleration, less
+        gravity) to the feed-forward. They grow with the square of the rates and with the inertia's gradient, fast
+        near a parallel singularity: on the paper design, a joint move at 3 rad/s passing at an index of 0.006 needs
+        0.38 N m on theta3 from them; without them the integral had to learn them as a disturbance, lagged, hit its
+        clamp and overran (the false stops of the census at 3 rad/s, ``docs/position_control.md``).
     ki : 4 floats
         Joint-space integral gain [N m/(rad s) x 3, N/(m s)] (0: PD only): it learns what the model does not
         know (friction, mass errors) while the error lasts.
@@ -148,11 +156,14 @@ class PositionSettings:
         Sample period of planned trajectories [s].
     min_singularity_index : float
         The smallest parallel-singularity index (:meth:`~nhh_pin.Device.parallel_singularity_index`) a
-        reference may come to (default 1e-3; the haptic loop fades its force from 2e-3 to 2e-4): closer, the
+        reference may come to (default 5e-3; the haptic loop fades its force from 2e-3 to 2e-4): closer, the
         actuated inertia and the joint rates a handle motion needs grow without bound, and a plan is refused.
         Measured on the paper design with the default gains: moves to the cone's rim whose path comes to
         3.3e-4 and 4.9e-6 tripped the rate tracking stop on the exact model (at 7.6e-4), one that comes to
-        1.9e-3 tracks without a stop.
+        1.9e-3 tracks without a stop there; on the realistic twin a joint move whose path came to 2.2e-3 tripped a
+        false stop (census seed 69), and with 5e-3 rather than 1e-3 the census of held-out twins 60-99 stopped
+        on 1 of 40 twins rather than 3, for 7 % more refused plans (``docs/position_control.md``). The
+        identification's experiments, whose trajectories are designed for 2e-3, run with 1e-3.
     safety : SafetySettings
         The safety layer's settings used here: ``max_torque_step`` (the slew limit), ``min_dt`` and
         ``stale_timeout`` (the clock), ``range_margin``, ``recovery_cycles``, ``event_log_size``, ``fault_mode``.
@@ -162,6 +173,7 @@ class PositionSettings:
     max_frequency: float = 35.0
     damping_ratio: float = 0.6
     inertia_feedforward: bool = True
+    velocity_feedforward: bool = True
     ki: _Four = (1000.0, 1000.0, 1000.0, 400000.0)
     max_integral: _Four = (0.5, 0.5, 0.5, 10.0)
     max_effort: _Four = (2.0, 2.0, 2.0, 20.0)
@@ -183,7 +195,7 @@ class PositionSettings:
     friction_smoothing: float = 2.0
     velocity_cutoff: float = 300.0
     dt: float = 1e-3
-    min_singularity_index: float = 1e-3
+    min_singularity_index: float = 5e-3
     safety: SafetySettings = field(default_factory=SafetySettings)
 
     def __post_init__(self) -> None:
@@ -192,9 +204,9 @@ class PositionSettings:
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=True))
         for name in ("ki", "coulomb", "viscous"):
             object.__setattr__(self, name, _four(name, getattr(self, name), positive=False))
-        if not isinstance(self.inertia_feedforward, bool):
-            raise InputError(f"PositionSettings.inertia_feedforward: expected True or False, got "
-                             f"{self.inertia_feedforward!r}")
+        for name in ("inertia_feedforward", "velocity_feedforward"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"PositionSettings.{name}: expected True or False, got {getattr(self, name)!r}")
         for name in ("max_frequency", "damping_ratio", "handle_speed", "handle_acceleration", "handle_jerk", "torsion_speed",
                      "torsion_acceleration", "torsion_jerk", "friction_smoothing", "velocity_cutoff", "rate_cutoff", "dt",
                      "min_singularity_index"):
@@ -393,9 +405,9 @@ class PositionLoop:
         """The rows (n, 44) the cycle interpolates for ``traj`` (layout :data:`~nhh_pin.control.position_laws.R_Q`).
 
         The joints and rates; the feed-forward motor torques: gravity, plus ``M qdd / ratios`` with
-        ``inertia_feedforward``; the damping and stiffness matrices of each sample's inertia ``M``
-        (:class:`PositionSettings`: ``kp`` with its modes capped at ``max_frequency``, every mode damped by
-        ``damping_ratio``).
+        ``inertia_feedforward``, plus ``C(q, qd) qd / ratios`` with ``velocity_feedforward``; the damping and
+        stiffness matrices of each sample's inertia ``M`` (:class:`PositionSettings`: ``kp`` with its modes capped at
+        ``max_frequency``, every mode damped by ``damping_ratio``).
 
         Raises
         ------
@@ -409,6 +421,8 @@ class PositionLoop:
         ff = np.array(traj.gravity)
         if s.inertia_feedforward:
             ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
+        if s.velocity_feedforward:
+            ff += self.velocity_efforts(traj) / self._ratios
         index = np.array([self.device.parallel_singularity_index(q, check_closure=False) for q in traj.configurations])
         near = np.flatnonzero(~(index >= s.min_singularity_index))
         if near.size:
@@ -435,6 +449,19 @@ class PositionLoop:
         D = 2.0 * s.damping_ratio * root @ np.einsum("nij,nj,nkj->nik", V, np.sqrt(w2), V) @ root
         table = np.hstack([traj.q, traj.qd, ff, D.reshape(n, 16), K.reshape(n, 16)])
         return _readonly(np.ascontiguousarray(table))
+
+    def velocity_efforts(self, traj: JointTrajectory) -> Vector:
+        """The model's velocity-product efforts ``C(q, qd) qd`` (n, 4) [N m x 3, N] along ``traj`` (zero at rest).
+
+        The actuated efforts of the closed chain's inverse dynamics at each sample's configuration and rates with
+        zero actuated acceleration, less gravity: Coriolis and centrifugal terms, and the closures' drift.
+        """
+        dev, out, zero = self.device, np.zeros((traj.samples, 4)), np.zeros(4)
+        for k in np.flatnonzero(np.abs(traj.qd).max(axis=1) > 0):
+            q = traj.configurations[k]
+            v = dev.velocity_map(q, check_closure=False) @ traj.qd[k]
+            out[k] = dev.dynamics.inverse(q, v, zero) - dev.dynamics.gravity(q)
+        return out
 
     @property
     def stiffness(self) -> Vector:

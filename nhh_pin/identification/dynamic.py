@@ -44,7 +44,7 @@ import numpy as np
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
-from ..control import JointTrajectory, PositionLoop
+from ..control import JointTrajectory, PositionLoop, PositionSettings
 from ..errors import InputError, NhhError
 from ..hardware import DeployedLoop, Encoders, SimulatedDevice, TwinDraw
 from ..model import Device, IdentifiedModel
@@ -156,12 +156,15 @@ def run_excitation(device: Device, twin: SimulatedDevice, trajectory: JointTraje
                    settle: float = 0.3) -> ExcitationLog:
     """Home ``twin``, move to ``trajectory``'s start, settle ``settle`` [s], follow it, logging every cycle.
 
+    ``loop``: default position control with plans allowed to a singularity index of 1e-3 (the excitations are
+    designed for 2e-3 on their coarse samples, :func:`~nhh_pin.identification.optimise_excitation`).
+
     Raises
     ------
     NhhError
         The homing failed, the trajectory was refused, or the tracking stop tripped (the message says when).
     """
-    loop = loop or PositionLoop(device)
+    loop = loop or PositionLoop(device, PositionSettings(min_singularity_index=1e-3))
     deployed = DeployedLoop(loop, Encoders.for_device(device), twin.drive)
     deployed.home(twin)
     first = device.pose(trajectory.configurations[0])

@@ -15,7 +15,7 @@ from nhh_pin.control import (
     SafetySettings,
     joint_move,
 )
-from nhh_pin.control.position_laws import R_D, R_K, R_SIZE
+from nhh_pin.control.position_laws import R_D, R_FF, R_K, R_SIZE
 from nhh_pin.errors import InputError, JointLimitError, NhhError, SingularConfigurationError, UnreachablePose
 from nhh_pin.hardware import DeployedLoop, SimulatedDevice, TwinErrors
 
@@ -76,8 +76,10 @@ def test_the_feed_forward_accelerates_the_model_along_the_reference(device):
     for k in (10, traj.samples // 3, traj.samples // 2):
         q = traj.configurations[k]
         efforts = table[k, 8:12] * device.transmission.ratios
-        # the constrained forward dynamics at rest (the Coriolis terms are not fed forward) gives the acceleration
-        a = device.dynamics.forward(q, np.zeros(device.model.nv), efforts)
+        # the constrained forward dynamics at the reference's rates (gravity, inertia and the velocity terms are
+        # all fed forward) gives the reference's acceleration
+        v = device.velocity_map(q) @ traj.qd[k]
+        a = device.dynamics.forward(q, v, efforts)
         np.testing.assert_allclose(a[device.actuated_idx], traj.qdd[k], rtol=1e-6, atol=1e-6 * np.abs(traj.qdd).max())
 
 
@@ -236,7 +238,8 @@ def test_the_compiled_and_python_paths_agree_cycle_by_cycle(device, rng):
 @pytest.mark.parametrize("field, value", [
     ("kp", (20.0, -1.0, 20.0, 4000.0)), ("kp", (20.0, 20.0, 20.0)), ("ki", (0.2, math.nan, 0.2, 40.0)),
     ("ki", (0.2, -0.1, 0.2, 40.0)), ("damping_ratio", -0.4), ("damping_ratio", math.inf), ("max_integral", (1, 1, 1, 0)),
-    ("inertia_feedforward", 1), ("max_effort", (0.0, 1.0, 1.0, 1.0)), ("tracking_bound", "x"),
+    ("inertia_feedforward", 1), ("velocity_feedforward", "yes"), ("max_effort", (0.0, 1.0, 1.0, 1.0)),
+    ("tracking_bound", "x"),
     ("max_velocity", (1.0, 1.0, 1.0, math.inf)), ("handle_speed", -0.1), ("velocity_cutoff", True),
     ("coulomb", (0.0, 0.0, -0.01, 0.0)), ("safety", "none"), ("velocity_cutoff", 1e6),
 ])
@@ -323,12 +326,15 @@ def test_a_plan_the_motors_cannot_follow_is_refused(device):
 
 
 def test_a_move_to_the_rim_is_refused_or_tracked_without_a_stop_on_the_model(device):
-    """Moves to the cone's rim on the exact twin: refused with a typed error before they start, or no stop (review)."""
+    """Moves to the cone's rim on the exact twin: refused with a typed error before they start, or no stop (review);
+    with the floor of 1e-3 (the default's 5e-3 refuses the third too, whose path comes to 1.9e-3)."""
     w = device.design.workspace
     outcomes = []
+    with pytest.raises(SingularConfigurationError, match="below min_singularity_index 0.005"):
+        _held(device, True).move_to((2.09, 0.9 * w.cone_half_angle, 0.0, 0.30))
     for goal in ((2.09, w.cone_half_angle, 0.0, 0.331), (2.09, w.cone_half_angle, -w.self_rotation_max, 0.30),
                  (2.09, 0.9 * w.cone_half_angle, 0.0, 0.30)):
-        loop = PositionLoop(device)
+        loop = PositionLoop(device, PositionSettings(min_singularity_index=1e-3))
         twin = SimulatedDevice(device, device.home())
         deployed = DeployedLoop(loop, twin.encoders, twin.drive)
         loop.start()
@@ -498,3 +504,28 @@ def test_the_default_damping_holds_with_two_cycles_of_delay_where_a_lighter_one_
     assert loop.stop is None and errors[500:].max() < 1e-3  # settled to the quantisation's ripple, no stop
     light, k, _ = _kicked_hold(device, 0.4, 1000)
     assert light.stop is not None and k < 500  # the oscillation grows into the rate tracking stop
+
+
+@pytest.mark.parametrize("pose", [(0.3, 0.15, 0.1, 0.29), (2.0, 0.4, -0.5, 0.23), (-1.0, 0.3, 0.6, 0.3)])
+def test_the_velocity_feed_forward_is_lagranges_velocity_terms(device, pose, rng):
+    """``C(q, qd) qd`` against a second formulation: Lagrange's equations in the actuated coordinates,
+    ``d/dt (M_a u) - 1/2 d(u^T M_a u)/dqa``, with ``M_a = S^T M S`` differentiated by central differences."""
+    q = device.ik(*pose)
+    qa, u = device.actuated(q), rng.normal(size=4) * [2.0, 2.0, 2.0, 0.2]
+
+    def inertia(x):
+        return _actuated_inertia(device, device.fk(x, q_guess=q))
+
+    eps = 1e-6
+    M_dot = (inertia(qa + eps * u) - inertia(qa - eps * u)) / (2 * eps)
+    grad = np.array([(u @ inertia(qa + eps * e) @ u - u @ inertia(qa - eps * e) @ u) / (2 * eps) for e in np.eye(4)])
+    loop = PositionLoop(device)
+    traj = JointTrajectory.from_configurations(device, q[None], DT, qd=u[None], qdd=np.zeros((1, 4)))
+    h = loop.velocity_efforts(traj)[0]
+    np.testing.assert_allclose(h, M_dot @ u - 0.5 * grad, rtol=0, atol=1e-7 * np.abs(h).max())
+    assert np.abs(h).max() > 1e-3  # (not a vanishing term)
+    row = loop.reference_table(traj)[0]  # in the feed-forward, through the capstans
+    ff = device.gravity_motor_torques(q) + h / device.transmission.ratios
+    np.testing.assert_allclose(row[R_FF:R_D], ff, rtol=0, atol=1e-12)
+    off = PositionLoop(device, PositionSettings(velocity_feedforward=False)).reference_table(traj)[0]
+    np.testing.assert_allclose(off[R_FF:R_D], device.gravity_motor_torques(q), rtol=0, atol=1e-12)
