@@ -185,6 +185,20 @@ class ClosedChainDynamics:
             a[pas] = -(state.passive_inverse @ (gamma + state.actuated_jacobian @ qa_ddot))
         return a
 
+    def velocity_efforts(self, q: Vector, qa_dot: Vector) -> Vector:
+        """Actuated velocity-product efforts (na,) [N m, N] at ``q`` with actuated rates ``qa_dot`` (na,).
+
+        ``C(q, qa_dot) qa_dot``: Coriolis and centrifugal terms and the closures' drift, what :meth:`inverse` gives
+        at zero actuated acceleration less :meth:`gravity`, with one update of the chain's state.
+        """
+        state = self._state.update(q)
+        v = state.velocity_map @ as_vector(qa_dot, self._act.size, "qa_dot")
+        a = np.zeros(self.model.nv)
+        pas = self.chain.passive_v
+        if pas.size:
+            a[pas] = -(state.passive_inverse @ self.chain.drift(self.data, q, v))
+        return state.project(pin.rnea(self.model, self.data, q, v, a)) - state.actuated_gravity
+
     def inverse(self, q: Vector, v: Vector, qa_ddot: Vector) -> Vector:
         """Actuated efforts (na,) that produce ``qa_ddot`` at ``(q, v)``: ``S^T (M a + b)``."""
         qa_ddot = as_vector(qa_ddot, self._act.size, "qa_ddot")

@@ -363,7 +363,7 @@ class PositionLoop:
 
     @property
     def feedforward(self) -> Vector:
-        """The last reference's feed-forward motor torques (4,) [N m]: gravity (and inertia), without the friction."""
+        """The last reference's feed-forward motor torques (4,) [N m]: gravity, inertia and velocity terms, no friction."""
         return self._ref[R_FF:R_D].copy()
 
     @property
@@ -414,15 +414,10 @@ class PositionLoop:
         SingularConfigurationError
             A sample closer to a parallel singularity than ``min_singularity_index``.
         UnreachablePose
-            A sample whose feed-forward (gravity, inertia) exceeds a motor's limit: near a parallel
+            A sample whose feed-forward (gravity, inertia, velocity terms) exceeds a motor's limit: near a parallel
             singularity both grow without bound, and a clipped feed-forward cannot follow the plan.
         """
         s, n = self.settings, traj.samples
-        ff = np.array(traj.gravity)
-        if s.inertia_feedforward:
-            ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
-        if s.velocity_feedforward:
-            ff += self.velocity_efforts(traj) / self._ratios
         index = np.array([self.device.parallel_singularity_index(q, check_closure=False) for q in traj.configurations])
         near = np.flatnonzero(~(index >= s.min_singularity_index))
         if near.size:
@@ -430,6 +425,11 @@ class PositionLoop:
             raise SingularConfigurationError(f"trajectory: sample {k} (t = {k * traj.dt:.4f} s) comes to a parallel "
                                              f"singularity index of {index[k]:.3g}, below min_singularity_index "
                                              f"{s.min_singularity_index:.3g}: plan around it")
+        ff = np.array(traj.gravity)
+        if s.inertia_feedforward:
+            ff += np.einsum("nij,nj->ni", traj.inertia, traj.qdd) / self._ratios
+        if s.velocity_feedforward:
+            ff += self.velocity_efforts(traj) / self._ratios
         over = ~(np.abs(ff) <= self.limits)
         if over.any():  # beyond the motors (near a singularity the inertia and gravity grow without bound)
             k, j = (int(x) for x in np.argwhere(over)[0])
@@ -456,11 +456,9 @@ class PositionLoop:
         The actuated efforts of the closed chain's inverse dynamics at each sample's configuration and rates with
         zero actuated acceleration, less gravity: Coriolis and centrifugal terms, and the closures' drift.
         """
-        dev, out, zero = self.device, np.zeros((traj.samples, 4)), np.zeros(4)
+        dyn, out = self.device.dynamics, np.zeros((traj.samples, 4))
         for k in np.flatnonzero(np.abs(traj.qd).max(axis=1) > 0):
-            q = traj.configurations[k]
-            v = dev.velocity_map(q, check_closure=False) @ traj.qd[k]
-            out[k] = dev.dynamics.inverse(q, v, zero) - dev.dynamics.gravity(q)
+            out[k] = dyn.velocity_efforts(traj.configurations[k], traj.qd[k])
         return out
 
     @property

@@ -90,7 +90,8 @@ _RANK_TOL = 1e-7
 _PATH = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: The position loop's settings for calibration moves: gentle (a calibration is not in a hurry).
 _GENTLE = PositionSettings(handle_speed=0.05, torsion_speed=0.4, max_velocity=(1.0, 1.0, 1.0, 0.1),
-                           max_acceleration=(5.0, 5.0, 5.0, 0.5), max_jerk=(100.0, 100.0, 100.0, 10.0))
+                           max_acceleration=(5.0, 5.0, 5.0, 0.5), max_jerk=(100.0, 100.0, 100.0, 10.0),
+                           min_singularity_index=1e-3)  # (slow moves: the identification's floor)
 #: Residual [rad] per component given to a pose whose kinematics does not close at a trial step.
 _PENALTY = 1.0
 

@@ -19,7 +19,8 @@ measures the parameters' *relative* sensitivity, not their units), under penalti
 
 * the workspace: every sample must assemble (forward kinematics warm-started along the path) within the
   joint limits, with a parallel-singularity index (:meth:`~nhh_pin.Device.parallel_singularity_index`) of at
-  least ``min_singularity_index`` (twice the position controller's 1e-3 on the coarse samples);
+  least ``min_singularity_index`` (twice the 1e-3 the identification's position control allows, on the coarse
+  samples);
 * the rate and acceleration limits (4,) [rad/s x 3, m/s; rad/s^2 x 3, m/s^2];
 * a fraction of the motors' nominal torque, for the CAD model's efforts (the feedback adds to it).
 

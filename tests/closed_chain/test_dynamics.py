@@ -181,3 +181,17 @@ def test_design_gravity_direction_is_used():
     q = dev.ik(0.3, 0.3, 0.0, 0.3)
     earth = nhh_pin.load(dataclasses.replace(d, gravity=(0.0, 0.0, -9.81)))
     np.testing.assert_allclose(dev.gravity_torques(q) * 9.81 / 1.62, earth.gravity_torques(q), rtol=1e-12)
+
+
+def test_the_velocity_efforts_are_the_inverse_dynamics_at_zero_acceleration_less_gravity(device, rng):
+    """One state update against the composition of :meth:`inverse` and :meth:`gravity` (a second formulation)."""
+    dyn = device.dynamics
+    for pose in [(0.3, 0.15, 0.1, 0.29), (2.0, 0.4, -0.5, 0.23), (-1.0, 0.3, 0.6, 0.3)]:
+        q = device.ik(*pose)
+        u = rng.normal(size=4) * [2.0, 2.0, 2.0, 0.2]
+        v = device.velocity_map(q) @ u
+        expected = dyn.inverse(q, v, np.zeros(4)) - dyn.gravity(q)
+        np.testing.assert_allclose(dyn.velocity_efforts(q, u), expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+        assert np.abs(dyn.velocity_efforts(q, np.zeros(4))).max() < 1e-12  # at rest: none
+        np.testing.assert_allclose(dyn.velocity_efforts(q, 2 * u), 4 * expected, rtol=0,  # quadratic in the rates
+                                   atol=1e-11 * np.abs(expected).max())
