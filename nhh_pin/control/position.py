@@ -51,7 +51,7 @@ from ..model import Device
 from ..validation import as_scalar
 from .position_laws import COMPILED, PYTHON, R_D, R_FF, R_K, R_Q, R_QD, R_SIZE, PositionLawSet
 from .safety import DRIVE_FAULT_KINDS, Event, SafetySettings, Watchdog, check_motor_limits, drive_fault_of, fault_stamp
-from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, task_poses
+from .trajectory import JOINT_UNITS, JointTrajectory, handle_move, joint_move, sample_terms, task_poses
 
 __all__ = ["POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings"]
 
@@ -665,9 +665,7 @@ class PositionLoop:
         if not np.allclose(traj.configurations[:, dev.actuated_idx], traj.q, rtol=0.0, atol=1e-9):
             raise InputError("trajectory: its joints q are not its configurations' actuated joints")
         for k in sorted({0, traj.samples // 2, traj.samples - 1}):
-            q = dev.check_q(traj.configurations[k])  # ClosureViolation: another design's configurations
-            S = dev.velocity_map(q, check_closure=False)
-            ours = (dev.gravity_motor_torques(q), S.T @ dev.dynamics.mass_matrix(q) @ S)
+            ours = sample_terms(dev, dev.check_q(traj.configurations[k]))  # ClosureViolation: another design's
             for name, mine, theirs in zip(("gravity", "inertia"), ours, (traj.gravity[k], traj.inertia[k]), strict=True):
                 if not np.allclose(theirs, mine, rtol=1e-9, atol=1e-12):
                     raise InputError(f"trajectory: sample {k}'s {name} differs from this device's by up to "

@@ -35,8 +35,8 @@ from ..errors import AssemblyError, InputError, JointLimitError, NhhError, Unrea
 from ..model import Device
 from ..validation import as_scalar
 
-__all__ = ["JOINT_UNITS", "JointTrajectory", "handle_move", "handle_trajectory", "joint_move", "task_poses",
-           "time_scaled_path"]
+__all__ = ["JOINT_UNITS", "JointTrajectory", "handle_move", "handle_trajectory", "joint_move", "sample_terms",
+           "task_poses", "time_scaled_path"]
 
 Vector = NDArray[np.float64]
 #: Name and units of each actuated joint (for messages).
@@ -73,6 +73,16 @@ def _readonly(a: Vector) -> Vector:
 def _unit(j: int, order: int) -> str:
     name, unit = JOINT_UNITS[j]
     return f"{name} [{unit}{('', '/s', '/s^2', '/s^3')[order]}]"
+
+
+def sample_terms(device: Device, q: Vector) -> tuple[Vector, Vector]:
+    """What a trajectory carries at the assembled configuration ``q`` (nq,) of ``device``.
+
+    The gravity compensation's motor torques (4,) [N m] and the actuated inertia ``S^T M S`` (4, 4)
+    [kg m^2, kg m, kg] (rotor inertia included).
+    """
+    S = device.velocity_map(q, check_closure=False)
+    return device.gravity_motor_torques(q), S.T @ device.dynamics.mass_matrix(q) @ S
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,10 +191,7 @@ class JointTrajectory:
                                   f"{Q[k, j]:.6g} not in [{device.lower[j]:.6g}, {device.upper[j]:.6g}]")
         gravity, inertia = np.empty((Q.shape[0], 4)), np.empty((Q.shape[0], 4, 4))
         for k in range(Q.shape[0]):
-            q = device.check_q(Q[k])
-            gravity[k] = device.gravity_motor_torques(q)
-            S = device.velocity_map(q, check_closure=False)
-            inertia[k] = S.T @ device.dynamics.mass_matrix(q) @ S
+            gravity[k], inertia[k] = sample_terms(device, device.check_q(Q[k]))
         qa = Q[:, device.actuated_idx]
         rates = _derivative(qa, dt) if qd is None else _given(qd, qa.shape, "qd")
         acc = _derivative(rates, dt) if qdd is None else _given(qdd, qa.shape, "qdd")

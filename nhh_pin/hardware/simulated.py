@@ -315,9 +315,10 @@ class SimulatedDevice:
         else:
             if self.hand is not None:
                 efforts = efforts + self._hand_efforts(0.0, self.q, self.v)
-            q, v = (None, None) if jammed else self._integrator.step(self.q, self.v, efforts, self.dt)
-            if q is None or v is None or self._past_a_stop(q):  # jammed, or at an end stop: the exact twin's plant
-                if self._jam_integrator is None:  # sub-stepped with the locks and no friction
+            if not jammed:
+                q, v = self._integrator.step(self.q, self.v, efforts, self.dt)
+            if jammed or self._past_a_stop(q):  # jammed, or at an end stop: the exact twin's plant sub-stepped
+                if self._jam_integrator is None:  # with the locks and no friction
                     self._jam_integrator = FrictionIntegrator(self.plant, JointFriction.none(dev.model.nv),
                                                               stops=self.end_stops)
                 q, v = self._jam_integrator.step(self.q, self.v, efforts, self.dt, None, jammed)

@@ -63,6 +63,7 @@ from ..kinematics import Geometry, parse_shaft_orientation
 from ..kinematics.rrr import RRRConstants, reduced_determinant, solve_reduced
 from ..kinematics.serial import rotation_from_platform
 from ..model import Device, IdentifiedModel
+from .static import EXPERIMENT_SINGULARITY_INDEX
 
 __all__ = ["CALIBRATION_PARAMETERS", "GEOMETRY_PARAMETERS", "CalibrationReadings", "CalibrationResult", "NotIdentifiable",
            "calibrate", "collect_readings", "identifiability", "pose_plan", "with_encoder_offsets"]
@@ -91,7 +92,7 @@ _PATH = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: The position loop's settings for calibration moves: gentle (a calibration is not in a hurry).
 _GENTLE = PositionSettings(handle_speed=0.05, torsion_speed=0.4, max_velocity=(1.0, 1.0, 1.0, 0.1),
                            max_acceleration=(5.0, 5.0, 5.0, 0.5), max_jerk=(100.0, 100.0, 100.0, 10.0),
-                           min_singularity_index=1e-3)  # (slow moves: the identification's floor)
+                           min_singularity_index=EXPERIMENT_SINGULARITY_INDEX)
 #: Residual [rad] per component given to a pose whose kinematics does not close at a trial step.
 _PENALTY = 1.0
 

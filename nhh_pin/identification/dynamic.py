@@ -52,6 +52,7 @@ from ..validation import as_positive, as_vector
 from .base import BaseParameters
 from .consistency import ConsistentFit, consistent_fit
 from .regressor import ClosedChainRegressor
+from .static import EXPERIMENT_SINGULARITY_INDEX
 
 __all__ = ["DynamicFit", "ExcitationLog", "FilterSettings", "IdentificationData", "identification_data", "identify",
            "prediction_rms", "run_excitation", "true_parameters", "weighted_least_squares"]
@@ -156,15 +157,16 @@ def run_excitation(device: Device, twin: SimulatedDevice, trajectory: JointTraje
                    settle: float = 0.3) -> ExcitationLog:
     """Home ``twin``, move to ``trajectory``'s start, settle ``settle`` [s], follow it, logging every cycle.
 
-    ``loop``: default position control with plans allowed to a singularity index of 1e-3 (the excitations are
-    designed for 2e-3 on their coarse samples, :func:`~nhh_pin.identification.optimise_excitation`).
+    ``loop``: default position control with plans allowed to
+    :data:`~nhh_pin.identification.static.EXPERIMENT_SINGULARITY_INDEX` (the excitations are designed for twice it
+    on their coarse samples, :func:`~nhh_pin.identification.optimise_excitation`).
 
     Raises
     ------
     NhhError
         The homing failed, the trajectory was refused, or the tracking stop tripped (the message says when).
     """
-    loop = loop or PositionLoop(device, PositionSettings(min_singularity_index=1e-3))
+    loop = loop or PositionLoop(device, PositionSettings(min_singularity_index=EXPERIMENT_SINGULARITY_INDEX))
     deployed = DeployedLoop(loop, Encoders.for_device(device), twin.drive)
     deployed.home(twin)
     first = device.pose(trajectory.configurations[0])

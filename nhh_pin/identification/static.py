@@ -49,13 +49,17 @@ __all__ = ["DEFAULT_DELTA", "EXPERIMENT_SETTINGS", "StaticLog", "StaticPlan", "c
            "run_on_twin", "run_static_experiment", "static_plan"]
 
 Array = NDArray[np.float64]
+#: The singularity index the identification's experiments (static poses, excitations, calibration runs) may plan
+#: down to: their moves are slow, and the excitations are designed for twice it on coarse samples; the position
+#: controller's default floor (5e-3) is for random moves at full speed.
+EXPERIMENT_SINGULARITY_INDEX = 1e-3
 #: Position control during the experiment: the defaults but the rate filter's cutoff, 30 Hz instead of 300 (the
 #: damping's response to the encoders' quantisation is the torque's ripple: 10 mN m RMS at 300 Hz, 4 at 30 Hz, measured
 #: with the damping ratio of 0.4 then; 0.6, today's default, raises it by 15-20 %, e.g. 2.95-3.66 to 3.37-4.29 mN m per motor
 #: on twin seed 3 by a review), and with it the rate bound doubled (the filter's lag adds to the rate error of the
-#: moves between poses); plans may come to a singularity index of 1e-3 (the default's 5e-3 is for random moves at
-#: full speed; the experiment's are slow).
-EXPERIMENT_SETTINGS = PositionSettings(velocity_cutoff=30.0, rate_bound=(0.6, 0.6, 0.6, 0.06), min_singularity_index=1e-3)
+#: moves between poses); plans may come to :data:`EXPERIMENT_SINGULARITY_INDEX`.
+EXPERIMENT_SETTINGS = PositionSettings(velocity_cutoff=30.0, rate_bound=(0.6, 0.6, 0.6, 0.06),
+                                       min_singularity_index=EXPERIMENT_SINGULARITY_INDEX)
 #: Default approach offsets ``delta`` (4,) [rad x 3, m]: the crossing of a pose spans ``2 delta``.
 DEFAULT_DELTA = (0.01, 0.01, 0.01, 0.001)
 
