@@ -16,7 +16,10 @@
   :func:`collect_readings`, :func:`with_encoder_offsets`);
 * :func:`optimise_excitation` -> :class:`FourierExcitation`: excitation trajectories for the dynamic base parameters;
 * :func:`run_excitation`, :func:`identification_data`, :func:`weighted_least_squares`, :func:`identify`: the
-  dynamic identification from a run on the device (or its twin); :func:`identification_run`: one measured seed.
+  dynamic identification from a run on the device (or its twin); :func:`identification_run`: one measured seed;
+* :class:`ParameterPrior`, :func:`parameter_prior`, :func:`gaussian_posterior`: what a lab knows before the
+  experiment (the CAD's tolerances, the friction's order of magnitude), combined with the data
+  (:mod:`~nhh_pin.identification.prior`).
 """
 
 from .base import BASE_KINDS, BaseParameters, base_parameters, random_states
@@ -41,6 +44,7 @@ from .dynamic import (
     identification_data,
     identify,
     prediction_rms,
+    residual_inflation,
     run_excitation,
     true_parameters,
     weighted_least_squares,
@@ -48,6 +52,7 @@ from .dynamic import (
 from .excitation import FourierExcitation, base_condition_number, optimise_excitation
 from .gravity import GravityFit, base_matrix, complete_consistent, fit_gravity, gravity_rows, identified_model
 from .payload import fit_with_payload, payload_device, payload_torques
+from .prior import ParameterPrior, gaussian_posterior, parameter_prior
 from .regressor import INERTIAL_NAMES, ClosedChainRegressor, ModelParameters
 from .static import (
     EXPERIMENT_SETTINGS,
@@ -73,3 +78,4 @@ __all__ += ["DynamicFit", "ExcitationLog", "FilterSettings", "FourierExcitation"
             "base_condition_number", "identification_data", "identification_run", "identify",
             "log_cholesky_to_parameters", "optimise_excitation", "prediction_rms", "run_excitation", "true_parameters",
             "weighted_least_squares"]
+__all__ += ["ParameterPrior", "gaussian_posterior", "parameter_prior", "residual_inflation"]

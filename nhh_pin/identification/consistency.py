@@ -10,8 +10,9 @@ and Wensing, ICRA 2020; Pinocchio's ``LogCholeskyParameters``) write ``J = U U^T
 :func:`consistent_fit` minimises ``|A p(x) - b|^2 + w^2 |D (p(x) - p_prior)|^2`` over ``x``: the massive
 bodies' ``theta`` (free), the armature and friction (bounded >= 0); bodies of zero mass stay zero. The
 prior (the CAD, weighted by ``w``, per-parameter scales ``D``) chooses among the parameters the data
-cannot tell apart (the null space of the base parameters): it pulls them, not what the data identifies,
-when ``w`` is small.
+cannot tell apart (the null space of the base parameters). With ``w`` small (the default 1e-3) it pulls
+those and barely touches what the data identify; with the prior's standard deviations as ``1 / D``, ``w = 1``
+and whitened data, the cost is the negative log posterior and the fit its maximum over consistent parameters.
 
 Fast: the data are reduced once by a QR of ``[A b]`` (``|A p - b|^2 = |R [p; -1]|^2``, at most n + 1 rows
 whatever the log's length); the map ``theta -> p`` and its Jacobian are evaluated for every body at once
@@ -157,7 +158,7 @@ def _consistent_projection(p: Vector, floor: float) -> Vector:
 
 def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, prior: ArrayLike,
                    prior_weight: float = 1e-3, start: ArrayLike | None = None, fixed: ArrayLike | None = None,
-                   max_evaluations: int = 200) -> ConsistentFit:
+                   max_evaluations: int = 200, prior_sigma: ArrayLike | None = None) -> ConsistentFit:
     """Physically consistent least squares of ``A p = b`` near ``prior`` (module docstring).
 
     Parameters
@@ -171,7 +172,7 @@ def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, 
     prior : array_like
         (n_parameters,) a consistent parameter vector (the CAD's): the prior, and a start.
     prior_weight : float
-        ``w`` (>= 0): the prior's weight on scaled parameters (``D = 1 / parameter_scales``).
+        ``w`` (>= 0): the prior's weight on scaled parameters (``D = 1 / parameter_scales``, or ``1 / prior_sigma``).
     start : array_like, optional
         A consistent start (default: the better of the projected regularised solution and the prior's bodies
         with that solution's friction and armature).
@@ -179,6 +180,11 @@ def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, 
         (n_parameters,) parameters held at the start's value (e.g. the friction in a static fit).
     max_evaluations : int
         The solver's budget.
+    prior_sigma : array_like, optional
+        (n_parameters,) the prior's standard deviations, > 0, in each parameter's own units (kg, kg m, kg m^2,
+        N m, N m s/rad, ...; :func:`~nhh_pin.identification.prior.parameter_prior`): ``D = 1 / prior_sigma``.
+        With ``A``, ``b`` whitened by the measurements' deviations and ``prior_weight = 1``, the fit is the maximum
+        a posteriori estimate. Default: ``parameter_scales``.
 
     Raises
     ------
@@ -198,7 +204,13 @@ def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, 
     fix = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool).reshape(n)
     if not (np.isfinite(prior_weight) and prior_weight >= 0):
         raise InputError(f"prior_weight: expected a finite value >= 0, got {prior_weight!r}")
-    D = float(prior_weight) / parameter_scales(regressor, prior)
+    if prior_sigma is None:
+        scales = parameter_scales(regressor, prior)
+    else:
+        scales = as_vector(prior_sigma, n, "prior_sigma")
+        if not (scales > 0).all():
+            raise InputError("prior_sigma: expected standard deviations > 0")
+    D = float(prior_weight) / scales
     # reduce the data: [A b] = Q R gives |A p - b|^2 = |R [p; -1]|^2 exactly
     Ar, br = A, b
     if A.shape[0] > n + 1:
@@ -210,15 +222,20 @@ def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, 
         if prior_bodies[i, 0] > 0 and not is_physically_consistent(prior_bodies[i]):
             raise InputError(f"consistent_fit: the prior's body {i + 1} is not physically consistent")
 
+    Dfin = np.where(np.isfinite(D), D, 0.0)
+
     def data_cost(p: Vector) -> float:
         return float(np.sum((Ar @ p - br) ** 2))
+
+    def cost(p: Vector) -> float:  # the objective: the data's and the prior's
+        return data_cost(p) + float(np.sum((Dfin * (p - prior)) ** 2))
 
     if start is not None:
         x0p = as_vector(start, n, "start")
     else:  # the better of the prior and the consistent projection of the regularised optimum
         free = ~fix
-        M = np.vstack([Ar[:, free], np.diag(np.where(np.isfinite(D), D, 0.0)[free])])
-        rhs = np.concatenate([br - Ar[:, fix] @ prior[fix], np.where(np.isfinite(D), D, 0.0)[free] * prior[free]])
+        M = np.vstack([Ar[:, free], np.diag(Dfin[free])])
+        rhs = np.concatenate([br - Ar[:, fix] @ prior[fix], Dfin[free] * prior[free]])
         x0p = prior.copy()
         x0p[free] = np.linalg.lstsq(M, rhs, rcond=None)[0]
         for i in range(nb):
@@ -229,7 +246,7 @@ def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, 
         x0p[rest_all] = np.maximum(x0p[rest_all], 0.0)
         alt = prior.copy()  # the prior's bodies with the regularised solution's friction and armature
         alt[rest_all] = x0p[rest_all]
-        if data_cost(x0p) + float(np.sum((D * (x0p - prior)) ** 2)) > data_cost(alt):
+        if cost(x0p) > cost(alt):
             x0p = alt
     inertial = x0p[regressor.inertial_slice].reshape(nb, 10)
     massive = np.array([i for i in range(nb) if prior_bodies[i, 0] > 0 and not fix[10 * i: 10 * i + 10].all()],
@@ -240,7 +257,6 @@ def consistent_fit(regressor: ClosedChainRegressor, A: ArrayLike, b: ArrayLike, 
     rest = np.flatnonzero(~fix[regressor.n_inertial:]) + regressor.n_inertial
     cols = (10 * massive[:, None] + np.arange(10)).ravel()  # the massive bodies' parameter indices
     m = 10 * massive.size
-    Dfin = np.where(np.isfinite(D), D, 0.0)
     # the residual [Ar p - br; D (p - prior)] and its Jacobian, with p(x) block-diagonal in the bodies
     Am = Ar[:, cols].reshape(Ar.shape[0], massive.size, 10)
     Dm = Dfin[cols].reshape(massive.size, 10)

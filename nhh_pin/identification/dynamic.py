@@ -20,12 +20,18 @@ torques the loop **commanded** [N m] (:class:`ExcitationLog`). Nothing of the pl
 
 **The estimate** (:func:`weighted_least_squares`): ordinary least squares on the base regressor, then weighted
 least squares with each joint's rows divided by its residual standard deviation (two passes), the covariance
-``s^2 (A^T A)^-1`` of the weighted problem and 95 % confidence intervals ``beta_hat +- 1.96 sigma``. A log with
+``kappa s^2 (A^T A)^-1`` of the weighted problem and 95 % confidence intervals ``beta_hat +- 1.96 sigma``. The
+factor ``kappa`` >= 1 (:func:`residual_inflation`) is the residual's correlation in time: the filter colours
+whatever the model leaves (noise, the friction's shape near a reversal), and the independent-noise covariance would
+claim 1.3-2.4 times too little variance on the twins (their residuals' long-run variance ratios). A log with
 non-finite values, or an excitation too short (fewer rows than parameters) or rank deficient raises
 :class:`~nhh_pin.errors.InputError`.
 
-**The model** (:func:`identify`): a physically consistent completion of the base estimate near the CAD
-(:func:`~nhh_pin.identification.consistency.consistent_fit`), as an :class:`~nhh_pin.model.IdentifiedModel`.
+**The model** (:func:`identify`): the estimate combined with the stated prior
+(:class:`~nhh_pin.identification.prior.ParameterPrior`: the CAD within its tolerances, the friction's order of
+magnitude; :func:`~nhh_pin.identification.prior.gaussian_posterior`), and the physically consistent parameters
+that maximise the same posterior (:func:`~nhh_pin.identification.consistency.consistent_fit` on the whitened
+data, weight 1), as an :class:`~nhh_pin.model.IdentifiedModel`.
 
 **The truth** (:func:`true_parameters`): the realistic twin's plant inertias (:attr:`TwinDraw.inertias`), the
 armature (the plant keeps the model's), its Coulomb and viscous friction per tree joint, at the joints (motor
@@ -37,6 +43,7 @@ reversal, and the parameters ``c`` and ``b`` are the same numbers.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -51,11 +58,14 @@ from ..model import Device, IdentifiedModel
 from ..validation import as_positive, as_vector
 from .base import BaseParameters
 from .consistency import ConsistentFit, consistent_fit
+from .gravity import base_matrix
+from .prior import ParameterPrior, gaussian_posterior, parameter_prior
 from .regressor import ClosedChainRegressor
 from .static import EXPERIMENT_SINGULARITY_INDEX
 
-__all__ = ["DynamicFit", "ExcitationLog", "FilterSettings", "IdentificationData", "identification_data", "identify",
-           "prediction_rms", "run_excitation", "true_parameters", "weighted_least_squares"]
+__all__ = ["INFLATION_LAGS", "DynamicFit", "ExcitationLog", "FilterSettings", "IdentificationData", "identification_data",
+           "identify", "prediction_rms", "residual_inflation", "run_excitation", "true_parameters",
+           "weighted_least_squares"]
 
 Vector = NDArray[np.float64]
 
@@ -241,22 +251,29 @@ class DynamicFit:
         (rank,) the base parameters' estimate.
     covariance : numpy.ndarray
         (rank, rank) its covariance.
-    interval : numpy.ndarray
-        (rank, 2) the 95 % confidence intervals ``beta +- 1.96 sigma``.
     sigma : numpy.ndarray
         (4,) each joint's residual standard deviation [N m x 3, N] (the weights' inverse).
     condition : float
-        Condition number of the weighted base regressor, columns scaled to unit norm.
+        Condition number of the weighted base regressor, its columns divided by the unweighted ones' norms.
     rows : int
         Rows fitted.
+    inflation : float
+        The factor (>= 1) the least squares' covariance carries for the residual's correlation in time
+        (:func:`residual_inflation`; a posterior's covariance, :func:`identify`, is built from that one).
     """
 
     beta: Vector
     covariance: Vector
-    interval: Vector
     sigma: Vector
     condition: float
     rows: int
+    inflation: float = 1.0
+
+    @property
+    def interval(self) -> Vector:
+        """(rank, 2) the 95 % confidence intervals ``beta +- 1.96 sqrt(diag(covariance))``."""
+        half = 1.959963984540054 * np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+        return np.column_stack([self.beta - half, self.beta + half])
 
     def covers(self, beta: ArrayLike) -> NDArray[np.bool_]:
         """Which of the base parameters ``beta`` (rank,) lie inside their interval."""
@@ -298,12 +315,84 @@ def weighted_least_squares(base: BaseParameters, data: IdentificationData, passe
         w = 1.0 / sigma[data.joint]
     Aw, bw = A * w[:, None], b * w
     beta = np.linalg.lstsq(Aw, bw, rcond=None)[0]
-    s2 = float(np.sum((bw - Aw @ beta) ** 2)) / (rows - r)
-    Aw_n = Aw / norms
-    cov = s2 * np.linalg.inv(Aw_n.T @ Aw_n) / np.outer(norms, norms)
-    half = 1.959963984540054 * np.sqrt(np.diag(cov))
-    svw = np.linalg.svd(Aw_n, compute_uv=False)
-    return DynamicFit(beta, cov, np.column_stack([beta - half, beta + half]), sigma, float(svw[0] / svw[-1]), rows)
+    white = bw - Aw @ beta
+    s2 = float(np.sum(white ** 2)) / (rows - r)
+    inflation = residual_inflation(white, data.joint, data.t)
+    # (A^T A)^-1 = V diag(1 / s^2) V^T from the SVD of the column-scaled rows: symmetric to the bit and positive
+    # (semi-)definite to round-off, where inv() of the normal matrix was not (a knee twin's fit of regressor
+    # condition 3.7e6: 1.8e-5 of asymmetry on the correlations, which the posterior refused)
+    _, svw, Vt = np.linalg.svd(Aw / norms, full_matrices=False)
+    X = Vt.T / svw
+    cov = inflation * s2 * (X @ X.T) / np.outer(norms, norms)
+    cov = 0.5 * (cov + cov.T)
+    return DynamicFit(beta, cov, sigma, float(svw[0] / svw[-1]), rows, inflation)
+
+
+#: the long-run variance's window [samples]: the filtered residual's correlation has died out by then (the 20 Hz
+#: zero-phase filter at 100 Hz: 0.78, 0.30, -0.08, -0.16 at lags 1-4 for white noise through it)
+INFLATION_LAGS = 5
+
+
+def residual_inflation(residual: ArrayLike, joint: ArrayLike, t: ArrayLike | None = None,
+                       lags: int = INFLATION_LAGS) -> float:
+    """The variance factor (>= 1) of a least-squares estimate whose residuals are correlated in time.
+
+    ``residual`` (rows,): the weighted residual, each joint's rows in time order (``joint`` (rows,), 0-3). Per
+    joint, its long-run variance ratio ``1 + 2 sum_k (1 - k / (L + 1)) rho_k`` over lags ``k = 1..L``
+    (``L = lags``, Bartlett's weights, Newey and West 1987), at least 1: the factor by which a sum over
+    correlated samples varies more than over as many independent ones, which is the factor of a coefficient's
+    variance when the regressor's columns vary slowly against the correlation's length (a band-limited
+    excitation's do). Pooled over the joints by their rows; ~1 for white residuals.
+
+    ``t`` (samples,) [s], optional: the samples' times, every joint having one row per sample
+    (:class:`IdentificationData`). Then a pair counts at lag ``k`` only if it is ``k`` median steps apart (to half
+    a step): where samples were dropped, the rows on either side of the gap are not neighbours. Without ``t`` the
+    rows are taken as evenly spaced.
+
+    Raises
+    ------
+    InputError
+        Non-finite residuals or times, joints outside 0-3, ``joint`` not the residual's size, ``t`` not one time per
+        row of each joint or not increasing, ``lags`` < 1.
+    """
+    e = np.asarray(residual, dtype=float).ravel()
+    j = np.asarray(joint).ravel()
+    if j.shape != e.shape:
+        raise InputError(f"residual_inflation: joint has {j.size} entries for {e.size} residuals")
+    if not np.isfinite(e).all():
+        raise InputError("residual_inflation: the residual is not finite")
+    if j.size and not np.isin(j, np.arange(4)).all():
+        raise InputError(f"residual_inflation: joints must be 0-3, got {sorted(set(j.tolist()) - {0, 1, 2, 3})}")
+    if int(lags) < 1:
+        raise InputError(f"residual_inflation: lags must be >= 1, got {lags!r}")
+    L = int(lags)
+    tt = None
+    if t is not None:
+        tt = np.asarray(t, dtype=float).ravel()
+        if any(int(np.sum(j == k)) not in (0, tt.size) for k in range(4)):
+            raise InputError(f"residual_inflation: t has {tt.size} times, not one per row of each joint")
+        if not np.isfinite(tt).all() or (tt.size > 1 and not (np.diff(tt) > 0).all()):
+            raise InputError("residual_inflation: t must be finite and increasing")
+    factor, rows = 0.0, 0
+    for k in range(4):
+        x = e[j == k]
+        if x.size < 3 or not np.any(x):
+            continue
+        x = x - x.mean()
+        if tt is None:
+            steps = np.arange(x.size, dtype=float)
+        else:
+            steps = tt / float(np.median(np.diff(tt)))
+        ratio = 1.0
+        for lag in range(1, min(L, x.size - 1) + 1):
+            pair = np.abs(steps[lag:] - steps[:-lag] - lag) < 0.5
+            a, b = x[:-lag][pair], x[lag:][pair]
+            power = 0.5 * float(np.dot(a, a) + np.dot(b, b))
+            if power > 0:
+                ratio += 2.0 * (1.0 - lag / (L + 1)) * float(np.dot(a, b)) / power
+        factor += x.size * max(ratio, 1.0)
+        rows += x.size
+    return factor / rows if rows else 1.0
 
 
 def prediction_rms(base: BaseParameters, data: IdentificationData, beta: ArrayLike) -> Vector:
@@ -319,18 +408,43 @@ def true_parameters(regressor: ClosedChainRegressor, draw: TwinDraw) -> Vector:
 
 
 def identify(regressor: ClosedChainRegressor, base: BaseParameters, data: IdentificationData,
-             prior_weight: float = 1e-3, torque_constant_factor: ArrayLike = (1.0, 1.0, 1.0, 1.0),
+             prior: ParameterPrior | bool = True, torque_constant_factor: ArrayLike = (1.0, 1.0, 1.0, 1.0),
              source: str = "") -> tuple[DynamicFit, ConsistentFit, IdentifiedModel]:
-    """WLS, then the consistent completion near the CAD, as an :class:`~nhh_pin.model.IdentifiedModel`.
+    """The base parameters with their intervals, the consistent model, as an :class:`~nhh_pin.model.IdentifiedModel`.
 
-    The consistent fit minimises the same weighted data cost over physically consistent standard parameters
-    (:func:`~nhh_pin.identification.consistency.consistent_fit`, the CAD as prior and start).
+    ``prior`` (default ``True``: :class:`~nhh_pin.identification.prior.ParameterPrior`'s defaults; or a
+    ``ParameterPrior``): the weighted least squares combined with the stated prior
+    (:func:`~nhh_pin.identification.prior.gaussian_posterior`: the returned fit's ``beta``, ``covariance`` and
+    ``interval`` are the posterior's), and the consistent fit is the maximum a posteriori estimate over physically
+    consistent parameters (:func:`~nhh_pin.identification.consistency.consistent_fit` on the data whitened by each
+    joint's residual level and the fit's :attr:`DynamicFit.inflation`, the same likelihood as the posterior's; the
+    prior's standard deviations, weight 1). ``prior=False``: the least squares alone, and the consistent fit pulled
+    towards the CAD with weight 1e-3 only (the prior then only chooses in the base parameters' null space).
+
+    Raises
+    ------
+    InputError
+        ``prior`` neither a bool nor a ``ParameterPrior``; data that :func:`weighted_least_squares` refuses.
     """
+    if not isinstance(prior, (ParameterPrior, bool, np.bool_)):
+        raise InputError(f"identify: prior must be True, False or a ParameterPrior, got {prior!r}")
+    if not isinstance(prior, ParameterPrior):
+        prior = bool(prior)
     fit = weighted_least_squares(base, data)
     w = 1.0 / fit.sigma[data.joint]
     dev = regressor.device
-    prior = regressor.parameters_of(dev.model).vector()
-    cfit = consistent_fit(regressor, data.Y * w[:, None], data.b * w, prior, prior_weight)
+    if prior is False:
+        mean = regressor.parameters_of(dev.model).vector()
+        cfit = consistent_fit(regressor, data.Y * w[:, None], data.b * w, mean, 1e-3)
+    else:
+        stated = prior if isinstance(prior, ParameterPrior) else ParameterPrior()
+        mean, sigma = parameter_prior(regressor, stated)
+        B = base_matrix(base)
+        beta, cov = gaussian_posterior(fit.beta, fit.covariance, B @ mean, (B * sigma[None] ** 2) @ B.T)
+        fit = dataclasses.replace(fit, beta=beta, covariance=cov)  # its interval follows (a property)
+        # the same likelihood as the posterior's: the whitened rows, their variance inflated like the covariance
+        wl = w / math.sqrt(fit.inflation)
+        cfit = consistent_fit(regressor, data.Y * wl[:, None], data.b * wl, mean, 1.0, prior_sigma=sigma)
     P = regressor.split(cfit.p)
     inertial = P.inertial.copy()
     inertial[inertial[:, 0] <= 0] = 0.0

@@ -18,9 +18,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import IdentificationError, InputError
 from ..model import Device, IdentifiedModel
+from ..validation import as_positive
 from .base import BaseParameters, base_parameters
 from .gravity import GravityFit, base_matrix, complete_consistent, gravity_rows, identified_model
 from .payload import fit_with_payload, payload_torques
+from .prior import ParameterPrior, gaussian_posterior, parameter_prior
 from .regressor import ClosedChainRegressor
 from .static import StaticLog
 
@@ -62,17 +64,19 @@ def cad_prior(regressor: ClosedChainRegressor, base: BaseParameters, mass_scale:
     Each body's mass independently uncertain by ``mass_scale`` of the CAD's, each first moment ``m c`` by
     ``sqrt((m com_scale)^2 + (mass_scale |m c|)^2)`` (a centre of mass known to ``com_scale`` [m]): the
     tolerances a lab would state for a CAD, here the realistic twin's stated errors (``TwinErrors``' 15 %,
-    5 mm). Through the base parameters' combinations: ``Sigma = B diag(sigma^2) B^T``.
+    5 mm). Through the base parameters' combinations: ``Sigma = B diag(sigma^2) B^T``
+    (:func:`~nhh_pin.identification.prior.parameter_prior`).
+
+    Raises
+    ------
+    InputError
+        ``mass_scale`` or ``com_scale`` not a finite number > 0 (a zero tolerance would read as "unknown" to the
+        posterior's pseudo-inverse, not as "exact").
     """
-    p = regressor.parameters_of(regressor.device.model).vector()
+    as_positive(mass_scale, "cad_prior: mass_scale", "relative")
+    as_positive(com_scale, "cad_prior: com_scale", "m")
+    p, sigma = parameter_prior(regressor, ParameterPrior(mass=mass_scale, com=com_scale))
     B = base_matrix(base)
-    sigma = np.zeros(p.size)
-    inertial = p[regressor.inertial_slice].reshape(regressor.bodies, 10)
-    m = inertial[:, 0]
-    sig = np.zeros_like(inertial)
-    sig[:, 0] = mass_scale * m
-    sig[:, 1:4] = np.sqrt((m[:, None] * com_scale) ** 2 + (mass_scale * inertial[:, 1:4]) ** 2)
-    sigma[regressor.inertial_slice] = sig.ravel()
     return B @ p, (B * sigma[None] ** 2) @ B.T
 
 
@@ -84,13 +88,7 @@ def with_prior(fit: GravityFit, beta_prior: ArrayLike, prior_covariance: ArrayLi
     data's; what they barely see (``cor_x.mz``, ``platform_ux.mz`` from static poses: intervals of ~1e-2 kg m for
     values of ~1e-5) stays near the CAD instead of taking the noise. Intervals: normal quantile.
     """
-    b0 = np.asarray(beta_prior, dtype=float).reshape(fit.beta.size)
-    P = np.asarray(prior_covariance, dtype=float).reshape(fit.beta.size, fit.beta.size)
-    Ci = np.linalg.pinv(fit.covariance)
-    Pi = np.linalg.pinv(P)
-    cov = np.linalg.pinv(Ci + Pi)
-    cov = 0.5 * (cov + cov.T)
-    beta = cov @ (Ci @ fit.beta + Pi @ b0)
+    beta, cov = gaussian_posterior(fit.beta, fit.covariance, beta_prior, prior_covariance)
     z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
     return dataclasses.replace(fit, beta=beta, covariance=cov, half_width=z * np.sqrt(np.clip(np.diag(cov), 0, None)))
 

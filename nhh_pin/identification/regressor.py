@@ -112,6 +112,8 @@ class ClosedChainRegressor:
         self.joint_of_v = tuple(by_v)
         #: regularisation velocity of each tree joint's Coulomb column [rad/s or m/s]
         self.friction_velocity = np.where(prismatic, fv[1], fv[0])
+        #: which tree joints (by velocity index) are prismatic
+        self.prismatic = prismatic
         self.n_inertial = 10 * self.bodies
         self.n_parameters = self.n_inertial + 4 + 2 * model.nv
         self.names: tuple[str, ...] = (

@@ -17,13 +17,17 @@ from nhh_pin.identification import (
     FilterSettings,
     FourierExcitation,
     IdentificationData,
+    base_matrix,
     base_parameters,
     consistent_fit,
+    gaussian_posterior,
     identification_data,
     identify,
     log_cholesky_to_parameters,
     optimise_excitation,
+    parameter_prior,
     prediction_rms,
+    residual_inflation,
     run_excitation,
     true_parameters,
     weighted_least_squares,
@@ -213,7 +217,7 @@ def test_the_consistent_fit_is_consistent_and_its_cost_between_the_least_squares
     np.testing.assert_allclose(fit.cost, np.sum((A @ fit.p - bw) ** 2), rtol=1e-9)
     # identify() on the same data: a model file the device loads
     data = IdentificationData(clean.Y, b, clean.joint, clean.t)
-    wfit, cfit, model = identify(reg, base, data)
+    wfit, cfit, model = identify(reg, base, data, prior=False)
     assert isinstance(model, IdentifiedModel)
     w = 1.0 / wfit.sigma[clean.joint]  # the estimate is the least squares weighted by its own residual levels
     by_hand = np.linalg.lstsq(base.reduce(clean.Y) * w[:, None], b * w, rcond=None)[0]
@@ -249,6 +253,58 @@ def test_on_the_realistic_twin_the_truth_explains_the_filtered_torques_and_the_f
         assert fit.beta[i] == pytest.approx(beta[i], rel=0.1), name
 
 
+def test_the_covariance_is_symmetric_positive_definite_on_a_poorly_conditioned_run_and_the_posterior_takes_it(
+        setup, twin_run):
+    # the first 40 samples of the run: a regressor condition above 5e5. The SVD route is symmetric to the bit; inv()
+    # was not (on a knee twin's fit of condition 3.7e6, 1.8e-5 of asymmetry on the correlations, beyond what
+    # gaussian_posterior accepts)
+    reg, base, _, _ = setup
+    twin, log = twin_run
+    data = identification_data(reg, log, torque_constant_factor=twin.twin.torque_constant_factor)
+    k = 40
+    short = IdentificationData(data.Y[:4 * k], data.b[:4 * k], data.joint[:4 * k], data.t[:k])
+    fit = weighted_least_squares(base, short)
+    assert fit.condition > 5e5
+    C = fit.covariance
+    assert np.array_equal(C, C.T)
+    d = np.sqrt(np.diag(C))
+    assert np.linalg.eigvalsh(C / np.outer(d, d))[0] > 0
+    # the same covariance by the normal equations (a second formulation), on the well-conditioned whole run
+    whole = weighted_least_squares(base, data)
+    Aw = base.reduce(data.Y) / whole.sigma[data.joint][:, None]
+    white = data.b / whole.sigma[data.joint] - Aw @ whole.beta
+    s2 = white @ white / (Aw.shape[0] - Aw.shape[1])
+    np.testing.assert_allclose(whole.covariance, whole.inflation * s2 * np.linalg.inv(Aw.T @ Aw), rtol=1e-6,
+                               atol=1e-9 * np.abs(whole.covariance).max())
+    mean, sigma = parameter_prior(reg)
+    B = base_matrix(base)
+    beta, cov = gaussian_posterior(fit.beta, C, B @ mean, (B * sigma[None] ** 2) @ B.T)
+    assert np.isfinite(beta).all() and np.isfinite(cov).all()
+
+
+def test_where_the_model_holds_the_posteriors_intervals_are_not_too_narrow_on_the_twin(device, setup):
+    # the realistic twin with its Coulomb friction zeroed (its masses, viscous friction, torque constants, current
+    # noise, DAC, delay and encoders kept): the regressor then describes the plant but for the noise. The
+    # posterior's 95 % intervals must not be too narrow: cover >= 90 %, normalised squared error <= 1.6 (2.8 and
+    # 0.89 coverage on the same twin with its Coulomb friction: docs/identification.md). They are conservative
+    # rather than exact (0.80 here): the stated prior is wider than the twin's own spread (alone it scores 0.27).
+    # And the data, not the prior, make the estimate: its error is < 1/10 of the prior mean's (measured 1/24).
+    reg, base, exc, _ = setup
+    errors = TwinErrors(motor_coulomb=(0.0, 0.0), passive_coulomb=(0.0, 0.0), slide_coulomb=(0.0, 0.0))
+    twin = SimulatedDevice(device, device.home(), held_until=0.1, errors=errors, seed=2)
+    log = run_excitation(device, twin, exc.trajectory(device, periods=2))
+    data = identification_data(reg, log, torque_constant_factor=twin.twin.torque_constant_factor)
+    fit = weighted_least_squares(base, data)
+    mean, sigma = parameter_prior(reg)
+    B = base_matrix(base)
+    beta, cov = gaussian_posterior(fit.beta, fit.covariance, B @ mean, (B * sigma[None] ** 2) @ B.T)
+    truth = base.of(true_parameters(reg, twin.twin))
+    e = beta - truth
+    assert np.mean(np.abs(e) < 1.959963984540054 * np.sqrt(np.diag(cov))) >= 0.9
+    assert e @ np.linalg.solve(cov, e) / e.size <= 1.6
+    assert np.linalg.norm(e) < 0.1 * np.linalg.norm(B @ mean - truth)
+
+
 def test_a_run_that_trips_the_tracking_stop_is_an_error(device, setup):
     _, _, exc, _ = setup
     from nhh_pin.control import PositionLoop, PositionSettings
@@ -256,3 +312,118 @@ def test_a_run_that_trips_the_tracking_stop_is_an_error(device, setup):
     tight = PositionLoop(device, PositionSettings(tracking_bound=(1e-5, 1e-5, 1e-5, 1e-6)))
     with pytest.raises(NhhError, match="tracking stop"):
         run_excitation(device, twin, exc.trajectory(device, periods=1), tight, settle=0.05)
+
+
+def test_with_the_prior_the_fit_is_the_posterior_of_the_standard_parameters_and_the_map_beats_the_truth(device, setup):
+    """Second formulation: least squares over all standard parameters with the prior as pseudo-rows, projected."""
+    reg, base, exc, draw = setup
+    p = true_parameters(reg, draw)
+    clean = _exact_data(reg, exc, p, samples=160)
+    level = np.array([2e-3, 2e-3, 3e-3, 0.05])
+    coloured = _filtered_noise(np.random.default_rng(4), clean.b.size // 4, 4) * level  # the pipeline's colour
+    data = IdentificationData(clean.Y, clean.b + coloured.ravel(), clean.joint, clean.t)
+    post, cfit, model = identify(reg, base, data)
+    ls = weighted_least_squares(base, data)
+    assert ls.inflation > 1.3  # coloured: the likelihood's inflation matters below
+    mean, sigma = parameter_prior(reg)
+    # the likelihood: each joint's residual level, the residual's colour (the least squares' inflation)
+    w = 1.0 / ls.sigma[data.joint] / np.sqrt(ls.inflation)
+    # the least squares' covariance carries its whitened residual's variance s2 (~1): so do the stacked rows
+    s2 = float(np.sum(((base.reduce(data.Y) @ ls.beta - data.b) * w) ** 2)) / (ls.rows - base.rank) * ls.inflation
+    stacked = np.vstack([data.Y * w[:, None] / np.sqrt(s2), np.diag(1.0 / sigma)])
+    rhs = np.concatenate([data.b * w / np.sqrt(s2), mean / sigma])
+    p_post = np.linalg.lstsq(stacked, rhs, rcond=None)[0]
+    # equal to a small fraction of each posterior deviation (the normal equations' round-off: cond(A) ~ 1e6)
+    z = np.abs(post.beta - base.of(p_post)) / np.sqrt(np.diag(post.covariance))
+    assert z.max() < 1e-2, z.max()
+    beta = base.of(p)
+    err = {k: np.linalg.norm(v - beta) / np.linalg.norm(beta) for k, v in
+           (("ls", ls.beta), ("post", post.beta), ("map", base.of(cfit.p)))}
+    assert err["post"] < 0.5 * err["ls"] and err["map"] < 0.5 * err["ls"], err
+    # the truth is consistent: the maximum a posteriori over consistent parameters scores at least as well on the
+    # negative log posterior, evaluated here from the data and the prior (not the fit's own cost)
+    A, b = data.Y * w[:, None], data.b * w
+
+    def neg_log_posterior(q):
+        return float(np.sum((A @ q - b) ** 2) + np.sum(((q - mean) / sigma) ** 2))
+
+    assert neg_log_posterior(cfit.p) <= neg_log_posterior(p)
+    # with the residual's colour in the likelihood: better on it than the same fit that ignores the colour
+    white = 1.0 / ls.sigma[data.joint]
+    blind = consistent_fit(reg, data.Y * white[:, None], data.b * white, mean, 1.0, prior_sigma=sigma)
+    assert neg_log_posterior(cfit.p) < neg_log_posterior(blind.p)
+    # and it is near the posterior's estimate, within a few of its deviations (the consistency constraint moves it)
+    z_map = np.abs(base.of(cfit.p) - post.beta) / np.sqrt(np.diag(post.covariance))
+    assert z_map.max() < 3.0, z_map.max()
+    assert all(is_physically_consistent(row) for row in model.inertial if row[0] > 0)
+    with pytest.raises(InputError, match="prior_sigma"):
+        consistent_fit(reg, A, b, mean, 1.0, prior_sigma=np.zeros(reg.n_parameters))
+    with pytest.raises(InputError, match="ParameterPrior"):
+        identify(reg, base, data, 1e-3)  # the old signature's prior_weight: refused, not read as True
+
+
+def _filtered_noise(rng, n, columns):
+    """White noise at 1 kHz through the pipeline's own filter (4th-order Butterworth at 20 Hz, zero phase),
+    decimated by 10: the colour the twin's residual has. Unit variance."""
+    import scipy.signal
+    bf, af = scipy.signal.butter(4, 20.0, fs=1000.0)
+    x = scipy.signal.filtfilt(bf, af, rng.normal(size=(10 * n + 600, columns)), axis=0)[300:-300:10][:n]
+    return x / x.std(axis=0)
+
+
+def test_the_intervals_stay_honest_when_the_residual_is_coloured_by_the_filter(setup):
+    """Noise of the pipeline's own colour (not an AR(1)): the factor is its long-run variance ratio, measured here
+    by a second route (the variance of block means of a long realisation), and the inflated intervals cover ~95 %
+    where the white-noise ones do not."""
+    reg, base, exc, draw = setup
+    p = true_parameters(reg, draw)
+    clean = _exact_data(reg, exc, p, samples=400)
+    beta = base.of(p)
+    rng = np.random.default_rng(1)
+    long = _filtered_noise(rng, 100_000, 1)[:, 0]
+    truth = float(np.var(long.reshape(500, 200).mean(axis=1)) * 200)  # block means: the long-run variance ratio
+    acf = [float(np.dot(long[k:], long[:-k]) / np.dot(long, long)) for k in range(1, 6)]
+    bartlett = 1 + 2 * sum((1 - k / 6) * r for k, r in enumerate(acf, start=1))  # what a 5-lag window can see
+    level = np.array([2e-3, 2e-3, 3e-3, 0.05])
+    n = clean.b.size // 4
+    hits, hits_white, factors = [], [], []
+    for _ in range(40):
+        e = _filtered_noise(rng, n, 4)
+        noisy = IdentificationData(clean.Y, clean.b + (e * level).ravel(), clean.joint, clean.t)
+        fit = weighted_least_squares(base, noisy)
+        hits.append(fit.covers(beta))
+        half = fit.interval[:, 1] - fit.beta
+        hits_white.append(np.abs(fit.beta - beta) <= half / np.sqrt(fit.inflation))
+        factors.append(fit.inflation)
+    assert 2.0 < truth < 4.0, truth  # ~2.9: the filter's correlation, 0.78 at lag one, negative lobes after
+    # 2.06 against 2.56 (2026-12-24): the residual has lost the fitted share of the noise, and its correlation
+    assert np.median(factors) == pytest.approx(bartlett, rel=0.25), (np.median(factors), bartlett)
+    assert 0.9 <= float(np.mean(hits)) <= 0.99, np.mean(hits)
+    assert float(np.mean(hits_white)) < 0.85, np.mean(hits_white)
+    assert residual_inflation(rng.normal(size=4000), np.tile(np.arange(4), 1000)) < 1.1
+    assert residual_inflation(np.zeros(8), np.tile(np.arange(4), 2)) == 1.0
+
+
+def test_the_inflation_reads_lags_only_between_samples_that_far_apart():
+    """An AR(1) residual (rho = 0.8) with 40 % of its samples dropped: with the times, only pairs k steps apart count
+    at lag k and the factor is Bartlett's sum for that process, 1 + 2 sum (1 - k/6) 0.8^k; without them the pairs
+    across gaps dilute it. Bad input is refused."""
+    rng = np.random.default_rng(3)
+    n, rho = 20000, 0.8
+    e = np.empty(n)
+    e[0] = rng.normal()
+    for k in range(1, n):
+        e[k] = rho * e[k - 1] + np.sqrt(1 - rho ** 2) * rng.normal()
+    keep = np.sort(rng.choice(n, size=int(0.6 * n), replace=False))
+    t = keep * 0.01
+    res = np.repeat(e[keep], 4)  # four joints, the same series, rows interleaved as in IdentificationData
+    joint = np.tile(np.arange(4), keep.size)
+    with_t = residual_inflation(res, joint, t)
+    expected = 1 + 2 * sum((1 - k / 6) * rho ** k for k in range(1, 6))
+    assert with_t == pytest.approx(expected, rel=0.08), (with_t, expected)
+    assert residual_inflation(res, joint) < 0.9 * with_t
+    for bad, match in (((res, joint, t[:-1]), "one per row"), ((res, joint[:-1]), "entries"),
+                       ((res * np.nan, joint, t), "finite"), ((res, joint + 1, t), "0-3"),
+                       ((res, joint, t[::-1]), "increasing")):
+        with pytest.raises(InputError, match=match):
+            residual_inflation(*bad)
