@@ -207,3 +207,27 @@ def test_end_stops_are_checked(device, twin_plant):
     for stops in (([0.0] * 4,), ([0.0] * 3, [1.0] * 3), ([0.0] * 4, [0.0] * 4), ([math.nan] * 4, [1.0] * 4)):
         with pytest.raises(InputError, match="stops"):
             FrictionIntegrator(dyn, JointFriction.none(dyn.model.nv), stops=stops)
+
+
+
+def test_without_friction_a_solve_near_a_singularity_converges_to_the_free_rates():
+    """No friction: the sub-step's minimiser is ``u_free`` itself, however badly scaled the inertia metric.
+
+    Recorded (``friction_cases.SINGULAR_*``): the full Newton step's round-off stayed above the step tolerance and
+    the twin stopped with ConvergenceError after 200 iterations, where the chain was about not to assemble.
+    """
+    from friction_cases import FREE, SINGULAR_M_A, SINGULAR_S, SINGULAR_U0, SINGULAR_U_FREE, VS  # noqa: PLC0415
+
+    from nhh_pin.closed_chain.friction import implicit_friction  # noqa: PLC0415
+
+    zero = np.zeros(VS.size)
+    u, iterations = implicit_friction(SINGULAR_M_A, SINGULAR_S, SINGULAR_U_FREE, SINGULAR_U0, FREE, zero, zero, VS)
+    assert 0 < iterations < 10
+    np.testing.assert_allclose(u, SINGULAR_U_FREE, rtol=0, atol=1e-8)
+    # and the same with friction: stationary to the gradient's round-off
+    c, b = np.full(VS.size, 1e-5), np.full(VS.size, 1e-7)
+    u, iterations = implicit_friction(SINGULAR_M_A, SINGULAR_S, SINGULAR_U_FREE, SINGULAR_U0, FREE, c, b, VS)
+    assert iterations > 0
+    w = SINGULAR_S @ u
+    gradient = SINGULAR_M_A @ (u - SINGULAR_U_FREE) + SINGULAR_S.T @ (c * np.tanh(w / VS) + b * w)
+    assert np.abs(gradient).max() < 1e-9 * np.abs(SINGULAR_M_A @ SINGULAR_U_FREE).max()
