@@ -13,7 +13,7 @@ from nhh_pin.analysis.zwidth.boundaries import excitations, large_amplitude
 from nhh_pin.analysis.zwidth.maps import MapGrid, zwidth_map
 from nhh_pin.analysis.zwidth.one_dof import Grip, SampledWall, contact_energy, contact_growth, port_energy
 from nhh_pin.analysis.zwidth.reduction import DIRECTIONS, reduce_along, reduce_to_direction
-from nhh_pin.analysis.zwidth.theory import sampled_passivity_limit, z_domain_stiffness_limit
+from nhh_pin.analysis.zwidth.theory import coulomb_masked_rate, sampled_passivity_limit, z_domain_stiffness_limit
 from nhh_pin.control import (
     HapticLoop,
     PassiveEnvironment,
@@ -232,6 +232,7 @@ def test_the_cap_holds_at_random_poses_on_another_twin_and_hand(dev):
     cap = StiffnessCap(dev, draw, 1000.0)
     hand = Grip(0.2, 5.0, 400.0)
     rng = np.random.default_rng(2028)
+    speeds = []
     for _ in range(10):
         q = dev.ik(*dev.random_pose(rng))
         D = cap.damping(q)
@@ -251,6 +252,10 @@ def test_the_cap_holds_at_random_poses_on_another_twin_and_hand(dev):
         weakest, g = ones[-1]
         wall = SampledWall(1.5 * k * g, 0.0, 1000.0, 1, unilateral=True)
         assert not _passive(weakest, wall, excitations(weakest.resolution, large_amplitude(weakest, 1e-3)))
+        # ... at amplitudes where the Coulomb friction is negligible: for it to be active despite the Coulomb
+        # friction, the handle would have to move faster than a hand does (docs/zwidth.md: 9.7-31.5 m/s here)
+        speeds.append(coulomb_masked_rate(weakest.viscous, weakest.coulomb, 1.5) * float(np.linalg.norm(worst[:3])))
+    assert min(speeds) > 4.0   # ten times the friction compensation's fade speed
 
 
 class _Declares:

@@ -32,6 +32,7 @@ from nhh_pin.analysis.zwidth.theory import (
     abbott_okamura_limit,
     closed_loop_matrix,
     colgate_schenkel_limit,
+    coulomb_masked_rate,
     sampled_passivity_limit,
     spectral_radius,
     z_domain_stiffness_limit,
@@ -264,3 +265,34 @@ def test_the_friction_widens_what_settles_from_a_large_start():
         assert r.linear == pytest.approx(z_domain_stiffness_limit(LATERAL.linear, Grip.range()[r.grip],
                                                                   SampledWall(0.0, 0.0, 1000.0, 1)), rel=0.005)
         assert r.with_friction > r.linear
+
+
+@pytest.mark.parametrize("factor", [1.5, 3.0])
+def test_below_the_coulomb_masked_rate_a_wall_above_its_limit_is_passive_and_above_it_active(factor):
+    """The 1-DoF simulation (port_energy, with the Coulomb friction) against the closed form: a linear wall at
+    ``factor`` times the viscous passivity limit (one cycle of delay, B = 0), a sinusoidal velocity source. At 0.95
+    of the rate it is passive at every frequency; at 1.05 it is active at the low frequencies, where the delayed
+    wall's excess is largest (at 4 and 16 samples per period it generates less, and stays passive)."""
+    m, b, fc, T = 0.3, 0.05, 0.02, 1e-3
+    wall = SampledWall(factor * sampled_passivity_limit(b, T, 0.0, delay=1), 0.0, 1.0 / T, 1)
+    rate = coulomb_masked_rate(b, fc, factor)
+    assert rate == pytest.approx(4 * fc / ((factor - 1) * math.pi * b))
+    device = OneDofDevice(m, b, fc)
+    for samples in (4, 16, 64, 256, 1000, 4000):
+        w = 2 * math.pi / (samples * T)
+        below = port_energy(device, wall, Excitation(0.0, 0.95 * rate / w, samples, shape="sine"))
+        above = port_energy(device, wall, Excitation(0.0, 1.05 * rate / w, samples, shape="sine"))
+        assert below > 0
+        if samples >= 64:
+            assert above < 0
+    # without the Coulomb friction the same wall is active at any rate
+    assert port_energy(OneDofDevice(m, b), wall, Excitation(0.0, 1e-3, 1000, shape="sine")) < 0
+
+
+def test_the_coulomb_masked_rate_edges_and_bad_input():
+    assert coulomb_masked_rate(0.05, 0.0, 1.5) == 0.0
+    assert coulomb_masked_rate(0.05, 0.02, 1.0) == math.inf
+    assert coulomb_masked_rate(0.0, 0.02, 2.0) == math.inf
+    for bad in [(-0.1, 0.02, 1.5), (0.05, -1.0, 1.5), (0.05, 0.02, math.nan), (0.05, 0.02, -1.0)]:
+        with pytest.raises(InputError):
+            coulomb_masked_rate(*bad)

@@ -16,6 +16,9 @@
   ``K <= min(2 b / T, 2 f_c / delta)`` (:func:`abbott_okamura_limit`): two decoupled modes, the sampling one
   (large motions, the viscous friction must absorb what the hold generates) and the quantisation one (motions
   of less than a count across a count's edge, which only the Coulomb friction absorbs).
+* **What the Coulomb friction masks** (:func:`coulomb_masked_rate`): a wall above the viscous passivity limit is
+  active only for motions fast enough that its excess over the viscous friction outgrows the Coulomb friction's
+  dissipation.
 """
 
 from __future__ import annotations
@@ -30,8 +33,8 @@ from ...errors import InputError
 from ...validation import as_positive, as_scalar
 from .one_dof import Grip, OneDofDevice, SampledWall
 
-__all__ = ["abbott_okamura_limit", "closed_loop_matrix", "colgate_schenkel_limit", "sampled_passivity_limit",
-           "spectral_radius", "z_domain_stiffness_limit"]
+__all__ = ["abbott_okamura_limit", "closed_loop_matrix", "colgate_schenkel_limit", "coulomb_masked_rate",
+           "sampled_passivity_limit", "spectral_radius", "z_domain_stiffness_limit"]
 
 Array = NDArray[np.float64]
 
@@ -148,3 +151,30 @@ def abbott_okamura_limit(viscous: float, coulomb: float, period: float, resoluti
         raise InputError(f"coulomb, resolution: expected values >= 0 [N, m], got {coulomb!r}, {resolution!r}")
     sampling = 2.0 * viscous / period
     return sampling if resolution == 0 else min(sampling, 2.0 * coulomb / resolution)
+
+
+def coulomb_masked_rate(viscous: float, coulomb: float, factor: float) -> float:
+    """The least peak rate [m/s, or rad/s] of a sinusoidal motion at which a wall can outgrow the Coulomb friction.
+
+    A linear wall at ``factor`` times the device's viscous passivity limit (:func:`sampled_passivity_limit`, its
+    stiffness and damping both scaled) generates over a period of ``x = A sin(w t)`` at most ``factor`` times what
+    the viscous friction ``b`` [N s/m] dissipates, ``pi b w A^2`` (equality at the worst frequency; at ``B = 0``
+    with a delay, the low frequencies), while the Coulomb friction ``f_c`` [N] dissipates ``4 f_c A``. The wall
+    puts energy into a velocity source only if ``(factor - 1) pi b w A^2 > 4 f_c A``, that is for a peak rate
+    ``w A > 4 f_c / ((factor - 1) pi b)``: the value returned (``inf`` for ``factor <= 1`` or ``b = 0``, where no
+    motion makes it active; 0 without Coulomb friction). Quantisation is left out (its own mode, Abbott &
+    Okamura's, concerns motions of less than a count).
+
+    Raises
+    ------
+    InputError
+        A negative or non-finite friction or factor.
+    """
+    b, fc, s = as_scalar(viscous, "viscous"), as_scalar(coulomb, "coulomb"), as_scalar(factor, "factor")
+    if b < 0 or fc < 0 or s < 0:
+        raise InputError(f"viscous, coulomb, factor: expected values >= 0 [N s/m, N, -], got {b!r}, {fc!r}, {s!r}")
+    if fc == 0:
+        return 0.0
+    if s <= 1 or b == 0:
+        return math.inf
+    return 4.0 * fc / ((s - 1.0) * math.pi * b)
