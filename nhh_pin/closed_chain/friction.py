@@ -288,9 +288,11 @@ def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: 
     ``c = h coulomb``, ``b = h viscous`` (nv,) [N m s, N m s^2/rad], ``vs`` (nv,), ``S`` (nv, na), ``M_a``
     (na, na); the locked coordinates (``free`` False) stay 0. Newton's method with a backtracking line
     search from ``u0``, converged when the full Newton step is below the tolerance (a step the line search
-    shortened is never taken for convergence) or the gradient is within its own round-off (64 eps of its terms'
-    magnitudes: near a singularity the metric's condition reaches ~1e8 and the step's round-off ~1e-9, above the
-    step tolerance); the iterations negated if it did not converge in ``_MAX_NEWTON``
+    shortened is never taken for convergence), or, without that step, when the gradient is within its own
+    round-off (64 eps of its terms' magnitudes) and the step is below 1e3 times the tolerance: near a singularity
+    the metric's condition reaches ~1e8 and the step's round-off ~1e-9, above the step tolerance (recorded without
+    friction; with friction on such a metric the line search's slack, the function value's round-off, can still
+    stall it, and the solve then fails as before, a ConvergenceError); the iterations negated if it did not converge in ``_MAX_NEWTON``
     (200: a step that carries several joints across their friction's kink can take ~60, knee design, twin seed 3).
     """
     idx = np.nonzero(free)[0]
@@ -322,10 +324,16 @@ def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: 
         grad = A @ x - rhs + G.T @ f
         H = A + (G.T * (c / vs * (1.0 - t * t) + b)) @ G
         dx = -_cholesky_solve(H, grad)
-        # the gradient's round-off: below it the step is noise (an ill-conditioned metric near a singularity)
-        floor = 64.0 * 2.220446049250313e-16 * (np.abs(A) @ np.abs(x) + np.abs(rhs) + np.abs(G.T) @ np.abs(f))
-        if np.max(np.abs(dx)) <= scale or np.all(np.abs(grad) <= floor):  # converged
+        step_size = np.max(np.abs(dx))
+        if step_size <= scale:  # the full Newton step is below the tolerance: converged
             x = x + dx
+            for i in range(k):
+                u[idx[i]] = x[i]
+            return u, it
+        # the gradient within its round-off and the step small: the step is noise (an ill-conditioned metric near
+        # a singularity), x is as good as the arithmetic allows
+        floor = 64.0 * 2.220446049250313e-16 * (np.abs(A) @ np.abs(x) + np.abs(rhs) + np.abs(G.T) @ np.abs(f))
+        if step_size <= 1e3 * scale and np.all(np.abs(grad) <= floor):
             for i in range(k):
                 u[idx[i]] = x[i]
             return u, it

@@ -253,8 +253,10 @@ def test_the_cap_holds_at_random_poses_on_another_twin_and_hand(dev):
         wall = SampledWall(1.5 * k * g, 0.0, 1000.0, 1, unilateral=True)
         assert not _passive(weakest, wall, excitations(weakest.resolution, large_amplitude(weakest, 1e-3)))
         # ... at amplitudes where the Coulomb friction is negligible: for it to be active despite the Coulomb
-        # friction, the handle would have to move faster than a hand does (docs/zwidth.md: 9.7-31.5 m/s here)
-        speeds.append(coulomb_masked_rate(weakest.viscous, weakest.coulomb, 1.5) * float(np.linalg.norm(worst[:3])))
+        # friction, the handle would have to move faster than a hand does (docs/zwidth.md: 7.6-24.7 m/s here, the
+        # constant-speed motion's pi / 4 of the sine's peak rate)
+        rate = math.pi / 4 * coulomb_masked_rate(weakest.viscous, weakest.coulomb, 1.5)
+        speeds.append(rate * float(np.linalg.norm(worst[:3])))
     assert min(speeds) > 4.0   # ten times the friction compensation's fade speed
 
 

@@ -293,6 +293,8 @@ def test_the_coulomb_masked_rate_edges_and_bad_input():
     assert coulomb_masked_rate(0.05, 0.0, 1.5) == 0.0
     assert coulomb_masked_rate(0.05, 0.02, 1.0) == math.inf
     assert coulomb_masked_rate(0.0, 0.02, 2.0) == math.inf
+    assert coulomb_masked_rate(0.05, 0.0, 0.5) == math.inf    # below the limit: never active, friction or not
+    assert coulomb_masked_rate(0.0, 0.0, 2.0) == math.inf
     for bad in [(-0.1, 0.02, 1.5), (0.05, -1.0, 1.5), (0.05, 0.02, math.nan), (0.05, 0.02, -1.0)]:
         with pytest.raises(InputError):
             coulomb_masked_rate(*bad)

@@ -16,9 +16,9 @@
   ``K <= min(2 b / T, 2 f_c / delta)`` (:func:`abbott_okamura_limit`): two decoupled modes, the sampling one
   (large motions, the viscous friction must absorb what the hold generates) and the quantisation one (motions
   of less than a count across a count's edge, which only the Coulomb friction absorbs).
-* **What the Coulomb friction masks** (:func:`coulomb_masked_rate`): a wall above the viscous passivity limit is
-  active only for motions fast enough that its excess over the viscous friction outgrows the Coulomb friction's
-  dissipation.
+* **What the Coulomb friction masks** (:func:`coulomb_masked_rate`): a spring wall above the viscous passivity
+  limit is active only for motions fast enough that its excess over the viscous friction outgrows the Coulomb
+  friction's dissipation.
 """
 
 from __future__ import annotations
@@ -154,16 +154,18 @@ def abbott_okamura_limit(viscous: float, coulomb: float, period: float, resoluti
 
 
 def coulomb_masked_rate(viscous: float, coulomb: float, factor: float) -> float:
-    """The least peak rate [m/s, or rad/s] of a sinusoidal motion at which a wall can outgrow the Coulomb friction.
+    """The peak rate [m/s, or rad/s] of a sinusoidal motion above which a wall can outgrow the Coulomb friction.
 
-    A linear wall at ``factor`` times the device's viscous passivity limit (:func:`sampled_passivity_limit`, its
-    stiffness and damping both scaled) generates over a period of ``x = A sin(w t)`` at most ``factor`` times what
-    the viscous friction ``b`` [N s/m] dissipates, ``pi b w A^2`` (equality at the worst frequency; at ``B = 0``
-    with a delay, the low frequencies), while the Coulomb friction ``f_c`` [N] dissipates ``4 f_c A``. The wall
+    A spring wall (``B = 0``, delayed) at ``factor`` times the device's viscous passivity limit
+    (:func:`sampled_passivity_limit`) acts at low frequencies as a negative damping of ``factor`` times the
+    device's viscous friction ``b`` [N s/m]: over a period of ``x = A sin(w t)`` it generates ``factor pi b w A^2``
+    while the viscous friction dissipates ``pi b w A^2`` and the Coulomb friction ``f_c`` [N] ``4 f_c A``. The wall
     puts energy into a velocity source only if ``(factor - 1) pi b w A^2 > 4 f_c A``, that is for a peak rate
-    ``w A > 4 f_c / ((factor - 1) pi b)``: the value returned (``inf`` for ``factor <= 1`` or ``b = 0``, where no
-    motion makes it active; 0 without Coulomb friction). Quantisation is left out (its own mode, Abbott &
-    Okamura's, concerns motions of less than a count).
+    ``w A > 4 f_c / ((factor - 1) pi b)``: the value returned. At higher frequencies the delayed wall generates
+    less, so a sine needs more. Other waveforms need less: by the same balance a back-and-forth at constant speed
+    ``V`` (``(factor - 1) b V^2 > f_c V``) needs ``pi / 4`` (0.785) of it. ``inf`` for ``factor <= 1`` or
+    ``b = 0`` (no motion makes the wall active: there is none); 0 without Coulomb friction. Quantisation is left
+    out (its own mode, Abbott & Okamura's, concerns motions of less than a count).
 
     Raises
     ------
@@ -173,8 +175,8 @@ def coulomb_masked_rate(viscous: float, coulomb: float, factor: float) -> float:
     b, fc, s = as_scalar(viscous, "viscous"), as_scalar(coulomb, "coulomb"), as_scalar(factor, "factor")
     if b < 0 or fc < 0 or s < 0:
         raise InputError(f"viscous, coulomb, factor: expected values >= 0 [N s/m, N, -], got {b!r}, {fc!r}, {s!r}")
-    if fc == 0:
-        return 0.0
     if s <= 1 or b == 0:
         return math.inf
+    if fc == 0:
+        return 0.0
     return 4.0 * fc / ((s - 1.0) * math.pi * b)
