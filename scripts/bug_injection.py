@@ -89,7 +89,7 @@ BUGS: list[tuple[str, str, str, str]] = [
      "self._offset = tw.encoder_offset * self.encoders.resolution",
      "self._offset = 0.0 * tw.encoder_offset * self.encoders.resolution"),
     ("the implicit friction: Coulomb's sign flipped in the gradient", "nhh_pin/closed_chain/friction.py",
-     "grad = A @ x - rhs + G.T @ (c * t + b * w)", "grad = A @ x - rhs + G.T @ (-c * t + b * w)"),
+     "grad = A @ x - rhs + G.T @ f", "grad = A @ x - rhs + G.T @ (f - 2.0 * c * t)"),
     ("the implicit friction: passive joints' friction dropped (actuated rows only)", "nhh_pin/closed_chain/friction.py",
      "        G[:, j] = S[:, idx[j]]\n", "        G[:, j] = S[:, idx[j]] * (np.abs(S[:, idx[j]]) == 1.0)\n"),
     ("a jammed joint not locked", "nhh_pin/closed_chain/friction.py",

@@ -292,8 +292,9 @@ def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: 
     round-off (64 eps of its terms' magnitudes) and the step is below 1e3 times the tolerance: near a singularity
     the metric's condition reaches ~1e8 and the step's round-off ~1e-9, above the step tolerance (recorded without
     friction; with friction on such a metric the line search's slack, the function value's round-off, can still
-    stall it, and the solve then fails as before, a ConvergenceError); the iterations negated if it did not converge in ``_MAX_NEWTON``
-    (200: a step that carries several joints across their friction's kink can take ~60, knee design, twin seed 3).
+    stall it, and the solve then fails as before, a ConvergenceError); the iterations negated if it did not
+    converge in ``_MAX_NEWTON`` (200: a step that carries several joints across their friction's kink can take
+    ~60, knee design, twin seed 3).
     """
     idx = np.nonzero(free)[0]
     k = idx.size

@@ -73,9 +73,10 @@ class Hand:
         From this time on [s] the hand has let go (no force).
     tremor : float
         Amplitude [m] of the tremor.
-    target_rotation : numpy.ndarray, optional
-        An orientation (3, 3) whose self-rotation the hand (or a fixture) holds the handle at (None: it
-        lets the handle turn about its shaft).
+    target_rotation : numpy.ndarray or callable, optional
+        An orientation (3, 3) whose self-rotation the hand (or a fixture) holds the handle at, or a function
+        ``target_rotation(t) -> (3, 3)`` of the time [s] (a hand that turns the handle); None: it lets the
+        handle turn about its shaft.
     rotational_stiffness, rotational_damping : float
         [N m/rad], [N m s/rad] about the shaft axis, towards ``target_rotation``: a torque about the
         shaft only (the shaft's direction follows from the handle's position through the remote centre,
@@ -87,7 +88,7 @@ class Hand:
     damping: float = 10.0
     release_time: float = float("inf")
     tremor: float = 1e-4
-    target_rotation: Array | None = None
+    target_rotation: Array | Callable[[float], Array] | None = None
     rotational_stiffness: float = 0.0
     rotational_damping: float = 0.0
 
@@ -101,23 +102,33 @@ class Hand:
         rt = self.release_time
         if not (isinstance(rt, (int, float)) and not isinstance(rt, bool) and not math.isnan(rt)):
             raise InputError(f"Hand.release_time: expected a time [s], got {rt!r}")
-        if self.target_rotation is not None:
-            R = np.asarray(self.target_rotation, dtype=float)
-            if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-9 \
-                    or np.linalg.det(R) < 0:
-                raise InputError(f"Hand.target_rotation: expected a rotation matrix (3, 3), got {self.target_rotation!r}")
-            self.target_rotation = R
+        if self.target_rotation is not None and not callable(self.target_rotation):
+            self.target_rotation = _rotation(self.target_rotation)
+        elif self.target_rotation is not None:
+            _rotation(self.target_rotation(0.0))   # a function of time: its value is checked at t = 0 and each call
+
+    def rotation_at(self, t: float) -> Array | None:
+        """The orientation (3, 3) the hand holds the handle's self-rotation at, at ``t`` [s] (None: it does not).
+
+        Raises
+        ------
+        InputError
+            A ``target_rotation`` function that returns no rotation matrix.
+        """
+        R = self.target_rotation
+        return _rotation(R(t)) if callable(R) else R
 
     def torque(self, t: float, rotation: Array, angular_velocity: Array) -> Array:
         """The torque (3,) [N m] of the hand on the handle (base frame), about the shaft (the rotation's z axis).
 
         Zero without a ``target_rotation``.
         """
-        if t >= self.release_time or self.target_rotation is None:
+        target = None if t >= self.release_time else self.rotation_at(t)
+        if target is None:
             return np.zeros(3)
         R = np.asarray(rotation)
         s = R[:, 2]
-        err = pin.log3(np.asarray(self.target_rotation) @ R.T)  # base-frame rotation error
+        err = pin.log3(target @ R.T)  # base-frame rotation error
         w = float(np.asarray(angular_velocity) @ s)
         return s * float(self.rotational_stiffness * (err @ s) - self.rotational_damping * w)
 
@@ -127,6 +138,18 @@ class Hand:
             return np.zeros(3)
         aim = np.asarray(self.target(t)) + self.tremor * math.sin(2 * math.pi * 9.0 * t) / math.sqrt(3.0)
         return self.stiffness * (aim - position) - self.damping * velocity
+
+
+def _rotation(value: object) -> Array:
+    """``value`` as a rotation matrix (3, 3), or :class:`InputError`."""
+    try:
+        R = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        R = np.full(0, np.nan)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-9 \
+            or np.linalg.det(R) < 0:
+        raise InputError(f"Hand.target_rotation: expected a rotation matrix (3, 3), got {value!r}")
+    return R
 
 
 def _check_joints(joints: object) -> None:
@@ -224,6 +247,8 @@ class SimulatedDevice:
         self.hand = hand
         self.hand_force = np.zeros(3)
         self.hand_torque = np.zeros(3)
+        self._hand_work = 0.0  # the hand's work up to its last efforts' start [J]
+        self._hand_last: tuple[Array, Array] | None = None  # those efforts (4,) and the actuated coordinates then
         self.twin: TwinDraw | None = None if errors is None else errors.draw(device, seed)
         self._offset = np.zeros(4)  # what the encoders read above the true joint values [rad, m]
         if self.twin is None:
@@ -340,9 +365,28 @@ class SimulatedDevice:
         twist = terms.J_h @ v[dev.actuated_idx]
         self.hand_force = f = self.hand.force(t, terms.placement.translation, twist[:3])
         if self.hand.target_rotation is None:
-            return terms.J_h[:3].T @ f
-        self.hand_torque = m = self.hand.torque(t, terms.placement.rotation, twist[3:])
-        return terms.J_h.T @ np.r_[f, m]
+            efforts = terms.J_h[:3].T @ f
+        else:
+            self.hand_torque = m = self.hand.torque(t, terms.placement.rotation, twist[3:])
+            efforts = terms.J_h.T @ np.r_[f, m]
+        qa = dev.actuated(q)  # the sub-step's start (self.q is the cycle's until the integrator returns)
+        if self._hand_last is not None:
+            self._hand_work += float(self._hand_last[0] @ (qa - self._hand_last[1]))
+        self._hand_last = (efforts, qa)
+        return efforts
+
+    @property
+    def hand_work(self) -> float:
+        """The work [J] the hand has done on the device since the start (negative: the device pushed it back).
+
+        Each of the hand's efforts (actuated, ``J_h^T (f, m)``) is held over its (sub-)step, as the integrator
+        holds it, so the work is their dot product with the actuated coordinates' motion over that step: the
+        discrete energy that crossed the port, the hand's side of a passivity check.
+        """
+        if self._hand_last is None:
+            return self._hand_work
+        efforts, qa = self._hand_last
+        return self._hand_work + float(efforts @ (self.device.actuated(self.q) - qa))
 
     def handle_position(self) -> Array:
         """The true handle position (3,) [m]."""

@@ -1,6 +1,7 @@
 """nhh-zwidth end to end (slow: it starts a process): the table's simulated limits against the theory, the figure."""
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -61,3 +62,20 @@ def test_the_maps_quick(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "grid" in bad.stderr
 
+
+
+def test_the_full_twin_check_one_pose(tmp_path):
+    """nhh-zwidth-twin on one pose of the paper design: the table and the JSON agree, the 1.5x wall is active."""
+    out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--factors", "1.5",
+                          "--periods", "2", "--workers", "1", "--out", str(tmp_path)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    run = json.loads((tmp_path / "zwidth_twin.json").read_text())["runs"]
+    assert len(run) == 1 and not run[0]["passive"] and len(run[0]["energy_uJ"]) == 2
+    clean = [e for e, cut in zip(run[0]["energy_uJ"], run[0]["interrupted"], strict=True) if not cut]
+    assert run[0]["total_uJ"] == pytest.approx(sum(clean)) and run[0]["total_uJ"] < 0
+    assert run[0]["active"]
+    assert "| paper | 0 | 1.5 | 0.010 |" in out.stdout and "1.5x the cap: passive in 0, active in 1 of 1 runs" in out.stdout
+    bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--factors", "-1"], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert bad.returncode == 2 and "factors" in bad.stderr

@@ -208,9 +208,15 @@ def test_bad_hands_and_joint_lists_are_typed_errors(device):
     for kwargs, match in (({"target_rotation": 2 * np.eye(3)}, "target_rotation"),
                           ({"target_rotation": np.diag([1.0, 1.0, -1.0])}, "target_rotation"),
                           ({"stiffness": -1.0}, "stiffness"), ({"rotational_damping": math.inf}, "rotational_damping"),
-                          ({"release_time": math.nan}, "release_time"), ({"target": (0, 0, 0)}, "target")):
+                          ({"release_time": math.nan}, "release_time"), ({"target": (0, 0, 0)}, "target"),
+                          ({"target_rotation": lambda t: 2 * np.eye(3)}, "target_rotation"),
+                          ({"target_rotation": lambda t: "east"}, "target_rotation")):
         with pytest.raises(InputError, match=f"Hand.{match}"):
             Hand(**{"target": lambda t: np.zeros(3), **kwargs})
+    late = Hand(lambda t: np.zeros(3), target_rotation=lambda t: np.eye(3) if t < 1.0 else np.full((3, 3), np.nan))
+    assert np.array_equal(late.rotation_at(0.5), np.eye(3))
+    with pytest.raises(InputError, match="Hand.target_rotation"):
+        late.rotation_at(2.0)
     sim = SimulatedDevice(device, q0)
     for joints in ((1.0,), 1, (), (0, 4), (True,)):
         with pytest.raises(InputError, match="joints"):
@@ -382,3 +388,30 @@ def test_a_handle_on_its_stop_leaves_it_when_the_motor_pulls_it_in(device):
     for _ in range(30):  # the translation motor drives the handle up the shaft: off the stop
         sim.write(push)
     assert device.actuated(sim.q)[3] > lo + 1e-3
+
+
+@pytest.mark.parametrize("errors, tol", [(None, 1e-4), (TwinErrors.none(), 1e-2)], ids=["exact", "sub-stepped"])
+@pytest.mark.parametrize("turning", [False, True], ids=["position", "position and self-rotation"])
+def test_the_hands_work_is_the_energy_the_device_gained(device, turning, errors, tol):
+    """A twin without friction, its motors off: the hand's work (SimulatedDevice.hand_work) equals the kinetic plus
+    gravity potential energy it gave the device, over a second of a motion that turns back, the hand's
+    self-rotation turning too. The exact twin (RK4 per cycle) to 1e-4 of the work; the twin's integrator (four
+    semi-implicit sub-steps per cycle, the hand's efforts re-evaluated at each) to 1 %: its own energy error."""
+    q0 = device.ik(0.3, 0.2, 0.1, 0.26)
+    pose = device.pose(q0).placement
+    p0, R0, s0 = pose.translation.copy(), pose.rotation.copy(), pose.rotation[:, 2].copy()
+    rotation = (lambda t: pin.exp3(s0 * 0.3 * math.sin(5.0 * t)) @ R0) if turning else None
+    hand = Hand(lambda t: p0 + np.array([0.02, -0.01, 0.015]) * math.sin(4.0 * t), stiffness=800.0, damping=5.0,
+                tremor=0.0, target_rotation=rotation, rotational_stiffness=0.5 if turning else 0.0)
+    sim = SimulatedDevice(device, q0, hand=hand, errors=errors, seed=0)
+
+    def energy():
+        return 0.5 * sim.v @ sim.plant.mass_matrix(sim.q) @ sim.v + sim.plant.potential_energy(sim.q)
+
+    e0, works = energy(), []
+    for _ in range(1000):
+        sim.write(np.zeros(4))
+        works.append(sim.hand_work)
+    assert max(abs(w) for w in works) > 0.01   # the hand did work, both ways
+    assert min(np.diff(works)) < 0 < max(np.diff(works))
+    assert sim.hand_work == pytest.approx(energy() - e0, abs=tol * max(abs(w) for w in works))

@@ -1,0 +1,189 @@
+"""The stiffness cap checked on the full twin: the energy a hand that imposes a motion puts into a wall.
+
+The 1-DoF checks (:mod:`~nhh_pin.analysis.zwidth.one_dof`) reduce the device to one direction. Here the whole
+realistic twin runs (:class:`~nhh_pin.hardware.SimulatedDevice`: its inertias, its viscous friction, the encoders'
+counts, the current loop's noise and the DAC's quantum, the cycle of actuation delay), behind the haptic loop as
+deployed (:class:`~nhh_pin.hardware.DeployedLoop`), rendering a :class:`~nhh_pin.control.VirtualWall` of stiffness
+``factor`` times the cap at the pose (:class:`~nhh_pin.control.StiffnessCap`, made with the twin's own friction)
+and no damping.
+
+**The motion** (:func:`least_damped_wall`): the wall's normal is the translational direction of least friction
+(``u``, the least-damped wall the cap is made for) and the hand moves the handle along the motion that dissipates
+least for it, ``w = D^-1 u / |D^-1 u|`` in the rendered coordinates (lateral x, y, axial [m], torsion [rad]): the
+hand (:class:`~nhh_pin.hardware.Hand`, a stiff spring-damper) aims at ``p0 + R0 w[:3] a(t)`` and turns the handle
+about its shaft by ``w[3] a(t)``, ``a(t) = A sin(2 pi f t)`` after a settling time, its amplitude ramped in over two
+periods. The handle stays inside the wall (its surface ``1.5 A |u . w| + 1 mm`` beyond the centre).
+
+**The energy** (:func:`twin_port_energy`): the hand's work on the device over each whole period after the ramp
+(:attr:`~nhh_pin.hardware.SimulatedDevice.hand_work`); positive: the device and the wall absorbed energy
+(passive), negative: the wall gave some back (active). A period in which the loop did not render every cycle (a
+fault of its safety layer: the wall then drops and ramps back) is marked ``interrupted``; the verdict is the sign
+of the sum over the others (the passivity observer's integral). The default amplitude is the one at which the
+motion's viscous friction dissipates :data:`ENERGY` per period (between 0.01 and 0.03): the current loop's noise
+moves each period's energy by a few microjoules. The linear theory's value is
+``(1 - factor) pi b w A^2``, ``b = w^T D w`` the friction of the motion (the wall along ``w`` works through
+``u . w``: its excess over the motion's friction is ``factor - 1`` of it at the low frequencies, one cycle of
+delay). The Coulomb friction would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_masked_rate`): run it
+on :meth:`TwinErrors.without_coulomb <nhh_pin.hardware.TwinErrors.without_coulomb>`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from ...control import HapticLoop, SafetySettings, StiffnessCap, VirtualWall
+from ...errors import InputError
+from ...hardware import DeployedLoop, Hand, SimulatedDevice
+from ...hardware.twin_errors import TwinErrors
+from ...model import Device
+from ...validation import as_positive, as_vector
+
+__all__ = ["LeastDampedWall", "TwinPortEnergy", "least_damped_wall", "twin_port_energy"]
+
+Array = NDArray[np.float64]
+
+#: The hand that imposes the motion: [N/m], [N s/m]; about the shaft [N m/rad], [N m s/rad].
+HAND_STIFFNESS, HAND_DAMPING = 3e4, 30.0
+HAND_ROTATIONAL_STIFFNESS, HAND_ROTATIONAL_DAMPING = 50.0, 0.05
+#: The viscous energy per period [J] the default amplitude is chosen for, and its bounds [m or rad].
+ENERGY = 1e-4
+AMPLITUDES = (0.01, 0.03)
+
+
+@dataclass(frozen=True)
+class LeastDampedWall:
+    """The least-damped wall at a pose and the motion that dissipates least for it (module docstring).
+
+    ``normal`` (4,) and ``motion`` (4,): unit vectors of the rendered coordinates (handle frame; the normal's
+    torsion is 0); ``cap`` [N/m]: the stiffness cap of a wall along that normal; ``friction`` [N s/m per unit of
+    the motion squared]: ``motion^T D motion``.
+    """
+
+    normal: Array
+    motion: Array
+    cap: float
+    friction: float
+
+
+def least_damped_wall(cap: StiffnessCap, q: ArrayLike) -> LeastDampedWall:
+    """The least-damped wall of ``cap`` at ``q`` and its least-dissipating motion (module docstring).
+
+    Raises
+    ------
+    SingularConfigurationError
+        At a singularity (:meth:`StiffnessCap.damping <nhh_pin.control.StiffnessCap.damping>`).
+    InputError
+        A handle damping matrix that is not positive definite (a direction without friction).
+    """
+    D = cap.damping(q)
+    w, Q = np.linalg.eigh(0.5 * (D + D.T))
+    if not (np.all(np.isfinite(w)) and w[0] > 1e-12 * max(float(w[-1]), 1e-300)):
+        raise InputError(f"the handle damping matrix is not positive definite at this pose (eigenvalues {w.tolist()})")
+    Dinv = (Q / w) @ Q.T
+    normal = np.append(np.linalg.eigh(Dinv[:3, :3])[1][:, -1], 0.0)
+    motion = Dinv @ normal
+    motion /= float(np.linalg.norm(motion))
+    return LeastDampedWall(normal, motion, cap.caps(D)[0], float(motion @ D @ motion))
+
+
+@dataclass(frozen=True)
+class TwinPortEnergy:
+    """One run (module docstring).
+
+    ``per_period`` (periods,) [J]: the energy the hand put in over each whole period (positive: absorbed);
+    ``interrupted`` (periods,): whether the loop left a cycle of it unrendered; ``theory`` [J]: the linear theory's
+    value per period; ``amplitude`` [m or rad]; ``depth`` [m]: the least penetration while measured (> 0: the
+    handle stayed in the wall); ``statuses``: the loop's counts.
+    """
+
+    per_period: Array
+    interrupted: NDArray[np.bool_]
+    theory: float
+    amplitude: float
+    depth: float
+    statuses: dict[str, int]
+
+    @property
+    def energy(self) -> float:
+        """[J] the sum over the periods the loop rendered throughout (NaN if none)."""
+        clean = self.per_period[~self.interrupted]
+        return float(np.sum(clean)) if clean.size else math.nan
+
+    @property
+    def passive(self) -> bool:
+        """Whether the rendered periods absorbed energy in all (False without any)."""
+        return bool(self.energy > 0)
+
+
+def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinErrors | None = None, seed: int = 0,
+                     amplitude: float | None = None, frequency: float = 2.0, periods: int = 4, settle: float = 0.3,
+                     rate_hz: float = 1000.0) -> TwinPortEnergy:
+    """The energy a hand moving the twin ``seed`` of ``device`` puts into a wall at ``factor`` times the cap at ``q``.
+
+    Module docstring. ``errors``: the twin (default :meth:`TwinErrors().without_coulomb()
+    <nhh_pin.hardware.TwinErrors.without_coulomb>`); ``amplitude`` ``A`` [m or rad, the motion's unit; None:
+    module docstring],
+    ``frequency`` [Hz], ``periods`` measured, after ``settle`` [s] and a two-period ramp; the loop runs at
+    ``rate_hz``.
+
+    Raises
+    ------
+    InputError
+        A bad argument; a pose where the cap has no least-damped wall.
+    NhhError
+        The simulation's (the twin's integrator, the loop's faults are counted in ``statuses``).
+    """
+    factor = as_positive(factor, "factor", "")
+    frequency = as_positive(frequency, "frequency", "Hz")
+    if amplitude is not None:
+        amplitude = as_positive(amplitude, "amplitude", "m")
+    settle, rate_hz = as_positive(settle, "settle", "s"), as_positive(rate_hz, "rate_hz", "Hz")
+    if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)) or periods < 1:
+        raise InputError(f"periods: expected an integer >= 1, got {periods!r}")
+    q = as_vector(q, device.model.nq, "q")
+    errors = TwinErrors().without_coulomb() if errors is None else errors
+    dt = 1.0 / rate_hz
+    cap = StiffnessCap(device, errors.draw(device, seed), rate_hz)
+    wall_dir = least_damped_wall(cap, q)
+    placement = device.pose(q).placement
+    R0, p0 = placement.rotation.copy(), placement.translation.copy()
+    normal = R0 @ wall_dir.normal[:3]
+    w = wall_dir.motion
+    step, turn, shaft = R0 @ w[:3], float(w[3]), R0[:, 2].copy()
+    omega, period = 2.0 * math.pi * frequency, 1.0 / frequency
+    ramp = 2.0 * period
+    if amplitude is None:
+        amplitude = float(np.clip(math.sqrt(ENERGY / (math.pi * wall_dir.friction * omega)), *AMPLITUDES))
+    A = amplitude
+
+    def a(t: float) -> float:
+        s = t - settle
+        return 0.0 if s <= 0 else A * min(1.0, s / ramp) * math.sin(omega * s)
+
+    surface = 1.5 * A * abs(float(wall_dir.normal @ w)) + 1e-3
+    wall = VirtualWall(p0 + surface * normal, normal, factor * wall_dir.cap, 0.0)
+    hand = Hand(lambda t: p0 + step * a(t), stiffness=HAND_STIFFNESS, damping=HAND_DAMPING, tremor=0.0,
+                target_rotation=lambda t: pin.exp3(shaft * (turn * a(t))) @ R0,
+                rotational_stiffness=HAND_ROTATIONAL_STIFFNESS, rotational_damping=HAND_ROTATIONAL_DAMPING)
+    sim = SimulatedDevice(device, q, dt=dt, errors=errors, seed=seed, hand=hand)
+    loop = HapticLoop(device, wall, SafetySettings(ramp_time=0.1))
+    deployed = DeployedLoop(loop, sim.encoders, sim.drive)
+    loop.start(device.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
+    per = int(round(period / dt))
+    first = int(round((settle + ramp) / dt))
+    marks, unrendered, depth = [], [], math.inf
+    for k in range(first + periods * per + 1):
+        if k >= first and (k - first) % per == 0:
+            marks.append(sim.hand_work)
+            unrendered.append(sum(loop.cycles.values()) - loop.cycles.get("normal", 0))
+        if k > first:
+            depth = min(depth, wall.penetration(sim.handle_position()))
+        if k < first + periods * per:
+            deployed.cycle(sim)
+    theory = (1.0 - factor) * math.pi * wall_dir.friction * omega * A ** 2
+    return TwinPortEnergy(np.diff(marks), np.diff(unrendered) > 0, theory, A, depth, dict(loop.cycles))
