@@ -63,9 +63,10 @@ def _task(job: tuple[str, Design, int, np.ndarray, float, int, float | None, flo
     except NhhError as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
-    row.update(energy_uJ=(r.per_period * 1e6).tolist(), interrupted=r.interrupted.tolist(), total_uJ=r.energy * 1e6,
+    row.update(energy_uJ=(r.per_period * 1e6).tolist(), interrupted=r.interrupted.tolist(),
+               total_uJ=r.energy * 1e6 if np.isfinite(r.energy) else None,
                theory_uJ=r.theory * 1e6, amplitude=r.amplitude, depth_mm=r.depth * 1e3, statuses=r.statuses,
-               passive=r.passive, active=bool(r.energy < 0))
+               passive=r.passive, active=bool(r.energy < 0), cycles=int(sum(r.statuses.values())))
     return row
 
 
@@ -93,12 +94,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"| {row['design']} | {row['pose']} | {row['factor']:g} | {row['amplitude']:.3f} | {spread} | "
               f"{row['theory_uJ']:.1f} | {'yes' if row['passive'] else ('no' if row['active'] else '-')} | "
               f"{sum(row['interrupted'])} of {len(e) + sum(row['interrupted'])} | {off} |")
-    for f in args.factors:
+    for f in dict.fromkeys(args.factors):
         ok = [r for r in rows if r["factor"] == f and "error" not in r]
+        failed = sum(1 for r in rows if r["factor"] == f and "error" in r)
         cut = sum(1 for r in ok if not (r["passive"] or r["active"]))
         print(f"{f:g}x the cap: passive in {sum(bool(r['passive']) for r in ok)}, active in "
               f"{sum(bool(r['active']) for r in ok)} of {len(ok)} runs ({cut} with every period interrupted, "
-              f"{len(rows) // len(args.factors) - len(ok)} failed)")
+              f"{failed} failed)")
     path = args.out / "zwidth_twin.json"
     path.write_text(json.dumps({"seed": args.seed, "pose_seed": args.pose_seed, "runs": rows}, indent=1))
     print(wrote([path]))

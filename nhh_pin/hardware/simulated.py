@@ -320,6 +320,9 @@ class SimulatedDevice:
     def write(self, currents: ArrayLike) -> None:
         """Apply ``currents`` [A] over one cycle and advance the simulation by ``dt``."""
         dev = self.device
+        if self.hand is None and self._hand_last is not None:  # the hand let go: its last efforts end here
+            self._hand_work = self.hand_work
+            self._hand_last = None
         lim = np.asarray(self.drive.current_limit)
         i = np.minimum(np.maximum(as_vector(currents, 4, "currents"), -lim), lim)
         if self.twin is not None:  # the DAC's quantum, the delay, the current loop's error
@@ -381,7 +384,9 @@ class SimulatedDevice:
 
         Each of the hand's efforts (actuated, ``J_h^T (f, m)``) is held over its (sub-)step, as the integrator
         holds it, so the work is their dot product with the actuated coordinates' motion over that step: the
-        discrete energy that crossed the port, the hand's side of a passivity check.
+        discrete energy that crossed the port, the hand's side of a passivity check (a joint put on its end stop
+        counts its correction, at most ``h |u|``, as motion). A hand taken away (``hand = None``) does no more
+        work from the next cycle on.
         """
         if self._hand_last is None:
             return self._hand_work

@@ -32,12 +32,13 @@ def test_the_least_damped_wall_is_the_caps_and_its_motion_dissipates_least(dev, 
     # the motion's friction per unit of its rate along the normal is the least any motion meets
     assert wall.friction / float(wall.normal @ wall.motion) ** 2 == pytest.approx(least_friction(D), rel=1e-9)
     assert wall.cap == pytest.approx(cap.caps(D)[0], rel=1e-12)
+    best = wall.motion / float(wall.normal @ wall.motion)   # the motion at a unit rate along the normal
     rng = np.random.default_rng(0)
     for _ in range(200):   # no other motion with the same rate along the normal dissipates less
         v = rng.normal(size=4)
         v -= (v @ wall.normal) * wall.normal
-        v += wall.normal   # a unit rate along the normal
-        assert v @ D @ v >= least_friction(D) * (1 - 1e-9)
+        v += wall.normal
+        assert v @ D @ v >= best @ D @ best * (1 - 1e-9)
     # the cap of a wall along the least-damped normal is the cap over every direction
     assert cap.caps(D, dev.pose(pose).placement.rotation, dev.pose(pose).placement.rotation @ wall.normal[:3])[0] == \
         pytest.approx(wall.cap, rel=1e-9)
@@ -57,7 +58,8 @@ def test_on_the_full_twin_a_wall_at_0_7_the_cap_is_passive_and_at_1_5_active(dev
 
 def test_bad_arguments_are_typed_errors(dev, pose):
     for kwargs, match in (({"factor": -1.0}, "factor"), ({"amplitude": 0.0}, "amplitude"),
-                          ({"periods": 0}, "periods"), ({"frequency": float("nan")}, "frequency")):
+                          ({"periods": 0}, "periods"), ({"frequency": float("nan")}, "frequency"),
+                          ({"frequency": 3.0}, "whole number")):
         with pytest.raises(InputError, match=match):
             twin_port_energy(dev, pose, **{"factor": 1.0, **kwargs})
     with pytest.raises(InputError, match="q"):

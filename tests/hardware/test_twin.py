@@ -415,3 +415,30 @@ def test_the_hands_work_is_the_energy_the_device_gained(device, turning, errors,
     assert max(abs(w) for w in works) > 0.01   # the hand did work, both ways
     assert min(np.diff(works)) < 0 < max(np.diff(works))
     assert sim.hand_work == pytest.approx(energy() - e0, abs=tol * max(abs(w) for w in works))
+
+
+def test_a_hand_taken_away_does_no_more_work(device):
+    """The exact twin, motors off: the hand's work follows the energy through a stretch without a hand and a new one."""
+    q0 = device.ik(0.3, 0.2, 0.1, 0.26)
+    p0 = device.pose(q0).placement.translation.copy()
+    sim = SimulatedDevice(device, q0, hand=Hand(lambda t: p0 + [0.02 * math.sin(4.0 * t), 0.0, 0.01], stiffness=800.0,
+                                                damping=5.0, tremor=0.0))
+
+    def energy():
+        return 0.5 * sim.v @ sim.plant.mass_matrix(sim.q) @ sim.v + sim.plant.potential_energy(sim.q)
+
+    e0 = energy()
+    for _ in range(200):
+        sim.write(np.zeros(4))
+    with_hand = sim.hand_work
+    assert abs(with_hand) > 1e-3 and with_hand == pytest.approx(energy() - e0, rel=1e-4)
+    sim.hand = None
+    qa = device.actuated(sim.q)
+    for _ in range(200):   # the device moves on by itself (falls, swings): no work crosses the port
+        sim.write(np.zeros(4))
+    assert np.abs(device.actuated(sim.q) - qa).max() > 1e-3 and sim.hand_work == pytest.approx(with_hand, abs=1e-12)
+    e2 = energy()
+    sim.hand = Hand(lambda t: p0, stiffness=800.0, damping=5.0, tremor=0.0)
+    for _ in range(200):
+        sim.write(np.zeros(4))
+    assert sim.hand_work - with_hand == pytest.approx(energy() - e2, rel=1e-4, abs=1e-7)

@@ -17,14 +17,14 @@ periods. The handle stays inside the wall (its surface ``1.5 A |u . w| + 1 mm`` 
 **The energy** (:func:`twin_port_energy`): the hand's work on the device over each whole period after the ramp
 (:attr:`~nhh_pin.hardware.SimulatedDevice.hand_work`); positive: the device and the wall absorbed energy
 (passive), negative: the wall gave some back (active). A period in which the loop did not render every cycle (a
-fault of its safety layer: the wall then drops and ramps back) is marked ``interrupted``; the verdict is the sign
-of the sum over the others (the passivity observer's integral). The default amplitude is the one at which the
-motion's viscous friction dissipates :data:`ENERGY` per period (between 0.01 and 0.03): the current loop's noise
-moves each period's energy by a few microjoules. The linear theory's value is
-``(1 - factor) pi b w A^2``, ``b = w^T D w`` the friction of the motion (the wall along ``w`` works through
-``u . w``: its excess over the motion's friction is ``factor - 1`` of it at the low frequencies, one cycle of
-delay). The Coulomb friction would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_masked_rate`): run it
-on :meth:`TwinErrors.without_coulomb <nhh_pin.hardware.TwinErrors.without_coulomb>`.
+fault of its safety layer: the wall then drops and ramps back in over the loop's ramp time) or that holds that
+ramp is marked ``interrupted``; the verdict is the sign of the sum over the others (the passivity observer's
+integral). The default amplitude is the one at which the motion's viscous friction dissipates :data:`ENERGY` per
+period (between 0.01 and 0.03). The linear theory's value is ``(1 - factor) pi b omega A^2`` (``omega = 2 pi f``),
+``b = w^T D w`` the friction of the motion (the wall along ``u`` works on ``w`` through ``u . w``: its excess over
+the motion's friction is ``factor - 1`` of it at the low frequencies, one cycle of delay). The Coulomb friction
+would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_masked_rate`): run it on
+:meth:`TwinErrors.without_coulomb <nhh_pin.hardware.TwinErrors.without_coulomb>`.
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ class TwinPortEnergy:
 
     @property
     def passive(self) -> bool:
-        """Whether the rendered periods absorbed energy in all (False without any)."""
+        """Whether the rendered periods absorbed energy in sum (False without any)."""
         return bool(self.energy > 0)
 
 
@@ -129,7 +129,7 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     <nhh_pin.hardware.TwinErrors.without_coulomb>`); ``amplitude`` ``A`` [m or rad, the motion's unit; None:
     module docstring],
     ``frequency`` [Hz], ``periods`` measured, after ``settle`` [s] and a two-period ramp; the loop runs at
-    ``rate_hz``.
+    ``rate_hz``, a whole number of cycles per period (the marks fall on whole periods).
 
     Raises
     ------
@@ -157,6 +157,10 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     step, turn, shaft = R0 @ w[:3], float(w[3]), R0[:, 2].copy()
     omega, period = 2.0 * math.pi * frequency, 1.0 / frequency
     ramp = 2.0 * period
+    cycles = rate_hz / frequency
+    if abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 4:
+        raise InputError(f"frequency: expected a whole number (>= 4) of the loop's cycles per period, got "
+                         f"{rate_hz:g} Hz / {frequency:g} Hz = {cycles:g}")
     if amplitude is None:
         amplitude = float(np.clip(math.sqrt(ENERGY / (math.pi * wall_dir.friction * omega)), *AMPLITUDES))
     A = amplitude
@@ -171,19 +175,27 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
                 target_rotation=lambda t: pin.exp3(shaft * (turn * a(t))) @ R0,
                 rotational_stiffness=HAND_ROTATIONAL_STIFFNESS, rotational_damping=HAND_ROTATIONAL_DAMPING)
     sim = SimulatedDevice(device, q, dt=dt, errors=errors, seed=seed, hand=hand)
-    loop = HapticLoop(device, wall, SafetySettings(ramp_time=0.1))
+    settings = SafetySettings(ramp_time=0.1)
+    loop = HapticLoop(device, wall, settings)
+    ramp_cycles = int(math.ceil(settings.ramp_time / dt))
     deployed = DeployedLoop(loop, sim.encoders, sim.drive)
     loop.start(device.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
     per = int(round(period / dt))
     first = int(round((settle + ramp) / dt))
-    marks, unrendered, depth = [], [], math.inf
+    marks, depth = [], math.inf
+    affected = np.zeros(first + periods * per, dtype=bool)   # a cycle not rendered, or in the ramp back after one
+    last_bad, bad = -(10 ** 9), 0
     for k in range(first + periods * per + 1):
         if k >= first and (k - first) % per == 0:
             marks.append(sim.hand_work)
-            unrendered.append(sum(loop.cycles.values()) - loop.cycles.get("normal", 0))
         if k > first:
             depth = min(depth, wall.penetration(sim.handle_position()))
         if k < first + periods * per:
             deployed.cycle(sim)
+            now = sum(loop.cycles.values()) - loop.cycles.get("normal", 0)
+            if now > bad:
+                last_bad, bad = k, now
+            affected[k] = k - last_bad <= ramp_cycles
+    interrupted: NDArray[np.bool_] = np.any(affected[first:].reshape(periods, per), axis=1)
     theory = (1.0 - factor) * math.pi * wall_dir.friction * omega * A ** 2
-    return TwinPortEnergy(np.diff(marks), np.diff(unrendered) > 0, theory, A, depth, dict(loop.cycles))
+    return TwinPortEnergy(np.diff(marks), interrupted, theory, A, depth, dict(loop.cycles))
