@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .errors import NhhError
 
-__all__ = ["example_robot_file", "gesture_path", "read_data", "urdf_path"]
+__all__ = ["example_robot_file", "gesture_path", "knee_design_path", "read_data", "urdf_path"]
 
 
 def _data(name: str) -> Path:
@@ -29,6 +29,15 @@ def urdf_path() -> Path:
 def gesture_path() -> Path:
     """Path of the shipped synthetic surgical gesture (``nhh_pin/data/gesture.csv``)."""
     return _data("gesture.csv")
+
+
+def knee_design_path() -> Path:
+    """Path of the synthesis knee design, the studies' second design (``docs/synthesis_knee.toml`` of the checkout).
+
+    It is a file of the source repository, not package data: from a wheel the path does not exist, and the
+    studies that compare the two designs then run the paper's only (or say the file is missing).
+    """
+    return Path(__file__).resolve().parents[1] / "docs" / "synthesis_knee.toml"
 
 
 def read_data(name: str) -> str:

@@ -28,7 +28,6 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,14 +41,13 @@ from ..identification.payload import payload_device
 from ..identification.pipeline import identify_static
 from ..identification.static import StaticLog, run_on_twin, static_plan
 from ..model import Design, Device, IdentifiedModel
+from ..resources import knee_design_path
 from .twin_effect import fixture_force, holding_torque_error, released_drift
 
 __all__ = ["IdentificationCheck", "Identified", "check_identification", "identification_study", "identify_on_twin",
            "study_designs", "study_summary"]
 
 Array = NDArray[np.float64]
-#: The knee design of docs/synthesis_guarantees.md.
-KNEE = Path(__file__).resolve().parents[2] / "docs" / "synthesis_knee.toml"
 #: The known payload's mass [kg] at the handle centre: 0.5 kg moved motors 1-3 by only 6-18 mN m RMS on the paper
 #: design (the residual of a pose's two sides is ~1 mN m: the factors came out 2-8 % off); 2 kg moves them 4x.
 PAYLOAD_MASS = 2.0
@@ -239,8 +237,9 @@ def check_identification(design: Design, name: str, seed: int, n_poses: int = 14
 def study_designs() -> dict[str, Design]:
     """The paper design and the knee design (``docs/synthesis_knee.toml``, when the repository is there)."""
     out = {"paper": Design.paper()}
-    if KNEE.is_file():
-        out["knee"] = Design.load(KNEE)
+    knee = knee_design_path()
+    if knee.is_file():
+        out["knee"] = Design.load(knee)
     return out
 
 

@@ -11,8 +11,10 @@ from typing import NoReturn
 
 from ..errors import InputError, NhhError
 from ..model import Design
+from ..resources import knee_design_path
 
-__all__ = ["finite_float", "float_in", "int_at_least", "load_design", "make_parser", "nonnegative_float",
+__all__ = ["add_design_pair_arguments", "design_pair", "finite_float", "float_in", "int_at_least", "load_design",
+           "make_parser", "nonnegative_float",
            "nonnegative_int", "positive_float", "positive_int", "run_main", "wrote"]
 
 #: Exit status of a run stopped by an :class:`~nhh_pin.NhhError` (bad input, unreachable, ...).
@@ -115,6 +117,20 @@ def nonnegative_int(text: str) -> int:
 def load_design(path: Path | None) -> Design:
     """The design in the TOML file ``path``, or the paper's optimum when ``path`` is None."""
     return Design.load(path) if path is not None else Design.paper()
+
+
+def add_design_pair_arguments(parser: argparse.ArgumentParser) -> None:
+    """The studies' ``--knee PATH`` (the second design, default ``docs/synthesis_knee.toml``) and ``--no-knee``."""
+    parser.add_argument("--knee", type=Path, default=knee_design_path(), help="the second design's TOML file")
+    parser.add_argument("--no-knee", action="store_true", help="the paper's design only")
+
+
+def design_pair(args: argparse.Namespace, paper: str = "paper", knee: str = "knee") -> list[tuple[str, Design]]:
+    """The designs a study runs, as (label, design): the paper's, then the ``--knee`` file's unless ``--no-knee``."""
+    designs = [(paper, Design.paper())]
+    if not args.no_knee:
+        designs.append((knee, load_design(args.knee)))
+    return designs
 
 
 def wrote(paths: Sequence[Path]) -> str:

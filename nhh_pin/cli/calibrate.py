@@ -21,18 +21,15 @@ import numpy as np
 
 from ..analysis.calibration_study import calibration_run
 from ..errors import NhhError
-from ..model import Design
-from ._common import make_parser, nonnegative_float, positive_int, run_main
+from ._common import add_design_pair_arguments, design_pair, make_parser, nonnegative_float, positive_int, run_main
 
 PROG = "nhh-calibrate"
-KNEE = Path(__file__).resolve().parents[2] / "docs" / "synthesis_knee.toml"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("--knee", type=Path, default=KNEE, help="the second design's TOML file")
-    parser.add_argument("--no-knee", action="store_true", help="the paper's design only")
+    add_design_pair_arguments(parser)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="twin seeds")
     parser.add_argument("--poses", type=positive_int, default=48, help="static poses")
     parser.add_argument("--samples", type=positive_int, default=300, help="readings averaged per pose")
@@ -46,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
-    designs = [("paper", Design.paper())] + ([] if args.no_knee else [("knee", Design.load(args.knee))])
+    designs = design_pair(args)
     rows: list[dict[str, object]] = []
     for name, design in designs:
         for seed in args.seeds:

@@ -32,17 +32,15 @@ from tqdm import tqdm
 from ..hardware import TwinErrors
 from ..identification.study import RunResult, identification_run
 from ..model import Design, Device
-from ._common import make_parser, nonnegative_int, positive_int, run_main, wrote
+from ._common import add_design_pair_arguments, design_pair, make_parser, nonnegative_int, positive_int, run_main, wrote
 
 PROG = "nhh-identify-dynamic"
-KNEE = Path(__file__).resolve().parents[2] / "docs" / "synthesis_knee.toml"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("--knee", type=Path, default=KNEE, help="the second design's TOML file")
-    parser.add_argument("--no-knee", action="store_true", help="the paper's design only")
+    add_design_pair_arguments(parser)
     parser.add_argument("--seeds", type=positive_int, default=5, help="twins per design (seeds from --first-seed)")
     parser.add_argument("--first-seed", type=nonnegative_int, default=0, help="the first twin's seed")
     parser.add_argument("--no-prior", action="store_true", help="the least squares alone, no stated prior")
@@ -75,9 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    designs = [("paper", Design.paper())]
-    if not args.no_knee:
-        designs.append(("knee", Design.load(args.knee)))
+    designs = design_pair(args)
     tasks = [(name, (d, seed, not args.no_prior, args.no_coulomb)) for name, d in designs
              for seed in range(args.first_seed, args.first_seed + args.seeds)]
     with ProcessPoolExecutor(args.workers) as pool:

@@ -23,18 +23,24 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..analysis.twin_study import plot_twin_study, twin_study
-from ..model import Design
-from ._common import make_parser, nonnegative_int, positive_float, positive_int, run_main, wrote
+from ._common import (
+    add_design_pair_arguments,
+    design_pair,
+    make_parser,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    run_main,
+    wrote,
+)
 
 PROG = "nhh-twin-report"
-KNEE = Path(__file__).resolve().parents[2] / "docs" / "synthesis_knee.toml"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("--knee", type=Path, default=KNEE, help="the second design's TOML file")
-    parser.add_argument("--no-knee", action="store_true", help="the paper's design only")
+    add_design_pair_arguments(parser)
     parser.add_argument("--seeds", type=positive_int, default=5, help="twins per design (seeds 0, 1, ...)")
     parser.add_argument("--poses", type=positive_int, default=20, help="random poses per twin")
     parser.add_argument("--fixture-poses", type=nonnegative_int, default=3, help="poses of the fixture test")
@@ -48,9 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    designs = [("paper design", Design.paper())]
-    if not args.no_knee:
-        designs.append(("knee design", Design.load(args.knee)))
+    designs = design_pair(args, "paper design", "knee design")
     studies = [twin_study(d, name, range(args.seeds), args.poses, min(args.fixture_poses, args.poses), args.duration,
                           workers=args.workers, show_progress=True) for name, d in designs]
     report = [s.summary() for s in studies]

@@ -24,17 +24,24 @@ from tqdm import tqdm
 from ..analysis.zwidth.twin_port import twin_port_energy
 from ..errors import NhhError
 from ..model import Design, Device
-from ._common import make_parser, nonnegative_int, positive_float, positive_int, run_main, wrote
+from ._common import (
+    add_design_pair_arguments,
+    design_pair,
+    make_parser,
+    nonnegative_int,
+    positive_float,
+    positive_int,
+    run_main,
+    wrote,
+)
 
 PROG = "nhh-zwidth-twin"
-KNEE = Path(__file__).resolve().parents[2] / "docs" / "synthesis_knee.toml"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The job's command-line arguments."""
     parser = make_parser(__doc__, PROG)
-    parser.add_argument("--knee", type=Path, default=KNEE, help="the second design's TOML file")
-    parser.add_argument("--no-knee", action="store_true", help="the paper's design only")
+    add_design_pair_arguments(parser)
     parser.add_argument("--poses", type=positive_int, default=10, help="random poses per design")
     parser.add_argument("--pose-seed", type=nonnegative_int, default=2028, help="the poses' random seed")
     parser.add_argument("--seed", type=nonnegative_int, default=11, help="the twin's seed")
@@ -74,9 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    designs = [("paper", Design.paper())]
-    if not args.no_knee:
-        designs.append(("knee", Design.load(args.knee)))
+    designs = design_pair(args)
     jobs = [(name, d, i, q, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
             for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for f in args.factors]
     with ProcessPoolExecutor(args.workers) as pool:

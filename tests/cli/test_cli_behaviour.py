@@ -54,6 +54,34 @@ def test_a_bad_design_file_is_one_line_and_exit_status_2(name, content, tmp_path
     assert "Traceback" not in err
 
 
+#: jobs that run the paper design and the knee design (--knee PATH, --no-knee)
+KNEE_JOBS = ["calibrate", "identify_dynamic", "twin_report", "zwidth_twin"]
+
+
+@pytest.mark.parametrize("name", KNEE_JOBS)
+def test_the_knee_jobs_share_their_design_options(name, tmp_path, monkeypatch, capsys):
+    parser = job(name).build_parser()
+    assert parser.parse_args([]).knee == ROOT / "docs" / "synthesis_knee.toml"
+    assert parser.parse_args([]).knee.is_file()
+    path = tmp_path / "knee.toml"
+    path.write_text("L1 = 80\n")  # millimetres: refused before any twin runs
+    code = run_job(name, ["--knee", str(path)], monkeypatch)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip().startswith("error: InvalidDesignError: ") and len(err.strip().splitlines()) == 1, err
+
+
+def test_design_pair_is_the_paper_then_the_knee_unless_no_knee(tmp_path):
+    from nhh_pin.model import Design
+    design_pair = job("calibrate").design_pair  # the jobs' shared helper, as they import it
+    parser = job("calibrate").build_parser()
+    both = design_pair(parser.parse_args([]))
+    assert [n for n, _ in both] == ["paper", "knee"]
+    assert both[0][1] == Design.paper() and both[1][1] == Design.load(ROOT / "docs" / "synthesis_knee.toml")
+    assert both[1][1] != Design.paper()
+    assert [n for n, _ in design_pair(parser.parse_args(["--no-knee"]), "a", "b")] == ["a"]
+
+
 def test_other_errors_keep_their_traceback(monkeypatch):
     mod = job("make_urdf")
 
