@@ -17,3 +17,12 @@ def device():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests marked ``heavy`` first, the rest in file order.
+
+    The README's test command runs on two (or more) xdist workers; a heavy test started last would run alone while
+    the other worker idles (the transparency run, the longest, ran alone at the end of a 23-minute run before).
+    """
+    items.sort(key=lambda item: item.get_closest_marker("heavy") is None)

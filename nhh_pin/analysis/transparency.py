@@ -372,8 +372,8 @@ def _identify(args: tuple[Design, int]) -> Identification:
     return identify(Device(design), seed)
 
 
-def _passes(args: tuple[Design, int, Identification, str, tuple[float, ...], float]) -> list[dict[str, Any]]:
-    design, seed, identified, direction, speeds, length = args
+def _passes(args: tuple[Design, int, Identification, str, tuple[float, ...], float, bool]) -> list[dict[str, Any]]:
+    design, seed, identified, direction, speeds, length, traces = args
     device = Device(design)
     path = standard_passes(device, length)[direction]
     centre = device.ik(0.0, STUDY_TILT, 0.0, design.workspace.mid_stroke)
@@ -386,6 +386,9 @@ def _passes(args: tuple[Design, int, Identification, str, tuple[float, ...], flo
                 r = free_space_pass(device, path, float(v), c, length, seed=seed)
                 row.update(rms_force=r.rms_force, resistance=r.resistance, apparent_mass=r.apparent_mass,
                            statuses=r.status)
+                if traces and v == min(speeds):
+                    w = r.t[r.window]
+                    row["trace"] = {"t": r.t, "along": r.along, "window": (float(w[0]), float(w[-1]))}
             except NhhError as exc:
                 row["error"] = f"{type(exc).__name__}: {exc}"
             rows.append(row)
@@ -394,8 +397,8 @@ def _passes(args: tuple[Design, int, Identification, str, tuple[float, ...], flo
 
 def transparency_study(designs: Mapping[str, Design], seed: int = 0, speeds: Sequence[float] = (0.1, 0.2, 0.3),
                        workers: int = 2, length: float = STUDY_LENGTH,
-                       progress: Callable[[Iterable[Any], str, int], Iterable[Any]] | None = None
-                       ) -> tuple[dict[str, Identification], list[dict[str, Any]]]:
+                       progress: Callable[[Iterable[Any], str, int], Iterable[Any]] | None = None,
+                       traces: bool = False) -> tuple[dict[str, Identification], list[dict[str, Any]]]:
     """The identification of each design's twin ``seed``, then every standard pass under every compensation.
 
     In ``workers`` processes (0: here): the identifications (:func:`identify`) per design, then one task per design
@@ -403,6 +406,9 @@ def transparency_study(designs: Mapping[str, Design], seed: int = 0, speeds: Seq
     Returns the identifications and one row per pass: ``design``, ``direction``, ``compensation``, ``speed``
     [m/s], ``rms_force`` [N], ``resistance`` [N], ``apparent_mass`` [kg], ``felt_mass`` [kg] (the CAD's,
     :func:`felt_mass` at the pass's centre), ``statuses`` (the loop's); a failed pass has ``error`` instead.
+    With ``traces``, each pass at the lowest speed also keeps ``trace``: ``t`` (n,) [s] from the start of the motion,
+    ``along`` (n,) [N] the hand's force along the motion, ``window`` (first, last) [s] of the RMS window (arrays:
+    pop it before writing the rows as JSON).
     """
     names = list(designs)
     show = progress or (lambda it, label, n: it)
@@ -418,7 +424,7 @@ def transparency_study(designs: Mapping[str, Design], seed: int = 0, speeds: Seq
             return [f.result() for f in futures]
 
         models = dict(zip(names, run(_identify, [(designs[n], seed) for n in names], "identification"), strict=True))
-        jobs = [(designs[n], seed, models[n], d, speeds, length) for n in names
+        jobs = [(designs[n], seed, models[n], d, speeds, length, traces) for n in names
                 for d in ("lateral x", "lateral y", "axial")]
         chunks = run(_passes, jobs, "passes")
     finally:

@@ -20,16 +20,14 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._progress import progress
 from ..analysis.identification_check import study_designs
 from ..analysis.transparency import (
     STUDY_TILT,
-    free_space_pass,
-    standard_passes,
-    study_compensations,
     transparency_study,
 )
-from ..model import Device
 from ._common import make_parser, nonnegative_int, positive_float, run_main, wrote
 
 PROG = "nhh-transparency"
@@ -92,20 +90,20 @@ def _figure(path: Path, rows: list[dict[str, Any]], seed: int) -> Path:
     return path
 
 
-def _traces(path: Path, device: Device, name: str, seed: int, identified: Any, speed: float) -> Path:
+def _traces(path: Path, rows: list[dict[str, Any]], name: str, seed: int, speed: float) -> Path:
+    """The hand's force along the motion in the study's own passes (``trace`` of its rows) of design ``name``."""
     plt = _pyplot()
-    passes = standard_passes(device)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=False)
     colours = plt.get_cmap("tab10")
     for ax, direction in zip(axes, ("lateral x", "axial"), strict=True):
-        p = passes[direction]
-        for k, c in enumerate(study_compensations(device, seed, identified)):
-            r = free_space_pass(device, p, speed, c, seed=seed)
-            keep = r.t >= -0.1
-            ax.plot(r.t[keep], r.along[keep], color=colours(k), lw=1.0, label=c.name,
-                    ls="--" if "reference" in c.name else "-")
-        w = r.t[r.window]
-        ax.axvspan(w[0], w[-1], color="0.9", zorder=-1)
+        mine = [r for r in rows if r["design"] == name and r["direction"] == direction and "trace" in r]
+        for k, r in enumerate(mine):  # the compensations in the study's order (the force figure's colours)
+            t, along = np.asarray(r["trace"]["t"]), np.asarray(r["trace"]["along"])
+            keep = t >= -0.1
+            ax.plot(t[keep], along[keep], color=colours(k), lw=1.0, label=r["compensation"],
+                    ls="--" if "reference" in r["compensation"] else "-")
+        if mine:
+            ax.axvspan(*mine[-1]["trace"]["window"], color="0.9", zorder=-1)
         ax.set_title(f"{name} design, {direction}, {speed:g} m/s (grey: the RMS window)", fontsize=10)
         ax.set_xlabel("time from the start of the motion [s]")
         ax.set_ylabel("hand's force along the motion [N]")
@@ -133,12 +131,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return progress(items, show, label, n)
 
     start = time.perf_counter()
-    models, rows = transparency_study(designs, args.seed, args.speeds, args.workers, progress=bar)
+    models, rows = transparency_study(designs, args.seed, args.speeds, args.workers, progress=bar, traces=True)
     seconds = time.perf_counter() - start
     written = [_figure(args.out / "transparency_force.png", rows, args.seed)]
     focus = "knee" if "knee" in designs else next(iter(designs))
-    written.append(_traces(args.out / "transparency_traces.png", Device(designs[focus]), focus, args.seed,
-                           models[focus], min(args.speeds)))
+    written.append(_traces(args.out / "transparency_traces.png", rows, focus, args.seed, min(args.speeds)))
+    for r in rows:
+        r.pop("trace", None)
     with open(args.out / "transparency.json", "w") as f:
         json.dump({"seed": args.seed, "speeds": args.speeds, "seconds": round(seconds, 1), "rows": rows}, f, indent=1)
     written.append(args.out / "transparency.json")

@@ -3,9 +3,10 @@
 For each design (the paper's optimum, and the synthesis knee unless --no-knee) and each of --poses random poses
 (drawn from --pose-seed as the maps' generalisation test draws them), on the realistic twin --seed with its Coulomb
 friction zeroed (every other error kept: inertias, viscous friction, encoder counts, current noise, DAC, one cycle
-of delay), the haptic loop as deployed renders a wall of --factors times the stiffness cap at the pose (the cap made
-with the twin's own friction), along the least-damped normal, while a stiff hand moves the handle along the motion
-that dissipates least for it (--amplitude at --frequency, --periods measured; nhh_pin.analysis.zwidth.twin_port).
+of delay), the haptic loop as deployed at each of --rates renders a wall of --factors times the stiffness cap at the
+pose and rate (the cap made with the twin's own friction), along the least-damped normal, while a stiff hand moves
+the handle along the motion that dissipates least for it (--amplitude at --frequency, --periods measured;
+nhh_pin.analysis.zwidth.twin_port).
 Prints the energy the hand put in per period against the linear theory's (positive: passive) and writes
 zwidth_twin.json. With the twin's Coulomb friction no hand could make a 1.5x wall active (docs/zwidth.md).
 """
@@ -22,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..analysis.zwidth.twin_port import twin_port_energy
-from ..errors import NhhError
+from ..errors import InputError, NhhError
 from ..model import Design, Device
 from ._common import (
     add_design_pair_arguments,
@@ -50,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="of the motion [m or rad] (default: the one at which its viscous friction dissipates "
                              "1e-4 J per period, within 0.01-0.03)")
     parser.add_argument("--frequency", type=positive_float, default=2.0, help="of the motion [Hz]")
+    parser.add_argument("--rates", type=positive_float, nargs="+", default=[1000.0],
+                        help="the loop's rates [Hz] (the cap is made per rate; each a whole number of cycles per period)")
     parser.add_argument("--periods", type=positive_int, default=4, help="periods measured")
     parser.add_argument("--workers", type=positive_int, default=2, help="processes")
     parser.add_argument("--out", type=Path, default=Path("out/zwidth_twin"), help="output folder")
@@ -61,12 +64,12 @@ def _poses(device: Device, n: int, seed: int) -> list[np.ndarray]:
     return [device.ik(*device.random_pose(rng)) for _ in range(n)]
 
 
-def _task(job: tuple[str, Design, int, np.ndarray, float, int, float | None, float, int]) -> dict[str, object]:
-    name, design, index, q, factor, seed, amplitude, frequency, periods = job
-    row: dict[str, object] = {"design": name, "pose": index, "factor": factor}
+def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | None, float, int]) -> dict[str, object]:
+    name, design, index, q, rate, factor, seed, amplitude, frequency, periods = job
+    row: dict[str, object] = {"design": name, "pose": index, "rate_hz": rate, "factor": factor}
     try:
         r = twin_port_energy(Device(design), q, factor, seed=seed, amplitude=amplitude, frequency=frequency,
-                             periods=periods)
+                             periods=periods, rate_hz=rate)
     except NhhError as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
@@ -82,32 +85,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     designs = design_pair(args)
-    jobs = [(name, d, i, q, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
-            for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for f in args.factors]
+    rates = list(dict.fromkeys(args.rates))
+    for rate in rates:  # refused before any run: each period a whole number of cycles
+        if abs(rate / args.frequency - round(rate / args.frequency)) > 1e-9 * rate / args.frequency:
+            raise InputError(f"--rates: expected rates with a whole number of cycles per period of the "
+                             f"{args.frequency:g} Hz motion, got {rate:g} Hz ({rate / args.frequency:g} cycles)")
+    jobs = [(name, d, i, q, rate, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
+            for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for rate in rates for f in args.factors]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(tqdm(pool.map(_task, jobs), total=len(jobs), desc="walls", unit="run"))
-    print("| design | pose | wall / cap | amplitude | energy per rendered period, mean (min, max) [uJ] | "
+    print("| design | pose | rate [Hz] | wall / cap | amplitude | energy per rendered period, mean (min, max) [uJ] | "
           "linear theory [uJ] | passive | periods interrupted | cycles not rendered |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         if "error" in row:
-            print(f"| {row['design']} | {row['pose']} | {row['factor']:g} | | {row['error']} | | | | |")
+            print(f"| {row['design']} | {row['pose']} | {row['rate_hz']:g} | {row['factor']:g} | | {row['error']} | | | | |")
             continue
         e = np.asarray(row["energy_uJ"])[~np.asarray(row["interrupted"], dtype=bool)]
         off = sum(v for k, v in row["statuses"].items() if k != "normal")
         spread = f"{e.mean():.1f} ({e.min():.1f}, {e.max():.1f})" if e.size else "none rendered"
-        print(f"| {row['design']} | {row['pose']} | {row['factor']:g} | {row['amplitude']:.3f} | {spread} | "
+        print(f"| {row['design']} | {row['pose']} | {row['rate_hz']:g} | {row['factor']:g} | {row['amplitude']:.3f} | "
+              f"{spread} | "
               f"{row['theory_uJ']:.1f} | {'yes' if row['passive'] else ('no' if row['active'] else '-')} | "
               f"{sum(row['interrupted'])} of {len(e) + sum(row['interrupted'])} | {off} |")
-    for f in dict.fromkeys(args.factors):
-        ok = [r for r in rows if r["factor"] == f and "error" not in r]
-        failed = sum(1 for r in rows if r["factor"] == f and "error" in r)
+    for rate, f in ((rate, f) for rate in rates for f in dict.fromkeys(args.factors)):
+        mine = [r for r in rows if r["factor"] == f and r["rate_hz"] == rate]
+        ok = [r for r in mine if "error" not in r]
+        failed = len(mine) - len(ok)
         cut = sum(1 for r in ok if not (r["passive"] or r["active"]))
-        print(f"{f:g}x the cap: passive in {sum(bool(r['passive']) for r in ok)}, active in "
+        print(f"{rate:g} Hz, {f:g}x the cap: passive in {sum(bool(r['passive']) for r in ok)}, active in "
               f"{sum(bool(r['active']) for r in ok)} of {len(ok)} runs ({cut} with every period interrupted, "
               f"{failed} failed)")
     path = args.out / "zwidth_twin.json"
-    path.write_text(json.dumps({"seed": args.seed, "pose_seed": args.pose_seed, "runs": rows}, indent=1))
+    path.write_text(json.dumps({"seed": args.seed, "pose_seed": args.pose_seed, "rates_hz": rates, "runs": rows}, indent=1))
     print(wrote([path]))
     return 0
 

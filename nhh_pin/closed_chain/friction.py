@@ -333,11 +333,12 @@ def implicit_friction(M_a: Vector, S: Vector, u_free: Vector, u0: Vector, free: 
             return u, it
         # the gradient within its round-off and the step small: the step is noise (an ill-conditioned metric near
         # a singularity), x is as good as the arithmetic allows
-        floor = 64.0 * 2.220446049250313e-16 * (np.abs(A) @ np.abs(x) + np.abs(rhs) + np.abs(G.T) @ np.abs(f))
-        if step_size <= 1e3 * scale and np.all(np.abs(grad) <= floor):
-            for i in range(k):
-                u[idx[i]] = x[i]
-            return u, it
+        if step_size <= 1e3 * scale:  # (the floor costs three products: only for a small step)
+            floor = 64.0 * 2.220446049250313e-16 * (np.abs(A) @ np.abs(x) + np.abs(rhs) + np.abs(G.T) @ np.abs(f))
+            if np.all(np.abs(grad) <= floor):
+                for i in range(k):
+                    u[idx[i]] = x[i]
+                return u, it
         slope = grad @ dx
         slack = 1e-13 * (abs(phi) + abs(const))  # the round-off of the function's value
         step = 1.0

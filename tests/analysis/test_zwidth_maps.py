@@ -79,6 +79,7 @@ def test_the_caps_meet_the_general_passivity_condition(dev, zmap):
         zmap.passivity_caps(object(), 1000.0)
 
 
+@pytest.mark.heavy
 def test_a_held_contact_is_stable_above_the_passivity_cap(dev, zmap):
     """The z-domain stability of the linear 1-DoF contact (the other directions held still): with no hand at the
     passivity condition of that motion (B = 0: the same condition), so at or above the cap (which lets the hand move

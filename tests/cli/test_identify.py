@@ -77,6 +77,7 @@ def test_saved_logs_give_the_plants_model_and_a_log_with_a_nan_is_refused(tmp_pa
     assert missing.returncode == 2 and "not found" in missing.stderr
 
 
+@pytest.mark.heavy
 def test_on_the_twin_with_the_prior_and_without(tmp_path):
     out = identify("--poses", "3", "--seed", "3", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr

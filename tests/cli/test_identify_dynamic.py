@@ -12,6 +12,7 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.heavy
 def test_one_twin_is_identified_with_the_prior_far_closer_than_by_least_squares(tmp_path):
     proc = subprocess.run([sys.executable, "scripts/identify_dynamic.py", "--no-knee", "--seeds", "1", "--workers", "1",
                            "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600, check=True)
@@ -31,6 +32,7 @@ def test_one_twin_is_identified_with_the_prior_far_closer_than_by_least_squares(
     assert report["coulomb"] is True and 1.5 < run["normalised_squared_error"] < 10.0
 
 
+@pytest.mark.heavy
 def test_without_the_coulomb_friction_the_same_twin_is_identified_with_intervals_not_too_narrow(tmp_path):
     subprocess.run([sys.executable, "scripts/identify_dynamic.py", "--no-knee", "--seeds", "1", "--workers", "1",
                     "--no-coulomb", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=600,

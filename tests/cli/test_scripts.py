@@ -73,6 +73,7 @@ def test_simulate_haptics_script(tmp_path):
     assert bad.returncode == 2 and "positive" in bad.stderr
 
 
+@pytest.mark.heavy
 def test_pose_sensing_script(tmp_path):
     out = run("scripts/pose_sensing.py", "--out", str(tmp_path), "--poses", "40", "--replay-duration", "2",
               "--rim-phis", "1", "--stop-seeds", "1").stdout

@@ -66,6 +66,7 @@ def test_bad_argument_is_one_line_and_exit_status_2(tmp_path):
     assert res.returncode == 2 and "error: InputError: dense" in res.stderr, res.stderr
 
 
+@pytest.mark.heavy
 def test_bench_dask_runs_small(tmp_path):
     res = _run("scripts/synthesize.py", *TINY, "--ratings", "", "--out", str(tmp_path))
     assert res.returncode == 0, res.stderr[-2000:]

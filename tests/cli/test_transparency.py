@@ -11,6 +11,7 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.heavy
 def test_the_transparency_quick(tmp_path):
     """--quick (the knee, 0.1 m/s) here: every pass ran; the force opposing the motion is linear in the part of the
     friction paid (0.8 of it leaves 0.2 of the gravity-only resistance plus 0.8 of the fully paid one's, to 0.05 N:

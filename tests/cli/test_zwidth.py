@@ -65,17 +65,25 @@ def test_the_maps_quick(tmp_path):
 
 
 def test_the_full_twin_check_one_pose(tmp_path):
-    """nhh-zwidth-twin on one pose of the paper design: the table and the JSON agree, the 1.5x wall is active."""
+    """nhh-zwidth-twin on one pose of the paper design at 2 kHz: the table and the JSON agree, the 1.5x wall is active.
+
+    (The library's test runs 1 kHz: this one runs the loop, the twin and the cap at another rate.)
+    """
     out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--factors", "1.5",
-                          "--periods", "2", "--workers", "1", "--out", str(tmp_path)],
+                          "--periods", "2", "--rates", "2000", "--workers", "1", "--out", str(tmp_path)],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     run = json.loads((tmp_path / "zwidth_twin.json").read_text())["runs"]
     assert len(run) == 1 and not run[0]["passive"] and len(run[0]["energy_uJ"]) == 2
     clean = [e for e, cut in zip(run[0]["energy_uJ"], run[0]["interrupted"], strict=True) if not cut]
     assert run[0]["total_uJ"] == pytest.approx(sum(clean)) and run[0]["total_uJ"] < 0
-    assert run[0]["active"]
-    assert "| paper | 0 | 1.5 | 0.010 |" in out.stdout and "1.5x the cap: passive in 0, active in 1 of 1 runs" in out.stdout
+    assert run[0]["active"] and run[0]["rate_hz"] == 2000 and run[0]["cycles"] == 4600  # 2.3 s at 2 kHz:
+    # the settle and ramp (1.3 s) and the two periods of the 2 Hz motion
+    assert "| paper | 0 | 2000 | 1.5 | 0.010 |" in out.stdout
+    assert "2000 Hz, 1.5x the cap: passive in 0, active in 1 of 1 runs" in out.stdout
     bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--factors", "-1"], cwd=ROOT, capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "factors" in bad.stderr
+    bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--rates", "1001"], cwd=ROOT, capture_output=True,
+                         text=True)  # 500.5 cycles per period of the 2 Hz motion: refused before any run
+    assert bad.returncode == 2 and "whole number of cycles" in bad.stderr, bad.stderr

@@ -440,6 +440,7 @@ def test_hold_in_mid_move_stops_at_the_stop_jerk_sharper_and_shorter_than_a_plan
         PositionSettings(stop_jerk=(600.0, 0.0, 600.0, 60.0))
 
 
+@pytest.mark.heavy
 def test_hold_while_decelerating_to_a_goal_at_the_strokes_end_stops_short_of_it(device):
     """A stop planned from the reference's rates alone started from zero acceleration: called while the reference
     decelerated towards a goal near the stroke's end it re-accelerated, planned past the range and was refused

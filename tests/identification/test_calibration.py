@@ -153,6 +153,7 @@ def test_on_the_twin_the_offsets_and_imu_errors_come_back(device, plan):
     assert np.abs(centred.mean(axis=0)).max() < math.radians(0.05)
 
 
+@pytest.mark.heavy
 def test_on_the_twin_driven_by_the_position_loop(device):
     """The same on a twin homed, driven to each pose and held there by a PositionLoop (a few poses: it is slow)."""
     errors = TwinErrors(encoder_offset=100.0)

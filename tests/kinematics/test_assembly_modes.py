@@ -136,6 +136,7 @@ def test_the_enumeration_finds_both_modes_of_a_near_fold_pair(device, pose):
 
 
 @pytest.mark.slow
+@pytest.mark.heavy
 def test_imu_based_fk_over_10000_poses_never_picks_a_wrong_mode(device):
     """The issue's sweep: 10,000 random task poses (whole cone, full stroke, |phi| <= 50 deg, a quarter at the rim)."""
     rng = np.random.default_rng(0)
