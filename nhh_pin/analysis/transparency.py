@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..control import ConstantWrench, FrictionCompensation, HapticLoop, SafetySettings
+from ..control import ConstantWrench, FrictionCompensation, HapticLoop, InertiaCompensation, SafetySettings
 from ..control.trajectory import task_poses
 from ..errors import InputError, NhhError
 from ..hardware import DeployedLoop, Hand, MotorDrive, SimulatedDevice
@@ -76,6 +76,9 @@ class Compensation:
         ``coulomb``, ``viscous`` (nv,) per tree joint paid along the motion, ``fraction`` of it; None: none.
     fraction : float
         The part of the friction model paid.
+    inertia : float
+        The part of the model's inertia paid, in ``[0, 1)`` (:class:`~nhh_pin.control.InertiaCompensation`;
+        0: none).
     """
 
     name: str
@@ -83,10 +86,13 @@ class Compensation:
     drive: MotorDrive | None = None
     friction: object | None = None
     fraction: float = 0.8
+    inertia: float = 0.0
 
     def __post_init__(self) -> None:
         if self.model is None and self.friction is not None:
             raise InputError(f"Compensation {self.name!r}: a friction model needs the loop (a model), got none")
+        if self.model is None and self.inertia != 0.0:
+            raise InputError(f"Compensation {self.name!r}: an inertia compensation needs the loop (a model), got none")
         if self.model is not None and not isinstance(self.model, Device):
             raise InputError(f"Compensation {self.name!r}: model expected an nhh_pin.Device or None, "
                              f"got {type(self.model).__name__}")
@@ -260,6 +266,9 @@ def free_space_pass(device: Device, path: PassPath, speed: float, compensation: 
         env: object = ConstantWrench(np.zeros(6))
         if compensation.friction is not None:
             env = FrictionCompensation(model, compensation.friction, None, compensation.fraction)
+        if compensation.inertia != 0.0:
+            env = InertiaCompensation(model, env if compensation.friction is not None else None,  # type: ignore[arg-type]
+                                      compensation.inertia)
         loop = HapticLoop(model, env, SafetySettings(ramp_time=0.2))  # type: ignore[arg-type]
         deployed = DeployedLoop(loop, sim.encoders, compensation.drive or sim.drive)
         loop.start(model.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))

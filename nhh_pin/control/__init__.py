@@ -4,6 +4,7 @@ from .cache import clear_caches
 from .environments import ConstantWrench, Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
 from .filters import LowPassFilter
 from .friction_compensation import FrictionCompensation, JointFrictionLeft, joint_friction_efforts
+from .inertia_compensation import InertiaCompensation
 from .loop import NORMAL_STATUSES, STAGES, HapticLoop
 from .passivity import PassiveEnvironment, PassivityController
 from .position import POSITION_FAULT_KINDS, POSITION_STATUSES, PositionLoop, PositionSettings
@@ -43,5 +44,6 @@ __all__ = ["ConstantWrench", "PassiveEnvironment", "PassivityController",
     "POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings", "JointTrajectory", "handle_move",
     "handle_trajectory", "joint_move", "task_poses", "time_scaled_path", "StiffnessCap", "WallImpedance",
     "declared_impedance", "handle_damping", "FrictionCompensation", "JointFrictionLeft", "joint_friction_efforts",
+    "InertiaCompensation",
     "DRIVE_FAULT_KINDS", "DriveFault",
 ]

@@ -1,0 +1,168 @@
+"""Inertia compensation at the handle: the wrench that pays a part of the device's own inertia along the motion.
+
+The motors' torques ``tau_a = fraction M_a a_hat`` [N m x 3, N], with ``M_a = S^T M S`` the model's inertia in
+actuated coordinates (rotor inertia included, :meth:`~nhh_pin.closed_chain.ClosedChainDynamics.actuated_inertia`)
+and ``a_hat`` the estimated motor accelerations [rad/s^2 x 3, m/s^2]: the backward difference of the loop's
+filtered motor rates (``HandleState.qa_dot``) through a first-order low-pass of ``cutoff`` [Hz]. They are rendered
+as the handle wrench whose motor torques are exactly those, ``f = Jt^-T tau_a`` in the rendered coordinates
+(handle-frame lateral x, y, shaft; torsion about the shaft), put in the base frame at the handle centre, so that the
+loop's safety layer, fade and renderer apply to it as to any environment (as
+:class:`~nhh_pin.control.FrictionCompensation` does for the friction). The hand then feels, at low frequencies,
+``1 - fraction`` of the device's inertia; the velocity-product terms are not paid.
+
+**Stability.** It is positive feedback on the acceleration. The estimate's transfer to the true acceleration,
+``H = sinc-like backward difference x rate filter x low-pass x delay``, has ``|H| <= 1`` at every frequency (the
+backward difference of a sampled rate, ``(1 - z^-1) / T``, has the gain of ``sin(w T / 2) / (w T / 2) <= 1``
+against the derivative; the filters and the delay have gains <= 1). A released handle obeys
+``M_a qa_dd (1 - fraction H) = -B qa_d + ...``: in the metric of ``M_a`` the loop gain is ``fraction H`` times
+``M_a s (M_a s + B)^-1``, whose gain is <= 1, so ``fraction < 1`` keeps it stable by the small-gain theorem
+(a firm hand's spring adds a resonance, where the loop gain is ``fraction |H| m w_r / b`` for a device mass ``m``
+and the hand's and device's damping ``b``: 0.75 at ``fraction`` 1 for the transparency study's hand, 3000 N/m and
+40 N s/m, on 0.3 kg; the tests run the study's passes at 0.5 and released handles at 0.8 and 0.95 on the twin).
+Hence ``fraction`` in ``[0, 1)``. What does not stay small is the **noise**: the second difference of
+quantised encoders (one translation count at 1 kHz is 6.8 mm/s of rate before the loop's filter) is amplified by
+``M_a``; the ``cutoff`` trades that buzz against the lag, and ``max_force`` / ``max_moment`` bound what the
+compensation alone may command. The compensation fades out between ``fade_speed`` and twice it, like the friction
+compensation's, and restarts its estimate after a gap in the time stamps (a cycle not rendered).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..closed_chain import ChainState
+from ..errors import InputError, SingularConfigurationError
+from ..model import Device
+from ..model.handle import handle_terms
+from ..validation import as_positive, as_scalar, as_vector
+from .environments import Environment, HandleState
+from .friction_compensation import FADE_RATE, FADE_SPEED
+
+__all__ = ["InertiaCompensation"]
+
+Vector = NDArray[np.float64]
+
+#: Default low-pass of the acceleration estimate [Hz].
+CUTOFF = 20.0
+#: Default bounds of the compensation's own wrench: force [N], moment about the shaft [N m].
+MAX_FORCE = 2.0
+MAX_MOMENT = 0.05
+#: A time step above this [s] (or not positive) restarts the acceleration estimate.
+MAX_GAP = 0.01
+
+
+class InertiaCompensation:
+    """An environment plus the wrench that pays ``fraction`` of the model's inertia (module docstring).
+
+    Parameters
+    ----------
+    device : Device
+        The controller's model (its inertia ``M_a``, its terms ``Jt``).
+    environment : Environment, optional
+        What else is rendered (None: free space). Its declared impedance is what the stiffness cap sees.
+    fraction : float
+        In ``[0, 1)``: the part of the inertia compensated.
+    cutoff : float
+        [Hz]: the low-pass of the acceleration estimate.
+    max_force, max_moment : float
+        [N], [N m]: the compensation's own force and moment about the shaft are scaled down together to stay
+        within them.
+    fade_speed : float
+        [m/s]: the compensation fades linearly from full at this handle speed to none at twice it.
+    fade_rate : float
+        [rad/s]: likewise with the handle's rate about the shaft.
+    """
+
+    def __init__(self, device: Device, environment: Environment | None = None, fraction: float = 0.5,
+                 cutoff: float = CUTOFF, max_force: float = MAX_FORCE, max_moment: float = MAX_MOMENT,
+                 fade_speed: float = FADE_SPEED, fade_rate: float = FADE_RATE) -> None:
+        if not isinstance(device, Device):
+            raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction < 1.0:
+            raise InputError(f"fraction: expected a number in [0, 1) (1 or more leaves no inertia: unstable), "
+                             f"got {fraction!r}")
+        if environment is not None and not callable(getattr(environment, "wrench", None)):
+            raise InputError(f"environment: expected an Environment (a wrench(state) method) or None, got {environment!r}")
+        self.device = device
+        self.environment = environment
+        self.fraction = float(fraction)
+        self.cutoff = as_positive(cutoff, "cutoff", "Hz")
+        self.max_force = as_positive(max_force, "max_force", "N")
+        self.max_moment = as_positive(max_moment, "max_moment", "N m")
+        self.fade_speed = as_positive(fade_speed, "fade_speed", "m/s")
+        self.fade_rate = as_positive(fade_rate, "fade_rate", "rad/s")
+        self._state = ChainState(device.chain)
+        self.reset()
+
+    def __repr__(self) -> str:
+        return f"InertiaCompensation({self.fraction:g} of the model, {self.cutoff:g} Hz, on {self.environment!r})"
+
+    def reset(self) -> None:
+        """Forget the acceleration estimate (the next call starts it again at zero)."""
+        self._t: float | None = None
+        self._rate = np.zeros(4)
+        self._acceleration = np.zeros(4)
+
+    @property
+    def acceleration(self) -> Vector:
+        """The current estimate of the motor accelerations (4,) [rad/s^2 x 3, m/s^2] (a copy)."""
+        return self._acceleration.copy()
+
+    def _estimate(self, t: float, qa_dot: Vector) -> Vector:
+        dt = t - self._t if self._t is not None else 0.0
+        if self._t is None or not 0.0 < dt <= MAX_GAP:
+            self._acceleration = np.zeros(4)
+        else:
+            gain = 1.0 - math.exp(-2.0 * math.pi * self.cutoff * dt)
+            self._acceleration = self._acceleration + gain * ((qa_dot - self._rate) / dt - self._acceleration)
+        self._t, self._rate = t, qa_dot.copy()
+        return self._acceleration
+
+    def compensation(self, t: float, q: ArrayLike, qa_dot: ArrayLike) -> Vector:
+        """The compensating wrench (6,) [N, N m] (base frame, at the handle centre) for the cycle at ``t`` [s].
+
+        Updates the acceleration estimate with the motor rates ``qa_dot`` (4,) [rad/s x 3, m/s] (call it once per
+        cycle, in time order), then ``fraction M_a a_hat`` as a handle wrench, times the speed fade, bounded by
+        :attr:`max_force` and :attr:`max_moment`.
+
+        Raises
+        ------
+        InputError
+            ``t`` not finite, ``q`` or ``qa_dot`` not finite or of the wrong size.
+        SingularConfigurationError
+            The handle Jacobian ``Jt`` is singular at ``q``.
+        """
+        t = as_scalar(t, "t [s]")
+        q = as_vector(q, self.device.model.nq, "q")
+        qa_dot = as_vector(qa_dot, 4, "qa_dot [rad/s x 3, m/s]")
+        a = self._estimate(t, qa_dot)
+        if self.fraction == 0.0 or not np.any(a):
+            return np.zeros(6)
+        state = self._state.update(q)   # one kinematics pass for the terms and the velocity map
+        terms = handle_terms(state, self.device.handle_frame, gravity=False)
+        S = state.velocity_map
+        tau_a = S.T @ (self.device.dynamics.mass_matrix(q) @ (S @ a))
+        try:
+            f = np.linalg.solve(terms.Jt.T, tau_a)
+        except np.linalg.LinAlgError as exc:
+            raise SingularConfigurationError("the handle Jacobian is singular here: no inertia compensation") from exc
+        if not np.all(np.isfinite(f)):
+            raise SingularConfigurationError("the handle Jacobian is singular here: no inertia compensation")
+        rates = terms.Jt @ qa_dot   # handle-frame velocity [m/s] and the rate about the shaft [rad/s]
+        fade = (min(1.0, max(0.0, 2.0 - float(np.linalg.norm(rates[:3])) / self.fade_speed))
+                * min(1.0, max(0.0, 2.0 - abs(float(rates[3])) / self.fade_rate)))
+        f = self.fraction * fade * f
+        scale = min(1.0, self.max_force / max(float(np.linalg.norm(f[:3])), 1e-300),
+                    self.max_moment / max(abs(float(f[3])), 1e-300))
+        R = terms.placement.rotation
+        return scale * np.r_[R @ f[:3], f[3] * R[:, 2]]
+
+    def wrench(self, state: HandleState) -> Vector:
+        """The environment's wrench plus :meth:`compensation` at ``state`` (6,) [N, N m]."""
+        F = self.compensation(state.t, state.q, state.qa_dot)
+        if self.environment is not None:
+            F = F + np.asarray(self.environment.wrench(state), dtype=float).reshape(6)
+        return F
