@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..control import ConstantWrench, FrictionCompensation, HapticLoop, InertiaCompensation, SafetySettings
+from ..control.inertia_compensation import MAX_FRACTION
 from ..control.trajectory import task_poses
 from ..errors import InputError, NhhError
 from ..hardware import DeployedLoop, Hand, MotorDrive, SimulatedDevice
@@ -77,7 +78,7 @@ class Compensation:
     fraction : float
         The part of the friction model paid.
     inertia : float
-        The part of the model's inertia paid, in ``[0, 1)`` (:class:`~nhh_pin.control.InertiaCompensation`;
+        The part of the model's inertia paid, in ``[0, 0.8]`` (:class:`~nhh_pin.control.InertiaCompensation`;
         0: none).
     """
 
@@ -91,6 +92,10 @@ class Compensation:
     def __post_init__(self) -> None:
         if self.model is None and self.friction is not None:
             raise InputError(f"Compensation {self.name!r}: a friction model needs the loop (a model), got none")
+        inertia = self.inertia
+        if isinstance(inertia, bool) or not isinstance(inertia, (int, float)) or not 0.0 <= inertia <= MAX_FRACTION:
+            raise InputError(f"Compensation {self.name!r}: inertia expected a number in [0, {MAX_FRACTION:g}], "
+                             f"got {inertia!r}")
         if self.model is None and self.inertia != 0.0:
             raise InputError(f"Compensation {self.name!r}: an inertia compensation needs the loop (a model), got none")
         if self.model is not None and not isinstance(self.model, Device):

@@ -76,7 +76,8 @@ def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | No
     row.update(energy_uJ=(r.per_period * 1e6).tolist(), interrupted=r.interrupted.tolist(),
                total_uJ=r.energy * 1e6 if np.isfinite(r.energy) else None,
                theory_uJ=r.theory * 1e6, amplitude=r.amplitude, depth_mm=r.depth * 1e3, statuses=r.statuses,
-               passive=r.passive, active=bool(r.energy < 0), cycles=int(sum(r.statuses.values())))
+               passive=r.passive, active=bool(r.energy < 0), cycles=int(sum(r.statuses.values())),
+               peak_force_N=r.peak_force)
     return row
 
 
@@ -95,11 +96,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(tqdm(pool.map(_task, jobs), total=len(jobs), desc="walls", unit="run"))
     print("| design | pose | rate [Hz] | wall / cap | amplitude | energy per rendered period, mean (min, max) [uJ] | "
-          "linear theory [uJ] | passive | periods interrupted | cycles not rendered |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "linear theory [uJ] | passive | periods interrupted | cycles not rendered | peak wall force [N] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         if "error" in row:
-            print(f"| {row['design']} | {row['pose']} | {row['rate_hz']:g} | {row['factor']:g} | | {row['error']} | | | | |")
+            print(f"| {row['design']} | {row['pose']} | {row['rate_hz']:g} | {row['factor']:g} | | {row['error']} "
+                  "| | | | | |")
             continue
         e = np.asarray(row["energy_uJ"])[~np.asarray(row["interrupted"], dtype=bool)]
         off = sum(v for k, v in row["statuses"].items() if k != "normal")
@@ -107,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"| {row['design']} | {row['pose']} | {row['rate_hz']:g} | {row['factor']:g} | {row['amplitude']:.3f} | "
               f"{spread} | "
               f"{row['theory_uJ']:.1f} | {'yes' if row['passive'] else ('no' if row['active'] else '-')} | "
-              f"{sum(row['interrupted'])} of {len(e) + sum(row['interrupted'])} | {off} |")
+              f"{sum(row['interrupted'])} of {len(e) + sum(row['interrupted'])} | {off} | {row['peak_force_N']:.1f} |")
     for rate, f in ((rate, f) for rate in rates for f in dict.fromkeys(args.factors)):
         mine = [r for r in rows if r["factor"] == f and r["rate_hz"] == rate]
         ok = [r for r in mine if "error" not in r]

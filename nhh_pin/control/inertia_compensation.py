@@ -10,20 +10,31 @@ loop's safety layer, fade and renderer apply to it as to any environment (as
 :class:`~nhh_pin.control.FrictionCompensation` does for the friction). The hand then feels, at low frequencies,
 ``1 - fraction`` of the device's inertia; the velocity-product terms are not paid.
 
-**Stability.** It is positive feedback on the acceleration. The estimate's transfer to the true acceleration,
-``H = sinc-like backward difference x rate filter x low-pass x delay``, has ``|H| <= 1`` at every frequency (the
-backward difference of a sampled rate, ``(1 - z^-1) / T``, has the gain of ``sin(w T / 2) / (w T / 2) <= 1``
-against the derivative; the filters and the delay have gains <= 1). A released handle obeys
-``M_a qa_dd (1 - fraction H) = -B qa_d + ...``: in the metric of ``M_a`` the loop gain is ``fraction H`` times
-``M_a s (M_a s + B)^-1``, whose gain is <= 1, so ``fraction < 1`` keeps it stable by the small-gain theorem
-(a firm hand's spring adds a resonance, where the loop gain is ``fraction |H| m w_r / b`` for a device mass ``m``
-and the hand's and device's damping ``b``: 0.75 at ``fraction`` 1 for the transparency study's hand, 3000 N/m and
-40 N s/m, on 0.3 kg; the tests run the study's passes at 0.5 and released handles at 0.8 and 0.95 on the twin).
-Hence ``fraction`` in ``[0, 1)``. What does not stay small is the **noise**: the second difference of
-quantised encoders (one translation count at 1 kHz is 6.8 mm/s of rate before the loop's filter) is amplified by
-``M_a``; the ``cutoff`` trades that buzz against the lag, and ``max_force`` / ``max_moment`` bound what the
-compensation alone may command. The compensation fades out between ``fade_speed`` and twice it, like the friction
-compensation's, and restarts its estimate after a gap in the time stamps (a cycle not rendered).
+**Stability.** It is positive feedback on the acceleration. Where the model is the plant, the estimate's transfer to
+the true acceleration, ``H`` (the backward difference of the loop's filtered, delayed rates through the low-pass),
+has ``|H| <= 1`` at every frequency (the backward difference of a sampled rate, ``(1 - z^-1) / T``, has the gain of
+``sin(w T / 2) / (w T / 2) <= 1`` against the derivative; the filters and the delay have gains <= 1), and a released
+handle's loop gain in the metric of ``M_a`` is ``fraction H M_a s (M_a s + B)^-1``, at most ``fraction``. But the
+motors pay ``fraction M_model a_hat`` on a plant of inertia ``M_plant`` through torque constants ``k`` times the
+nominal ones: the condition is ``fraction k lambda_max(M_model, M_plant) < 1``, and the realistic twin's draws put
+``1 / lambda_max`` at 0.91-1.03 over ten seeds (an independent review's measurement). A firm hand's spring adds a
+resonance where the gain is ``fraction |H| sqrt(k_h m) / b`` (``m`` the mass felt, ``b`` the hand's and device's
+damping): at ``fraction`` 1, 0.75 laterally and 1.1-1.2 axially (0.66-0.75 kg) for the transparency study's hand
+(3000 N/m, 40 N s/m). Hence ``fraction`` at most :data:`MAX_FRACTION` (0.8), the margin for both.
+
+**It makes the device active.** Positive acceleration feedback through a lag is a negative damping, up to
+``fraction M omega_c / 2`` at the low-pass's corner (~24 N s/m axially at 0.5); an independent review measured the
+frictionless twin giving a stiff hand 4.3 mW at 8 Hz and 1 mm. The :class:`~nhh_pin.control.StiffnessCap` counts
+on the device's friction, which this more than cancels there: an environment that declares a stiffness (a wall,
+:func:`~nhh_pin.control.declared_impedance`) is refused. It is for free space; an environment that declares
+nothing is the caller's responsibility.
+
+**The noise**: the second difference of quantised encoders (one translation count at 1 kHz is 6.8 mm/s of rate
+before the loop's filter) is amplified by ``M_a``; the ``cutoff`` trades that buzz against the lag, and
+``max_force`` / ``max_moment`` bound what the compensation alone may command. The compensation fades out between
+``fade_speed`` and twice it, like the friction compensation's. The estimate restarts at zero after a step longer
+than ``max_gap`` (default 1.5 ms: a cycle not rendered at 1 kHz, when the loop's rate filter may restart too) or a
+step back in time; a second call in the same cycle (the same time stamp) reuses it.
 """
 
 from __future__ import annotations
@@ -40,8 +51,9 @@ from ..model.handle import handle_terms
 from ..validation import as_positive, as_scalar, as_vector
 from .environments import Environment, HandleState
 from .friction_compensation import FADE_RATE, FADE_SPEED
+from .stiffness import declared_impedance
 
-__all__ = ["InertiaCompensation"]
+__all__ = ["MAX_FRACTION", "InertiaCompensation"]
 
 Vector = NDArray[np.float64]
 
@@ -50,8 +62,10 @@ CUTOFF = 20.0
 #: Default bounds of the compensation's own wrench: force [N], moment about the shaft [N m].
 MAX_FORCE = 2.0
 MAX_MOMENT = 0.05
-#: A time step above this [s] (or not positive) restarts the acceleration estimate.
-MAX_GAP = 0.01
+#: The default longest time step [s] the estimate spans (above it, or back in time, it restarts at zero).
+MAX_GAP = 1.5e-3
+#: The largest part of the inertia accepted (module docstring: the model's error and a firm hand).
+MAX_FRACTION = 0.8
 
 
 class InertiaCompensation:
@@ -62,9 +76,10 @@ class InertiaCompensation:
     device : Device
         The controller's model (its inertia ``M_a``, its terms ``Jt``).
     environment : Environment, optional
-        What else is rendered (None: free space). Its declared impedance is what the stiffness cap sees.
+        What else is rendered (None: free space); one that declares a stiffness (a wall) is refused (module
+        docstring).
     fraction : float
-        In ``[0, 1)``: the part of the inertia compensated.
+        In ``[0, MAX_FRACTION]`` (0.8): the part of the inertia compensated.
     cutoff : float
         [Hz]: the low-pass of the acceleration estimate.
     max_force, max_moment : float
@@ -74,18 +89,24 @@ class InertiaCompensation:
         [m/s]: the compensation fades linearly from full at this handle speed to none at twice it.
     fade_rate : float
         [rad/s]: likewise with the handle's rate about the shaft.
+    max_gap : float
+        [s]: the longest time step the estimate spans (module docstring).
     """
 
     def __init__(self, device: Device, environment: Environment | None = None, fraction: float = 0.5,
                  cutoff: float = CUTOFF, max_force: float = MAX_FORCE, max_moment: float = MAX_MOMENT,
-                 fade_speed: float = FADE_SPEED, fade_rate: float = FADE_RATE) -> None:
+                 fade_speed: float = FADE_SPEED, fade_rate: float = FADE_RATE, max_gap: float = MAX_GAP) -> None:
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
-        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction < 1.0:
-            raise InputError(f"fraction: expected a number in [0, 1) (1 or more leaves no inertia: unstable), "
-                             f"got {fraction!r}")
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= MAX_FRACTION:
+            raise InputError(f"fraction: expected a number in [0, {MAX_FRACTION:g}] (the margin for the model's inertia "
+                             f"error and a firm hand: module docstring), got {fraction!r}")
         if environment is not None and not callable(getattr(environment, "wrench", None)):
             raise InputError(f"environment: expected an Environment (a wrench(state) method) or None, got {environment!r}")
+        if environment is not None and declared_impedance(environment).stiffness is not None:
+            raise InputError(f"environment: {environment!r} declares a stiffness (a wall): the inertia compensation "
+                             f"makes the device active, and the stiffness cap's passivity would not hold; it is for "
+                             f"free space")
         self.device = device
         self.environment = environment
         self.fraction = float(fraction)
@@ -94,6 +115,7 @@ class InertiaCompensation:
         self.max_moment = as_positive(max_moment, "max_moment", "N m")
         self.fade_speed = as_positive(fade_speed, "fade_speed", "m/s")
         self.fade_rate = as_positive(fade_rate, "fade_rate", "rad/s")
+        self.max_gap = as_positive(max_gap, "max_gap", "s")
         self._state = ChainState(device.chain)
         self.reset()
 
@@ -112,8 +134,10 @@ class InertiaCompensation:
         return self._acceleration.copy()
 
     def _estimate(self, t: float, qa_dot: Vector) -> Vector:
+        if self._t is not None and t == self._t:   # the same cycle again: the same estimate
+            return self._acceleration
         dt = t - self._t if self._t is not None else 0.0
-        if self._t is None or not 0.0 < dt <= MAX_GAP:
+        if self._t is None or not 0.0 < dt <= self.max_gap:
             self._acceleration = np.zeros(4)
         else:
             gain = 1.0 - math.exp(-2.0 * math.pi * self.cutoff * dt)
@@ -124,9 +148,9 @@ class InertiaCompensation:
     def compensation(self, t: float, q: ArrayLike, qa_dot: ArrayLike) -> Vector:
         """The compensating wrench (6,) [N, N m] (base frame, at the handle centre) for the cycle at ``t`` [s].
 
-        Updates the acceleration estimate with the motor rates ``qa_dot`` (4,) [rad/s x 3, m/s] (call it once per
-        cycle, in time order), then ``fraction M_a a_hat`` as a handle wrench, times the speed fade, bounded by
-        :attr:`max_force` and :attr:`max_moment`.
+        Updates the acceleration estimate with the motor rates ``qa_dot`` (4,) [rad/s x 3, m/s] (once per time
+        stamp: a second call at the same ``t`` reuses it), then ``fraction M_a a_hat`` as a handle wrench, times the
+        speed fade, bounded by :attr:`max_force` and :attr:`max_moment`.
 
         Raises
         ------

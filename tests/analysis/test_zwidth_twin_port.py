@@ -54,6 +54,18 @@ def test_on_the_full_twin_a_wall_at_0_7_the_cap_is_passive_and_at_1_5_active(dev
         assert clean.size >= 3 and np.all(np.sign(clean) == np.sign(r.theory))
         assert r.passive == (factor < 1) and r.energy == pytest.approx(float(np.sum(clean)))
         assert np.mean(clean) == pytest.approx(r.theory, rel=0.3)
+        assert 0 < r.peak_force < 0.8 * 10.0   # the loop's max_force: the wall stayed linear
+
+
+def test_the_default_amplitude_keeps_the_wall_below_the_force_cap(dev):
+    """At 4 kHz the cap is 4x the 1 kHz one: at the generalisation test's third pose the energy rule's 10 mm would
+    drive a 1.5x wall to ~30 N, which the loop clips at its max_force (10 N), and a clipped wall came out passive.
+    The default amplitude is lowered so that the wall's peak force stays below 0.8 of max_force, measured."""
+    rng = np.random.default_rng(2028)
+    q = [dev.ik(*dev.random_pose(rng)) for _ in range(3)][2]
+    r = twin_port_energy(dev, q, 1.5, seed=11, rate_hz=4000.0, periods=1)
+    assert r.amplitude < 0.005 and r.depth > 0
+    assert 0.5 * 8.0 < r.peak_force < 8.0 * 1.05   # the bound is met, and it is what set the amplitude
 
 
 def test_bad_arguments_are_typed_errors(dev, pose):

@@ -79,7 +79,7 @@ def test_the_full_twin_check_one_pose(tmp_path):
     assert run[0]["total_uJ"] == pytest.approx(sum(clean)) and run[0]["total_uJ"] < 0
     assert run[0]["active"] and run[0]["rate_hz"] == 2000 and run[0]["cycles"] == 4600  # 2.3 s at 2 kHz:
     # the settle and ramp (1.3 s) and the two periods of the 2 Hz motion
-    assert "| paper | 0 | 2000 | 1.5 | 0.010 |" in out.stdout
+    assert "| paper | 0 | 2000 | 1.5 | 0.010 |" in out.stdout and 0 < run[0]["peak_force_N"] < 8.0
     assert "2000 Hz, 1.5x the cap: passive in 0, active in 1 of 1 runs" in out.stdout
     bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--factors", "-1"], cwd=ROOT, capture_output=True,
                          text=True)

@@ -18,7 +18,14 @@ from nhh_pin.analysis.transparency import (
     pass_distance,
     standard_passes,
 )
-from nhh_pin.control import FrictionCompensation, HandleState, InertiaCompensation, VirtualWall, declared_impedance
+from nhh_pin.control import (
+    ConstantWrench,
+    FrictionCompensation,
+    HandleState,
+    InertiaCompensation,
+    VirtualWall,
+    declared_impedance,
+)
 from nhh_pin.errors import InputError
 from nhh_pin.hardware import DeployedLoop, Hand, SimulatedDevice, TwinErrors
 
@@ -36,7 +43,7 @@ def test_a_steady_acceleration_is_paid_through_the_models_inertia(knee):
     (J_h^T F) are fraction M_a a, the wrench in handle coordinates is fraction Lambda (Jt a) (the apparent inertia,
     a second composition), and its power on the twist is fraction (M_a a) . qa_dot (virtual work)."""
     rng = np.random.default_rng(3)
-    for fraction in (0.5, 0.9):
+    for fraction in (0.5, 0.8):
         for _ in range(4):
             q = knee.ik(*knee.random_pose(rng))
             a = rng.normal(scale=0.5, size=4) * np.array([1.0, 1.0, 1.0, 0.05])
@@ -72,11 +79,20 @@ def test_the_estimate_is_a_first_order_low_pass_of_the_rates_difference(knee):
     for k in range(50):
         F = steady.compensation(k * DT, q, np.full(4, 0.05))
     np.testing.assert_array_equal(F, 0.0)
-    assert np.any(ic.compensation(30 * DT, q, a * 30 * DT) != 0.0)
-    np.testing.assert_array_equal(ic.compensation(30 * DT + 0.05, q, a * 31 * DT), 0.0)   # a 50 ms gap
+    F = ic.compensation(30 * DT, q, a * 30 * DT)
+    assert np.any(F != 0.0)
+    before = ic.acceleration
+    np.testing.assert_array_equal(ic.compensation(30 * DT, q, a * 40 * DT), F)   # the same cycle again: the same
+    np.testing.assert_array_equal(ic.acceleration, before)
+    np.testing.assert_array_equal(ic.compensation(30 * DT + 2e-3, q, a * 31 * DT), 0.0)   # a cycle missed: 2 ms
     assert not np.any(ic.acceleration)
-    ic.compensation(30 * DT + 0.051, q, a * 32 * DT)
-    np.testing.assert_array_equal(ic.compensation(0.0, q, a * 33 * DT), 0.0)             # back in time
+    ic.compensation(30 * DT + 3e-3, q, a * 32 * DT)
+    assert np.any(ic.acceleration)                                                         # 1 ms: it runs again
+    np.testing.assert_array_equal(ic.compensation(0.0, q, a * 33 * DT), 0.0)              # back in time
+    slow = InertiaCompensation(knee, max_gap=2.5e-3)                                       # a 500 Hz loop
+    slow.compensation(0.0, q, np.zeros(4))
+    slow.compensation(2e-3, q, a * 2e-3)
+    assert slow.acceleration[3] == pytest.approx(0.2 * (1.0 - math.exp(-2 * math.pi * 20.0 * 2e-3)), rel=1e-9)
     ic.reset()
     np.testing.assert_array_equal(ic.compensation(1.0, q, np.full(4, 9.0)), 0.0)
 
@@ -108,17 +124,22 @@ def test_the_compensation_is_bounded_fades_and_wraps(knee):
     none = settled(InertiaCompensation(knee, fade_speed=0.2, fade_rate=1e9), np.array([0.41, 0, 0, 0]), acc)
     np.testing.assert_array_equal(none, 0.0)
     np.testing.assert_array_equal(settled(InertiaCompensation(knee, fraction=0.0), np.zeros(4), big), 0.0)
-    wall = VirtualWall(point=[0, 0, 0], normal=[1, 0, 0], stiffness=300.0)
-    wrapped = InertiaCompensation(knee, wall)
+    push = ConstantWrench(np.array([0.3, -0.2, 0.1, 0.0, 0.0, 0.01]))
+    wrapped = InertiaCompensation(knee, push)
     P = knee.pose(q).placement
     hs = HandleState(0.0, q, knee.actuated(q), np.zeros(4), P.translation, P.rotation, np.zeros(3), np.zeros(3))
-    np.testing.assert_allclose(wrapped.wrench(hs), wall.wrench(hs))
-    assert declared_impedance(wrapped).stiffness == 300.0
+    np.testing.assert_allclose(wrapped.wrench(hs), push.wrench(hs))
+    assert declared_impedance(wrapped).stiffness is None
     assert "0.5 of the model" in repr(wrapped)
+    wall = VirtualWall(point=[0, 0, 0], normal=[1, 0, 0], stiffness=300.0)
+    for env in (wall, FrictionCompensation(knee, TwinErrors().draw(knee, seed=0), wall)):   # a wall, or one inside
+        with pytest.raises(InputError, match="declares a stiffness"):
+            InertiaCompensation(knee, env)
 
 
 def test_bad_input_is_a_typed_error(knee):
-    for kwargs, match in (({"fraction": 1.0}, "fraction"), ({"fraction": -0.1}, "fraction"),
+    for kwargs, match in (({"fraction": 1.0}, "fraction"), ({"fraction": 0.81}, "fraction"),
+                          ({"fraction": -0.1}, "fraction"), ({"max_gap": 0.0}, "max_gap"),
                           ({"fraction": True}, "fraction"), ({"cutoff": 0.0}, "cutoff"),
                           ({"max_force": -1.0}, "max_force"), ({"max_moment": float("nan")}, "max_moment"),
                           ({"fade_speed": 0.0}, "fade_speed"), ({"environment": object()}, "environment")):
@@ -134,6 +155,9 @@ def test_bad_input_is_a_typed_error(knee):
             ic.compensation(*args)
     with pytest.raises(InputError, match="inertia compensation needs the loop"):
         Compensation("x", inertia=0.5)
+    for bad in (0.9, float("nan"), True, "0.5"):
+        with pytest.raises(InputError, match="inertia expected"):
+            Compensation("x", knee, inertia=bad)
 
 
 def test_on_the_exact_twin_the_hand_feels_less_mass(knee):
@@ -151,32 +175,36 @@ def test_on_the_exact_twin_the_hand_feels_less_mass(knee):
         assert set(r.status) == {"normal"}, name
 
 
-@pytest.mark.parametrize("fraction", [0.8, 0.95])
-def test_a_released_handle_stops_with_the_inertia_paid(knee, fraction):
-    """On the realistic twin, 0.8 of its friction paid and `fraction` of the model's inertia: the hand drags the
-    handle at 0.2 m/s and lets go while it moves; the handle stops within 50 mm, the loop normal throughout (the
-    small-gain argument of the module docstring: the estimate's gain is <= 1, so fraction < 1 adds no energy a
-    released handle's damping cannot take)."""
-    draw = TwinErrors().draw(knee, seed=0)
+@pytest.mark.parametrize("seed", [0, 4])
+def test_a_released_handle_stops_with_the_inertia_paid(knee, seed):
+    """On the realistic twin, 0.8 of its friction paid and the most of the model's inertia accepted (0.8): the hand
+    drags the handle at 0.2 m/s and lets go while it moves; the handle stops within 50 mm, the loop normal
+    throughout; the compensation acted (its estimate saw the drag's acceleration). Seed 4: the twin whose inertia
+    the model overestimates most (1 / lambda_max 0.91, its torque constants up to 1.046: the small-gain margin
+    of the module docstring at its thinnest)."""
+    fraction = 0.8
+    draw = TwinErrors().draw(knee, seed=seed)
     for name in ("lateral x", "axial"):
         path = standard_passes(knee)[name]
         q0 = configuration_at(knee, path.start)
 
         def target(t, path=path):
             return path.point(float(pass_distance(np.array([t - 0.4]), 0.2, 0.05, 1.0)[0]))
-        sim = SimulatedDevice(knee, q0, errors=TwinErrors(), seed=0,
+        sim = SimulatedDevice(knee, q0, errors=TwinErrors(), seed=seed,
                               hand=Hand(target, stiffness=3000.0, damping=40.0, tremor=0.0, release_time=0.6))
         env = InertiaCompensation(knee, FrictionCompensation(knee, draw), fraction)
         loop = nhh_pin.HapticLoop(knee, env, nhh_pin.control.SafetySettings(ramp_time=0.2))
         deployed = DeployedLoop(loop, sim.encoders, sim.drive)
         loop.start(knee.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
-        P = []
+        P, seen = [], 0.0
         for _ in range(1600):
             deployed.cycle(sim)
             P.append(sim.handle_position())
+            seen = max(seen, float(np.abs(knee.terms(sim.q, gravity=False).Jt[:3] @ env.acceleration).max()))
         P = np.array(P)
         v = np.linalg.norm(np.diff(P, axis=0), axis=1) / DT
         assert v[598] > 0.15, name                        # moving when released
         assert v[-100:].max() < 1e-3, name                # stopped
         assert np.linalg.norm(P[-1] - P[600]) < 0.05, name
         assert set(loop.cycles) == {"normal"}, (name, loop.cycles)
+        assert seen > 1.0, name   # [m/s^2]: the drag's 0.2 m/s in 50 ms, seen through the 20 Hz low-pass

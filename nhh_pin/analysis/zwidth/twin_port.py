@@ -20,10 +20,13 @@ periods. The handle stays inside the wall (its surface ``1.5 A |u . w| + 1 mm`` 
 fault of its safety layer: the wall then drops and ramps back in over the loop's ramp time) or that holds that
 ramp is marked ``interrupted``; the verdict is the sign of the sum over the others (the passivity observer's
 integral). The default amplitude is the one at which the motion's viscous friction dissipates :data:`ENERGY` per
-period (between 0.01 and 0.03). The linear theory's value is ``(1 - factor) pi b omega A^2`` (``omega = 2 pi f``),
-``b = w^T D w`` the friction of the motion (the wall along ``u`` works on ``w`` through ``u . w``: its excess over
-the motion's friction is ``factor - 1`` of it at the low frequencies, one cycle of delay). The Coulomb friction
-would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_masked_rate`): run it on
+period (between 0.01 and 0.03), lowered where the wall's force at the deepest point, ``K (2.5 A |u . w| + 1 mm)``,
+would exceed :data:`FORCE_SHARE` of the loop's ``max_force``: the safety layer clips the force there, and a clipped
+wall is a constant force, whose delay does no work (found at 2 and 4 kHz, where the cap is 2-4 times higher: walls
+at 1.5x the cap driven to 15-31 N came out passive). The linear theory's value is ``(1 - factor) pi b omega A^2``
+(``omega = 2 pi f``), ``b = w^T D w`` the friction of the motion (the wall along ``u`` works on ``w`` through
+``u . w``: its excess over the motion's friction is ``factor - 1`` of it at the low frequencies, one cycle of delay). The
+Coulomb friction would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_masked_rate`): run it on
 :meth:`TwinErrors.without_coulomb <nhh_pin.hardware.TwinErrors.without_coulomb>`.
 """
 
@@ -53,6 +56,8 @@ HAND_ROTATIONAL_STIFFNESS, HAND_ROTATIONAL_DAMPING = 50.0, 0.05
 #: The viscous energy per period [J] the default amplitude is chosen for, and its bounds [m or rad].
 ENERGY = 1e-4
 AMPLITUDES = (0.01, 0.03)
+#: The share of the loop's ``max_force`` the default amplitude keeps the wall's force below.
+FORCE_SHARE = 0.8
 
 
 @dataclass(frozen=True)
@@ -98,7 +103,9 @@ class TwinPortEnergy:
     ``per_period`` (periods,) [J]: the energy the hand put in over each whole period (positive: absorbed);
     ``interrupted`` (periods,): whether the loop left a cycle of it unrendered; ``theory`` [J]: the linear theory's
     value per period; ``amplitude`` [m or rad]; ``depth`` [m]: the least penetration while measured (> 0: the
-    handle stayed in the wall); ``statuses``: the loop's counts.
+    handle stayed in the wall); ``statuses``: the loop's counts; ``peak_force`` [N]: the wall's largest force while
+    measured (its stiffness times the deepest penetration; above the loop's ``max_force`` the safety layer clipped it
+    and the linear theory does not apply).
     """
 
     per_period: Array
@@ -107,6 +114,7 @@ class TwinPortEnergy:
     amplitude: float
     depth: float
     statuses: dict[str, int]
+    peak_force: float = math.nan
 
     @property
     def energy(self) -> float:
@@ -161,35 +169,43 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     if abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 4:
         raise InputError(f"frequency: expected a whole number (>= 4) of the loop's cycles per period, got "
                          f"{rate_hz:g} Hz / {frequency:g} Hz = {cycles:g}")
+    settings = SafetySettings(ramp_time=0.1)
+    reach = abs(float(wall_dir.normal @ w))   # the wall's normal displacement per unit of the motion
+    stiffness = factor * wall_dir.cap
     if amplitude is None:
         amplitude = float(np.clip(math.sqrt(ENERGY / (math.pi * wall_dir.friction * omega)), *AMPLITUDES))
+        room = FORCE_SHARE * settings.max_force / stiffness - 1e-3   # [m] of penetration beyond the surface's 1 mm
+        if room <= 0:
+            raise InputError(f"a wall of {stiffness:.0f} N/m exceeds {FORCE_SHARE:g} of the loop's max_force "
+                             f"({settings.max_force:g} N) at 1 mm: no amplitude keeps it linear")
+        amplitude = min(amplitude, room / (2.5 * max(reach, 1e-9)))
     A = amplitude
 
     def a(t: float) -> float:
         s = t - settle
         return 0.0 if s <= 0 else A * min(1.0, s / ramp) * math.sin(omega * s)
 
-    surface = 1.5 * A * abs(float(wall_dir.normal @ w)) + 1e-3
-    wall = VirtualWall(p0 + surface * normal, normal, factor * wall_dir.cap, 0.0)
+    surface = 1.5 * A * reach + 1e-3
+    wall = VirtualWall(p0 + surface * normal, normal, stiffness, 0.0)
     hand = Hand(lambda t: p0 + step * a(t), stiffness=HAND_STIFFNESS, damping=HAND_DAMPING, tremor=0.0,
                 target_rotation=lambda t: pin.exp3(shaft * (turn * a(t))) @ R0,
                 rotational_stiffness=HAND_ROTATIONAL_STIFFNESS, rotational_damping=HAND_ROTATIONAL_DAMPING)
     sim = SimulatedDevice(device, q, dt=dt, errors=errors, seed=seed, hand=hand)
-    settings = SafetySettings(ramp_time=0.1)
     loop = HapticLoop(device, wall, settings)
     ramp_cycles = int(math.ceil(settings.ramp_time / dt))
     deployed = DeployedLoop(loop, sim.encoders, sim.drive)
     loop.start(device.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
     per = int(round(period / dt))
     first = int(round((settle + ramp) / dt))
-    marks, depth = [], math.inf
+    marks, depth, deepest = [], math.inf, 0.0
     affected = np.zeros(first + periods * per, dtype=bool)   # a cycle not rendered, or in the ramp back after one
     last_bad, bad = -(10 ** 9), 0
     for k in range(first + periods * per + 1):
         if k >= first and (k - first) % per == 0:
             marks.append(sim.hand_work)
         if k > first:
-            depth = min(depth, wall.penetration(sim.handle_position()))
+            pen = wall.penetration(sim.handle_position())
+            depth, deepest = min(depth, pen), max(deepest, pen)
         if k < first + periods * per:
             deployed.cycle(sim)
             now = sum(loop.cycles.values()) - loop.cycles.get("normal", 0)
@@ -198,4 +214,4 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
             affected[k] = k - last_bad <= ramp_cycles
     interrupted: NDArray[np.bool_] = np.any(affected[first:].reshape(periods, per), axis=1)
     theory = (1.0 - factor) * math.pi * wall_dir.friction * omega * A ** 2
-    return TwinPortEnergy(np.diff(marks), interrupted, theory, A, depth, dict(loop.cycles))
+    return TwinPortEnergy(np.diff(marks), interrupted, theory, A, depth, dict(loop.cycles), stiffness * deepest)
