@@ -20,21 +20,30 @@ nominal ones: the condition is ``fraction k lambda_max(M_model, M_plant) < 1``, 
 ``1 / lambda_max`` at 0.91-1.03 over ten seeds (an independent review's measurement). A firm hand's spring adds a
 resonance where the gain is ``fraction |H| sqrt(k_h m) / b`` (``m`` the mass felt, ``b`` the hand's and device's
 damping): at ``fraction`` 1, 0.75 laterally and 1.1-1.2 axially (0.66-0.75 kg) for the transparency study's hand
-(3000 N/m, 40 N s/m). Hence ``fraction`` at most :data:`MAX_FRACTION` (0.8), the margin for both.
+(3000 N/m, 40 N s/m). Hence ``fraction`` at most :data:`MAX_FRACTION` (0.8). The two factors multiply: with
+``|H| = 1`` the worst twin and that hand give ``0.8 x 1.2 x 1.046 / 0.91 = 1.10``, below 1 (0.97) only with the
+estimate's gain at the resonance (``|H|`` ~0.88 at 10.7 Hz) counted; a stiffer, less damped hand has no such margin
+(the Z-width study's, 3e4 N/m and 30 N s/m, ~1.9 at 0.8): the released-handle tests are evidence, not a proof.
 
-**It makes the device active.** Positive acceleration feedback through a lag is a negative damping, up to
-``fraction M omega_c / 2`` at the low-pass's corner (~24 N s/m axially at 0.5); an independent review measured the
-frictionless twin giving a stiff hand 4.3 mW at 8 Hz and 1 mm. The :class:`~nhh_pin.control.StiffnessCap` counts
-on the device's friction, which this more than cancels there: an environment that declares a stiffness (a wall,
-:func:`~nhh_pin.control.declared_impedance`) is refused. It is for free space; an environment that declares
-nothing is the caller's responsibility.
+**It makes the device active.** Positive acceleration feedback through a lag is a negative damping: through the
+low-pass alone ``fraction M omega_c omega^2 / (omega_c^2 + omega^2)``, rising towards ``fraction M omega_c``; with
+the loop's rate filter, delay and hold an independent review's discrete model peaks at 67-76 N s/m per unit of
+``fraction`` axially (M 0.66-0.75 kg) at 34-42 Hz, so 34-38 N s/m at 0.5 and 54-61 N s/m at 0.8, more than the
+transparency study's hand damping (40 N s/m); the review measured the frictionless twin giving a stiff hand
+4.3 mW at 8 Hz and 1 mm with half the inertia paid. The :class:`~nhh_pin.control.StiffnessCap` counts on the
+device's friction, which this more than cancels: an environment that declares a stiffness or a rotational
+stiffness (:func:`~nhh_pin.control.declared_impedance`), at any depth of its ``environment`` / ``env`` chain, is
+refused at construction and at every call (an :class:`~nhh_pin.errors.InputError`, which the loop makes an
+"environment" fault). It is for free space; an environment that declares nothing, or a container that keeps its
+parts elsewhere (a sum of environments), is not looked into: the caller's responsibility.
 
 **The noise**: the second difference of quantised encoders (one translation count at 1 kHz is 6.8 mm/s of rate
 before the loop's filter) is amplified by ``M_a``; the ``cutoff`` trades that buzz against the lag, and
 ``max_force`` / ``max_moment`` bound what the compensation alone may command. The compensation fades out between
 ``fade_speed`` and twice it, like the friction compensation's. The estimate restarts at zero after a step longer
-than ``max_gap`` (default 1.5 ms: a cycle not rendered at 1 kHz, when the loop's rate filter may restart too) or a
-step back in time; a second call in the same cycle (the same time stamp) reuses it.
+than ``max_gap`` (default 5 ms, the loop's default ``stale_timeout``: every step the loop's rate filter spans, this
+spans; above it the loop faults and restarts its rates) or a step back in time, or when it is not finite; a second
+call in the same cycle (the same time stamp) reuses it.
 """
 
 from __future__ import annotations
@@ -51,7 +60,6 @@ from ..model.handle import handle_terms
 from ..validation import as_positive, as_scalar, as_vector
 from .environments import Environment, HandleState
 from .friction_compensation import FADE_RATE, FADE_SPEED
-from .stiffness import declared_impedance
 
 __all__ = ["MAX_FRACTION", "InertiaCompensation"]
 
@@ -62,10 +70,22 @@ CUTOFF = 20.0
 #: Default bounds of the compensation's own wrench: force [N], moment about the shaft [N m].
 MAX_FORCE = 2.0
 MAX_MOMENT = 0.05
-#: The default longest time step [s] the estimate spans (above it, or back in time, it restarts at zero).
-MAX_GAP = 1.5e-3
+#: The default longest time step [s] the estimate spans (above it, or back in time, it restarts at zero): the
+#: loop's default ``stale_timeout``.
+MAX_GAP = 5e-3
 #: The largest part of the inertia accepted (module docstring: the model's error and a firm hand).
 MAX_FRACTION = 0.8
+
+
+def _refuse_walls(environment: object) -> None:
+    """:class:`InputError` if anything along ``environment``'s ``environment`` / ``env`` chain declares a stiffness."""
+    env, seen = environment, set()
+    while env is not None and id(env) not in seen:
+        seen.add(id(env))
+        if getattr(env, "stiffness", None) is not None or getattr(env, "rotational_stiffness", None) is not None:
+            raise InputError(f"environment: {env!r} declares a stiffness (a wall): the inertia compensation makes the "
+                             f"device active, and the stiffness cap's passivity would not hold; it is for free space")
+        env = getattr(env, "environment", getattr(env, "env", None))
 
 
 class InertiaCompensation:
@@ -103,10 +123,7 @@ class InertiaCompensation:
                              f"error and a firm hand: module docstring), got {fraction!r}")
         if environment is not None and not callable(getattr(environment, "wrench", None)):
             raise InputError(f"environment: expected an Environment (a wrench(state) method) or None, got {environment!r}")
-        if environment is not None and declared_impedance(environment).stiffness is not None:
-            raise InputError(f"environment: {environment!r} declares a stiffness (a wall): the inertia compensation "
-                             f"makes the device active, and the stiffness cap's passivity would not hold; it is for "
-                             f"free space")
+        _refuse_walls(environment)
         self.device = device
         self.environment = environment
         self.fraction = float(fraction)
@@ -141,7 +158,10 @@ class InertiaCompensation:
             self._acceleration = np.zeros(4)
         else:
             gain = 1.0 - math.exp(-2.0 * math.pi * self.cutoff * dt)
-            self._acceleration = self._acceleration + gain * ((qa_dot - self._rate) / dt - self._acceleration)
+            with np.errstate(over="ignore", invalid="ignore"):   # checked below
+                self._acceleration = self._acceleration + gain * ((qa_dot - self._rate) / dt - self._acceleration)
+            if not np.all(np.isfinite(self._acceleration)):   # a step of round-off size: start again
+                self._acceleration = np.zeros(4)
         self._t, self._rate = t, qa_dot.copy()
         return self._acceleration
 
@@ -185,7 +205,14 @@ class InertiaCompensation:
         return scale * np.r_[R @ f[:3], f[3] * R[:, 2]]
 
     def wrench(self, state: HandleState) -> Vector:
-        """The environment's wrench plus :meth:`compensation` at ``state`` (6,) [N, N m]."""
+        """The environment's wrench plus :meth:`compensation` at ``state`` (6,) [N, N m].
+
+        Raises
+        ------
+        InputError
+            The environment (replaced, or changed inside, since the construction) declares a stiffness.
+        """
+        _refuse_walls(self.environment)
         F = self.compensation(state.t, state.q, state.qa_dot)
         if self.environment is not None:
             F = F + np.asarray(self.environment.wrench(state), dtype=float).reshape(6)

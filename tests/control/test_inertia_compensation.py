@@ -23,6 +23,7 @@ from nhh_pin.control import (
     FrictionCompensation,
     HandleState,
     InertiaCompensation,
+    PassiveEnvironment,
     VirtualWall,
     declared_impedance,
 )
@@ -79,20 +80,36 @@ def test_the_estimate_is_a_first_order_low_pass_of_the_rates_difference(knee):
     for k in range(50):
         F = steady.compensation(k * DT, q, np.full(4, 0.05))
     np.testing.assert_array_equal(F, 0.0)
+    twin = InertiaCompensation(knee, cutoff=10.0)   # the same history without the repeated call
+    for k in range(31):
+        twin.compensation(k * DT, q, a * k * DT)
     F = ic.compensation(30 * DT, q, a * 30 * DT)
     assert np.any(F != 0.0)
     before = ic.acceleration
     np.testing.assert_array_equal(ic.compensation(30 * DT, q, a * 40 * DT), F)   # the same cycle again: the same
     np.testing.assert_array_equal(ic.acceleration, before)
-    np.testing.assert_array_equal(ic.compensation(30 * DT + 2e-3, q, a * 31 * DT), 0.0)   # a cycle missed: 2 ms
+    ic.compensation(31 * DT, q, a * 31 * DT)
+    twin.compensation(31 * DT, q, a * 31 * DT)
+    np.testing.assert_array_equal(ic.acceleration, twin.acceleration)   # the repeat's rates were not kept
+    prev = ic.acceleration[3]
+    ic.compensation(31 * DT + 4e-3, q, a * 35 * DT)                      # cycles missed: 4 ms, spanned
+    g4 = 1.0 - math.exp(-2 * math.pi * 10.0 * 4e-3)
+    assert ic.acceleration[3] == pytest.approx(prev + g4 * (0.2 - prev), rel=1e-9)
+    np.testing.assert_array_equal(ic.compensation(31 * DT + 10e-3, q, a * 36 * DT), 0.0)   # 6 ms: restarted
     assert not np.any(ic.acceleration)
-    ic.compensation(30 * DT + 3e-3, q, a * 32 * DT)
+    ic.compensation(31 * DT + 11e-3, q, a * 37 * DT)
     assert np.any(ic.acceleration)                                                         # 1 ms: it runs again
-    np.testing.assert_array_equal(ic.compensation(0.0, q, a * 33 * DT), 0.0)              # back in time
-    slow = InertiaCompensation(knee, max_gap=2.5e-3)                                       # a 500 Hz loop
-    slow.compensation(0.0, q, np.zeros(4))
-    slow.compensation(2e-3, q, a * 2e-3)
-    assert slow.acceleration[3] == pytest.approx(0.2 * (1.0 - math.exp(-2 * math.pi * 20.0 * 2e-3)), rel=1e-9)
+    np.testing.assert_array_equal(ic.compensation(0.0, q, a * 38 * DT), 0.0)              # back in time
+    short = InertiaCompensation(knee, max_gap=1.5e-3)
+    short.compensation(0.0, q, np.zeros(4))
+    short.compensation(1e-3, q, a * 1e-3)
+    assert short.acceleration[3] == pytest.approx(0.2 * (1.0 - math.exp(-2 * math.pi * 20.0 * 1e-3)), rel=1e-9)
+    short.compensation(3e-3, q, a * 3e-3)
+    assert not np.any(short.acceleration)
+    tiny = InertiaCompensation(knee)
+    tiny.compensation(1.0, q, np.zeros(4))
+    tiny.compensation(float(np.nextafter(1.0, 2.0)), q, np.full(4, 1e300))   # a step of one ulp: overflow
+    assert np.all(np.isfinite(tiny.acceleration))
     ic.reset()
     np.testing.assert_array_equal(ic.compensation(1.0, q, np.full(4, 9.0)), 0.0)
 
@@ -132,9 +149,22 @@ def test_the_compensation_is_bounded_fades_and_wraps(knee):
     assert declared_impedance(wrapped).stiffness is None
     assert "0.5 of the model" in repr(wrapped)
     wall = VirtualWall(point=[0, 0, 0], normal=[1, 0, 0], stiffness=300.0)
-    for env in (wall, FrictionCompensation(knee, TwinErrors().draw(knee, seed=0), wall)):   # a wall, or one inside
+    detent = type("Detent", (), {"rotational_stiffness": 2.0, "wrench": lambda self, s: np.zeros(6)})()
+    deep = wall
+    for _ in range(5):   # deeper than declared_impedance looks
+        deep = PassiveEnvironment(deep, DT)
+    draw = TwinErrors().draw(knee, seed=0)
+    for env in (wall, FrictionCompensation(knee, draw, wall), detent, deep):   # a wall, inside, about the shaft, deep
         with pytest.raises(InputError, match="declares a stiffness"):
             InertiaCompensation(knee, env)
+    inner = FrictionCompensation(knee, draw)
+    later = InertiaCompensation(knee, inner)
+    later.wrench(hs)
+    inner.environment = wall                      # a wall put in after the construction: refused at the next call
+    with pytest.raises(InputError, match="declares a stiffness"):
+        later.wrench(hs)
+    later.environment = None
+    later.wrench(hs)
 
 
 def test_bad_input_is_a_typed_error(knee):
@@ -173,6 +203,9 @@ def test_on_the_exact_twin_the_hand_feels_less_mass(knee):
         assert 0.5 * m < r.apparent_mass < 0.7 * m, (name, r.apparent_mass, m)
         assert r.rms_force < 0.08, name
         assert set(r.status) == {"normal"}, name
+    slow = free_space_pass(knee, passes["axial"], 0.1, Compensation("half", knee, inertia=0.5), errors=None, dt=2e-3)
+    m = felt_mass(knee, q_c, passes["axial"].tangent(0.04))
+    assert 0.5 * m < slow.apparent_mass < 0.8 * m   # a 500 Hz loop: the estimate spans its 2 ms steps
 
 
 @pytest.mark.parametrize("seed", [0, 4])
