@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ..analysis.zwidth.twin_port import twin_port_energy
+from ..analysis.zwidth.twin_port import check_whole_cycles, twin_port_energy
 from ..errors import InputError, NhhError
 from ..model import Design, Device
 from ._common import (
@@ -88,9 +88,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     designs = design_pair(args)
     rates = list(dict.fromkeys(args.rates))
     for rate in rates:  # refused before any run: each period a whole number of cycles
-        if abs(rate / args.frequency - round(rate / args.frequency)) > 1e-9 * rate / args.frequency:
-            raise InputError(f"--rates: expected rates with a whole number of cycles per period of the "
-                             f"{args.frequency:g} Hz motion, got {rate:g} Hz ({rate / args.frequency:g} cycles)")
+        try:
+            check_whole_cycles(rate, args.frequency)
+        except InputError as exc:
+            raise InputError(f"--rates / --frequency: {exc}") from exc
     jobs = [(name, d, i, q, rate, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
             for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for rate in rates for f in args.factors]
     with ProcessPoolExecutor(args.workers) as pool:

@@ -37,6 +37,7 @@ from ..closed_chain import ChainState
 from ..closed_chain.friction import JointFriction, friction_arrays
 from ..errors import InputError, SingularConfigurationError
 from ..model import Device
+from ..model.handle import handle_terms
 from ..validation import as_positive, as_vector
 from .environments import Environment, HandleState
 
@@ -61,6 +62,42 @@ def joint_friction_efforts(v: ArrayLike, coulomb: ArrayLike, viscous: ArrayLike,
     model = JointFriction(np.asarray(coulomb, dtype=float), np.asarray(viscous, dtype=float),
                           np.asarray(smoothing, dtype=float))
     return -model.efforts(np.asarray(v, dtype=float))
+
+
+def rendered_force(Jt: Vector, tau_a: Vector, what: str) -> Vector:
+    """``f = Jt^-T tau_a`` (4,) [N x 3, N m]: the rendered force whose motor torques are ``tau_a`` (4,).
+
+    Raises
+    ------
+    SingularConfigurationError
+        ``Jt`` (4, 4) is singular (the message names ``what`` is not rendered).
+    """
+    try:
+        f = np.asarray(np.linalg.solve(Jt.T, tau_a), dtype=np.float64)
+    except np.linalg.LinAlgError as exc:
+        raise SingularConfigurationError(f"the handle Jacobian is singular here: no {what}") from exc
+    if not np.all(np.isfinite(f)):
+        raise SingularConfigurationError(f"the handle Jacobian is singular here: no {what}")
+    return f
+
+
+def speed_fade(Jt: Vector, qa_dot: Vector, fade_speed: float, fade_rate: float) -> float:
+    """In [0, 1]: full below ``fade_speed`` [m/s] at the handle and ``fade_rate`` [rad/s] about the shaft, none at twice.
+
+    The handle-frame velocity and the rate about the shaft are ``Jt @ qa_dot``; the two fades multiply.
+    """
+    rates = Jt @ qa_dot
+    return (min(1.0, max(0.0, 2.0 - float(np.linalg.norm(rates[:3])) / fade_speed))
+            * min(1.0, max(0.0, 2.0 - abs(float(rates[3])) / fade_rate)))
+
+
+def base_frame_wrench(R: Vector, f: Vector) -> Vector:
+    """The wrench (6,) [N, N m] in the base frame at the handle centre of the rendered force ``f`` (4,).
+
+    ``f`` is the handle-frame force (lateral x, y, shaft) and the moment about the shaft; ``R`` (3, 3) the handle's
+    rotation (its third column the shaft). The two moments across the shaft are zero.
+    """
+    return np.r_[R @ f[:3], f[3] * R[:, 2]]
 
 
 def _read_only(a: Vector) -> Vector:
@@ -167,20 +204,13 @@ class FrictionCompensation:
         """
         q = as_vector(q, self.device.model.nq, "q")
         qa_dot = as_vector(qa_dot, 4, "qa_dot [rad/s x 3, m/s]")
-        S = self._state.update(q).velocity_map
-        terms = self.device.terms(q, check_closure=False, gravity=False)
+        state = self._state.update(q)   # one kinematics pass for the terms and the velocity map
+        terms = handle_terms(state, self.device.handle_frame, gravity=False)
+        S = state.velocity_map
         tau_a = -S.T @ self._model.efforts(S @ qa_dot)
-        try:
-            f = np.linalg.solve(terms.Jt.T, tau_a)
-        except np.linalg.LinAlgError as exc:
-            raise SingularConfigurationError("the handle Jacobian is singular here: no friction compensation") from exc
-        if not np.all(np.isfinite(f)):
-            raise SingularConfigurationError("the handle Jacobian is singular here: no friction compensation")
-        rates = terms.Jt @ qa_dot   # handle-frame velocity [m/s] and the rate about the shaft [rad/s]
-        fade = (min(1.0, max(0.0, 2.0 - float(np.linalg.norm(rates[:3])) / self.fade_speed))
-                * min(1.0, max(0.0, 2.0 - abs(float(rates[3])) / self.fade_rate)))
-        R = terms.placement.rotation
-        return self.fraction * fade * np.r_[R @ f[:3], f[3] * R[:, 2]]
+        f = rendered_force(terms.Jt, tau_a, "friction compensation")
+        fade = speed_fade(terms.Jt, qa_dot, self.fade_speed, self.fade_rate)
+        return base_frame_wrench(terms.placement.rotation, self.fraction * fade * f)
 
     def wrench(self, state: HandleState) -> Vector:
         """The environment's wrench plus :meth:`compensation` at ``state`` (6,) [N, N m]."""

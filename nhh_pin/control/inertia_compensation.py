@@ -54,12 +54,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..closed_chain import ChainState
-from ..errors import InputError, SingularConfigurationError
+from ..errors import InputError
 from ..model import Device
 from ..model.handle import handle_terms
 from ..validation import as_positive, as_scalar, as_vector
 from .environments import Environment, HandleState
-from .friction_compensation import FADE_RATE, FADE_SPEED
+from .friction_compensation import FADE_RATE, FADE_SPEED, base_frame_wrench, rendered_force, speed_fade
 
 __all__ = ["MAX_FRACTION", "InertiaCompensation"]
 
@@ -189,20 +189,12 @@ class InertiaCompensation:
         terms = handle_terms(state, self.device.handle_frame, gravity=False)
         S = state.velocity_map
         tau_a = S.T @ (self.device.dynamics.mass_matrix(q) @ (S @ a))
-        try:
-            f = np.linalg.solve(terms.Jt.T, tau_a)
-        except np.linalg.LinAlgError as exc:
-            raise SingularConfigurationError("the handle Jacobian is singular here: no inertia compensation") from exc
-        if not np.all(np.isfinite(f)):
-            raise SingularConfigurationError("the handle Jacobian is singular here: no inertia compensation")
-        rates = terms.Jt @ qa_dot   # handle-frame velocity [m/s] and the rate about the shaft [rad/s]
-        fade = (min(1.0, max(0.0, 2.0 - float(np.linalg.norm(rates[:3])) / self.fade_speed))
-                * min(1.0, max(0.0, 2.0 - abs(float(rates[3])) / self.fade_rate)))
+        f = rendered_force(terms.Jt, tau_a, "inertia compensation")
+        fade = speed_fade(terms.Jt, qa_dot, self.fade_speed, self.fade_rate)
         f = self.fraction * fade * f
         scale = min(1.0, self.max_force / max(float(np.linalg.norm(f[:3])), 1e-300),
                     self.max_moment / max(abs(float(f[3])), 1e-300))
-        R = terms.placement.rotation
-        return scale * np.r_[R @ f[:3], f[3] * R[:, 2]]
+        return base_frame_wrench(terms.placement.rotation, scale * f)
 
     def wrench(self, state: HandleState) -> Vector:
         """The environment's wrench plus :meth:`compensation` at ``state`` (6,) [N, N m].

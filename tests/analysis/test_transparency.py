@@ -23,9 +23,12 @@ from nhh_pin.closed_chain import ChainState
 from nhh_pin.control import (
     FrictionCompensation,
     HandleState,
+    InertiaCompensation,
     StiffnessCap,
     VirtualWall,
     declared_impedance,
+    friction_compensation,
+    inertia_compensation,
     joint_friction_efforts,
 )
 from nhh_pin.errors import InputError, NhhError, SingularConfigurationError
@@ -146,14 +149,18 @@ def test_the_compensation_refuses_bad_input(knee, monkeypatch):
         FrictionCompensation(knee, Bad())
     fc = FrictionCompensation(knee, draw)
     q = knee.ik(0.3, 0.2, 0.0, 0.27)
-    real = knee.terms
+    for module, comp, call in ((friction_compensation, fc, lambda c: c.compensation(q, np.ones(4))),
+                               (inertia_compensation, InertiaCompensation(knee),
+                                lambda c: [c.compensation(t, q, np.full(4, t)) for t in (0.0, 1e-3)])):
+        real = module.handle_terms
 
-    def singular(*args, **kwargs):
-        t = real(*args, **kwargs)
-        return HandleTerms(t.J_h, np.zeros((4, 4)), t.tau_g, t.placement, t.singularity_index)
-    monkeypatch.setattr(knee, "terms", singular)
-    with pytest.raises(SingularConfigurationError):
-        fc.compensation(q, np.ones(4))
+        def singular(*args, real=real, **kwargs):
+            t = real(*args, **kwargs)
+            return HandleTerms(t.J_h, np.zeros((4, 4)), t.tau_g, t.placement, t.singularity_index)
+        call(comp)   # fine before the fault
+        monkeypatch.setattr(module, "handle_terms", singular)
+        with pytest.raises(SingularConfigurationError, match="singular"):
+            call(comp)
 
 
 def test_the_paths_and_thepass_distance(knee):

@@ -46,7 +46,7 @@ from ...hardware.twin_errors import TwinErrors
 from ...model import Device
 from ...validation import as_positive, as_vector
 
-__all__ = ["LeastDampedWall", "TwinPortEnergy", "least_damped_wall", "twin_port_energy"]
+__all__ = ["LeastDampedWall", "TwinPortEnergy", "check_whole_cycles", "least_damped_wall", "twin_port_energy"]
 
 Array = NDArray[np.float64]
 
@@ -128,6 +128,21 @@ class TwinPortEnergy:
         return bool(self.energy > 0)
 
 
+def check_whole_cycles(rate_hz: float, frequency: float) -> int:
+    """The loop's cycles per period of the motion, ``rate_hz`` [Hz] / ``frequency`` [Hz], a whole number >= 4.
+
+    Raises
+    ------
+    InputError
+        The ratio is not a whole number (to 1e-9 of it), or is below 4.
+    """
+    cycles = rate_hz / frequency
+    if abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 4:
+        raise InputError(f"expected a whole number of cycles (>= 4) of the loop per period of the motion, got "
+                         f"{rate_hz:g} Hz / {frequency:g} Hz = {cycles:g}")
+    return int(round(cycles))
+
+
 def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinErrors | None = None, seed: int = 0,
                      amplitude: float | None = None, frequency: float = 2.0, periods: int = 4, settle: float = 0.3,
                      rate_hz: float = 1000.0) -> TwinPortEnergy:
@@ -165,10 +180,7 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     step, turn, shaft = R0 @ w[:3], float(w[3]), R0[:, 2].copy()
     omega, period = 2.0 * math.pi * frequency, 1.0 / frequency
     ramp = 2.0 * period
-    cycles = rate_hz / frequency
-    if abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 4:
-        raise InputError(f"frequency: expected a whole number (>= 4) of the loop's cycles per period, got "
-                         f"{rate_hz:g} Hz / {frequency:g} Hz = {cycles:g}")
+    check_whole_cycles(rate_hz, frequency)
     settings = SafetySettings(ramp_time=0.1)
     reach = abs(float(wall_dir.normal @ w))   # the wall's normal displacement per unit of the motion
     stiffness = factor * wall_dir.cap
