@@ -57,6 +57,10 @@ TRANSIENT = 0.1
 RAMP = 0.05
 #: The distance [m] of the study's passes at constant speed.
 STUDY_LENGTH = 0.08
+#: The part of the model's inertia the study's inertia row pays (the default of
+#: :class:`~nhh_pin.control.InertiaCompensation`), and that row's name.
+STUDY_INERTIA = 0.5
+INERTIA_ROW = "+ identified friction + half the inertia"
 #: The realistic twin's errors (the defaults of :class:`~nhh_pin.hardware.TwinErrors`).
 REALISTIC = TwinErrors()
 
@@ -365,8 +369,10 @@ def study_compensations(device: Device, seed: int, identified: Identification) -
     """The study's compensations on the twin ``seed`` of ``device``, with the identifications ``identified``.
 
     Motors off; the CAD gravity (nominal drives); the identified gravity (and the identified torque constants in
-    the drives); plus 0.8 and 1.0 of the identified friction; plus the twin's own friction (what a perfect friction
-    identification would pay: a reference, not a result).
+    the drives); plus 0.8 and 1.0 of the identified friction; plus all of it and :data:`STUDY_INERTIA` of the
+    model's inertia (:class:`~nhh_pin.control.InertiaCompensation`, the inertia of the loop's model, the static
+    identification's); plus the twin's own friction
+    (what a perfect friction identification would pay: a reference, not a result).
     """
     if not isinstance(identified, Identification):
         raise InputError(f"identified: expected an Identification, got {type(identified).__name__}")
@@ -378,6 +384,7 @@ def study_compensations(device: Device, seed: int, identified: Identification) -
             Compensation("identified gravity", model, drive),
             Compensation("+ identified friction x 0.8", model, drive, friction, 0.8),
             Compensation("+ identified friction", model, drive, friction, 1.0),
+            Compensation(INERTIA_ROW, model, drive, friction, 1.0, STUDY_INERTIA),
             Compensation("+ the twin's own friction (reference)", model, drive, draw, 1.0)]
 
 

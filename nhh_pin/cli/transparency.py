@@ -1,12 +1,13 @@
 """How little of itself does the nHH let the hand feel? Transparency in free space on the realistic twin.
 
 For each design (the paper's and the synthesis knee unless --no-knee), the twin --seed is identified (the static
-identification with a payload: gravity and torque constants; the dynamic identification: friction), then a firm hand drags
-the handle at each --speeds along a lateral arc (handle x, then y) and along the shaft, under six compensations:
-the motors off, the CAD gravity, the identified gravity, plus 0.8 and 1.0 of the identified friction, plus the
-twin's own friction (a reference). Reports the RMS force felt at constant speed, the force opposing the motion and
-the apparent mass felt (nhh_pin.analysis.transparency). Writes to --out a JSON of every pass, the figure of the
-force felt against the speed, and the force traces of the knee's lateral pass at the slowest speed.
+identification with a payload: gravity and torque constants; the dynamic identification: friction), then a firm hand
+drags the handle at each --speeds along a lateral arc (handle x, then y) and along the shaft, under seven
+compensations: the motors off, the CAD gravity, the identified gravity, plus 0.8 and 1.0 of the identified friction,
+plus all of it and half the model's inertia, plus the twin's own friction (a reference). Reports the RMS force felt at
+constant speed, the force opposing the motion and the apparent mass felt (nhh_pin.analysis.transparency). Writes to
+--out a JSON of every pass, the figure of the force felt against the speed, and the force traces of the knee's lateral
+pass at the slowest speed.
 --quick: the knee only, one speed (0.1 m/s).
 """
 
