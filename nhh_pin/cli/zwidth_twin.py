@@ -9,20 +9,33 @@ the handle along the motion that dissipates least for it (--amplitude at --frequ
 nhh_pin.analysis.zwidth.twin_port).
 Prints the energy the hand put in per period against the linear theory's (positive: passive) and writes
 zwidth_twin.json. With the twin's Coulomb friction no hand could make a 1.5x wall active (docs/zwidth.md).
+
+--bisect N (at most 20): instead, per design, pose, rate and each of --directions (the wall's normal: lateral x,
+lateral y, axial, or the least-damped one), bisect the wall's stiffness between the two --factors (low, high) for N
+steps, the hand 20 times as stiff as the highest wall (nhh_pin.analysis.zwidth.twin_boundary: a run whose energy is
+within two standard errors of zero, whose wall reached the force cap or whose handle left the wall gives no verdict
+and stops the bisection); for an axial wall the loop's force cap is raised to --bisect-force N per kHz of the rate
+(default 40: the same amplitude at every rate; an axial wall at the cap, ~11 kN/m at 1 kHz, needs more than the
+default 10 N to move linearly; a lateral one keeps 10 N, which keeps its motors unsaturated); writes
+zwidth_twin_boundaries.json and a figure of the boundaries in units of the cap.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from ..analysis.zwidth.twin_port import check_whole_cycles, twin_port_energy
+from ..analysis.zwidth.twin_boundary import passivity_boundary
+from ..analysis.zwidth.twin_port import DIRECTIONS, check_whole_cycles, twin_port_energy
+from ..control import SafetySettings
 from ..errors import InputError, NhhError
 from ..model import Design, Device
 from ._common import (
@@ -54,6 +67,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rates", type=positive_float, nargs="+", default=[1000.0],
                         help="the loop's rates [Hz] (the cap is made per rate; each a whole number of cycles per period)")
     parser.add_argument("--periods", type=positive_int, default=4, help="periods measured")
+    parser.add_argument("--bisect", type=nonnegative_int, default=None, metavar="N",
+                        help="bisection steps between the two --factors, per direction (see above)")
+    parser.add_argument("--directions", nargs="+", choices=list(DIRECTIONS), default=None,
+                        help="the walls' normals with --bisect (handle frame; default: lateral x, lateral y, axial)")
+    parser.add_argument("--bisect-force", type=positive_float, default=None,
+                        help="[N per kHz of the rate] the loop's force cap for an axial wall with --bisect (default "
+                             "40; the others keep the default 10 N)")
+    parser.add_argument("--substeps", type=positive_int, default=4, help="the twin's integration sub-steps per cycle")
     parser.add_argument("--workers", type=positive_int, default=2, help="processes")
     parser.add_argument("--out", type=Path, default=Path("out/zwidth_twin"), help="output folder")
     return parser
@@ -62,6 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _poses(device: Device, n: int, seed: int) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     return [device.ik(*device.random_pose(rng)) for _ in range(n)]
+
+
+def _in_parallel(fn: Callable[[Any], dict[str, Any]], jobs: list[Any], workers: int, desc: str, unit: str
+                 ) -> list[dict[str, Any]]:
+    """``fn`` of each job in ``workers`` processes, in order, with a progress bar."""
+    with ProcessPoolExecutor(workers) as pool:
+        return list(tqdm(pool.map(fn, jobs), total=len(jobs), desc=desc, unit=unit))
 
 
 def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | None, float, int]) -> dict[str, object]:
@@ -81,6 +109,116 @@ def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | No
     return row
 
 
+def _bisect_task(job: tuple[str, Design, int, np.ndarray, float, str, int, float, float, int, float, float, int, int]
+                 ) -> dict[str, Any]:
+    name, design, index, q, rate, direction, seed, low, high, steps, force, frequency, periods, substeps = job
+    row: dict[str, Any] = {"design": name, "pose": index, "rate_hz": rate, "direction": direction}
+    try:
+        b = passivity_boundary(Device(design), q, direction, rate, seed, low, high, steps, frequency=frequency,
+                               periods=periods, max_force=force, substeps=substeps)
+    except NhhError as exc:
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        return row
+    row.update(low=b.low, high=b.high, interpolated=b.interpolated if b.bracketed else None, bracketed=b.bracketed,
+               complete=b.complete, cap_N_per_m=b.cap,
+               amplitude=b.amplitude, preload_mm=b.preload * 1e3, max_force_N=force, force_limit_N=b.force_limit,
+               hand_N_per_m=b.hand_stiffness,
+               runs=[{"factor": f, "total_uJ": r.energy * 1e6 if np.isfinite(r.energy) else None,
+                      "theory_uJ": r.theory * 1e6 * int(np.sum(~r.interrupted)),
+                      "interrupted": int(np.sum(r.interrupted)), "peak_force_N": r.peak_force, "verdict": why,
+                      "energy_uJ": (r.per_period * 1e6).tolist()} for f, r, why in b.runs])
+    return row
+
+
+def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: int) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    designs = list(dict.fromkeys(str(r["design"]) for r in rows))
+    rates = sorted({float(r["rate_hz"]) for r in rows})
+    directions = list(dict.fromkeys(str(r["direction"]) for r in rows))
+    fig, axes = plt.subplots(1, len(designs), figsize=(6.4 * len(designs), 4.4), squeeze=False, sharey=True)
+    colours, markers = plt.get_cmap("tab10"), "os^D"
+    for ax, design in zip(axes[0], designs, strict=True):
+        mine = [r for r in rows if r["design"] == design and "error" not in r]
+        poses = sorted({int(r["pose"]) for r in mine})
+        for i, rate in enumerate(rates):
+            for j, direction in enumerate(directions):
+                sel = [r for r in mine if r["rate_hz"] == rate and r["direction"] == direction]
+                x = np.array([poses.index(int(r["pose"])) + 0.12 * (j - 0.5 * (len(directions) - 1))
+                              + 0.04 * (i - 0.5 * (len(rates) - 1)) for r in sel])
+                ok = np.array([bool(r["bracketed"]) for r in sel], dtype=bool)
+                lo = np.array([float(r["low"]) for r in sel])
+                hi = np.array([float(r["high"]) for r in sel])
+                at = np.array([float(r["interpolated"]) if r["bracketed"] else math.nan for r in sel])
+                ax.errorbar(x[ok], at[ok], yerr=np.vstack([at - lo, hi - at])[:, ok], fmt=markers[i % 4],
+                            color=colours(j), ms=5, capsize=2, label=f"{direction}, {rate / 1000:g} kHz")
+                for xk, r in zip(x[~ok], [r for r, k in zip(sel, ok, strict=True) if not k], strict=True):
+                    (f0, e0, v0), (f1, e1, v1) = ((run["factor"], run["total_uJ"], run["verdict"]) for run in r["runs"][:2])
+                    if v0 == "active":   # the low end already active: the boundary is below it
+                        ax.plot(xk, f0, "v", color=colours(j), ms=7, mfc="none")
+                    elif v1 == "passive":   # the high end still passive: above it
+                        ax.plot(xk, f1, "^", color=colours(j), ms=7, mfc="none")
+                    else:   # an end without a verdict
+                        ax.plot(xk, f0 if v0 not in ("passive", "active") else f1, "x", color=colours(j), ms=7)
+        ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        ax.set_xticks(range(len(poses)), [f"pose {p}" for p in poses])
+        ax.set_xlim(-0.5, len(poses) - 0.5)
+        ax.set_title(f"{design} design", fontsize=10)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].set_ylabel("passivity boundary / stiffness cap [-]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions)), fontsize=8, frameon=False)
+    fig.suptitle(f"Passivity boundary of a wall (B = 0) on the full twin (seed {seed}, Coulomb friction zeroed), by "
+                 f"bisection ({steps} steps at most)\nmarkers: where the line through the bracket's two energies crosses "
+                 f"zero; bars: the bracket; open triangles: outside the range; crosses: an end without a verdict; "
+                 f"dotted: the cap", fontsize=9)
+    fig.tight_layout(rect=(0, 0.12, 1, 0.95))
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def _bisect(args: argparse.Namespace, designs: list[tuple[str, Design]], rates: list[float]) -> int:
+    if len(args.factors) != 2 or not args.factors[0] < args.factors[1]:
+        raise InputError(f"--factors: --bisect needs two factors, low then high, got {args.factors}")
+    if args.bisect > 20:
+        raise InputError(f"--bisect: expected at most 20 steps, got {args.bisect}")
+    low, high = args.factors
+    directions = args.directions or ["lateral x", "lateral y", "axial"]
+    per_khz = 40.0 if args.bisect_force is None else args.bisect_force
+    default = SafetySettings().max_force
+    jobs = [(name, d, i, q, rate, direction, args.seed, low, high, args.bisect,
+             per_khz * rate / 1000.0 if direction == "axial" else default, args.frequency, args.periods, args.substeps)
+            for name, d in designs
+            for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed))
+            for rate in rates for direction in directions]
+    rows = _in_parallel(_bisect_task, jobs, args.workers, "boundaries", "boundary")
+    print("| design | pose | rate [Hz] | direction | cap [N/m] | boundary / cap: bracket | interpolated | "
+          "motion amplitude [mm or mrad] | runs interrupted |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['design']} | {r['pose']} | {r['rate_hz']:g} | {r['direction']} | {r['error']} | | | | |")
+            continue
+        where = (f"{r['low']:.3f}-{r['high']:.3f}" if r["bracketed"] else "not bracketed") + (
+            "" if r["complete"] else " (stopped: no verdict)")
+        cut = sum(1 for run in r["runs"] if run["interrupted"])
+        inter = f"{r['interpolated']:.3f}" if r["interpolated"] is not None else "-"
+        print(f"| {r['design']} | {r['pose']} | {r['rate_hz']:g} | {r['direction']} | {r['cap_N_per_m']:.0f} | {where} | "
+              f"{inter} | {float(r['amplitude']) * 1e3:.2f} | {cut} of {len(r['runs'])} |")
+    ok = [r for r in rows if r.get("bracketed")]
+    mid = np.array([float(r["interpolated"]) for r in ok])
+    if mid.size:
+        print(f"{len(ok)} of {len(rows)} boundaries bracketed: boundary / cap (interpolated) {mid.min():.3f}-"
+              f"{mid.max():.3f} (median {np.median(mid):.3f})")
+    path = args.out / "zwidth_twin_boundaries.json"
+    path.write_text(json.dumps({"seed": args.seed, "pose_seed": args.pose_seed, "rates_hz": rates, "steps": args.bisect,
+                                "substeps": args.substeps, "boundaries": rows}, indent=1))
+    print(wrote([path, _boundary_figure(args.out / "zwidth_twin_boundaries.png", rows, args.seed, args.bisect)]))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the job with the command-line arguments ``argv`` (default ``sys.argv[1:]``)."""
     args = build_parser().parse_args(argv)
@@ -92,10 +230,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_whole_cycles(rate, args.frequency)
         except InputError as exc:
             raise InputError(f"--rates / --frequency: {exc}") from exc
+    if args.bisect is not None:
+        if args.amplitude is not None:
+            raise InputError("--bisect: the amplitude is the bisection's own (the one the highest wall allows, kept "
+                             "for every run); drop --amplitude")
+        return _bisect(args, designs, rates)
+    if args.directions is not None or args.bisect_force is not None:
+        raise InputError("--directions and --bisect-force are for --bisect only")
     jobs = [(name, d, i, q, rate, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
             for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for rate in rates for f in args.factors]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(tqdm(pool.map(_task, jobs), total=len(jobs), desc="walls", unit="run"))
+    rows = _in_parallel(_task, jobs, args.workers, "walls", "run")
     print("| design | pose | rate [Hz] | wall / cap | amplitude | energy per rendered period, mean (min, max) [uJ] | "
           "linear theory [uJ] | passive | periods interrupted | cycles not rendered | peak wall force [N] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")

@@ -1,11 +1,13 @@
 """The stiffness cap on the full twin without its Coulomb friction (analysis/zwidth/twin_port.py): the energy a hand
-imposing the least-dissipating motion puts into a wall at 0.7x and 1.5x the cap, against the linear 1-DoF theory."""
+imposing the least-dissipating motion puts into a wall at 0.7x and 1.5x the cap, against the linear 1-DoF theory;
+walls along stated normals, and the bisection of the passivity boundary (twin_boundary.py)."""
 
 import numpy as np
 import pytest
 
 import nhh_pin
-from nhh_pin.analysis.zwidth.twin_port import least_damped_wall, twin_port_energy
+from nhh_pin.analysis.zwidth.twin_boundary import RESOLUTION, passivity_boundary, verdict
+from nhh_pin.analysis.zwidth.twin_port import DIRECTIONS, TwinPortEnergy, twin_port_energy, wall_motion
 from nhh_pin.control import StiffnessCap
 from nhh_pin.control.stiffness import least_friction
 from nhh_pin.errors import InputError
@@ -25,7 +27,7 @@ def pose(dev):
 def test_the_least_damped_wall_is_the_caps_and_its_motion_dissipates_least(dev, pose):
     draw = TwinErrors().without_coulomb().draw(dev, seed=11)
     cap = StiffnessCap(dev, draw, 1000.0)
-    wall = least_damped_wall(cap, pose)
+    wall = wall_motion(cap, pose)
     D = cap.damping(pose)
     assert np.linalg.norm(wall.normal) == pytest.approx(1.0) and wall.normal[3] == 0.0
     assert np.linalg.norm(wall.motion) == pytest.approx(1.0)
@@ -42,6 +44,117 @@ def test_the_least_damped_wall_is_the_caps_and_its_motion_dissipates_least(dev, 
     # the cap of a wall along the least-damped normal is the cap over every direction
     assert cap.caps(D, dev.pose(pose).placement.rotation, dev.pose(pose).placement.rotation @ wall.normal[:3])[0] == \
         pytest.approx(wall.cap, rel=1e-9)
+
+
+def test_a_wall_along_a_stated_normal_has_its_caps_cap_and_the_least_dissipating_motion(dev, pose):
+    """Along each handle-frame axis: the cap is the cap along that base-frame normal, the motion the least
+    dissipating with a unit rate along the normal (200 random others dissipate more), and no axis's cap is below
+    the least-damped wall's."""
+    cap = StiffnessCap(dev, TwinErrors().without_coulomb().draw(dev, seed=11), 1000.0)
+    D, R = cap.damping(pose), dev.pose(pose).placement.rotation
+    least = wall_motion(cap, pose).cap
+    rng = np.random.default_rng(1)
+    for name, n in DIRECTIONS.items():
+        wall = wall_motion(cap, pose, n)
+        if n is not None:
+            assert np.allclose(wall.normal, np.append(n, 0.0))
+            assert wall.cap == pytest.approx(cap.caps(D, R, R @ np.asarray(n))[0], rel=1e-12), name
+        assert wall.cap >= least * (1 - 1e-9), name
+        best = wall.motion / float(wall.normal @ wall.motion)
+        for _ in range(200):
+            v = rng.normal(size=4)
+            v -= (v @ wall.normal) * wall.normal
+            v += wall.normal
+            assert v @ D @ v >= best @ D @ best * (1 - 1e-9), name
+        # the wall's excess over the motion's friction: the theory's (1 - factor) pi b omega A^2 at factor 0
+        alpha = 1.5e-3   # T (2 d + 1) / 2 at 1 kHz, one cycle of delay
+        assert wall.cap * alpha * float(wall.normal @ wall.motion) ** 2 == pytest.approx(wall.friction, rel=1e-6)
+    assert wall_motion(cap, pose, (0.0, 0.0, 2.0)).cap == pytest.approx(wall_motion(cap, pose, (0, 0, 1)).cap)
+    for bad in ((0.0, 0.0, 0.0), (1.0, np.nan, 0.0), (1.0, 0.0)):
+        with pytest.raises(InputError, match="normal"):
+            wall_motion(cap, pose, bad)
+
+
+def test_a_verdict_only_where_the_run_says_something():
+    """The sign of the rendered periods' sum, and no verdict without a rendered period, with the wall's force at the
+    cap, with the handle out of the wall, or with the sum within two standard errors of zero."""
+    def run(per_period, interrupted=None, peak=5.0, depth=1e-3):
+        per_period = np.asarray(per_period, dtype=float)
+        cut = np.zeros(per_period.size, dtype=bool) if interrupted is None else np.asarray(interrupted, dtype=bool)
+        return TwinPortEnergy(per_period, cut, 0.0, 0.01, depth, {"normal": 100}, peak)
+
+    assert verdict(run([3e-5, 2.5e-5, 3.5e-5]), 10.0) == (True, "passive")
+    assert verdict(run([-3e-5, -2.5e-5, -3.5e-5]), 10.0) == (False, "active")
+    assert verdict(run([5e-5, -9e-5, 9e-5], [True, False, True]), 10.0) == (False, "active")   # one rendered
+    for r, why in ((run([1e-5, 1e-5], [True, True]), "no period"), (run([1e-5, 1e-5], peak=10.0), "max_force"),
+                   (run([1e-5, 1e-5], depth=0.0), "left the wall"), (run([1.8e-5, -9e-5, -15e-5, 0.9e-5]), "unresolved")):
+        passive, reason = verdict(r, 10.0)
+        assert passive is None and why in reason, reason
+    # at the edge of the resolution: a sum of 2.01 standard errors is decided, 1.99 is not
+    e = np.array([1.0, -1.0, 1.0, -1.0]) * 1e-5
+    sd = float(np.std(e, ddof=1)) * 2.0
+    assert verdict(run(e + 2.01 * RESOLUTION / 2 * sd / 4), 10.0)[0] is True
+    assert verdict(run(e + 1.99 * RESOLUTION / 2 * sd / 4), 10.0)[0] is None
+
+
+def test_the_bisection_keeps_a_passive_low_and_an_active_high_wall(dev, pose):
+    """Lateral x at the first pose, two periods per run: every decided run at or below the bracket's low end was
+    passive, every one at or above its high end active; a run the noise does not decide stops the bisection inside
+    the bracket; the boundary within 0.25 of the cap (measured with four periods and three steps: 0.9-1.0). A range
+    that does not bracket it says so."""
+    b = passivity_boundary(dev, pose, "lateral x", steps=2, periods=2)
+    assert b.bracketed and 3 <= len(b.runs) <= 4
+    assert [f for f, _, _ in b.runs][:2] == [0.7, 1.5] and b.hand_stiffness == 3e4   # a lateral wall: the study's hand
+    assert b.force_limit == 10.0   # the loop's max_force: the motors deliver more (27 N) along x here
+    decided = [(f, r, why) for f, r, why in b.runs if why in ("passive", "active")]
+    for _, r, _ in b.runs:
+        assert r.amplitude == b.amplitude and np.isfinite(r.energy)   # one motion for every run
+    for f, r, why in decided:
+        assert f <= b.low or f >= b.high   # no decided run inside the bracket
+        assert r.passive == (f <= b.low) and why == ("passive" if f <= b.low else "active")
+    if b.complete:
+        assert len(decided) == 4
+    else:   # stopped at a run inside the bracket that the noise does not decide (measured: 0.9 with two periods)
+        f, r, why = b.runs[-1]
+        assert why.startswith("unresolved") and b.low < f < b.high and len(decided) == len(b.runs) - 1
+    assert b.high - b.low == pytest.approx(0.8 / 2 ** (len(decided) - 2)) and abs(b.boundary - 1.0) < 0.25
+    e = {f: r.energy for f, r, _ in b.runs}   # the zero of the line through the bracket's two energies
+    assert b.low < b.interpolated < b.high
+    assert e[b.low] + (e[b.high] - e[b.low]) * (b.interpolated - b.low) / (b.high - b.low) == pytest.approx(0, abs=1e-12)
+    above = passivity_boundary(dev, pose, "lateral x", low=1.3, high=1.5, steps=3, periods=2)
+    assert not above.bracketed and len(above.runs) == 2 and np.isnan(above.boundary) and np.isnan(above.interpolated)
+    for kwargs, match in (({"direction": "sideways"}, "direction"), ({"direction": np.array([1.0, 0, 0])}, "direction"),
+                          ({"low": 1.5, "high": 0.7}, "low < high"), ({"steps": -1}, "steps"),
+                          ({"steps": 21}, "steps"), ({"max_force": 0.0}, "max_force")):
+        with pytest.raises(InputError, match=match):
+            passivity_boundary(dev, pose, **kwargs)
+
+
+def test_an_axial_wall_with_the_force_cap_raised_moves_linearly(dev, pose):
+    """An axial wall's cap is ~11 kN/m (the translation's friction): with the loop's 10 N the motion would be
+    ~0.1 mm. With 40 N the bisection's motion keeps the wall below the cap (peak force < 40 N) at both ends, the hand
+    is 20 times the highest wall, and the two ends come out passive and active, each decided."""
+    b = passivity_boundary(dev, pose, "axial", steps=0, periods=3, max_force=40.0)
+    assert b.cap > 5e3 and b.preload < 1e-3 and b.amplitude > 3e-4
+    assert b.hand_stiffness == pytest.approx(20 * 1.5 * b.cap)
+    assert b.bracketed and [why for _, _, why in b.runs] == ["passive", "active"]
+    for _, r, _ in b.runs:
+        assert 0 < r.peak_force < 40.0 and r.depth > 0
+
+
+def test_the_motion_keeps_the_wall_below_what_the_motors_deliver(dev):
+    """At the generalisation test's eighth pose the motors deliver only ~5 N along the handle's y (the loop's cap is
+    10 N): the force limit is theirs, and the wall's peak force stays below it. Along x at the first pose it is the
+    loop's 10 N."""
+    rng = np.random.default_rng(2028)
+    q = [dev.ik(*dev.random_pose(rng)) for _ in range(8)][7]
+    Jt = dev.terms(q).Jt
+    motors = float(np.min(dev.transmission.peak_joint_efforts / np.abs(Jt.T @ np.array([0.0, 1.0, 0.0, 0.0]))))
+    assert motors < 8.0
+    b = passivity_boundary(dev, q, "lateral y", steps=0, periods=1)
+    assert b.force_limit == pytest.approx(motors, rel=1e-9)
+    for _, r, _ in b.runs:
+        assert 0 < r.peak_force < 0.8 * b.force_limit * 1.05
 
 
 def test_on_the_full_twin_a_wall_at_0_7_the_cap_is_passive_and_at_1_5_active(dev, pose):

@@ -87,3 +87,28 @@ def test_the_full_twin_check_one_pose(tmp_path):
     bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--rates", "1001"], cwd=ROOT, capture_output=True,
                          text=True)  # 500.5 cycles per period of the 2 Hz motion: refused before any run
     assert bad.returncode == 2 and "whole number of cycles" in bad.stderr, bad.stderr
+
+
+def test_the_full_twin_bisection_one_pose(tmp_path):
+    """nhh-zwidth-twin --bisect 1 on one pose, lateral y, one period per run: three runs (the two ends, then the
+    middle), the bracket in the JSON and the table, the figure written; --bisect with one factor, factors out of
+    order, too many steps or an amplitude refused, and --directions without --bisect."""
+    out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--bisect", "1",
+                          "--directions", "lateral y", "--periods", "1", "--workers", "1", "--out", str(tmp_path)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    (row,) = json.loads((tmp_path / "zwidth_twin_boundaries.json").read_text())["boundaries"]
+    assert row["direction"] == "lateral y" and row["bracketed"] and len(row["runs"]) == 3
+    assert [r["factor"] for r in row["runs"]] == [0.7, 1.5, 1.1]
+    assert row["high"] - row["low"] == pytest.approx(0.4) and row["max_force_N"] == 10.0   # axial walls only get more
+    assert row["low"] < row["interpolated"] < row["high"]
+    assert (f"| paper | 0 | 1000 | lateral y | {row['cap_N_per_m']:.0f} | {row['low']:.3f}-{row['high']:.3f} | "
+            f"{row['interpolated']:.3f} |") in out.stdout
+    assert (tmp_path / "zwidth_twin_boundaries.png").stat().st_size > 20_000
+    for extra, match in ((["--bisect", "1", "--factors", "1.5"], "two factors, low then high"),
+                         (["--bisect", "1", "--factors", "1.5", "0.7"], "two factors, low then high"),
+                         (["--bisect", "21"], "at most 20"), (["--bisect", "1", "--amplitude", "0.01"], "amplitude"),
+                         (["--directions", "axial"], "for --bisect only")):
+        bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--poses", "1", *extra],
+                             cwd=ROOT, capture_output=True, text=True)
+        assert bad.returncode == 2 and match in bad.stderr, bad.stderr

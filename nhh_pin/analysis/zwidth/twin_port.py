@@ -7,12 +7,15 @@ deployed (:class:`~nhh_pin.hardware.DeployedLoop`), rendering a :class:`~nhh_pin
 ``factor`` times the cap at the pose (:class:`~nhh_pin.control.StiffnessCap`, made with the twin's own friction)
 and no damping.
 
-**The motion** (:func:`least_damped_wall`): the wall's normal is the translational direction of least friction
-(``u``, the least-damped wall the cap is made for) and the hand moves the handle along the motion that dissipates
-least for it, ``w = D^-1 u / |D^-1 u|`` in the rendered coordinates (lateral x, y, axial [m], torsion [rad]): the
-hand (:class:`~nhh_pin.hardware.Hand`, a stiff spring-damper) aims at ``p0 + R0 w[:3] a(t)`` and turns the handle
-about its shaft by ``w[3] a(t)``, ``a(t) = A sin(2 pi f t)`` after a settling time, its amplitude ramped in over two
-periods. The handle stays inside the wall (its surface ``1.5 A |u . w| + 1 mm`` beyond the centre).
+**The motion** (:func:`wall_motion`): the wall's normal ``u`` is a stated handle-frame direction (lateral x, y, axial)
+or, by default, the translational direction of least friction (the least-damped wall the cap is made for), and the
+hand moves the handle along the motion that dissipates least for it, ``w = D^-1 u / |D^-1 u|`` in the rendered
+coordinates (lateral x, y, axial [m], torsion [rad]): the hand (:class:`~nhh_pin.hardware.Hand`, a stiff
+spring-damper) aims at ``p0 + R0 w[:3] a(t)`` and turns the handle about its shaft by ``w[3] a(t)``, ``a(t) = A sin(2
+pi f t)`` after a settling time, its amplitude ramped in over two periods. The wall's normal is its outward one (it
+pushes the handle along ``+u``), and its surface lies ``1.5 A |u . w| + preload`` beyond the motion's centre along
+``u`` (``preload`` 1 mm by default): the handle, at least ``0.5 A |u . w| + preload`` deep where the hand imposes
+the motion, stays inside.
 
 **The energy** (:func:`twin_port_energy`): the hand's work on the device over each whole period after the ramp
 (:attr:`~nhh_pin.hardware.SimulatedDevice.hand_work`); positive: the device and the wall absorbed energy
@@ -20,7 +23,7 @@ periods. The handle stays inside the wall (its surface ``1.5 A |u . w| + 1 mm`` 
 fault of its safety layer: the wall then drops and ramps back in over the loop's ramp time) or that holds that
 ramp is marked ``interrupted``; the verdict is the sign of the sum over the others (the passivity observer's
 integral). The default amplitude is the one at which the motion's viscous friction dissipates :data:`ENERGY` per
-period (between 0.01 and 0.03), lowered where the wall's force at the deepest point, ``K (2.5 A |u . w| + 1 mm)``,
+period (between 0.01 and 0.03), lowered where the wall's force at the deepest point, ``K (2.5 A |u . w| + preload)``,
 would exceed :data:`FORCE_SHARE` of the loop's ``max_force``: the safety layer clips the force there, and a clipped
 wall is a constant force, whose delay does no work (found at 2 and 4 kHz, where the cap is 2-4 times higher: walls
 at 1.5x the cap driven to 15-31 N came out passive). The linear theory's value is ``(1 - factor) pi b omega A^2``
@@ -46,7 +49,8 @@ from ...hardware.twin_errors import TwinErrors
 from ...model import Device
 from ...validation import as_positive, as_vector
 
-__all__ = ["LeastDampedWall", "TwinPortEnergy", "check_whole_cycles", "least_damped_wall", "twin_port_energy"]
+__all__ = ["DIRECTIONS", "TwinPortEnergy", "WallMotion", "check_whole_cycles", "default_amplitude", "twin_port_energy",
+           "wall_motion"]
 
 Array = NDArray[np.float64]
 
@@ -58,11 +62,14 @@ ENERGY = 1e-4
 AMPLITUDES = (0.01, 0.03)
 #: The share of the loop's ``max_force`` the default amplitude keeps the wall's force below.
 FORCE_SHARE = 0.8
+#: The walls' normals by name, handle frame (``None``: the least-damped wall).
+DIRECTIONS: dict[str, tuple[float, float, float] | None] = {
+    "least damped": None, "lateral x": (1.0, 0.0, 0.0), "lateral y": (0.0, 1.0, 0.0), "axial": (0.0, 0.0, 1.0)}
 
 
 @dataclass(frozen=True)
-class LeastDampedWall:
-    """The least-damped wall at a pose and the motion that dissipates least for it (module docstring).
+class WallMotion:
+    """A wall's normal at a pose and the motion that dissipates least for it (module docstring).
 
     ``normal`` (4,) and ``motion`` (4,): unit vectors of the rendered coordinates (handle frame; the normal's
     torsion is 0); ``cap`` [N/m]: the stiffness cap of a wall along that normal; ``friction`` [N s/m per unit of
@@ -75,25 +82,39 @@ class LeastDampedWall:
     friction: float
 
 
-def least_damped_wall(cap: StiffnessCap, q: ArrayLike) -> LeastDampedWall:
-    """The least-damped wall of ``cap`` at ``q`` and its least-dissipating motion (module docstring).
+def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | None = None) -> WallMotion:
+    """The wall along ``normal`` (3,) [handle frame; None: the least-damped one] of ``cap`` at ``q``, and its motion.
+
+    The least-dissipating motion for a wall along the rendered direction ``u = (normal, 0)`` is ``D^-1 u`` (the
+    hand moves the other directions freely, :func:`~nhh_pin.control.stiffness.least_friction`), and the wall's cap
+    is the cap along that normal (:meth:`StiffnessCap.caps <nhh_pin.control.StiffnessCap.caps>`).
 
     Raises
     ------
     SingularConfigurationError
         At a singularity (:meth:`StiffnessCap.damping <nhh_pin.control.StiffnessCap.damping>`).
     InputError
-        A handle damping matrix that is not positive definite (a direction without friction).
+        A handle damping matrix that is not positive definite (a direction without friction); a normal that is not
+        a finite, non-zero 3-vector.
     """
     D = cap.damping(q)
     w, Q = np.linalg.eigh(0.5 * (D + D.T))
     if not (np.all(np.isfinite(w)) and w[0] > 1e-12 * max(float(w[-1]), 1e-300)):
         raise InputError(f"the handle damping matrix is not positive definite at this pose (eigenvalues {w.tolist()})")
     Dinv = (Q / w) @ Q.T
-    normal = np.append(np.linalg.eigh(Dinv[:3, :3])[1][:, -1], 0.0)
-    motion = Dinv @ normal
+    if normal is None:
+        n = np.linalg.eigh(Dinv[:3, :3])[1][:, -1]
+    else:
+        n = as_vector(normal, 3, "normal (handle frame)")
+        if not float(np.max(np.abs(n))) > 0.0:
+            raise InputError(f"normal: expected a non-zero handle-frame direction, got {n.tolist()}")
+        n = n / float(np.max(np.abs(n)))   # first, so that the norm cannot overflow
+        n = n / float(np.linalg.norm(n))
+    u = np.append(n, 0.0)
+    motion = Dinv @ u
     motion /= float(np.linalg.norm(motion))
-    return LeastDampedWall(normal, motion, cap.caps(D)[0], float(motion @ D @ motion))
+    R = cap.device.pose(q).placement.rotation
+    return WallMotion(u, motion, cap.caps(D, R, R @ n)[0], float(motion @ D @ motion))
 
 
 @dataclass(frozen=True)
@@ -134,30 +155,62 @@ def check_whole_cycles(rate_hz: float, frequency: float) -> int:
     Raises
     ------
     InputError
-        The ratio is not a whole number (to 1e-9 of it), or is below 4.
+        A rate or frequency not finite and > 0; the ratio not a whole number (to 1e-9 of it), or below 4.
     """
+    rate_hz, frequency = as_positive(rate_hz, "rate_hz", "Hz"), as_positive(frequency, "frequency", "Hz")
     cycles = rate_hz / frequency
-    if abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 4:
+    if not math.isfinite(cycles) or abs(cycles - round(cycles)) > 1e-9 * cycles or round(cycles) < 4:
         raise InputError(f"expected a whole number of cycles (>= 4) of the loop per period of the motion, got "
                          f"{rate_hz:g} Hz / {frequency:g} Hz = {cycles:g}")
     return int(round(cycles))
 
 
-def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinErrors | None = None, seed: int = 0,
-                     amplitude: float | None = None, frequency: float = 2.0, periods: int = 4, settle: float = 0.3,
-                     rate_hz: float = 1000.0) -> TwinPortEnergy:
-    """The energy a hand moving the twin ``seed`` of ``device`` puts into a wall at ``factor`` times the cap at ``q``.
+def default_amplitude(wall: WallMotion, stiffness: float, frequency: float, preload: float, max_force: float) -> float:
+    """The motion's default amplitude [m or rad] for a wall of ``stiffness`` [N/m] along ``wall`` (module docstring).
 
-    Module docstring. ``errors``: the twin (default :meth:`TwinErrors().without_coulomb()
-    <nhh_pin.hardware.TwinErrors.without_coulomb>`); ``amplitude`` ``A`` [m or rad, the motion's unit; None:
-    module docstring],
-    ``frequency`` [Hz], ``periods`` measured, after ``settle`` [s] and a two-period ramp; the loop runs at
-    ``rate_hz``, a whole number of cycles per period (the marks fall on whole periods).
+    The one at which the motion's viscous friction dissipates :data:`ENERGY` per period at ``frequency`` [Hz],
+    within :data:`AMPLITUDES`, lowered so that the wall's force at the deepest point, ``stiffness (2.5 A |u . w| +
+    preload)``, stays below :data:`FORCE_SHARE` of ``max_force`` [N].
 
     Raises
     ------
     InputError
-        A bad argument; a pose where the cap has no least-damped wall.
+        An argument not finite and > 0; the wall's force at the ``preload`` [m] alone exceeds that.
+    """
+    stiffness, frequency = as_positive(stiffness, "stiffness", "N/m"), as_positive(frequency, "frequency", "Hz")
+    preload, max_force = as_positive(preload, "preload", "m"), as_positive(max_force, "max_force", "N")
+    amplitude = float(np.clip(math.sqrt(ENERGY / (math.pi * wall.friction * 2.0 * math.pi * frequency)), *AMPLITUDES))
+    room = FORCE_SHARE * max_force / stiffness - preload   # [m] of penetration beyond the preload
+    if room <= 0:
+        raise InputError(f"a wall of {stiffness:.0f} N/m exceeds {FORCE_SHARE:g} of the loop's max_force "
+                         f"({max_force:g} N) at the preload, {preload * 1e3:g} mm: no amplitude keeps it linear")
+    return min(amplitude, room / (2.5 * max(abs(float(wall.normal @ wall.motion)), 1e-9)))
+
+
+def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinErrors | None = None, seed: int = 0,
+                     amplitude: float | None = None, frequency: float = 2.0, periods: int = 4, settle: float = 0.3,
+                     rate_hz: float = 1000.0, normal: ArrayLike | None = None, preload: float = 1e-3,
+                     max_force: float | None = None, substeps: int = 4, hand_stiffness: float = HAND_STIFFNESS
+                     ) -> TwinPortEnergy:
+    """The energy a hand moving the twin ``seed`` of ``device`` puts into a wall at ``factor`` times the cap at ``q``.
+
+    Module docstring. ``errors``: the twin (default :meth:`TwinErrors().without_coulomb()
+    <nhh_pin.hardware.TwinErrors.without_coulomb>`); ``amplitude`` ``A`` [m or rad, the motion's unit; None: module
+    docstring], ``frequency`` [Hz], ``periods`` measured, after ``settle`` [s] and a two-period ramp; the loop runs at
+    ``rate_hz``, a whole number of cycles per period (the marks fall on whole periods); ``normal`` (3,): the wall's
+    outward normal, handle frame (None: the least-damped wall, :func:`wall_motion`); ``preload`` [m]: the surface's
+    distance beyond ``1.5 A |u . w|`` from the motion's centre (module docstring); ``max_force`` [N]: the loop's force
+    cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N); ``substeps``: the twin's integration
+    sub-steps per cycle; ``hand_stiffness`` [N/m]: the hand's (its damping scaled with its square root from
+    :data:`HAND_DAMPING`, the same damping ratio). The linear theory takes the hand's amplitude for the handle's: a
+    wall of stiffness ``K`` along the motion leaves the handle about ``k_h / (k_h + K)`` of it, so the hand must be
+    much stiffer than the wall (:func:`~nhh_pin.analysis.zwidth.twin_boundary.passivity_boundary` makes it 20 times
+    the highest wall).
+
+    Raises
+    ------
+    InputError
+        A bad argument; a pose where the cap has no wall along the normal.
     NhhError
         The simulation's (the twin's integrator, the loop's faults are counted in ``statuses``).
     """
@@ -166,43 +219,40 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     if amplitude is not None:
         amplitude = as_positive(amplitude, "amplitude", "m")
     settle, rate_hz = as_positive(settle, "settle", "s"), as_positive(rate_hz, "rate_hz", "Hz")
+    preload = as_positive(preload, "preload", "m")
     if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)) or periods < 1:
         raise InputError(f"periods: expected an integer >= 1, got {periods!r}")
     q = as_vector(q, device.model.nq, "q")
     errors = TwinErrors().without_coulomb() if errors is None else errors
     dt = 1.0 / rate_hz
     cap = StiffnessCap(device, errors.draw(device, seed), rate_hz)
-    wall_dir = least_damped_wall(cap, q)
+    wall_dir = wall_motion(cap, q, normal)
     placement = device.pose(q).placement
     R0, p0 = placement.rotation.copy(), placement.translation.copy()
-    normal = R0 @ wall_dir.normal[:3]
+    base_normal = R0 @ wall_dir.normal[:3]   # [base frame]
     w = wall_dir.motion
     step, turn, shaft = R0 @ w[:3], float(w[3]), R0[:, 2].copy()
     omega, period = 2.0 * math.pi * frequency, 1.0 / frequency
     ramp = 2.0 * period
     check_whole_cycles(rate_hz, frequency)
-    settings = SafetySettings(ramp_time=0.1)
+    settings = (SafetySettings(ramp_time=0.1) if max_force is None
+                else SafetySettings(ramp_time=0.1, max_force=as_positive(max_force, "max_force", "N")))
     reach = abs(float(wall_dir.normal @ w))   # the wall's normal displacement per unit of the motion
     stiffness = factor * wall_dir.cap
-    if amplitude is None:
-        amplitude = float(np.clip(math.sqrt(ENERGY / (math.pi * wall_dir.friction * omega)), *AMPLITUDES))
-        room = FORCE_SHARE * settings.max_force / stiffness - 1e-3   # [m] of penetration beyond the surface's 1 mm
-        if room <= 0:
-            raise InputError(f"a wall of {stiffness:.0f} N/m exceeds {FORCE_SHARE:g} of the loop's max_force "
-                             f"({settings.max_force:g} N) at 1 mm: no amplitude keeps it linear")
-        amplitude = min(amplitude, room / (2.5 * max(reach, 1e-9)))
-    A = amplitude
+    A = default_amplitude(wall_dir, stiffness, frequency, preload, settings.max_force) if amplitude is None else amplitude
 
     def a(t: float) -> float:
         s = t - settle
         return 0.0 if s <= 0 else A * min(1.0, s / ramp) * math.sin(omega * s)
 
-    surface = 1.5 * A * reach + 1e-3
-    wall = VirtualWall(p0 + surface * normal, normal, stiffness, 0.0)
-    hand = Hand(lambda t: p0 + step * a(t), stiffness=HAND_STIFFNESS, damping=HAND_DAMPING, tremor=0.0,
+    surface = 1.5 * A * reach + preload
+    wall = VirtualWall(p0 + surface * base_normal, base_normal, stiffness, 0.0)
+    hand_stiffness = as_positive(hand_stiffness, "hand_stiffness", "N/m")
+    hand_damping = HAND_DAMPING * math.sqrt(hand_stiffness / HAND_STIFFNESS)
+    hand = Hand(lambda t: p0 + step * a(t), stiffness=hand_stiffness, damping=hand_damping, tremor=0.0,
                 target_rotation=lambda t: pin.exp3(shaft * (turn * a(t))) @ R0,
                 rotational_stiffness=HAND_ROTATIONAL_STIFFNESS, rotational_damping=HAND_ROTATIONAL_DAMPING)
-    sim = SimulatedDevice(device, q, dt=dt, errors=errors, seed=seed, hand=hand)
+    sim = SimulatedDevice(device, q, dt=dt, errors=errors, seed=seed, hand=hand, substeps=substeps)
     loop = HapticLoop(device, wall, settings)
     ramp_cycles = int(math.ceil(settings.ramp_time / dt))
     deployed = DeployedLoop(loop, sim.encoders, sim.drive)

@@ -1,0 +1,185 @@
+"""The passivity boundary of a wall on the full twin, found by bisection on its stiffness.
+
+:func:`~nhh_pin.analysis.zwidth.twin_port.twin_port_energy` tells whether one wall (``factor`` times the stiffness
+cap at a pose, along a normal) absorbs the energy of a hand's motion (passive) or gives some back (active).
+:func:`passivity_boundary` bisects ``factor`` between a passive ``low`` and an active ``high`` wall for ``steps``
+steps, at one pose, direction and loop rate: the boundary lies in the bracket it returns, in units of the cap (1:
+the cap's own prediction, from the 1-DoF theory of a sampled wall with the device's viscous friction).
+
+**One motion for every run**: the amplitude and the preload are those the highest wall allows (the preload a quarter
+of the penetration at :data:`~nhh_pin.analysis.zwidth.twin_port.FORCE_SHARE` of the force limit, at most 1 mm, the
+force limit the least of the loop's ``max_force`` and what the motors deliver along the normal at the pose; the
+amplitude :func:`~nhh_pin.analysis.zwidth.twin_port.default_amplitude` with that preload), and the hand is
+:data:`HAND_RATIO` times as stiff as the highest wall (at least the study's 3e4 N/m) so that it imposes the motion: a
+softer hand leaves the handle only ``k_h / (k_h + K)`` of it. The factor is then the only change from run to run.
+
+**A verdict** is the sign of the energy summed over the periods the loop rendered throughout, and it is given only
+where the run says something (:func:`verdict`): no verdict if no period was rendered throughout, if the wall's force
+reached the force limit (a clipped or saturated wall is a constant force and reads as passive), if the handle left the
+wall, or if the sum is within :data:`RESOLUTION` standard errors of zero (the periods' energies scatter with the
+encoders' counts and the drives' noise: a sum that small is a coin flip). The endpoints are run first: if ``low``
+is not passive or ``high`` not active the boundary is outside the bracket or unresolved there, and the result says
+so (``bracketed`` False). A bisection step without a verdict stops it (``complete`` False) with the bracket it had:
+its width is then what the noise lets the experiment resolve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ...control import SafetySettings, StiffnessCap
+from ...errors import InputError
+from ...hardware.twin_errors import TwinErrors
+from ...model import Device
+from ...validation import as_positive, as_vector
+from .twin_port import (
+    DIRECTIONS,
+    FORCE_SHARE,
+    HAND_STIFFNESS,
+    TwinPortEnergy,
+    default_amplitude,
+    twin_port_energy,
+    wall_motion,
+)
+
+__all__ = ["HAND_RATIO", "RESOLUTION", "PassivityBoundary", "passivity_boundary", "verdict"]
+
+#: The largest preload [m] (less where a stiff wall needs it).
+PRELOAD = 1e-3
+#: The hand's stiffness over the highest wall's (the handle then moves ~0.95 of the hand's motion).
+HAND_RATIO = 20.0
+#: A sum of the periods' energies within this many standard errors of zero has no verdict.
+RESOLUTION = 2.0
+
+
+def verdict(run: TwinPortEnergy, max_force: float) -> tuple[bool | None, str]:
+    """``(passive, why)`` of one run: True passive, False active, None no verdict, and the reason (module docstring).
+
+    ``max_force`` [N]: the force limit of the run (the loop's cap, or the motors' along the normal if less).
+    """
+    clean = run.per_period[~run.interrupted]
+    if not clean.size:
+        return None, "no period rendered throughout"
+    if not run.peak_force < max_force:
+        return None, f"the wall's force reached the limit, max_force ({run.peak_force:.1f} N >= {max_force:g} N)"
+    if not run.depth > 0:
+        return None, "the handle left the wall"
+    total = float(np.sum(clean))
+    if clean.size >= 2:
+        error = float(np.std(clean, ddof=1)) * math.sqrt(clean.size)   # the sum's standard error
+        if abs(total) <= RESOLUTION * error:
+            return None, f"unresolved: {total * 1e6:+.2f} uJ within {RESOLUTION:g} x {error * 1e6:.2f} uJ"
+    return total > 0, "passive" if total > 0 else "active"
+
+
+@dataclass(frozen=True)
+class PassivityBoundary:
+    """A bisection's result (module docstring).
+
+    ``low``, ``high``: the bracket, in units of the cap (the last passive and the first active factor);
+    ``cap`` [N/m]: the cap of the wall along ``direction`` at the pose and rate; ``amplitude`` [m or rad],
+    ``preload`` [m], ``hand_stiffness`` [N/m]: the motion every run kept; ``force_limit`` [N]: the least of the loop's
+    ``max_force`` and what the motors deliver along the normal at the pose (their peak efforts), which the motion
+    keeps the wall below; ``runs``: ``(factor, run, why)`` in the
+    order run (``why``: :func:`verdict`'s reason); ``bracketed``: the endpoints were passive and active;
+    ``complete``: every run had a verdict.
+    """
+
+    direction: str
+    rate_hz: float
+    low: float
+    high: float
+    cap: float
+    amplitude: float
+    preload: float
+    hand_stiffness: float
+    force_limit: float
+    runs: tuple[tuple[float, TwinPortEnergy, str], ...]
+    bracketed: bool
+    complete: bool
+
+    @property
+    def boundary(self) -> float:
+        """The bracket's middle, in units of the cap (NaN unless bracketed)."""
+        return 0.5 * (self.low + self.high) if self.bracketed else math.nan
+
+    @property
+    def interpolated(self) -> float:
+        """Where the line through the bracket ends' energies crosses zero, in units of the cap (NaN unless bracketed).
+
+        The linear theory's energy is linear in the stiffness (``(1 - factor) pi b omega A^2`` per period), so this
+        is a finer estimate than :attr:`boundary`, within the bracket by construction.
+        """
+        if not self.bracketed:
+            return math.nan
+        energy = {f: r.energy for f, r, _ in self.runs}
+        e0, e1 = energy[self.low], energy[self.high]
+        return self.low + (self.high - self.low) * e0 / (e0 - e1)
+
+
+def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least damped", rate_hz: float = 1000.0,
+                       seed: int = 11, low: float = 0.7, high: float = 1.5, steps: int = 4,
+                       errors: TwinErrors | None = None, frequency: float = 2.0, periods: int = 4,
+                       max_force: float | None = None, substeps: int = 4) -> PassivityBoundary:
+    """Bisect the wall's stiffness between ``low`` and ``high`` times the cap (module docstring).
+
+    ``direction``: a key of :data:`~nhh_pin.analysis.zwidth.twin_port.DIRECTIONS` (the wall's outward normal,
+    handle frame); the twin ``seed`` with ``errors`` (default: the realistic twin without its Coulomb friction); the
+    loop at ``rate_hz``; the motion at ``frequency`` [Hz], ``periods`` measured; ``max_force`` [N]: the loop's force
+    cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N; an axial wall needs more, docs);
+    ``substeps``: the twin's integration sub-steps per cycle.
+
+    Raises
+    ------
+    InputError
+        An unknown direction; ``low`` not below ``high``; ``steps`` not a whole number in [0, 20]; a bad argument of
+        :func:`~nhh_pin.analysis.zwidth.twin_port.twin_port_energy`.
+    """
+    if not isinstance(direction, str) or direction not in DIRECTIONS:
+        raise InputError(f"direction: expected one of {sorted(DIRECTIONS)}, got {direction!r}")
+    low, high = as_positive(low, "low", "x the cap"), as_positive(high, "high", "x the cap")
+    if not low < high:
+        raise InputError(f"low, high: expected low < high, got {low:g}, {high:g}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 0 <= steps <= 20:
+        raise InputError(f"steps: expected a whole number in [0, 20], got {steps!r}")
+    rate_hz, frequency = as_positive(rate_hz, "rate_hz", "Hz"), as_positive(frequency, "frequency", "Hz")
+    q = as_vector(q, device.model.nq, "q")
+    errors = TwinErrors().without_coulomb() if errors is None else errors
+    normal = DIRECTIONS[direction]
+    wall = wall_motion(StiffnessCap(device, errors.draw(device, seed), rate_hz), q, normal)
+    # the motion the highest wall allows, kept for every run
+    max_force = SafetySettings().max_force if max_force is None else as_positive(max_force, "max_force", "N")
+    # what the motors deliver along the normal here: a force beyond it saturates them, a clip like max_force's
+    per_newton = np.abs(device.terms(q, check_closure=False, gravity=False).Jt.T @ wall.normal)   # [N m or N] / N
+    capacity = float(np.min(device.transmission.peak_joint_efforts / np.maximum(per_newton, 1e-300)))
+    limit = min(max_force, capacity)
+    preload = min(PRELOAD, 0.25 * FORCE_SHARE * limit / (high * wall.cap))
+    amplitude = default_amplitude(wall, high * wall.cap, frequency, preload, limit)
+    hand = max(HAND_STIFFNESS, HAND_RATIO * high * wall.cap)
+    runs: list[tuple[float, TwinPortEnergy, str]] = []
+
+    def judge(factor: float) -> bool | None:
+        r = twin_port_energy(device, q, factor, errors, seed, amplitude, frequency, periods, rate_hz=rate_hz,
+                             normal=normal, preload=preload, max_force=max_force, substeps=substeps,
+                             hand_stiffness=hand)
+        passive, why = verdict(r, limit)
+        runs.append((factor, r, why))
+        return passive
+
+    lo, hi = judge(low), judge(high)
+    bracketed, complete = lo is True and hi is False, lo is not None and hi is not None
+    a, b = low, high
+    if bracketed:
+        for _ in range(steps):
+            mid = 0.5 * (a + b)
+            v = judge(mid)
+            if v is None:
+                complete = False
+                break
+            a, b = (mid, b) if v else (a, mid)
+    return PassivityBoundary(direction, rate_hz, a, b, wall.cap, amplitude, preload, hand, limit, tuple(runs),
+                             bracketed, complete)
