@@ -170,9 +170,9 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions)), fontsize=8, frameon=False)
     fig.suptitle(f"Passivity boundary of a wall (B = 0) on the full twin (seed {seed}, Coulomb friction zeroed), by "
-                 f"bisection ({steps} steps at most)\nmarkers: where the line through the bracket's two energies crosses "
-                 f"zero; bars: the bracket; open triangles: outside the range; crosses: an end without a verdict; "
-                 f"dotted: the cap", fontsize=9)
+                 f"bisection ({steps} steps at most)\nmarkers: where the line through the bracket ends' energies per "
+                 f"period crosses zero; bars: the bracket; open triangles: outside the range; crosses: an end without "
+                 f"a verdict; dotted: the cap", fontsize=9)
     fig.tight_layout(rect=(0, 0.12, 1, 0.95))
     fig.savefig(path, dpi=130)
     plt.close(fig)

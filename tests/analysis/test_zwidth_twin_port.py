@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 import nhh_pin
-from nhh_pin.analysis.zwidth.twin_boundary import RESOLUTION, passivity_boundary, verdict
+from nhh_pin.analysis.zwidth.twin_boundary import RESOLUTION, PassivityBoundary, passivity_boundary, verdict
 from nhh_pin.analysis.zwidth.twin_port import DIRECTIONS, TwinPortEnergy, twin_port_energy, wall_motion
 from nhh_pin.control import StiffnessCap
 from nhh_pin.control.stiffness import least_friction
+from nhh_pin.control.wrench import solve_wrench
 from nhh_pin.errors import InputError
 from nhh_pin.hardware import TwinErrors
 
@@ -76,8 +77,10 @@ def test_a_wall_along_a_stated_normal_has_its_caps_cap_and_the_least_dissipating
 
 
 def test_a_verdict_only_where_the_run_says_something():
-    """The sign of the rendered periods' sum, and no verdict without a rendered period, with the wall's force at the
-    cap, with the handle out of the wall, or with the sum within two standard errors of zero."""
+    """The sign of the rendered periods' sum, and no verdict with fewer than two rendered periods, a non-finite
+    energy, the wall's force at the limit (or unknown), the handle out of the wall, or the sum within two standard
+    errors of zero. The interpolated boundary uses each end's energy per rendered period: two runs of the same
+    energy per period, one with a period cut, give the same line."""
     def run(per_period, interrupted=None, peak=5.0, depth=1e-3):
         per_period = np.asarray(per_period, dtype=float)
         cut = np.zeros(per_period.size, dtype=bool) if interrupted is None else np.asarray(interrupted, dtype=bool)
@@ -85,8 +88,10 @@ def test_a_verdict_only_where_the_run_says_something():
 
     assert verdict(run([3e-5, 2.5e-5, 3.5e-5]), 10.0) == (True, "passive")
     assert verdict(run([-3e-5, -2.5e-5, -3.5e-5]), 10.0) == (False, "active")
-    assert verdict(run([5e-5, -9e-5, 9e-5], [True, False, True]), 10.0) == (False, "active")   # one rendered
-    for r, why in ((run([1e-5, 1e-5], [True, True]), "no period"), (run([1e-5, 1e-5], peak=10.0), "max_force"),
+    assert verdict(run([5e-5, -9e-5, -8e-5, 9e-5], [True, False, False, True]), 10.0) == (False, "active")
+    for r, why in ((run([1e-5, 1e-5], [True, True]), "0 period"), (run([9e-5, 1e-30], [True, False]), "1 period"),
+                   (run([1e-5]), "fewer than two"), (run([1e-5, np.nan, 2e-5]), "not finite"),
+                   (run([1e-5, 1e-5], peak=10.0), "reached the limit"), (run([1e-5, 1e-5], peak=np.nan), "unknown"),
                    (run([1e-5, 1e-5], depth=0.0), "left the wall"), (run([1.8e-5, -9e-5, -15e-5, 0.9e-5]), "unresolved")):
         passive, reason = verdict(r, 10.0)
         assert passive is None and why in reason, reason
@@ -95,6 +100,12 @@ def test_a_verdict_only_where_the_run_says_something():
     sd = float(np.std(e, ddof=1)) * 2.0
     assert verdict(run(e + 2.01 * RESOLUTION / 2 * sd / 4), 10.0)[0] is True
     assert verdict(run(e + 1.99 * RESOLUTION / 2 * sd / 4), 10.0)[0] is None
+    # passive at 0.8 (+30 uJ per period, one of four periods cut), active at 1.2 (-10 uJ per period, all four):
+    # the line through the means crosses zero at 0.8 + 0.4 * 30 / 40 = 1.1 (through the sums, 90 / 130: 1.077)
+    low, high = run([3e-5, 2.9e-5, 9.9, 3.1e-5], [False, False, True, False]), run([-1e-5, -0.9e-5, -1.1e-5, -1e-5])
+    b = PassivityBoundary("lateral x", 1000.0, 0.8, 1.2, 100.0, 0.01, 1e-3, 3e4, 10.0,
+                          ((0.8, low, "passive"), (1.2, high, "active")), True, True)
+    assert b.interpolated == pytest.approx(1.1, rel=1e-9) and b.boundary == pytest.approx(1.0)
 
 
 def test_the_bisection_keeps_a_passive_low_and_an_active_high_wall(dev, pose):
@@ -143,16 +154,19 @@ def test_an_axial_wall_with_the_force_cap_raised_moves_linearly(dev, pose):
 
 
 def test_the_motion_keeps_the_wall_below_what_the_motors_deliver(dev):
-    """At the generalisation test's eighth pose the motors deliver only ~5 N along the handle's y (the loop's cap is
-    10 N): the force limit is theirs, and the wall's peak force stays below it. Along x at the first pose it is the
-    loop's 10 N."""
+    """At the generalisation test's eighth pose the motors deliver only ~5 N along the handle's y beyond the gravity
+    compensation (the loop's cap is 10 N): the force limit is theirs, checked against the renderer (at 0.98 of it
+    the wall's force is rendered with no motor saturated; at 1.05 one saturates), and the wall's peak force stays
+    below 0.8 of it. Along x at the first pose it is the loop's 10 N."""
     rng = np.random.default_rng(2028)
     q = [dev.ik(*dev.random_pose(rng)) for _ in range(8)][7]
-    Jt = dev.terms(q).Jt
-    motors = float(np.min(dev.transmission.peak_joint_efforts / np.abs(Jt.T @ np.array([0.0, 1.0, 0.0, 0.0]))))
-    assert motors < 8.0
-    b = passivity_boundary(dev, q, "lateral y", steps=0, periods=1)
-    assert b.force_limit == pytest.approx(motors, rel=1e-9)
+    b = passivity_boundary(dev, q, "lateral y", steps=0, periods=2)
+    assert b.force_limit < 8.0
+    n = dev.pose(q).placement.rotation[:, 1]   # the handle's y, base frame: the wall's outward normal
+    inside = solve_wrench(q, np.r_[0.98 * b.force_limit * n, 0, 0, 0], device=dev)
+    assert not np.any(inside.saturated) and inside.status == "exact"
+    beyond = solve_wrench(q, np.r_[1.05 * b.force_limit * n, 0, 0, 0], device=dev)
+    assert np.any(beyond.saturated)
     for _, r, _ in b.runs:
         assert 0 < r.peak_force < 0.8 * b.force_limit * 1.05
 

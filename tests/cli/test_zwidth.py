@@ -90,17 +90,19 @@ def test_the_full_twin_check_one_pose(tmp_path):
 
 
 def test_the_full_twin_bisection_one_pose(tmp_path):
-    """nhh-zwidth-twin --bisect 1 on one pose, lateral y, one period per run: three runs (the two ends, then the
+    """nhh-zwidth-twin --bisect 1 on one pose, lateral y, two periods per run: three runs (the two ends, then the
     middle), the bracket in the JSON and the table, the figure written; --bisect with one factor, factors out of
     order, too many steps or an amplitude refused, and --directions without --bisect."""
     out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--bisect", "1",
-                          "--directions", "lateral y", "--periods", "1", "--workers", "1", "--out", str(tmp_path)],
+                          "--directions", "lateral y", "--periods", "2", "--workers", "1", "--out", str(tmp_path)],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     (row,) = json.loads((tmp_path / "zwidth_twin_boundaries.json").read_text())["boundaries"]
     assert row["direction"] == "lateral y" and row["bracketed"] and len(row["runs"]) == 3
     assert [r["factor"] for r in row["runs"]] == [0.7, 1.5, 1.1]
-    assert row["high"] - row["low"] == pytest.approx(0.4) and row["max_force_N"] == 10.0   # axial walls only get more
+    decided = row["runs"][2]["verdict"] in ("passive", "active")   # the middle run may be within the noise
+    assert row["high"] - row["low"] == pytest.approx(0.4 if decided else 0.8) and row["complete"] == decided
+    assert row["max_force_N"] == 10.0   # axial walls only get more
     assert row["low"] < row["interpolated"] < row["high"]
     assert (f"| paper | 0 | 1000 | lateral y | {row['cap_N_per_m']:.0f} | {row['low']:.3f}-{row['high']:.3f} | "
             f"{row['interpolated']:.3f} |") in out.stdout

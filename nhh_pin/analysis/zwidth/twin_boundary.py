@@ -8,19 +8,23 @@ the cap's own prediction, from the 1-DoF theory of a sampled wall with the devic
 
 **One motion for every run**: the amplitude and the preload are those the highest wall allows (the preload a quarter
 of the penetration at :data:`~nhh_pin.analysis.zwidth.twin_port.FORCE_SHARE` of the force limit, at most 1 mm, the
-force limit the least of the loop's ``max_force`` and what the motors deliver along the normal at the pose; the
-amplitude :func:`~nhh_pin.analysis.zwidth.twin_port.default_amplitude` with that preload), and the hand is
-:data:`HAND_RATIO` times as stiff as the highest wall (at least the study's 3e4 N/m) so that it imposes the motion: a
-softer hand leaves the handle only ``k_h / (k_h + K)`` of it. The factor is then the only change from run to run.
+force limit the least of the loop's ``max_force`` and what the motors deliver along the normal at the pose beyond the
+gravity compensation; the amplitude :func:`~nhh_pin.analysis.zwidth.twin_port.default_amplitude` with that preload),
+and the hand is :data:`HAND_RATIO` times as stiff as the highest wall (at least the study's 3e4 N/m) so that it
+imposes the motion: a softer hand leaves the handle only ``k_h / (k_h + K)`` of it (with this one the handle
+follows 0.95-0.98 of it between the ends). The factor is then nearly the only change from run to run.
 
 **A verdict** is the sign of the energy summed over the periods the loop rendered throughout, and it is given only
-where the run says something (:func:`verdict`): no verdict if no period was rendered throughout, if the wall's force
-reached the force limit (a clipped or saturated wall is a constant force and reads as passive), if the handle left the
-wall, or if the sum is within :data:`RESOLUTION` standard errors of zero (the periods' energies scatter with the
-encoders' counts and the drives' noise: a sum that small is a coin flip). The endpoints are run first: if ``low``
-is not passive or ``high`` not active the boundary is outside the bracket or unresolved there, and the result says
-so (``bracketed`` False). A bisection step without a verdict stops it (``complete`` False) with the bracket it had:
-its width is then what the noise lets the experiment resolve.
+where the run says something (:func:`verdict`): no verdict if fewer than two periods were rendered throughout (or
+one's energy is not finite), if the wall's force reached the force limit (a clipped or saturated wall is a constant
+force and reads as passive), if the handle left the wall, or if the sum is within :data:`RESOLUTION` standard errors
+of zero (the periods' energies scatter with the encoders' counts and the drives' noise: a sum that small is a coin
+flip; with four periods, three degrees of freedom, two standard errors are about an 86 % two-sided test, and the
+periods' energies are anticorrelated, lag-1 about -0.36 in the study's runs, as a stored energy that telescopes makes
+them, so the rule is conservative). The endpoints are run first: if ``low`` is not passive or ``high`` not active the
+boundary is outside the bracket or unresolved there, and the result says so (``bracketed`` False). A bisection step
+without a verdict stops it (``complete`` False) with the bracket it had: its width is then what the noise lets the
+experiment resolve.
 """
 
 from __future__ import annotations
@@ -59,20 +63,23 @@ RESOLUTION = 2.0
 def verdict(run: TwinPortEnergy, max_force: float) -> tuple[bool | None, str]:
     """``(passive, why)`` of one run: True passive, False active, None no verdict, and the reason (module docstring).
 
-    ``max_force`` [N]: the force limit of the run (the loop's cap, or the motors' along the normal if less).
+    ``max_force`` [N]: the force limit of the run (the loop's cap, or the motors' along the normal if less). A verdict
+    needs at least two periods rendered throughout (their scatter is the noise the sum is judged against), every
+    one's energy finite.
     """
     clean = run.per_period[~run.interrupted]
-    if not clean.size:
-        return None, "no period rendered throughout"
+    if clean.size < 2:
+        return None, f"{clean.size} period(s) rendered throughout: fewer than two"
+    if not np.all(np.isfinite(clean)):
+        return None, "a period's energy is not finite"
     if not run.peak_force < max_force:
-        return None, f"the wall's force reached the limit, max_force ({run.peak_force:.1f} N >= {max_force:g} N)"
+        return None, f"the wall's force reached the limit or is unknown ({run.peak_force:.1f} N, limit {max_force:g} N)"
     if not run.depth > 0:
         return None, "the handle left the wall"
     total = float(np.sum(clean))
-    if clean.size >= 2:
-        error = float(np.std(clean, ddof=1)) * math.sqrt(clean.size)   # the sum's standard error
-        if abs(total) <= RESOLUTION * error:
-            return None, f"unresolved: {total * 1e6:+.2f} uJ within {RESOLUTION:g} x {error * 1e6:.2f} uJ"
+    error = float(np.std(clean, ddof=1)) * math.sqrt(clean.size)   # the sum's standard error
+    if abs(total) <= RESOLUTION * error:
+        return None, f"unresolved: {total * 1e6:+.2f} uJ within {RESOLUTION:g} x {error * 1e6:.2f} uJ"
     return total > 0, "passive" if total > 0 else "active"
 
 
@@ -83,8 +90,8 @@ class PassivityBoundary:
     ``low``, ``high``: the bracket, in units of the cap (the last passive and the first active factor);
     ``cap`` [N/m]: the cap of the wall along ``direction`` at the pose and rate; ``amplitude`` [m or rad],
     ``preload`` [m], ``hand_stiffness`` [N/m]: the motion every run kept; ``force_limit`` [N]: the least of the loop's
-    ``max_force`` and what the motors deliver along the normal at the pose (their peak efforts), which the motion
-    keeps the wall below; ``runs``: ``(factor, run, why)`` in the
+    ``max_force`` and what the motors deliver along the normal at the pose (their peak efforts less the gravity
+    compensation), which the motion keeps the wall below; ``runs``: ``(factor, run, why)`` in the
     order run (``why``: :func:`verdict`'s reason); ``bracketed``: the endpoints were passive and active;
     ``complete``: every run had a verdict.
     """
@@ -109,15 +116,16 @@ class PassivityBoundary:
 
     @property
     def interpolated(self) -> float:
-        """Where the line through the bracket ends' energies crosses zero, in units of the cap (NaN unless bracketed).
+        """Where the line through the bracket ends' energies per rendered period crosses zero, in units of the cap.
 
-        The linear theory's energy is linear in the stiffness (``(1 - factor) pi b omega A^2`` per period), so this
-        is a finer estimate than :attr:`boundary`, within the bracket by construction.
+        NaN unless bracketed. The linear theory's energy is linear in the stiffness (``(1 - factor) pi b omega A^2``
+        per period), so this is a finer estimate than :attr:`boundary`, within the bracket by construction (the
+        ends' mean energies per period: the two runs may have rendered different numbers of periods).
         """
         if not self.bracketed:
             return math.nan
-        energy = {f: r.energy for f, r, _ in self.runs}
-        e0, e1 = energy[self.low], energy[self.high]
+        mean = {f: float(np.mean(r.per_period[~r.interrupted])) for f, r, _ in self.runs}   # per rendered period
+        e0, e1 = mean[self.low], mean[self.high]
         return self.low + (self.high - self.low) * e0 / (e0 - e1)
 
 
@@ -153,9 +161,13 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     wall = wall_motion(StiffnessCap(device, errors.draw(device, seed), rate_hz), q, normal)
     # the motion the highest wall allows, kept for every run
     max_force = SafetySettings().max_force if max_force is None else as_positive(max_force, "max_force", "N")
-    # what the motors deliver along the normal here: a force beyond it saturates them, a clip like max_force's
-    per_newton = np.abs(device.terms(q, check_closure=False, gravity=False).Jt.T @ wall.normal)   # [N m or N] / N
-    capacity = float(np.min(device.transmission.peak_joint_efforts / np.maximum(per_newton, 1e-300)))
+    # what the motors deliver along the normal here beyond the gravity compensation they also pay (the wall only
+    # pushes, along +normal): a force beyond it saturates them, a clip like max_force's
+    terms = device.terms(q, check_closure=False, gravity=True)
+    per_newton = terms.Jt.T @ wall.normal   # joint efforts [N m x 3, N] per N of the wall
+    room = device.transmission.peak_joint_efforts - np.sign(per_newton) * terms.tau_g
+    capacity = float(np.min(np.where(per_newton != 0, np.maximum(room, 0.0) / np.maximum(np.abs(per_newton), 1e-300),
+                                     math.inf)))
     limit = min(max_force, capacity)
     preload = min(PRELOAD, 0.25 * FORCE_SHARE * limit / (high * wall.cap))
     amplitude = default_amplitude(wall, high * wall.cap, frequency, preload, limit)
