@@ -18,6 +18,13 @@ and stops the bisection); for an axial wall the loop's force cap is raised to --
 (default 40: the same amplitude at every rate; an axial wall at the cap, ~11 kN/m at 1 kHz, needs more than the
 default 10 N to move linearly; a lateral one keeps 10 N, which keeps its motors unsaturated); writes
 zwidth_twin_boundaries.json and a figure of the boundaries in units of the cap.
+
+--bisect N --damping-ratio R: the walls are damped, B = R times the least friction b along the normal, and the
+factors are in units of the damped wall's cap (its damping through the loop's velocity filter); the motion runs at
+the frequency where that cap's condition binds (100-250 Hz; --frequency to choose another), 40 periods measured
+after 0.3 s of lead-in, and the verdict is the energy balance (the viscous friction's dissipation less the motors'
+work: at those frequencies the hand's work across the sampled port carries the integrator's share); the figure
+then also shows the theory's boundary with the filter and with the backward difference alone.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from ._common import (
     add_design_pair_arguments,
     design_pair,
     make_parser,
+    nonnegative_float,
     nonnegative_int,
     positive_float,
     positive_int,
@@ -63,10 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--amplitude", type=positive_float, default=None,
                         help="of the motion [m or rad] (default: the one at which its viscous friction dissipates "
                              "1e-4 J per period, within 0.01-0.03)")
-    parser.add_argument("--frequency", type=positive_float, default=2.0, help="of the motion [Hz]")
+    parser.add_argument("--frequency", type=positive_float, default=None,
+                        help="of the motion [Hz] (default 2; with --damping-ratio, where the damped cap binds)")
+    parser.add_argument("--damping-ratio", type=nonnegative_float, default=0.0,
+                        help="with --bisect: the walls' damping over the least friction along their normal (see above)")
     parser.add_argument("--rates", type=positive_float, nargs="+", default=[1000.0],
                         help="the loop's rates [Hz] (the cap is made per rate; each a whole number of cycles per period)")
-    parser.add_argument("--periods", type=positive_int, default=4, help="periods measured")
+    parser.add_argument("--periods", type=positive_int, default=None,
+                        help="periods measured (default 4; 40 with --damping-ratio)")
     parser.add_argument("--bisect", type=nonnegative_int, default=None, metavar="N",
                         help="bisection steps between the two --factors, per direction (see above)")
     parser.add_argument("--directions", nargs="+", choices=list(DIRECTIONS), default=None,
@@ -109,20 +121,21 @@ def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | No
     return row
 
 
-def _bisect_task(job: tuple[str, Design, int, np.ndarray, float, str, int, float, float, int, float, float, int, int]
-                 ) -> dict[str, Any]:
-    name, design, index, q, rate, direction, seed, low, high, steps, force, frequency, periods, substeps = job
+def _bisect_task(job: tuple[str, Design, int, np.ndarray, float, str, int, float, float, int, float, float | None,
+                            int | None, int, float]) -> dict[str, Any]:
+    name, design, index, q, rate, direction, seed, low, high, steps, force, frequency, periods, substeps, ratio = job
     row: dict[str, Any] = {"design": name, "pose": index, "rate_hz": rate, "direction": direction}
     try:
         b = passivity_boundary(Device(design), q, direction, rate, seed, low, high, steps, frequency=frequency,
-                               periods=periods, max_force=force, substeps=substeps)
+                               periods=periods, max_force=force, substeps=substeps, damping_ratio=ratio)
     except NhhError as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
     row.update(low=b.low, high=b.high, interpolated=b.interpolated if b.bracketed else None, bracketed=b.bracketed,
                complete=b.complete, cap_N_per_m=b.cap,
                amplitude=b.amplitude, preload_mm=b.preload * 1e3, max_force_N=force, force_limit_N=b.force_limit,
-               hand_N_per_m=b.hand_stiffness,
+               hand_N_per_m=b.hand_stiffness, damping_N_s_per_m=b.damping, frequency_hz=b.frequency,
+               theory=b.theory, backward_difference=b.backward_difference, measure=b.measure,
                runs=[{"factor": f, "total_uJ": r.energy * 1e6 if np.isfinite(r.energy) else None,
                       "theory_uJ": r.theory * 1e6 * int(np.sum(~r.interrupted)),
                       "interrupted": int(np.sum(r.interrupted)), "peak_force_N": r.peak_force, "verdict": why,
@@ -130,12 +143,13 @@ def _bisect_task(job: tuple[str, Design, int, np.ndarray, float, str, int, float
     return row
 
 
-def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: int) -> Path:
+def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: int, damping_ratio: float = 0.0) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     designs = list(dict.fromkeys(str(r["design"]) for r in rows))
     rates = sorted({float(r["rate_hz"]) for r in rows})
+    damped = damping_ratio > 0
     directions = list(dict.fromkeys(str(r["direction"]) for r in rows))
     fig, axes = plt.subplots(1, len(designs), figsize=(6.4 * len(designs), 4.4), squeeze=False, sharey=True)
     colours, markers = plt.get_cmap("tab10"), "os^D"
@@ -153,6 +167,10 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
                 at = np.array([float(r["interpolated"]) if r["bracketed"] else math.nan for r in sel])
                 ax.errorbar(x[ok], at[ok], yerr=np.vstack([at - lo, hi - at])[:, ok], fmt=markers[i % 4],
                             color=colours(j), ms=5, capsize=2, label=f"{direction}, {rate / 1000:g} kHz")
+                if damped:   # the theory's boundaries at each run's frequency: with the loop's filter, without
+                    for xk, r in zip(x, sel, strict=True):
+                        ax.plot([xk - 0.02, xk + 0.02], [r["theory"]] * 2, "-", color=colours(j), lw=1.5)
+                        ax.plot([xk - 0.02, xk + 0.02], [r["backward_difference"]] * 2, "--", color=colours(j), lw=1.0)
                 for xk, r in zip(x[~ok], [r for r, k in zip(sel, ok, strict=True) if not k], strict=True):
                     (f0, e0, v0), (f1, e1, v1) = ((run["factor"], run["total_uJ"], run["verdict"]) for run in r["runs"][:2])
                     if v0 == "active":   # the low end already active: the boundary is below it
@@ -166,14 +184,18 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
         ax.set_xlim(-0.5, len(poses) - 0.5)
         ax.set_title(f"{design} design", fontsize=10)
         ax.grid(True, alpha=0.3)
-    axes[0, 0].set_ylabel("passivity boundary / stiffness cap [-]")
+    axes[0, 0].set_ylabel("passivity boundary / the damped wall's cap [-]" if damped
+                          else "passivity boundary / stiffness cap [-]")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions)), fontsize=8, frameon=False)
-    fig.suptitle(f"Passivity boundary of a wall (B = 0) on the full twin (seed {seed}, Coulomb friction zeroed), by "
+    wall = f"a damped wall (B = {damping_ratio:g} b)" if damped else "a wall (B = 0)"
+    extra = ("\nat the frequency where the damped cap binds, energy balance; solid ticks: the theory with the loop's "
+             "velocity filter, dashed: with the backward difference alone" if damped else "")
+    fig.suptitle(f"Passivity boundary of {wall} on the full twin (seed {seed}, Coulomb friction zeroed), by "
                  f"bisection ({steps} steps at most)\nmarkers: where the line through the bracket ends' energies per "
                  f"period crosses zero; bars: the bracket; open triangles: outside the range; crosses: an end without "
-                 f"a verdict; dotted: the cap", fontsize=9)
-    fig.tight_layout(rect=(0, 0.12, 1, 0.95))
+                 f"a verdict; dotted: the cap{extra}", fontsize=9)
+    fig.tight_layout(rect=(0, 0.12, 1, 0.93 if damped else 0.95))
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
@@ -189,33 +211,38 @@ def _bisect(args: argparse.Namespace, designs: list[tuple[str, Design]], rates: 
     per_khz = 40.0 if args.bisect_force is None else args.bisect_force
     default = SafetySettings().max_force
     jobs = [(name, d, i, q, rate, direction, args.seed, low, high, args.bisect,
-             per_khz * rate / 1000.0 if direction == "axial" else default, args.frequency, args.periods, args.substeps)
+             per_khz * rate / 1000.0 if direction == "axial" else default, args.frequency, args.periods, args.substeps,
+             args.damping_ratio)
             for name, d in designs
             for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed))
             for rate in rates for direction in directions]
     rows = _in_parallel(_bisect_task, jobs, args.workers, "boundaries", "boundary")
     print("| design | pose | rate [Hz] | direction | cap [N/m] | boundary / cap: bracket | interpolated | "
-          "motion amplitude [mm or mrad] | runs interrupted |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "motion amplitude [mm or mrad] | runs interrupted | frequency [Hz] | theory: filtered, backward difference |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "error" in r:
-            print(f"| {r['design']} | {r['pose']} | {r['rate_hz']:g} | {r['direction']} | {r['error']} | | | | |")
+            print(f"| {r['design']} | {r['pose']} | {r['rate_hz']:g} | {r['direction']} | {r['error']} | | | | | | |")
             continue
         where = (f"{r['low']:.3f}-{r['high']:.3f}" if r["bracketed"] else "not bracketed") + (
             "" if r["complete"] else " (stopped: no verdict)")
         cut = sum(1 for run in r["runs"] if run["interrupted"])
         inter = f"{r['interpolated']:.3f}" if r["interpolated"] is not None else "-"
         print(f"| {r['design']} | {r['pose']} | {r['rate_hz']:g} | {r['direction']} | {r['cap_N_per_m']:.0f} | {where} | "
-              f"{inter} | {float(r['amplitude']) * 1e3:.2f} | {cut} of {len(r['runs'])} |")
+              f"{inter} | {float(r['amplitude']) * 1e3:.2f} | {cut} of {len(r['runs'])} | {r['frequency_hz']:.1f} | "
+              f"{r['theory']:.3f}, {r['backward_difference']:.3f} |")
     ok = [r for r in rows if r.get("bracketed")]
     mid = np.array([float(r["interpolated"]) for r in ok])
     if mid.size:
         print(f"{len(ok)} of {len(rows)} boundaries bracketed: boundary / cap (interpolated) {mid.min():.3f}-"
               f"{mid.max():.3f} (median {np.median(mid):.3f})")
-    path = args.out / "zwidth_twin_boundaries.json"
+    stem = "zwidth_twin_damped" if args.damping_ratio > 0 else "zwidth_twin_boundaries"
+    path = args.out / f"{stem}.json"
     path.write_text(json.dumps({"seed": args.seed, "pose_seed": args.pose_seed, "rates_hz": rates, "steps": args.bisect,
-                                "substeps": args.substeps, "boundaries": rows}, indent=1))
-    print(wrote([path, _boundary_figure(args.out / "zwidth_twin_boundaries.png", rows, args.seed, args.bisect)]))
+                                "substeps": args.substeps, "damping_ratio": args.damping_ratio, "boundaries": rows},
+                               indent=1))
+    print(wrote([path, _boundary_figure(args.out / f"{stem}.png", rows, args.seed, args.bisect,
+                                               args.damping_ratio)]))
     return 0
 
 
@@ -225,7 +252,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     designs = design_pair(args)
     rates = list(dict.fromkeys(args.rates))
-    for rate in rates:  # refused before any run: each period a whole number of cycles
+    damped = args.damping_ratio > 0
+    if damped and args.bisect is None:
+        raise InputError("--damping-ratio is for --bisect only")
+    if not damped:
+        args.frequency = 2.0 if args.frequency is None else args.frequency
+        args.periods = 4 if args.periods is None else args.periods
+    for rate in rates if args.frequency is not None else ():  # refused before any run: whole cycles per period
         try:
             check_whole_cycles(rate, args.frequency)
         except InputError as exc:

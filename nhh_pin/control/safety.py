@@ -47,7 +47,7 @@ from ..errors import InputError
 from ..model.handle import SingularityBlend
 from ..validation import as_vector
 from .laws import limit_wrench_into, output_into
-from .stiffness import StiffnessCap
+from .stiffness import VELOCITY_CUTOFF, StiffnessCap
 
 __all__ = ["DRIVE_FAULT_KINDS", "FAULT_KINDS", "DriveFault", "Event", "FaultKind", "FaultMode", "SafetySettings",
            "Watchdog", "check_motor_limits", "drive_fault_of", "fault_stamp", "limit_wrench", "slew_limit"]
@@ -193,7 +193,8 @@ class SafetySettings:
         The largest wall impedance per pose at the loop's rate (:mod:`~nhh_pin.control.stiffness`); None (the
         default): no cap. Make it for the rate the loop runs at (the cap does not measure it: a 1 kHz cap on a
         loop at 500 Hz is twice too high), with the friction of the device it runs on; the loop checks that it was
-        made for its design. Settings holding one compare equal only with the same cap object.
+        made for its design, and these settings that it was made for their ``velocity_cutoff`` (a wall's damping acts
+        through that filter). Settings holding one compare equal only with the same cap object.
     """
 
     ramp_time: float = 0.5
@@ -204,7 +205,7 @@ class SafetySettings:
     max_speed: float = 2.0
     stale_timeout: float = 0.005
     min_dt: float = 1e-5
-    velocity_cutoff: float = 100.0
+    velocity_cutoff: float = VELOCITY_CUTOFF
     singularity_zero: float = 2e-4
     singularity_full: float = 2e-3
     singularity_damping: float = 2e-3
@@ -276,6 +277,12 @@ class SafetySettings:
                              f"singularity_full {self.singularity_full}")
         if self.stiffness_cap is not None and not isinstance(self.stiffness_cap, StiffnessCap):
             raise InputError(f"SafetySettings.stiffness_cap: expected a StiffnessCap or None, got {self.stiffness_cap!r}")
+        if self.stiffness_cap is not None and (self.stiffness_cap.velocity_cutoff is None or not math.isclose(
+                self.stiffness_cap.velocity_cutoff, self.velocity_cutoff, rel_tol=1e-12)):
+            # a wall's damping acts through the loop's velocity filter: a cap made for another overstates it
+            raise InputError(f"SafetySettings.stiffness_cap: made for a velocity filter at "
+                             f"{self.stiffness_cap.velocity_cutoff} Hz, the loop's is {self.velocity_cutoff:g} Hz "
+                             f"(StiffnessCap(..., velocity_cutoff={self.velocity_cutoff:g}))")
         if self.fault_mode not in ("gravity", "zero"):
             raise InputError(f"SafetySettings.fault_mode: expected 'gravity' or 'zero', got {self.fault_mode!r}")
         object.__setattr__(self, "blend", SingularityBlend(self.singularity_zero, self.singularity_full,

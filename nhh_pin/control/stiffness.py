@@ -46,10 +46,59 @@ from ..closed_chain.friction import friction_arrays
 from ..errors import InputError, SingularConfigurationError
 from ..model import Device
 from ..validation import as_positive
+from .laws import filter_gain
 
-__all__ = ["StiffnessCap", "WallImpedance", "declared_impedance", "handle_damping", "least_friction"]
+__all__ = ["VELOCITY_CUTOFF", "StiffnessCap", "WallImpedance", "declared_impedance", "handle_damping",
+           "largest_passive_stiffness", "least_friction", "passivity_terms"]
 
 Array = NDArray[np.float64]
+
+#: The haptic loop's velocity filter's default cutoff [Hz] (:class:`~nhh_pin.control.SafetySettings`), the one a
+#: wall's damping acts through.
+VELOCITY_CUTOFF = 100.0
+
+
+def passivity_terms(theta: ArrayLike, period: float, delay: int = 0, velocity_cutoff: float | None = None
+                    ) -> tuple[Array, Array]:
+    """``(alpha, beta)`` of Colgate & Schenkel's condition ``b > K alpha + B beta`` at ``theta = omega T`` in (0, pi].
+
+    For a wall ``H(z) = z^-d (K + B F(z) (1 - z^-1) / T)`` sampled every ``period`` T [s] and held, ``d = delay``
+    cycles late. ``F`` is the velocity estimate's first-order low-pass, ``a / (1 - (1 - a) z^-1)`` with ``a = 1 -
+    exp(-2 pi f_c T)`` (the haptic loop's rate filter, :func:`~nhh_pin.control.laws.update_rates`), or 1 (the backward
+    difference alone, the 1-DoF theory's) when ``velocity_cutoff`` ``f_c`` [Hz] is None. Each is ``T / (2 (1 - cos
+    theta)) Re((1 - z^-1) H_i)`` at ``z = exp(j theta)``, ``H_i`` the part of ``H`` that multiplies K (alpha
+    [s]), or B (beta, no unit); as ``theta -> 0`` they tend to ``T (2 d + 1) / 2`` and -1 (``F(1) = 1``).
+
+    The condition is for every motion with a given sequence of samples, whose least viscous dissipation is that of
+    a constant rate between samples. A sinusoid ``A sin(omega t)`` dissipates more, ``pi b omega A^2`` per period,
+    while the wall takes ``-pi omega A^2 (K alpha + B beta) c`` with ``c = 2 (1 - cos theta) / theta^2`` (1 at low
+    frequencies, 0.967 at ``theta = 2 pi / 10``).
+    """
+    theta = np.asarray(theta, dtype=float)
+    zi = np.exp(-1j * theta)             # z^-1
+    z1 = 1.0 - zi
+    lag = np.exp(-1j * delay * theta)
+    norm = period / (2.0 * (1.0 - np.cos(theta)))
+    rate = z1 / period
+    if velocity_cutoff is not None:
+        a = float(filter_gain(float(velocity_cutoff), float(period)))
+        rate = rate * a / (1.0 - (1.0 - a) * zi)
+    return norm * np.real(z1 * lag), norm * np.real(z1 * rate * lag)
+
+
+def largest_passive_stiffness(viscous: float, damping: float, alpha: ArrayLike, beta: ArrayLike) -> float:
+    """The largest ``K`` [N/m, or N m/rad] with ``viscous > K alpha + damping beta`` at every frequency given.
+
+    The condition is linear in K at each frequency: the smallest ``(b - B beta) / alpha`` over the frequencies where
+    ``alpha > 0``; 0 if ``b - B beta < 0`` where ``alpha <= 0`` (no stiffness is passive), or if that smallest is
+    negative.
+    """
+    alpha, beta = np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float)
+    slack = viscous - damping * beta
+    if np.any((alpha <= 0) & (slack < 0)):
+        return 0.0
+    pos = alpha > 0
+    return max(0.0, float(np.min(slack[pos] / alpha[pos]))) if np.any(pos) else math.inf
 
 
 def handle_damping(rates: ArrayLike, viscous: ArrayLike) -> Array:
@@ -169,11 +218,15 @@ class StiffnessCap:
         When ``D`` is recomputed [m, rad, s].
     n_frequencies : int
         Frequencies in (0, pi / T] of the passivity condition.
+    velocity_cutoff : float or None
+        The cutoff [Hz] of the loop's velocity filter, which a wall's damping acts through
+        (:func:`passivity_terms`); the loop's ``SafetySettings.velocity_cutoff``, which the settings check. None: the
+        backward difference alone (the 1-DoF theory's; a loop refuses it).
     """
 
     def __init__(self, device: Device, friction: object, rate_hz: float, delay: int = 1,
                  refresh_distance: float = 1e-3, refresh_angle: float = 0.01, refresh_time: float = 0.02,
-                 n_frequencies: int = 512) -> None:
+                 n_frequencies: int = 512, velocity_cutoff: float | None = VELOCITY_CUTOFF) -> None:
         if not isinstance(device, Device):
             raise InputError(f"device: expected an nhh_pin.Device, got {type(device).__name__}")
         (b,) = friction_arrays(friction, device.model.nv, ("viscous",))
@@ -191,18 +244,19 @@ class StiffnessCap:
         self.refresh_distance = as_positive(refresh_distance, "refresh_distance", "m")
         self.refresh_angle = as_positive(refresh_angle, "refresh_angle", "rad")
         self.refresh_time = as_positive(refresh_time, "refresh_time", "s")
+        #: the velocity filter's cutoff [Hz] a wall's damping is rendered through (None: the backward difference)
+        self.velocity_cutoff = None if velocity_cutoff is None else as_positive(velocity_cutoff, "velocity_cutoff", "Hz")
         T = 1.0 / self.rate_hz
         w = np.linspace(math.pi / n_frequencies, math.pi, int(n_frequencies))
-        z1 = 1.0 - np.exp(-1j * w)
-        lag = np.exp(-1j * self.delay * w)
-        norm = T / (2.0 * (1.0 - np.cos(w)))
+        alpha, beta = passivity_terms(w, T, self.delay, self.velocity_cutoff)
         # the condition b > K alpha + B beta, with its limit at w -> 0 (where alpha peaks: T (2 d + 1) / 2, beta -1)
-        self._alpha = np.append(norm * np.real(z1 * lag), T * (2 * self.delay + 1) / 2)
-        self._beta = np.append(norm * np.real(z1 * z1 * lag) / T, -1.0)
+        self._alpha = np.append(alpha, T * (2 * self.delay + 1) / 2)
+        self._beta = np.append(beta, -1.0)
         self._state = ChainState(device.chain)
 
     def __repr__(self) -> str:
-        return f"StiffnessCap({self.rate_hz:g} Hz, delay {self.delay}, on {self.device!r})"
+        f = "backward difference" if self.velocity_cutoff is None else f"velocity filter {self.velocity_cutoff:g} Hz"
+        return f"StiffnessCap({self.rate_hz:g} Hz, delay {self.delay}, {f}, on {self.device!r})"
 
     def damping(self, q: ArrayLike, Jt: ArrayLike | None = None) -> Array:
         """The handle damping matrix ``D`` (4, 4) at the assembled configuration ``q`` [N s/m, N m s/rad].
@@ -239,6 +293,15 @@ class StiffnessCap:
         D = np.asarray(D, dtype=float)
         return (self._limit(least_friction(D, rotation, normal)),
                 self._limit(least_friction(D, None, None, torsion=True)))
+
+    def stiffness_limit(self, viscous: float, damping: float = 0.0) -> float:
+        """The largest passive stiffness [N/m, or N m/rad] of a wall of ``damping`` B [N s/m, or N m s/rad].
+
+        On a direction of least friction ``viscous`` b (:func:`largest_passive_stiffness` on the cap's frequencies).
+
+        At ``B = 0`` it is ``b / (T (2 d + 1) / 2)``, the cap :meth:`caps` gives.
+        """
+        return largest_passive_stiffness(float(viscous), float(damping), self._alpha, self._beta)
 
     def _scale(self, b: float, k: float | None, c: float) -> float:
         if k is None:

@@ -155,8 +155,9 @@ def test_the_cap_at_the_pose_is_the_maps_formula(dev, zmap):
 
 
 def test_the_factor_meets_the_general_passivity_condition(dev):
-    """The factor s of a wall (K, B): the scaled wall (sK, sB) is on Colgate & Schenkel's boundary (20 001
-    frequencies against the cap's 512), a wall within it is left alone; a rotational spring on the torsion's."""
+    """The factor s of a wall (K, B): the scaled wall (sK, sB) is on Colgate & Schenkel's boundary with the loop's
+    velocity filter (20 001 frequencies against the cap's 512), a wall within it is left alone; a rotational spring
+    on the torsion's."""
     draw = TwinErrors().draw(dev, seed=0)
     cap = StiffnessCap(dev, draw, 2000.0)
     q = dev.ik(0.3, 0.2, -0.4, 0.25)
@@ -166,7 +167,7 @@ def test_the_factor_meets_the_general_passivity_condition(dev):
     for K, B in ((5000.0, 0.0), (5000.0, 0.2), (800.0, 2.0), (300.0, 0.05)):
         wall = VirtualWall(point=[0, 0, 0], normal=n, stiffness=K, damping=B)
         s = cap.factor(declared_impedance(wall), D, R)
-        limit = sampled_passivity_limit(b, 1 / 2000.0, s * B, 1)
+        limit = sampled_passivity_limit(b, 1 / 2000.0, s * B, 1, velocity_cutoff=cap.velocity_cutoff)
         if s < 1:
             assert s * K == pytest.approx(limit, rel=2e-3)
         else:

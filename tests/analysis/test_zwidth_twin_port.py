@@ -203,3 +203,47 @@ def test_bad_arguments_are_typed_errors(dev, pose):
             twin_port_energy(dev, pose, **{"factor": 1.0, **kwargs})
     with pytest.raises(InputError, match="q"):
         twin_port_energy(dev, np.zeros(3), 1.0)
+
+
+def test_a_damped_walls_boundary_is_the_filtered_theorys_not_the_backward_differences(dev):
+    """A wall damped at b/4 along the handle's y at home, 1 kHz: the motion at the frequency where the damped cap
+    binds (100 Hz), the energy balance judged. The twin's boundary is within 5 % of the sinusoid's with the loop's
+    velocity filter (measured 1.014 against 1.035), and below the backward difference's (1.151): a cap made without
+    the filter would let an active damped wall through. Every run rendered every cycle (the motion starts before the
+    frozen-encoder rule's 30 ms) and stayed linear (the wall kept pushing, below the force limit)."""
+    b = passivity_boundary(dev, dev.q_home, "lateral y", steps=1, low=0.8, high=1.3, damping_ratio=0.25)
+    assert b.frequency == pytest.approx(100.0) and b.measure == "balance" and b.damping > 0
+    assert b.cap == pytest.approx(StiffnessCap(dev, TwinErrors().without_coulomb().draw(dev, 11), 1000.0)
+                                  .stiffness_limit(b.damping / 0.25, b.damping))
+    assert b.theory == pytest.approx(1.035, abs=0.01) and b.backward_difference > 1.12
+    assert b.bracketed and b.complete and [why for _, _, why in b.runs][:2] == ["passive", "active"]
+    assert abs(b.interpolated / b.theory - 1.0) < 0.05 and b.interpolated < b.backward_difference / 1.08
+    for f, r, _ in b.runs:
+        assert not r.interrupted.any() and r.statuses == {"normal": int(sum(r.statuses.values()))}
+        assert r.depth > 0 and r.peak_force < 0.8 * b.force_limit
+        # the balance against the linear theory per period, within a quarter of the 0.8x run's (measured: 0.02 at
+        # 0.8x, 0.24 at 1.3x: the twin's energy falls 10 % faster with the stiffness than the theory's)
+        assert np.mean(r.balance) == pytest.approx(r.theory, abs=0.3 * b.runs[0][1].theory)
+        assert np.array_equal(r.per_period, r.balance)
+        # the port's work carries the integrator's share at 100 Hz: tens of times the friction's
+        assert np.mean(r.port) > 20 * abs(np.mean(r.balance))
+    (e0, t0), (e1, t1) = ((np.mean(r.balance), r.theory) for _, r, _ in b.runs[:2])
+    assert (e1 - e0) / (t1 - t0) == pytest.approx(1.0, abs=0.2)   # the slope in the stiffness (measured 1.10)
+
+
+def test_at_low_frequencies_the_balance_is_the_port(dev):
+    """At 2 Hz, axially at home, the energy balance (friction less motors) and the hand's work across the port agree
+    per period to 10 % (measured 4 %), the integrator's share small there."""
+    r = twin_port_energy(dev, dev.q_home, 0.8, seed=11, amplitude=1e-3, normal=DIRECTIONS["axial"], preload=3e-4,
+                         max_force=40.0, hand_stiffness=3e5, periods=3, measure="balance")
+    clean = ~r.interrupted
+    assert clean.sum() >= 2 and np.array_equal(r.per_period, r.balance)
+    assert np.mean(r.balance[clean]) == pytest.approx(np.mean(r.port[clean]), rel=0.1)
+    assert np.mean(r.balance[clean]) == pytest.approx(r.theory, rel=0.3)
+    for kwargs, match in (({"measure": "hand"}, "measure"), ({"lead_in": -1}, "lead_in"),
+                          ({"damping_ratio": -0.1}, "damping_ratio"), ({"hand_rotational_stiffness": 0.0},
+                                                                       "hand_rotational_stiffness")):
+        with pytest.raises(InputError, match=match):
+            twin_port_energy(dev, dev.q_home, 0.8, **kwargs)
+    with pytest.raises(InputError, match="damping_ratio"):
+        passivity_boundary(dev, dev.q_home, "axial", damping_ratio=float("nan"))

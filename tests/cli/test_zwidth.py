@@ -114,3 +114,26 @@ def test_the_full_twin_bisection_one_pose(tmp_path):
         bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--poses", "1", *extra],
                              cwd=ROOT, capture_output=True, text=True)
         assert bad.returncode == 2 and match in bad.stderr, bad.stderr
+
+
+def test_the_full_twin_bisection_of_a_damped_wall(tmp_path):
+    """nhh-zwidth-twin --bisect 0 --damping-ratio 0.25 on one pose, lateral y, 1 kHz: the motion at the damped cap's
+    binding frequency (a whole number of cycles), the energy balance judged, both theories in the JSON and the table,
+    its own figure; --damping-ratio without --bisect refused."""
+    out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--bisect", "0",
+                          "--directions", "lateral y", "--factors", "0.8", "1.3", "--damping-ratio", "0.25",
+                          "--workers", "1", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    data = json.loads((tmp_path / "zwidth_twin_damped.json").read_text())
+    (row,) = data["boundaries"]
+    assert data["damping_ratio"] == 0.25 and row["measure"] == "balance" and row["damping_N_s_per_m"] > 0
+    assert 1000.0 / row["frequency_hz"] == pytest.approx(round(1000.0 / row["frequency_hz"]), abs=1e-9)
+    assert 50.0 < row["frequency_hz"] < 300.0 and row["backward_difference"] > row["theory"] > 1.0
+    assert row["bracketed"] and [r["verdict"] for r in row["runs"]] == ["passive", "active"]
+    assert f"| {row['frequency_hz']:.1f} | {row['theory']:.3f}, {row['backward_difference']:.3f} |" in out.stdout
+    assert (tmp_path / "zwidth_twin_damped.png").stat().st_size > 20_000
+    assert not (tmp_path / "zwidth_twin_boundaries.json").exists()
+    bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--poses", "1", "--damping-ratio", "0.25"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode == 2 and "for --bisect only" in bad.stderr, bad.stderr

@@ -29,6 +29,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from ...control.stiffness import largest_passive_stiffness, passivity_terms
 from ...errors import InputError
 from ...validation import as_positive, as_scalar
 from .one_dof import Grip, OneDofDevice, SampledWall
@@ -116,28 +117,25 @@ def _checked(viscous: float, period: float, damping: float) -> tuple[float, floa
 
 
 def sampled_passivity_limit(viscous: float, period: float, damping: float = 0.0, delay: int = 0,
-                            n_frequencies: int = 20001) -> float:
+                            n_frequencies: int = 20001, velocity_cutoff: float | None = None) -> float:
     """The largest stiffness [N/m] that meets Colgate & Schenkel's general condition (module docstring).
 
-    For ``H(z) = z^-d (K + B (1 - z^-1) / T)``, on ``n_frequencies`` frequencies in ``(0, pi / T]``.
+    For ``H(z) = z^-d (K + B F(z) (1 - z^-1) / T)``, on ``n_frequencies`` frequencies in ``(0, pi / T]``; ``F`` the
+    velocity estimate's first-order low-pass at ``velocity_cutoff`` [Hz] (the haptic loop's), 1 if None (the backward
+    difference): :func:`~nhh_pin.control.stiffness.passivity_terms`.
 
     The condition is linear in K at each frequency, ``b > K alpha(w) + B beta(w)``, so the limit is the smallest
-    ``(b - B beta) / alpha`` over the frequencies where ``alpha > 0`` (0 if ``b - B beta < 0`` where ``alpha <= 0``).
+    ``(b - B beta) / alpha`` over the frequencies where ``alpha > 0`` (0 if ``b - B beta < 0`` where ``alpha <= 0``):
+    :func:`~nhh_pin.control.stiffness.largest_passive_stiffness`.
     """
     viscous, period, damping = _checked(viscous, period, damping)
     if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 16:
         raise InputError(f"delay: expected a whole number of cycles in [0, 16], got {delay!r}")
+    if velocity_cutoff is not None:
+        velocity_cutoff = as_positive(velocity_cutoff, "velocity_cutoff", "Hz")
     theta = np.linspace(math.pi / n_frequencies, math.pi, n_frequencies)
-    z1 = 1.0 - np.exp(-1j * theta)
-    lag = np.exp(-1j * delay * theta)
-    norm = period / (2.0 * (1.0 - np.cos(theta)))
-    alpha = norm * np.real(z1 * lag)
-    beta = norm * np.real(z1 * z1 * lag) / period
-    slack = viscous - damping * beta
-    if np.any((alpha <= 0) & (slack < 0)):
-        return 0.0
-    pos = alpha > 0
-    return max(0.0, float(np.min(slack[pos] / alpha[pos])))
+    alpha, beta = passivity_terms(theta, period, int(delay), velocity_cutoff)
+    return largest_passive_stiffness(viscous, damping, alpha, beta)
 
 
 def abbott_okamura_limit(viscous: float, coulomb: float, period: float, resolution: float) -> float:

@@ -25,6 +25,21 @@ them, so the rule is conservative). The endpoints are run first: if ``low`` is n
 boundary is outside the bracket or unresolved there, and the result says so (``bracketed`` False). A bisection step
 without a verdict stops it (``complete`` False) with the bracket it had: its width is then what the noise lets the
 experiment resolve.
+
+**A damped wall** (``damping_ratio`` > 0: ``B`` that times the least friction ``b`` along the normal). The loop
+renders its damping through its velocity filter (100 Hz by default), and the cap of a damped wall,
+:meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`, is its passivity condition at
+every frequency with that filter (:func:`~nhh_pin.control.stiffness.passivity_terms`). That condition binds at
+100-250 Hz, not as the frequency tends to zero, so the motion runs at the frequency where it binds
+(:func:`binding_frequency`, a whole number of cycles per period), and the factor is in units of the damped cap. There
+the hand must also impose the motion on the device's inertia: it is :data:`HAND_RATIO` times stiffer than the
+device's largest translational apparent mass times ``omega^2`` (about the shaft likewise), and the motion's amplitude
+keeps the handle below :data:`DAMPED_SPEED` and the lowest wall's push :data:`PUSH_MARGIN` times above the damper's
+largest pull (the wall never pulls: a release is not the linear wall). The motion starts at once (a still handle
+pushed for 30 ms is the frozen-encoder rule's fault) and runs :data:`LEAD_IN` before the 40 measured periods. The
+energy judged is the balance (:class:`~nhh_pin.analysis.zwidth.twin_port.TwinPortEnergy`: at these frequencies the
+port's work carries the integrator's share, 20-100 times the friction's). :attr:`PassivityBoundary.theory` is the
+sinusoid's boundary at the run's frequency with the filter, :attr:`PassivityBoundary.backward_difference` without it.
 """
 
 from __future__ import annotations
@@ -36,6 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ...control import SafetySettings, StiffnessCap
+from ...control.stiffness import passivity_terms
 from ...errors import InputError
 from ...hardware.twin_errors import TwinErrors
 from ...model import Device
@@ -43,14 +59,17 @@ from ...validation import as_positive, as_vector
 from .twin_port import (
     DIRECTIONS,
     FORCE_SHARE,
+    HAND_ROTATIONAL_STIFFNESS,
     HAND_STIFFNESS,
     TwinPortEnergy,
+    WallMotion,
     default_amplitude,
     twin_port_energy,
     wall_motion,
 )
 
-__all__ = ["HAND_RATIO", "RESOLUTION", "PassivityBoundary", "passivity_boundary", "verdict"]
+__all__ = ["HAND_RATIO", "RESOLUTION", "PassivityBoundary", "binding_frequency", "passivity_boundary",
+           "sinusoid_boundary", "verdict"]
 
 #: The largest preload [m] (less where a stiff wall needs it).
 PRELOAD = 1e-3
@@ -58,6 +77,44 @@ PRELOAD = 1e-3
 HAND_RATIO = 20.0
 #: A sum of the periods' energies within this many standard errors of zero has no verdict.
 RESOLUTION = 2.0
+#: A damped wall's motion: its peak speed [m/s] at the handle, and the wall's least push over the damper's
+#: largest pull (the wall never pulls: a push that reaches zero is a release, not the linear wall).
+DAMPED_SPEED, PUSH_MARGIN = 0.25, 3.0
+#: [s] of a damped wall's motion run before the measured periods (the start's transient dies out in them).
+LEAD_IN = 0.3
+
+
+def binding_frequency(cap: StiffnessCap, viscous: float, damping: float) -> float:
+    """[Hz] where the passivity condition of a wall of ``damping`` B [N s/m] on friction ``viscous`` b [N s/m] binds.
+
+    The frequency of the smallest ``(b - B beta) / alpha`` on the cap's frequencies
+    (:meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`), rounded to a whole number
+    (>= 4) of the loop's cycles per period; 0 at ``B = 0`` (the condition binds as the frequency tends to 0).
+    """
+    if damping == 0:
+        return 0.0
+    n = 4096
+    theta = np.linspace(math.pi / n, math.pi, n)
+    alpha, beta = passivity_terms(theta, 1.0 / cap.rate_hz, cap.delay, cap.velocity_cutoff)
+    ratio = np.where(alpha > 0, (viscous - damping * beta) / np.where(alpha > 0, alpha, 1.0), math.inf)
+    cycles = max(4, int(round(2.0 * math.pi / float(theta[int(np.argmin(ratio))]))))
+    return cap.rate_hz / cycles
+
+
+def sinusoid_boundary(cap: StiffnessCap, viscous: float, damping: float, frequency: float,
+                      velocity_cutoff: float | None | str = "cap") -> float:
+    """The stiffness [N/m] at which a sinusoid at ``frequency`` [Hz] puts no energy into the wall and friction.
+
+    ``(b / c - B beta) / alpha`` at ``theta = 2 pi f T``, ``c = 2 (1 - cos theta) / theta^2`` (the sinusoid's share,
+    :func:`~nhh_pin.control.stiffness.passivity_terms`); ``viscous`` b and ``damping`` B [N s/m]; the velocity
+    filter's ``velocity_cutoff`` [Hz] (``"cap"``: the cap's; None: the backward difference, the 1-DoF theory's).
+    """
+    cutoff = cap.velocity_cutoff if velocity_cutoff == "cap" else velocity_cutoff
+    theta = 2.0 * math.pi * frequency / cap.rate_hz
+    alpha, beta = passivity_terms(np.array([theta]), 1.0 / cap.rate_hz, cap.delay,
+                                  None if cutoff is None else float(cutoff))
+    c = 2.0 * (1.0 - math.cos(theta)) / theta ** 2
+    return float((viscous / c - damping * beta[0]) / alpha[0])
 
 
 def verdict(run: TwinPortEnergy, max_force: float) -> tuple[bool | None, str]:
@@ -93,7 +150,11 @@ class PassivityBoundary:
     ``max_force`` and what the motors deliver along the normal at the pose (their peak efforts less the gravity
     compensation), which the motion keeps the wall below; ``runs``: ``(factor, run, why)`` in the
     order run (``why``: :func:`verdict`'s reason); ``bracketed``: the endpoints were passive and active;
-    ``complete``: every run had a verdict.
+    ``complete``: every run had a verdict. ``damping`` [N s/m]: the wall's B (``cap`` is then the damped wall's,
+    through the loop's velocity filter); ``frequency`` [Hz]: the motion's; ``theory``: the sinusoid's boundary
+    (:func:`sinusoid_boundary`) in units of the cap, and ``backward_difference`` the same with the velocity taken by
+    the backward difference alone (what the cap would be without the filter); ``measure``: the energy judged
+    (:class:`~nhh_pin.analysis.zwidth.twin_port.TwinPortEnergy`).
     """
 
     direction: str
@@ -108,6 +169,11 @@ class PassivityBoundary:
     runs: tuple[tuple[float, TwinPortEnergy, str], ...]
     bracketed: bool
     complete: bool
+    damping: float = 0.0
+    frequency: float = 2.0
+    theory: float = math.nan
+    backward_difference: float = math.nan
+    measure: str = "port"
 
     @property
     def boundary(self) -> float:
@@ -129,17 +195,37 @@ class PassivityBoundary:
         return self.low + (self.high - self.low) * e0 / (e0 - e1)
 
 
+def _damped_motion(wall: WallMotion, damping: float, frequency: float, low: float, high: float, limit: float,
+                   reference: float) -> tuple[float, float]:
+    """``(amplitude [m or rad], preload [m])`` of a damped wall's motion at ``frequency`` [Hz].
+
+    The handle's peak speed :data:`DAMPED_SPEED`, the lowest wall's push at least :data:`PUSH_MARGIN` times the
+    damper's largest pull (``K_low p >= margin B omega x``, ``x`` the normal amplitude), the highest wall's force at
+    its deepest ``K_high (2.5 x + p)`` within :data:`~nhh_pin.analysis.zwidth.twin_port.FORCE_SHARE` of ``limit``.
+    """
+    omega = 2.0 * math.pi * frequency
+    reach = abs(float(wall.normal @ wall.motion))
+    kappa = PUSH_MARGIN * damping * omega / (low * reference)   # preload per unit of the normal amplitude
+    x = min(FORCE_SHARE * limit / (high * reference * (2.5 + kappa)),
+            DAMPED_SPEED * reach / (omega * max(float(np.linalg.norm(wall.motion[:3])), 1e-9)))
+    return x / reach, kappa * x
+
+
 def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least damped", rate_hz: float = 1000.0,
                        seed: int = 11, low: float = 0.7, high: float = 1.5, steps: int = 4,
-                       errors: TwinErrors | None = None, frequency: float = 2.0, periods: int = 4,
-                       max_force: float | None = None, substeps: int = 4) -> PassivityBoundary:
+                       errors: TwinErrors | None = None, frequency: float | None = None, periods: int | None = None,
+                       max_force: float | None = None, substeps: int = 4, damping_ratio: float = 0.0
+                       ) -> PassivityBoundary:
     """Bisect the wall's stiffness between ``low`` and ``high`` times the cap (module docstring).
 
     ``direction``: a key of :data:`~nhh_pin.analysis.zwidth.twin_port.DIRECTIONS` (the wall's outward normal,
     handle frame); the twin ``seed`` with ``errors`` (default: the realistic twin without its Coulomb friction); the
-    loop at ``rate_hz``; the motion at ``frequency`` [Hz], ``periods`` measured; ``max_force`` [N]: the loop's force
-    cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N; an axial wall needs more, docs);
-    ``substeps``: the twin's integration sub-steps per cycle.
+    loop at ``rate_hz``; the motion at ``frequency`` [Hz] (None: 2 Hz, or for a damped wall
+    :func:`binding_frequency`), ``periods`` measured (None: 4, or 40 for a damped wall); ``max_force`` [N]: the loop's
+    force cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N; an axial wall needs more, docs);
+    ``substeps``: the twin's integration sub-steps per cycle; ``damping_ratio``: the wall's damping B over the least
+    friction b along its normal (module docstring: the factor is then in units of the damped wall's cap, and the
+    energy judged the balance).
 
     Raises
     ------
@@ -154,11 +240,21 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
         raise InputError(f"low, high: expected low < high, got {low:g}, {high:g}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 0 <= steps <= 20:
         raise InputError(f"steps: expected a whole number in [0, 20], got {steps!r}")
-    rate_hz, frequency = as_positive(rate_hz, "rate_hz", "Hz"), as_positive(frequency, "frequency", "Hz")
+    if isinstance(damping_ratio, bool) or not isinstance(damping_ratio, (int, float)) or not (
+            math.isfinite(damping_ratio) and 0 <= damping_ratio <= 10):
+        raise InputError(f"damping_ratio: expected a number in [0, 10], got {damping_ratio!r}")
+    rate_hz = as_positive(rate_hz, "rate_hz", "Hz")
     q = as_vector(q, device.model.nq, "q")
     errors = TwinErrors().without_coulomb() if errors is None else errors
     normal = DIRECTIONS[direction]
-    wall = wall_motion(StiffnessCap(device, errors.draw(device, seed), rate_hz), q, normal)
+    cap = StiffnessCap(device, errors.draw(device, seed), rate_hz)
+    wall = wall_motion(cap, q, normal)
+    damping = float(damping_ratio) * wall.normal_friction
+    reference = wall.cap if damping == 0 else cap.stiffness_limit(wall.normal_friction, damping)
+    if frequency is None:
+        frequency = 2.0 if damping == 0 else binding_frequency(cap, wall.normal_friction, damping)
+    frequency = as_positive(frequency, "frequency", "Hz")
+    periods = (4 if damping == 0 else 40) if periods is None else periods
     # the motion the highest wall allows, kept for every run
     max_force = SafetySettings().max_force if max_force is None else as_positive(max_force, "max_force", "N")
     # what the motors deliver along the normal here beyond the gravity compensation they also pay (the wall only
@@ -169,15 +265,26 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     capacity = float(np.min(np.where(per_newton != 0, np.maximum(room, 0.0) / np.maximum(np.abs(per_newton), 1e-300),
                                      math.inf)))
     limit = min(max_force, capacity)
-    preload = min(PRELOAD, 0.25 * FORCE_SHARE * limit / (high * wall.cap))
-    amplitude = default_amplitude(wall, high * wall.cap, frequency, preload, limit)
-    hand = max(HAND_STIFFNESS, HAND_RATIO * high * wall.cap)
+    omega = 2.0 * math.pi * frequency
+    hand, hand_rot = max(HAND_STIFFNESS, HAND_RATIO * high * reference), HAND_ROTATIONAL_STIFFNESS
+    if damping == 0:
+        preload = min(PRELOAD, 0.25 * FORCE_SHARE * limit / (high * reference))
+        amplitude = default_amplitude(wall, high * reference, frequency, preload, limit)
+        measure, settle, lead = "port", 0.3, 0
+    else:   # at the binding frequency the hand must also impose the motion on the device's inertia
+        amplitude, preload = _damped_motion(wall, damping, frequency, low, high, limit, reference)
+        inertia = device.apparent_inertia(q)
+        hand = max(hand, HAND_RATIO * omega ** 2 * float(np.linalg.eigvalsh(inertia[:3, :3])[-1]))
+        hand_rot = max(hand_rot, HAND_RATIO * omega ** 2 * float(inertia[3, 3]))
+        # the motion starts before the frozen-encoder rule (30 ms of a still handle pushed) takes the wall away
+        measure, settle, lead = "balance", 0.02, int(math.ceil(LEAD_IN * frequency))
     runs: list[tuple[float, TwinPortEnergy, str]] = []
 
     def judge(factor: float) -> bool | None:
-        r = twin_port_energy(device, q, factor, errors, seed, amplitude, frequency, periods, rate_hz=rate_hz,
+        r = twin_port_energy(device, q, factor, errors, seed, amplitude, frequency, periods, settle, rate_hz=rate_hz,
                              normal=normal, preload=preload, max_force=max_force, substeps=substeps,
-                             hand_stiffness=hand)
+                             hand_stiffness=hand, damping_ratio=float(damping_ratio),
+                             hand_rotational_stiffness=hand_rot, measure=measure, lead_in=lead)
         passive, why = verdict(r, limit)
         runs.append((factor, r, why))
         return passive
@@ -193,5 +300,8 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
                 complete = False
                 break
             a, b = (mid, b) if v else (a, mid)
-    return PassivityBoundary(direction, rate_hz, a, b, wall.cap, amplitude, preload, hand, limit, tuple(runs),
-                             bracketed, complete)
+    b_n = wall.normal_friction
+    return PassivityBoundary(direction, rate_hz, a, b, reference, amplitude, preload, hand, limit, tuple(runs),
+                             bracketed, complete, damping, frequency,
+                             sinusoid_boundary(cap, b_n, damping, frequency) / reference,
+                             sinusoid_boundary(cap, b_n, damping, frequency, None) / reference, measure)

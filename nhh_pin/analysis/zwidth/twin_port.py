@@ -5,7 +5,8 @@ realistic twin runs (:class:`~nhh_pin.hardware.SimulatedDevice`: its inertias, i
 counts, the current loop's noise and the DAC's quantum, the cycle of actuation delay), behind the haptic loop as
 deployed (:class:`~nhh_pin.hardware.DeployedLoop`), rendering a :class:`~nhh_pin.control.VirtualWall` of stiffness
 ``factor`` times the cap at the pose (:class:`~nhh_pin.control.StiffnessCap`, made with the twin's own friction)
-and no damping.
+and no damping, or a damping ``B`` (``damping_ratio`` times the least friction along the normal), which the loop
+renders through its velocity filter.
 
 **The motion** (:func:`wall_motion`): the wall's normal ``u`` is a stated handle-frame direction (lateral x, y, axial)
 or, by default, the translational direction of least friction (the least-damped wall the cap is made for), and the
@@ -19,16 +20,27 @@ the motion, stays inside.
 
 **The energy** (:func:`twin_port_energy`): the hand's work on the device over each whole period after the ramp
 (:attr:`~nhh_pin.hardware.SimulatedDevice.hand_work`); positive: the device and the wall absorbed energy
-(passive), negative: the wall gave some back (active). A period in which the loop did not render every cycle (a
-fault of its safety layer: the wall then drops and ramps back in over the loop's ramp time) or that holds that
+(passive), negative: the wall gave some back (active). That is the work of the hand's efforts held over each of the
+twin's sub-steps, and a held force on a moving inertia does ``1/2 m (h a)^2`` more work per sub-step ``h`` than the
+kinetic energy it adds (the semi-implicit integrator's own dissipation, ``~ pi m h omega^3 A^2`` per period): a few
+percent of the friction's at 2 Hz, ten to a hundred times it at the 100-250 Hz where a damped wall's condition
+binds. ``measure="balance"`` books instead the energy that the hand supplies in continuous time over a period,
+the viscous friction's dissipation (``sum_j b_j v_j^2`` over the tree's joints, by the trapezoid rule on the
+cycles' velocities, exact for a sinusoid) less the motors' work (their held torques times the actuated
+coordinates' motion over each cycle, exact); at 2 Hz axially the two agree to 4 % (measured 103 and 106 uJ).
+A period in which the loop did not render every cycle (a fault of its safety layer: the wall then drops and ramps back
+in over the loop's ramp time) or that holds that
 ramp is marked ``interrupted``; the verdict is the sign of the sum over the others (the passivity observer's
 integral). The default amplitude is the one at which the motion's viscous friction dissipates :data:`ENERGY` per
 period (between 0.01 and 0.03), lowered where the wall's force at the deepest point, ``K (2.5 A |u . w| + preload)``,
 would exceed :data:`FORCE_SHARE` of the loop's ``max_force``: the safety layer clips the force there, and a clipped
 wall is a constant force, whose delay does no work (found at 2 and 4 kHz, where the cap is 2-4 times higher: walls
-at 1.5x the cap driven to 15-31 N came out passive). The linear theory's value is ``(1 - factor) pi b omega A^2``
-(``omega = 2 pi f``), ``b = w^T D w`` the friction of the motion (the wall along ``u`` works on ``w`` through
-``u . w``: its excess over the motion's friction is ``factor - 1`` of it at the low frequencies, one cycle of delay). The
+at 1.5x the cap driven to 15-31 N came out passive). The linear theory's value is
+``pi omega A^2 (b - (u . w)^2 c (K alpha + B beta))`` (``omega = 2 pi f``, ``theta = omega T``), ``b = w^T D w`` the
+friction of the motion (the wall along ``u`` works on
+``w`` through ``u . w``), ``alpha``, ``beta`` the sampled wall's terms with the loop's delay and velocity filter and
+``c`` the sinusoid's share (:func:`~nhh_pin.control.stiffness.passivity_terms`): at ``B = 0`` and low frequencies
+``(1 - factor) pi b omega A^2``. The
 Coulomb friction would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_masked_rate`): run it on
 :meth:`TwinErrors.without_coulomb <nhh_pin.hardware.TwinErrors.without_coulomb>`.
 """
@@ -36,13 +48,14 @@ Coulomb friction would mask it (:func:`~nhh_pin.analysis.zwidth.theory.coulomb_m
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ...control import HapticLoop, SafetySettings, StiffnessCap, VirtualWall
+from ...control.stiffness import least_friction, passivity_terms
 from ...errors import InputError
 from ...hardware import DeployedLoop, Hand, SimulatedDevice
 from ...hardware.twin_errors import TwinErrors
@@ -72,14 +85,16 @@ class WallMotion:
     """A wall's normal at a pose and the motion that dissipates least for it (module docstring).
 
     ``normal`` (4,) and ``motion`` (4,): unit vectors of the rendered coordinates (handle frame; the normal's
-    torsion is 0); ``cap`` [N/m]: the stiffness cap of a wall along that normal; ``friction`` [N s/m per unit of
-    the motion squared]: ``motion^T D motion``.
+    torsion is 0); ``cap`` [N/m]: the stiffness cap of a wall along that normal (``B = 0``); ``friction`` [N s/m per
+    unit of the motion squared]: ``motion^T D motion``; ``normal_friction`` [N s/m]: the least friction along the
+    normal, ``1 / (u^T D^-1 u)`` (``friction / (u . motion)^2``), the ``b`` of the cap.
     """
 
     normal: Array
     motion: Array
     cap: float
     friction: float
+    normal_friction: float = math.nan
 
 
 def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | None = None) -> WallMotion:
@@ -114,15 +129,18 @@ def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | None = None
     motion = Dinv @ u
     motion /= float(np.linalg.norm(motion))
     R = cap.device.pose(q).placement.rotation
-    return WallMotion(u, motion, cap.caps(D, R, R @ n)[0], float(motion @ D @ motion))
+    return WallMotion(u, motion, cap.caps(D, R, R @ n)[0], float(motion @ D @ motion), least_friction(D, R, R @ n))
 
 
 @dataclass(frozen=True)
 class TwinPortEnergy:
     """One run (module docstring).
 
-    ``per_period`` (periods,) [J]: the energy the hand put in over each whole period (positive: absorbed);
-    ``interrupted`` (periods,): whether the loop left a cycle of it unrendered; ``theory`` [J]: the linear theory's
+    ``per_period`` (periods,) [J]: the energy the hand put in over each whole period (positive: absorbed), by the
+    run's ``measure``: ``"port"``, the hand's work across the port
+    (:attr:`~nhh_pin.hardware.SimulatedDevice.hand_work`, also in ``port``), or ``"balance"``, the viscous friction's
+        dissipation less the motors' work (also in ``balance``; module docstring); ``interrupted`` (periods,): whether
+    the loop left a cycle of it unrendered; ``theory`` [J]: the linear theory's
     value per period; ``amplitude`` [m or rad]; ``depth`` [m]: the least penetration while measured (> 0: the
     handle stayed in the wall); ``statuses``: the loop's counts; ``peak_force`` [N]: the wall's largest force while
     measured (its stiffness times the deepest penetration; above the loop's ``max_force`` the safety layer clipped it
@@ -136,6 +154,9 @@ class TwinPortEnergy:
     depth: float
     statuses: dict[str, int]
     peak_force: float = math.nan
+    measure: str = "port"
+    port: Array = field(default_factory=lambda: np.zeros(0))
+    balance: Array = field(default_factory=lambda: np.zeros(0))
 
     @property
     def energy(self) -> float:
@@ -190,8 +211,9 @@ def default_amplitude(wall: WallMotion, stiffness: float, frequency: float, prel
 def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinErrors | None = None, seed: int = 0,
                      amplitude: float | None = None, frequency: float = 2.0, periods: int = 4, settle: float = 0.3,
                      rate_hz: float = 1000.0, normal: ArrayLike | None = None, preload: float = 1e-3,
-                     max_force: float | None = None, substeps: int = 4, hand_stiffness: float = HAND_STIFFNESS
-                     ) -> TwinPortEnergy:
+                     max_force: float | None = None, substeps: int = 4, hand_stiffness: float = HAND_STIFFNESS,
+                     damping_ratio: float = 0.0, hand_rotational_stiffness: float = HAND_ROTATIONAL_STIFFNESS,
+                     measure: str = "port", lead_in: int = 0) -> TwinPortEnergy:
     """The energy a hand moving the twin ``seed`` of ``device`` puts into a wall at ``factor`` times the cap at ``q``.
 
     Module docstring. ``errors``: the twin (default :meth:`TwinErrors().without_coulomb()
@@ -202,7 +224,16 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     distance beyond ``1.5 A |u . w|`` from the motion's centre (module docstring); ``max_force`` [N]: the loop's force
     cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N); ``substeps``: the twin's integration
     sub-steps per cycle; ``hand_stiffness`` [N/m]: the hand's (its damping scaled with its square root from
-    :data:`HAND_DAMPING`, the same damping ratio). The linear theory takes the hand's amplitude for the handle's: a
+    :data:`HAND_DAMPING`, the same damping ratio); ``damping_ratio``: the wall's damping ``B`` over the least friction
+    ``b`` along its normal (:attr:`WallMotion.normal_friction`), ``factor`` then in units of the damped wall's cap
+    (:meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`, through the loop's velocity
+    filter); ``hand_rotational_stiffness`` [N m/rad]: the hand's about the shaft (its damping scaled alike);
+    ``measure``: ``"port"`` or ``"balance"``, the energy :attr:`TwinPortEnergy.per_period` holds (module
+        docstring: above ~10 Hz the port's carries the integrator's share); ``lead_in``: whole periods of the motion
+    run after the
+        ramp and before the measured ones (a start transient's energy dies out in them). The linear theory takes the
+    hand's amplitude for the
+    handle's: a
     wall of stiffness ``K`` along the motion leaves the handle about ``k_h / (k_h + K)`` of it, so the hand must be
     much stiffer than the wall (:func:`~nhh_pin.analysis.zwidth.twin_boundary.passivity_boundary` makes it 20 times
     the highest wall).
@@ -216,6 +247,8 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     """
     factor = as_positive(factor, "factor", "")
     frequency = as_positive(frequency, "frequency", "Hz")
+    if measure not in ("port", "balance"):
+        raise InputError(f"measure: expected 'port' or 'balance', got {measure!r}")
     if amplitude is not None:
         amplitude = as_positive(amplitude, "amplitude", "m")
     settle, rate_hz = as_positive(settle, "settle", "s"), as_positive(rate_hz, "rate_hz", "Hz")
@@ -238,7 +271,11 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     settings = (SafetySettings(ramp_time=0.1) if max_force is None
                 else SafetySettings(ramp_time=0.1, max_force=as_positive(max_force, "max_force", "N")))
     reach = abs(float(wall_dir.normal @ w))   # the wall's normal displacement per unit of the motion
-    stiffness = factor * wall_dir.cap
+    if isinstance(damping_ratio, bool) or not isinstance(damping_ratio, (int, float)) or not (
+            math.isfinite(damping_ratio) and damping_ratio >= 0):
+        raise InputError(f"damping_ratio: expected a finite number >= 0, got {damping_ratio!r}")
+    damping = float(damping_ratio) * wall_dir.normal_friction   # [N s/m]
+    stiffness = factor * (wall_dir.cap if damping == 0 else cap.stiffness_limit(wall_dir.normal_friction, damping))
     A = default_amplitude(wall_dir, stiffness, frequency, preload, settings.max_force) if amplitude is None else amplitude
 
     def a(t: float) -> float:
@@ -246,22 +283,29 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
         return 0.0 if s <= 0 else A * min(1.0, s / ramp) * math.sin(omega * s)
 
     surface = 1.5 * A * reach + preload
-    wall = VirtualWall(p0 + surface * base_normal, base_normal, stiffness, 0.0)
+    wall = VirtualWall(p0 + surface * base_normal, base_normal, stiffness, damping)
     hand_stiffness = as_positive(hand_stiffness, "hand_stiffness", "N/m")
     hand_damping = HAND_DAMPING * math.sqrt(hand_stiffness / HAND_STIFFNESS)
+    k_rot = as_positive(hand_rotational_stiffness, "hand_rotational_stiffness", "N m/rad")
+    c_rot = HAND_ROTATIONAL_DAMPING * math.sqrt(k_rot / HAND_ROTATIONAL_STIFFNESS)
     hand = Hand(lambda t: p0 + step * a(t), stiffness=hand_stiffness, damping=hand_damping, tremor=0.0,
                 target_rotation=lambda t: pin.exp3(shaft * (turn * a(t))) @ R0,
-                rotational_stiffness=HAND_ROTATIONAL_STIFFNESS, rotational_damping=HAND_ROTATIONAL_DAMPING)
+                rotational_stiffness=k_rot, rotational_damping=c_rot)
     sim = SimulatedDevice(device, q, dt=dt, errors=errors, seed=seed, hand=hand, substeps=substeps)
     loop = HapticLoop(device, wall, settings)
     ramp_cycles = int(math.ceil(settings.ramp_time / dt))
     deployed = DeployedLoop(loop, sim.encoders, sim.drive)
     loop.start(device.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
     per = int(round(period / dt))
-    first = int(round((settle + ramp) / dt))
+    if isinstance(lead_in, bool) or not isinstance(lead_in, (int, np.integer)) or lead_in < 0:
+        raise InputError(f"lead_in: expected a whole number of periods >= 0, got {lead_in!r}")
+    first = int(round((settle + ramp) / dt)) + int(lead_in) * per
     marks, depth, deepest = [], math.inf, 0.0
     affected = np.zeros(first + periods * per, dtype=bool)   # a cycle not rendered, or in the ramp back after one
     last_bad, bad = -(10 ** 9), 0
+    assert sim.twin is not None
+    viscous, ratios = sim.twin.viscous, device.transmission.ratios
+    balance = np.zeros(periods)   # per period: the viscous friction's dissipation less the motors' work [J]
     for k in range(first + periods * per + 1):
         if k >= first and (k - first) % per == 0:
             marks.append(sim.hand_work)
@@ -269,11 +313,23 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
             pen = wall.penetration(sim.handle_position())
             depth, deepest = min(depth, pen), max(deepest, pen)
         if k < first + periods * per:
+            q_before, v_before = sim.q.copy(), sim.v.copy()
             deployed.cycle(sim)
+            if k >= first:
+                i = (k - first) // per
+                motors = float((ratios * sim.log[-1][2]) @ (device.actuated(sim.q) - device.actuated(q_before)))
+                dissipated = 0.5 * dt * float(viscous @ (v_before ** 2 + sim.v ** 2))
+                balance[i] += dissipated - motors
             now = sum(loop.cycles.values()) - loop.cycles.get("normal", 0)
             if now > bad:
                 last_bad, bad = k, now
             affected[k] = k - last_bad <= ramp_cycles
     interrupted: NDArray[np.bool_] = np.any(affected[first:].reshape(periods, per), axis=1)
-    theory = (1.0 - factor) * math.pi * wall_dir.friction * omega * A ** 2
-    return TwinPortEnergy(np.diff(marks), interrupted, theory, A, depth, dict(loop.cycles), stiffness * deepest)
+    theta = omega * dt
+    alpha, beta = passivity_terms(np.array([theta]), dt, cap.delay, cap.velocity_cutoff)
+    held = 2.0 * (1.0 - math.cos(theta)) / theta ** 2   # a sinusoid's samples, held (passivity_terms)
+    taken = reach ** 2 * held * (stiffness * float(alpha[0]) + damping * float(beta[0]))
+    theory = math.pi * omega * A ** 2 * (wall_dir.friction - taken)
+    port = np.diff(marks)
+    return TwinPortEnergy(port if measure == "port" else balance, interrupted, theory, A, depth, dict(loop.cycles),
+                          stiffness * deepest, measure, port, balance)
