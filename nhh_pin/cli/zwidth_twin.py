@@ -168,9 +168,11 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
                 ax.errorbar(x[ok], at[ok], yerr=np.vstack([at - lo, hi - at])[:, ok], fmt=markers[i % 4],
                             color=colours(j), ms=5, capsize=2, label=f"{direction}, {rate / 1000:g} kHz")
                 if damped:   # the theory's boundaries at each run's frequency: with the loop's filter, without
-                    for xk, r in zip(x, sel, strict=True):
-                        ax.plot([xk - 0.02, xk + 0.02], [r["theory"]] * 2, "-", color=colours(j), lw=1.5)
-                        ax.plot([xk - 0.02, xk + 0.02], [r["backward_difference"]] * 2, "--", color=colours(j), lw=1.0)
+                    first = i == 0 and j == 0 and design == designs[0]
+                    ax.plot(x, [r["theory"] for r in sel], "_", color="k", ms=9, mew=1.6,
+                            label="theory, the loop's velocity filter" if first else None)
+                    ax.plot(x, [r["backward_difference"] for r in sel], "_", color="tab:red", ms=9, mew=1.2,
+                            label="theory, backward difference alone" if first else None)
                 for xk, r in zip(x[~ok], [r for r, k in zip(sel, ok, strict=True) if not k], strict=True):
                     (f0, e0, v0), (f1, e1, v1) = ((run["factor"], run["total_uJ"], run["verdict"]) for run in r["runs"][:2])
                     if v0 == "active":   # the low end already active: the boundary is below it
@@ -189,8 +191,8 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions)), fontsize=8, frameon=False)
     wall = f"a damped wall (B = {damping_ratio:g} b)" if damped else "a wall (B = 0)"
-    extra = ("\nat the frequency where the damped cap binds, energy balance; solid ticks: the theory with the loop's "
-             "velocity filter, dashed: with the backward difference alone" if damped else "")
+    extra = ("\nthe motion at the frequency where the damped cap binds (100-222 Hz), the energy balance judged; ticks: "
+             "the theory's boundary at that frequency" if damped else "")
     fig.suptitle(f"Passivity boundary of {wall} on the full twin (seed {seed}, Coulomb friction zeroed), by "
                  f"bisection ({steps} steps at most)\nmarkers: where the line through the bracket ends' energies per "
                  f"period crosses zero; bars: the bracket; open triangles: outside the range; crosses: an end without "

@@ -863,6 +863,11 @@ class HapticLoop:
         cap = cast(StiffnessCap, self.safety.stiffness_cap)
         p, R = state.position, state.rotation
         memo = self._cap_memo
+        if memo is None or memo[0] is not cap:   # a cap the loop has not used yet (settings replaced since)
+            if (cap.device.design != self.device.design or cap.device.model.nv != self.device.model.nv
+                    or cap.velocity_cutoff != self._twist_filter.cutoff):
+                raise InputError(f"the stiffness cap {cap!r} is not made for this loop (its design, and its velocity "
+                                 f"filter at {self._twist_filter.cutoff:g} Hz)")
         if memo is not None and memo[0] is cap:
             _, p0, R0, t0, D = memo
             turned = math.acos(max(-1.0, min(1.0, 0.5 * (float(np.sum(R0 * R)) - 1.0))))

@@ -75,13 +75,19 @@ def passivity_terms(theta: ArrayLike, period: float, delay: int = 0, velocity_cu
     frequencies, 0.967 at ``theta = 2 pi / 10``).
     """
     theta = np.asarray(theta, dtype=float)
+    if not (theta.size and np.all(np.isfinite(theta)) and np.all(theta > 0) and np.all(theta <= math.pi * (1 + 1e-12))):
+        raise InputError(f"theta: expected finite normalised frequencies in (0, pi], got {theta.size} values "
+                         f"({theta.ravel()[:4].tolist()}...)")
+    period = as_positive(period, "period", "s")
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or not 0 <= delay <= 16:
+        raise InputError(f"delay: expected a whole number of cycles in [0, 16], got {delay!r}")
     zi = np.exp(-1j * theta)             # z^-1
     z1 = 1.0 - zi
     lag = np.exp(-1j * delay * theta)
     norm = period / (2.0 * (1.0 - np.cos(theta)))
     rate = z1 / period
     if velocity_cutoff is not None:
-        a = float(filter_gain(float(velocity_cutoff), float(period)))
+        a = float(filter_gain(as_positive(velocity_cutoff, "velocity_cutoff", "Hz"), period))
         rate = rate * a / (1.0 - (1.0 - a) * zi)
     return norm * np.real(z1 * lag), norm * np.real(z1 * rate * lag)
 
@@ -90,10 +96,21 @@ def largest_passive_stiffness(viscous: float, damping: float, alpha: ArrayLike, 
     """The largest ``K`` [N/m, or N m/rad] with ``viscous > K alpha + damping beta`` at every frequency given.
 
     The condition is linear in K at each frequency: the smallest ``(b - B beta) / alpha`` over the frequencies where
-    ``alpha > 0``; 0 if ``b - B beta < 0`` where ``alpha <= 0`` (no stiffness is passive), or if that smallest is
-    negative.
+    ``alpha > 0``; inf if there is none. 0 if that smallest is negative, or if ``b - B beta < 0`` where ``alpha <= 0``
+    (there the condition asks a stiffness above ``(b - B beta) / alpha``, a lower bound this cap does not offer: it
+    is 0, the safe answer).
+
+    Raises
+    ------
+    InputError
+        Arguments that are not finite, or ``alpha`` and ``beta`` of different or zero sizes.
     """
     alpha, beta = np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float)
+    if alpha.shape != beta.shape or not alpha.size or not (
+            np.all(np.isfinite(alpha)) and np.all(np.isfinite(beta)) and math.isfinite(viscous)
+            and math.isfinite(damping)):
+        raise InputError(f"expected finite viscous, damping and alpha, beta of one non-zero size, got {viscous!r}, "
+                         f"{damping!r}, {alpha.shape}, {beta.shape}")
     slack = viscous - damping * beta
     if np.any((alpha <= 0) & (slack < 0)):
         return 0.0
@@ -239,13 +256,12 @@ class StiffnessCap:
         b.flags.writeable = False
         #: viscous friction per tree joint (nv,), read-only
         self.viscous = b
-        self.rate_hz = as_positive(rate_hz, "rate_hz", "Hz")
-        self.delay = int(delay)
+        self._rate_hz = as_positive(rate_hz, "rate_hz", "Hz")
+        self._delay = int(delay)
         self.refresh_distance = as_positive(refresh_distance, "refresh_distance", "m")
         self.refresh_angle = as_positive(refresh_angle, "refresh_angle", "rad")
         self.refresh_time = as_positive(refresh_time, "refresh_time", "s")
-        #: the velocity filter's cutoff [Hz] a wall's damping is rendered through (None: the backward difference)
-        self.velocity_cutoff = None if velocity_cutoff is None else as_positive(velocity_cutoff, "velocity_cutoff", "Hz")
+        self._velocity_cutoff = None if velocity_cutoff is None else as_positive(velocity_cutoff, "velocity_cutoff", "Hz")
         T = 1.0 / self.rate_hz
         w = np.linspace(math.pi / n_frequencies, math.pi, int(n_frequencies))
         alpha, beta = passivity_terms(w, T, self.delay, self.velocity_cutoff)
@@ -253,6 +269,24 @@ class StiffnessCap:
         self._alpha = np.append(alpha, T * (2 * self.delay + 1) / 2)
         self._beta = np.append(beta, -1.0)
         self._state = ChainState(device.chain)
+
+    @property
+    def rate_hz(self) -> float:
+        """The loop rate [Hz] the cap was made for (read-only: its frequencies are computed from it)."""
+        return self._rate_hz
+
+    @property
+    def delay(self) -> int:
+        """Cycles from the reading to the command taking effect (read-only)."""
+        return self._delay
+
+    @property
+    def velocity_cutoff(self) -> float | None:
+        """The velocity filter's cutoff [Hz] a wall's damping is rendered through (read-only).
+
+        None: the backward difference alone.
+        """
+        return self._velocity_cutoff
 
     def __repr__(self) -> str:
         f = "backward difference" if self.velocity_cutoff is None else f"velocity filter {self.velocity_cutoff:g} Hz"

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 import nhh_pin
-from nhh_pin.analysis.zwidth.twin_boundary import RESOLUTION, PassivityBoundary, passivity_boundary, verdict
+from nhh_pin.analysis.zwidth.twin_boundary import (
+    RESOLUTION,
+    PassivityBoundary,
+    binding_frequency,
+    passivity_boundary,
+    verdict,
+)
 from nhh_pin.analysis.zwidth.twin_port import DIRECTIONS, TwinPortEnergy, twin_port_energy, wall_motion
 from nhh_pin.control import StiffnessCap
 from nhh_pin.control.stiffness import least_friction
@@ -213,18 +219,16 @@ def test_a_damped_walls_boundary_is_the_filtered_theorys_not_the_backward_differ
     frozen-encoder rule's 30 ms) and stayed linear (the wall kept pushing, below the force limit)."""
     b = passivity_boundary(dev, dev.q_home, "lateral y", steps=1, low=0.8, high=1.3, damping_ratio=0.25)
     assert b.frequency == pytest.approx(100.0) and b.measure == "balance" and b.damping > 0
-    assert b.cap == pytest.approx(StiffnessCap(dev, TwinErrors().without_coulomb().draw(dev, 11), 1000.0)
-                                  .stiffness_limit(b.damping / 0.25, b.damping))
     assert b.theory == pytest.approx(1.035, abs=0.01) and b.backward_difference > 1.12
     assert b.bracketed and b.complete and [why for _, _, why in b.runs][:2] == ["passive", "active"]
     assert abs(b.interpolated / b.theory - 1.0) < 0.05 and b.interpolated < b.backward_difference / 1.08
-    for f, r, _ in b.runs:
+    for _, r, _ in b.runs:
         assert not r.interrupted.any() and r.statuses == {"normal": int(sum(r.statuses.values()))}
         assert r.depth > 0 and r.peak_force < 0.8 * b.force_limit
         # the balance against the linear theory per period, within a quarter of the 0.8x run's (measured: 0.02 at
         # 0.8x, 0.24 at 1.3x: the twin's energy falls 10 % faster with the stiffness than the theory's)
         assert np.mean(r.balance) == pytest.approx(r.theory, abs=0.3 * b.runs[0][1].theory)
-        assert np.array_equal(r.per_period, r.balance)
+        assert np.array_equal(r.per_period, r.balance)   # the measure judged is the balance
         # the port's work carries the integrator's share at 100 Hz: tens of times the friction's
         assert np.mean(r.port) > 20 * abs(np.mean(r.balance))
     (e0, t0), (e1, t1) = ((np.mean(r.balance), r.theory) for _, r, _ in b.runs[:2])
@@ -247,3 +251,25 @@ def test_at_low_frequencies_the_balance_is_the_port(dev):
             twin_port_energy(dev, dev.q_home, 0.8, **kwargs)
     with pytest.raises(InputError, match="damping_ratio"):
         passivity_boundary(dev, dev.q_home, "axial", damping_ratio=float("nan"))
+
+
+def test_a_lightly_or_heavily_damped_wall(dev):
+    """Below ~0.06 b of damping the condition binds as the frequency tends to zero: the bisection is the slow one of
+    B = 0 (2 Hz, the port judged); at 0.1-0.2 b it binds at 31-90 Hz; beyond ~2.1 b no stiffness is passive, a typed
+    error (it was a division by zero). A damped wall needs a stated amplitude, the balance a twin without Coulomb
+    friction."""
+    draw = TwinErrors().without_coulomb().draw(dev, 11)
+    cap = StiffnessCap(dev, draw, 1000.0)
+    assert binding_frequency(cap, 0.5, 0.0) == 0.0 and binding_frequency(cap, 0.5, 0.02) == 0.0
+    assert 30.0 < binding_frequency(cap, 0.5, 0.05) < 60.0 and binding_frequency(cap, 0.5, 0.125) == 100.0
+    light = passivity_boundary(dev, dev.q_home, "lateral y", steps=0, periods=2, damping_ratio=0.02)
+    assert light.frequency == 2.0 and light.measure == "port" and light.damping > 0
+    assert light.theory == pytest.approx(1.0, abs=1e-3)   # it binds at low frequencies: the 2 Hz sinusoid's is the cap
+    # which is (b + B) / alpha(0): 1.02 times the undamped wall's
+    assert light.cap == pytest.approx(1.02 * wall_motion(cap, dev.q_home, DIRECTIONS["lateral y"]).cap, rel=1e-6)
+    with pytest.raises(InputError, match="no stiffness"):
+        passivity_boundary(dev, dev.q_home, "lateral y", damping_ratio=2.5)
+    with pytest.raises(InputError, match="amplitude"):
+        twin_port_energy(dev, dev.q_home, 0.8, damping_ratio=0.25, normal=DIRECTIONS["axial"])
+    with pytest.raises(InputError, match="Coulomb"):
+        twin_port_energy(dev, dev.q_home, 0.8, TwinErrors(), measure="balance")

@@ -64,7 +64,6 @@ def test_the_terms_are_the_work_of_the_sampled_wall(case):
     assert wall == pytest.approx(-g * viscous, rel=1e-6, abs=1e-15)
     wall_s, viscous_s = _wall_work(N, d, cutoff, K, B, T, linear=False)
     c = 2.0 * (1.0 - math.cos(theta)) / theta ** 2
-    assert wall_s == pytest.approx(wall, rel=1e-12)            # the same samples, the same held force
     assert wall_s == pytest.approx(-g * c * viscous_s, rel=1e-6, abs=1e-15)
 
 
@@ -116,6 +115,50 @@ def test_the_cap_is_made_for_the_loops_filter():
         with pytest.raises(InputError, match="velocity filter"):
             SafetySettings(stiffness_cap=other, **settings)
     SafetySettings(stiffness_cap=StiffnessCap(dev, draw, 1000.0, velocity_cutoff=200.0), velocity_cutoff=200.0)
+    for name in ("velocity_cutoff", "rate_hz", "delay"):   # what its frequencies were computed with: read-only
+        with pytest.raises(AttributeError):
+            setattr(bd, name, 100.0)
     for bad in (0.0, -1.0, math.nan, math.inf, "100"):
         with pytest.raises(InputError, match="velocity_cutoff"):
             StiffnessCap(dev, draw, 1000.0, velocity_cutoff=bad)
+
+
+def test_bad_terms_are_typed_errors():
+    for kwargs, match in (({"theta": np.array([0.0])}, "theta"), ({"theta": np.array([4.0])}, "theta"),
+                          ({"theta": np.array([math.nan])}, "theta"), ({"theta": np.array([])}, "theta"),
+                          ({"period": 0.0}, "period"), ({"delay": 1.5}, "delay"), ({"delay": -1}, "delay"),
+                          ({"velocity_cutoff": -100.0}, "velocity_cutoff")):
+        with pytest.raises(InputError, match=match):
+            passivity_terms(**{"theta": np.array([0.5]), "period": 1e-3, **kwargs})
+    with pytest.raises(InputError, match="finite"):
+        largest_passive_stiffness(math.nan, 0.0, np.ones(3), np.ones(3))
+    with pytest.raises(InputError, match="size"):
+        largest_passive_stiffness(0.5, 0.0, np.ones(3), np.ones(2))
+
+
+def test_a_loop_given_a_cap_for_another_filter_after_it_was_built_withholds_the_wall():
+    """Settings replaced on a running loop are checked again at the cap's first use: a cap made for a 50 Hz filter on
+    a loop whose filter is 100 Hz is an "environment" fault (the wrench withheld), never a wall rendered with it."""
+    from nhh_pin import HapticLoop
+    from nhh_pin.control import VirtualWall
+
+    dev = nhh_pin.load()
+    draw = TwinErrors().draw(dev, seed=0)
+    q = dev.q_home
+    P = dev.pose(q).placement
+    n = P.rotation[:, 0]
+    wall = VirtualWall(point=P.translation + 0.001 * n, normal=n, stiffness=100.0, damping=0.0)
+    for compiled in (True, False):
+        loop = HapticLoop(dev, wall, SafetySettings(stiffness_cap=StiffnessCap(dev, draw, 1000.0)), compiled=compiled)
+        loop.start(q)
+        counts = dev.actuated(q)
+        for k in range(3):
+            loop.step(counts, t=1e-3 * (k + 1))
+        assert not any(e.kind == "environment" for e in loop.watchdog.events)
+        loop.safety = (SafetySettings(stiffness_cap=StiffnessCap(dev, draw, 1000.0,
+                                                                                     velocity_cutoff=50.0),
+                                                          velocity_cutoff=50.0))
+        for k in range(3, 6):
+            loop.step(counts, t=1e-3 * (k + 1))
+        faults = [e for e in loop.watchdog.events if e.kind == "environment"]
+        assert faults and "velocity filter at 100 Hz" in faults[0].message

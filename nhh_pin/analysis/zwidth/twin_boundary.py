@@ -29,8 +29,8 @@ experiment resolve.
 **A damped wall** (``damping_ratio`` > 0: ``B`` that times the least friction ``b`` along the normal). The loop
 renders its damping through its velocity filter (100 Hz by default), and the cap of a damped wall,
 :meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`, is its passivity condition at
-every frequency with that filter (:func:`~nhh_pin.control.stiffness.passivity_terms`). That condition binds at
-100-250 Hz, not as the frequency tends to zero, so the motion runs at the frequency where it binds
+every frequency with that filter (:func:`~nhh_pin.control.stiffness.passivity_terms`). At ``B = b/4`` that condition
+binds at 100-222 Hz (1-4 kHz), not as the frequency tends to zero, so the motion runs at the frequency where it binds
 (:func:`binding_frequency`, a whole number of cycles per period), and the factor is in units of the damped cap. There
 the hand must also impose the motion on the device's inertia: it is :data:`HAND_RATIO` times stiffer than the
 device's largest translational apparent mass times ``omega^2`` (about the shaft likewise), and the motion's amplitude
@@ -89,15 +89,21 @@ def binding_frequency(cap: StiffnessCap, viscous: float, damping: float) -> floa
 
     The frequency of the smallest ``(b - B beta) / alpha`` on the cap's frequencies
     (:meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`), rounded to a whole number
-    (>= 4) of the loop's cycles per period; 0 at ``B = 0`` (the condition binds as the frequency tends to 0).
+    (>= 4) of the loop's cycles per period; 0 where the condition binds as the frequency tends to 0 (at ``B = 0``, and
+    with the loop's 100 Hz filter and one cycle of delay up to ``B`` about 0.06 ``b``; 31-90 Hz at 0.07-0.2 ``b``,
+    100 Hz at 0.25 ``b`` and 1 kHz).
     """
     if damping == 0:
         return 0.0
     n = 4096
     theta = np.linspace(math.pi / n, math.pi, n)
-    alpha, beta = passivity_terms(theta, 1.0 / cap.rate_hz, cap.delay, cap.velocity_cutoff)
+    T = 1.0 / cap.rate_hz
+    alpha, beta = passivity_terms(theta, T, cap.delay, cap.velocity_cutoff)
     ratio = np.where(alpha > 0, (viscous - damping * beta) / np.where(alpha > 0, alpha, 1.0), math.inf)
-    cycles = max(4, int(round(2.0 * math.pi / float(theta[int(np.argmin(ratio))]))))
+    at = int(np.argmin(ratio))
+    if at == 0 or ratio[at] >= (viscous + damping) / (T * (2 * cap.delay + 1) / 2):   # no lower than its limit at 0
+        return 0.0
+    cycles = max(4, int(round(2.0 * math.pi / float(theta[at]))))
     return cap.rate_hz / cycles
 
 
@@ -224,14 +230,14 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     :func:`binding_frequency`), ``periods`` measured (None: 4, or 40 for a damped wall); ``max_force`` [N]: the loop's
     force cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N; an axial wall needs more, docs);
     ``substeps``: the twin's integration sub-steps per cycle; ``damping_ratio``: the wall's damping B over the least
-    friction b along its normal (module docstring: the factor is then in units of the damped wall's cap, and the
-    energy judged the balance).
+    friction b along its normal (module docstring: the factor is then in units of the damped wall's cap, and where
+    the condition binds at a frequency the energy judged is the balance).
 
     Raises
     ------
     InputError
-        An unknown direction; ``low`` not below ``high``; ``steps`` not a whole number in [0, 20]; a bad argument of
-        :func:`~nhh_pin.analysis.zwidth.twin_port.twin_port_energy`.
+        An unknown direction; ``low`` not below ``high``; ``steps`` not a whole number in [0, 20]; a damping for which
+        no stiffness is passive; a bad argument of :func:`~nhh_pin.analysis.zwidth.twin_port.twin_port_energy`.
     """
     if not isinstance(direction, str) or direction not in DIRECTIONS:
         raise InputError(f"direction: expected one of {sorted(DIRECTIONS)}, got {direction!r}")
@@ -251,10 +257,15 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     wall = wall_motion(cap, q, normal)
     damping = float(damping_ratio) * wall.normal_friction
     reference = wall.cap if damping == 0 else cap.stiffness_limit(wall.normal_friction, damping)
+    if not reference > 0:
+        raise InputError(f"damping_ratio {damping_ratio:g}: no stiffness keeps a wall that damped passive here (its "
+                         f"damping alone exceeds the friction at high frequencies)")
+    bind = binding_frequency(cap, wall.normal_friction, damping)
+    fast = bind > 0   # the condition binds at a frequency, not as it tends to 0: a fast motion, the balance judged
     if frequency is None:
-        frequency = 2.0 if damping == 0 else binding_frequency(cap, wall.normal_friction, damping)
+        frequency = bind if fast else 2.0
     frequency = as_positive(frequency, "frequency", "Hz")
-    periods = (4 if damping == 0 else 40) if periods is None else periods
+    periods = (40 if fast else 4) if periods is None else periods
     # the motion the highest wall allows, kept for every run
     max_force = SafetySettings().max_force if max_force is None else as_positive(max_force, "max_force", "N")
     # what the motors deliver along the normal here beyond the gravity compensation they also pay (the wall only
@@ -267,7 +278,7 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     limit = min(max_force, capacity)
     omega = 2.0 * math.pi * frequency
     hand, hand_rot = max(HAND_STIFFNESS, HAND_RATIO * high * reference), HAND_ROTATIONAL_STIFFNESS
-    if damping == 0:
+    if not fast:
         preload = min(PRELOAD, 0.25 * FORCE_SHARE * limit / (high * reference))
         amplitude = default_amplitude(wall, high * reference, frequency, preload, limit)
         measure, settle, lead = "port", 0.3, 0

@@ -143,8 +143,8 @@ class TwinPortEnergy:
     the loop left a cycle of it unrendered; ``theory`` [J]: the linear theory's
     value per period; ``amplitude`` [m or rad]; ``depth`` [m]: the least penetration while measured (> 0: the
     handle stayed in the wall); ``statuses``: the loop's counts; ``peak_force`` [N]: the wall's largest force while
-    measured (its stiffness times the deepest penetration; above the loop's ``max_force`` the safety layer clipped it
-    and the linear theory does not apply).
+    measured (its stiffness times the deepest penetration, with a damper's push on the penetration's rate if larger;
+    above the loop's ``max_force`` the safety layer clipped it and the linear theory does not apply).
     """
 
     per_period: Array
@@ -227,7 +227,8 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     :data:`HAND_DAMPING`, the same damping ratio); ``damping_ratio``: the wall's damping ``B`` over the least friction
     ``b`` along its normal (:attr:`WallMotion.normal_friction`), ``factor`` then in units of the damped wall's cap
     (:meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`, through the loop's velocity
-    filter); ``hand_rotational_stiffness`` [N m/rad]: the hand's about the shaft (its damping scaled alike);
+    filter; it needs a stated ``amplitude``); ``hand_rotational_stiffness`` [N m/rad]: the hand's about the shaft
+    (its damping scaled alike);
     ``measure``: ``"port"`` or ``"balance"``, the energy :attr:`TwinPortEnergy.per_period` holds (module
         docstring: above ~10 Hz the port's carries the integrator's share); ``lead_in``: whole periods of the motion
     run after the
@@ -241,7 +242,8 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     Raises
     ------
     InputError
-        A bad argument; a pose where the cap has no wall along the normal.
+        A bad argument; a pose where the cap has no wall along the normal; a damping for which no stiffness is
+        passive; ``measure="balance"`` on a twin with Coulomb friction (the balance books the viscous friction only).
     NhhError
         The simulation's (the twin's integrator, the loop's faults are counted in ``statuses``).
     """
@@ -249,6 +251,8 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     frequency = as_positive(frequency, "frequency", "Hz")
     if measure not in ("port", "balance"):
         raise InputError(f"measure: expected 'port' or 'balance', got {measure!r}")
+    if isinstance(lead_in, bool) or not isinstance(lead_in, (int, np.integer)) or lead_in < 0:
+        raise InputError(f"lead_in: expected a whole number of periods >= 0, got {lead_in!r}")
     if amplitude is not None:
         amplitude = as_positive(amplitude, "amplitude", "m")
     settle, rate_hz = as_positive(settle, "settle", "s"), as_positive(rate_hz, "rate_hz", "Hz")
@@ -258,7 +262,11 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     q = as_vector(q, device.model.nq, "q")
     errors = TwinErrors().without_coulomb() if errors is None else errors
     dt = 1.0 / rate_hz
-    cap = StiffnessCap(device, errors.draw(device, seed), rate_hz)
+    draw = errors.draw(device, seed)
+    if measure == "balance" and np.any(draw.coulomb > 0):
+        raise InputError("measure='balance' books the viscous friction only: run it on a twin without Coulomb "
+                         "friction (TwinErrors.without_coulomb)")
+    cap = StiffnessCap(device, draw, rate_hz)
     wall_dir = wall_motion(cap, q, normal)
     placement = device.pose(q).placement
     R0, p0 = placement.rotation.copy(), placement.translation.copy()
@@ -275,7 +283,13 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
             math.isfinite(damping_ratio) and damping_ratio >= 0):
         raise InputError(f"damping_ratio: expected a finite number >= 0, got {damping_ratio!r}")
     damping = float(damping_ratio) * wall_dir.normal_friction   # [N s/m]
-    stiffness = factor * (wall_dir.cap if damping == 0 else cap.stiffness_limit(wall_dir.normal_friction, damping))
+    reference = wall_dir.cap if damping == 0 else cap.stiffness_limit(wall_dir.normal_friction, damping)
+    if not reference > 0:
+        raise InputError(f"damping_ratio {damping_ratio:g}: no stiffness keeps a wall that damped passive here")
+    if damping > 0 and amplitude is None:
+        raise InputError("a damped wall needs a stated amplitude (the default is for the slow motions of B = 0; "
+                         "twin_boundary.passivity_boundary chooses one)")
+    stiffness = factor * reference
     A = default_amplitude(wall_dir, stiffness, frequency, preload, settings.max_force) if amplitude is None else amplitude
 
     def a(t: float) -> float:
@@ -297,10 +311,8 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     deployed = DeployedLoop(loop, sim.encoders, sim.drive)
     loop.start(device.fk(sim.encoders.to_joint(sim.read().counts), q_guess=sim.q))
     per = int(round(period / dt))
-    if isinstance(lead_in, bool) or not isinstance(lead_in, (int, np.integer)) or lead_in < 0:
-        raise InputError(f"lead_in: expected a whole number of periods >= 0, got {lead_in!r}")
     first = int(round((settle + ramp) / dt)) + int(lead_in) * per
-    marks, depth, deepest = [], math.inf, 0.0
+    marks, depth, deepest, push, pen_prev = [], math.inf, 0.0, 0.0, math.nan
     affected = np.zeros(first + periods * per, dtype=bool)   # a cycle not rendered, or in the ramp back after one
     last_bad, bad = -(10 ** 9), 0
     assert sim.twin is not None
@@ -312,6 +324,9 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
         if k > first:
             pen = wall.penetration(sim.handle_position())
             depth, deepest = min(depth, pen), max(deepest, pen)
+            if math.isfinite(pen_prev):   # the wall's force, its damper on the penetration's rate
+                push = max(push, stiffness * pen + damping * (pen - pen_prev) / dt)
+            pen_prev = pen
         if k < first + periods * per:
             q_before, v_before = sim.q.copy(), sim.v.copy()
             deployed.cycle(sim)
@@ -332,4 +347,4 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     theory = math.pi * omega * A ** 2 * (wall_dir.friction - taken)
     port = np.diff(marks)
     return TwinPortEnergy(port if measure == "port" else balance, interrupted, theory, A, depth, dict(loop.cycles),
-                          stiffness * deepest, measure, port, balance)
+                          max(stiffness * deepest, push), measure, port, balance)
