@@ -151,7 +151,8 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
     rates = sorted({float(r["rate_hz"]) for r in rows})
     damped = damping_ratio > 0
     directions = list(dict.fromkeys(str(r["direction"]) for r in rows))
-    fig, axes = plt.subplots(1, len(designs), figsize=(6.4 * len(designs), 4.4), squeeze=False, sharey=True)
+    fig, axes = plt.subplots(1, len(designs), figsize=(6.4 * len(designs), 5.0 if damped else 4.4), squeeze=False,
+                             sharey=True)
     colours, markers = plt.get_cmap("tab10"), "os^D"
     for ax, design in zip(axes[0], designs, strict=True):
         mine = [r for r in rows if r["design"] == design and "error" not in r]
@@ -189,15 +190,16 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
     axes[0, 0].set_ylabel("passivity boundary / the damped wall's cap [-]" if damped
                           else "passivity boundary / stiffness cap [-]")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions)), fontsize=8, frameon=False)
+    fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions) + damped), fontsize=8, frameon=False)
     wall = f"a damped wall (B = {damping_ratio:g} b)" if damped else "a wall (B = 0)"
-    extra = ("\nthe motion at the frequency where the damped cap binds (100-222 Hz), the energy balance judged; ticks: "
-             "the theory's boundary at that frequency" if damped else "")
+    freqs = [float(r["frequency_hz"]) for r in rows if "frequency_hz" in r]
+    extra = (f"\nthe motion at the frequency where the damped cap binds ({min(freqs):.0f}-{max(freqs):.0f} Hz), the "
+             "energy balance judged; ticks: the theory's boundary at that frequency" if damped and freqs else "")
     fig.suptitle(f"Passivity boundary of {wall} on the full twin (seed {seed}, Coulomb friction zeroed), by "
                  f"bisection ({steps} steps at most)\nmarkers: where the line through the bracket ends' energies per "
                  f"period crosses zero; bars: the bracket; open triangles: outside the range; crosses: an end without "
                  f"a verdict; dotted: the cap{extra}", fontsize=9)
-    fig.tight_layout(rect=(0, 0.12, 1, 0.93 if damped else 0.95))
+    fig.tight_layout(rect=(0, 0.15 if damped else 0.12, 1, 0.92 if damped else 0.95))
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
