@@ -16,7 +16,9 @@ steps, the hand 20 times as stiff as the highest wall (nhh_pin.analysis.zwidth.t
 within two standard errors of zero, whose wall reached the force cap or whose handle left the wall gives no verdict
 and stops the bisection); for an axial wall the loop's force cap is raised to --bisect-force N per kHz of the rate
 (default 40: the same amplitude at every rate; an axial wall at the cap, ~11 kN/m at 1 kHz, needs more than the
-default 10 N to move linearly; a lateral one keeps 10 N, which keeps its motors unsaturated); writes
+default 10 N to move linearly; a lateral one keeps 10 N, which keeps its motors unsaturated); a torsion wall (a stop
+about the shaft, nhh_pin.control.TorsionWall, its cap in N m/rad) has the loop's torque cap raised to --bisect-torque
+N m per kHz (default 1; its cap, ~11 N m/rad at 1 kHz, needs more than the default 0.2 N m); writes
 zwidth_twin_boundaries.json and a figure of the boundaries in units of the cap.
 
 --bisect N --damping-ratio R: the walls are damped, B = R times the least friction b along the normal, and the
@@ -82,10 +84,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--bisect", type=nonnegative_int, default=None, metavar="N",
                         help="bisection steps between the two --factors, per direction (see above)")
     parser.add_argument("--directions", nargs="+", choices=list(DIRECTIONS), default=None,
-                        help="the walls' normals with --bisect (handle frame; default: lateral x, lateral y, axial)")
+                        help="the walls' normals with --bisect (handle frame; torsion: a stop about the shaft; "
+                             "default: lateral x, lateral y, axial)")
     parser.add_argument("--bisect-force", type=positive_float, default=None,
                         help="[N per kHz of the rate] the loop's force cap for an axial wall with --bisect (default "
                              "40; the others keep the default 10 N)")
+    parser.add_argument("--bisect-torque", type=positive_float, default=None,
+                        help="[N m per kHz of the rate] the loop's torque cap for a torsion wall with --bisect "
+                             "(default 1; the others keep the default 0.2 N m)")
     parser.add_argument("--substeps", type=positive_int, default=4, help="the twin's integration sub-steps per cycle")
     parser.add_argument("--workers", type=positive_int, default=2, help="processes")
     parser.add_argument("--out", type=Path, default=Path("out/zwidth_twin"), help="output folder")
@@ -122,19 +128,25 @@ def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | No
 
 
 def _bisect_task(job: tuple[str, Design, int, np.ndarray, float, str, int, float, float, int, float, float | None,
-                            int | None, int, float]) -> dict[str, Any]:
-    name, design, index, q, rate, direction, seed, low, high, steps, force, frequency, periods, substeps, ratio = job
-    row: dict[str, Any] = {"design": name, "pose": index, "rate_hz": rate, "direction": direction}
+                            int | None, int, float, float]) -> dict[str, Any]:
+    (name, design, index, q, rate, direction, seed, low, high, steps, force, frequency, periods, substeps, ratio,
+     torque) = job
+    torsion = direction == "torsion"
+    row: dict[str, Any] = {"design": name, "pose": index, "rate_hz": rate, "direction": direction,
+                           "unit": "N m/rad" if torsion else "N/m"}
     try:
         b = passivity_boundary(Device(design), q, direction, rate, seed, low, high, steps, frequency=frequency,
-                               periods=periods, max_force=force, substeps=substeps, damping_ratio=ratio)
+                               periods=periods, max_force=force, substeps=substeps, damping_ratio=ratio,
+                               max_torque=torque)
     except NhhError as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
     row.update(low=b.low, high=b.high, interpolated=b.interpolated if b.bracketed else None, bracketed=b.bracketed,
                complete=b.complete, cap_N_per_m=b.cap,
-               amplitude=b.amplitude, preload_mm=b.preload * 1e3, max_force_N=force, force_limit_N=b.force_limit,
-               hand_N_per_m=b.hand_stiffness, damping_N_s_per_m=b.damping, frequency_hz=b.frequency,
+               amplitude=b.amplitude, preload_mm=b.preload * 1e3, max_force_N=force, max_torque_N_m=torque,
+               force_limit_N=b.force_limit,
+               hand_N_per_m=b.hand_stiffness, hand_N_m_per_rad=b.hand_rotational_stiffness,
+               damping_N_s_per_m=b.damping, frequency_hz=b.frequency,
                theory=b.theory, backward_difference=b.backward_difference, measure=b.measure,
                runs=[{"factor": f, "total_uJ": r.energy * 1e6 if np.isfinite(r.energy) else None,
                       "theory_uJ": r.theory * 1e6 * int(np.sum(~r.interrupted)),
@@ -213,15 +225,16 @@ def _bisect(args: argparse.Namespace, designs: list[tuple[str, Design]], rates: 
     low, high = args.factors
     directions = args.directions or ["lateral x", "lateral y", "axial"]
     per_khz = 40.0 if args.bisect_force is None else args.bisect_force
-    default = SafetySettings().max_force
+    torque_per_khz = 1.0 if args.bisect_torque is None else args.bisect_torque
+    default, default_torque = SafetySettings().max_force, SafetySettings().max_torque
     jobs = [(name, d, i, q, rate, direction, args.seed, low, high, args.bisect,
              per_khz * rate / 1000.0 if direction == "axial" else default, args.frequency, args.periods, args.substeps,
-             args.damping_ratio)
+             args.damping_ratio, torque_per_khz * rate / 1000.0 if direction == "torsion" else default_torque)
             for name, d in designs
             for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed))
             for rate in rates for direction in directions]
     rows = _in_parallel(_bisect_task, jobs, args.workers, "boundaries", "boundary")
-    print("| design | pose | rate [Hz] | direction | cap [N/m] | boundary / cap: bracket | interpolated | "
+    print("| design | pose | rate [Hz] | direction | cap [N/m or N m/rad] | boundary / cap: bracket | interpolated | "
           "motion amplitude [mm or mrad] | runs interrupted | frequency [Hz] | theory: filtered, backward difference |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -272,8 +285,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise InputError("--bisect: the amplitude is the bisection's own (the one the highest wall allows, kept "
                              "for every run); drop --amplitude")
         return _bisect(args, designs, rates)
-    if args.directions is not None or args.bisect_force is not None:
-        raise InputError("--directions and --bisect-force are for --bisect only")
+    if args.directions is not None or args.bisect_force is not None or args.bisect_torque is not None:
+        raise InputError("--directions, --bisect-force and --bisect-torque are for --bisect only")
     jobs = [(name, d, i, q, rate, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
             for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for rate in rates for f in args.factors]
     rows = _in_parallel(_task, jobs, args.workers, "walls", "run")

@@ -1,7 +1,16 @@
 """The real-time control path: wrench rendering, the safety layer, the haptic loop, environments, position control."""
 
 from .cache import clear_caches
-from .environments import ConstantWrench, Environment, HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
+from .environments import (
+    ConstantWrench,
+    Environment,
+    HandleState,
+    Spring,
+    TorsionWall,
+    VirtualTrocar,
+    VirtualWall,
+    ViscousField,
+)
 from .filters import LowPassFilter
 from .friction_compensation import FrictionCompensation, JointFrictionLeft, joint_friction_efforts
 from .inertia_compensation import InertiaCompensation
@@ -39,6 +48,7 @@ __all__ = ["ConstantWrench", "PassiveEnvironment", "PassivityController",
     "FAULT_KINDS", "NORMAL_STATUSES", "PoseTracker", "STAGES", "TrackingSettings", "TrackingStatus", "Watchdog",
     "slew_limit", "BoxLeastSquares", "clear_caches", "Environment", "Event", "FaultKind", "FaultMode", "HandleState",
     "HapticLoop", "LowPassFilter", "QPResult", "QPStatus", "RenderCommand", "RenderStatus", "SafetySettings", "Spring",
+    "TorsionWall",
     "VirtualTrocar", "VirtualWall", "ViscousField", "WrenchBudget", "WrenchRenderer", "WrenchResult", "limit_wrench",
     "solve_wrench", "torques_for_wrench", "uniform_scaling",
     "POSITION_FAULT_KINDS", "POSITION_STATUSES", "PositionLoop", "PositionSettings", "JointTrajectory", "handle_move",

@@ -17,7 +17,8 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 
-__all__ = ["ConstantWrench", "Environment", "HandleState", "Spring", "VirtualTrocar", "VirtualWall", "ViscousField"]
+__all__ = ["ConstantWrench", "Environment", "HandleState", "Spring", "TorsionWall", "VirtualTrocar", "VirtualWall",
+           "ViscousField"]
 
 Vector = NDArray[np.float64]
 
@@ -128,6 +129,65 @@ class VirtualWall:
             vx, vy, vz = state.linear_velocity.tolist()
             push = max(self.stiffness * depth - self.damping * (vx * nx + vy * ny + vz * nz), 0.0)
             out[:3] = (push * nx, push * ny, push * nz)
+        return out
+
+
+@dataclass
+class TorsionWall:
+    """A stop about the shaft: the angular analogue of :class:`VirtualWall`.
+
+    The handle's angle about its shaft is ``theta``, the handle-frame ``z`` component of ``log3(R_ref^T R)``
+    [rad] (``R_ref`` = ``reference_rotation``, the handle's rotation (3, 3) at ``theta = 0``); free space is
+    ``side (theta - angle) > 0`` (``side`` +1 or -1), and inside the wall the torque on the hand about the shaft
+    is ``side max(k depth - c side omega_z, 0)`` [N m], ``depth = max(side (angle - theta), 0)`` [rad],
+    ``omega_z`` the angular velocity about the shaft [rad/s]: the damping acts only while inside, and the wall
+    never pulls. It declares a ``rotational_stiffness`` [N m/rad] and ``rotational_damping`` [N m s/rad], which the
+    safety layer's stiffness cap limits with the friction about the shaft.
+    """
+
+    reference_rotation: Vector
+    angle: float = 0.0
+    rotational_stiffness: float = 1.0
+    rotational_damping: float = 0.0
+    side: int = 1
+
+    def __post_init__(self) -> None:
+        self.rotational_stiffness = _number(self.rotational_stiffness, "TorsionWall.rotational_stiffness", "N m/rad")
+        self.rotational_damping = _number(self.rotational_damping, "TorsionWall.rotational_damping", "N m s/rad")
+        a = self.angle
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not (math.isfinite(a) and abs(a) < math.pi):
+            raise InputError(f"TorsionWall.angle: expected a finite angle in (-pi, pi) [rad], got {a!r}")
+        self.angle = float(a)
+        if isinstance(self.side, bool) or self.side not in (1, -1):
+            raise InputError(f"TorsionWall.side: expected +1 or -1 (the side of free space), got {self.side!r}")
+        self.side = int(self.side)
+        try:
+            R = np.asarray(self.reference_rotation, dtype=float)
+        except (TypeError, ValueError):
+            R = np.full(0, np.nan)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-6 \
+                or np.linalg.det(R) < 0:
+            raise InputError(f"TorsionWall.reference_rotation: expected a rotation matrix (3, 3), got "
+                             f"{self.reference_rotation!r}")
+        self.reference_rotation = R
+
+    def shaft_angle(self, rotation: Vector) -> float:
+        """``theta`` [rad] of the handle's ``rotation`` (3, 3) (class docstring)."""
+        return float(pin.log3(self.reference_rotation.T @ np.asarray(rotation, dtype=float))[2])
+
+    def penetration(self, rotation: Vector) -> float:
+        """Depth [rad] of the handle's ``rotation`` (3, 3) inside the wall (0 outside)."""
+        return max(0.0, self.side * (self.angle - self.shaft_angle(rotation)))
+
+    def wrench(self, state: HandleState) -> Vector:
+        """The torque about the shaft while inside (class docstring), base-frame axes; no force."""
+        depth = self.penetration(state.rotation)
+        out = np.zeros(6)
+        if depth > 0.0:
+            axis = state.rotation[:, 2]
+            spin = float(state.angular_velocity @ axis)
+            push = max(self.rotational_stiffness * depth - self.rotational_damping * self.side * spin, 0.0)
+            out[3:] = (self.side * push) * axis
         return out
 
 

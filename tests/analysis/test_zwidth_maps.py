@@ -20,6 +20,7 @@ from nhh_pin.control import (
     SafetySettings,
     Spring,
     StiffnessCap,
+    TorsionWall,
     VirtualWall,
     ViscousField,
     declared_impedance,
@@ -217,6 +218,35 @@ def test_the_loop_renders_a_wall_beyond_the_cap_at_the_cap(dev, compiled):
             assert len(loop.notices) == 1
     np.testing.assert_allclose(wrenches[1], s * wrenches[0], rtol=1e-6, atol=1e-9)
     assert np.linalg.norm(wrenches[0][:3]) == pytest.approx(3.0, rel=0.05)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_loop_renders_a_torsion_wall_beyond_the_cap_at_the_torsion_cap(dev, compiled):
+    """A stop about the shaft (TorsionWall, 200 N m/rad, 0.8 mrad deep: 0.16 N m, below the loop's 0.2 N m torque cap)
+    declares a rotational stiffness: the loop scales its torque by the factor of the torsion cap (the friction about
+    the shaft), says so once, and renders a torque about the shaft only."""
+    draw = TwinErrors().draw(dev, seed=0)
+    q0 = dev.ik(0.2, 0.3, 0.1, 0.27)
+    R = dev.pose(q0).placement.rotation
+    wall = TorsionWall(R, angle=0.0008, rotational_stiffness=200.0)
+    cap = StiffnessCap(dev, draw, 1000.0)
+    D = cap.damping(q0)
+    s = cap.factor(declared_impedance(wall), D, R)
+    assert s == pytest.approx(cap.caps(D)[1] / 200.0, rel=1e-9) and 0 < s < 1
+    wrenches = []
+    for safety in (SafetySettings(ramp_time=1e-3), SafetySettings(ramp_time=1e-3, stiffness_cap=cap)):
+        loop = HapticLoop(dev, wall, safety=safety, compiled=compiled)
+        loop.start(q0)
+        qa = dev.actuated(q0)
+        for k in range(30):
+            tau = loop.step(qa, t=k * 1e-3)
+            assert np.all(np.abs(tau) <= loop.limits + 1e-12)
+        wrenches.append(loop.wanted.copy())
+        if safety.stiffness_cap is not None:
+            assert loop.capped_cycles >= 25 and [e.kind for e in loop.notices] == ["stiffness_cap"]
+    np.testing.assert_allclose(wrenches[1], s * wrenches[0], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(np.cross(wrenches[0][3:], R[:, 2]), 0.0, atol=1e-9)
+    assert wrenches[0][3:] @ R[:, 2] == pytest.approx(200.0 * 0.0008, rel=0.02)   # the encoders' counts
 
 
 def _passive(one, wall, excite):

@@ -159,6 +159,33 @@ def test_an_axial_wall_with_the_force_cap_raised_moves_linearly(dev, pose):
         assert 0 < r.peak_force < 40.0 and r.depth > 0
 
 
+def test_a_torsion_wall_at_0_7_the_torsion_cap_is_passive_and_at_1_5_active(dev, pose):
+    """A stop about the shaft (TorsionWall) at the first pose, 1 kHz, the loop's torque cap raised to 1 N m (the
+    torsion cap is ~11 N m/rad: at the default 0.2 N m the motion would be ~3 mrad): the wall's normal is the torsion,
+    its cap the caps' torsion one, the motion the least-dissipating one for it, the hand 20 times the highest wall
+    about the shaft, and every rendered period's energy has the theory's sign, their mean within 50 % of it
+    (measured: -25 % at 0.7x, -12 % at 1.5x); the wall stays below the torque limit."""
+    draw = TwinErrors().without_coulomb().draw(dev, 11)
+    cap = StiffnessCap(dev, draw, 1000.0)
+    D = cap.damping(pose)
+    w = wall_motion(cap, pose, "torsion")
+    np.testing.assert_array_equal(w.normal, [0.0, 0.0, 0.0, 1.0])
+    assert w.cap == pytest.approx(cap.caps(D)[1]) and w.normal_friction == pytest.approx(least_friction(D, torsion=True))
+    np.testing.assert_allclose(w.motion, np.linalg.solve(D, w.normal) / np.linalg.norm(np.linalg.solve(D, w.normal)),
+                               atol=1e-12)
+    b = passivity_boundary(dev, pose, "torsion", steps=0, periods=3, max_torque=1.0)
+    assert b.cap == pytest.approx(w.cap) and b.force_limit == 1.0   # the loop's torque cap: the motors give ~6 N m
+    assert b.hand_rotational_stiffness == pytest.approx(20 * 1.5 * b.cap) and b.hand_stiffness == 3e4
+    assert b.bracketed and [why for _, _, why in b.runs] == ["passive", "active"]
+    for _, r, _ in b.runs:
+        clean = r.per_period[~r.interrupted]
+        assert clean.size >= 2 and np.all(np.sign(clean) == np.sign(r.theory)) and r.depth > 0
+        assert np.mean(clean) == pytest.approx(r.theory, rel=0.5)
+        assert 0 < r.peak_force < 0.8 * 1.0
+    with pytest.raises(InputError, match="torsion"):
+        wall_motion(cap, pose, "twist")
+
+
 def test_the_motion_keeps_the_wall_below_what_the_motors_deliver(dev):
     """At the generalisation test's eighth pose the motors deliver only ~5 N along the handle's y beyond the gravity
     compensation (the loop's cap is 10 N): the force limit is theirs, checked against the renderer (at 0.98 of it

@@ -116,6 +116,26 @@ def test_the_full_twin_bisection_one_pose(tmp_path):
         assert bad.returncode == 2 and match in bad.stderr, bad.stderr
 
 
+def test_the_full_twin_bisection_of_a_torsion_wall(tmp_path):
+    """nhh-zwidth-twin --bisect 0 --directions torsion on one pose at 2 kHz: a stop about the shaft, its cap in
+    N m/rad, the loop's torque cap --bisect-torque per kHz (the force cap left at 10 N), the hand 20 times the
+    highest wall about the shaft, both ends decided; --bisect-torque without --bisect refused."""
+    out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--bisect", "0",
+                          "--directions", "torsion", "--rates", "2000", "--bisect-torque", "0.75", "--periods", "3",
+                          "--workers", "1", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    (row,) = json.loads((tmp_path / "zwidth_twin_boundaries.json").read_text())["boundaries"]
+    assert row["direction"] == "torsion" and row["unit"] == "N m/rad" and 5.0 < row["cap_N_per_m"] < 100.0
+    assert row["max_torque_N_m"] == 1.5 and row["max_force_N"] == 10.0 and row["force_limit_N"] == 1.5
+    assert row["hand_N_m_per_rad"] == pytest.approx(20 * 1.5 * row["cap_N_per_m"])
+    assert row["bracketed"] and [r["verdict"] for r in row["runs"]] == ["passive", "active"]
+    assert f"| paper | 0 | 2000 | torsion | {row['cap_N_per_m']:.0f} |" in out.stdout
+    bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--poses", "1", "--bisect-torque", "1"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode == 2 and "for --bisect only" in bad.stderr, bad.stderr
+
+
 def test_the_full_twin_bisection_of_a_damped_wall(tmp_path):
     """nhh-zwidth-twin --bisect 0 --damping-ratio 0.25 on one pose, lateral y, 1 kHz: the motion at the damped cap's
     binding frequency (a whole number of cycles), the energy balance judged, both theories in the JSON and the table,

@@ -7,7 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from nhh_pin.control import HandleState, Spring, VirtualTrocar, VirtualWall, ViscousField
+from nhh_pin.control import HandleState, Spring, TorsionWall, VirtualTrocar, VirtualWall, ViscousField
+from nhh_pin.control.stiffness import declared_impedance
 from nhh_pin.errors import InputError
 
 
@@ -32,6 +33,8 @@ FIELDS = [
     (ViscousField, {}, "rotational_damping", "N m s/rad"),
     (VirtualTrocar, {"point": [0, 0, 0.1]}, "stiffness", "N/m"),
     (VirtualTrocar, {"point": [0, 0, 0.1]}, "damping", "N s/m"),
+    (TorsionWall, {"reference_rotation": np.eye(3)}, "rotational_stiffness", "N m/rad"),
+    (TorsionWall, {"reference_rotation": np.eye(3)}, "rotational_damping", "N m s/rad"),
 ]
 
 
@@ -142,3 +145,59 @@ def test_trocar_wrench_is_the_force_at_the_trocar_point_transported_to_the_handl
         r = p + s * float((trocar.point - p) @ s)
         v, w = rng.normal(size=3), rng.normal(size=3)  # any virtual twist of the handle
         assert F[:3] @ v + F[3:] @ w == pytest.approx(F[:3] @ (v + np.cross(w, r - p)), rel=1e-12, abs=1e-12)
+
+
+# ---------------------------------------------------------------------------- the stop about the shaft
+def _about_shaft(R_ref, theta):
+    """``R_ref`` turned by ``theta`` about its own z axis (the shaft), written out (not through pin.exp3)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.asarray(R_ref) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_a_torsion_wall_pushes_about_the_shaft_by_its_depth_and_damps_only_inside(rng):
+    R_ref = pin.exp3(rng.normal(size=3))
+    wall = TorsionWall(R_ref, angle=0.05, rotational_stiffness=12.0, rotational_damping=0.2)
+    assert declared_impedance(wall).rotational_stiffness == 12.0 and declared_impedance(wall).stiffness is None
+    assert declared_impedance(wall).rotational_damping == 0.2
+    for side in (1, -1):
+        wall = TorsionWall(R_ref, angle=0.05 * side, rotational_stiffness=12.0, rotational_damping=0.2, side=side)
+        outside = _about_shaft(R_ref, 0.07 * side)
+        assert wall.penetration(outside) == 0.0
+        assert not wall.wrench(_state(rng, R=outside)).any()
+        R = _about_shaft(R_ref, 0.02 * side)   # 30 mrad inside, turning further in at 0.5 rad/s
+        axis = R[:, 2]
+        spin = -0.5 * side * axis + np.cross(axis, rng.normal(size=3))   # plus a tilt the wall ignores
+        F = wall.wrench(_state(rng, R=R, w=spin))
+        assert wall.penetration(R) == pytest.approx(0.03, abs=1e-12)
+        np.testing.assert_allclose(F[:3], 0.0)
+        np.testing.assert_allclose(F[3:], side * (12.0 * 0.03 + 0.2 * 0.5) * axis, atol=1e-12)
+        leaving = _state(rng, R=_about_shaft(R_ref, 0.049 * side), w=10.0 * side * axis)
+        assert not wall.wrench(leaving).any()   # the damper would pull: the wall never pulls
+
+
+def test_a_torsion_walls_torque_is_minus_the_gradient_of_its_energy(rng):
+    """Virtual work: the torque about the shaft is -dU/dtheta of U = k depth^2 / 2, by central differences."""
+    R_ref = pin.exp3(rng.normal(size=3))
+    wall = TorsionWall(R_ref, angle=0.1, rotational_stiffness=7.0, side=1)
+    h = 1e-6
+    for theta in (-0.3, 0.0, 0.06, 0.099):
+        def energy(t):
+            return 0.5 * 7.0 * wall.penetration(_about_shaft(R_ref, t)) ** 2
+        R = _about_shaft(R_ref, theta)
+        torque = float(wall.wrench(_state(rng, R=R, w=np.zeros(3)))[3:] @ R[:, 2])
+        assert torque == pytest.approx(-(energy(theta + h) - energy(theta - h)) / (2 * h), rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"reference_rotation": np.diag([1.0, 1.0, -1.0])}, "rotation matrix"),
+    ({"reference_rotation": np.ones((3, 3))}, "rotation matrix"),
+    ({"reference_rotation": [[np.nan] * 3] * 3}, "rotation matrix"),
+    ({"reference_rotation": "eye"}, "rotation matrix"),
+    ({"reference_rotation": np.eye(3), "angle": math.nan}, "angle"),
+    ({"reference_rotation": np.eye(3), "angle": 4.0}, "angle"),
+    ({"reference_rotation": np.eye(3), "side": 0}, "side"),
+    ({"reference_rotation": np.eye(3), "side": True}, "side"),
+])
+def test_a_torsion_walls_fields_are_validated(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        TorsionWall(**kwargs)

@@ -160,7 +160,9 @@ class PassivityBoundary:
     through the loop's velocity filter); ``frequency`` [Hz]: the motion's; ``theory``: the sinusoid's boundary
     (:func:`sinusoid_boundary`) in units of the cap, and ``backward_difference`` the same with the velocity taken by
     the backward difference alone (what the cap would be without the filter); ``measure``: the energy judged
-    (:class:`~nhh_pin.analysis.zwidth.twin_port.TwinPortEnergy`).
+    (:class:`~nhh_pin.analysis.zwidth.twin_port.TwinPortEnergy`); ``hand_rotational_stiffness`` [N m/rad]: the hand's
+    about the shaft (20 times the highest wall for a ``"torsion"`` wall, whose ``cap`` is in N m/rad and
+    ``force_limit`` in N m).
     """
 
     direction: str
@@ -180,6 +182,7 @@ class PassivityBoundary:
     theory: float = math.nan
     backward_difference: float = math.nan
     measure: str = "port"
+    hand_rotational_stiffness: float = HAND_ROTATIONAL_STIFFNESS
 
     @property
     def boundary(self) -> float:
@@ -220,8 +223,8 @@ def _damped_motion(wall: WallMotion, damping: float, frequency: float, low: floa
 def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least damped", rate_hz: float = 1000.0,
                        seed: int = 11, low: float = 0.7, high: float = 1.5, steps: int = 4,
                        errors: TwinErrors | None = None, frequency: float | None = None, periods: int | None = None,
-                       max_force: float | None = None, substeps: int = 4, damping_ratio: float = 0.0
-                       ) -> PassivityBoundary:
+                       max_force: float | None = None, substeps: int = 4, damping_ratio: float = 0.0,
+                       max_torque: float | None = None) -> PassivityBoundary:
     """Bisect the wall's stiffness between ``low`` and ``high`` times the cap (module docstring).
 
     ``direction``: a key of :data:`~nhh_pin.analysis.zwidth.twin_port.DIRECTIONS` (the wall's outward normal,
@@ -229,6 +232,8 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     loop at ``rate_hz``; the motion at ``frequency`` [Hz] (None: 2 Hz, or for a damped wall
     :func:`binding_frequency`), ``periods`` measured (None: 4, or 40 for a damped wall); ``max_force`` [N]: the loop's
     force cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N; an axial wall needs more, docs);
+    ``max_torque`` [N m]: its torque cap, which a ``"torsion"`` wall is kept below (None: the default, 0.2 N m; the
+    torsion cap needs more, docs), the stiffness then in N m/rad and the force limit in N m;
     ``substeps``: the twin's integration sub-steps per cycle; ``damping_ratio``: the wall's damping B over the least
     friction b along its normal (module docstring: the factor is then in units of the damped wall's cap, and where
     the condition binds at a frequency the energy judged is the balance).
@@ -268,6 +273,8 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     periods = (40 if fast else 4) if periods is None else periods
     # the motion the highest wall allows, kept for every run
     max_force = SafetySettings().max_force if max_force is None else as_positive(max_force, "max_force", "N")
+    max_torque = SafetySettings().max_torque if max_torque is None else as_positive(max_torque, "max_torque", "N m")
+    torsion = isinstance(normal, str)
     # what the motors deliver along the normal here beyond the gravity compensation they also pay (the wall only
     # pushes, along +normal): a force beyond it saturates them, a clip like max_force's
     terms = device.terms(q, check_closure=False, gravity=True)
@@ -275,9 +282,12 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     room = device.transmission.peak_joint_efforts - np.sign(per_newton) * terms.tau_g
     capacity = float(np.min(np.where(per_newton != 0, np.maximum(room, 0.0) / np.maximum(np.abs(per_newton), 1e-300),
                                      math.inf)))
-    limit = min(max_force, capacity)
+    limit = min(max_torque if torsion else max_force, capacity)
     omega = 2.0 * math.pi * frequency
-    hand, hand_rot = max(HAND_STIFFNESS, HAND_RATIO * high * reference), HAND_ROTATIONAL_STIFFNESS
+    if torsion:   # the hand stiff about the shaft
+        hand, hand_rot = HAND_STIFFNESS, max(HAND_ROTATIONAL_STIFFNESS, HAND_RATIO * high * reference)
+    else:
+        hand, hand_rot = max(HAND_STIFFNESS, HAND_RATIO * high * reference), HAND_ROTATIONAL_STIFFNESS
     if not fast:
         preload = min(PRELOAD, 0.25 * FORCE_SHARE * limit / (high * reference))
         amplitude = default_amplitude(wall, high * reference, frequency, preload, limit)
@@ -295,7 +305,8 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
         r = twin_port_energy(device, q, factor, errors, seed, amplitude, frequency, periods, settle, rate_hz=rate_hz,
                              normal=normal, preload=preload, max_force=max_force, substeps=substeps,
                              hand_stiffness=hand, damping_ratio=float(damping_ratio),
-                             hand_rotational_stiffness=hand_rot, measure=measure, lead_in=lead)
+                             hand_rotational_stiffness=hand_rot, measure=measure, lead_in=lead,
+                             max_torque=max_torque)
         passive, why = verdict(r, limit)
         runs.append((factor, r, why))
         return passive
@@ -315,4 +326,4 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     return PassivityBoundary(direction, rate_hz, a, b, reference, amplitude, preload, hand, limit, tuple(runs),
                              bracketed, complete, damping, frequency,
                              sinusoid_boundary(cap, b_n, damping, frequency) / reference,
-                             sinusoid_boundary(cap, b_n, damping, frequency, None) / reference, measure)
+                             sinusoid_boundary(cap, b_n, damping, frequency, None) / reference, measure, hand_rot)

@@ -8,9 +8,10 @@ deployed (:class:`~nhh_pin.hardware.DeployedLoop`), rendering a :class:`~nhh_pin
 and no damping, or a damping ``B`` (``damping_ratio`` times the least friction along the normal), which the loop
 renders through its velocity filter.
 
-**The motion** (:func:`wall_motion`): the wall's normal ``u`` is a stated handle-frame direction (lateral x, y, axial)
-or, by default, the translational direction of least friction (the least-damped wall the cap is made for), and the
-hand moves the handle along the motion that dissipates least for it, ``w = D^-1 u / |D^-1 u|`` in the rendered
+**The motion** (:func:`wall_motion`): the wall's normal ``u`` is a stated handle-frame direction (lateral x, y, axial),
+the torsion (a :class:`~nhh_pin.control.TorsionWall` about the shaft: the same with angles, torques and the cap about
+the shaft), or, by default, the translational direction of least friction (the least-damped wall the cap is made
+for), and the hand moves the handle along the motion that dissipates least for it, ``w = D^-1 u / |D^-1 u|`` in the rendered
 coordinates (lateral x, y, axial [m], torsion [rad]): the hand (:class:`~nhh_pin.hardware.Hand`, a stiff
 spring-damper) aims at ``p0 + R0 w[:3] a(t)`` and turns the handle about its shaft by ``w[3] a(t)``, ``a(t) = A sin(2
 pi f t)`` after a settling time, its amplitude ramped in over two periods. The wall's normal is its outward one (it
@@ -54,7 +55,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ...control import HapticLoop, SafetySettings, StiffnessCap, VirtualWall
+from ...control import HapticLoop, SafetySettings, StiffnessCap, TorsionWall, VirtualWall
 from ...control.stiffness import least_friction, passivity_terms
 from ...errors import InputError
 from ...hardware import DeployedLoop, Hand, SimulatedDevice
@@ -75,9 +76,11 @@ ENERGY = 1e-4
 AMPLITUDES = (0.01, 0.03)
 #: The share of the loop's ``max_force`` the default amplitude keeps the wall's force below.
 FORCE_SHARE = 0.8
-#: The walls' normals by name, handle frame (``None``: the least-damped wall).
-DIRECTIONS: dict[str, tuple[float, float, float] | None] = {
-    "least damped": None, "lateral x": (1.0, 0.0, 0.0), "lateral y": (0.0, 1.0, 0.0), "axial": (0.0, 0.0, 1.0)}
+#: The walls' normals by name, handle frame (``None``: the least-damped wall; ``"torsion"``: a
+#: :class:`~nhh_pin.control.TorsionWall` about the shaft).
+DIRECTIONS: dict[str, tuple[float, float, float] | str | None] = {
+    "least damped": None, "lateral x": (1.0, 0.0, 0.0), "lateral y": (0.0, 1.0, 0.0), "axial": (0.0, 0.0, 1.0),
+    "torsion": "torsion"}
 
 
 @dataclass(frozen=True)
@@ -85,9 +88,10 @@ class WallMotion:
     """A wall's normal at a pose and the motion that dissipates least for it (module docstring).
 
     ``normal`` (4,) and ``motion`` (4,): unit vectors of the rendered coordinates (handle frame; the normal's
-    torsion is 0); ``cap`` [N/m]: the stiffness cap of a wall along that normal (``B = 0``); ``friction`` [N s/m per
-    unit of the motion squared]: ``motion^T D motion``; ``normal_friction`` [N s/m]: the least friction along the
-    normal, ``1 / (u^T D^-1 u)`` (``friction / (u . motion)^2``), the ``b`` of the cap.
+    torsion is 0, or the normal is the torsion ``(0, 0, 0, 1)``); ``cap`` [N/m, or N m/rad]: the stiffness cap of a
+    wall along that normal (``B = 0``); ``friction`` [N s/m per unit of the motion squared]: ``motion^T D motion``;
+    ``normal_friction`` [N s/m, or N m s/rad]: the least friction along the normal, ``1 / (u^T D^-1 u)``
+    (``friction / (u . motion)^2``), the ``b`` of the cap.
     """
 
     normal: Array
@@ -97,10 +101,11 @@ class WallMotion:
     normal_friction: float = math.nan
 
 
-def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | None = None) -> WallMotion:
-    """The wall along ``normal`` (3,) [handle frame; None: the least-damped one] of ``cap`` at ``q``, and its motion.
+def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | str | None = None) -> WallMotion:
+    """The wall along ``normal`` (3,) [handle frame; None: the least-damped; ``"torsion"``: the shaft's], and its motion.
 
-    The least-dissipating motion for a wall along the rendered direction ``u = (normal, 0)`` is ``D^-1 u`` (the
+    At ``q``, with ``cap``. The least-dissipating motion for a wall along the rendered direction ``u = (normal, 0)``
+    (or ``(0, 0, 0, 1)``) is ``D^-1 u`` (the
     hand moves the other directions freely, :func:`~nhh_pin.control.stiffness.least_friction`), and the wall's cap
     is the cap along that normal (:meth:`StiffnessCap.caps <nhh_pin.control.StiffnessCap.caps>`).
 
@@ -117,6 +122,14 @@ def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | None = None
     if not (np.all(np.isfinite(w)) and w[0] > 1e-12 * max(float(w[-1]), 1e-300)):
         raise InputError(f"the handle damping matrix is not positive definite at this pose (eigenvalues {w.tolist()})")
     Dinv = (Q / w) @ Q.T
+    R = cap.device.pose(q).placement.rotation
+    if isinstance(normal, str):
+        if normal != "torsion":
+            raise InputError(f"normal: expected a handle-frame direction (3,), None or 'torsion', got {normal!r}")
+        u = np.array([0.0, 0.0, 0.0, 1.0])
+        motion = Dinv @ u
+        motion /= float(np.linalg.norm(motion))
+        return WallMotion(u, motion, cap.caps(D)[1], float(motion @ D @ motion), least_friction(D, torsion=True))
     if normal is None:
         n = np.linalg.eigh(Dinv[:3, :3])[1][:, -1]
     else:
@@ -128,7 +141,6 @@ def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | None = None
     u = np.append(n, 0.0)
     motion = Dinv @ u
     motion /= float(np.linalg.norm(motion))
-    R = cap.device.pose(q).placement.rotation
     return WallMotion(u, motion, cap.caps(D, R, R @ n)[0], float(motion @ D @ motion), least_friction(D, R, R @ n))
 
 
@@ -187,11 +199,12 @@ def check_whole_cycles(rate_hz: float, frequency: float) -> int:
 
 
 def default_amplitude(wall: WallMotion, stiffness: float, frequency: float, preload: float, max_force: float) -> float:
-    """The motion's default amplitude [m or rad] for a wall of ``stiffness`` [N/m] along ``wall`` (module docstring).
+    """The motion's default amplitude [m or rad] for a wall of ``stiffness`` along ``wall`` (module docstring).
 
-    The one at which the motion's viscous friction dissipates :data:`ENERGY` per period at ``frequency`` [Hz],
-    within :data:`AMPLITUDES`, lowered so that the wall's force at the deepest point, ``stiffness (2.5 A |u . w| +
-    preload)``, stays below :data:`FORCE_SHARE` of ``max_force`` [N].
+    ``stiffness`` [N/m, or N m/rad about the shaft]: the one at which the motion's viscous friction dissipates
+    :data:`ENERGY` per period at ``frequency`` [Hz], within :data:`AMPLITUDES`, lowered so that the wall's force at
+    the deepest point, ``stiffness (2.5 A |u . w| + preload)``, stays below :data:`FORCE_SHARE` of ``max_force``
+    [N, or N m about the shaft].
 
     Raises
     ------
@@ -210,19 +223,22 @@ def default_amplitude(wall: WallMotion, stiffness: float, frequency: float, prel
 
 def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinErrors | None = None, seed: int = 0,
                      amplitude: float | None = None, frequency: float = 2.0, periods: int = 4, settle: float = 0.3,
-                     rate_hz: float = 1000.0, normal: ArrayLike | None = None, preload: float = 1e-3,
+                     rate_hz: float = 1000.0, normal: ArrayLike | str | None = None, preload: float = 1e-3,
                      max_force: float | None = None, substeps: int = 4, hand_stiffness: float = HAND_STIFFNESS,
                      damping_ratio: float = 0.0, hand_rotational_stiffness: float = HAND_ROTATIONAL_STIFFNESS,
-                     measure: str = "port", lead_in: int = 0) -> TwinPortEnergy:
+                     measure: str = "port", lead_in: int = 0, max_torque: float | None = None) -> TwinPortEnergy:
     """The energy a hand moving the twin ``seed`` of ``device`` puts into a wall at ``factor`` times the cap at ``q``.
 
     Module docstring. ``errors``: the twin (default :meth:`TwinErrors().without_coulomb()
     <nhh_pin.hardware.TwinErrors.without_coulomb>`); ``amplitude`` ``A`` [m or rad, the motion's unit; None: module
     docstring], ``frequency`` [Hz], ``periods`` measured, after ``settle`` [s] and a two-period ramp; the loop runs at
     ``rate_hz``, a whole number of cycles per period (the marks fall on whole periods); ``normal`` (3,): the wall's
-    outward normal, handle frame (None: the least-damped wall, :func:`wall_motion`); ``preload`` [m]: the surface's
-    distance beyond ``1.5 A |u . w|`` from the motion's centre (module docstring); ``max_force`` [N]: the loop's force
-    cap (None: the default of :class:`~nhh_pin.control.SafetySettings`, 10 N); ``substeps``: the twin's integration
+    outward normal, handle frame (None: the least-damped wall, :func:`wall_motion`; ``"torsion"``: a
+    :class:`~nhh_pin.control.TorsionWall` about the shaft, stiffness in N m/rad, preload in rad, peak force in N m);
+    ``preload`` [m]: the surface's distance beyond ``1.5 A |u . w|`` from the motion's centre (module docstring);
+    ``max_force`` [N], ``max_torque`` [N m]: the loop's force and torque caps (None: the defaults of
+    :class:`~nhh_pin.control.SafetySettings`, 10 N and 0.2 N m; a torsion wall is kept below ``max_torque``);
+    ``substeps``: the twin's integration
     sub-steps per cycle; ``hand_stiffness`` [N/m]: the hand's (its damping scaled with its square root from
     :data:`HAND_DAMPING`, the same damping ratio); ``damping_ratio``: the wall's damping ``B`` over the least friction
     ``b`` along its normal (:attr:`WallMotion.normal_friction`), ``factor`` then in units of the damped wall's cap
@@ -276,8 +292,12 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     omega, period = 2.0 * math.pi * frequency, 1.0 / frequency
     ramp = 2.0 * period
     check_whole_cycles(rate_hz, frequency)
-    settings = (SafetySettings(ramp_time=0.1) if max_force is None
-                else SafetySettings(ramp_time=0.1, max_force=as_positive(max_force, "max_force", "N")))
+    defaults = SafetySettings()
+    settings = SafetySettings(
+        ramp_time=0.1, max_force=defaults.max_force if max_force is None else as_positive(max_force, "max_force", "N"),
+        max_torque=defaults.max_torque if max_torque is None else as_positive(max_torque, "max_torque", "N m"))
+    torsion = isinstance(normal, str)
+    limit = settings.max_torque if torsion else settings.max_force   # what the wall's push is kept below
     reach = abs(float(wall_dir.normal @ w))   # the wall's normal displacement per unit of the motion
     if isinstance(damping_ratio, bool) or not isinstance(damping_ratio, (int, float)) or not (
             math.isfinite(damping_ratio) and damping_ratio >= 0):
@@ -290,14 +310,21 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
         raise InputError("a damped wall needs a stated amplitude (the default is for the slow motions of B = 0; "
                          "twin_boundary.passivity_boundary chooses one)")
     stiffness = factor * reference
-    A = default_amplitude(wall_dir, stiffness, frequency, preload, settings.max_force) if amplitude is None else amplitude
+    A = default_amplitude(wall_dir, stiffness, frequency, preload, limit) if amplitude is None else amplitude
 
     def a(t: float) -> float:
         s = t - settle
         return 0.0 if s <= 0 else A * min(1.0, s / ramp) * math.sin(omega * s)
 
     surface = 1.5 * A * reach + preload
-    wall = VirtualWall(p0 + surface * base_normal, base_normal, stiffness, damping)
+    wall: VirtualWall | TorsionWall = (
+        TorsionWall(R0, surface, stiffness, damping) if torsion
+        else VirtualWall(p0 + surface * base_normal, base_normal, stiffness, damping))
+
+    def penetration() -> float:   # [m], or [rad] about the shaft
+        if isinstance(wall, TorsionWall):
+            return wall.penetration(device.pose(sim.q, check_closure=False).placement.rotation)
+        return wall.penetration(sim.handle_position())
     hand_stiffness = as_positive(hand_stiffness, "hand_stiffness", "N/m")
     hand_damping = HAND_DAMPING * math.sqrt(hand_stiffness / HAND_STIFFNESS)
     k_rot = as_positive(hand_rotational_stiffness, "hand_rotational_stiffness", "N m/rad")
@@ -322,7 +349,7 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
         if k >= first and (k - first) % per == 0:
             marks.append(sim.hand_work)
         if k > first:
-            pen = wall.penetration(sim.handle_position())
+            pen = penetration()
             depth, deepest = min(depth, pen), max(deepest, pen)
             if math.isfinite(pen_prev):   # the wall's force, its damper on the penetration's rate
                 push = max(push, stiffness * pen + damping * (pen - pen_prev) / dt)
