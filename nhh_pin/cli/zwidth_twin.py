@@ -18,7 +18,8 @@ and stops the bisection); for an axial wall the loop's force cap is raised to --
 (default 40: the same amplitude at every rate; an axial wall at the cap, ~11 kN/m at 1 kHz, needs more than the
 default 10 N to move linearly; a lateral one keeps 10 N, which keeps its motors unsaturated); a torsion wall (a stop
 about the shaft, nhh_pin.control.TorsionWall, its cap in N m/rad) has the loop's torque cap raised to --bisect-torque
-N m per kHz (default 1; its cap, ~11 N m/rad at 1 kHz, needs more than the default 0.2 N m); writes
+N m per kHz (default 1; its cap, ~11 N m/rad at 1 kHz, needs more than the default 0.2 N m; its JSON row's "unit" is
+N m/rad, and its cap_N_per_m, force_limit_N and preload_mm are in N m/rad, N m and mrad); writes
 zwidth_twin_boundaries.json and a figure of the boundaries in units of the cap.
 
 --bisect N --damping-ratio R: the walls are damped, B = R times the least friction b along the normal, and the
@@ -224,6 +225,8 @@ def _bisect(args: argparse.Namespace, designs: list[tuple[str, Design]], rates: 
         raise InputError(f"--bisect: expected at most 20 steps, got {args.bisect}")
     low, high = args.factors
     directions = args.directions or ["lateral x", "lateral y", "axial"]
+    if args.bisect_torque is not None and "torsion" not in directions:
+        raise InputError("--bisect-torque is the torsion wall's torque cap: add --directions torsion")
     per_khz = 40.0 if args.bisect_force is None else args.bisect_force
     torque_per_khz = 1.0 if args.bisect_torque is None else args.bisect_torque
     default, default_torque = SafetySettings().max_force, SafetySettings().max_torque

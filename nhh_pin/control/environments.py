@@ -137,12 +137,17 @@ class TorsionWall:
     """A stop about the shaft: the angular analogue of :class:`VirtualWall`.
 
     The handle's angle about its shaft is ``theta``, the handle-frame ``z`` component of ``log3(R_ref^T R)``
-    [rad] (``R_ref`` = ``reference_rotation``, the handle's rotation (3, 3) at ``theta = 0``); free space is
-    ``side (theta - angle) > 0`` (``side`` +1 or -1), and inside the wall the torque on the hand about the shaft
-    is ``side max(k depth - c side omega_z, 0)`` [N m], ``depth = max(side (angle - theta), 0)`` [rad],
-    ``omega_z`` the angular velocity about the shaft [rad/s]: the damping acts only while inside, and the wall
-    never pulls. It declares a ``rotational_stiffness`` [N m/rad] and ``rotational_damping`` [N m s/rad], which the
-    safety layer's stiffness cap limits with the friction about the shaft.
+    [rad] (``R_ref`` = ``reference_rotation``, the handle's rotation (3, 3) at ``theta = 0``; ``theta`` in (-pi,
+    pi): put the reference within the handle's range of turn, +-1 rad on the nHH, so that it never wraps). Free
+    space is ``side (theta - angle) > 0`` (``side`` +1 or -1); inside, ``depth = side (angle - theta)`` [rad] and
+    the wall's torque on the hand is ``side max(k depth - c side theta_dot, 0) g`` [N m], base-frame axes, with
+    ``g`` the gradient of ``theta`` (``d theta = g . delta`` for a rotation ``exp(delta) R``, from
+    ``Jlog3``) and ``theta_dot = g . omega``. With the shaft upright relative to the reference ``g`` is the shaft
+    axis; as the shaft tilts it leans off it, so that the spring's torque is ``-grad U`` of ``U = k depth^2 / 2``
+    and the wall stores, never makes, energy over any closed path (a torque about the shaft itself would do work
+    over a loop of tilts and turns). The damping acts only inside, and the wall never pulls. It declares a
+    ``rotational_stiffness`` [N m/rad] and ``rotational_damping`` [N m s/rad], which the safety layer's stiffness
+    cap limits with the friction about the shaft.
     """
 
     reference_rotation: Vector
@@ -158,11 +163,12 @@ class TorsionWall:
         if isinstance(a, bool) or not isinstance(a, (int, float)) or not (math.isfinite(a) and abs(a) < math.pi):
             raise InputError(f"TorsionWall.angle: expected a finite angle in (-pi, pi) [rad], got {a!r}")
         self.angle = float(a)
-        if isinstance(self.side, bool) or self.side not in (1, -1):
-            raise InputError(f"TorsionWall.side: expected +1 or -1 (the side of free space), got {self.side!r}")
-        self.side = int(self.side)
+        side = self.side
+        if isinstance(side, bool) or not isinstance(side, (int, np.integer)) or int(side) not in (1, -1):
+            raise InputError(f"TorsionWall.side: expected the integer +1 or -1 (the side of free space), got {side!r}")
+        self.side = int(side)
         try:
-            R = np.asarray(self.reference_rotation, dtype=float)
+            R = np.array(self.reference_rotation, dtype=float)   # a copy: the caller's array may change
         except (TypeError, ValueError):
             R = np.full(0, np.nan)
         if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > 1e-6 \
@@ -171,23 +177,42 @@ class TorsionWall:
                              f"{self.reference_rotation!r}")
         self.reference_rotation = R
 
+    def _relative(self, rotation: Vector) -> Vector:
+        R = np.asarray(rotation, dtype=float)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+            raise InputError(f"TorsionWall: expected the handle's rotation as 3 x 3 finite numbers, got {rotation!r}")
+        return self.reference_rotation.T @ R
+
     def shaft_angle(self, rotation: Vector) -> float:
         """``theta`` [rad] of the handle's ``rotation`` (3, 3) (class docstring)."""
-        return float(pin.log3(self.reference_rotation.T @ np.asarray(rotation, dtype=float))[2])
+        return float(pin.log3(self._relative(rotation))[2])
+
+    def angle_gradient(self, rotation: Vector) -> Vector:
+        """``g`` (3,), base frame: ``d theta = g . delta`` for the rotation ``exp(delta) R`` (class docstring)."""
+        R = np.asarray(rotation, dtype=float)
+        return R @ pin.Jlog3(self._relative(R))[2]
 
     def penetration(self, rotation: Vector) -> float:
         """Depth [rad] of the handle's ``rotation`` (3, 3) inside the wall (0 outside)."""
         return max(0.0, self.side * (self.angle - self.shaft_angle(rotation)))
 
     def wrench(self, state: HandleState) -> Vector:
-        """The torque about the shaft while inside (class docstring), base-frame axes; no force."""
+        """The torque while inside (class docstring), base-frame axes; no force.
+
+        Raises
+        ------
+        InputError
+            A rotation or angular velocity that is not finite (the loop makes it an "environment" fault).
+        """
         depth = self.penetration(state.rotation)
         out = np.zeros(6)
         if depth > 0.0:
-            axis = state.rotation[:, 2]
-            spin = float(state.angular_velocity @ axis)
-            push = max(self.rotational_stiffness * depth - self.rotational_damping * self.side * spin, 0.0)
-            out[3:] = (self.side * push) * axis
+            g = self.angle_gradient(state.rotation)
+            rate = float(np.asarray(state.angular_velocity, dtype=float) @ g)
+            if not math.isfinite(rate):
+                raise InputError(f"TorsionWall: expected a finite angular velocity, got {state.angular_velocity!r}")
+            push = max(self.rotational_stiffness * depth - self.rotational_damping * self.side * rate, 0.0)
+            out[3:] = (self.side * push) * g
         return out
 
 

@@ -17,7 +17,8 @@ maps evaluate on their grid (:mod:`nhh_pin.analysis.zwidth.maps`).
 
 **What is capped.** An environment that declares a ``stiffness`` [N/m] (and a ``damping`` [N s/m], a ``normal``;
 a ``rotational_stiffness`` [N m/rad] and ``rotational_damping`` [N m s/rad]: :class:`~nhh_pin.control.VirtualWall`,
-:class:`~nhh_pin.control.Spring`, :class:`~nhh_pin.control.VirtualTrocar`) has its whole wrench scaled by
+:class:`~nhh_pin.control.Spring`, :class:`~nhh_pin.control.VirtualTrocar`, :class:`~nhh_pin.control.TorsionWall`) has
+its whole wrench scaled by
 ``s = min(1, b / max_w (K alpha + B beta))``: the largest factor at which the scaled wall (sK, sB) meets the
 condition. ``b`` is the least friction along the wall's ``normal`` if it has one, else the least over every
 translational direction; the torsion's for the rotational terms. Environments that declare nothing are not capped

@@ -246,7 +246,7 @@ def test_the_loop_renders_a_torsion_wall_beyond_the_cap_at_the_torsion_cap(dev, 
             assert loop.capped_cycles >= 25 and [e.kind for e in loop.notices] == ["stiffness_cap"]
     np.testing.assert_allclose(wrenches[1], s * wrenches[0], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(np.cross(wrenches[0][3:], R[:, 2]), 0.0, atol=1e-9)
-    assert wrenches[0][3:] @ R[:, 2] == pytest.approx(200.0 * 0.0008, rel=0.02)   # the encoders' counts
+    assert wrenches[0][3:] @ R[:, 2] == pytest.approx(200.0 * 0.0008, rel=1e-6)   # the loop given exact readings
 
 
 def _passive(one, wall, excite):

@@ -184,6 +184,8 @@ def test_a_torsion_wall_at_0_7_the_torsion_cap_is_passive_and_at_1_5_active(dev,
         assert 0 < r.peak_force < 0.8 * 1.0
     with pytest.raises(InputError, match="torsion"):
         wall_motion(cap, pose, "twist")
+    with pytest.raises(InputError, match="damped torsion"):
+        passivity_boundary(dev, pose, "torsion", damping_ratio=0.25)
 
 
 def test_the_motion_keeps_the_wall_below_what_the_motors_deliver(dev):

@@ -119,7 +119,8 @@ def test_the_full_twin_bisection_one_pose(tmp_path):
 def test_the_full_twin_bisection_of_a_torsion_wall(tmp_path):
     """nhh-zwidth-twin --bisect 0 --directions torsion on one pose at 2 kHz: a stop about the shaft, its cap in
     N m/rad, the loop's torque cap --bisect-torque per kHz (the force cap left at 10 N), the hand 20 times the
-    highest wall about the shaft, both ends decided; --bisect-torque without --bisect refused."""
+    highest wall about the shaft, both ends decided; --bisect-torque without --bisect, or without a torsion wall,
+    refused."""
     out = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--no-knee", "--poses", "1", "--bisect", "0",
                           "--directions", "torsion", "--rates", "2000", "--bisect-torque", "0.75", "--periods", "3",
                           "--workers", "1", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
@@ -134,6 +135,9 @@ def test_the_full_twin_bisection_of_a_torsion_wall(tmp_path):
     bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--poses", "1", "--bisect-torque", "1"],
                          cwd=ROOT, capture_output=True, text=True)
     assert bad.returncode == 2 and "for --bisect only" in bad.stderr, bad.stderr
+    bad = subprocess.run([sys.executable, "scripts/zwidth_twin.py", "--poses", "1", "--bisect", "0",
+                          "--bisect-torque", "1"], cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode == 2 and "add --directions torsion" in bad.stderr, bad.stderr
 
 
 def test_the_full_twin_bisection_of_a_damped_wall(tmp_path):

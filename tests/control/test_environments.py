@@ -176,16 +176,56 @@ def test_a_torsion_wall_pushes_about_the_shaft_by_its_depth_and_damps_only_insid
 
 
 def test_a_torsion_walls_torque_is_minus_the_gradient_of_its_energy(rng):
-    """Virtual work: the torque about the shaft is -dU/dtheta of U = k depth^2 / 2, by central differences."""
+    """Virtual work: for a rotation exp(h e_i) R, tilts included, the wall's torque along e_i is -dU/dh of
+    U = k depth^2 / 2 (central differences of the energy, not of the law); upright, that torque is about the shaft."""
     R_ref = pin.exp3(rng.normal(size=3))
     wall = TorsionWall(R_ref, angle=0.1, rotational_stiffness=7.0, side=1)
     h = 1e-6
-    for theta in (-0.3, 0.0, 0.06, 0.099):
-        def energy(t):
-            return 0.5 * 7.0 * wall.penetration(_about_shaft(R_ref, t)) ** 2
-        R = _about_shaft(R_ref, theta)
-        torque = float(wall.wrench(_state(rng, R=R, w=np.zeros(3)))[3:] @ R[:, 2])
-        assert torque == pytest.approx(-(energy(theta + h) - energy(theta - h)) / (2 * h), rel=1e-6, abs=1e-9)
+
+    def energy(R):
+        return 0.5 * 7.0 * wall.penetration(R) ** 2
+    for theta, tilt in ((-0.3, 0.0), (0.0, 0.4), (0.06, 0.8), (0.099, 0.2), (0.05, 1.2)):
+        R = pin.exp3(tilt * np.array([1.0, 0.0, 0.0])) @ _about_shaft(R_ref, theta)   # a tilt about a base axis
+        torque = wall.wrench(_state(rng, R=R, w=np.zeros(3)))[3:]
+        fd = [-(energy(pin.exp3(h * e) @ R) - energy(pin.exp3(-h * e) @ R)) / (2 * h) for e in np.eye(3)]
+        np.testing.assert_allclose(torque, fd, rtol=1e-6, atol=1e-8)
+    upright = _about_shaft(R_ref, 0.02)
+    np.testing.assert_allclose(np.cross(wall.wrench(_state(rng, R=upright, w=np.zeros(3)))[3:], upright[:, 2]), 0.0,
+                               atol=1e-12)
+
+
+def test_a_torsion_wall_gives_back_no_energy_over_a_closed_path_of_tilts_and_turns(rng):
+    """The work of the wall's torque over a loop (tilt, turn in, tilt back, turn out) inside the wall, by the
+    midpoint rule on 4000 steps, is zero to the rule's error (a torque about the shaft itself does ~10 mJ over it)."""
+    R_ref = pin.exp3(rng.normal(size=3))
+    wall = TorsionWall(R_ref, angle=0.3, rotational_stiffness=11.0)
+    a, b = 0.6, 0.25   # [rad] tilt about a base axis, turn about the shaft
+    n = 1000
+    s_ = np.linspace(0.0, 1.0, n + 1)
+    path = ([(a * t, 0.0) for t in s_] + [(a, b * t) for t in s_] + [(a * (1 - t), b) for t in s_]
+            + [(0.0, b * (1 - t)) for t in s_])
+
+    def R(tilt, turn):   # tilted about the reference's own x axis, then turned about its shaft
+        return pin.exp3(tilt * R_ref[:, 0]) @ _about_shaft(R_ref, turn)
+    work = 0.0
+    for (t0, u0), (t1, u1) in zip(path[:-1], path[1:]):
+        R0, R1 = R(t0, u0), R(t1, u1)
+        delta = pin.log3(R1 @ R0.T)   # base-frame rotation of the step
+        Rm = pin.exp3(0.5 * delta) @ R0
+        work += float(wall.wrench(_state(rng, R=Rm, w=np.zeros(3)))[3:] @ delta)
+    assert wall.penetration(R(a, 0.0)) > 0 and wall.penetration(R(0.0, b)) > 0   # inside all along
+    assert abs(work) < 1e-7
+
+
+def test_a_torsion_wall_refuses_a_non_finite_state_and_keeps_its_own_reference(rng):
+    wall_R = np.eye(3)
+    wall = TorsionWall(wall_R, angle=0.1, rotational_stiffness=5.0, rotational_damping=0.1)
+    wall_R[0, 0] = 5.0   # the caller's array changed: not the wall's
+    assert wall.penetration(np.eye(3)) == pytest.approx(0.1)
+    with pytest.raises(InputError, match="rotation"):
+        wall.wrench(_state(rng, R=np.full((3, 3), np.nan)))
+    with pytest.raises(InputError, match="angular velocity"):
+        wall.wrench(_state(rng, R=np.eye(3), w=[0.0, 0.0, np.nan]))
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -197,6 +237,8 @@ def test_a_torsion_walls_torque_is_minus_the_gradient_of_its_energy(rng):
     ({"reference_rotation": np.eye(3), "angle": 4.0}, "angle"),
     ({"reference_rotation": np.eye(3), "side": 0}, "side"),
     ({"reference_rotation": np.eye(3), "side": True}, "side"),
+    ({"reference_rotation": np.eye(3), "side": 1.0}, "side"),
+    ({"reference_rotation": np.eye(3), "side": np.array([1, 1])}, "side"),
 ])
 def test_a_torsion_walls_fields_are_validated(kwargs, match):
     with pytest.raises(InputError, match=match):

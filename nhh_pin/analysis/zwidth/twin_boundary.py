@@ -136,7 +136,8 @@ def verdict(run: TwinPortEnergy, max_force: float) -> tuple[bool | None, str]:
     if not np.all(np.isfinite(clean)):
         return None, "a period's energy is not finite"
     if not run.peak_force < max_force:
-        return None, f"the wall's force reached the limit or is unknown ({run.peak_force:.1f} N, limit {max_force:g} N)"
+        return None, (f"the wall's force reached the limit or is unknown ({run.peak_force:.3g}, limit {max_force:g}; "
+                      f"N, or N m about the shaft)")
     if not run.depth > 0:
         return None, "the handle left the wall"
     total = float(np.sum(clean))
@@ -241,8 +242,9 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     Raises
     ------
     InputError
-        An unknown direction; ``low`` not below ``high``; ``steps`` not a whole number in [0, 20]; a damping for which
-        no stiffness is passive; a bad argument of :func:`~nhh_pin.analysis.zwidth.twin_port.twin_port_energy`.
+        An unknown direction; a damped ``"torsion"`` wall; ``low`` not below ``high``; ``steps`` not a whole number
+        in [0, 20]; a damping for which no stiffness is passive; a bad argument of
+        :func:`~nhh_pin.analysis.zwidth.twin_port.twin_port_energy`.
     """
     if not isinstance(direction, str) or direction not in DIRECTIONS:
         raise InputError(f"direction: expected one of {sorted(DIRECTIONS)}, got {direction!r}")
@@ -258,6 +260,9 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
     q = as_vector(q, device.model.nq, "q")
     errors = TwinErrors().without_coulomb() if errors is None else errors
     normal = DIRECTIONS[direction]
+    if isinstance(normal, str) and damping_ratio > 0:
+        raise InputError("a damped torsion wall is not bisected here: its fast motion's bounds are for translations "
+                         "(damping_ratio 0 with direction 'torsion')")
     cap = StiffnessCap(device, errors.draw(device, seed), rate_hz)
     wall = wall_motion(cap, q, normal)
     damping = float(damping_ratio) * wall.normal_friction
