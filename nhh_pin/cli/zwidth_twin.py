@@ -204,7 +204,8 @@ def _boundary_figure(path: Path, rows: list[dict[str, Any]], seed: int, steps: i
                           else "passivity boundary / stiffness cap [-]")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=max(1, len(directions) + damped), fontsize=8, frameon=False)
-    wall = f"a damped wall (B = {damping_ratio:g} b)" if damped else "a wall (B = 0)"
+    wall = (f"a damped wall (B = {damping_ratio:g} b)" if damped else "a wall (B = 0)") + (
+        " about the shaft" if directions == ["torsion"] else "")
     freqs = [float(r["frequency_hz"]) for r in rows if "frequency_hz" in r]
     extra = (f"\nthe motion at the frequency where the damped cap binds ({min(freqs):.0f}-{max(freqs):.0f} Hz), the "
              "energy balance judged; ticks: the theory's boundary at that frequency" if damped and freqs else "")
