@@ -54,19 +54,23 @@ def test_the_least_damped_wall_is_the_caps_and_its_motion_dissipates_least(dev, 
 
 
 def test_a_wall_along_a_stated_normal_has_its_caps_cap_and_the_least_dissipating_motion(dev, pose):
-    """Along each handle-frame axis: the cap is the cap along that base-frame normal, the motion the least
-    dissipating with a unit rate along the normal (200 random others dissipate more), and no axis's cap is below
-    the least-damped wall's."""
+    """Along each handle-frame axis and about the shaft: the cap is the cap along that base-frame normal (about the
+    shaft, the torsion cap), the motion the least dissipating with a unit rate along the normal (200 random others
+    dissipate more), and no axis's cap is below the least-damped wall's."""
     cap = StiffnessCap(dev, TwinErrors().without_coulomb().draw(dev, seed=11), 1000.0)
     D, R = cap.damping(pose), dev.pose(pose).placement.rotation
     least = wall_motion(cap, pose).cap
     rng = np.random.default_rng(1)
     for name, n in DIRECTIONS.items():
         wall = wall_motion(cap, pose, n)
-        if n is not None:
-            assert np.allclose(wall.normal, np.append(n, 0.0))
-            assert wall.cap == pytest.approx(cap.caps(D, R, R @ np.asarray(n))[0], rel=1e-12), name
-        assert wall.cap >= least * (1 - 1e-9), name
+        if n == "torsion":   # about the shaft: the caps' torsion term [N m/rad], not comparable with the others
+            np.testing.assert_array_equal(wall.normal, [0.0, 0.0, 0.0, 1.0])
+            assert wall.cap == pytest.approx(cap.caps(D)[1], rel=1e-12)
+        else:
+            if n is not None:
+                assert np.allclose(wall.normal, np.append(n, 0.0))
+                assert wall.cap == pytest.approx(cap.caps(D, R, R @ np.asarray(n))[0], rel=1e-12), name
+            assert wall.cap >= least * (1 - 1e-9), name
         best = wall.motion / float(wall.normal @ wall.motion)
         for _ in range(200):
             v = rng.normal(size=4)
