@@ -181,6 +181,14 @@ _FUSED_EXTRA = 17
 _RENDERED = ("exact", "gravity_clipped", "qp")
 
 
+def _check_cap(cap: StiffnessCap, device: Device, cutoff: float) -> None:
+    """:class:`InputError` unless ``cap`` is made for ``device``'s design and a velocity filter at ``cutoff`` [Hz]."""
+    if (cap.device.design != device.design or cap.device.model.nv != device.model.nv or cap.velocity_cutoff is None
+            or not math.isclose(cap.velocity_cutoff, cutoff, rel_tol=1e-12)):   # as SafetySettings checks it
+        raise InputError(f"safety.stiffness_cap: {cap!r} is not made for this loop: {device!r}, its velocity filter "
+                         f"at {cutoff:g} Hz")
+
+
 class HapticLoop:
     """The per-cycle controller: build once, :meth:`start` from a known pose, call :meth:`step` every cycle.
 
@@ -254,9 +262,8 @@ class HapticLoop:
         self.device = device
         self.environment = environment
         self.safety = s = safety or SafetySettings()
-        cap = s.stiffness_cap
-        if cap is not None and (cap.device.design != device.design or cap.device.model.nv != device.model.nv):
-            raise InputError(f"safety.stiffness_cap: made for {cap.device!r}, not for the loop's {device!r}")
+        if s.stiffness_cap is not None:
+            _check_cap(s.stiffness_cap, device, s.velocity_cutoff)
         #: the compiled handle terms, or None on the Python path (one Pinocchio pass per cycle)
         self.compiled_terms: CompiledTerms | None = None
         if compiled:
@@ -864,10 +871,7 @@ class HapticLoop:
         p, R = state.position, state.rotation
         memo = self._cap_memo
         if memo is None or memo[0] is not cap:   # a cap the loop has not used yet (settings replaced since)
-            if (cap.device.design != self.device.design or cap.device.model.nv != self.device.model.nv
-                    or cap.velocity_cutoff != self._twist_filter.cutoff):
-                raise InputError(f"the stiffness cap {cap!r} is not made for this loop (its design, and its velocity "
-                                 f"filter at {self._twist_filter.cutoff:g} Hz)")
+            _check_cap(cap, self.device, self._twist_filter.cutoff)
         if memo is not None and memo[0] is cap:
             _, p0, R0, t0, D = memo
             turned = math.acos(max(-1.0, min(1.0, 0.5 * (float(np.sum(R0 * R)) - 1.0))))

@@ -188,6 +188,21 @@ def test_the_factor_meets_the_general_passivity_condition(dev):
             StiffnessCap(**{"device": dev, "friction": draw, "rate_hz": 1000.0, **kwargs})
 
 
+def _without_and_with_cap(dev, env, q0, cap, compiled):
+    """The loop's wanted wrench after 30 still cycles at ``q0``, without the cap and with it, every command within the
+    motors' limits; and the capped loop."""
+    wrenches = []
+    for safety in (SafetySettings(ramp_time=1e-3), SafetySettings(ramp_time=1e-3, stiffness_cap=cap)):
+        loop = HapticLoop(dev, env, safety=safety, compiled=compiled)
+        loop.start(q0)
+        qa = dev.actuated(q0)
+        for k in range(30):
+            tau = loop.step(qa, t=k * 1e-3)
+            assert np.all(np.abs(tau) <= loop.limits + 1e-12)
+        wrenches.append(loop.wanted.copy())
+    return wrenches, loop
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 def test_the_loop_renders_a_wall_beyond_the_cap_at_the_cap(dev, compiled):
     """A 3000 N/m wall 1 mm deep at the handle: with the cap the loop's wrench is the uncapped one times the factor
@@ -200,22 +215,15 @@ def test_the_loop_renders_a_wall_beyond_the_cap_at_the_cap(dev, compiled):
     cap = StiffnessCap(dev, draw, 1000.0)
     s = cap.factor(declared_impedance(wall), cap.damping(q0), P.placement.rotation)
     assert 0 < s < 1
-    wrenches = []
-    for safety in (SafetySettings(ramp_time=1e-3), SafetySettings(ramp_time=1e-3, stiffness_cap=cap)):
-        loop = HapticLoop(dev, wall, safety=safety, compiled=compiled)
-        loop.start(q0)
-        qa = dev.actuated(q0)
-        for k in range(30):
-            loop.step(qa, t=k * 1e-3)
-        wrenches.append(loop.wanted.copy())
-        if safety.stiffness_cap is not None:
-            assert loop.capped_cycles >= 25 and len(loop.notices) == 1 and loop.notices[0].kind == "stiffness_cap"
-            assert loop.cap_refreshes >= 1
-            refreshes = loop.cap_refreshes
-            for k in range(30, 60):       # the handle still: refreshed every refresh_time (20 ms) only
-                loop.step(qa, t=k * 1e-3)
-            assert loop.cap_refreshes - refreshes <= 2
-            assert len(loop.notices) == 1
+    wrenches, loop = _without_and_with_cap(dev, wall, q0, cap, compiled)
+    assert loop.capped_cycles >= 25 and len(loop.notices) == 1 and loop.notices[0].kind == "stiffness_cap"
+    assert loop.cap_refreshes >= 1
+    refreshes = loop.cap_refreshes
+    qa = dev.actuated(q0)
+    for k in range(30, 60):       # the handle still: refreshed every refresh_time (20 ms) only
+        loop.step(qa, t=k * 1e-3)
+    assert loop.cap_refreshes - refreshes <= 2
+    assert len(loop.notices) == 1
     np.testing.assert_allclose(wrenches[1], s * wrenches[0], rtol=1e-6, atol=1e-9)
     assert np.linalg.norm(wrenches[0][:3]) == pytest.approx(3.0, rel=0.05)
 
@@ -233,17 +241,8 @@ def test_the_loop_renders_a_torsion_wall_beyond_the_cap_at_the_torsion_cap(dev, 
     D = cap.damping(q0)
     s = cap.factor(declared_impedance(wall), D, R)
     assert s == pytest.approx(cap.caps(D)[1] / 200.0, rel=1e-9) and 0 < s < 1
-    wrenches = []
-    for safety in (SafetySettings(ramp_time=1e-3), SafetySettings(ramp_time=1e-3, stiffness_cap=cap)):
-        loop = HapticLoop(dev, wall, safety=safety, compiled=compiled)
-        loop.start(q0)
-        qa = dev.actuated(q0)
-        for k in range(30):
-            tau = loop.step(qa, t=k * 1e-3)
-            assert np.all(np.abs(tau) <= loop.limits + 1e-12)
-        wrenches.append(loop.wanted.copy())
-        if safety.stiffness_cap is not None:
-            assert loop.capped_cycles >= 25 and [e.kind for e in loop.notices] == ["stiffness_cap"]
+    wrenches, loop = _without_and_with_cap(dev, wall, q0, cap, compiled)
+    assert loop.capped_cycles >= 25 and [e.kind for e in loop.notices] == ["stiffness_cap"]
     np.testing.assert_allclose(wrenches[1], s * wrenches[0], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(np.cross(wrenches[0][3:], R[:, 2]), 0.0, atol=1e-9)
     assert wrenches[0][3:] @ R[:, 2] == pytest.approx(200.0 * 0.0008, rel=1e-6)   # the loop given exact readings

@@ -64,7 +64,9 @@ from .twin_port import (
     TwinPortEnergy,
     WallMotion,
     default_amplitude,
+    sinusoid_terms,
     twin_port_energy,
+    wall_cap,
     wall_motion,
 )
 
@@ -87,8 +89,8 @@ LEAD_IN = 0.3
 def binding_frequency(cap: StiffnessCap, viscous: float, damping: float) -> float:
     """[Hz] where the passivity condition of a wall of ``damping`` B [N s/m] on friction ``viscous`` b [N s/m] binds.
 
-    The frequency of the smallest ``(b - B beta) / alpha`` on the cap's frequencies
-    (:meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`), rounded to a whole number
+    The frequency of the smallest ``(b - B beta) / alpha`` (the condition of :meth:`StiffnessCap.stiffness_limit
+    <nhh_pin.control.StiffnessCap.stiffness_limit>`, on 4096 frequencies in ``(0, pi / T]``), rounded to a whole number
     (>= 4) of the loop's cycles per period; 0 where the condition binds as the frequency tends to 0 (at ``B = 0``, and
     with the loop's 100 Hz filter and one cycle of delay up to ``B`` about 0.06 ``b``; 31-90 Hz at 0.07-0.2 ``b``,
     100 Hz at 0.25 ``b`` and 1 kHz).
@@ -116,11 +118,8 @@ def sinusoid_boundary(cap: StiffnessCap, viscous: float, damping: float, frequen
     filter's ``velocity_cutoff`` [Hz] (``"cap"``: the cap's; None: the backward difference, the 1-DoF theory's).
     """
     cutoff = cap.velocity_cutoff if velocity_cutoff == "cap" else velocity_cutoff
-    theta = 2.0 * math.pi * frequency / cap.rate_hz
-    alpha, beta = passivity_terms(np.array([theta]), 1.0 / cap.rate_hz, cap.delay,
-                                  None if cutoff is None else float(cutoff))
-    c = 2.0 * (1.0 - math.cos(theta)) / theta ** 2
-    return float((viscous / c - damping * beta[0]) / alpha[0])
+    alpha, beta, c = sinusoid_terms(cap, frequency, None if cutoff is None else float(cutoff))
+    return (viscous / c - damping * beta) / alpha
 
 
 def verdict(run: TwinPortEnergy, max_force: float) -> tuple[bool | None, str]:
@@ -253,23 +252,18 @@ def passivity_boundary(device: Device, q: ArrayLike, direction: str = "least dam
         raise InputError(f"low, high: expected low < high, got {low:g}, {high:g}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 0 <= steps <= 20:
         raise InputError(f"steps: expected a whole number in [0, 20], got {steps!r}")
-    if isinstance(damping_ratio, bool) or not isinstance(damping_ratio, (int, float)) or not (
-            math.isfinite(damping_ratio) and 0 <= damping_ratio <= 10):
+    if isinstance(damping_ratio, (int, float)) and not isinstance(damping_ratio, bool) and damping_ratio > 10:
         raise InputError(f"damping_ratio: expected a number in [0, 10], got {damping_ratio!r}")
     rate_hz = as_positive(rate_hz, "rate_hz", "Hz")
     q = as_vector(q, device.model.nq, "q")
     errors = TwinErrors().without_coulomb() if errors is None else errors
     normal = DIRECTIONS[direction]
-    if isinstance(normal, str) and damping_ratio > 0:
+    if isinstance(normal, str) and isinstance(damping_ratio, (int, float)) and damping_ratio > 0:
         raise InputError("a damped torsion wall is not bisected here: its fast motion's bounds are for translations "
                          "(damping_ratio 0 with direction 'torsion')")
     cap = StiffnessCap(device, errors.draw(device, seed), rate_hz)
     wall = wall_motion(cap, q, normal)
-    damping = float(damping_ratio) * wall.normal_friction
-    reference = wall.cap if damping == 0 else cap.stiffness_limit(wall.normal_friction, damping)
-    if not reference > 0:
-        raise InputError(f"damping_ratio {damping_ratio:g}: no stiffness keeps a wall that damped passive here (its "
-                         f"damping alone exceeds the friction at high frequencies)")
+    damping, reference = wall_cap(cap, wall, damping_ratio)
     bind = binding_frequency(cap, wall.normal_friction, damping)
     fast = bind > 0   # the condition binds at a frequency, not as it tends to 0: a fast motion, the balance judged
     if frequency is None:

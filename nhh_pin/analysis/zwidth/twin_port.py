@@ -63,8 +63,8 @@ from ...hardware.twin_errors import TwinErrors
 from ...model import Device
 from ...validation import as_positive, as_vector
 
-__all__ = ["DIRECTIONS", "TwinPortEnergy", "WallMotion", "check_whole_cycles", "default_amplitude", "twin_port_energy",
-           "wall_motion"]
+__all__ = ["DIRECTIONS", "TwinPortEnergy", "WallMotion", "check_whole_cycles", "default_amplitude", "sinusoid_terms",
+           "twin_port_energy", "wall_cap", "wall_motion"]
 
 Array = NDArray[np.float64]
 
@@ -122,7 +122,6 @@ def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | str | None 
     if not (np.all(np.isfinite(w)) and w[0] > 1e-12 * max(float(w[-1]), 1e-300)):
         raise InputError(f"the handle damping matrix is not positive definite at this pose (eigenvalues {w.tolist()})")
     Dinv = (Q / w) @ Q.T
-    R = cap.device.pose(q).placement.rotation
     if isinstance(normal, str):
         if normal != "torsion":
             raise InputError(f"normal: expected a handle-frame direction (3,), None or 'torsion', got {normal!r}")
@@ -141,7 +140,43 @@ def wall_motion(cap: StiffnessCap, q: ArrayLike, normal: ArrayLike | str | None 
     u = np.append(n, 0.0)
     motion = Dinv @ u
     motion /= float(np.linalg.norm(motion))
+    R = cap.device.pose(q).placement.rotation
     return WallMotion(u, motion, cap.caps(D, R, R @ n)[0], float(motion @ D @ motion), least_friction(D, R, R @ n))
+
+
+def wall_cap(cap: StiffnessCap, wall: WallMotion, damping_ratio: float) -> tuple[float, float]:
+    """``(B, K_cap)`` of a wall damped at ``damping_ratio`` times the least friction along ``wall``'s normal.
+
+    ``B`` [N s/m, or N m s/rad], and its cap ``K_cap`` (``wall.cap`` at ``B = 0``, else
+    :meth:`StiffnessCap.stiffness_limit <nhh_pin.control.StiffnessCap.stiffness_limit>`, through the loop's velocity
+    filter).
+
+    Raises
+    ------
+    InputError
+        ``damping_ratio`` not a finite number >= 0; a damping for which no stiffness is passive.
+    """
+    if isinstance(damping_ratio, bool) or not isinstance(damping_ratio, (int, float)) or not (
+            math.isfinite(damping_ratio) and damping_ratio >= 0):
+        raise InputError(f"damping_ratio: expected a finite number >= 0, got {damping_ratio!r}")
+    damping = float(damping_ratio) * wall.normal_friction
+    reference = wall.cap if damping == 0 else cap.stiffness_limit(wall.normal_friction, damping)
+    if not reference > 0:
+        raise InputError(f"damping_ratio {damping_ratio:g}: no stiffness keeps a wall that damped passive here (its "
+                         f"damping alone exceeds the friction at high frequencies)")
+    return damping, reference
+
+
+def sinusoid_terms(cap: StiffnessCap, frequency: float, velocity_cutoff: float | None) -> tuple[float, float, float]:
+    """``(alpha, beta, c)`` of a sinusoid at ``frequency`` [Hz] on the loop of ``cap``.
+
+    With a velocity filter at ``velocity_cutoff`` [Hz] (None: the backward difference).
+    :func:`~nhh_pin.control.stiffness.passivity_terms` at ``theta = 2 pi f T``, and the sinusoid's share ``c = 2 (1 -
+    cos theta) / theta^2`` of them (its samples, held).
+    """
+    theta = 2.0 * math.pi * frequency / cap.rate_hz
+    alpha, beta = passivity_terms(np.array([theta]), 1.0 / cap.rate_hz, cap.delay, velocity_cutoff)
+    return float(alpha[0]), float(beta[0]), 2.0 * (1.0 - math.cos(theta)) / theta ** 2
 
 
 @dataclass(frozen=True)
@@ -299,13 +334,7 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
     torsion = isinstance(normal, str)
     limit = settings.max_torque if torsion else settings.max_force   # what the wall's push is kept below
     reach = abs(float(wall_dir.normal @ w))   # the wall's normal displacement per unit of the motion
-    if isinstance(damping_ratio, bool) or not isinstance(damping_ratio, (int, float)) or not (
-            math.isfinite(damping_ratio) and damping_ratio >= 0):
-        raise InputError(f"damping_ratio: expected a finite number >= 0, got {damping_ratio!r}")
-    damping = float(damping_ratio) * wall_dir.normal_friction   # [N s/m]
-    reference = wall_dir.cap if damping == 0 else cap.stiffness_limit(wall_dir.normal_friction, damping)
-    if not reference > 0:
-        raise InputError(f"damping_ratio {damping_ratio:g}: no stiffness keeps a wall that damped passive here")
+    damping, reference = wall_cap(cap, wall_dir, damping_ratio)
     if damping > 0 and amplitude is None:
         raise InputError("a damped wall needs a stated amplitude (the default is for the slow motions of B = 0; "
                          "twin_boundary.passivity_boundary chooses one)")
@@ -367,10 +396,8 @@ def twin_port_energy(device: Device, q: ArrayLike, factor: float, errors: TwinEr
                 last_bad, bad = k, now
             affected[k] = k - last_bad <= ramp_cycles
     interrupted: NDArray[np.bool_] = np.any(affected[first:].reshape(periods, per), axis=1)
-    theta = omega * dt
-    alpha, beta = passivity_terms(np.array([theta]), dt, cap.delay, cap.velocity_cutoff)
-    held = 2.0 * (1.0 - math.cos(theta)) / theta ** 2   # a sinusoid's samples, held (passivity_terms)
-    taken = reach ** 2 * held * (stiffness * float(alpha[0]) + damping * float(beta[0]))
+    alpha, beta, held = sinusoid_terms(cap, frequency, cap.velocity_cutoff)
+    taken = reach ** 2 * held * (stiffness * alpha + damping * beta)
     theory = math.pi * omega * A ** 2 * (wall_dir.friction - taken)
     port = np.diff(marks)
     return TwinPortEnergy(port if measure == "port" else balance, interrupted, theory, A, depth, dict(loop.cycles),
