@@ -228,6 +228,7 @@ def test_solvers_that_are_dropped_are_unloaded():
     def mapped():
         return sum("nhh_box_qp" in line for line in open("/proc/self/maps"))
 
+    gc.collect()  # solvers of earlier tests on this worker, still in reference cycles, are unloaded first
     keep = EmbeddedBoxQP()
     base = mapped()
     assert base > 0
