@@ -70,9 +70,16 @@ def test_the_caps_meet_the_general_passivity_condition(dev, zmap):
             for i in range(4):
                 assert caps[(i, *idx)] == pytest.approx(sampled_passivity_limit(b[(i, *idx)], 1 / rate, 0.0, delay),
                                                         rel=1e-6)
-    damped = zmap.passivity_caps(draw, 1000.0, 1, damping=0.1)
+    damped = zmap.passivity_caps(draw, 1000.0, 1, damping=0.1)   # through the loop's velocity filter
+    backward = zmap.passivity_caps(draw, 1000.0, 1, damping=0.1, velocity_cutoff=None)
     for idx in ((0, 0, 0, 0), (2, 1, 3, 7)):
-        assert damped[(0, *idx)] == pytest.approx(sampled_passivity_limit(b[(0, *idx)], 1e-3, 0.1, 1, 2001), rel=1e-12)
+        assert damped[(0, *idx)] == pytest.approx(sampled_passivity_limit(b[(0, *idx)], 1e-3, 0.1, 1, 2001,
+                                                                          SafetySettings().velocity_cutoff), rel=1e-12)
+        assert backward[(0, *idx)] == pytest.approx(sampled_passivity_limit(b[(0, *idx)], 1e-3, 0.1, 1, 2001),
+                                                    rel=1e-12)
+        # the filter changes a damped wall's limit (its lag; and above its cutoff it passes less of the damping,
+        # so that a B above the friction, never passive through the backward difference, can be at low K)
+        assert abs(damped[(0, *idx)] - backward[(0, *idx)]) > 0.05 * max(damped[(0, *idx)], backward[(0, *idx)])
     np.testing.assert_allclose(zmap.passivity_caps(draw, 2000.0), 2 * zmap.passivity_caps(draw, 1000.0))
     with pytest.raises(InputError, match="rate_hz"):
         zmap.passivity_caps(draw, 0.0)

@@ -55,7 +55,7 @@ def test_a_bad_design_file_is_one_line_and_exit_status_2(name, content, tmp_path
 
 
 #: jobs that run the paper design and the knee design (--knee PATH, --no-knee)
-KNEE_JOBS = ["calibrate", "identify_dynamic", "twin_report", "zwidth_twin"]
+KNEE_JOBS = ["calibrate", "identify_dynamic", "twin_report", "zwidth_contact", "zwidth_twin"]
 
 
 @pytest.mark.parametrize("name", KNEE_JOBS)

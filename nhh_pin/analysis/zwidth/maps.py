@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...control.stiffness import handle_damping
+from ...control.stiffness import VELOCITY_CUTOFF, handle_damping
 from ...errors import InputError, NhhError
 from ...model import Device, load
 from ...model.design import Design
@@ -132,18 +132,21 @@ class ZWidthMap:
         c, _ = friction_arrays(friction, self.joint_rates.shape[-1])
         return np.einsum("...j,j->...", np.abs(self.joint_rates), c)
 
-    def passivity_caps(self, friction: object, rate_hz: float, delay: int = 1, damping: float = 0.0) -> Array:
+    def passivity_caps(self, friction: object, rate_hz: float, delay: int = 1, damping: float = 0.0,
+                       velocity_cutoff: float | None = VELOCITY_CUTOFF) -> Array:
         """The passivity limit of a sampled wall (4, ...) [N/m x 3, N m/rad] per direction and pose.
 
         ``rate_hz`` [Hz], ``delay`` [cycles] from the reading to the command, the wall's ``damping`` B [N s/m, or
-        N m s/rad for the torsion] (module docstring; ``2 b / (T (2 d + 1))`` at ``B = 0``).
+        N m s/rad for the torsion] (module docstring; ``2 b / (T (2 d + 1))`` at ``B = 0``), its velocity through
+        the haptic loop's first-order filter at ``velocity_cutoff`` [Hz] (default the loop's; None: the backward
+        difference alone, which overstates a damped wall's limit: 12-20 % at B = b/4 on the full twin).
         """
         T = 1.0 / as_positive(rate_hz, "rate_hz", "Hz")
         b = self.least_viscous(friction)
         if damping == 0.0:
-            sampled_passivity_limit(1.0, T, 0.0, delay)   # validates the delay
+            sampled_passivity_limit(1.0, T, 0.0, delay, velocity_cutoff=velocity_cutoff)   # validates the arguments
             return 2.0 * b / (T * (2 * delay + 1))
-        return np.vectorize(lambda x: sampled_passivity_limit(float(x), T, damping, delay, 2001))(b)
+        return np.vectorize(lambda x: sampled_passivity_limit(float(x), T, damping, delay, 2001, velocity_cutoff))(b)
 
     def translation_caps(self, friction: object, rate_hz: float, delay: int = 1) -> Array:
         """The passivity limit (B = 0) of a wall whose normal may point anywhere (n_phi, n_T, n_theta, n_psi) [N/m].
