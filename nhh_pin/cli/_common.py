@@ -9,8 +9,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
+import numpy as np
+
 from ..errors import InputError, NhhError
-from ..model import Design
+from ..model import Design, Device
 from ..resources import knee_design_path
 
 __all__ = ["add_design_pair_arguments", "design_pair", "finite_float", "float_in", "int_at_least", "load_design",
@@ -131,6 +133,15 @@ def design_pair(args: argparse.Namespace, paper: str = "paper", knee: str = "kne
     if not args.no_knee:
         designs.append((knee, load_design(args.knee)))
     return designs
+
+
+def random_poses(device: Device, n: int, seed: int) -> list[np.ndarray]:
+    """``n`` configurations of ``device`` at task poses drawn from ``seed`` (the Z-width maps' generalisation test's).
+
+    :meth:`Device.random_pose <nhh_pin.Device.random_pose>`, then the inverse kinematics.
+    """
+    rng = np.random.default_rng(seed)
+    return [device.ik(*device.random_pose(rng)) for _ in range(n)]
 
 
 def wrote(paths: Sequence[Path]) -> str:

@@ -8,9 +8,10 @@ as deployed holds the handle pressed into an undamped wall (nhh_pin.analysis.zwi
 --settle s at half the limit, then started off its equilibrium at each stiffness of a bisection between --low and
 --high times the limit of the same twin linearised there (the exact z-domain analysis of the sampled loop, the plant
 as the twin integrates it in --substeps sub-steps), --bisect steps. A run is unstable when the handle left the wall
-in its second half, or when its deviation's envelope grew from the second quarter to the last and is still above
-5 % of the start's. Prints a table (the bracket, and the zero-order hold's exact limit and the 1-DoF reduction's
-in the same units) and writes zwidth_contact.json and a figure.
+in its second half, when its deviation's envelope grew from the second quarter to the last and is still above
+20 % of the start's, or when the loop left a cycle unrendered. Prints a table (the bracket, and the zero-order
+hold's exact limit and the 1-DoF reduction's in the same units, and the reduction's over the exact limit) and writes
+zwidth_contact.json (each boundary's runs, the settle first) and a figure.
 
 With --coulomb the bracket is geometric (the friction holds a contact still well above the linear limit): the
 default --low 1 --high 16.
@@ -41,6 +42,7 @@ from ._common import (
     nonnegative_int,
     positive_float,
     positive_int,
+    random_poses,
     run_main,
     wrote,
 )
@@ -72,27 +74,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _poses(device: Device, n: int, seed: int) -> list[np.ndarray]:
-    rng = np.random.default_rng(seed)
-    return [device.ik(*device.random_pose(rng)) for _ in range(n)]
-
-
-def _task(job: tuple[str, Design, int, np.ndarray, float, str, str, bool, float, float, int, int, float]
+def _task(job: tuple[str, Design, int, np.ndarray, float, str, str, bool, float, float, int, int, float, int]
           ) -> dict[str, Any]:
-    name, design, index, q, rate, direction, grip, coulomb, low, high, steps, substeps, settle = job
+    name, design, index, q, rate, direction, grip, coulomb, low, high, steps, substeps, settle, seed = job
     row: dict[str, Any] = {"design": name, "pose": index, "rate_hz": rate, "direction": direction, "grip": grip,
                            "unit": "N m/rad" if direction == "torsion" else "N/m"}
     errors = TwinErrors() if coulomb else TwinErrors().without_coulomb()
     try:
-        b = contact_boundary(Device(design), q, direction, grip, rate, errors=errors, low=low, high=high,
+        b = contact_boundary(Device(design), q, direction, grip, rate, seed, errors, low=low, high=high,
                              steps=steps, substeps=substeps, settle=settle, geometric=coulomb)
     except NhhError as exc:
         row["error"] = f"{type(exc).__name__}: {exc}"
         return row
     row.update(low=b.low, high=b.high, bracketed=b.bracketed, boundary=b.boundary if b.bracketed else None,
                theory=b.theory, exact=b.exact, one_dof=b.one_dof,
-               runs=[{"factor": f, "settled": r.settled, "growth": r.growth, "envelope_per_deviation":
-                      r.envelope / r.deviation, "separated": r.separated, "peak": r.peak_force,
+               runs=[{"factor": f, "settled": r.settled, "rendered": r.rendered, "growth": r.growth,
+                      "envelope_per_deviation": r.envelope / r.deviation, "separated": r.separated, "peak": r.peak_force,
                       "cycles_not_rendered": sum(v for k, v in r.statuses.items() if k != "normal")}
                      for f, r in b.runs])
     return row
@@ -122,7 +119,7 @@ def _figure(path: Path, rows: list[dict[str, Any]], title: str, log: bool) -> Pa
                 ax.errorbar(x[br], mid[br], yerr=np.vstack([mid - lo, hi - mid])[:, br], fmt=markers[i % 4],
                             color=colours(j), ms=5, capsize=2,
                             label=f"{direction}, {grip}" + (f", {rate / 1000:g} kHz" if len(rates) > 1 else ""))
-                below = np.array([bool(r["runs"]) and not r["runs"][0]["settled"] for r in sel], dtype=bool)
+                below = np.array([len(r["runs"]) > 1 and not r["runs"][1]["settled"] for r in sel], dtype=bool)
                 ax.plot(x[~br & below], lo[~br & below], "v", color=colours(j), ms=7, mfc="none")
                 ax.plot(x[~br & ~below], hi[~br & ~below], "^", color=colours(j), ms=7, mfc="none")
                 ax.plot(x, [r["exact"] for r in sel], "_", color="k", ms=9, mew=1.5,
@@ -156,21 +153,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not low < high:
         raise InputError(f"--low, --high: expected low < high, got {low:g}, {high:g}")
     args.out.mkdir(parents=True, exist_ok=True)
-    jobs = [(name, d, i, q, rate, direction, grip, args.coulomb, low, high, args.bisect, args.substeps, args.settle)
-            for name, d in design_pair(args) for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed))
+    jobs = [(name, d, i, q, rate, direction, grip, args.coulomb, low, high, args.bisect, args.substeps, args.settle,
+             args.seed)
+            for name, d in design_pair(args) for i, q in enumerate(random_poses(Device(d), args.poses, args.pose_seed))
             for rate in dict.fromkeys(args.rates) for direction in args.directions for grip in args.grips]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(tqdm(pool.map(_task, jobs), total=len(jobs), desc="boundaries", unit="boundary"))
     print("| design | pose | rate [Hz] | direction | grip | limit [N/m or N m/rad] | boundary / limit | "
-          "exact ZOH / limit | 1-DoF / limit |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "exact ZOH / limit | 1-DoF / limit | 1-DoF / exact ZOH |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         head = f"| {r['design']} | {r['pose']} | {r['rate_hz']:g} | {r['direction']} | {r['grip']} |"
         if "error" in r:
-            print(f"{head} {r['error']} | | | |")
+            print(f"{head} {r['error']} | | | | |")
             continue
         where = f"{r['low']:.3f}-{r['high']:.3f}" if r["bracketed"] else f"not in {r['low']:g}-{r['high']:g}"
-        print(f"{head} {r['theory']:.1f} | {where} | {r['exact']:.3f} | {r['one_dof']:.3f} |")
+        print(f"{head} {r['theory']:.1f} | {where} | {r['exact']:.3f} | {r['one_dof']:.3f} | "
+              f"{r['one_dof'] / r['exact']:.3f} |")
     mids = np.array([math.sqrt(r["low"] * r["high"]) for r in rows if r.get("bracketed")])
     if mids.size:
         print(f"{mids.size} of {len(rows)} bracketed: boundary / limit {mids.min():.3f}-{mids.max():.3f} "

@@ -56,6 +56,7 @@ from ._common import (
     nonnegative_int,
     positive_float,
     positive_int,
+    random_poses,
     run_main,
     wrote,
 )
@@ -97,11 +98,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=positive_int, default=2, help="processes")
     parser.add_argument("--out", type=Path, default=Path("out/zwidth_twin"), help="output folder")
     return parser
-
-
-def _poses(device: Device, n: int, seed: int) -> list[np.ndarray]:
-    rng = np.random.default_rng(seed)
-    return [device.ik(*device.random_pose(rng)) for _ in range(n)]
 
 
 def _in_parallel(fn: Callable[[Any], dict[str, Any]], jobs: list[Any], workers: int, desc: str, unit: str
@@ -235,7 +231,7 @@ def _bisect(args: argparse.Namespace, designs: list[tuple[str, Design]], rates: 
              per_khz * rate / 1000.0 if direction == "axial" else default, args.frequency, args.periods, args.substeps,
              args.damping_ratio, torque_per_khz * rate / 1000.0 if direction == "torsion" else default_torque)
             for name, d in designs
-            for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed))
+            for i, q in enumerate(random_poses(Device(d), args.poses, args.pose_seed))
             for rate in rates for direction in directions]
     rows = _in_parallel(_bisect_task, jobs, args.workers, "boundaries", "boundary")
     print("| design | pose | rate [Hz] | direction | cap [N/m or N m/rad] | boundary / cap: bracket | interpolated | "
@@ -292,7 +288,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.directions is not None or args.bisect_force is not None or args.bisect_torque is not None:
         raise InputError("--directions, --bisect-force and --bisect-torque are for --bisect only")
     jobs = [(name, d, i, q, rate, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
-            for i, q in enumerate(_poses(Device(d), args.poses, args.pose_seed)) for rate in rates for f in args.factors]
+            for i, q in enumerate(random_poses(Device(d), args.poses, args.pose_seed))
+            for rate in rates for f in args.factors]
     rows = _in_parallel(_task, jobs, args.workers, "walls", "run")
     print("| design | pose | rate [Hz] | wall / cap | amplitude | energy per rendered period, mean (min, max) [uJ] | "
           "linear theory [uJ] | passive | periods interrupted | cycles not rendered | peak wall force [N] |")

@@ -9,7 +9,6 @@ import pytest
 
 import nhh_pin
 from nhh_pin.analysis.zwidth.one_dof import Grip, OneDofDevice, SampledWall
-from nhh_pin.analysis.zwidth.reduction import reduce_along
 from nhh_pin.analysis.zwidth.theory import z_domain_stiffness_limit
 from nhh_pin.analysis.zwidth.twin_contact import (
     FLOOR,
@@ -78,24 +77,33 @@ def test_the_twins_integrator_is_its_matrix_and_converges_to_the_hold(dev, pose)
     assert errors[3] < 0.02 and errors[2] / errors[3] == pytest.approx(2.0, rel=0.15)   # first order
 
 
-def test_the_one_dof_reduction_holds_the_other_directions(dev, pose):
-    # the 1-DoF reduction of a wall along a direction is the contact with the other directions held still
+@pytest.mark.parametrize("direction", ["lateral x", "torsion"])
+def test_the_one_dof_reduction_is_the_contact_with_the_other_directions_held(dev, pose, direction):
+    # the contact model restricted to the normal (the other directions held still: x = u s), with the model's
+    # inertia and exact torque constants, is the 1-DoF reduction: the n-dimensional loop against the 1-DoF one
     errors = TwinErrors().without_coulomb()
-    model = contact_model(dev, pose, "axial", "firm", 1000.0, 11, errors)
-    assert model.normal.tolist() == [0.0, 0.0, 1.0, 0.0]
-    one = one_dof_limit(dev, pose, model.normal, "firm", 1000.0, 11, errors)
-    assert np.isfinite(one) and one > 0
-    red = reduce_along(dev, pose, model.normal, errors.draw(dev, 11))
-    assert red.mass == pytest.approx(dev.apparent_inertia(pose)[2, 2], rel=1e-12)
-    assert one == pytest.approx(z_domain_stiffness_limit(red.linear, Grip(0.0, 10.0, 800.0),
-                                                         SampledWall(0.0, 0.0, 1000.0, 1)), rel=1e-9)
+    model = contact_model(dev, pose, direction, "light", 1000.0, 11, errors)
+    u = model.normal
+    one = one_dof_limit(dev, pose, u, "light", 1000.0, 11, errors)
+
+    def held(M):
+        return ContactModel(np.array([[u @ M @ u]]), np.array([[u @ model.damping @ u]]),
+                            np.array([[u @ model.stiffness @ u]]), np.array([1.0]), np.array([1.0]), 1000.0, 1,
+                            np.array([[u @ model.hand_damping @ u]]))
+
+    assert contact_limit(held(dev.apparent_inertia(pose))) == pytest.approx(one, rel=1e-4)
+    # the twin's drawn inertias move it a little; the free directions, at this pose, a lot (docs/zwidth.md)
+    assert contact_limit(held(model.mass)) == pytest.approx(one, rel=0.05)
+    assert contact_limit(model) < 0.8 * one
 
 
 def test_on_the_full_twin_a_held_contact_settles_below_its_limit_and_not_above(dev, pose):
     b = contact_boundary(dev, pose, "lateral x", "light", 1000.0, 11, TwinErrors().without_coulomb(), low=0.9,
                          high=1.1, steps=0, substeps=4)
     assert b.bracketed, [(f, r.growth, r.separated) for f, r in b.runs]
-    (f_lo, settled), (f_hi, unstable) = b.runs
+    (f_rest, rest), (f_lo, settled), (f_hi, unstable) = b.runs
+    assert rest.settled and f_rest == pytest.approx(0.5, rel=0.1) and (f_lo, f_hi) == (0.9, 1.1)
+    assert np.abs(rest.final - b.rest).max() == 0.0
     assert settled.settled and settled.growth < 1 and not settled.separated
     assert not unstable.settled and (unstable.separated or unstable.growth > 1)
     assert unstable.peak_force < nhh_pin.control.SafetySettings().max_force   # the wall never clipped
@@ -103,14 +111,16 @@ def test_on_the_full_twin_a_held_contact_settles_below_its_limit_and_not_above(d
     assert 0.85 < b.exact < 0.95   # the twin's 4 sub-steps overstate the hold's limit by ~9 %
     # with the twin's Coulomb friction the same start settles well above the linear limit: the friction holds it
     held = twin_contact(dev, pose, "lateral x", 2.0 * b.theory, "light", 1000.0, 11, TwinErrors(), 4, start=b.rest)
-    assert held.settled and not held.separated
+    assert held.settled and held.rendered and not held.separated
 
 
 def test_the_verdict():
-    def run(growth, envelope, separated):
-        return ContactRun(np.zeros(8), 1e-3, growth, envelope, separated, {"normal": 8}, 1.0, np.zeros(3))
+    def run(growth, envelope, separated, statuses=None):
+        return ContactRun(np.zeros(8), 1e-3, growth, envelope, separated, statuses or {"normal": 8}, 1.0, np.zeros(3))
 
     assert run(0.5, 5e-4, False).settled
+    assert not run(0.5, 5e-4, False, {"normal": 6, "frozen_encoder": 2}).settled   # the wall dropped: no contact
+    assert not run(1.2, 1.5 * FLOOR * 1e-3, False).settled
     assert not run(1.2, 5e-4, False).settled
     assert run(1.2, 0.5 * FLOOR * 1e-3, False).settled   # grew within the noise's floor
     assert not run(0.5, 1e-4, True).settled   # the handle left the wall: it chatters

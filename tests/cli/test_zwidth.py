@@ -164,9 +164,9 @@ def test_the_full_twin_bisection_of_a_damped_wall(tmp_path):
 
 
 def test_the_held_contact_one_pose(tmp_path):
-    """nhh-zwidth-contact on one pose, a torsion wall and a light grip, no bisection step: the two ends (0.9 settled,
-    1.1 unstable), the bracket in the JSON and the table, the figure written; a bracket out of order and too many
-    steps refused."""
+    """nhh-zwidth-contact on one pose, a torsion wall and a light grip, no bisection step: the settle, the two ends
+    (0.9 settled, 1.1 unstable), the bracket in the JSON and the table, the figure written; a bracket out of order
+    and too many steps refused."""
     out = subprocess.run([sys.executable, "scripts/zwidth_contact.py", "--no-knee", "--poses", "1", "--directions",
                           "torsion", "--grips", "light", "--bisect", "0", "--low", "0.9", "--high", "1.1",
                           "--substeps", "4", "--settle", "2", "--workers", "1", "--out", str(tmp_path)],
@@ -174,7 +174,9 @@ def test_the_held_contact_one_pose(tmp_path):
     assert out.returncode == 0, out.stderr
     (row,) = json.loads((tmp_path / "zwidth_contact.json").read_text())["boundaries"]
     assert row["direction"] == "torsion" and row["unit"] == "N m/rad" and row["bracketed"]
-    assert [(r["factor"], r["settled"]) for r in row["runs"]] == [(0.9, True), (1.1, False)]
+    (rest, *ends) = row["runs"]
+    assert rest["settled"] and 0.4 < rest["factor"] < 0.6   # the settle, at half the limit linearised at the pose
+    assert [(r["factor"], r["settled"]) for r in ends] == [(0.9, True), (1.1, False)]
     assert 0.85 < row["exact"] < 0.95 and row["one_dof"] > 0
     assert f"| paper | 0 | 1000 | torsion | light | {row['theory']:.1f} | 0.900-1.100 |" in out.stdout
     assert (tmp_path / "zwidth_contact.png").stat().st_size > 20_000

@@ -19,7 +19,8 @@ Its normal coordinate ``s`` (``u . R0^T (p - p0)``, or the angle) is recorded ev
 periods of the contact's mode (at least :data:`MIN_DURATION`). **The verdict**: the contact is unstable if the
 handle left the wall in the run's second half (it chatters), or if the deviation's envelope (``max |s - s_eq|``
 over a quarter of the run, ``s_eq`` the mean of the last quarter) grew from the second quarter to the last and is
-still above :data:`FLOOR` of ``delta`` (the current noise's level); else it settles. The loop's "pushed but still"
+still above :data:`FLOOR` of ``delta`` (twice what the current noise leaves), or if the loop left a cycle unrendered
+(a fault: the wall dropped); else it settles. The loop's "pushed but still"
 rule is lifted (``frozen_force`` 1e3 N): a settled contact is a still handle pushed, which that rule cannot tell from
 a dead encoder (:class:`~nhh_pin.control.SafetySettings`; its documented remedy, the measured static friction, does
 not exist on a twin without Coulomb friction).
@@ -61,7 +62,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from ...control import HapticLoop, SafetySettings, StiffnessCap, TorsionWall, VirtualWall
-from ...errors import InputError
+from ...errors import ConvergenceError, InputError
 from ...hardware import DeployedLoop, Hand, SimulatedDevice
 from ...hardware.twin_errors import TwinErrors
 from ...model import Device
@@ -88,14 +89,15 @@ GRIPS = ("light", "firm")
 #: :data:`TORSION_PRESS` within 0.4 rad of the hand's aim.
 LEVER = 0.05
 #: The hand's push into the wall at the equilibrium and the start's extra wall force [N]; about the shaft [N m],
-#: with the loop's torque cap raised to :data:`TORSION_MAX_TORQUE` [N m] (the torsion's encoder step, ~0.5 mrad at
-#: 4096 counts, must stay well below the start's deviation, ``DEVIATION / K``).
+#: with the loop's torque cap raised to :data:`TORSION_MAX_TORQUE` [N m] (the start's deviation about the shaft,
+#: ``TORSION_DEVIATION / K``, is 2-8 of the torsion's encoder steps, ~0.5 mrad at 4096 counts, at 7-64 N m/rad).
 PRESS, DEVIATION = 3.0, 2.0
 TORSION_PRESS, TORSION_DEVIATION, TORSION_MAX_TORQUE = 0.1, 0.06, 1.0
 #: Oscillation periods of the contact's mode per run, and the shortest run [s].
 PERIODS, MIN_DURATION = 40, 0.5
-#: The envelope below which a contact counts as settled, in units of the start's deviation.
-FLOOR = 0.05
+#: The envelope below which a contact counts as settled, in units of the start's deviation: twice the largest
+#: deviation the current noise leaves in a quarter of a settled run (~0.1, its standard deviation ~3.4 %).
+FLOOR = 0.2
 #: How long the contact is held at half its limit before the bisection [s] (:func:`contact_boundary`).
 SETTLE = 10.0
 
@@ -135,11 +137,13 @@ class ContactModel:
 
 def contact_model(device: Device, q: ArrayLike, direction: str, grip: str, rate_hz: float = 1000.0, seed: int = 11,
                   errors: TwinErrors | None = None, at: ArrayLike | None = None) -> ContactModel:
-    """The twin ``seed`` of ``device`` with ``errors`` (default :class:`~nhh_pin.hardware.TwinErrors`), at ``q``.
+    """The twin ``seed`` of ``device`` with ``errors``, linearised at ``q`` (module docstring).
 
-    ``direction``: :data:`DIRECTIONS`, the wall's normal in the handle frame at ``q``; ``grip``: :data:`GRIPS`; the
-    loop at ``rate_hz`` [Hz]; ``at``: the configuration to linearise at (None: ``q``; a held contact's equilibrium,
-    :attr:`ContactRun.final`), where the same base-frame normal is ``R_at^T R_q u``.
+    ``errors``: default :meth:`TwinErrors().without_coulomb() <nhh_pin.hardware.TwinErrors.without_coulomb>` (the
+    linear model has no Coulomb friction); ``direction``: :data:`DIRECTIONS`, the wall's normal in the handle frame
+    at ``q``; ``grip``: :data:`GRIPS`; the loop at ``rate_hz`` [Hz]; ``at``: the configuration to linearise at (None:
+    ``q``; a held contact's equilibrium, :attr:`ContactRun.final`), where the same base-frame normal is
+    ``R_at^T R_q u``.
 
     Raises
     ------
@@ -156,7 +160,7 @@ def contact_model(device: Device, q: ArrayLike, direction: str, grip: str, rate_
         if direction != "torsion":
             u = np.append(device.pose(at).placement.rotation.T @ device.pose(q).placement.rotation @ u[:3], 0.0)
         q = at
-    errors = TwinErrors() if errors is None else errors
+    errors = TwinErrors().without_coulomb() if errors is None else errors
     sim = SimulatedDevice(device, q, dt=1.0 / rate_hz, errors=errors, seed=seed)
     assert sim.twin is not None
     cap = StiffnessCap(device, sim.twin, rate_hz)
@@ -251,7 +255,7 @@ def one_dof_limit(device: Device, q: ArrayLike, normal: ArrayLike, grip: str, ra
     :func:`~nhh_pin.analysis.zwidth.reduction.reduce_along` with the twin's friction (the model's mass), the hand
     massless as on the full twin (about the shaft, at :data:`LEVER`), the twin's delay.
     """
-    errors = TwinErrors() if errors is None else errors
+    errors = TwinErrors().without_coulomb() if errors is None else errors
     draw = errors.draw(device, seed)
     w = as_vector(normal, 4, "normal")
     one = reduce_along(device, q, w, draw).linear
@@ -281,9 +285,14 @@ class ContactRun:
     final: Array
 
     @property
+    def rendered(self) -> bool:
+        """Whether the loop rendered every cycle (no fault dropped the wall)."""
+        return set(self.statuses) <= {"normal"}
+
+    @property
     def settled(self) -> bool:
-        """The verdict: the contact held and its envelope decayed, or fell below :data:`FLOOR` of the deviation."""
-        return not self.separated and (self.growth < 1.0 or self.envelope < FLOOR * self.deviation)
+        """The verdict: every cycle rendered, the contact held, its envelope decayed or fell below :data:`FLOOR`."""
+        return self.rendered and not self.separated and (self.growth < 1.0 or self.envelope < FLOOR * self.deviation)
 
 
 def twin_contact(device: Device, q: ArrayLike, direction: str, stiffness: float, grip: str = "light",
@@ -291,8 +300,9 @@ def twin_contact(device: Device, q: ArrayLike, direction: str, stiffness: float,
                  duration: float | None = None, start: ArrayLike | None = None) -> ContactRun:
     """A contact held against a wall of ``stiffness`` [N/m, or N m/rad] along ``direction`` at ``q`` (module docstring).
 
-    The twin ``seed`` of ``device`` with ``errors`` (default :class:`~nhh_pin.hardware.TwinErrors`, its Coulomb
-    friction included), integrated in ``substeps`` per cycle of the loop at ``rate_hz`` [Hz]; ``duration`` [s]
+    The twin ``seed`` of ``device`` with ``errors`` (default :meth:`TwinErrors().without_coulomb()
+    <nhh_pin.hardware.TwinErrors.without_coulomb>`; pass :class:`~nhh_pin.hardware.TwinErrors` for its Coulomb
+    friction), integrated in ``substeps`` per cycle of the loop at ``rate_hz`` [Hz]; ``duration`` [s]
     after the release (None: :data:`PERIODS` periods of the linear contact's mode, at least :data:`MIN_DURATION`).
     ``q`` sets the wall's frame (``p0``, ``R0``); the device starts at ``start`` (None: ``q``; an earlier run's
     :attr:`ContactRun.final`, where the hand and the gravity's error have settled the other directions), the
@@ -309,7 +319,7 @@ def twin_contact(device: Device, q: ArrayLike, direction: str, stiffness: float,
     stiffness = as_positive(stiffness, "stiffness", "N/m")
     rate_hz = as_positive(rate_hz, "rate_hz", "Hz")
     q = as_vector(q, device.model.nq, "q")
-    errors = TwinErrors() if errors is None else errors
+    errors = TwinErrors().without_coulomb() if errors is None else errors
     torsion = direction == "torsion"
     k_h, b_h, lever = g.stiffness, g.damping, LEVER
     press, delta = (TORSION_PRESS, TORSION_DEVIATION / stiffness) if torsion else (PRESS, DEVIATION / stiffness)
@@ -375,7 +385,7 @@ class ContactBoundary:
     ``exact``: the zero-order hold's exact limit, and ``one_dof``: the 1-DoF reduction's, same units;
     ``bracketed``: the first ``low`` settled and the first ``high`` not (else the boundary lies outside them);
     ``rest`` (nq,): the held contact's configuration, where the runs start; ``runs``: each stiffness tried (in units
-    of ``theory``) and its run.
+    of ``theory``) and its run, the settle first.
     """
 
     low: float
@@ -389,8 +399,8 @@ class ContactBoundary:
 
     @property
     def boundary(self) -> float:
-        """The bracket's middle, in units of ``theory`` (NaN unless bracketed)."""
-        return 0.5 * (self.low + self.high) if self.bracketed else math.nan
+        """The bracket's (geometric) middle, in units of ``theory`` (NaN unless bracketed)."""
+        return math.sqrt(self.low * self.high) if self.bracketed else math.nan
 
 
 def contact_boundary(device: Device, q: ArrayLike, direction: str, grip: str = "light", rate_hz: float = 1000.0,
@@ -409,18 +419,25 @@ def contact_boundary(device: Device, q: ArrayLike, direction: str, grip: str = "
     ------
     InputError
         A bad argument (``0 < low < high``, ``steps >= 0``).
+    ConvergenceError
+        The settle did not settle (:attr:`ContactRun.settled`).
     """
     if not (0 < low < high) or isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
         raise InputError(f"contact_boundary: expected 0 < low < high and steps >= 0, got {low}, {high}, {steps}")
-    errors = TwinErrors() if errors is None else errors
+    errors = TwinErrors().without_coulomb() if errors is None else errors
     first = contact_limit(contact_model(device, q, direction, grip, rate_hz, seed, errors), substeps)
-    rest = twin_contact(device, q, direction, 0.5 * first, grip, rate_hz, seed, errors, substeps,
-                        as_positive(settle, "settle", "s")).final
+    held = twin_contact(device, q, direction, 0.5 * first, grip, rate_hz, seed, errors, substeps,
+                        as_positive(settle, "settle", "s"))
+    if not held.settled:
+        raise ConvergenceError(f"the contact held at half its linearised limit ({0.5 * first:.4g}) did not settle "
+                               f"(growth {held.growth:.3g}, separated {held.separated}, statuses {held.statuses}): "
+                               "no rest to start the bisection from")
+    rest = held.final
     model = contact_model(device, q, direction, grip, rate_hz, seed, errors, rest)
     theory, exact = contact_limit(model, substeps), contact_limit(model)
     one = one_dof_limit(device, rest, model.normal, grip, rate_hz, seed, errors) / theory
 
-    runs: list[tuple[float, ContactRun]] = []
+    runs: list[tuple[float, ContactRun]] = [(0.5 * first / theory, held)]
 
     def settles(factor: float) -> bool:
         run = twin_contact(device, q, direction, factor * theory, grip, rate_hz, seed, errors, substeps, start=rest)
