@@ -6,10 +6,12 @@ import argparse
 import math
 import sys
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn, TypeVar
 
 import numpy as np
+from tqdm import tqdm
 
 from ..errors import InputError, NhhError
 from ..model import Design, Device
@@ -142,6 +144,15 @@ def random_poses(device: Device, n: int, seed: int) -> list[np.ndarray]:
     """
     rng = np.random.default_rng(seed)
     return [device.ik(*device.random_pose(rng)) for _ in range(n)]
+
+
+_T = TypeVar("_T")
+
+
+def in_parallel(fn: Callable[[Any], _T], jobs: Sequence[Any], workers: int, desc: str, unit: str) -> list[_T]:
+    """``fn`` of each job in ``workers`` processes, in order, with a progress bar (``desc``, per ``unit``)."""
+    with ProcessPoolExecutor(workers) as pool:
+        return list(tqdm(pool.map(fn, jobs), total=len(jobs), desc=desc, unit=unit))
 
 
 def wrote(paths: Sequence[Path]) -> str:

@@ -24,15 +24,21 @@ from __future__ import annotations
 import argparse
 import json
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-
-from tqdm import tqdm
 
 from ..hardware import TwinErrors
 from ..identification.study import RunResult, identification_run
 from ..model import Design, Device
-from ._common import add_design_pair_arguments, design_pair, make_parser, nonnegative_int, positive_int, run_main, wrote
+from ._common import (
+    add_design_pair_arguments,
+    design_pair,
+    in_parallel,
+    make_parser,
+    nonnegative_int,
+    positive_int,
+    run_main,
+    wrote,
+)
 
 PROG = "nhh-identify-dynamic"
 
@@ -76,8 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     designs = design_pair(args)
     tasks = [(name, (d, seed, not args.no_prior, args.no_coulomb)) for name, d in designs
              for seed in range(args.first_seed, args.first_seed + args.seeds)]
-    with ProcessPoolExecutor(args.workers) as pool:
-        results = list(tqdm(pool.map(_task, [t for _, t in tasks]), total=len(tasks), desc="twins", unit="run"))
+    results = in_parallel(_task, [t for _, t in tasks], args.workers, "twins", "run")
     rows = [_row(name, r) for (name, _), r in zip(tasks, results, strict=True)]
     print("| design | seed | LS error | posterior error | consistent model error | 95 % coverage | "
           "normalised sq. error | held-out RMS / truth's (theta1, theta2, theta3, T) | consistent | compute [s] |")

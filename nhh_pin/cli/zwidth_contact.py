@@ -24,12 +24,10 @@ import json
 import math
 import textwrap
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from ..analysis.zwidth.twin_contact import DIRECTIONS, GRIPS, SETTLE, contact_boundary
 from ..errors import InputError, NhhError
@@ -38,6 +36,7 @@ from ..model import Design, Device
 from ._common import (
     add_design_pair_arguments,
     design_pair,
+    in_parallel,
     make_parser,
     nonnegative_int,
     positive_float,
@@ -157,8 +156,7 @@ def main(argv: Sequence[str] | None = None) -> int:
              args.seed)
             for name, d in design_pair(args) for i, q in enumerate(random_poses(Device(d), args.poses, args.pose_seed))
             for rate in dict.fromkeys(args.rates) for direction in args.directions for grip in args.grips]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(tqdm(pool.map(_task, jobs), total=len(jobs), desc="boundaries", unit="boundary"))
+    rows = in_parallel(_task, jobs, args.workers, "boundaries", "boundary")
     print("| design | pose | rate [Hz] | direction | grip | limit [N/m or N m/rad] | boundary / limit | "
           "exact ZOH / limit | 1-DoF / limit | 1-DoF / exact ZOH |")
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -35,13 +35,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from ..analysis.zwidth.twin_boundary import passivity_boundary
 from ..analysis.zwidth.twin_port import DIRECTIONS, check_whole_cycles, twin_port_energy
@@ -51,6 +49,7 @@ from ..model import Design, Device
 from ._common import (
     add_design_pair_arguments,
     design_pair,
+    in_parallel,
     make_parser,
     nonnegative_float,
     nonnegative_int,
@@ -98,13 +97,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=positive_int, default=2, help="processes")
     parser.add_argument("--out", type=Path, default=Path("out/zwidth_twin"), help="output folder")
     return parser
-
-
-def _in_parallel(fn: Callable[[Any], dict[str, Any]], jobs: list[Any], workers: int, desc: str, unit: str
-                 ) -> list[dict[str, Any]]:
-    """``fn`` of each job in ``workers`` processes, in order, with a progress bar."""
-    with ProcessPoolExecutor(workers) as pool:
-        return list(tqdm(pool.map(fn, jobs), total=len(jobs), desc=desc, unit=unit))
 
 
 def _task(job: tuple[str, Design, int, np.ndarray, float, float, int, float | None, float, int]) -> dict[str, object]:
@@ -233,7 +225,7 @@ def _bisect(args: argparse.Namespace, designs: list[tuple[str, Design]], rates: 
             for name, d in designs
             for i, q in enumerate(random_poses(Device(d), args.poses, args.pose_seed))
             for rate in rates for direction in directions]
-    rows = _in_parallel(_bisect_task, jobs, args.workers, "boundaries", "boundary")
+    rows = in_parallel(_bisect_task, jobs, args.workers, "boundaries", "boundary")
     print("| design | pose | rate [Hz] | direction | cap [N/m or N m/rad] | boundary / cap: bracket | interpolated | "
           "motion amplitude [mm or mrad] | runs interrupted | frequency [Hz] | theory: filtered, backward difference |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -290,7 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     jobs = [(name, d, i, q, rate, f, args.seed, args.amplitude, args.frequency, args.periods) for name, d in designs
             for i, q in enumerate(random_poses(Device(d), args.poses, args.pose_seed))
             for rate in rates for f in args.factors]
-    rows = _in_parallel(_task, jobs, args.workers, "walls", "run")
+    rows: list[dict[str, Any]] = in_parallel(_task, jobs, args.workers, "walls", "run")
     print("| design | pose | rate [Hz] | wall / cap | amplitude | energy per rendered period, mean (min, max) [uJ] | "
           "linear theory [uJ] | passive | periods interrupted | cycles not rendered | peak wall force [N] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")

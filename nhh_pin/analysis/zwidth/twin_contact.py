@@ -73,7 +73,7 @@ from .reduction import reduce_along
 from .theory import z_domain_stiffness_limit
 
 __all__ = ["ContactBoundary", "ContactModel", "ContactRun", "DIRECTIONS", "GRIPS", "contact_boundary",
-           "contact_limit", "contact_matrix", "contact_model", "one_dof_limit", "twin_contact"]
+           "contact_limit", "contact_matrix", "contact_model", "one_dof_limit", "run_duration", "twin_contact"]
 
 Array = NDArray[np.float64]
 
@@ -264,6 +264,16 @@ def one_dof_limit(device: Device, q: ArrayLike, normal: ArrayLike, grip: str, ra
                                     SampledWall(0.0, 0.0, rate_hz, int(errors.delay_cycles)))
 
 
+def run_duration(model: ContactModel, stiffness: float) -> float:
+    """[s] :data:`PERIODS` periods of the contact's mode along the normal at ``stiffness``, at least :data:`MIN_DURATION`.
+
+    ``w = sqrt((K + k_h) / m)``, ``m`` and ``k_h`` the model's along its normal.
+    """
+    u = model.normal
+    w = math.sqrt((stiffness + float(u @ model.stiffness @ u)) / float(u @ model.mass @ u))
+    return max(MIN_DURATION, PERIODS * 2.0 * math.pi / w)
+
+
 @dataclass(frozen=True)
 class ContactRun:
     """One held contact (module docstring).
@@ -303,7 +313,7 @@ def twin_contact(device: Device, q: ArrayLike, direction: str, stiffness: float,
     The twin ``seed`` of ``device`` with ``errors`` (default :meth:`TwinErrors().without_coulomb()
     <nhh_pin.hardware.TwinErrors.without_coulomb>`; pass :class:`~nhh_pin.hardware.TwinErrors` for its Coulomb
     friction), integrated in ``substeps`` per cycle of the loop at ``rate_hz`` [Hz]; ``duration`` [s]
-    after the release (None: :data:`PERIODS` periods of the linear contact's mode, at least :data:`MIN_DURATION`).
+    after the release (None: :func:`run_duration` of the twin linearised at the start).
     ``q`` sets the wall's frame (``p0``, ``R0``); the device starts at ``start`` (None: ``q``; an earlier run's
     :attr:`ContactRun.final`, where the hand and the gravity's error have settled the other directions), the
     equilibrium ``delta`` beyond the start's normal coordinate, the hand's aim ``p0`` across the normal.
@@ -321,14 +331,11 @@ def twin_contact(device: Device, q: ArrayLike, direction: str, stiffness: float,
     q = as_vector(q, device.model.nq, "q")
     errors = TwinErrors().without_coulomb() if errors is None else errors
     torsion = direction == "torsion"
-    k_h, b_h, lever = g.stiffness, g.damping, LEVER
+    k_h, b_h = g.stiffness, g.damping
     press, delta = (TORSION_PRESS, TORSION_DEVIATION / stiffness) if torsion else (PRESS, DEVIATION / stiffness)
     q0 = q if start is None else as_vector(start, device.model.nq, "start")
     if duration is None:
-        model = contact_model(device, q, direction, grip, rate_hz, seed, errors, q0)
-        mass = float(u @ model.mass @ u)
-        w = math.sqrt((stiffness + float(u @ model.stiffness @ u)) / mass)
-        duration = max(MIN_DURATION, PERIODS * 2.0 * math.pi / w)
+        duration = run_duration(contact_model(device, q, direction, grip, rate_hz, seed, errors, q0), stiffness)
     duration = as_positive(duration, "duration", "s")
     dt = 1.0 / rate_hz
     placement = device.pose(q).placement
@@ -347,13 +354,13 @@ def twin_contact(device: Device, q: ArrayLike, direction: str, stiffness: float,
     surface = equilibrium + press / stiffness
     if torsion:
         wall: VirtualWall | TorsionWall = TorsionWall(R0, surface, stiffness, 0.0)
-        aim_p, aim_R = p0, pin.exp3(shaft * (equilibrium - press / (k_h * lever ** 2))) @ R0
+        aim_p, aim_R = p0, pin.exp3(shaft * (equilibrium - press / (k_h * LEVER ** 2))) @ R0
     else:
         n = R0 @ u[:3]
         wall = VirtualWall(p0 + surface * n, n, stiffness, 0.0)
         aim_p, aim_R = p0 + n * (equilibrium - press / k_h), R0
     hand = Hand(lambda t: aim_p, stiffness=k_h, damping=b_h, tremor=0.0, target_rotation=aim_R,
-                rotational_stiffness=k_h * lever ** 2, rotational_damping=b_h * lever ** 2)
+                rotational_stiffness=k_h * LEVER ** 2, rotational_damping=b_h * LEVER ** 2)
     sim = SimulatedDevice(device, q0, dt=dt, errors=errors, seed=seed, hand=hand, substeps=substeps,
                           held_until=hold)
     loop = HapticLoop(device, wall, settings)
@@ -440,7 +447,8 @@ def contact_boundary(device: Device, q: ArrayLike, direction: str, grip: str = "
     runs: list[tuple[float, ContactRun]] = [(0.5 * first / theory, held)]
 
     def settles(factor: float) -> bool:
-        run = twin_contact(device, q, direction, factor * theory, grip, rate_hz, seed, errors, substeps, start=rest)
+        k = factor * theory
+        run = twin_contact(device, q, direction, k, grip, rate_hz, seed, errors, substeps, run_duration(model, k), rest)
         runs.append((factor, run))
         return run.settled
 
